@@ -357,8 +357,8 @@ def _rotation_taking_z_to(u: np.ndarray, roll_rad: float) -> np.ndarray:
     """A rotation with R·e_z = u (unit), rolled by ``roll_rad`` about its own z first."""
     k = np.cross([0.0, 0.0, 1.0], u)
     s, c = np.linalg.norm(k), float(u[2])
-    if s < 1e-15:
-        align = np.eye(3)
+    if s < 1e-15:  # u = ±e_z
+        align = np.diag([1.0, 1.0, 1.0]) if c > 0 else np.diag([1.0, -1.0, -1.0])
     else:
         k /= s
         kx = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
@@ -388,8 +388,8 @@ def _assembly_frame(z: np.ndarray) -> np.ndarray:
     return np.stack([x, np.cross(z, x), z])
 
 
-def _placements(spec: ScanSpec, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray, float, float]:
-    """Inner → outer-local and outer-local → world transforms, with the drawn d_a (mm) and θ (deg)."""
+def _placements(spec: ScanSpec, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+    """Inner-local → outer-local and outer-local → world rigid transforms (4, 4), mm."""
     d_a = rng.uniform(0.0, 0.15) if spec.d_a_mm is None else float(spec.d_a_mm)
     theta = rng.uniform(0.0, 0.1) if spec.theta_deg is None else float(spec.theta_deg)
     offset_dir, tilt_dir, roll = rng.uniform(0, 2 * math.pi, 3)  # offset and tilt directions independent
@@ -411,7 +411,7 @@ def _placements(spec: ScanSpec, rng: np.random.Generator) -> tuple[np.ndarray, n
         else:
             inside = _apply(inner_to_outer, np.array([[0.0, 0.0, -along]]) + radial)[0]
         translation = -rotation @ inside
-    return inner_to_outer, _rigid(rotation, translation), d_a, theta
+    return inner_to_outer, _rigid(rotation, translation)
 
 
 def _truth(spec: ScanSpec, inner_to_world: np.ndarray, outer_to_world: np.ndarray) -> Truth:
@@ -426,8 +426,8 @@ def _truth(spec: ScanSpec, inner_to_world: np.ndarray, outer_to_world: np.ndarra
     d_a = float(np.linalg.norm(offset))
 
     def tup(values):
-        return tuple(np.asarray(values, float).round(15).tolist()) if np.ndim(values) == 1 else \
-            tuple(tuple(row) for row in np.asarray(values, float).tolist())
+        values = np.asarray(values, float)
+        return tuple(values.tolist()) if values.ndim == 1 else tuple(tuple(row) for row in values.tolist())
 
     return Truth(
         d_a_mm=d_a, theta_deg=math.degrees(theta), lever_mm=LEVER_MM, d_b_mm=d_a + LEVER_MM * math.sin(theta),
@@ -472,7 +472,7 @@ def make_pair(spec: ScanSpec, seed: int) -> ScanPair:
         Points in mm in the world (scanner) frame; :func:`write_pair` converts to the file unit.
     """
     rng = np.random.default_rng(seed)
-    inner_to_outer, outer_to_world, _, _ = _placements(spec, rng)
+    inner_to_outer, outer_to_world = _placements(spec, rng)
     inner_to_world = outer_to_world @ inner_to_outer
     clutter = _fixture_surfaces(spec.fixture) if spec.fixture else []
     inner, inner_labels = _scan(_inner_surfaces(), [], inner_to_world, spec, rng)
