@@ -112,7 +112,9 @@ def test_pose_within_target_at_20um(cell, folder):
 def test_sparse_scan_right_within_sigma_or_refused(cell, folder):
     pose, truth = _measured(cell, folder)
     if isinstance(pose, InputError):
-        assert str(pose)  # a refusal names its reason
+        # A refusal may say "too sparse", never "swapped?": files in order, no normals, no viewpoint carry
+        # no evidence of swapped roles (SPEC §3).
+        assert "swapped" not in str(pose), str(pose)
         return
     assert not _confidently_wrong(pose, truth)
 
