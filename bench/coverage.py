@@ -9,6 +9,9 @@ through ``metrology.measure_pair`` from files. Per cell the table gives:
 - coverage of ``d_a``, ``θ``, ``d_b``: the share of accepted pairs with ``|err| ≤ 3σ`` (σ the pose's own);
 - σ / RMS error per quantity: ``RMS(σ) / RMS(|err|)`` over the accepted pairs;
 - worst ``|err| / σ`` over the three quantities;
+- within target: the share of accepted pairs with ``d_a`` and ``d_b`` within 5 µm and ``θ`` within 0.005°
+  (the issue's accuracy target, which partial arcs and sparse scans cannot always reach: their
+  Cramér–Rao bound is several µm);
 - confident wrong: accepted pairs with ``|err| > 3σ + 5 µm`` on ``d_a`` or ``d_b`` (or the same 5 µm
   over the 40 mm lever on ``θ``).
 
@@ -102,6 +105,11 @@ def _confident_wrong(errors: np.ndarray, sigmas: np.ndarray) -> np.ndarray:
     return np.any(errors > 3 * sigmas + slack, axis=1)
 
 
+def _on_target(errors: np.ndarray) -> np.ndarray:
+    """(k,) bool: d_a and d_b within 5 µm and θ within 0.005°."""
+    return (errors[:, 0] < SLACK_MM) & (errors[:, 1] < 0.005) & (errors[:, 2] < SLACK_MM)
+
+
 def _percent(x: float) -> str:
     return "–" if math.isnan(x) else f"{100 * x:.0f} %"
 
@@ -117,9 +125,10 @@ def _row(name: str, stats: CellStats) -> tuple[str, np.ndarray, np.ndarray]:
         ratio = (np.sqrt((sigmas**2).mean(axis=0)) / np.sqrt((errors**2).mean(axis=0))
                  if len(errors) else np.full(3, np.nan))
         worst = float(np.max(errors / sigmas)) if len(errors) else math.nan
+        on_target = float(np.mean(_on_target(errors))) if len(errors) else math.nan
     wrong = int(_confident_wrong(errors, sigmas).sum()) if len(errors) else 0
     cells = [name, str(stats.pairs), str(stats.refused), *map(_percent, covered), *map(_ratio, ratio),
-             _ratio(worst), str(wrong)]
+             _ratio(worst), _percent(on_target), str(wrong)]
     return "| " + " | ".join(cells) + " |", errors, sigmas
 
 
@@ -149,8 +158,8 @@ def run(n_pairs: int, points_per_part: int) -> None:
           f"Target: coverage ≥ {TARGET_COVERAGE:.0%}, σ / RMS error ≤ {TARGET_SIGMA_RATIO:g}, "
           f"confident wrong = 0.\n")
     print("| cell | pairs | refused | cov d_a | cov θ | cov d_b | σ/RMS d_a | σ/RMS θ | σ/RMS d_b "
-          "| worst \\|err\\|/σ | confident wrong |")
-    print("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
+          "| worst \\|err\\|/σ | within target | confident wrong |")
+    print("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
     all_errors, all_sigmas = [], []
     for name in names:
         line, errors, sigmas = _row(name, stats[name])
@@ -161,7 +170,8 @@ def run(n_pairs: int, points_per_part: int) -> None:
     refused = sum(s.refused for s in stats.values())
     covered = (errors <= 3 * sigmas).mean(axis=0) if len(errors) else np.full(3, np.nan)
     print(f"\noverall: coverage d_a {_percent(covered[0])}, θ {_percent(covered[1])}, d_b {_percent(covered[2])} "
-          f"over {len(errors)} accepted of {n_pairs} pairs; refused {refused}; "
+          f"over {len(errors)} accepted of {n_pairs} pairs; within target "
+          f"{_percent(float(np.mean(_on_target(errors)))) if len(errors) else '–'}; refused {refused}; "
           f"confident wrong {int(_confident_wrong(errors, sigmas).sum()) if len(errors) else 0} "
           f"(target ≥ {TARGET_COVERAGE:.0%}, σ ≤ {TARGET_SIGMA_RATIO:g}× RMS error, 0 confident wrong)")
 

@@ -6,15 +6,18 @@ Public API: :class:`Step`, :class:`CylinderFit`, :func:`fit_cylinder`, :func:`to
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import math
 from dataclasses import dataclass
 
 import numpy as np
 
+from .datum import BRIDGED_GAP_TO_RADIUS, dense_axial_run
 from .detect import ROLES, detect_cylinder, detection_sample, estimate_noise, voxel_downsample
 from .geometry import Cylinder, angles_around_axis, angular_coverage_deg, canonical_direction
 from .io import Cloud, InputError
+from .quality import assess_fit
 from .refine import find_coaxial_steps, robust_sigma, trimmed_fit
 
 MIN_POINTS = 50  # fewer points than this cannot give a trustworthy 5-parameter fit
@@ -32,7 +35,7 @@ class Step:
     ----------
     radius_mm : float, mm
     axial_range_mm : (2,) float, mm
-        Min and max axial coordinate of its inliers, from ``cylinder.point`` along ``cylinder.direction``.
+        Ends of the dense run of its inliers, from ``cylinder.point`` along ``cylinder.direction``.
     inliers : int
     rms_residual_mm : float, mm
     sigma_radius_mm : float, mm
@@ -65,7 +68,8 @@ class CylinderFit:
     arc_deg : float, degrees
         Angular coverage of the inliers around the axis (360 minus the largest gap).
     axial_range_mm : (2,) float, mm
-        Min and max axial coordinate of the inliers relative to ``cylinder.point``.
+        Ends of the dense, contiguous run of inliers along the axis, relative to ``cylinder.point``
+        (:func:`metrology.datum.dense_axial_run`: stray inliers on the cylinder's extension are left out).
     basis : (2, 3) float
         Two unit vectors ⟂ the axis, the frame of ``axis_covariance``.
     axis_covariance : (4, 4) float
@@ -79,7 +83,16 @@ class CylinderFit:
     source, sha256 : str
         Where the points came from.
     convex : bool or None
-        True for a convex spigot, False for a concave bore, None when the normals could not tell.
+        True for a convex spigot, False for a concave bore, None when the normals could not tell (or
+        were not oriented: no file normals and no viewpoint).
+    noise_sigma_mm : float, mm
+        The cloud's own noise, measured on local neighbourhoods (not on the fit): what the residual RMS
+        is judged against.
+    inlier_axial_mm : (m,) float, mm
+        Axial coordinate of each inlier from ``cylinder.point``, in the order of ``residuals``.
+    warnings : tuple of str
+        The quality gate's reasons why the fit is weaker than its standard errors suggest
+        (:func:`metrology.quality.assess_fit`).
     """
 
     cylinder: Cylinder
@@ -99,6 +112,9 @@ class CylinderFit:
     source: str
     sha256: str
     convex: bool | None
+    noise_sigma_mm: float = float("nan")
+    inlier_axial_mm: np.ndarray | None = None
+    warnings: tuple = ()
 
     @property
     def n_inliers(self) -> int:
@@ -127,7 +143,26 @@ def _statistical_inliers(points) -> np.ndarray:
     return np.sort(np.asarray(kept, dtype=np.int64))
 
 
-def fit_cylinder(
+def fit_cylinder(cloud_or_points, *, nominal_radius_mm: float | None = None, radius_tolerance_mm: float = 1.0,
+                 **options) -> CylinderFit:
+    """Fit the cylinder of one scanned part (SPEC §3), then pass it through the quality gate.
+
+    Takes the parameters of :func:`fit_cylinder_unchecked`. A fit the gate finds not credible (residuals
+    far above the cloud's noise, too few inliers, too short an arc or band, a radius out of its window, a
+    cone or sphere) is refused with an :class:`InputError` naming the source and the reasons; a weak one
+    carries them in ``warnings``.
+    """
+    fit = fit_cylinder_unchecked(cloud_or_points, nominal_radius_mm=nominal_radius_mm,
+                                 radius_tolerance_mm=radius_tolerance_mm, **options)
+    quality = assess_fit(fit, _unpack(cloud_or_points)[0], nominal_radius_mm=nominal_radius_mm,
+                         radius_tolerance_mm=None if nominal_radius_mm is None else radius_tolerance_mm)
+    if not quality.credible:
+        raise InputError(f"{fit.source}: not a credible cylinder (r {fit.cylinder.radius:.2f} mm): "
+                         + "; ".join(quality.refusals))
+    return dataclasses.replace(fit, warnings=quality.warnings)
+
+
+def fit_cylinder_unchecked(
     cloud_or_points,
     *,
     nominal_radius_mm: float | None = None,
@@ -143,7 +178,7 @@ def fit_cylinder(
     fit_steps: bool = True,
     remove_planes: bool = True,
 ) -> CylinderFit:
-    """Fit the cylinder of one scanned part (SPEC §3).
+    """Fit the cylinder of one scanned part (SPEC §3), without the quality gate.
 
     Parameters
     ----------
@@ -222,8 +257,20 @@ def fit_cylinder(
         n_points = work_points.shape[0]
     if work_points.shape[0] < MIN_POINTS:
         raise InputError(f"{source}: only {work_points.shape[0]} usable points, a cylinder fit needs {MIN_POINTS}")
+    # Centre the coordinates: a part 1e6 mm from the origin would lose digits in every product below
+    # (neighbourhood covariances, expanded distances); the axis point is moved back in _report.
+    centre = work_points.mean(axis=0)
+    work_points = work_points - centre
+    if viewpoint is not None:
+        viewpoint = np.asarray(viewpoint, dtype=np.float64) - centre
 
     # --- detect ------------------------------------------------------------------------------------
+    # Convexity needs oriented normals: normals from the file, or a viewpoint to turn estimated ones
+    # toward. Without either (merged views, a part frame with the origin inside the part) estimated
+    # normals face an arbitrary side, so no convexity vote is taken and the role acts only through
+    # the radius window (SPEC §3).
+    oriented = work_normals is not None or viewpoint is not None
+    convexity_role = role if oriented else None
     rng = np.random.default_rng(seed)
     sample = detection_sample(work_points, work_normals, viewpoint, max_points=max_points_detect, rng=rng)
     cos_tolerance = math.cos(math.radians(angle_tolerance_deg))
@@ -231,17 +278,18 @@ def fit_cylinder(
     def detect(threshold_mm):
         return detect_cylinder(
             sample, source=source, nominal_radius_mm=nominal_radius_mm, radius_tolerance_mm=radius_tolerance_mm,
-            role=role, threshold_mm=threshold_mm, angle_tolerance_deg=angle_tolerance_deg, rng=rng,
+            role=convexity_role, threshold_mm=threshold_mm, angle_tolerance_deg=angle_tolerance_deg, rng=rng,
             remove_planes=remove_planes,
         )
 
+    noise = sample.noise if sample.noise is not None else estimate_noise(sample.points, rng=rng)
     if inlier_threshold_mm is not None:
         detection = detect(inlier_threshold_mm)
     else:
         # Local noise is a good first guess on dense scans, but clutter in a sparse cloud inflates it
         # (a stray point in a neighbourhood); the spread of the detected cylinder's own residuals then
         # tells the real noise, and detection reruns at that scale until the two agree within 2×.
-        inlier_threshold_mm = _automatic_threshold(sample, rng)
+        inlier_threshold_mm = _automatic_threshold(noise)
         detection = detect(inlier_threshold_mm)
         for _ in range(_THRESHOLD_ROUNDS):
             measured = _NOISE_TO_THRESHOLD * _sample_residual_sigma(detection.cylinder, sample, inlier_threshold_mm,
@@ -250,6 +298,7 @@ def fit_cylinder(
                 break
             inlier_threshold_mm = measured
             detection = detect(inlier_threshold_mm)
+    convex = detection.convex if oriented else None
     start = Cylinder(detection.cylinder.point, canonical_direction(detection.cylinder.direction),
                      detection.cylinder.radius)
 
@@ -271,12 +320,12 @@ def fit_cylinder(
             stride = max(1, near.size // _SEED_FIT_POINTS)
             seed_fit = trimmed_fit(work_points[near[::stride]], start, initial_threshold_mm=inlier_threshold_mm,
                                    k_sigma=k_sigma)
-            joint = _fit_with_steps(work_points, work_normals, sample, seed_fit, detection.convex,
+            joint = _fit_with_steps(work_points, work_normals, sample, seed_fit, convex,
                                     inlier_threshold_mm, angle_tolerance_deg, k_sigma)
             if joint is not None:
                 result, candidate_index = joint
-                return _report(result, work_points, candidate_index, kept, n_points, source, sha256,
-                               detection.convex)
+                return _report(result, work_points, candidate_index, kept, n_points, source, sha256, convex,
+                               noise.sigma_mm, centre)
             if stride == 1:
                 main = seed_fit  # it already saw every point
             else:
@@ -289,7 +338,7 @@ def fit_cylinder(
                                warm_start_points=warm_start_points)
     except ValueError as error:
         raise InputError(f"{source}: least-squares refinement failed ({error})") from None
-    return _report(main, work_points, near, kept, n_points, source, sha256, detection.convex)
+    return _report(main, work_points, near, kept, n_points, source, sha256, convex, noise.sigma_mm, centre)
 
 
 def _normals_radial(points, normals, cylinder: Cylinder, cos_tolerance: float) -> np.ndarray:
@@ -300,14 +349,12 @@ def _normals_radial(points, normals, cylinder: Cylinder, cos_tolerance: float) -
     return np.abs(np.einsum("ij,ij->i", normals, radial)) > cos_tolerance * distance
 
 
-def _automatic_threshold(sample, rng) -> float:
-    """RANSAC inlier distance from the cloud's own noise: ``_NOISE_TO_THRESHOLD · σ_local``, mm.
+def _automatic_threshold(noise) -> float:
+    """RANSAC inlier distance from the cloud's own noise (a NoiseEstimate): ``_NOISE_TO_THRESHOLD · σ_local``, mm.
 
-    The noise measured with the sample's estimated normals when it has it (no second neighbour search),
-    else :func:`metrology.detect.estimate_noise`. A noise-free cloud would give 0; the floor of 1 % of
-    the point spacing keeps RANSAC's distance test meaningful there.
+    A noise-free cloud would give 0; the floor of 1 % of the point spacing keeps RANSAC's distance test
+    meaningful there.
     """
-    noise = sample.noise if sample.noise is not None else estimate_noise(sample.points, rng=rng)
     return max(_NOISE_TO_THRESHOLD * noise.sigma_mm, 0.01 * noise.spacing_mm, 1e-9)
 
 
@@ -371,8 +418,8 @@ def _fit_with_steps(points, normals, sample, main, convex, threshold_mm, angle_t
     return None
 
 
-def _report(result, points, candidate_index, kept, n_points, source, sha256, convex) -> CylinderFit:
-    """Assemble the CylinderFit from a trimmed (joint) fit."""
+def _report(result, points, candidate_index, kept, n_points, source, sha256, convex, noise_mm, centre) -> CylinderFit:
+    """Assemble the CylinderFit from a trimmed (joint) fit on points centred at ``centre`` (3,), mm."""
     solution = result.solution
     cylinder = solution.cylinder(0)
     inlier_points_index = kept[candidate_index[result.inlier_index]]
@@ -382,25 +429,26 @@ def _report(result, points, candidate_index, kept, n_points, source, sha256, con
     residuals = solution.residuals
     axial = solution.axial
     covariance = solution.covariance
+    bridge_mm = BRIDGED_GAP_TO_RADIUS * float(solution.radii[0])
     steps = []
     for k in range(solution.radii.size):
         on_step = result.step_of == k
         steps.append(Step(
             radius_mm=float(solution.radii[k]),
-            axial_range_mm=np.array([axial[on_step].min(), axial[on_step].max()]),
+            axial_range_mm=np.array(dense_axial_run(axial[on_step], bridge_gap_mm=bridge_mm)[:2]),
             inliers=int(np.count_nonzero(on_step)),
             rms_residual_mm=float(math.sqrt(np.mean(solution.residuals[on_step] ** 2))),
             sigma_radius_mm=float(math.sqrt(covariance[4 + k, 4 + k])),
         ))
     return CylinderFit(
-        cylinder=cylinder,
+        cylinder=Cylinder(cylinder.point + centre, cylinder.direction, cylinder.radius),
         n_points=int(n_points),
         inlier_mask=mask,
         residuals=residuals,
         rms_residual_mm=float(math.sqrt(np.mean(residuals**2))),
         form_error_mm=float(residuals.max() - residuals.min()),
         arc_deg=angular_coverage_deg(angles_around_axis(points[candidate_index[result.inlier_index]], cylinder)),
-        axial_range_mm=np.array([axial.min(), axial.max()]),
+        axial_range_mm=np.array(dense_axial_run(axial, bridge_gap_mm=bridge_mm)[:2]),
         basis=solution.basis,
         axis_covariance=covariance[:4, :4].copy(),
         sigma_angle_deg=float(math.degrees(math.sqrt(0.5 * (covariance[2, 2] + covariance[3, 3])))),
@@ -410,6 +458,8 @@ def _report(result, points, candidate_index, kept, n_points, source, sha256, con
         source=source,
         sha256=sha256,
         convex=convex,
+        noise_sigma_mm=float(noise_mm),
+        inlier_axial_mm=axial,
     )
 
 

@@ -5,11 +5,15 @@ This is the Python API behind ``oring scan fit``: files → clouds → cylinder 
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
+import numpy as np
+
+from .datum import locate_mating_plane
 from .fit import CylinderFit, fit_cylinder
 from .io import Cloud, InputError, read_cloud
-from .pose import RelativePose, relative_pose
+from .pose import RelativePose, oriented_pair, relative_pose
 
 
 @dataclass(frozen=True)
@@ -33,6 +37,7 @@ def measure_pair(
     radius_tolerance_mm: float = 1.0,
     lever_mm: float = 40.0,
     mating_plane_offset_mm: float = 0.0,
+    viewpoint_mm=None,
     seed: int = 0,
 ) -> PairMeasurement:
     """Read, fit and relate an inner-part scan and an outer-part scan.
@@ -50,7 +55,10 @@ def measure_pair(
     lever_mm : float
         The lever ``d`` of Eq. 5, mm.
     mating_plane_offset_mm : float
-        Axial shift of the mating plane from the bore's front edge, mm.
+        Axial shift of the mating plane from the physical datum (front face, else bore edge), mm.
+    viewpoint_mm : (3,) float or None, mm
+        Sensor position for both scans (``--viewpoint``): orients estimated normals, so convexity
+        (spigot or bore) becomes evidence. None: the files' own viewpoint or normals, if any.
     seed : int
         Seed of the RANSAC detection (same seed → same result).
 
@@ -61,6 +69,9 @@ def measure_pair(
     """
     inner_cloud = read_cloud(inner_path, units=units, seed=seed)
     outer_cloud = read_cloud(outer_path, units=units, seed=seed)
+    if viewpoint_mm is not None:
+        inner_cloud = dataclasses.replace(inner_cloud, viewpoint=np.asarray(viewpoint_mm, dtype=np.float64))
+        outer_cloud = dataclasses.replace(outer_cloud, viewpoint=np.asarray(viewpoint_mm, dtype=np.float64))
     inner_fit = fit_cylinder(
         inner_cloud, nominal_radius_mm=inner_radius_mm, role="inner",
         radius_tolerance_mm=radius_tolerance_mm, seed=seed,
@@ -76,7 +87,12 @@ def measure_pair(
             f"bore radius {outer_fit.cylinder.radius:.3f} mm of {outer_path}: inner and outer swapped?"
         )
     try:
-        pose = relative_pose(inner_fit, outer_fit, lever_mm=lever_mm, mating_plane_offset_mm=mating_plane_offset_mm)
+        oriented_inner, oriented_outer = oriented_pair(inner_fit, outer_fit)
+        plane = locate_mating_plane(
+            outer_cloud.points, oriented_outer.cylinder, outer_fit.inlier_mask,
+            noise_mm=outer_fit.steps[0].rms_residual_mm, offset_mm=mating_plane_offset_mm,
+        )
+        pose = relative_pose(oriented_inner, oriented_outer, lever_mm=lever_mm, mating_plane=plane)
     except ValueError as err:
         raise InputError(f"{inner_path}: {err}") from None
     return PairMeasurement(inner_cloud, outer_cloud, inner_fit, outer_fit, pose)

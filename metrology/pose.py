@@ -3,15 +3,17 @@
 Given the two fitted axes, this module fixes the conventions a process engineer reads the numbers in:
 
 * both axis directions point along the **insertion direction**, from the inner part toward the outer part;
-* the **mating plane** is perpendicular to the outer axis, through the bore's front edge (the end of the
-  fitted bore section nearest the inner part), optionally shifted by ``mating_plane_offset_mm``;
+* the **mating plane** is perpendicular to the outer axis, through the physical datum of
+  :mod:`metrology.datum` (the outer part's front face, else the bore's front edge), optionally shifted by
+  ``mating_plane_offset_mm``;
 * the **assembly frame** has its origin where the outer axis meets the mating plane, ``z`` along the outer
   axis, ``x`` the scanner X axis projected on the mating plane (scanner Y when X is within 10° of the
   axis) and ``y = z × x``.
 
 Then ``d_a`` is the distance between the two axes in the mating plane (Eq. 4), ``θ`` the angle between
-them, and ``d_b = d_a + d·sin θ`` (Eq. 5) with ``d`` the lever. Standard errors are propagated to first
-order from each fit's axis covariance (the two fits are independent measurements).
+them, and ``d_b = d_a + d·sin θ`` (Eq. 5) with ``d`` the lever. Standard errors and the 4×4 covariance of
+(offset x, offset y, tilt x, tilt y) are propagated to first order from each fit's axis covariance and the
+datum's axial uncertainty (three independent measurements).
 """
 
 from __future__ import annotations
@@ -22,7 +24,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .fit import MM_DECIMALS, UNIT_DECIMALS, CylinderFit, rounded, rounded_list, to_dict
+from .datum import MatingPlane, bore_edge_plane
+from .fit import MM_DECIMALS, SIGMA_DECIMALS, UNIT_DECIMALS, CylinderFit, rounded, rounded_list, to_dict
 
 POSE_SCHEMA = "oring.pose/1"
 
@@ -59,7 +62,13 @@ class RelativePose:
     inner_direction, outer_direction : (3,) float
         The fitted axis directions, oriented along the insertion direction.
     sigma_d_a_mm, sigma_theta_deg, sigma_d_b_mm : float
-        First-order standard errors propagated from both fits' axis covariances.
+        First-order standard errors propagated from both fits' axis covariances and the datum's.
+    covariance : (4, 4) float
+        Covariance of (offset x mm, offset y mm, tilt x, tilt y) in the assembly frame.
+    mating_plane : MatingPlane
+        The datum the offset is measured at.
+    warnings : tuple of str
+        What makes this pose weaker than its figures suggest (filled by the quality gate).
     """
 
     d_a_mm: float
@@ -76,6 +85,9 @@ class RelativePose:
     sigma_d_a_mm: float
     sigma_theta_deg: float
     sigma_d_b_mm: float
+    covariance: np.ndarray
+    mating_plane: MatingPlane
+    warnings: tuple = ()
 
 
 def orient_along(fit: CylinderFit, sign: float) -> CylinderFit:
@@ -99,6 +111,7 @@ def orient_along(fit: CylinderFit, sign: float) -> CylinderFit:
         axial_range_mm=np.array([-hi, -lo]),
         axis_covariance=flip @ np.asarray(fit.axis_covariance) @ flip,
         steps=steps,
+        inlier_axial_mm=None if fit.inlier_axial_mm is None else -np.asarray(fit.inlier_axial_mm),
     )
 
 
@@ -142,6 +155,7 @@ def relative_pose(
     outer: CylinderFit,
     *,
     lever_mm: float = 40.0,
+    mating_plane: MatingPlane | None = None,
     mating_plane_offset_mm: float = 0.0,
 ) -> RelativePose:
     """Relative pose of two fitted cylinders (SPEC §3: Eqs. 4–5, frames, propagated errors).
@@ -152,8 +166,13 @@ def relative_pose(
         Fits of the inner part's spigot and the outer part's bore, in the same (scanner) frame.
     lever_mm : float
         The lever ``d`` of Eq. 5, mm (> 0).
+    mating_plane : MatingPlane or None
+        The datum located on the outer cloud (:func:`metrology.datum.locate_mating_plane`, along the
+        oriented outer axis from ``outer.cylinder.point``); None: the bore's front edge, the front end of
+        the outer fit's dense run of inliers, shifted by ``mating_plane_offset_mm``.
     mating_plane_offset_mm : float
-        Axial shift of the mating plane from the bore's front edge, along the insertion direction, mm.
+        Axial shift of the mating plane along the insertion direction, mm (only with ``mating_plane=None``;
+        a located plane carries its own shift).
 
     Returns
     -------
@@ -164,11 +183,13 @@ def relative_pose(
     if not math.isfinite(mating_plane_offset_mm):
         raise ValueError(f"mating_plane_offset_mm must be finite, got {mating_plane_offset_mm}")
     inner, outer = oriented_pair(inner, outer)
+    if mating_plane is None:
+        mating_plane = bore_edge_plane(float(outer.axial_range_mm[0]), outer.cylinder.direction,
+                                       offset_mm=mating_plane_offset_mm)
 
     c_i, a_i = np.asarray(inner.cylinder.point, float), np.asarray(inner.cylinder.direction, float)
     c_o, a_o = np.asarray(outer.cylinder.point, float), np.asarray(outer.cylinder.direction, float)
-    # Front edge of the fitted bore = the end nearest the inner part = the smallest oriented axial coordinate.
-    plane_axial = float(outer.axial_range_mm[0]) + mating_plane_offset_mm
+    plane_axial = mating_plane.axial_mm
 
     offset, tilt, frame, origin = _offset_and_tilt(c_i, a_i, c_o, a_o, plane_axial)
     d_a = float(np.linalg.norm(offset))
@@ -176,7 +197,8 @@ def relative_pose(
     theta = math.atan2(sin_theta, float(a_i @ a_o))
     d_b = d_a + lever_mm * math.sin(theta)
 
-    sigma_d_a, sigma_theta, sigma_d_b = _propagate(inner, outer, plane_axial, offset, tilt, lever_mm, theta)
+    covariance = _covariance(inner, outer, plane_axial, mating_plane.sigma_axial_mm)
+    sigma_d_a, sigma_theta, sigma_d_b = _scalar_sigmas(covariance, offset, tilt, lever_mm, theta)
     return RelativePose(
         d_a_mm=d_a,
         theta_deg=math.degrees(theta),
@@ -192,6 +214,8 @@ def relative_pose(
         sigma_d_a_mm=sigma_d_a,
         sigma_theta_deg=math.degrees(sigma_theta),
         sigma_d_b_mm=sigma_d_b,
+        covariance=covariance,
+        mating_plane=mating_plane,
     )
 
 
@@ -212,37 +236,38 @@ def _perturbed_axis(fit: CylinderFit, delta: np.ndarray) -> tuple[np.ndarray, np
     return point, direction / np.linalg.norm(direction)
 
 
-def _propagate(
-    inner: CylinderFit,
-    outer: CylinderFit,
-    plane_axial: float,
-    offset: np.ndarray,
-    tilt: np.ndarray,
-    lever_mm: float,
-    theta: float,
-) -> tuple[float, float, float]:
-    """First-order standard errors of (d_a mm, θ rad, d_b mm).
+def _covariance(inner: CylinderFit, outer: CylinderFit, plane_axial: float, sigma_axial_mm: float) -> np.ndarray:
+    """Covariance (4, 4) of (offset x, offset y, tilt x, tilt y) from the 8 axis parameters and the datum.
 
-    The map from the 8 axis parameters to the offset and tilt vectors is smooth, so it is linearised by
-    central differences; the norms are then linearised along the vectors' own directions. Near zero
-    offset or tilt, where the norm's direction is undefined, the largest principal standard error is used.
+    The map from the two fits' axis parameters and the plane's axial position to the offset and tilt
+    vectors is smooth, so it is linearised by central differences.
     """
     def vector(params: np.ndarray) -> np.ndarray:
         c_i, a_i = _perturbed_axis(inner, params[:4])
-        c_o, a_o = _perturbed_axis(outer, params[4:])
-        off, tlt, _, _ = _offset_and_tilt(c_i, a_i, c_o, a_o, plane_axial)
+        c_o, a_o = _perturbed_axis(outer, params[4:8])
+        off, tlt, _, _ = _offset_and_tilt(c_i, a_i, c_o, a_o, plane_axial + params[8])
         return np.concatenate([off, tlt])
 
-    jacobian = np.empty((4, 8))
-    for k in range(8):
-        step = np.zeros(8)
+    jacobian = np.empty((4, 9))
+    for k in range(9):
+        step = np.zeros(9)
         step[k] = _FD_STEP
         jacobian[:, k] = (vector(step) - vector(-step)) / (2 * _FD_STEP)
-    param_cov = np.zeros((8, 8))
+    param_cov = np.zeros((9, 9))
     param_cov[:4, :4] = np.asarray(inner.axis_covariance, float)
-    param_cov[4:, 4:] = np.asarray(outer.axis_covariance, float)
-    cov = jacobian @ param_cov @ jacobian.T  # (offset x, offset y, tilt x, tilt y)
+    param_cov[4:8, 4:8] = np.asarray(outer.axis_covariance, float)
+    param_cov[8, 8] = float(sigma_axial_mm) ** 2
+    covariance = jacobian @ param_cov @ jacobian.T
+    return 0.5 * (covariance + covariance.T)
 
+
+def _scalar_sigmas(cov: np.ndarray, offset: np.ndarray, tilt: np.ndarray, lever_mm: float,
+                   theta: float) -> tuple[float, float, float]:
+    """First-order standard errors of (d_a mm, θ rad, d_b mm) from the (4, 4) covariance.
+
+    The norms are linearised along the vectors' own directions. Near zero offset or tilt, where the
+    norm's direction is undefined, the largest principal standard error is used.
+    """
     def unit_or_principal(vec: np.ndarray, block: np.ndarray) -> np.ndarray:
         norm = float(np.linalg.norm(vec))
         scale = math.sqrt(max(float(np.trace(block)), 0.0))
@@ -281,17 +306,28 @@ def pose_document(
         "inner": to_dict(inner),
         "outer": to_dict(outer),
         "mating_plane_point_mm": rounded_list(pose.mating_plane_point_mm, MM_DECIMALS),
+        "mating_plane": {
+            "datum": pose.mating_plane.datum,
+            "reference": pose.mating_plane.reference,
+            "offset_mm": mm(pose.mating_plane.offset_mm),
+            "point_mm": rounded_list(pose.mating_plane_point_mm, MM_DECIMALS),
+            "normal": rounded_list(_oriented_normal(pose), UNIT_DECIMALS),
+            "sigma_axial_mm": rounded(pose.mating_plane.sigma_axial_mm, SIGMA_DECIMALS),
+            "points": int(pose.mating_plane.n_points),
+        },
         "d_a_mm": mm(pose.d_a_mm),
         "theta_deg": rounded(pose.theta_deg, 7),
         "lever_mm": mm(pose.lever_mm),
         "d_b_mm": mm(pose.d_b_mm),
         "offset_mm": rounded_list(pose.offset_mm, MM_DECIMALS),
         "direction_deg": rounded(pose.direction_deg, 4),
+        "tilt": rounded_list(pose.tilt, UNIT_DECIMALS),
         "sigma": {
             "d_a_mm": mm(pose.sigma_d_a_mm),
             "theta_deg": rounded(pose.sigma_theta_deg, 7),
             "d_b_mm": mm(pose.sigma_d_b_mm),
         },
+        "covariance": [[float(f"{value:.6e}") for value in row] for row in np.asarray(pose.covariance)],
         "assembly_frame": {
             "origin_mm": rounded_list(pose.mating_plane_point_mm, MM_DECIMALS),
             "x": rounded_list(pose.frame[0], UNIT_DECIMALS),
@@ -299,6 +335,13 @@ def pose_document(
             "z": rounded_list(pose.frame[2], UNIT_DECIMALS),
         },
     }
+    doc["quality"] = {"credible": True, "warnings": list(pose.warnings)}
     if settings is not None:
         doc["settings"] = settings
     return doc
+
+
+def _oriented_normal(pose: RelativePose) -> np.ndarray:
+    """The datum's normal, pointing along the insertion direction like the outer axis."""
+    normal = np.asarray(pose.mating_plane.normal, dtype=np.float64)
+    return normal if float(normal @ pose.frame[2]) >= 0 else -normal

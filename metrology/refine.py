@@ -36,8 +36,9 @@ class CoaxialSolution:
     basis : (2, 3) float
         ``perpendicular_basis(direction)``: the frame of the shifts and tilts.
     covariance : (4 + K, 4 + K) float
-        ``s²(JᵀJ)⁻¹`` of (shift along basis[0], basis[1] in mm; tilt toward basis[0], basis[1] in rad;
-        radii in mm), ``s² = RSS / (m − 4 − K)``.
+        Of (shift along basis[0], basis[1] in mm; tilt toward basis[0], basis[1] in rad; radii in mm):
+        the upper envelope of the white-noise ``s²(JᵀJ)⁻¹`` (``s² = RSS / (m − 4 − K)``) and the
+        block-robust sandwich covariance (:func:`_honest_covariance`).
     residuals : (m,) float, mm
         Signed residual of each point to its step.
     axial : (m,) float, mm
@@ -237,15 +238,61 @@ def fit_coaxial(
             break
     point, residuals, jacobian, axial, basis = (current.point, current.residuals, current.jacobian,
                                                 current.axial, current.basis)
-    variance = float(residuals @ residuals) / dof
-    try:
-        covariance = variance * np.linalg.inv(jacobian.T @ jacobian)
-    except np.linalg.LinAlgError:
-        covariance = np.full((n_parameters, n_parameters), np.inf)
+    covariance = _honest_covariance(jacobian, residuals, axial, dof)
     return CoaxialSolution(
         point=point, direction=direction, radii=radii, basis=basis, covariance=covariance,
         residuals=residuals, axial=axial, iterations=iterations, converged=converged,
     )
+
+
+_AXIAL_BLOCKS = 8  # blocks along the axis for the cluster-robust covariance
+_ANGULAR_BLOCKS = 12  # and around it (30° sectors)
+
+
+def _honest_covariance(jacobian, residuals, axial, dof: int) -> np.ndarray:
+    """Covariance (p, p) that covers correlated residuals as well as white noise.
+
+    The white-noise covariance ``s²(JᵀJ)⁻¹`` assumes independent residuals; a real part's form error
+    (lobing, waviness, a chamfer edge kept by the trimming) makes neighbouring residuals alike, and then
+    it is too small. The cluster-robust ("sandwich") covariance ``(JᵀJ)⁻¹ (Σ_g s_g s_gᵀ) (JᵀJ)⁻¹`` with
+    ``s_g = J_gᵀ r_g`` summed over blocks of the surface (axial bins × angular sectors) is the analytic
+    form of a block bootstrap: it sees any correlation within a block. The larger of the two, direction
+    by direction, is returned, so a clean scan keeps its white-noise figure.
+    """
+    n_parameters = jacobian.shape[1]
+    normal = jacobian.T @ jacobian
+    try:
+        bread = np.linalg.inv(normal)
+    except np.linalg.LinAlgError:
+        return np.full((n_parameters, n_parameters), np.inf)
+    white = float(residuals @ residuals) / dof * bread
+    # The Jacobian's first two columns are −(radial direction)·basis: they give each point's angle.
+    angle = np.arctan2(jacobian[:, 1], jacobian[:, 0]) + np.pi
+    span = max(float(np.ptp(axial)), 1e-12)
+    axial_block = np.minimum(((axial - axial.min()) / span * _AXIAL_BLOCKS).astype(np.int64), _AXIAL_BLOCKS - 1)
+    angular_block = np.minimum((angle / (2 * np.pi) * _ANGULAR_BLOCKS).astype(np.int64), _ANGULAR_BLOCKS - 1)
+    block = axial_block * _ANGULAR_BLOCKS + angular_block
+    n_blocks_total = _AXIAL_BLOCKS * _ANGULAR_BLOCKS
+    scores = np.stack([np.bincount(block, weights=jacobian[:, k] * residuals, minlength=n_blocks_total)
+                       for k in range(n_parameters)], axis=1)
+    occupied = int(np.count_nonzero(np.bincount(block, minlength=n_blocks_total)))
+    if occupied < 2 * n_parameters:
+        return white  # too few blocks for the robust form to be estimated
+    sandwich = occupied / (occupied - 1) * bread @ (scores.T @ scores) @ bread
+    return _upper_envelope(white, sandwich)
+
+
+def _upper_envelope(first: np.ndarray, second: np.ndarray) -> np.ndarray:
+    """A covariance at least as large as both (PSD order): ``first`` whitened, then eigenvalues max(1, ·)."""
+    values, vectors = np.linalg.eigh(first)
+    if np.any(values <= 0):
+        return second if np.trace(second) > np.trace(first) else first
+    root = vectors * np.sqrt(values)
+    inverse_root = vectors / np.sqrt(values)
+    ratio_values, ratio_vectors = np.linalg.eigh(inverse_root.T @ second @ inverse_root)
+    inflated = (ratio_vectors * np.maximum(ratio_values, 1.0)) @ ratio_vectors.T
+    envelope = root @ inflated @ root.T
+    return 0.5 * (envelope + envelope.T)
 
 
 _ROBUST_SIGMA_POINTS = 200_000  # robust_sigma: MAD of an evenly strided share beyond this many
@@ -399,6 +446,104 @@ def trimmed_fit(
         solution=solution, inlier_index=np.flatnonzero(keep), step_of=step_of,
         sigma_robust=sigma, rounds=rounds,
     )
+
+
+@dataclass(frozen=True)
+class ProfileFit:
+    """A trimmed least-squares surface of revolution ``r(t) = r0 + k·t + q·t²`` about a free axis.
+
+    The cylinder with a radius that changes along the axis: ``q = 0`` is a cone, a sphere or a barrel
+    is curved. It is fitted next to a cylinder to test it.
+
+    Attributes
+    ----------
+    taper : float
+        ``k``, radius change per mm at the middle of the points (tan of a cone's half-angle).
+    curvature : float, 1/mm
+        ``q``.
+    significance : float
+        Largest ``|coefficient| / standard error`` of ``k`` and ``q``.
+    change_mm : float, mm
+        Largest change of ``k·t + q·t²`` across the inliers' axial span.
+    rms_mm : float, mm
+        RMS residual of the profile on its trimmed inliers.
+    cylinder_rms_mm : float, mm
+        RMS residual of the starting cylinder on its first inliers.
+    length_mm : float, mm
+        Axial span of the profile's inliers.
+    """
+
+    taper: float
+    curvature: float
+    significance: float
+    change_mm: float
+    rms_mm: float
+    cylinder_rms_mm: float
+    length_mm: float
+
+
+def fit_radius_profile(points, initial: Cylinder, *, threshold_mm: float, k_sigma: float = 3.0,
+                       rounds: int = 8) -> ProfileFit:
+    """Fit ``r(t) = r0 + k·t + q·t²`` to the points near a cylinder: does a changing radius explain them better?
+
+    Residual ``‖(p − c) × a‖ − (r0 + k·t + q·t²)`` with ``t`` the axial coordinate from the points' axial
+    middle; Gauss–Newton with trimming at ``k_sigma``·σ (MAD), started from the cylinder (``k = q = 0``)
+    and the points within ``threshold_mm`` of it.
+
+    Parameters
+    ----------
+    points : (n, 3) float, mm
+        Points in a band around ``initial`` (wide enough to hold a cone's ends).
+    initial : Cylinder
+    threshold_mm : float, mm
+        First inlier selection.
+    """
+    points = np.asarray(points, dtype=np.float64)
+    point, direction, radius = initial.point, initial.direction, float(initial.radius)
+    shape = np.zeros(2)  # k, q
+    keep = np.abs(initial.radial_residuals(points)) < threshold_mm
+    step_of = np.zeros(points.shape[0], dtype=np.int64)
+    cylinder_rms = float("nan")
+    standard = np.full(2, np.inf)
+    residuals, axial = np.zeros(0), np.zeros(1)
+    for _ in range(rounds):
+        if np.count_nonzero(keep) <= 16:
+            break
+        state = _linearise(points[keep], step_of[keep], point, direction, np.array([radius]))
+        t = state.axial
+        residuals = state.residuals - shape[0] * t - shape[1] * t * t
+        if not np.isfinite(cylinder_rms):
+            cylinder_rms = float(np.sqrt(np.mean(state.residuals ** 2)))
+        jacobian = np.column_stack([state.jacobian, -t, -t * t])
+        normal = jacobian.T @ jacobian
+        try:
+            delta = -np.linalg.solve(normal, jacobian.T @ residuals)
+            inverse = np.linalg.inv(normal)
+        except np.linalg.LinAlgError:
+            break
+        point, direction, radii = _apply(state.point, direction, np.array([radius]), state.basis, delta[:5])
+        radius, shape = float(radii[0]), shape + delta[5:]
+        profile_residuals, axial_all = _profile_residuals(points, point, direction, radius, shape)
+        keep = np.abs(profile_residuals) < k_sigma * robust_sigma(profile_residuals[keep])
+        residuals, axial = profile_residuals[keep], axial_all[keep]
+        variance = float(residuals @ residuals) / max(residuals.size - 7, 1)
+        standard = np.sqrt(np.maximum(np.diag(inverse)[5:] * variance, 1e-300))
+    rms = float(np.sqrt(np.mean(residuals ** 2))) if residuals.size else float("nan")
+    low, high = (float(axial.min()), float(axial.max())) if axial.size else (0.0, 0.0)
+    span = np.linspace(low, high, 101)
+    profile = shape[0] * span + shape[1] * span * span
+    return ProfileFit(taper=float(shape[0]), curvature=float(shape[1]),
+                      significance=float(np.max(np.abs(shape) / standard)), change_mm=float(np.ptp(profile)),
+                      rms_mm=rms, cylinder_rms_mm=cylinder_rms, length_mm=high - low)
+
+
+def _profile_residuals(points, point, direction, radius, shape):
+    """Residuals (n,) to ``r0 + k·t + q·t²`` and the axial coordinates (n,) from ``point``."""
+    basis = perpendicular_basis(direction)
+    coordinates = frame_coordinates(points, point, np.stack([direction, basis[0], basis[1]]))
+    axial = coordinates[:, 0]
+    distance = np.sqrt(coordinates[:, 1] ** 2 + coordinates[:, 2] ** 2)
+    return distance - (radius + shape[0] * axial + shape[1] * axial * axial), axial
 
 
 @dataclass(frozen=True)

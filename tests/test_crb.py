@@ -165,12 +165,15 @@ def test_fit_attains_the_bound_on_seeded_clouds(seeded_fits):
 
 
 def test_fit_reports_standard_errors_equal_to_the_bound(seeded_fits):
-    # The fit's covariance s²(JᵀJ)⁻¹ at its estimate is the CRB with σ estimated from the residuals:
-    # a user reading sigma in pose.json is reading the bound, not an optimistic guess.
+    # The fit's covariance is the upper envelope of s²(JᵀJ)⁻¹ (the CRB with σ estimated from the
+    # residuals) and the block-robust sandwich, which also sees correlated residuals: on white noise a
+    # user reading sigma in pose.json reads the bound, never less, and at most a little more (the
+    # sandwich's own sampling spread over its blocks).
     for fit, bound in seeded_fits:
-        assert fit.sigma_angle_deg == pytest.approx(bound.sigma_angle_deg, rel=0.2)
-        assert fit.sigma_position_mm == pytest.approx(bound.sigma_position_mm, rel=0.2)
-        assert fit.sigma_radius_mm == pytest.approx(bound.sigma_radius_mm, rel=0.2)
+        for got, want in ((fit.sigma_angle_deg, bound.sigma_angle_deg),
+                          (fit.sigma_position_mm, bound.sigma_position_mm),
+                          (fit.sigma_radius_mm, bound.sigma_radius_mm)):
+            assert 0.85 * want <= got <= 1.5 * want
 
 
 def test_sampled_layout_has_normal_noise_of_the_requested_sigma_within_the_arc():

@@ -113,9 +113,10 @@ def test_full_cylinder_at_20um_noise_is_accurate_to_microns():
     # The reported sigmas describe the errors: within 4σ.
     assert angle < 4 * math.sqrt(2) * fit.sigma_angle_deg
     assert abs(fit.cylinder.radius - 39.8) < 4 * fit.sigma_radius_mm
-    # cylinder.point sits at the axial middle of the inliers
+    # cylinder.point sits at the axial middle of the inliers; the range is their dense run, whose ends
+    # are quantiles inside the end bins (a stray point there cannot move them): within 0.1 mm of the ends.
     low, high = fit.axial_range_mm
-    assert abs(low + high) < 1e-6 and high - low > 39.5
+    assert abs(low + 20.0) < 0.1 and abs(high - 20.0) < 0.1
 
 
 def test_estimated_normals_on_a_half_arc_seen_from_the_scanner():

@@ -1,0 +1,113 @@
+"""The quality gate (SPEC §3): shapes that are not cylinders, and real clouds with no such cylinder,
+are refused with a reason; a true cylinder passes; weak geometry is kept with warnings."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from conftest import SHARED_DATA
+from metrology.fit import fit_cylinder
+from metrology.io import InputError, read_cloud
+
+NOISE_MM = 0.02
+
+
+def _frame(axis):
+    axis = np.asarray(axis, float) / np.linalg.norm(axis)
+    u = np.cross(axis, np.eye(3)[int(np.argmin(np.abs(axis)))])
+    u /= np.linalg.norm(u)
+    return axis, u, np.cross(axis, u)
+
+
+def surface_of_revolution(rng, n, radius_at, *, length, arc_deg=360.0, axis=(0.3, -0.2, 0.93),
+                          centre=(120.0, -40.0, 300.0)):
+    """Points (n, 3), no normals, on the surface r = radius_at(t), t ∈ [−length/2, length/2], with noise."""
+    axis, u, v = _frame(axis)
+    t = rng.uniform(-length / 2, length / 2, n)
+    angle = rng.uniform(0.0, math.radians(arc_deg), n)
+    radius = radius_at(t) + rng.normal(0.0, NOISE_MM, n)
+    return (np.asarray(centre) + t[:, None] * axis
+            + radius[:, None] * (np.cos(angle)[:, None] * u + np.sin(angle)[:, None] * v))
+
+
+def test_true_cylinder_passes_the_gate_without_warnings():
+    rng = np.random.default_rng(1)
+    points = surface_of_revolution(rng, 20000, lambda t: np.full_like(t, 39.8), length=40.0)
+    fit = fit_cylinder(points, nominal_radius_mm=39.8)
+    assert abs(fit.cylinder.radius - 39.8) < 0.002 and fit.warnings == ()
+
+
+@pytest.mark.parametrize("half_angle_deg", [0.7, 1.4])
+def test_cone_is_refused_not_fitted_as_a_cylinder(half_angle_deg):
+    rng = np.random.default_rng(2)
+    slope = math.tan(math.radians(half_angle_deg))
+    points = surface_of_revolution(rng, 20000, lambda t: 39.8 + slope * t, length=40.0)
+    with pytest.raises(InputError, match=r"^points: not a credible cylinder"):
+        fit_cylinder(points, nominal_radius_mm=39.8)
+
+
+def test_sphere_is_refused_not_fitted_as_a_cylinder():
+    rng = np.random.default_rng(3)
+    radius = 39.8
+    # A sphere of the nominal radius: a ±35 mm zone of it (r = sqrt(R² − t²)).
+    points = surface_of_revolution(rng, 30000, lambda t: np.sqrt(radius**2 - t**2), length=70.0)
+    with pytest.raises(InputError, match=r"^points: not a credible cylinder"):
+        fit_cylinder(points, nominal_radius_mm=radius)
+
+
+def test_short_ring_is_refused_its_axis_direction_is_not_measured():
+    rng = np.random.default_rng(4)
+    points = surface_of_revolution(rng, 5000, lambda t: np.full_like(t, 39.8), length=2.0)
+    with pytest.raises(InputError, match=r"a ring"):
+        fit_cylinder(points, nominal_radius_mm=39.8)
+
+
+def test_narrow_arc_and_short_band_are_kept_with_warnings():
+    rng = np.random.default_rng(5)
+    points = surface_of_revolution(rng, 8000, lambda t: np.full_like(t, 39.8), length=10.0, arc_deg=100.0)
+    fit = fit_cylinder(points, nominal_radius_mm=39.8)
+    text = " ".join(fit.warnings)
+    assert "arc only" in text and "along the axis" in text
+
+
+def _real(name):
+    path = SHARED_DATA / name
+    if not path.exists():
+        pytest.skip(f"{path} is not available")
+    return read_cloud(path, units="m")
+
+
+def test_standing_can_in_a_real_kinect_frame_is_found():
+    """mosd learn43, object 4: a dark tin can standing on the table, radius ≈ 57 mm (data README)."""
+    cloud = _real("mosd_learn43.pcd")
+    fit = fit_cylinder(cloud, nominal_radius_mm=57.0, radius_tolerance_mm=0.25 * 57.0)
+    table_normal = np.array([0.0054, -0.8286, -0.5599])
+    tilt_deg = math.degrees(math.acos(min(1.0, abs(float(fit.cylinder.direction @ table_normal)))))
+    assert abs(fit.cylinder.radius - 57.0) < 3.0 and tilt_deg < 3.0
+
+
+@pytest.mark.parametrize("radius_mm", [49.0, 56.0, 100.0])
+def test_real_kinect_frame_without_a_credible_cylinder_there_is_refused(radius_mm):
+    """mosd test37: the lying cans and a radius that is not in the scene give a clear refusal, never a
+    "cylinder" hundreds of mm long with millimetres of RMS."""
+    cloud = _real("mosd_test37.pcd")
+    try:
+        fit = fit_cylinder(cloud, nominal_radius_mm=radius_mm, radius_tolerance_mm=0.25 * radius_mm)
+    except InputError as error:
+        assert str(error).startswith(str(SHARED_DATA / "mosd_test37.pcd")) and "\n" not in str(error)
+        return
+    # Found: then it must be a can-sized cylinder that fits like one.
+    length = fit.axial_range_mm[1] - fit.axial_range_mm[0]
+    assert length < 300.0 and fit.rms_residual_mm < 3.0 and abs(fit.cylinder.radius - radius_mm) < 0.25 * radius_mm
+
+
+def test_real_tube_scan_is_accepted():
+    path = SHARED_DATA / "tube_cylinder01.xyz"
+    if not path.exists():
+        pytest.skip(f"{path} is not available")
+    fit = fit_cylinder(read_cloud(path, units="mm"))
+    assert abs(fit.cylinder.radius - 16.8) < 0.3
+    assert abs(abs(float(fit.cylinder.direction @ np.array([0.045, -0.014, -0.999]))) - 1.0) < 1e-3
