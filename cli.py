@@ -48,14 +48,15 @@ def _emit_json(document: dict, output: str | None) -> None:
 
 
 def _load_profile(path: str | None):
+    """The device profile: a shipped one by name (``default``, ``paper``) or a user's TOML file."""
     from planner.profile import load_profile
 
     return load_profile(path)
 
 
 profile_option = click.option(
-    "--profile", "profile_path", type=click.Path(dir_okay=False), default=None,
-    help="Device profile (TOML, SPEC §6); default: the one shipped in the package.",
+    "--profile", "profile_path", type=click.Path(dir_okay=False), default=None, metavar="default|paper|FILE",
+    help="Device profile (SPEC §6): 'default' (shipped), 'paper' (the paper's d_bmax-only rule) or a TOML file.",
 )
 seed_option = click.option("--seed", type=int, default=0, show_default=True, help="Random seed (same seed, same output).")
 
@@ -204,43 +205,54 @@ def samples_make(folder, d_a_mm, theta_deg, direction_deg, tilt_direction_deg, g
 
 
 # --------------------------------------------------------------------------------------------- plan
-def _pose_from_file(path: str) -> dict:
-    """The planner's inputs from a pose.json, validated (SPEC §7: exit 3 on anything wrong)."""
-    import math
+#: The plan command's pose options, by the field each one sets (its errors name the option: exit 2).
+POSE_OPTIONS = {"d_a_mm": "--d-a-mm", "theta_deg": "--theta-deg", "direction_deg": "--direction-deg",
+                "sigma_d_a_mm": "--sigma-d-a-mm", "sigma_theta_deg": "--sigma-theta-deg"}
 
-    from metrology.io import InputError
+
+def _pose_from_file(path: str, profile):
+    """``(pose numbers, uncertainty, provenance)`` from a pose.json (exit 3 on any bad field)."""
+    from metrology.pose import read_pose
+    from planner.verdict import PoseUncertainty
+
+    record = read_pose(path)
+    if abs(record.lever_mm - profile.lever_mm) > 1e-9:
+        _log(f"note: {path} used lever {record.lever_mm:g} mm; the profile's {profile.lever_mm:g} mm is used")
+    for warning in record.warnings:
+        _log(f"warning: {path}: {warning}")
+    uncertainty = PoseUncertainty.from_pose_covariance(record.covariance, record.direction_deg, record.tilt)
+    provenance = {"source": record.source, "sha256": record.sha256,
+                  "sigma": {"d_a_mm": record.sigma_d_a_mm, "theta_deg": record.sigma_theta_deg,
+                            "d_b_mm": record.sigma_d_b_mm},
+                  "covariance": [list(row) for row in record.covariance],
+                  "quality_warnings": list(record.warnings)}
+    pose = {"d_a_mm": record.d_a_mm, "theta_deg": record.theta_deg, "direction_deg": record.direction_deg}
+    return pose, uncertainty, provenance
+
+
+def _pose_from_flags(values: dict):
+    """``(pose numbers, uncertainty, provenance)`` from the typed options, range-checked (exit 2)."""
+    from metrology.pose import PoseFieldError, check_pose_values
+    from planner.verdict import PoseUncertainty
 
     try:
-        with open(path, "rb") as handle:
-            document = json.loads(handle.read().decode("utf-8"))
-    except FileNotFoundError:
-        raise InputError(f"{path}: no such file") from None
-    except IsADirectoryError:
-        raise InputError(f"{path}: is a directory, not a pose.json") from None
-    except (UnicodeDecodeError, json.JSONDecodeError) as err:
-        raise InputError(f"{path}: not valid JSON ({err})") from None
-    if not isinstance(document, dict):
-        raise InputError(f"{path}: not a pose document (a JSON object is expected)")
-    if document.get("schema") != "oring.pose/1":
-        raise InputError(f"{path}: unknown schema {document.get('schema')!r} (expected 'oring.pose/1')")
-    pose = {}
-    for key in ("d_a_mm", "theta_deg", "direction_deg", "lever_mm"):
-        value = document.get(key)
-        if value is None:
-            raise InputError(f"{path}: field '{key}' is missing")
-        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-            raise InputError(f"{path}: field '{key}' is not a finite number ({value!r})")
-        if key != "direction_deg" and value < 0:
-            raise InputError(f"{path}: field '{key}' is negative ({value})")
-        pose[key] = float(value)
-    return pose
+        clean = check_pose_values(values)
+    except PoseFieldError as err:
+        raise click.BadParameter(err.problem, param_hint=POSE_OPTIONS[err.field]) from None
+    uncertainty = PoseUncertainty.from_sigmas(clean["sigma_d_a_mm"], clean["sigma_theta_deg"], clean["theta_deg"])
+    provenance = {"source": "command line",
+                  "sigma": {"d_a_mm": clean["sigma_d_a_mm"], "theta_deg": clean["sigma_theta_deg"]}}
+    pose = {key: clean[key] for key in ("d_a_mm", "theta_deg", "direction_deg")}
+    return pose, uncertainty, provenance
 
 
 @cli.command()
 @click.option("--from-scan", "pose_path", type=click.Path(dir_okay=True), default=None, help="pose.json from `oring scan fit`.")
 @click.option("--d-a-mm", type=float, default=None, help="Offset at the mating plane (without a scan).")
-@click.option("--theta-deg", type=float, default=None, help="Tilt between the axes (without a scan).")
-@click.option("--direction-deg", type=float, default=0.0, show_default=True, help="Offset direction (without a scan).")
+@click.option("--theta-deg", type=float, default=None, help="Tilt between the axes, 0 ≤ θ < 90 (without a scan).")
+@click.option("--direction-deg", type=float, default=None, help="Offset direction (without a scan; default 0).")
+@click.option("--sigma-d-a-mm", type=float, default=None, help="Standard error of --d-a-mm (default 0).")
+@click.option("--sigma-theta-deg", type=float, default=None, help="Standard error of --theta-deg (default 0).")
 @click.option("-o", "--output", type=click.Path(dir_okay=False), default=None, help="Write path.json here (default: stdout).")
 @click.option("--csv", "csv_path", type=click.Path(dir_okay=False), default=None, help="Machine moves, one row a step.")
 @click.option("--plot", "plot_path", type=click.Path(dir_okay=False), default=None, help="The path in the deviation plane (PNG).")
@@ -249,34 +261,38 @@ def _pose_from_file(path: str) -> dict:
 @click.option("--beam-width", type=click.IntRange(min=0), default=16, show_default=True, help="Width of the Q-guided beam search (0: off).")
 @profile_option
 @seed_option
-def plan(pose_path, d_a_mm, theta_deg, direction_deg, output, csv_path, plot_path, policy_path, candidates,
-         beam_width, profile_path, seed) -> None:
-    """Plan an O-ring-safe correction path for a measured pose (exit 4 when none is safe)."""
+def plan(pose_path, d_a_mm, theta_deg, direction_deg, sigma_d_a_mm, sigma_theta_deg, output, csv_path, plot_path,
+         policy_path, candidates, beam_width, profile_path, seed) -> None:
+    """Plan an O-ring-safe correction path for a measured pose and give the verdict (exit 4 when none is safe).
+
+    SAFE means: seated, every contact step within d_bmax, and P(damage) — over the O-ring strength
+    and the pose's measurement uncertainty — at most the profile's max_p_damage.
+    """
+    typed = {"d_a_mm": d_a_mm, "theta_deg": theta_deg, "direction_deg": direction_deg,
+             "sigma_d_a_mm": sigma_d_a_mm, "sigma_theta_deg": sigma_theta_deg}
     if pose_path is None and (d_a_mm is None or theta_deg is None):
         raise click.UsageError("give --from-scan pose.json, or both --d-a-mm and --theta-deg")
-    if pose_path is not None and (d_a_mm is not None or theta_deg is not None):
-        raise click.UsageError("--from-scan and --d-a-mm/--theta-deg exclude each other")
+    if pose_path is not None and any(value is not None for value in typed.values()):
+        raise click.UsageError("--from-scan and the typed pose options (--d-a-mm, --theta-deg, --direction-deg, "
+                               "--sigma-*) exclude each other")
     profile = _load_profile(profile_path)
     if pose_path is not None:
-        pose = _pose_from_file(pose_path)
-        if abs(pose["lever_mm"] - profile.lever_mm) > 1e-9:
-            _log(f"note: {pose_path} used lever {pose['lever_mm']:g} mm; the profile's {profile.lever_mm:g} mm is used")
-        d_a_mm, theta_deg, direction_deg = pose["d_a_mm"], pose["theta_deg"], pose["direction_deg"]
+        pose, uncertainty, provenance = _pose_from_file(pose_path, profile)
     else:
-        for name, value in (("--d-a-mm", d_a_mm), ("--theta-deg", theta_deg)):
-            if value < 0 or value != value:
-                raise click.BadParameter(f"must be a non-negative number, got {value}", param_hint=name)
+        defaults = {"direction_deg": 0.0, "sigma_d_a_mm": 0.0, "sigma_theta_deg": 0.0}
+        pose, uncertainty, provenance = _pose_from_flags({k: defaults[k] if v is None else v for k, v in typed.items()})
 
     from planner.check import require_feasible
 
-    require_feasible(d_a_mm, theta_deg, profile)  # an impossible pose needs no network: exit 4 at once
+    require_feasible(pose["d_a_mm"], pose["theta_deg"], profile)  # an impossible pose needs no network: exit 4 at once
 
     from planner.path import moves_csv
     from planner.policy import load_policy, plan as plan_path
 
     policy = load_policy(policy_path, profile=profile)
-    result = plan_path(d_a_mm, theta_deg, direction_deg, profile=profile, policy=policy, n_candidates=candidates,
-                       beam_width=beam_width, seed=seed)
+    result = plan_path(pose["d_a_mm"], pose["theta_deg"], pose["direction_deg"], profile=profile, policy=policy,
+                       n_candidates=candidates, beam_width=beam_width, seed=seed, uncertainty=uncertainty,
+                       pose_inputs=provenance)
     document = result.document
     _emit_json(document, output)
     if csv_path:
@@ -290,14 +306,32 @@ def plan(pose_path, d_a_mm, theta_deg, direction_deg, output, csv_path, plot_pat
 
         draw(result.path, profile, plot_path, direct=plan_path(DirectPlanner(), result.path.pose, profile))
         _log(f"wrote {plot_path}")
-    s, d = document["summary"], document["direct"]
-    _log(f"  planned: {s['n_steps']} moves, peak contact d_b {s['max_contact_d_b_mm']:.3f} mm, "
-         f"P(damage) {100 * s['p_damage']:.2f}% -> {'SAFE' if s['safe'] else 'NOT SAFE'}")
-    _log(f"  direct insertion: peak contact d_b {d['max_contact_d_b_mm']:.3f} mm, P(damage) {100 * d['p_damage']:.2f}% "
-         f"-> {'safe' if d['safe'] else 'damages the O-rings'}")
-    if not s["safe"]:
+    for line in _verdict_lines(document, profile):
+        _log(line)
+    if not result.safe:
         _log(f"no safe path: {result.reason}")
         sys.exit(EXIT_NO_SAFE_PATH)
+
+
+def _verdict_lines(document: dict, profile) -> list[str]:
+    """The stderr summary: SAFE only for a safe path, P(damage) always beside the verdict."""
+    s, d = document["summary"], document["direct"]
+    sigma_d_b = document["pose"]["measurement_uncertainty"]["sigma_d_b_mm"]
+    limit = f"max {100 * profile.max_p_damage:g}%"
+
+    def verdict(block: dict) -> str:
+        if block["safe"]:
+            return "SAFE"
+        return "NOT SAFE: " + ("exceeds d_bmax" if not block["within_d_bmax"] else f"P(damage) above {limit}")
+
+    def peak(block: dict) -> str:
+        value = block["max_contact_d_b_mm"]
+        return "never engaged" if value is None else f"peak contact d_b {value:.3f} mm"
+
+    return [f"  planned: {s['n_steps']} moves, {peak(s)}, P(damage) {100 * s['p_damage']:.2f}% "
+            f"({limit}; {100 * s['p_damage_strength_only']:.2f}% at the measured pose, σ(d_b) {sigma_d_b:.3f} mm) "
+            f"-> {verdict(s)}",
+            f"  direct insertion: {peak(d)}, P(damage) {100 * d['p_damage']:.2f}% -> {verdict(d)}"]
 
 
 # -------------------------------------------------------------------------------------- train, eval

@@ -4,6 +4,11 @@
 the states' lateral offsets and depths alone it re-derives every step size, stage and
 deviation, and from those the verdict. A planner's claimed ``d_b`` or ``stage`` that
 disagrees is an error, not a fact.
+
+The verdict (SPEC §4): a path is **safe** when it is valid, seats, keeps every contact step
+within ``d_bmax`` at the measured pose, and its P(damage) — over the O-ring strength and the
+pose's measurement uncertainty (:mod:`planner.verdict`) — is at most the profile's
+``max_p_damage``.
 """
 
 from __future__ import annotations
@@ -17,6 +22,7 @@ from planner.damage import DamageModel
 from planner.env import ACTIONS, CONTACT, SEATED, STAGES, deviation_mm, depth_mm, stage_code, tilt_term_mm
 from planner.path import PlannedPath
 from planner.profile import LENGTH_TOLERANCE_MM, DeviceProfile
+from planner.verdict import PoseUncertainty, path_p_damage
 
 #: Stated and re-derived lengths closer than this agree (mm). Paths read back from path.json
 #: carry 6 decimals, so a difference of two rounded values can reach 1e-6 mm.
@@ -24,8 +30,13 @@ MATCH_TOLERANCE_MM = 1.5e-6
 #: Errors listed before the rest are only counted (a path can be wrong in every state).
 MAX_LISTED_ERRORS = 20
 
+#: Causes of "no safe path" (``NoSafePathError.reason``); the message says the numbers.
 OFFSET_BEYOND_CAPTURE = "offset beyond capture range"
 TILT_BEYOND_D_BMAX = "tilt alone beyond d_bmax"
+TILT_AND_HALF_STEP_BEYOND_D_BMAX = "tilt plus the uncorrectable half step beyond d_bmax"
+TILT_BEYOND_MAX_P_DAMAGE = "tilt floor beyond the max_p_damage stress"
+SCAN_TOO_UNCERTAIN = "scan too uncertain"
+NO_SAFE_PATH_FOUND = "no safe path found"
 
 
 class NoSafePathError(Exception):
@@ -34,33 +45,61 @@ class NoSafePathError(Exception):
     Attributes
     ----------
     reason : str
-        ``"offset beyond capture range"``, ``"tilt alone beyond d_bmax"``, or another
-        sentence saying why no safe path was found.
+        The cause, one of the constants of this module (:data:`OFFSET_BEYOND_CAPTURE`, ...).
+    message : str
+        One sentence with the numbers that decide it (``str(err)``).
     """
 
-    def __init__(self, reason: str) -> None:
-        super().__init__(reason)
+    def __init__(self, reason: str, message: str | None = None) -> None:
+        super().__init__(message or reason)
         self.reason = reason
+        self.message = message or reason
 
 
-def infeasibility_reason(d_a_mm: float, theta_deg: float, profile: DeviceProfile) -> str | None:
-    """Why a pose has no safe path, or None when it has one.
+def infeasibility(d_a_mm: float, theta_deg: float, profile: DeviceProfile,
+                  damage: DamageModel | None = None) -> tuple[str, str] | None:
+    """Why a pose has no safe path even at zero measurement uncertainty: ``(cause, sentence)``, or None.
 
-    A pose is feasible iff ``0 ≤ d_a ≤ capture_range_mm`` and
-    ``lever·sin θ + lateral_step/2 ≤ d_bmax`` (the residual half step cannot be corrected).
+    A pose is feasible iff ``0 ≤ d_a ≤ capture_range_mm`` and its floor — ``lever·sin θ`` plus
+    the half lateral step the actuator may leave uncorrected — is within ``d_bmax`` and carries
+    P(damage) ≤ ``max_p_damage`` (SPEC §5).
     """
     if d_a_mm > profile.capture_range_mm + LENGTH_TOLERANCE_MM:
-        return OFFSET_BEYOND_CAPTURE
-    if float(tilt_term_mm(theta_deg, profile)) + profile.lateral_step_mm / 2.0 > profile.d_bmax_mm + LENGTH_TOLERANCE_MM:
-        return TILT_BEYOND_D_BMAX
+        return OFFSET_BEYOND_CAPTURE, (f"offset: d_a {d_a_mm:.4f} mm is beyond the fixture's capture range "
+                                       f"{profile.capture_range_mm:g} mm")
+    tilt = float(tilt_term_mm(theta_deg, profile))
+    half_step = profile.lateral_step_mm / 2.0
+    if tilt > profile.d_bmax_mm + LENGTH_TOLERANCE_MM:
+        return TILT_BEYOND_D_BMAX, (f"tilt: d·sin θ = {tilt:.4f} mm alone exceeds d_bmax {profile.d_bmax_mm:g} mm "
+                                    f"(no lateral move corrects a tilt)")
+    floor = tilt + half_step
+    if floor > profile.d_bmax_mm + LENGTH_TOLERANCE_MM:
+        return TILT_AND_HALF_STEP_BEYOND_D_BMAX, (
+            f"tilt: d·sin θ = {tilt:.4f} mm plus half a lateral step ({half_step:g} mm, the offset the actuator "
+            f"may leave uncorrected) = {floor:.4f} mm exceeds d_bmax {profile.d_bmax_mm:g} mm")
+    damage = DamageModel.from_profile(profile) if damage is None else damage
+    p_floor = float(damage.p_damage(floor))
+    if p_floor > profile.max_p_damage:
+        return TILT_BEYOND_MAX_P_DAMAGE, (
+            f"tilt: the best path any actuator step allows (d·sin θ {tilt:.4f} mm + half a step {half_step:g} mm "
+            f"= {floor:.4f} mm) carries P(damage) {100 * p_floor:.2f}% > max_p_damage "
+            f"{100 * profile.max_p_damage:g}%")
     return None
 
 
-def require_feasible(d_a_mm: float, theta_deg: float, profile: DeviceProfile) -> None:
+def infeasibility_reason(d_a_mm: float, theta_deg: float, profile: DeviceProfile,
+                         damage: DamageModel | None = None) -> str | None:
+    """The cause of :func:`infeasibility` (a module constant), or None when the pose is feasible."""
+    found = infeasibility(d_a_mm, theta_deg, profile, damage)
+    return None if found is None else found[0]
+
+
+def require_feasible(d_a_mm: float, theta_deg: float, profile: DeviceProfile,
+                     damage: DamageModel | None = None) -> None:
     """Raise :class:`NoSafePathError` if the pose (mm, deg) has no safe path."""
-    reason = infeasibility_reason(d_a_mm, theta_deg, profile)
-    if reason is not None:
-        raise NoSafePathError(reason)
+    found = infeasibility(d_a_mm, theta_deg, profile, damage)
+    if found is not None:
+        raise NoSafePathError(*found)
 
 
 @dataclass(frozen=True)
@@ -75,8 +114,10 @@ class PathCheck:
         One sentence per broken rule, ``"state 3: ..."`` or ``"move 3: ..."``.
     reached : bool
         The last state is seated.
+    within_d_bmax : bool
+        Valid, seated, and every engaged state has ``d_b ≤ d_bmax`` at the measured pose.
     safe : bool
-        Valid, seated, and every engaged state has ``d_b ≤ d_bmax``.
+        ``within_d_bmax`` and ``p_damage ≤ max_p_damage`` (SPEC §4).
     n_steps : int
         Moves in the path.
     max_contact_d_b_mm : float or None, mm
@@ -84,20 +125,29 @@ class PathCheck:
     max_stress_mpa : float or None, MPa
         Contact stress at that deviation.
     p_damage : float
-        Damage probability of the whole path (one strength draw per O-ring).
+        Damage probability of the whole path over the O-ring strength and the pose's
+        measurement uncertainty (:func:`planner.verdict.path_p_damage`).
+    p_damage_strength_only : float
+        The same at the measured pose, over the strength alone (one draw per O-ring).
+    p_damage_stderr : float
+        Monte Carlo standard error of ``p_damage`` (0 for an exact pose).
     """
 
     valid: bool
     errors: tuple[str, ...]
     reached: bool
+    within_d_bmax: bool
     safe: bool
     n_steps: int
     max_contact_d_b_mm: float | None
     max_stress_mpa: float | None
     p_damage: float
+    p_damage_strength_only: float
+    p_damage_stderr: float = 0.0
 
 
-def check_path(path: PlannedPath, profile: DeviceProfile, *, damage: DamageModel | None = None) -> PathCheck:
+def check_path(path: PlannedPath, profile: DeviceProfile, *, damage: DamageModel | None = None,
+               uncertainty: PoseUncertainty | None = None, draws: np.ndarray | None = None) -> PathCheck:
     """Re-derive and judge a path from its start pose and states alone.
 
     Rules (any broken one makes the path invalid):
@@ -113,6 +163,10 @@ def check_path(path: PlannedPath, profile: DeviceProfile, *, damage: DamageModel
     profile : DeviceProfile
     damage : DamageModel, optional
         Default ``DamageModel.from_profile(profile)``.
+    uncertainty : PoseUncertainty, optional
+        The pose's measurement covariance; default none (the pose is taken as exact).
+    draws : (n, 4) float, optional
+        ``uncertainty.errors()``, when the caller checks many paths of one pose (drawn once).
 
     Returns
     -------
@@ -122,7 +176,7 @@ def check_path(path: PlannedPath, profile: DeviceProfile, *, damage: DamageModel
     errors: list[str] = []
     states = path.states
     if not states:
-        return PathCheck(False, ("path has no states",), False, False, 0, None, None, 0.0)
+        return PathCheck(False, ("path has no states",), False, False, False, 0, None, None, 0.0, 0.0)
 
     lateral = np.array([s.lateral_mm for s in states], dtype=np.float64)
     depth = np.array([s.depth_mm for s in states], dtype=np.float64)
@@ -155,13 +209,18 @@ def check_path(path: PlannedPath, profile: DeviceProfile, *, damage: DamageModel
     max_contact = float(d_b[engaged].max()) if engaged.any() else None
     reached = bool(stage[-1] == SEATED)
     valid = not errors
-    safe = valid and reached and (max_contact is None or max_contact <= profile.d_bmax_mm + LENGTH_TOLERANCE_MM)
+    within = valid and reached and (max_contact is None or max_contact <= profile.d_bmax_mm + LENGTH_TOLERANCE_MM)
     if len(errors) > MAX_LISTED_ERRORS:
         errors = errors[:MAX_LISTED_ERRORS] + [f"... and {len(errors) - MAX_LISTED_ERRORS} more errors"]
-    return PathCheck(valid=valid, errors=tuple(errors), reached=reached, safe=safe, n_steps=len(states) - 1,
+    if draws is None:
+        draws = (PoseUncertainty.none() if uncertainty is None else uncertainty).errors()
+    estimate = path_p_damage(lateral[engaged], tilt, profile.lever_mm, damage, draws)
+    return PathCheck(valid=valid, errors=tuple(errors), reached=reached, within_d_bmax=within,
+                     safe=within and estimate.p_damage <= profile.max_p_damage, n_steps=len(states) - 1,
                      max_contact_d_b_mm=max_contact,
                      max_stress_mpa=None if max_contact is None else float(damage.stress_mpa(max_contact)),
-                     p_damage=damage.path_p_damage(d_b[engaged]))
+                     p_damage=estimate.p_damage, p_damage_strength_only=damage.path_p_damage(d_b[engaged]),
+                     p_damage_stderr=estimate.stderr)
 
 
 def _move_errors(i: int, lateral: np.ndarray, depth: np.ndarray, stage: np.ndarray,

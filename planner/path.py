@@ -180,17 +180,19 @@ def machine_moves_mm(path: PlannedPath) -> np.ndarray:
 
 
 def summary_dict(check: "PathCheck") -> dict[str, Any]:
-    """path.json's ``summary`` of a checked path."""
+    """path.json's ``summary`` of a checked path (SPEC §5): ``p_damage`` over strength and measurement."""
     return {"reached": check.reached, "n_steps": check.n_steps,
             "max_contact_d_b_mm": _optional(check.max_contact_d_b_mm, MM_DIGITS),
             "max_stress_mpa": _optional(check.max_stress_mpa, MPA_DIGITS),
-            "p_damage": _probability(check.p_damage), "safe": check.safe}
+            "within_d_bmax": check.within_d_bmax, "p_damage": _probability(check.p_damage),
+            "p_damage_strength_only": _probability(check.p_damage_strength_only), "safe": check.safe}
 
 
 def direct_dict(check: "PathCheck") -> dict[str, Any]:
     """path.json's ``direct`` block from the check of the uncorrected (direct) path."""
     return {"max_contact_d_b_mm": _optional(check.max_contact_d_b_mm, MM_DIGITS),
-            "p_damage": _probability(check.p_damage), "safe": check.safe}
+            "within_d_bmax": check.within_d_bmax, "p_damage": _probability(check.p_damage),
+            "p_damage_strength_only": _probability(check.p_damage_strength_only), "safe": check.safe}
 
 
 def path_document(path: PlannedPath, check: "PathCheck", damage: "DamageModel", policy_info: Mapping[str, Any],
@@ -265,14 +267,31 @@ def _optional(value: float | None, digits: int) -> float | None:
 
 
 def _rounded(data: dict[str, Any]) -> dict[str, Any]:
-    """Floats of a flat dict rounded to MM_DIGITS (angles keep DEG_DIGITS) for stable bytes."""
+    """Floats of a dict rounded to MM_DIGITS (angles keep DEG_DIGITS) for stable bytes.
+
+    Nested dicts are rounded the same way; lists of numbers (a covariance, a unit vector) keep
+    :data:`PROBABILITY_DIGITS` significant digits, since their entries can be far below 1e-6.
+    """
     out = {}
     for key, value in data.items():
         if isinstance(value, float):
             out[key] = _round(value, DEG_DIGITS if key.endswith("_deg") else MM_DIGITS)
+        elif isinstance(value, dict):
+            out[key] = _rounded(value)
+        elif isinstance(value, (list, tuple)):
+            out[key] = _significant(value)
         else:
             out[key] = value
     return out
+
+
+def _significant(values):
+    """Nested lists of numbers at PROBABILITY_DIGITS significant digits (other items unchanged)."""
+    if isinstance(values, (list, tuple)):
+        return [_significant(v) for v in values]
+    if isinstance(values, float):
+        return _probability(values) + 0.0
+    return values
 
 
 def _package_version() -> str:

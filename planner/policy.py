@@ -12,8 +12,9 @@ order), so a file whose tensors were altered is caught even when it still unpick
 
 Planning follows the paper (§5.1): the trained agent's output is not one fixed path, so we roll
 out the greedy path and a batch of seeded candidates around it (Boltzmann over near-tied Q values, ε-greedy), drop every path that leaves the
-capture range, damages an O-ring or does not seat, keep the safest (lowest peak engaged ``d_b``,
-then fewest moves), and let :func:`planner.check.check_path` — not the policy — have the last word.
+capture range, exceeds ``d_bmax`` or does not seat, keep the safest (lowest P(damage) over strength
+and measurement uncertainty, then lowest peak engaged ``d_b``, then fewest moves), and let
+:func:`planner.check.check_path` — not the policy — have the last word.
 
 torch is imported inside functions: the CLI imports this module lazily, but keep it cheap anyway.
 """
@@ -48,7 +49,9 @@ POLICY_FORMAT = "oring.policy/1"
 #: Shipped weights, inside the package (``planner/weights/``).
 DEFAULT_WEIGHTS = "ddqn_default.pt"
 #: Profile keys that change the environment the policy was trained in (dynamics, reward, start
-#: distribution). The radii and the damage-model numbers do not: a policy stays valid for them.
+#: distribution). The radii, the damage-model numbers and the verdict's ``max_p_damage`` do not:
+#: a policy stays valid for them (``max_p_damage`` only narrows the start distribution, inside the
+#: one a policy trained at the paper's rule has seen).
 ENV_PROFILE_KEYS = ("lever_mm", "insertion_mm", "contact_start", "capture_range_mm", "d_bmax_mm",
                     "lateral_step_mm", "axial_step_mm")
 
@@ -143,7 +146,7 @@ def _metadata(state_dict: dict, result, profile) -> dict:
         "hidden_sizes": [int(h) for h in train_config.hidden_sizes],
         "observation_layout": layout,
         "actions": actions,
-        "profile": {k: float(v) for k, v in profile.to_dict().items()},
+        "profile": {k: v if isinstance(v, str) else float(v) for k, v in profile.to_dict().items()},
         "train_config": train_config.to_dict(),
         "seed": int(train_config.seed),
         "env_steps": int(result.env_steps),
@@ -387,9 +390,11 @@ class PlanResult:
     document : dict
         The ``oring.path/1`` document (with the direct-insertion comparison).
     safe : bool
-        ``check.safe``: seated with every contact state at ``d_b ≤ d_bmax``.
+        ``check.safe``: seated, every contact state at ``d_b ≤ d_bmax``, P(damage) ≤ max_p_damage.
     reason : str
         One sentence: why this path was chosen, or why none is safe.
+    cause : str or None
+        None when safe; else a :mod:`planner.check` cause (``SCAN_TOO_UNCERTAIN``, ``NO_SAFE_PATH_FOUND``).
     """
 
     path: Any
@@ -397,6 +402,7 @@ class PlanResult:
     document: dict
     safe: bool
     reason: str
+    cause: str | None = None
 
 
 def beam_candidates(net, profile, d_a_mm: float, theta_deg: float, width: int, *,
@@ -558,15 +564,16 @@ def _candidate_paths(policy: Policy, start, profile, n_candidates: int, seed: in
 
 
 def plan(d_a_mm: float, theta_deg: float, direction_deg: float = 0.0, *, profile=None, policy=None,
-         n_candidates: int = 32, beam_width: int = DEFAULT_BEAM_WIDTH, seed: int = 0) -> PlanResult:
-    """Plan an O-ring-safe correction path for a measured pose (paper §5.1).
+         n_candidates: int = 32, beam_width: int = DEFAULT_BEAM_WIDTH, seed: int = 0,
+         uncertainty=None, pose_inputs: dict | None = None) -> PlanResult:
+    """Plan an O-ring-safe correction path for a measured pose (paper §5.1) and give the verdict (SPEC §4).
 
     Parameters
     ----------
     d_a_mm : float, mm
         Offset at the mating plane (Eq. 4), ≥ 0.
     theta_deg : float, deg
-        Tilt between the axes, ≥ 0.
+        Tilt between the axes, in [0, 90).
     direction_deg : float, deg
         Offset direction in the assembly frame (orients the machine moves).
     profile : DeviceProfile, optional
@@ -581,77 +588,119 @@ def plan(d_a_mm: float, theta_deg: float, direction_deg: float = 0.0, *, profile
         (:func:`beam_candidates`); 0 turns it off.
     seed : int
         Seed of the samples: the same pose and seed give the same path, byte for byte.
+    uncertainty : PoseUncertainty, optional
+        The pose's measurement covariance (:mod:`planner.verdict`); default none (exact pose).
+    pose_inputs : dict, optional
+        Extra provenance for path.json's ``pose`` (source file, sha256, the file's sigma, ...).
 
     Returns
     -------
     PlanResult
-        Candidates that leave the range, damage an O-ring or do not seat are dropped; of the
-        rest the lowest peak engaged ``d_b`` wins, then the fewest moves, then the fewest lateral
-        moves, then the lowest candidate index (the greedy path first). ``check_path`` verifies the winner.
+        Candidates that leave the range, exceed ``d_bmax`` in contact or do not seat are dropped;
+        of the rest the lowest P(damage) (over strength and measurement uncertainty) wins, then
+        the lowest peak engaged ``d_b``, the fewest moves, the fewest lateral moves, the lowest
+        candidate index (the greedy path first). ``check_path`` verifies the winner; it is safe
+        when its P(damage) ≤ ``max_p_damage``.
 
     Raises
     ------
     NoSafePathError
-        The pose is outside the feasible set (offset beyond capture, tilt alone beyond d_bmax).
+        The pose is outside the feasible set (offset beyond capture, tilt floor beyond d_bmax or
+        beyond the ``max_p_damage`` stress).
     InputError
         Invalid pose values (named by field), or a policy trained for another profile.
     """
+    from metrology.pose import check_pose_values
     from planner.baselines import DirectPlanner, plan_path
     from planner.check import check_path, require_feasible
     from planner.damage import DamageModel
     from planner.path import StartPose, path_document
     from planner.profile import load_profile
+    from planner.verdict import MC_SAMPLES, MC_SEED, LOCAL_LAYOUT, PoseUncertainty
 
     profile = load_profile() if profile is None else profile
-    start = StartPose(d_a_mm=d_a_mm, theta_deg=theta_deg, direction_deg=direction_deg)
+    pose = check_pose_values({"d_a_mm": d_a_mm, "theta_deg": theta_deg, "direction_deg": direction_deg})
+    start = StartPose(**pose)
     if isinstance(n_candidates, bool) or not isinstance(n_candidates, (int, np.integer)) or n_candidates < 1:
         raise InputError(f"n_candidates: must be a positive integer, got {n_candidates!r}")
     if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
         raise InputError(f"seed: must be a non-negative integer, got {seed!r}")
-    require_feasible(start.d_a_mm, start.theta_deg, profile)
+    if isinstance(beam_width, bool) or not isinstance(beam_width, (int, np.integer)) or beam_width < 0:
+        raise InputError(f"beam_width: must be a non-negative integer, got {beam_width!r}")
+    damage = DamageModel.from_profile(profile)
+    require_feasible(start.d_a_mm, start.theta_deg, profile, damage)
     if policy is None:
         policy = load_policy(profile=profile)
     else:
         _profile_mismatch(policy.name, policy.metadata["profile"], profile)
+    uncertainty = PoseUncertainty.none() if uncertainty is None else uncertainty
+    draws = uncertainty.errors()
 
     from planner import env as env_mod
 
-    damage = DamageModel.from_profile(profile)
     best = None  # (key, index, path, check)
     greedy = None
-    n_safe = 0
-    if isinstance(beam_width, bool) or not isinstance(beam_width, (int, np.integer)) or beam_width < 0:
-        raise InputError(f"beam_width: must be a non-negative integer, got {beam_width!r}")
+    n_within = 0
     for index, path in _candidate_paths(policy, start, profile, int(n_candidates), int(seed), int(beam_width)):
-        verdict = check_path(path, profile, damage=damage)
+        verdict = check_path(path, profile, damage=damage, uncertainty=uncertainty, draws=draws)
         if greedy is None:
             greedy = (index, path, verdict)
-        if not verdict.safe:
+        if not verdict.within_d_bmax:
             continue
-        n_safe += 1
-        # Safest first, then shortest, then the least actuator travel (no needless lateral moves).
+        n_within += 1
+        # Least likely to damage first, then the lowest peak, the shortest, the least actuator travel.
         lateral_moves = sum(1 for action in path.actions if env_mod.ACTIONS[action][0] != 0)
-        key = (verdict.max_contact_d_b_mm, verdict.n_steps, lateral_moves, index)
+        key = (verdict.p_damage, verdict.max_contact_d_b_mm, verdict.n_steps, lateral_moves, index)
         if best is None or key < best[0]:
             best = (key, index, path, verdict)
+    sigma_d_b = uncertainty.sigma_d_b_mm(profile.lever_mm)
     if best is not None:
         _, index, path, verdict = best
-        kind = "greedy" if index == 0 else ("sampled" if index < n_candidates else "beam or straightened")
-        reason = (f"candidate {index} ({kind}), "
-                  f"safest of {n_safe} safe: peak contact d_b {verdict.max_contact_d_b_mm:.4f} mm "
-                  f"≤ d_bmax {profile.d_bmax_mm:g} mm in {verdict.n_steps} moves")
+        cause, reason = _verdict_reason(index, n_candidates, n_within, verdict, profile, sigma_d_b)
     else:
+        from planner.check import NO_SAFE_PATH_FOUND
+
         index, path, verdict = greedy
-        reason = (f"none of {n_candidates} candidate paths is safe (greedy: "
+        cause = NO_SAFE_PATH_FOUND
+        reason = (f"none of the candidate paths stays within d_bmax {profile.d_bmax_mm:g} mm (greedy: "
                   + ("not seated" if not verdict.reached else
-                     f"peak contact d_b {verdict.max_contact_d_b_mm:.4f} mm > d_bmax {profile.d_bmax_mm:g} mm")
+                     f"peak contact d_b {verdict.max_contact_d_b_mm:.4f} mm")
                   + ")")
 
-    direct_check = check_path(plan_path(DirectPlanner(), start, profile), profile, damage=damage)
+    direct_check = check_path(plan_path(DirectPlanner(), start, profile), profile, damage=damage,
+                              uncertainty=uncertainty, draws=draws)
     policy_info = {"name": policy.name, "algorithm": policy.algorithm,
                    "dueling": bool(policy.metadata["dueling"]), "sha256": policy.sha256,
                    "n_candidates": int(n_candidates), "beam_width": int(beam_width), "seed": int(seed),
                    "candidate": int(index)}
-    pose_inputs = {"d_a_mm": start.d_a_mm, "theta_deg": start.theta_deg, "direction_deg": start.direction_deg}
-    document = path_document(path, verdict, damage, policy_info, direct_check, profile, pose_inputs)
-    return PlanResult(path=path, check=verdict, document=document, safe=bool(verdict.safe), reason=reason)
+    recorded = {**(pose_inputs or {}), "d_a_mm": start.d_a_mm, "theta_deg": start.theta_deg,
+                "direction_deg": start.direction_deg,
+                "measurement_uncertainty": {
+                    "source": uncertainty.source, "sigma_d_b_mm": sigma_d_b,
+                    "layout": list(LOCAL_LAYOUT), "covariance": [list(row) for row in uncertainty.covariance],
+                    "integral": "Monte Carlo" if not uncertainty.is_zero else "none (exact pose)",
+                    "mc_samples": MC_SAMPLES if not uncertainty.is_zero else 0, "mc_seed": MC_SEED,
+                    "p_damage_stderr": verdict.p_damage_stderr}}
+    document = path_document(path, verdict, damage, policy_info, direct_check, profile, recorded)
+    return PlanResult(path=path, check=verdict, document=document, safe=bool(verdict.safe), reason=reason,
+                      cause=None if verdict.safe else cause)
+
+
+def _verdict_reason(index: int, n_candidates: int, n_within: int, verdict, profile, sigma_d_b_mm: float):
+    """``(cause or None, sentence)`` for the best candidate within ``d_bmax``."""
+    from planner.check import NO_SAFE_PATH_FOUND, SCAN_TOO_UNCERTAIN
+
+    p, p_limit = verdict.p_damage, profile.max_p_damage
+    if verdict.safe:
+        kind = "greedy" if index == 0 else ("sampled" if index < n_candidates else "beam or straightened")
+        return None, (f"candidate {index} ({kind}), safest of {n_within} within d_bmax: P(damage) {100 * p:.2f}% "
+                      f"≤ max_p_damage {100 * p_limit:g}%, peak contact d_b {verdict.max_contact_d_b_mm:.4f} mm "
+                      f"≤ d_bmax {profile.d_bmax_mm:g} mm in {verdict.n_steps} moves")
+    if verdict.p_damage_strength_only <= p_limit:
+        return SCAN_TOO_UNCERTAIN, (
+            f"σ(d_b) {sigma_d_b_mm:.3f} mm is too uncertain to call any path safe: rescan (the safest path "
+            f"carries P(damage) {100 * p:.2f}% > max_p_damage {100 * p_limit:g}% over the measurement "
+            f"uncertainty, {100 * verdict.p_damage_strength_only:.2f}% at the measured pose)")
+    return NO_SAFE_PATH_FOUND, (
+        f"no candidate path meets max_p_damage {100 * p_limit:g}%: the safest (peak contact d_b "
+        f"{verdict.max_contact_d_b_mm:.4f} mm) carries P(damage) {100 * p:.2f}%")

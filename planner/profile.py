@@ -1,9 +1,11 @@
 """The device profile: every dimension and material number the planner depends on (SPEC §6).
 
-A profile is a TOML file with exactly the keys of :class:`DeviceProfile`; the package ships
-``planner/default_profile.toml`` and ``--profile FILE`` replaces it as a whole. Every problem
-with a profile is an :class:`metrology.io.InputError` whose one line reads
-``"<file>: key '<key>': <what is wrong>"``.
+A profile is a TOML file with the keys of :class:`DeviceProfile` (all required but the verdict's
+``max_p_damage`` and ``contact_model``, which default to :data:`OPTIONAL_DEFAULTS`). The package
+ships two by name — ``default`` (``planner/default_profile.toml``) and ``paper``
+(``planner/paper_profile.toml``: the paper's ``d_bmax``-only rule, ``max_p_damage = 1``) — and
+``--profile FILE`` replaces them as a whole. Every problem with a profile is an
+:class:`metrology.io.InputError` whose one line reads ``"<file>: key '<key>': <what is wrong>"``.
 """
 
 from __future__ import annotations
@@ -12,6 +14,7 @@ import dataclasses
 import math
 import tomllib
 from dataclasses import dataclass
+from statistics import NormalDist
 from importlib import resources
 from pathlib import Path
 from typing import Any, Mapping
@@ -20,6 +23,16 @@ from metrology.io import InputError
 
 #: Name under which the shipped profile is reported in messages and documents.
 DEFAULT_PROFILE_NAME = "default_profile.toml"
+#: Profiles shipped in the package, by the name ``--profile`` takes.
+SHIPPED_PROFILES = {"default": DEFAULT_PROFILE_NAME, "paper": "paper_profile.toml"}
+#: Contact models a profile may name (SPEC §5) and the ones this version implements.
+CONTACT_MODELS = ("paper", "vector", "auto")
+IMPLEMENTED_CONTACT_MODELS = ("paper",)
+#: Keys a user's TOML may leave out, with the value they then take (SPEC §6). The contact model
+#: defaults to "paper", the only one implemented (SPEC's "auto" would pick "vector" for a scan).
+OPTIONAL_DEFAULTS = {"max_p_damage": 0.01, "contact_model": "paper"}
+#: Keys that are not numbers.
+TEXT_KEYS = ("contact_model",)
 
 #: Two lengths closer than this are the same length (mm). It absorbs floating-point
 #: round-off in sums of actuator steps, far below any machine's resolution.
@@ -58,6 +71,12 @@ class DeviceProfile:
         Mean of the O-ring's normally distributed shear strength.
     strength_std_mpa : float, MPa
         Standard deviation of that strength.
+    max_p_damage : float, probability in (0, 1]
+        Largest P(damage) — over the O-ring strength and the pose's measurement uncertainty — a
+        path may carry and still be called safe; 1 leaves ``d_bmax`` as the only limit (the paper).
+    contact_model : str
+        ``"paper"`` (Eq. 5's worst case in the deviation plane); ``"vector"`` and ``"auto"``
+        are refused until the vector model is implemented.
     """
 
     inner_radius_mm: float
@@ -73,6 +92,8 @@ class DeviceProfile:
     stress_at_dbmax_mpa: float
     strength_mean_mpa: float
     strength_std_mpa: float
+    max_p_damage: float = OPTIONAL_DEFAULTS["max_p_damage"]
+    contact_model: str = OPTIONAL_DEFAULTS["contact_model"]
 
     def __post_init__(self) -> None:
         _check_values(self.to_dict(), source="DeviceProfile")
@@ -99,19 +120,28 @@ class DeviceProfile:
         return self.n_axial_moves - first_engaged
 
     @property
+    def max_safe_d_b_mm(self) -> float:
+        """Largest contact deviation a safe path may reach at zero measurement uncertainty (mm).
+
+        ``d_bmax``, or less where the profile's stress line reaches the ``max_p_damage`` stress
+        first: ``stress(d_b) = μ + σ·Φ⁻¹(max_p_damage)`` (0.0807 mm by default).
+        """
+        return _max_safe_d_b_mm(self.to_dict())
+
+    @property
     def max_feasible_tilt_deg(self) -> float:
-        """Largest tilt with a safe path, ``lever·sin θ + lateral_step/2 = d_bmax`` (deg).
+        """Largest tilt with a safe path, ``lever·sin θ + lateral_step/2 = max_safe_d_b_mm`` (deg).
 
         Half a lateral step is the residual offset the actuator cannot correct.
         """
-        ratio = (self.d_bmax_mm - self.lateral_step_mm / 2.0) / self.lever_mm
-        return math.degrees(math.asin(min(ratio, 1.0)))
+        ratio = (self.max_safe_d_b_mm - self.lateral_step_mm / 2.0) / self.lever_mm
+        return math.degrees(math.asin(max(min(ratio, 1.0), 0.0)))
 
     def tilt_term_mm(self, theta_deg: float) -> float:
         """The tilt's share of the deviation, ``lever_mm · sin θ`` (mm), for θ in degrees."""
         return self.lever_mm * math.sin(math.radians(theta_deg))
 
-    def to_dict(self) -> dict[str, float]:
+    def to_dict(self) -> dict[str, float | str]:
         """The profile as ``{key: value}`` in SPEC §6 order (TOML keys, JSON-ready)."""
         return {field.name: getattr(self, field.name) for field in dataclasses.fields(self)}
 
@@ -122,7 +152,8 @@ class DeviceProfile:
         Parameters
         ----------
         data : mapping
-            Exactly the SPEC §6 keys, each an int or float (not a bool).
+            The SPEC §6 keys (those of :data:`OPTIONAL_DEFAULTS` may be missing), each an int or
+            float (not a bool), ``contact_model`` a string.
         source : str
             What the messages start with: the file name, or e.g. ``"weights.pt: profile"``.
 
@@ -135,14 +166,18 @@ class DeviceProfile:
         for key in data:
             if key not in names:
                 raise InputError(f"{source}: key '{key}': unknown key (expected one of {', '.join(names)})")
+        data = {**OPTIONAL_DEFAULTS, **data}
         for key in names:
             if key not in data:
                 raise InputError(f"{source}: key '{key}': missing")
             value = data[key]
+            if key in TEXT_KEYS:
+                if not isinstance(value, str):
+                    raise InputError(f"{source}: key '{key}': expected a string, got {type(value).__name__} {value!r}")
             # bool is an int subclass: `true` in a TOML file is a mistake, not 1.
-            if isinstance(value, bool) or not isinstance(value, (int, float)):
+            elif isinstance(value, bool) or not isinstance(value, (int, float)):
                 raise InputError(f"{source}: key '{key}': expected a number, got {type(value).__name__} {value!r}")
-        values = {key: float(data[key]) for key in names}
+        values = {key: data[key] if key in TEXT_KEYS else float(data[key]) for key in names}
         _check_values(values, source)
         return cls(**values)
 
@@ -153,7 +188,8 @@ def load_profile(path: str | Path | None = None) -> DeviceProfile:
     Parameters
     ----------
     path : str or Path, optional
-        The TOML file; ``None`` reads the profile shipped in the package.
+        The TOML file, or the name of a shipped profile (``"default"``, ``"paper"``; a file of
+        that name is read as ``./default``); ``None`` reads ``default``.
 
     Returns
     -------
@@ -164,9 +200,9 @@ def load_profile(path: str | Path | None = None) -> DeviceProfile:
     InputError
         One line starting with the file name: unreadable file, invalid TOML, or a bad key.
     """
-    if path is None:
-        source = DEFAULT_PROFILE_NAME
-        raw = resources.files("planner").joinpath(DEFAULT_PROFILE_NAME).read_bytes()
+    if path is None or str(path) in SHIPPED_PROFILES:
+        source = SHIPPED_PROFILES["default" if path is None else str(path)]
+        raw = resources.files("planner").joinpath(source).read_bytes()
     else:
         source = str(path)
         try:
@@ -185,15 +221,32 @@ def _ceil_count(ratio: float) -> int:
     return int(math.ceil(ratio - 1e-9))
 
 
+def _max_safe_d_b_mm(values: Mapping[str, float]) -> float:
+    """:attr:`DeviceProfile.max_safe_d_b_mm` from a dict of (already positive, finite) values."""
+    if values["max_p_damage"] >= 1.0:
+        return values["d_bmax_mm"]
+    stress_limit = values["strength_mean_mpa"] + values["strength_std_mpa"] * NormalDist().inv_cdf(values["max_p_damage"])
+    slope = (values["stress_at_dbmax_mpa"] - values["stress_at_zero_mpa"]) / values["d_bmax_mm"]
+    return min(values["d_bmax_mm"], (stress_limit - values["stress_at_zero_mpa"]) / slope)
+
+
 def _check_values(values: Mapping[str, float], source: str) -> None:
     """Raise InputError for the first value that makes the profile unusable."""
 
     def fail(key: str, message: str) -> None:
         raise InputError(f"{source}: key '{key}': {message}")
 
+    if values["contact_model"] not in CONTACT_MODELS:
+        fail("contact_model", f"expected one of {', '.join(map(repr, CONTACT_MODELS))}, got {values['contact_model']!r}")
+    if values["contact_model"] not in IMPLEMENTED_CONTACT_MODELS:
+        fail("contact_model", f"{values['contact_model']!r} is not implemented in this version: "
+                              f"only {', '.join(map(repr, IMPLEMENTED_CONTACT_MODELS))}")
+    values = {key: value for key, value in values.items() if key not in TEXT_KEYS}
     for key, value in values.items():
         if not math.isfinite(value):
             fail(key, f"must be finite, got {value}")
+    if not 0.0 < values["max_p_damage"] <= 1.0:
+        fail("max_p_damage", f"must lie in (0, 1], got {values['max_p_damage']}")
     positive = [key for key in values if key.endswith(("_mm", "_mpa"))]
     for key in positive:
         if values[key] <= 0.0:
@@ -216,3 +269,7 @@ def _check_values(values: Mapping[str, float], source: str) -> None:
     if values["stress_at_dbmax_mpa"] <= values["stress_at_zero_mpa"]:
         fail("stress_at_dbmax_mpa", f"must exceed stress_at_zero_mpa ({values['stress_at_zero_mpa']}): "
                                     "stress grows with deviation")
+    if _max_safe_d_b_mm(values) <= values["lateral_step_mm"] / 2.0:
+        fail("max_p_damage", f"{values['max_p_damage']} allows no deviation beyond half a lateral step "
+                             f"({values['lateral_step_mm'] / 2.0} mm): no pose could be assembled safely")
+

@@ -1,0 +1,191 @@
+"""P(damage) over the O-ring's strength **and** the pose's measurement uncertainty (SPEC §4).
+
+The scan measures the offset ``o`` and the tilt ``τ`` with errors ``(ε, η) ~ N(0, C)``, ``C`` the
+pose's 4×4 covariance. The planned corrections are applied open loop — the actuator moves the
+inner part by the planned lateral steps along the *measured* offset direction ``u`` — so at a
+step whose planned lateral offset is ``y`` the true lateral vector is ``y·u + ε`` and the true
+tilt ``τ + η``; the paper's worst case (Eq. 5) there is::
+
+    d_b = |y·u + ε| + lever·|τ + η|
+
+The O-ring meets one strength draw, so given the errors it fails with ``F(stress(max d_b))``
+(``F`` the strength CDF, :mod:`planner.damage`), and the verdict's probability is the mean of
+that over the errors::
+
+    p_damage = E_(ε, η)[ F(stress(max over the engaged steps of d_b)) ]
+
+**How it is integrated**: Monte Carlo over ``(ε, η)`` with a fixed seed — :data:`MC_SAMPLES`
+antithetic draws, the same for every candidate path, so candidates are ranked on equal terms and
+the same input gives the same bytes — with the strength integrated exactly (``F``), not sampled.
+Only the extremes of the engaged offsets matter: ``max_i |y_i + ε_u|`` is
+``max(y_max + ε_u, −y_min − ε_u)``, so a draw costs the same for any path length. Where the model
+is linear — every engaged offset on one side, far from zero, compared with ``σ`` — the integral is
+``Φ((stress(peak) − μ)/√(σ_s² + (s1·σ(d_b))²))``; the tests hold the Monte Carlo to that, and to
+a direct 1-D quadrature where the fold at ``y = 0`` makes it non-linear.
+
+With zero uncertainty the draws are all zero and ``p_damage`` is exactly the strength-only value.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from functools import lru_cache
+
+import numpy as np
+
+from metrology.io import InputError
+
+#: Draws of the measurement error (antithetic pairs): the estimate's standard error is then
+#: ≲ 1 % of P(damage) at the σ a scan gives (docs/verdict.md).
+MC_SAMPLES = 16_384
+#: Seed of those draws: fixed, so a verdict is reproducible byte for byte.
+MC_SEED = 20_240_917
+#: Order of the local frame the covariance is carried in.
+LOCAL_LAYOUT = ("offset along u (mm)", "offset across u (mm)", "tilt along t", "tilt across t")
+
+
+@dataclass(frozen=True)
+class PoseUncertainty:
+    """The measurement covariance of a pose, in the frame of its own deviation plane.
+
+    Attributes
+    ----------
+    covariance : (4, 4) tuple of tuple of float
+        Of (offset along ``u``, offset across ``u`` in mm; tilt along ``t``, tilt across ``t``,
+        dimensionless), where ``u`` is the measured offset's direction and ``t`` the measured
+        tilt's (``u`` where the tilt is zero). Symmetric, positive semi-definite.
+    source : str
+        Where it came from: ``"pose.json covariance"``, ``"--sigma-d-a-mm/--sigma-theta-deg"``
+        or ``"none"``.
+    """
+
+    covariance: tuple[tuple[float, ...], ...]
+    source: str
+
+    @classmethod
+    def none(cls) -> "PoseUncertainty":
+        """A pose known exactly: P(damage) over the strength alone."""
+        return cls(tuple((0.0,) * 4 for _ in range(4)), "none")
+
+    @classmethod
+    def from_sigmas(cls, sigma_d_a_mm: float, sigma_theta_deg: float, theta_deg: float,
+                    source: str = "--sigma-d-a-mm/--sigma-theta-deg") -> "PoseUncertainty":
+        """Independent errors of a pose typed by hand: ``d_a`` (mm) along ``u``, ``θ`` (deg).
+
+        The tilt's error enters as ``δ sin θ = cos θ · δθ``, along the tilt; nothing is known
+        across ``u`` or ``t``, so those errors are zero.
+        """
+        for name, value in (("sigma_d_a_mm", sigma_d_a_mm), ("sigma_theta_deg", sigma_theta_deg)):
+            if not (math.isfinite(value) and value >= 0.0):
+                raise InputError(f"{name}: must be a finite number ≥ 0, got {value}")
+        sigma_sin = math.cos(math.radians(theta_deg)) * math.radians(sigma_theta_deg)
+        matrix = np.diag([sigma_d_a_mm ** 2, 0.0, sigma_sin ** 2, 0.0])
+        return cls(_as_tuple(matrix), source)
+
+    @classmethod
+    def from_pose_covariance(cls, covariance, direction_deg: float, tilt,
+                             source: str = "pose.json covariance") -> "PoseUncertainty":
+        """Rotate pose.json's assembly-frame covariance into the deviation plane's frame.
+
+        Parameters
+        ----------
+        covariance : (4, 4) float
+            Of (offset x mm, offset y mm, tilt x, tilt y), assembly frame (SPEC §3).
+        direction_deg : float, deg
+            The measured offset's direction ``u`` (pose.json ``direction_deg``).
+        tilt : (2,) float
+            The measured tilt vector; its direction is ``t`` (``u`` where it is zero).
+        """
+        phi = math.radians(direction_deg)
+        u = np.array([math.cos(phi), math.sin(phi)])
+        tilt = np.asarray(tilt, dtype=np.float64)
+        norm = float(np.linalg.norm(tilt))
+        t = tilt / norm if norm > 0.0 else u
+        rotation = np.zeros((4, 4))
+        rotation[0, :2], rotation[1, :2] = u, (-u[1], u[0])
+        rotation[2, 2:], rotation[3, 2:] = t, (-t[1], t[0])
+        matrix = rotation @ np.asarray(covariance, dtype=np.float64) @ rotation.T
+        return cls(_as_tuple(0.5 * (matrix + matrix.T)), source)
+
+    @property
+    def is_zero(self) -> bool:
+        """No measurement error at all."""
+        return not np.any(np.asarray(self.covariance))
+
+    def sigma_d_b_mm(self, lever_mm: float) -> float:
+        """First-order σ of the measured ``d_b = d_a + lever·sin θ`` (mm): ``√(gᵀCg)``, g = (1, 0, lever, 0)."""
+        g = np.array([1.0, 0.0, lever_mm, 0.0])
+        return math.sqrt(max(float(g @ np.asarray(self.covariance) @ g), 0.0))
+
+    def errors(self, n_samples: int = MC_SAMPLES, seed: int = MC_SEED) -> np.ndarray:
+        """Draws of the measurement error, ``(n_samples, 4)`` in :data:`LOCAL_LAYOUT` order (mm, mm, 1, 1).
+
+        Antithetic: the second half is the first half negated. One zero row when the pose is exact.
+        """
+        if self.is_zero:
+            return np.zeros((1, 4))
+        values, vectors = np.linalg.eigh(np.asarray(self.covariance))
+        factor = vectors * np.sqrt(np.clip(values, 0.0, None))
+        return _standard_normal_pairs(int(n_samples), int(seed)) @ factor.T
+
+
+@dataclass(frozen=True)
+class DamageEstimate:
+    """P(damage) of one path over strength and measurement error, with its Monte Carlo error.
+
+    Attributes
+    ----------
+    p_damage : float
+        The mean over the error draws of the strength CDF at the path's peak stress.
+    stderr : float
+        Standard error of that mean (0 when the pose is exact or the path never engages).
+    """
+
+    p_damage: float
+    stderr: float
+
+
+def path_p_damage(engaged_lateral_mm, tilt_mm: float, lever_mm: float, damage, errors: np.ndarray) -> DamageEstimate:
+    """P(damage) of a path from its engaged states' planned offsets, over the measurement errors.
+
+    Parameters
+    ----------
+    engaged_lateral_mm : (m,) float, mm
+        Planned signed lateral offsets ``y`` of the engaged states (measured pose + corrections).
+    tilt_mm : float, mm
+        The measured tilt term ``lever·sin θ``.
+    lever_mm : float, mm
+    damage : DamageModel
+    errors : (n, 4) float
+        From :meth:`PoseUncertainty.errors` (antithetic halves when n > 1).
+
+    Returns
+    -------
+    DamageEstimate
+    """
+    lateral = np.asarray(engaged_lateral_mm, dtype=np.float64).reshape(-1)
+    if lateral.size == 0:
+        return DamageEstimate(0.0, 0.0)
+    along, across, tilt_along, tilt_across = (errors[:, k] for k in range(4))
+    reach = np.maximum(lateral.max() + along, -(lateral.min() + along))
+    peak = np.hypot(reach, across) + np.hypot(tilt_mm + lever_mm * tilt_along, lever_mm * tilt_across)
+    p = np.asarray(damage.p_damage(peak), dtype=np.float64)
+    if p.size == 1:
+        return DamageEstimate(float(p[0]), 0.0)
+    half = p.size // 2
+    pair_means = 0.5 * (p[:half] + p[half:2 * half])
+    return DamageEstimate(float(p.mean()), float(pair_means.std(ddof=1) / math.sqrt(half)))
+
+
+@lru_cache(maxsize=4)
+def _standard_normal_pairs(n_samples: int, seed: int) -> np.ndarray:
+    """``(n, 4)`` standard normals, antithetic (rows ``n/2:`` negate rows ``:n/2``); read-only."""
+    half = np.random.default_rng(seed).standard_normal((max(n_samples // 2, 1), 4))
+    draws = np.concatenate([half, -half])
+    draws.setflags(write=False)
+    return draws
+
+
+def _as_tuple(matrix: np.ndarray) -> tuple[tuple[float, ...], ...]:
+    return tuple(tuple(float(v) for v in row) for row in matrix)
