@@ -373,16 +373,19 @@ def train(algo, output, total_env_steps, log_csv, plot_path, dueling, device, pr
 @click.option("--out", "out_dir", type=click.Path(file_okay=False), default="evaluation", show_default=True, help="Folder for report.md and PNGs.")
 @click.option("--n-random", type=click.IntRange(min=1), default=10_000, show_default=True, help="Random in-range poses to evaluate.")
 @click.option("--curves", multiple=True, type=click.Path(dir_okay=False), help="Training log CSVs to plot (repeatable).")
+@click.option("--pose", "measurement_pose", type=click.Path(dir_okay=False), default=None,
+              help="pose.json whose covariance is the measurement noise (default: samples/pose.json).")
 @profile_option
 @seed_option
-def evaluate(policy_path, out_dir, n_random, curves, profile_path, seed) -> None:
+def evaluate(policy_path, out_dir, n_random, curves, measurement_pose, profile_path, seed) -> None:
     """Evaluate a policy: success rate, the paper's Tables 2–3, path length vs the oracle, robustness."""
     from planner.evaluate import evaluate as run_evaluation
     from planner.policy import load_policy
 
     profile = _load_profile(profile_path)
     policy = load_policy(policy_path, profile=profile)
-    report = run_evaluation(policy, profile, n_random=n_random, seed=seed, out_dir=out_dir, curve_logs=list(curves))
+    report = run_evaluation(policy, profile, n_random=n_random, seed=seed, out_dir=out_dir, curve_logs=list(curves),
+                            measurement_pose=measurement_pose)
     click.echo(str(report))
 
 

@@ -79,7 +79,8 @@ def infeasibility(d_a_mm: float, theta_deg: float, profile: DeviceProfile,
             f"may leave uncorrected) = {floor:.4f} mm exceeds d_bmax {profile.d_bmax_mm:g} mm")
     damage = DamageModel.from_profile(profile) if damage is None else damage
     p_floor = float(damage.p_damage(floor))
-    if p_floor > profile.max_p_damage:
+    # The floor is compared a hair (LENGTH_TOLERANCE_MM) low, so the limit tilt itself is feasible.
+    if float(damage.p_damage(floor - LENGTH_TOLERANCE_MM)) > profile.max_p_damage:
         return TILT_BEYOND_MAX_P_DAMAGE, (
             f"tilt: the best path any actuator step allows (d·sin θ {tilt:.4f} mm + half a step {half_step:g} mm "
             f"= {floor:.4f} mm) carries P(damage) {100 * p_floor:.2f}% > max_p_damage "

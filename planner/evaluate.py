@@ -8,6 +8,9 @@
 * Table 2: the 20 Table 1 poses planned with :func:`planner.policy.plan`, beside the paper's
   maximum deviations (poses 1–9);
 * Table 3 as a Monte Carlo: direct vs planned assembly under the damage model, fraction damaged;
+* Table 3 again with the metrology's own σ (a pose.json's covariance) as measurement noise: what
+  the verdict calls SAFE, and how many of those really damage, with and without the scan's σ in
+  P(damage); and P(damage) against σ(d_b) for Table 1's pose 1 (where a rescan pays);
 * path length against the exact oracle;
 * the same under actuator and measurement noise (the environment's options);
 * training curves (DQN vs DDQN, paper Fig. 17) from log CSVs, when given.
@@ -46,6 +49,36 @@ ACTUATOR_NOISE_MM = 0.001
 MEASUREMENT_NOISE = {"d_a_mm": 0.003, "theta_deg": 0.003}
 #: Poses the (slower, exact) oracle is compared on.
 ORACLE_POSES = 300
+#: Assemblies of the measurement-noise Table 3 (each costs one P(damage) integral).
+MEASUREMENT_TABLE3_POSES = 2000
+#: σ(d_b) grid (mm) of the P(damage)-against-σ figure.
+SIGMA_D_B_GRID_MM = tuple(np.round(np.linspace(0.0, 0.04, 17), 6))
+
+
+def default_measurement_pose() -> Path:
+    """The repository's ``samples/pose.json``: the metrology's own fit of the nominal pair."""
+    return Path(__file__).resolve().parents[1] / "samples" / "pose.json"
+
+
+def measurement_uncertainty(path=None):
+    """The metrology's measurement covariance from a pose.json (:class:`planner.verdict.PoseUncertainty`).
+
+    Parameters
+    ----------
+    path : path-like or None
+        A pose.json; None = :func:`default_measurement_pose`.
+
+    Raises
+    ------
+    InputError
+        The file is missing or invalid (:func:`metrology.pose.read_pose`).
+    """
+    from metrology.pose import read_pose
+    from planner.verdict import PoseUncertainty
+
+    record = read_pose(default_measurement_pose() if path is None else path)
+    return PoseUncertainty.from_pose_covariance(record.covariance, record.direction_deg, record.tilt,
+                                                source=f"{Path(record.source).name} covariance")
 
 
 def _log(message: str) -> None:
@@ -88,6 +121,8 @@ class PoseSetResult:
         The poses (mm, deg).
     safe : (n,) bool
         ``check_path(...).safe`` of each greedy path.
+    within_d_bmax : (n,) bool
+        ``check_path(...).within_d_bmax``: seated with every contact step within ``d_bmax``.
     peak_contact_d_b_mm : (n,) float, mm
         Peak engaged deviation (NaN where the path never engaged).
     floor_mm : (n,) float, mm
@@ -95,16 +130,20 @@ class PoseSetResult:
     n_moves : (n,) int
         Path lengths.
     p_damage : (n,) float
-        The damage model's probability for each path.
+        The damage model's probability for each path (strength only: the poses are exact here).
+    engaged_lateral_mm : (n, 2) float, mm
+        Smallest and largest planned offset over each path's engaged states (NaN if never engaged).
     """
 
     d_a_mm: np.ndarray
     theta_deg: np.ndarray
     safe: np.ndarray
+    within_d_bmax: np.ndarray
     peak_contact_d_b_mm: np.ndarray
     floor_mm: np.ndarray
     n_moves: np.ndarray
     p_damage: np.ndarray
+    engaged_lateral_mm: np.ndarray
 
     @property
     def success_rate(self) -> float:
@@ -131,18 +170,27 @@ def verify_greedy(policy, profile, d_a_mm, theta_deg) -> PoseSetResult:
     batch = greedy_rollout(policy.net, profile, d_a, theta)
     damage = DamageModel.from_profile(profile)
     safe = np.zeros(d_a.size, dtype=bool)
+    within = np.zeros(d_a.size, dtype=bool)
     peak = np.full(d_a.size, np.nan)
     p_damage = np.zeros(d_a.size)
+    engaged = np.full((d_a.size, 2), np.nan)
     for i in range(d_a.size):
         path = rollout(batch.action_sequence(i), StartPose(float(d_a[i]), float(theta[i])), profile,
                        planner=policy.name)
         verdict = check_path(path, profile, damage=damage)
-        safe[i] = verdict.safe
+        safe[i], within[i] = verdict.safe, verdict.within_d_bmax
         peak[i] = np.nan if verdict.max_contact_d_b_mm is None else verdict.max_contact_d_b_mm
         p_damage[i] = verdict.p_damage
-    return PoseSetResult(d_a_mm=d_a, theta_deg=theta, safe=safe, peak_contact_d_b_mm=peak,
+        engaged[i] = _engaged_extremes(path)
+    return PoseSetResult(d_a_mm=d_a, theta_deg=theta, safe=safe, within_d_bmax=within, peak_contact_d_b_mm=peak,
                          floor_mm=np.asarray(tilt_term_mm(theta, profile), dtype=float),
-                         n_moves=batch.n_moves.copy(), p_damage=p_damage)
+                         n_moves=batch.n_moves.copy(), p_damage=p_damage, engaged_lateral_mm=engaged)
+
+
+def _engaged_extremes(path) -> tuple[float, float]:
+    """(min, max) planned offset (mm) over a path's engaged states; NaN, NaN if none is engaged."""
+    lateral = [s.lateral_mm for s in path.states if s.stage != "approach"]
+    return (min(lateral), max(lateral)) if lateral else (np.nan, np.nan)
 
 
 def verify_planned(policy, profile, d_a_mm, theta_deg, *, seed: int = 0) -> PoseSetResult:
@@ -160,16 +208,19 @@ def verify_planned(policy, profile, d_a_mm, theta_deg, *, seed: int = 0) -> Pose
     greedy = verify_greedy(policy, profile, d_a_mm, theta_deg)
     safe, peak = greedy.safe.copy(), greedy.peak_contact_d_b_mm.copy()
     n_moves, p_damage = greedy.n_moves.copy(), greedy.p_damage.copy()
+    engaged, within = greedy.engaged_lateral_mm.copy(), greedy.within_d_bmax.copy()
     near = safe & (peak <= greedy.floor_mm + profile.lateral_step_mm + 1e-9)
     for i in np.flatnonzero(~near):
         result = plan(float(greedy.d_a_mm[i]), float(greedy.theta_deg[i]), profile=profile, policy=policy,
                       seed=seed)
         verdict = check_path(result.path, profile)  # the checker, not the planner's own claim
-        safe[i] = verdict.safe
+        safe[i], within[i] = verdict.safe, verdict.within_d_bmax
         peak[i] = np.nan if verdict.max_contact_d_b_mm is None else verdict.max_contact_d_b_mm
         n_moves[i], p_damage[i] = verdict.n_steps, verdict.p_damage
-    return PoseSetResult(d_a_mm=greedy.d_a_mm, theta_deg=greedy.theta_deg, safe=safe, peak_contact_d_b_mm=peak,
-                         floor_mm=greedy.floor_mm, n_moves=n_moves, p_damage=p_damage)
+        engaged[i] = _engaged_extremes(result.path)
+    return PoseSetResult(d_a_mm=greedy.d_a_mm, theta_deg=greedy.theta_deg, safe=safe, within_d_bmax=within,
+                         peak_contact_d_b_mm=peak,
+                         floor_mm=greedy.floor_mm, n_moves=n_moves, p_damage=p_damage, engaged_lateral_mm=engaged)
 
 
 def _random_poses(rng: np.random.Generator, n: int, d_a_max_mm: float, theta_max_deg: float):
@@ -203,8 +254,91 @@ def _noisy_success(policy, profile, d_a, theta, env_options: dict) -> tuple[floa
     return float(np.mean(batch.safe)), float(np.nanmedian(batch.peak_contact_d_b_mm))
 
 
+def _measurement_table3(profile, measured: PoseSetResult, uncertainty, rng: np.random.Generator) -> list[str]:
+    """Report lines: direct vs planned when the measured pose is off by the scan's own error.
+
+    Each assembly draws one measurement error (the truth differs from the measured pose by it)
+    and one O-ring strength; the path is the one planned for the measured pose. A verdict that
+    ignores σ (strength only) is set beside the one over σ: what each calls SAFE, and how many of
+    those really damage.
+    """
+    from planner.damage import DamageModel
+    from planner.env import tilt_term_mm
+    from planner.profile import LENGTH_TOLERANCE_MM
+    from planner.verdict import path_p_damage, true_peak_d_b_mm
+
+    _log("Table 3 under the metrology's measurement noise")
+    damage = DamageModel.from_profile(profile)
+    count = min(MEASUREMENT_TABLE3_POSES, measured.d_a_mm.size)
+    d_a, extremes = measured.d_a_mm[:count], measured.engaged_lateral_mm[:count]
+    tilt = np.asarray(tilt_term_mm(measured.theta_deg[:count], profile), dtype=float)
+    truth_error = rng.standard_normal((count, 4)) @ uncertainty.factor().T
+    strength_draw = rng.random(count)
+    draws = uncertainty.errors()
+    rows = []
+    direct_within = d_a + tilt <= profile.d_bmax_mm + LENGTH_TOLERANCE_MM  # direct insertion keeps y = d_a
+    planned_within = measured.within_d_bmax[:count]
+    for label, lo, hi, within in (("direct", d_a, d_a, direct_within),
+                                  ("planned (`plan()`)", extremes[:, 0], extremes[:, 1], planned_within)):
+        true_peak = true_peak_d_b_mm(lo, hi, tilt, profile.lever_mm, truth_error)
+        damaged = strength_draw < np.asarray(damage.p_damage(true_peak), dtype=float)
+        strength_only = np.asarray(damage.p_damage(np.maximum(np.abs(lo), np.abs(hi)) + tilt), dtype=float)
+        over_sigma = np.array([path_p_damage([lo[i], hi[i]], tilt[i], profile.lever_mm, damage, draws).p_damage
+                               for i in range(count)])
+        called_naive = within & (strength_only <= profile.max_p_damage)
+        called = within & (over_sigma <= profile.max_p_damage)
+        rows.append(f"| {label} | {damaged.mean():.4f} | {over_sigma.mean():.4f} | {called_naive.mean():.4f} | "
+                    f"{_fraction(damaged, called_naive)} | {called.mean():.4f} | {_fraction(damaged, called)} |")
+    sigma_d_b = uncertainty.sigma_d_b_mm(profile.lever_mm)
+    return ["## Table 3 under the metrology's measurement noise", "",
+            f"{count} of those poses, each now the *measured* pose of an assembly whose true pose differs by "
+            f"one draw of the measurement error ({uncertainty.source}: σ(d_b) {1000 * sigma_d_b:.2f} µm), "
+            "and one O-ring strength draw; the path is planned on the measured pose and applied open loop. "
+            f"\"Called SAFE\" is the verdict at max_p_damage {profile.max_p_damage:g}: within d_bmax and "
+            "P(damage) over the strength only, or over the strength and the scan's σ (what `oring plan` does).", "",
+            "| method | fraction damaged (MC, true pose) | mean P(damage) over σ | called SAFE, strength only | "
+            "damaged among those | called SAFE, over σ | damaged among those |",
+            "|---|---|---|---|---|---|---|", *rows, ""]
+
+
+def _fraction(damaged: np.ndarray, called: np.ndarray) -> str:
+    return f"{damaged[called].mean():.4f}" if called.any() else "—"
+
+
+def _sigma_figure(policy, profile, pose1, uncertainty, out: Path, seed: int) -> list[str]:
+    """P(damage) of Table 1's pose 1, planned at each σ(d_b) of the scan's error shape; report lines."""
+    from planner.plot import plot_p_damage_vs_sigma
+    from planner.policy import plan
+    from planner.verdict import PoseUncertainty
+
+    number, d_a, theta = pose1
+    _log(f"P(damage) against σ(d_b), Table 1 pose {number}")
+    scan_sigma = uncertainty.sigma_d_b_mm(profile.lever_mm)
+    planned, direct = [], []
+    for sigma in SIGMA_D_B_GRID_MM:
+        scaled = PoseUncertainty.none() if sigma == 0.0 else uncertainty.scaled_to(float(sigma), profile.lever_mm)
+        document = plan(d_a, theta, profile=profile, policy=policy, seed=seed, uncertainty=scaled).document
+        planned.append(document["summary"]["p_damage"])
+        direct.append(document["direct"]["p_damage"])
+    planned = np.array(planned)
+    name = "p_damage_vs_sigma_table1_pose1.png"
+    plot_p_damage_vs_sigma(SIGMA_D_B_GRID_MM, {"planned": planned, "direct": np.array(direct)}, out / name,
+                           max_p_damage=profile.max_p_damage, scan_sigma_d_b_mm=scan_sigma,
+                           title=f"Table 1 pose {number}: d_a {d_a:g} mm, θ {theta:g}°")
+    above = [s for s, p in zip(SIGMA_D_B_GRID_MM, planned) if p > profile.max_p_damage]
+    where = (f"above max_p_damage {profile.max_p_damage:g} from σ(d_b) = {1000 * above[0]:.1f} µm on: "
+             "rescan there" if above else "within max_p_damage over the whole grid")
+    table = ["| σ(d_b) µm | " + " | ".join(f"{1000 * s:.1f}" for s in SIGMA_D_B_GRID_MM) + " |",
+             "|---|" + "---|" * len(SIGMA_D_B_GRID_MM),
+             "| P(damage) planned | " + " | ".join(f"{p:.4f}" for p in planned) + " |"]
+    return [f"## P(damage) against σ(d_b) — Table 1 pose {number}", "",
+            f"The scan's error shape ({uncertainty.source}) scaled to each σ(d_b), re-planned at each; "
+            f"the scan's own σ(d_b) is {1000 * scan_sigma:.2f} µm. The planned path's P(damage) is {where}.", "",
+            *table, "", f"![P(damage) vs σ]({name})", ""]
+
+
 def evaluate(policy, profile, *, n_random: int = 10_000, seed: int = 0, out_dir="evaluation",
-             curve_logs: Sequence = (), table1_csv=None) -> Path:
+             curve_logs: Sequence = (), table1_csv=None, measurement_pose=None) -> Path:
     """Evaluate a policy and write ``report.md`` and PNGs into ``out_dir``.
 
     Parameters
@@ -222,6 +356,10 @@ def evaluate(policy, profile, *, n_random: int = 10_000, seed: int = 0, out_dir=
         Training log CSVs to plot (file stem = curve name; e.g. DQN and DDQN logs for Fig. 17).
     table1_csv : path-like, optional
         Table 1 poses (default :func:`table1_poses`).
+    measurement_pose : path-like, optional
+        pose.json whose covariance is the measurement noise of the second Table 3 and the σ
+        figure; default :func:`default_measurement_pose` (those sections are skipped, with a
+        note, when that default file is missing or invalid; a file given here must be valid).
 
     Returns
     -------
@@ -315,6 +453,18 @@ def evaluate(policy, profile, *, n_random: int = 10_000, seed: int = 0, out_dir=
                    out / "peak_d_b_direct_vs_planned.png", xlabel="peak contact d_b (mm)",
                    vline=profile.d_bmax_mm, vline_label="d_bmax")
     lines += ["![peak d_b](peak_d_b_direct_vs_planned.png)", ""]
+
+    # --- 3b. Table 3 under the metrology's own measurement noise, and P(damage) vs σ --------
+    try:
+        uncertainty = measurement_uncertainty(measurement_pose)
+    except InputError as err:
+        if measurement_pose is not None:
+            raise
+        _log(f"measurement-noise Table 3 skipped: {err}")
+        lines += ["## Table 3 under measurement noise — skipped", "", f"No valid sample pose: {err}", ""]
+    else:
+        lines += _measurement_table3(profile, measured, uncertainty, rng)
+        lines += _sigma_figure(policy, profile, table1_poses(table1_csv)[0], uncertainty, out, seed)
 
     # --- 4. path length vs the oracle ------------------------------------------------------
     _log(f"oracle on {ORACLE_POSES} poses")

@@ -11,7 +11,7 @@ from typing import Mapping, Sequence
 
 import numpy as np
 
-__all__ = ["plot_path", "plot_training", "plot_histogram"]
+__all__ = ["plot_path", "plot_training", "plot_histogram", "plot_p_damage_vs_sigma"]
 
 
 def _pyplot():
@@ -173,6 +173,45 @@ def plot_histogram(values: Mapping[str, np.ndarray], out_png, *, xlabel: str,
     axis.set_xlabel(xlabel)
     axis.set_ylabel("poses")
     axis.legend(fontsize=8)
+    fig.tight_layout()
+    _save(fig, out_png)
+    plt.close(fig)
+
+
+def plot_p_damage_vs_sigma(sigma_d_b_mm, curves: Mapping[str, np.ndarray], out_png, *, max_p_damage: float,
+                           scan_sigma_d_b_mm: float | None = None, title: str | None = None) -> None:
+    """P(damage) of a planned path against the scan's σ(d_b): where a rescan pays.
+
+    Parameters
+    ----------
+    sigma_d_b_mm : (k,) float, mm
+        Measurement standard errors of ``d_b`` (x axis).
+    curves : mapping of str to (k,) float
+        P(damage) at each σ, one curve per label (e.g. the planned path, direct insertion).
+    out_png : path-like
+    max_p_damage : float
+        The profile's limit, drawn as a horizontal line: above it the verdict is "rescan".
+    scan_sigma_d_b_mm : float, optional
+        The metrology's own σ(d_b), marked as a vertical line.
+    title : str, optional
+    """
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(6.4, 4.2))
+    sigma_um = 1000.0 * np.asarray(sigma_d_b_mm, dtype=float)
+    for label, values in curves.items():
+        ax.semilogy(sigma_um, np.clip(np.asarray(values, dtype=float), 1e-6, 1.0), marker="o", ms=3, label=label)
+    ax.axhline(max_p_damage, color="tab:red", ls="--", lw=1, label=f"max_p_damage {max_p_damage:g}")
+    if scan_sigma_d_b_mm is not None:
+        ax.axvline(1000.0 * scan_sigma_d_b_mm, color="grey", ls=":", lw=1,
+                   label=f"the scan's σ(d_b) {1000.0 * scan_sigma_d_b_mm:.1f} µm")
+    ax.set_xlabel("σ(d_b) of the measured pose (µm)")
+    ax.set_ylabel("P(damage)")
+    positive = [v for values in curves.values() for v in np.asarray(values, dtype=float) if v > 0.0]
+    ax.set_ylim(max(1e-6, 0.3 * min(positive + [max_p_damage])), 1.5)
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(fontsize=8)
+    if title:
+        ax.set_title(title, fontsize=10)
     fig.tight_layout()
     _save(fig, out_png)
     plt.close(fig)

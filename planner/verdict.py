@@ -125,9 +125,20 @@ class PoseUncertainty:
         """
         if self.is_zero:
             return np.zeros((1, 4))
+        return _standard_normal_pairs(int(n_samples), int(seed)) @ self.factor().T
+
+    def factor(self) -> np.ndarray:
+        """``A`` (4, 4) with ``A·Aᵀ = covariance``: ``z @ A.T`` turns standard normals into errors."""
         values, vectors = np.linalg.eigh(np.asarray(self.covariance))
-        factor = vectors * np.sqrt(np.clip(values, 0.0, None))
-        return _standard_normal_pairs(int(n_samples), int(seed)) @ factor.T
+        return vectors * np.sqrt(np.clip(values, 0.0, None))
+
+    def scaled_to(self, sigma_d_b_mm: float, lever_mm: float) -> "PoseUncertainty":
+        """The same error shape with σ(d_b) = ``sigma_d_b_mm`` (a better or worse scan of the same parts)."""
+        now = self.sigma_d_b_mm(lever_mm)
+        if now == 0.0:
+            raise InputError("sigma_d_b_mm: cannot scale an exact pose's uncertainty")
+        factor = (sigma_d_b_mm / now) ** 2
+        return PoseUncertainty(_as_tuple(np.asarray(self.covariance) * factor), self.source)
 
 
 @dataclass(frozen=True)
@@ -167,15 +178,36 @@ def path_p_damage(engaged_lateral_mm, tilt_mm: float, lever_mm: float, damage, e
     lateral = np.asarray(engaged_lateral_mm, dtype=np.float64).reshape(-1)
     if lateral.size == 0:
         return DamageEstimate(0.0, 0.0)
-    along, across, tilt_along, tilt_across = (errors[:, k] for k in range(4))
-    reach = np.maximum(lateral.max() + along, -(lateral.min() + along))
-    peak = np.hypot(reach, across) + np.hypot(tilt_mm + lever_mm * tilt_along, lever_mm * tilt_across)
+    peak = true_peak_d_b_mm(lateral.min(), lateral.max(), tilt_mm, lever_mm, errors)
     p = np.asarray(damage.p_damage(peak), dtype=np.float64)
     if p.size == 1:
         return DamageEstimate(float(p[0]), 0.0)
     half = p.size // 2
     pair_means = 0.5 * (p[:half] + p[half:2 * half])
     return DamageEstimate(float(p.mean()), float(pair_means.std(ddof=1) / math.sqrt(half)))
+
+
+def true_peak_d_b_mm(lateral_min_mm, lateral_max_mm, tilt_mm, lever_mm: float, errors: np.ndarray) -> np.ndarray:
+    """Peak contact ``d_b`` (mm) the parts really see when the pose was measured with ``errors``.
+
+    Parameters
+    ----------
+    lateral_min_mm, lateral_max_mm : float or (n,) float, mm
+        Extremes of the planned offsets over the engaged states.
+    tilt_mm : float or (n,) float, mm
+        The measured ``lever·sin θ``.
+    lever_mm : float, mm
+    errors : (n, 4) float
+        Measurement errors in :data:`LOCAL_LAYOUT` order.
+
+    Returns
+    -------
+    (n,) float, mm
+        ``max_i |y_i·u + ε| + lever·|τ + η|``: the worst engaged offset is at one of the two extremes.
+    """
+    along, across, tilt_along, tilt_across = (errors[:, k] for k in range(4))
+    reach = np.maximum(lateral_max_mm + along, -(lateral_min_mm + along))
+    return np.hypot(reach, across) + np.hypot(tilt_mm + lever_mm * tilt_along, lever_mm * tilt_across)
 
 
 @lru_cache(maxsize=4)

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from planner.baselines import DirectPlanner, OraclePlanner, Planner, plan_path
-from planner.check import OFFSET_BEYOND_CAPTURE, TILT_BEYOND_D_BMAX, NoSafePathError, check_path
+from planner.check import OFFSET_BEYOND_CAPTURE, TILT_AND_HALF_STEP_BEYOND_D_BMAX, NoSafePathError, check_path
 from planner.env import ACTIONS, AXIAL_ACTION, CONTACT, DAMAGE, OUT_OF_RANGE, SEAT_REACHED, step_rule, tilt_term_mm
 from planner.profile import DeviceProfile, load_profile
 
@@ -16,7 +16,7 @@ TABLE1 = [(0.149, 0.1), (0.09, 0.05), (0.055, 0.07), (0.068, 0.06), (0.022, 0.02
           (0.035, 0.02), (0.056, 0.06), (0.048, 0.05), (0.038, 0.03), (0.067, 0.07), (0.045, 0.05)]
 # Small enough to enumerate every action sequence: 4 axial moves, 2 of them in contact.
 SMALL = DeviceProfile(**dict(PROFILE.to_dict(), insertion_mm=4.0, axial_step_mm=1.0, capture_range_mm=0.04,
-                             lateral_step_mm=0.01, d_bmax_mm=0.02))
+                             lateral_step_mm=0.01, d_bmax_mm=0.02, max_p_damage=1.0))  # the d_bmax rule
 
 
 def brute_force(d_a_mm, theta_deg, profile, max_len):
@@ -78,4 +78,4 @@ def test_oracle_refuses_infeasible_poses():
     assert err.value.reason == OFFSET_BEYOND_CAPTURE
     with pytest.raises(NoSafePathError) as err:
         OraclePlanner().plan_actions(0.05, 0.14, PROFILE)
-    assert err.value.reason == TILT_BEYOND_D_BMAX
+    assert err.value.reason == TILT_AND_HALF_STEP_BEYOND_D_BMAX  # 0.0977 mm + 0.005 mm > 0.1 mm

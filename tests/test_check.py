@@ -104,8 +104,9 @@ def test_path_document_is_complete_and_byte_stable(oracle_path):
     assert text == document()
     doc = json.loads(text)
     assert doc["schema"] == "oring.path/1"
-    assert set(doc["summary"]) == {"reached", "n_steps", "max_contact_d_b_mm", "max_stress_mpa", "p_damage", "safe"}
-    assert set(doc["direct"]) == {"max_contact_d_b_mm", "p_damage", "safe"}
+    assert set(doc["summary"]) == {"reached", "n_steps", "max_contact_d_b_mm", "max_stress_mpa", "within_d_bmax",
+                                   "p_damage", "p_damage_strength_only", "safe"}
+    assert set(doc["direct"]) == {"max_contact_d_b_mm", "within_d_bmax", "p_damage", "p_damage_strength_only", "safe"}
     assert doc["steps"][0] == {"lateral_mm": 0.09, "depth_mm": 0.0, "d_b_mm": round(0.09 + 40 * 0.000872664515, 6),
                                "stage": "approach"}
     assert len(doc["machine_mm"]) == len(doc["steps"]) - 1 == doc["summary"]["n_steps"]

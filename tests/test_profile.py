@@ -11,12 +11,16 @@ SPEC_DEFAULTS = {
     "inner_radius_mm": 39.8, "outer_radius_mm": 40.0, "lever_mm": 40.0, "insertion_mm": 40.0,
     "contact_start": 0.5, "capture_range_mm": 0.2, "d_bmax_mm": 0.1, "lateral_step_mm": 0.01,
     "axial_step_mm": 1.0, "stress_at_zero_mpa": 2.0, "stress_at_dbmax_mpa": 4.3,
-    "strength_mean_mpa": 4.6, "strength_std_mpa": 0.32,
+    "strength_mean_mpa": 4.6, "strength_std_mpa": 0.32, "max_p_damage": 0.01,
+    # SPEC §6's default is "auto"; only "paper" is implemented, so the shipped profile names it.
+    "contact_model": "paper",
 }
 
 
 def write_profile(tmp_path, values, name="profile.toml"):
-    lines = [f"{key} = {value}" for key, value in values.items()]
+    lines = [f"{key} = {value!r}" if isinstance(value, str) and key == "contact_model" else f"{key} = {value}"
+             for key, value in values.items()]
+    lines = [line.replace("'", '"') for line in lines]
     path = tmp_path / name
     path.write_text("\n".join(lines) + "\n")
     return path
@@ -31,8 +35,38 @@ def test_derived_numbers_follow_the_design():
     assert profile.z_contact_mm == pytest.approx(20.0)
     assert profile.n_axial_moves == 40
     assert profile.n_contact_moves == 20
-    # lever·sin θ_max + step/2 = d_bmax
-    assert 40.0 * math.sin(math.radians(profile.max_feasible_tilt_deg)) + 0.005 == pytest.approx(0.1)
+    # The paper's rule: lever·sin θ_max + step/2 = d_bmax.
+    paper = load_profile("paper")
+    assert 40.0 * math.sin(math.radians(paper.max_feasible_tilt_deg)) + 0.005 == pytest.approx(0.1)
+    # The default's max_p_damage 1 % is reached first: stress(d_b) = μ + σ·Φ⁻¹(0.01) at d_b = 0.0807 mm.
+    from scipy.stats import norm
+    limit = (4.6 + 0.32 * norm.ppf(0.01) - 2.0) / 23.0
+    assert profile.max_safe_d_b_mm == pytest.approx(limit, rel=1e-9)
+    assert 40.0 * math.sin(math.radians(profile.max_feasible_tilt_deg)) + 0.005 == pytest.approx(limit)
+
+
+def test_profile_paper_uses_d_bmax_only():
+    paper, default = load_profile("paper"), load_profile("default")
+    assert paper.max_p_damage == 1.0 and paper.contact_model == "paper"
+    assert paper.max_safe_d_b_mm == paper.d_bmax_mm
+    # Everything else is the default device.
+    assert {k: v for k, v in paper.to_dict().items() if k != "max_p_damage"} == \
+        {k: v for k, v in default.to_dict().items() if k != "max_p_damage"}
+
+
+def test_max_p_damage_and_contact_model_are_optional_in_a_user_profile(tmp_path):
+    values = {k: v for k, v in SPEC_DEFAULTS.items() if k not in ("max_p_damage", "contact_model")}
+    profile = load_profile(write_profile(tmp_path, values))
+    assert profile.max_p_damage == 0.01 and profile.contact_model == "paper"
+    assert load_profile(write_profile(tmp_path, dict(values, max_p_damage=0.05))).max_p_damage == 0.05
+
+
+@pytest.mark.parametrize("model, words", [("vector", "not implemented"), ("auto", "not implemented"),
+                                          ("magic", "expected one of")])
+def test_unimplemented_contact_models_are_refused_clearly(tmp_path, model, words):
+    path = write_profile(tmp_path, dict(SPEC_DEFAULTS, contact_model=model))
+    with pytest.raises(InputError, match=rf"key 'contact_model': .*{words}"):
+        load_profile(path)
 
 
 def test_user_profile_round_trips(tmp_path):
@@ -56,6 +90,10 @@ def test_user_profile_round_trips(tmp_path):
     ({"lateral_step_mm": 0.2, "d_bmax_mm": 0.1}, "lateral_step_mm", "no pose could be assembled"),
     ({"stress_at_dbmax_mpa": 1.0}, "stress_at_dbmax_mpa", "stress grows"),
     ({"strength_std_mpa": "nan"}, "strength_std_mpa", "finite"),
+    ({"max_p_damage": 0.0}, "max_p_damage", "(0, 1]"),
+    ({"max_p_damage": 1.5}, "max_p_damage", "(0, 1]"),
+    ({"max_p_damage": 1e-20}, "max_p_damage", "no pose could be assembled"),
+    ({"contact_model": 3}, "contact_model", "expected a string"),
 ])
 def test_bad_profiles_are_refused_with_file_and_key(tmp_path, change, key, words):
     values = dict(SPEC_DEFAULTS)
