@@ -11,6 +11,7 @@ from pathlib import Path
 import pytest
 
 from conftest import REPO
+from pose_docs import pose_document, write_pose
 
 ORING = [sys.executable, "-c", "import cli; cli.main()"]
 
@@ -95,17 +96,15 @@ def test_usage_error_exit_2():
     (lambda d: d.update(schema="other/1"), "schema"),
 ])
 def test_plan_rejects_bad_pose_with_exit_3(tmp_path, mutation, fragment):
-    pose = {"schema": "oring.pose/1", "d_a_mm": 0.05, "theta_deg": 0.05, "direction_deg": 10.0, "lever_mm": 40.0}
+    pose = pose_document(d_a_mm=0.05, theta_deg=0.05, direction_deg=10.0)
     mutation(pose)
-    path = tmp_path / "pose.json"
-    path.write_text(json.dumps(pose))
-    proc = run("plan", "--from-scan", path, check_exit=3)
+    proc = run("plan", "--from-scan", write_pose(tmp_path, pose), check_exit=3)
     assert_one_clean_error_line(proc, "pose.json", fragment)
 
 
 def test_plan_rejects_nan_pose_with_exit_3(tmp_path):
-    path = tmp_path / "pose.json"
-    path.write_text('{"schema": "oring.pose/1", "d_a_mm": NaN, "theta_deg": 0.05, "direction_deg": 0, "lever_mm": 40}')
+    path = write_pose(tmp_path, dict(pose_document(), d_a_mm=float("nan")))
+    assert "NaN" in path.read_text()
     proc = run("plan", "--from-scan", path, check_exit=3)
     assert_one_clean_error_line(proc, "pose.json", "d_a_mm")
 
