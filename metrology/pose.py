@@ -367,7 +367,7 @@ def check_pose_values(values: dict, *, where: str | None = None) -> dict:
     for field, value in values.items():
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             raise _FieldError(where, field, f"expected a number, got {type(value).__name__} {value!r}")
-        value = float(value)
+        value = _finite_or_nan(value)
         if not math.isfinite(value):
             raise _FieldError(where, field, f"must be finite, got {value}")
         if field.endswith("_mm") and value < 0.0:
@@ -494,12 +494,13 @@ def read_pose(path) -> PoseRecord:
     quality = fields.table("quality")
     credible = quality.get("credible")
     if not isinstance(credible, bool):
-        raise _FieldError(where, "quality.credible", f"expected true or false, got {credible!r}")
+        raise _FieldError(where, "quality.credible", f"expected true or false, got {_short(credible)}")
     warnings = quality.get("warnings")
     if not isinstance(warnings, list) or not all(isinstance(w, str) for w in warnings):
-        raise _FieldError(where, "quality.warnings", f"expected a list of strings, got {warnings!r}")
+        raise _FieldError(where, "quality.warnings", f"expected a list of strings, got {_short(warnings)}")
     if not credible:
-        raise InputError(f"{where}: pose was not measured credibly: {'; '.join(warnings) or 'no reason given'}")
+        reasons = " ".join("; ".join(warnings).split())  # one line, whatever the warnings hold
+        raise InputError(f"{where}: pose was not measured credibly: {reasons or 'no reason given'}")
 
     sigma = fields.table("sigma")
     scalars = {"d_a_mm": fields.number(document, "d_a_mm") * mm, "theta_deg": fields.number(document, "theta_deg") * deg,
@@ -559,13 +560,13 @@ class _PoseFields:
     def text(self, container: dict, name: str) -> str:
         value = self._get(container, name)
         if not isinstance(value, str):
-            raise _FieldError(self.where, name, f"expected a string, got {value!r}")
+            raise _FieldError(self.where, name, f"expected a string, got {_short(value)}")
         return value
 
     def number(self, container: dict, name: str) -> float:
         value = self._get(container, name)
-        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-            raise _FieldError(self.where, name, f"must be a finite number, got {value!r}")
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(_finite_or_nan(value)):
+            raise _FieldError(self.where, name, f"must be a finite number, got {_short(value)}")
         return float(value)
 
     def vector(self, container: dict, name: str, length: int) -> np.ndarray:
@@ -573,10 +574,10 @@ class _PoseFields:
 
     def vector_of(self, value, name: str, length: int) -> np.ndarray:
         if not isinstance(value, list) or len(value) != length:
-            raise _FieldError(self.where, name, f"expected a list of {length} numbers, got {value!r}")
+            raise _FieldError(self.where, name, f"expected a list of {length} numbers, got {_short(value)}")
         for i, item in enumerate(value):
-            if isinstance(item, bool) or not isinstance(item, (int, float)) or not math.isfinite(item):
-                raise _FieldError(self.where, f"{name}[{i}]", f"must be a finite number, got {item!r}")
+            if isinstance(item, bool) or not isinstance(item, (int, float)) or not math.isfinite(_finite_or_nan(item)):
+                raise _FieldError(self.where, f"{name}[{i}]", f"must be a finite number, got {_short(item)}")
         return np.array(value, dtype=np.float64)
 
 
@@ -587,7 +588,10 @@ def _pose_covariance(fields: _PoseFields, mm: float) -> np.ndarray:
         raise _FieldError(fields.where, "covariance", f"expected 4 rows of 4 numbers ({', '.join(POSE_COVARIANCE_LAYOUT)})")
     matrix = np.stack([fields.vector_of(row, f"covariance[{i}]", 4) for i, row in enumerate(rows)])
     scale = np.array([mm, mm, 1.0, 1.0])
-    matrix = matrix * np.outer(scale, scale)
+    with np.errstate(over="ignore", invalid="ignore"):
+        matrix = matrix * np.outer(scale, scale)
+        if not np.all(np.isfinite(matrix)) or np.abs(matrix).max() > 1e150:
+            raise _FieldError(fields.where, "covariance", "holds values too large to be a measurement's variances")
     tolerance = POSE_COVARIANCE_TOLERANCE * max(float(np.abs(np.diag(matrix)).max()), 1e-300)
     if np.abs(matrix - matrix.T).max() > tolerance:
         raise _FieldError(fields.where, "covariance", "is not symmetric")
@@ -595,6 +599,20 @@ def _pose_covariance(fields: _PoseFields, mm: float) -> np.ndarray:
     if lowest < -tolerance:
         raise _FieldError(fields.where, "covariance", f"is not positive semi-definite (eigenvalue {lowest:.3g})")
     return 0.5 * (matrix + matrix.T)
+
+
+def _finite_or_nan(value) -> float:
+    """``float(value)``, or NaN for an integer too large for a float (JSON allows 1e400 as an int)."""
+    try:
+        return float(value)
+    except OverflowError:
+        return math.nan
+
+
+def _short(value) -> str:
+    """``repr(value)``, cut to one readable line."""
+    text = repr(value)
+    return text if len(text) <= 60 else text[:57] + "..."
 
 
 def _check_pose_consistency(pose: dict, offset: np.ndarray, tilt: np.ndarray, where: str) -> None:

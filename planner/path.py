@@ -14,6 +14,7 @@ from typing import TYPE_CHECKING, Any, Mapping, Sequence
 import numpy as np
 
 from metrology.io import InputError
+from metrology.pose import check_pose_values
 from planner.env import ACTIONS, STAGES, lateral_mm, depth_mm, deviation_mm, stage_code, step_rule, tilt_term_mm
 from planner.profile import DeviceProfile
 
@@ -37,7 +38,7 @@ class StartPose:
     d_a_mm : float, mm
         Lateral offset in the mating plane (Eq. 4), ≥ 0.
     theta_deg : float, deg
-        Tilt between the axes, ≥ 0.
+        Tilt between the axes, in [0, 90).
     direction_deg : float, deg
         Direction of the offset in the assembly frame (angle from x toward y); it orients
         the deviation plane for machine moves.
@@ -48,14 +49,8 @@ class StartPose:
     direction_deg: float = 0.0
 
     def __post_init__(self) -> None:
-        for name in ("d_a_mm", "theta_deg", "direction_deg"):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-                raise InputError(f"{name}: must be a finite number, got {value!r}")
-        if self.d_a_mm < 0.0:
-            raise InputError(f"d_a_mm: must be ≥ 0, got {self.d_a_mm}")
-        if self.theta_deg < 0.0:
-            raise InputError(f"theta_deg: must be ≥ 0, got {self.theta_deg}")
+        # The pose reader's range check (finite, d_a ≥ 0, 0 ≤ θ < 90°): a wrapped tilt is never planned.
+        check_pose_values({"d_a_mm": self.d_a_mm, "theta_deg": self.theta_deg, "direction_deg": self.direction_deg})
 
     @classmethod
     def of(cls, pose: Any) -> "StartPose":

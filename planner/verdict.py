@@ -36,8 +36,8 @@ import numpy as np
 
 from metrology.io import InputError
 
-#: Draws of the measurement error (antithetic pairs): the estimate's standard error is then
-#: ≲ 1 % of P(damage) at the σ a scan gives (docs/verdict.md).
+#: Draws of the measurement error (antithetic pairs): the estimate's standard error is then about
+#: 0.3 % of P(damage) at σ(d_b) = 2 µm and 2 % at 20 µm for Table 1's pose 1 (docs/verdict.md).
 MC_SAMPLES = 16_384
 #: Seed of those draws: fixed, so a verdict is reproducible byte for byte.
 MC_SEED = 20_240_917

@@ -197,3 +197,64 @@ def test_unreadable_documents_are_refused(tmp_path, content, words):
         read_pose(tmp_path / "absent.json")
     with pytest.raises(InputError, match="directory"):
         read_pose(tmp_path)
+
+
+# ------------------------------------------------------------------------------------------- fuzzing
+from hypothesis import HealthCheck, given, settings, strategies as st  # noqa: E402
+
+JSON_VALUES = st.recursive(
+    st.none() | st.booleans() | st.integers(min_value=-10 ** 400, max_value=10 ** 400)
+    | st.floats(allow_nan=True, allow_infinity=True) | st.text(max_size=8),
+    lambda inner: st.lists(inner, max_size=5) | st.dictionaries(st.text(max_size=5), inner, max_size=4),
+    max_leaves=10)
+
+
+def _leaves(document, prefix=()):
+    """Key paths of every value in a nested document (dicts and lists)."""
+    items = document.items() if isinstance(document, dict) else enumerate(document)
+    for key, value in items:
+        yield prefix + (key,)
+        if isinstance(value, (dict, list)):
+            yield from _leaves(value, prefix + (key,))
+
+
+LEAVES = list(_leaves(pose_document()))
+
+
+def _accepted_or_refused(path):
+    """read_pose either refuses with one line (InputError) or returns a pose in its physical ranges."""
+    try:
+        record = read_pose(path)
+    except InputError as err:
+        assert "\n" not in str(err) and str(err).startswith(str(path))
+        return
+    assert 0.0 <= record.theta_deg < 90.0 and record.d_a_mm >= 0.0 and record.lever_mm > 0.0
+    assert 0.0 <= record.direction_deg < 360.0 and record.sigma_d_b_mm >= 0.0
+    assert np.all(np.isfinite(record.covariance)) and np.all(np.isfinite(record.offset_mm))
+
+
+@settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(st.lists(st.tuples(st.sampled_from(LEAVES), JSON_VALUES), min_size=1, max_size=3))
+def test_mutated_pose_documents_are_refused_or_read_correctly_never_crash(tmp_path, mutations):
+    document = pose_document()
+    for key_path, value in mutations:
+        container = document
+        try:
+            for key in key_path[:-1]:
+                container = container[key]
+            container[key_path[-1]] = value
+        except (KeyError, IndexError, TypeError):
+            continue  # an earlier mutation replaced the container
+    path = tmp_path / "pose.json"
+    path.write_text(json.dumps(document, allow_nan=True))
+    _accepted_or_refused(path)
+
+
+@settings(max_examples=200, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(st.binary(max_size=200), st.integers(min_value=0, max_value=2000))
+def test_random_bytes_in_a_pose_file_are_refused_cleanly(tmp_path, noise, position):
+    valid = json.dumps(pose_document()).encode()
+    path = tmp_path / "pose.json"
+    for content in (noise, valid[:position] + noise + valid[position + len(noise):]):
+        path.write_bytes(content)
+        _accepted_or_refused(path)

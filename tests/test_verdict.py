@@ -157,6 +157,17 @@ def test_plan_names_the_scan_as_the_cause_when_sigma_blocks(policy):
     assert summary["p_damage_strength_only"] < PROFILE.max_p_damage
 
 
+def test_the_api_refuses_a_wrapped_tilt_too(policy):
+    from metrology.io import InputError
+    from planner.policy import plan
+
+    for theta in (359.9, 180.0, 90.0):
+        with pytest.raises(InputError, match="^theta_deg: must lie in \\[0, 90\\)"):
+            plan(0.15, theta, profile=PROFILE, policy=policy)
+        with pytest.raises(InputError, match="theta_deg"):
+            StartPose(0.15, theta)
+
+
 def test_shipped_policy_is_valid_for_the_new_profile_keys(policy):
     from planner.policy import load_policy, policy_from_training
 
