@@ -213,14 +213,16 @@ POSE_OPTIONS = {"d_a_mm": "--d-a-mm", "theta_deg": "--theta-deg", "direction_deg
 def _pose_from_file(path: str, profile):
     """``(pose numbers, uncertainty, provenance)`` from a pose.json (exit 3 on any bad field)."""
     from metrology.pose import read_pose
-    from planner.verdict import PoseUncertainty
+    from planner.verdict import uncertainty_of_pose
 
     record = read_pose(path)
     if abs(record.lever_mm - profile.lever_mm) > 1e-9:
         _log(f"note: {path} used lever {record.lever_mm:g} mm; the profile's {profile.lever_mm:g} mm is used")
     for warning in record.warnings:
         _log(f"warning: {path}: {warning}")
-    uncertainty = PoseUncertainty.from_pose_covariance(record.covariance, record.direction_deg, record.tilt)
+    uncertainty, note = uncertainty_of_pose(record)
+    if note:
+        _log(f"note: {path}: {note}")
     provenance = {"source": record.source, "sha256": record.sha256,
                   "sigma": {"d_a_mm": record.sigma_d_a_mm, "theta_deg": record.sigma_theta_deg,
                             "d_b_mm": record.sigma_d_b_mm},

@@ -141,6 +141,40 @@ class PoseUncertainty:
         return PoseUncertainty(_as_tuple(np.asarray(self.covariance) * factor), self.source)
 
 
+#: A pose.json's ``sigma.d_b_mm`` above its covariance's σ(d_b) by more than this (relative, plus the
+#: 6-decimal rounding) is taken as the truer statement of the scan's error.
+SIGMA_AGREEMENT = 1e-3
+
+
+def uncertainty_of_pose(record) -> tuple[PoseUncertainty, str | None]:
+    """The measurement uncertainty a pose.json states, never the smaller of two statements of it.
+
+    The covariance carries the error's shape; where the file's own ``sigma.d_b_mm`` is larger
+    than the covariance's σ(d_b) (a file whose covariance is zero, or understated), the
+    covariance is scaled up to it — or, if it is zero, the file's ``sigma`` d_a and θ are used.
+
+    Parameters
+    ----------
+    record : metrology.pose.PoseRecord
+
+    Returns
+    -------
+    (PoseUncertainty, str or None)
+        The uncertainty, and a note saying what was scaled (None when the two agree).
+    """
+    uncertainty = PoseUncertainty.from_pose_covariance(record.covariance, record.direction_deg, record.tilt)
+    from_covariance = uncertainty.sigma_d_b_mm(record.lever_mm)
+    if record.sigma_d_b_mm <= from_covariance * (1.0 + SIGMA_AGREEMENT) + 1e-6:
+        return uncertainty, None
+    note = (f"sigma.d_b_mm {record.sigma_d_b_mm:g} mm exceeds its covariance's σ(d_b) {from_covariance:.6f} mm: "
+            "the larger is used")
+    if from_covariance > 0.0:
+        return PoseUncertainty(uncertainty.scaled_to(record.sigma_d_b_mm, record.lever_mm).covariance,
+                               "pose.json covariance, scaled to sigma.d_b_mm"), note
+    return PoseUncertainty.from_sigmas(record.sigma_d_a_mm, record.sigma_theta_deg, record.theta_deg,
+                                       source="pose.json sigma (its covariance is zero)"), note
+
+
 @dataclass(frozen=True)
 class DamageEstimate:
     """P(damage) of one path over strength and measurement error, with its Monte Carlo error.

@@ -18,6 +18,10 @@ def pose_document(d_a_mm=0.149, theta_deg=0.1, direction_deg=30.0, tilt_directio
     tilt = [round(sin_theta * math.cos(psi), 9), round(sin_theta * math.sin(psi), 9)]
     covariance = np.diag([sigma_offset_mm ** 2, sigma_offset_mm ** 2, sigma_tilt ** 2, sigma_tilt ** 2])
     covariance[0, 2] = covariance[2, 0] = 0.3 * sigma_offset_mm * sigma_tilt  # offset and tilt correlate
+    # The file's sigma, propagated from the covariance as the metrology does: along the offset and the tilt.
+    g_d_a = np.array([math.cos(phi), math.sin(phi), 0.0, 0.0])
+    g_d_b = g_d_a + lever_mm * np.array([0.0, 0.0, math.cos(psi), math.sin(psi)])
+    sigma_d_a, sigma_d_b = (math.sqrt(g @ covariance @ g) for g in (g_d_a, g_d_b))
     fit = {"source": "x.ply", "sha256": "0" * 64, "points": 1000, "inliers": 900}
     return {
         "schema": "oring.pose/1", "oring_version": "test", "units": {"length": "mm", "angle": "deg"},
@@ -28,8 +32,8 @@ def pose_document(d_a_mm=0.149, theta_deg=0.1, direction_deg=30.0, tilt_directio
         "d_b_mm": round(d_a_mm + lever_mm * sin_theta, 6), "offset_mm": offset, "tilt": tilt,
         "direction_deg": round(direction_deg % 360.0, 4),
         "assembly_frame": {"origin_mm": [0.0, 0.0, 0.0], "x": [1.0, 0.0, 0.0], "y": [0.0, 1.0, 0.0], "z": [0.0, 0.0, 1.0]},
-        "sigma": {"d_a_mm": sigma_offset_mm, "theta_deg": round(math.degrees(sigma_tilt), 7),
-                  "d_b_mm": round(math.hypot(sigma_offset_mm, lever_mm * sigma_tilt), 6)},
+        "sigma": {"d_a_mm": round(sigma_d_a, 6), "theta_deg": round(math.degrees(sigma_tilt), 7),
+                  "d_b_mm": round(sigma_d_b, 6)},
         "covariance": covariance.tolist(),
         "quality": {"credible": credible, "warnings": list(warnings)},
     }

@@ -258,3 +258,24 @@ def test_sigma_figure_shows_where_a_rescan_pays(policy, tmp_path):
     values = [float(v) for v in row.strip("|").split("|")[1:]]
     assert values[0] < 0.01 < values[-1] and all(np.diff(values) > 0)  # a worse scan never helps
     assert any("rescan there" in line for line in lines)
+
+
+def test_a_large_sigma_in_pose_json_is_not_ignored_for_a_zero_covariance(tmp_path):
+    # σ(d_b) = 1 mm in the file's sigma, a zero covariance: planned as uncertain, not as exact.
+    document = pose_document(sigma_offset_mm=0.0, sigma_tilt=0.0)
+    document["sigma"] = {"d_a_mm": 1.0, "theta_deg": 0.0, "d_b_mm": 1.0}
+    proc = run("plan", "--from-scan", write_pose(tmp_path, document))
+    assert proc.returncode == 4, proc.stderr
+    assert "exceeds its covariance" in proc.stderr and "σ(d_b) 1.000 mm is too uncertain" in proc.stderr
+
+
+def test_an_understated_covariance_is_scaled_up_to_the_files_sigma(tmp_path):
+    from metrology.pose import read_pose
+    from planner.verdict import uncertainty_of_pose
+
+    document = pose_document(sigma_offset_mm=0.001)
+    agreed, note = uncertainty_of_pose(read_pose(write_pose(tmp_path, document, "a.json")))
+    assert note is None
+    document["sigma"]["d_b_mm"] = 0.02
+    scaled, note = uncertainty_of_pose(read_pose(write_pose(tmp_path, document, "b.json")))
+    assert "the larger is used" in note and scaled.sigma_d_b_mm(40.0) == pytest.approx(0.02)
