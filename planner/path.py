@@ -14,6 +14,7 @@ from typing import TYPE_CHECKING, Any, Mapping, Sequence
 import numpy as np
 
 from metrology.io import InputError
+from metrology.pose import check_pose_values
 from planner.env import ACTIONS, STAGES, lateral_mm, depth_mm, deviation_mm, stage_code, step_rule, tilt_term_mm
 from planner.profile import DeviceProfile
 
@@ -37,7 +38,7 @@ class StartPose:
     d_a_mm : float, mm
         Lateral offset in the mating plane (Eq. 4), ≥ 0.
     theta_deg : float, deg
-        Tilt between the axes, ≥ 0.
+        Tilt between the axes, in [0, 90).
     direction_deg : float, deg
         Direction of the offset in the assembly frame (angle from x toward y); it orients
         the deviation plane for machine moves.
@@ -48,14 +49,8 @@ class StartPose:
     direction_deg: float = 0.0
 
     def __post_init__(self) -> None:
-        for name in ("d_a_mm", "theta_deg", "direction_deg"):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-                raise InputError(f"{name}: must be a finite number, got {value!r}")
-        if self.d_a_mm < 0.0:
-            raise InputError(f"d_a_mm: must be ≥ 0, got {self.d_a_mm}")
-        if self.theta_deg < 0.0:
-            raise InputError(f"theta_deg: must be ≥ 0, got {self.theta_deg}")
+        # The pose reader's range check (finite, d_a ≥ 0, 0 ≤ θ < 90°): a wrapped tilt is never planned.
+        check_pose_values({"d_a_mm": self.d_a_mm, "theta_deg": self.theta_deg, "direction_deg": self.direction_deg})
 
     @classmethod
     def of(cls, pose: Any) -> "StartPose":
@@ -180,17 +175,19 @@ def machine_moves_mm(path: PlannedPath) -> np.ndarray:
 
 
 def summary_dict(check: "PathCheck") -> dict[str, Any]:
-    """path.json's ``summary`` of a checked path."""
+    """path.json's ``summary`` of a checked path (SPEC §5): ``p_damage`` over strength and measurement."""
     return {"reached": check.reached, "n_steps": check.n_steps,
             "max_contact_d_b_mm": _optional(check.max_contact_d_b_mm, MM_DIGITS),
             "max_stress_mpa": _optional(check.max_stress_mpa, MPA_DIGITS),
-            "p_damage": _probability(check.p_damage), "safe": check.safe}
+            "within_d_bmax": check.within_d_bmax, "p_damage": _probability(check.p_damage),
+            "p_damage_strength_only": _probability(check.p_damage_strength_only), "safe": check.safe}
 
 
 def direct_dict(check: "PathCheck") -> dict[str, Any]:
     """path.json's ``direct`` block from the check of the uncorrected (direct) path."""
     return {"max_contact_d_b_mm": _optional(check.max_contact_d_b_mm, MM_DIGITS),
-            "p_damage": _probability(check.p_damage), "safe": check.safe}
+            "within_d_bmax": check.within_d_bmax, "p_damage": _probability(check.p_damage),
+            "p_damage_strength_only": _probability(check.p_damage_strength_only), "safe": check.safe}
 
 
 def path_document(path: PlannedPath, check: "PathCheck", damage: "DamageModel", policy_info: Mapping[str, Any],
@@ -265,14 +262,31 @@ def _optional(value: float | None, digits: int) -> float | None:
 
 
 def _rounded(data: dict[str, Any]) -> dict[str, Any]:
-    """Floats of a flat dict rounded to MM_DIGITS (angles keep DEG_DIGITS) for stable bytes."""
+    """Floats of a dict rounded to MM_DIGITS (angles keep DEG_DIGITS) for stable bytes.
+
+    Nested dicts are rounded the same way; lists of numbers (a covariance, a unit vector) keep
+    :data:`PROBABILITY_DIGITS` significant digits, since their entries can be far below 1e-6.
+    """
     out = {}
     for key, value in data.items():
         if isinstance(value, float):
             out[key] = _round(value, DEG_DIGITS if key.endswith("_deg") else MM_DIGITS)
+        elif isinstance(value, dict):
+            out[key] = _rounded(value)
+        elif isinstance(value, (list, tuple)):
+            out[key] = _significant(value)
         else:
             out[key] = value
     return out
+
+
+def _significant(values):
+    """Nested lists of numbers at PROBABILITY_DIGITS significant digits (other items unchanged)."""
+    if isinstance(values, (list, tuple)):
+        return [_significant(v) for v in values]
+    if isinstance(values, float):
+        return _probability(values) + 0.0
+    return values
 
 
 def _package_version() -> str:
