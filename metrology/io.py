@@ -15,6 +15,7 @@ stays cheap for ``oring --help``.
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import os
 import re
@@ -44,6 +45,19 @@ MIN_POINTS = 50
 
 #: A cloud whose smallest/largest singular value (of the centred points) is below this is flat.
 DEGENERACY_RATIO = 1e-6
+
+#: Largest coordinate magnitude accepted, mm (1000 km). No fixture is that far from its scanner's
+#: origin, so anything beyond is a corrupt file or wrong units; the bound also keeps every sum of
+#: squares the fit takes far from float64 overflow.
+MAX_COORDINATE_MM = 1e9
+
+#: Spellings of the length units a file may declare (PLY ``comment units ...``), by their key in
+#: :data:`UNITS_TO_MM`.
+_UNIT_NAMES: dict[str, str] = {
+    "mm": "mm", "millimeter": "mm", "millimeters": "mm", "millimetre": "mm", "millimetres": "mm",
+    "m": "m", "meter": "m", "meters": "m", "metre": "m", "metres": "m",
+    "in": "in", "inch": "in", "inches": "in",
+}
 
 _POINT_EXTENSIONS = (".ply", ".pcd", ".xyz", ".txt", ".csv", ".asc", ".pts")
 _MESH_EXTENSIONS = (".stl", ".obj")
@@ -160,6 +174,17 @@ class Cloud:
         The path as given to :func:`read_cloud`.
     sha256 : str
         Hex SHA-256 digest of the file's bytes.
+    file_units : {"mm", "m", "in"}
+        The unit the file's coordinates were read in (and scaled from).
+    declared_units : {"mm", "m", "in"} or None
+        The unit the file itself declares (PLY ``comment units``; E57: metres), None if it is silent.
+    dropped_nonfinite_rows : int
+        Rows dropped for a NaN or infinite coordinate, or a normal of zero or non-finite length.
+    dropped_zero_rows : int
+        Rows at exactly (0, 0, 0), the usual scanner "no return" marker, dropped.
+    collapsed_duplicates : int
+        Rows dropped because an earlier row has exactly the same coordinates (the first is kept,
+        with its normal).
 
     Notes
     -----
@@ -172,6 +197,11 @@ class Cloud:
     viewpoint: np.ndarray | None
     source: str
     sha256: str
+    file_units: str = "mm"
+    declared_units: str | None = None
+    dropped_nonfinite_rows: int = 0
+    dropped_zero_rows: int = 0
+    collapsed_duplicates: int = 0
 
     def __post_init__(self) -> None:
         points = _frozen_array(self.points, "points")
@@ -220,31 +250,37 @@ class _RawCloud:
     points : (n, 3) float, file units; may hold NaN rows.
     normals : (n, 3) float or None.
     viewpoint : (3,) float or None, file units.
+    declared_units : {"mm", "m", "in"} or None, the unit the file declares.
     """
 
     points: np.ndarray
     normals: np.ndarray | None = None
     viewpoint: np.ndarray | None = None
+    declared_units: str | None = None
 
 
 def read_cloud(
     path: str | os.PathLike,
-    units: str = "mm",
+    units: str | None = None,
     *,
     mesh_points: int = 200_000,
     seed: int = 0,
 ) -> Cloud:
     """Read a point cloud or mesh file into a validated :class:`Cloud` in millimetres.
 
+    Scanner realities are handled, not refused: non-finite rows, rows at exactly (0, 0, 0) (the
+    usual "no return" marker) and exact duplicate points are dropped, and counted on the Cloud.
+
     Parameters
     ----------
     path : str or os.PathLike
         A ``.ply`` (points, or a mesh if it has faces), ``.pcd``, ``.xyz``/``.txt``/``.csv``/
         ``.asc``, ``.pts``, ``.stl``, ``.obj`` or ``.e57`` file.
-    units : {"mm", "m", "in"}
-        Length unit of the file's coordinates. Points and viewpoint are scaled to mm; normals are
-        unit vectors and stay unchanged. E57 files are read as metres whatever ``units`` says,
-        because the E57 standard fixes the unit.
+    units : {"mm", "m", "in"} or None
+        Length unit of the file's coordinates. None: the unit the file declares (PLY
+        ``comment units m``; E57 is metres by its standard), else mm. An explicit unit that
+        contradicts the file's declaration is refused. Points and viewpoint are scaled to mm;
+        normals are unit vectors and stay unchanged.
     mesh_points : int
         Number of points sampled (uniformly by area) from a mesh.
     seed : int
@@ -253,7 +289,8 @@ def read_cloud(
     Returns
     -------
     Cloud
-        Non-finite rows dropped; at least :data:`MIN_POINTS` points, not all on a line or a plane.
+        At least :data:`MIN_POINTS` distinct points, none at the origin, every coordinate within
+        :data:`MAX_COORDINATE_MM`, not all on a line or a plane.
 
     Raises
     ------
@@ -261,12 +298,12 @@ def read_cloud(
         One line starting with ``str(path)``: missing file, a folder, empty file, unknown
         extension, not a point cloud, truncated body, a header whose sizes disagree with the body,
         malformed numbers, no finite points, fewer than ``MIN_POINTS``, collinear or coplanar
-        points, unknown units.
+        points, coordinates beyond ``MAX_COORDINATE_MM``, unknown or contradicting units.
     """
     source = os.fspath(path)
     if not isinstance(source, str):
         source = os.fsdecode(source)
-    if units not in UNITS_TO_MM:
+    if units is not None and units not in UNITS_TO_MM:
         raise InputError(
             f"{source}: unknown units {units!r} (expected one of {', '.join(UNITS_TO_MM)})"
         )
@@ -289,14 +326,26 @@ def read_cloud(
         raw = _parse_trimesh_file(data, source, extension, mesh_points, int(seed))
     elif extension == ".e57":
         raw = _parse_e57(source)
-        units = "m"  # the E57 standard fixes metres
     else:
         known = ", ".join(_POINT_EXTENSIONS + _MESH_EXTENSIONS + _OPTIONAL_EXTENSIONS)
         raise InputError(
             f"{source}: unknown point-cloud format {extension or '(no extension)'!r} "
             f"(expected one of {known})"
         )
-    return _finish_cloud(raw, source, hashlib.sha256(data).hexdigest(), UNITS_TO_MM[units])
+    file_units = _resolve_units(units, raw.declared_units, source)
+    return _finish_cloud(raw, source, hashlib.sha256(data).hexdigest(), file_units)
+
+
+def _resolve_units(requested: str | None, declared: str | None, source: str) -> str:
+    """The unit to read the file in: the one asked for, else the file's own, else mm."""
+    if requested is None:
+        return declared or "mm"
+    if declared is not None and requested != declared:
+        raise InputError(
+            f"{source}: units {requested!r} were asked for but the file declares {declared!r}: "
+            f"leave the units out to use the file's, or fix the file"
+        )
+    return requested
 
 
 def _read_file_bytes(source: str) -> bytes:
@@ -314,40 +363,48 @@ def _read_file_bytes(source: str) -> bytes:
     return data
 
 
-def _finish_cloud(raw: _RawCloud, source: str, sha256: str, scale_to_mm: float) -> Cloud:
-    """Drop non-finite rows, normalise normals, scale to mm and reject degenerate clouds."""
+def _finish_cloud(raw: _RawCloud, source: str, sha256: str, file_units: str) -> Cloud:
+    """Drop unusable, no-return and duplicate rows, scale to mm and reject degenerate clouds."""
+    scale_to_mm = UNITS_TO_MM[file_units]
     points = np.asarray(raw.points, dtype=np.float64)
     n_rows = points.shape[0]
-    keep = np.isfinite(points).all(axis=1)
-    normals = None
-    if raw.normals is not None:
-        normals = np.asarray(raw.normals, dtype=np.float64)
-        lengths = np.linalg.norm(normals, axis=1)
-        usable = np.isfinite(lengths) & (lengths > 1e-12)
-        # A writer that has no normals often fills them with zeros: then there are none. Otherwise
-        # a point without a usable normal is dropped, because the detector needs oriented points.
-        if np.any(usable & keep):
-            keep &= usable
-            normals = normals / np.where(usable, lengths, 1.0)[:, None]
-        else:
-            normals = None
+    keep, normals = _usable_rows(points, raw.normals)
     n_finite = int(np.count_nonzero(keep))
     if n_finite == 0:
         raise InputError(f"{source}: no finite points ({n_rows} rows, none finite)")
-    if n_finite < MIN_POINTS:
+    # Exactly (0, 0, 0) is what scanners write for a beam that saw nothing, never a measured point.
+    at_origin = keep & ~points.any(axis=1)
+    n_zero = int(np.count_nonzero(at_origin))
+    if n_zero == n_finite:
         raise InputError(
-            f"{source}: only {n_finite} finite points; at least {MIN_POINTS} are needed for a fit"
+            f"{source}: all {n_zero} finite rows are (0, 0, 0), the scanner's no-return marker: "
+            f"no points"
         )
-    if n_finite < n_rows:
+    keep &= ~at_origin
+    if not keep.all():
         points = points[keep]
-        if normals is not None:
-            normals = normals[keep]
+        normals = None if normals is None else normals[keep]
+    _check_magnitude(points, source, file_units, "coordinate")
+    first = _first_occurrences(points)
+    n_duplicates = 0 if first is None else points.shape[0] - first.size
+    if first is not None:
+        points = points[first]
+        normals = None if normals is None else normals[first]
+    if points.shape[0] < MIN_POINTS:
+        dropped = [f"{n_zero} (0, 0, 0) rows"] * bool(n_zero) + \
+                  [f"{n_duplicates} duplicates"] * bool(n_duplicates)
+        detail = f" (after dropping {' and '.join(dropped)})" if dropped else ""
+        raise InputError(
+            f"{source}: only {points.shape[0]} finite points{detail}; at least {MIN_POINTS} "
+            f"are needed for a fit"
+        )
     _check_spread(points, source)
     viewpoint = None
     if raw.viewpoint is not None:
         viewpoint = np.asarray(raw.viewpoint, dtype=np.float64)
         if viewpoint.shape != (3,) or not np.all(np.isfinite(viewpoint)):
             raise InputError(f"{source}: viewpoint must be three finite numbers")
+        _check_magnitude(viewpoint[None, :], source, file_units, "viewpoint coordinate")
         viewpoint = viewpoint * scale_to_mm
     return Cloud(
         points=points * scale_to_mm if scale_to_mm != 1.0 else points,
@@ -355,7 +412,72 @@ def _finish_cloud(raw: _RawCloud, source: str, sha256: str, scale_to_mm: float) 
         viewpoint=viewpoint,
         source=source,
         sha256=sha256,
+        file_units=file_units,
+        declared_units=raw.declared_units,
+        dropped_nonfinite_rows=n_rows - n_finite,
+        dropped_zero_rows=n_zero,
+        collapsed_duplicates=n_duplicates,
     )
+
+
+def _usable_rows(points: np.ndarray, normals: np.ndarray | None) -> tuple[np.ndarray, np.ndarray | None]:
+    """Mask of rows with finite coordinates (and a usable normal), and the unit normals or None.
+
+    points : (n, 3) float; normals : (n, 3) float or None. Returns keep : (n,) bool.
+    """
+    keep = np.isfinite(points).all(axis=1)
+    if normals is None:
+        return keep, None
+    normals = np.asarray(normals, dtype=np.float64)
+    with np.errstate(over="ignore", invalid="ignore"):
+        lengths = np.linalg.norm(normals, axis=1)
+    usable = np.isfinite(lengths) & (lengths > 1e-12)
+    # A writer that has no normals often fills them with zeros: then there are none. Otherwise
+    # a point without a usable normal is dropped, because the detector needs oriented points.
+    if not np.any(usable & keep):
+        return keep, None
+    return keep & usable, normals / np.where(usable, lengths, 1.0)[:, None]
+
+
+def _check_magnitude(values: np.ndarray, source: str, file_units: str | None, what: str) -> None:
+    """Refuse finite values whose magnitude in mm exceeds :data:`MAX_COORDINATE_MM`.
+
+    values : (k, 3) float, file units, all finite. ``file_units`` None (not known yet) checks
+    them as mm, the smallest unit, so no value that any unit would accept is refused.
+    """
+    if values.size == 0:
+        return
+    largest = float(np.abs(values).max())
+    if largest * UNITS_TO_MM[file_units or "mm"] > MAX_COORDINATE_MM:
+        unit = f" {file_units}" if file_units else ""
+        raise InputError(
+            f"{source}: {what} {largest:.6g}{unit} is beyond ±{MAX_COORDINATE_MM:.0e} mm: "
+            f"not a physical scan (corrupt file or wrong units?)"
+        )
+
+
+def _first_occurrences(points: np.ndarray) -> np.ndarray | None:
+    """Indices (ascending) of the first row of each distinct point, or None if all are distinct.
+
+    points : (n, 3) float64, finite. Rows are equal when their coordinates are equal (0.0 == -0.0).
+    """
+    if points.shape[0] < 2:
+        return None
+    # Bit patterns as integers sort fast; adding 0.0 turns -0.0 into 0.0 so equal values match.
+    keys = np.ascontiguousarray(points + 0.0).view(np.uint64)
+    # Cheap screen first: if a hash of the rows has no repeats, no two rows are equal.
+    mixed = (keys[:, 0] * np.uint64(0x9E3779B97F4A7C15)) ^ (keys[:, 1] * np.uint64(0xC2B2AE3D27D4EB4F)) \
+        ^ (keys[:, 2] * np.uint64(0x165667B19E3779F9))
+    mixed.sort()
+    if not np.any(mixed[1:] == mixed[:-1]):
+        return None
+    order = np.lexsort((keys[:, 2], keys[:, 1], keys[:, 0]))  # stable: ties stay in file order
+    ordered = keys[order]
+    starts = np.ones(order.size, dtype=bool)
+    starts[1:] = np.any(ordered[1:] != ordered[:-1], axis=1)
+    if starts.all():
+        return None
+    return np.sort(order[starts])
 
 
 def _check_spread(points: np.ndarray, source: str) -> None:
@@ -383,11 +505,9 @@ def _check_spread(points: np.ndarray, source: str) -> None:
 
 
 def _numbered_rows(
-    text: bytes, first_line_number: int, *, comment: bytes | None = None, comma: bool = False
+    text: bytes, first_line_number: int, *, comment: bytes | None = None
 ) -> tuple[list[bytes], list[int]]:
     """Split ``text`` into non-blank rows, remembering each row's 1-based line number in the file."""
-    if comma:
-        text = text.replace(b",", b" ")
     rows: list[bytes] = []
     numbers: list[int] = []
     for index, line in enumerate(text.split(b"\n")):
@@ -397,6 +517,40 @@ def _numbered_rows(
             rows.append(line)
             numbers.append(first_line_number + index)
     return rows, numbers
+
+
+def _delimited_rows(data: bytes) -> tuple[list[bytes], list[int], int]:
+    """Rows of a free-form text table (XYZ, CSV, PTS) split on whitespace, with header lines cut.
+
+    Comma or semicolon separators become spaces. A semicolon-separated file is a European-locale
+    export whose commas are decimal commas (``1,5;2,5;3,5``), so there they become points; read as
+    separators they would silently turn three coordinates into six numbers. Lines at the top whose
+    first value is not a number (``x,y,z``, ``X Y Z``, ``//X Y Z``) are a header and skipped.
+
+    Returns
+    -------
+    rows, numbers, n_header
+        The data rows, their 1-based line numbers, and how many header lines were skipped.
+    """
+    rows, numbers = _numbered_rows(data, 1, comment=b"#")
+    joined = b"\n".join(rows)
+    if b";" in joined:
+        joined = joined.replace(b",", b".").replace(b";", b" ")
+    else:
+        joined = joined.replace(b",", b" ")
+    rows = joined.split(b"\n") if rows else []
+    n_header = 0
+    while n_header < len(rows) and not _is_number((rows[n_header].split() or [b""])[0]):
+        n_header += 1
+    return rows[n_header:], numbers[n_header:], n_header
+
+
+def _is_number(token: bytes) -> bool:
+    try:
+        float(token)
+    except ValueError:
+        return False
+    return True
 
 
 def _parse_table(
@@ -439,10 +593,15 @@ def _parse_table(
 
 
 def _parse_xyz(data: bytes, source: str) -> _RawCloud:
-    """XYZ text: ``x y z`` or ``x y z nx ny nz`` per line; spaces, tabs or commas; ``#`` comments."""
-    rows, numbers = _numbered_rows(data, 1, comment=b"#", comma=True)
+    """XYZ text: ``x y z`` or ``x y z nx ny nz`` per line.
+
+    Spaces, tabs, commas or semicolons separate values; ``#`` starts a comment; header lines at the
+    top are skipped (see :func:`_delimited_rows`).
+    """
+    rows, numbers, n_header = _delimited_rows(data)
     if not rows:
-        raise InputError(f"{source}: no data rows (only comments or blank lines)")
+        what = f"{n_header} header lines" if n_header else "only comments or blank lines"
+        raise InputError(f"{source}: no data rows ({what}, no line starting with a number)")
     n_columns = len(rows[0].split())
     if n_columns not in (3, 6):
         raise InputError(
@@ -454,10 +613,13 @@ def _parse_xyz(data: bytes, source: str) -> _RawCloud:
 
 
 def _parse_pts(data: bytes, source: str) -> _RawCloud:
-    """PTS text: optional first line with the point count, then ``x y z [intensity [r g b]]``."""
-    rows, numbers = _numbered_rows(data, 1, comment=b"#", comma=True)
+    """PTS text: optional first line with the point count, then ``x y z [intensity [r g b]]``.
+
+    Separators, comments and header lines as in XYZ (:func:`_delimited_rows`).
+    """
+    rows, numbers, _ = _delimited_rows(data)
     if not rows:
-        raise InputError(f"{source}: no data rows")
+        raise InputError(f"{source}: no data rows (no line starting with a number)")
     declared = None
     first = rows[0].split()
     if len(first) == 1:
@@ -531,6 +693,7 @@ class _PlyHeader:
     viewpoint: np.ndarray | None
     body_offset: int
     n_header_lines: int
+    declared_units: str | None = None
 
 
 def _parse_ply_header(data: bytes, source: str) -> _PlyHeader:
@@ -543,6 +706,7 @@ def _parse_ply_header(data: bytes, source: str) -> _PlyHeader:
     byte_order: str | None = None
     format_seen = False
     viewpoint = None
+    declared_units: str | None = None
     elements: list[tuple[str, int, list[_PlyProperty]]] = []
     for number, line in enumerate(header_lines[1:], start=2):
         words = line.split()
@@ -564,8 +728,9 @@ def _parse_ply_header(data: bytes, source: str) -> _PlyHeader:
                     raise InputError(
                         f"{source}: line {number}: malformed 'comment viewpoint X Y Z'"
                     )
+            declared_units = _ply_units(words[1:], declared_units, source, number)
         elif keyword == "obj_info":
-            continue
+            declared_units = _ply_units(words[1:], declared_units, source, number)
         elif keyword == "element":
             if len(words) != 3 or not words[2].isdigit():
                 raise InputError(f"{source}: line {number}: malformed element line {line.strip()!r}")
@@ -592,7 +757,28 @@ def _parse_ply_header(data: bytes, source: str) -> _PlyHeader:
         viewpoint=viewpoint,
         body_offset=match.end(),
         n_header_lines=len(header_lines) + 1,
+        declared_units=declared_units,
     )
+
+
+def _ply_units(words: list[str], declared: str | None, source: str, number: int) -> str | None:
+    """The unit a ``comment units X`` / ``obj_info units X`` line declares (else ``declared``).
+
+    Only a comment of exactly those two words is a declaration; other comments are free text.
+    """
+    if len(words) != 2 or words[0].lower().rstrip(":=") != "units":
+        return declared
+    name = words[1].lower()
+    if name not in _UNIT_NAMES:
+        raise InputError(
+            f"{source}: line {number}: unknown units {' '.join(words[1:])!r} "
+            f"(expected one of {', '.join(UNITS_TO_MM)})"
+        )
+    if declared is not None and _UNIT_NAMES[name] != declared:
+        raise InputError(
+            f"{source}: line {number}: declares units {_UNIT_NAMES[name]!r} after {declared!r}"
+        )
+    return _UNIT_NAMES[name]
 
 
 def _parse_ply(data: bytes, source: str, mesh_points: int, seed: int) -> _RawCloud:
@@ -613,11 +799,13 @@ def _parse_ply(data: bytes, source: str, mesh_points: int, seed: int) -> _RawClo
     points = np.column_stack([vertices["x"], vertices["y"], vertices["z"]]).astype(np.float64)
     faces = columns.get("face")
     if faces is not None and len(faces) > 0:
-        return _sample_mesh(points, faces, source, mesh_points, seed, header.viewpoint)
+        sampled = _sample_mesh(points, faces, source, mesh_points, seed, header.viewpoint)
+        return dataclasses.replace(sampled, declared_units=header.declared_units)
     normals = None
     if {"nx", "ny", "nz"} <= names:
         normals = np.column_stack([vertices["nx"], vertices["ny"], vertices["nz"]]).astype(np.float64)
-    return _RawCloud(points=points, normals=normals, viewpoint=header.viewpoint)
+    return _RawCloud(points=points, normals=normals, viewpoint=header.viewpoint,
+                     declared_units=header.declared_units)
 
 
 def _face_index_property(element: _PlyElement) -> str | None:
@@ -830,8 +1018,10 @@ def _sample_mesh(
     vertices = np.asarray(vertices, dtype=np.float64)
     if faces.size and (faces.min() < 0 or faces.max() >= len(vertices)):
         raise InputError(f"{source}: a face refers to a vertex index outside 0..{len(vertices) - 1}")
-    if not np.all(np.isfinite(vertices[np.unique(faces)] if faces.size else vertices)):
+    used = vertices[np.unique(faces)] if faces.size else vertices
+    if not np.all(np.isfinite(used)):
         raise InputError(f"{source}: mesh has non-finite vertices")
+    _check_magnitude(used, source, None, "mesh vertex coordinate")  # before areas overflow
     mesh = trimesh.Trimesh(vertices=vertices, faces=faces, process=False, validate=False)
     if not mesh.area > 0.0:
         raise InputError(f"{source}: mesh has zero surface area")
@@ -1031,6 +1221,10 @@ def _pcd_binary_compressed(body: bytes, dtypes, n_points: int, source: str) -> d
             f"{len(body) - 8} present"
         )
     raw = _lzf_decompress(body[8: 8 + compressed_size], uncompressed_size, source)
+    if len(raw) != uncompressed_size:
+        raise InputError(
+            f"{source}: corrupt or truncated LZF data: {len(raw)} of {uncompressed_size} bytes decoded"
+        )
     columns, offset = {}, 0
     for name, code, count in dtypes:  # column-major: all x, then all y, ...
         dtype = np.dtype((code, (count,))) if count > 1 else np.dtype(code)
@@ -1040,7 +1234,26 @@ def _pcd_binary_compressed(body: bytes, dtypes, n_points: int, source: str) -> d
 
 
 def _lzf_decompress(compressed: bytes, expected_size: int, source: str) -> bytes:
-    """Decompress an LZF block (liblzf format) of known output size.
+    """Decompress an LZF block of known output size: liblzf itself when the optional ``lzf``
+    module (package python-lzf) is importable, else the pure-Python decoder below."""
+    try:
+        import lzf
+    except ImportError:
+        lzf = None
+    if lzf is None or expected_size == 0:  # liblzf answers None for a zero-size output
+        return _lzf_decompress_python(compressed, expected_size, source)
+    try:
+        # None when the output would exceed expected_size; ValueError on corrupt input.
+        output = lzf.decompress(compressed, expected_size)
+    except ValueError:
+        output = None
+    if output is None:
+        raise InputError(f"{source}: corrupt LZF data in binary_compressed PCD")
+    return output
+
+
+def _lzf_decompress_python(compressed: bytes, expected_size: int, source: str) -> bytes:
+    """Decompress an LZF block (liblzf format) of known output size, in pure Python.
 
     A control byte below 32 starts a literal run of ``ctrl + 1`` bytes; otherwise its top three bits
     are a match length (7 = read one more byte) and the low five plus the next byte an offset back
@@ -1108,7 +1321,7 @@ def _parse_e57(source: str) -> _RawCloud:
         raise InputError(f"{source}: not a readable E57 file ({type(error).__name__})") from None
     if not blocks:
         raise InputError(f"{source}: E57 file has no scans")
-    return _RawCloud(points=np.concatenate(blocks))
+    return _RawCloud(points=np.concatenate(blocks), declared_units="m")  # the E57 standard fixes metres
 
 
 # ---------------------------------------------------------------------------------------------
