@@ -584,3 +584,244 @@ def test_failed_fsync_leaves_old_file(tmp_path, monkeypatch):
     monkeypatch.undo()
     assert target.read_bytes() == b"keep me"
     assert sorted(os.listdir(tmp_path)) == ["path.csv"]
+
+
+# ------------------------------------------------------------------------------------------
+# Scanner realities (SPEC §3): handled, not refused
+# ------------------------------------------------------------------------------------------
+
+
+def write_xyz(path: Path, points: np.ndarray, header: str = "", separator: str = " ") -> Path:
+    rows = [separator.join(repr(float(v)) for v in p) for p in points]
+    path.write_text(header + "\n".join(rows) + "\n")
+    return path
+
+
+def test_zero_rows_are_dropped_and_counted(tmp_path):
+    points, normals = cylinder_cloud(n=400)
+    with_zeros = points.copy()
+    with_zeros[::5] = 0.0  # 20 % "no return" rows
+    path = tmp_path / "zeros.ply"
+    write_ply(path, with_zeros, normals)
+    cloud = read_cloud(path)
+    kept = np.arange(400) % 5 != 0
+    assert cloud.dropped_zero_rows == 80
+    np.testing.assert_array_equal(cloud.points, points[kept])
+    np.testing.assert_allclose(cloud.normals, normals[kept], atol=1e-15)
+    assert cloud.collapsed_duplicates == 0 and cloud.dropped_nonfinite_rows == 0
+
+
+def test_a_point_with_one_zero_coordinate_is_kept(tmp_path):
+    points, _ = cylinder_cloud(n=100)
+    points[0] = [0.0, 40.0, 0.0]  # on the cylinder: only all three zero is the marker
+    cloud = read_cloud(write_xyz(tmp_path / "a.xyz", points))
+    assert cloud.dropped_zero_rows == 0 and cloud.n_points == 100
+
+
+def test_all_zero_rows_is_a_clear_error(tmp_path):
+    path = write_xyz(tmp_path / "dark.xyz", np.zeros((100, 3)))
+    with pytest.raises(InputError, match=r"^.*dark\.xyz: all 100 finite rows are \(0, 0, 0\)"):
+        read_cloud(path)
+
+
+def test_too_few_points_after_dropping_says_what_was_dropped(tmp_path):
+    points, _ = cylinder_cloud(n=40)
+    path = write_xyz(tmp_path / "few.xyz", np.vstack([points, points, np.zeros((30, 3))]))
+    with pytest.raises(InputError, match=r"only 40 finite points \(after dropping 30 \(0, 0, 0\) "
+                                         r"rows and 40 duplicates\)"):
+        read_cloud(path)
+
+
+def test_exact_duplicates_collapse_keeping_the_first_in_file_order(tmp_path):
+    points, normals = cylinder_cloud(n=100)
+    order = np.random.default_rng(3).permutation(200) % 100  # every point twice, shuffled
+    doubled_normals = normals[order].copy()
+    second = np.zeros(200, bool)
+    seen: set[int] = set()
+    for row, index in enumerate(order):
+        second[row] = index in seen
+        seen.add(index)
+    doubled_normals[second] *= -1.0  # the later copy's normal differs: the first one must win
+    path = tmp_path / "twice.ply"
+    write_ply(path, points[order], doubled_normals)
+    cloud = read_cloud(path)
+    assert cloud.collapsed_duplicates == 100
+    np.testing.assert_array_equal(cloud.points, points[order][~second])
+    np.testing.assert_allclose(cloud.normals, normals[order][~second], atol=1e-15)
+
+
+def test_duplicates_count_negative_zero_as_zero_and_keep_near_duplicates(tmp_path):
+    points, _ = cylinder_cloud(n=100)
+    points[:, 2] = np.where(np.arange(100) < 10, 0.0, points[:, 2])
+    signed = points[:10].copy()
+    signed[:, 2] = -0.0
+    near = points[10:20].copy()
+    near[:, 0] = np.nextafter(near[:, 0], np.inf)  # one ulp apart: a different point
+    cloud = read_cloud(write_xyz(tmp_path / "d.xyz", np.vstack([points, signed, near])))
+    assert cloud.collapsed_duplicates == 10
+    assert cloud.n_points == 110
+
+
+def test_zero_rows_and_duplicates_do_not_break_the_fit(tmp_path):
+    from metrology.fit import fit_cylinder
+
+    rng = np.random.default_rng(5)
+    points, _ = cylinder_cloud(n=3000, radius=39.8)
+    points += rng.normal(0.0, 0.005, points.shape)
+    scan = np.vstack([points, points])  # every point duplicated ...
+    scan[rng.random(len(scan)) < 0.2] = 0.0  # ... and 20 % no-return rows
+    cloud = read_cloud(write_xyz(tmp_path / "real.xyz", scan))
+    fit = fit_cylinder(cloud, nominal_radius_mm=39.8, seed=0)
+    assert abs(fit.cylinder.radius - 39.8) < 0.005
+
+
+@pytest.mark.parametrize("declaration, factor", [
+    ("comment units m", 1000.0), ("comment units mm", 1.0), ("comment units in", 25.4),
+    ("obj_info units m", 1000.0), ("comment units: inches", 25.4),
+])
+def test_ply_declared_units_are_honoured(tmp_path, declaration, factor):
+    points, _ = cylinder_cloud()
+    path = tmp_path / "declared.ply"
+    path.write_bytes(ply_header("binary_little_endian", len(points), ["double x", "double y", "double z"],
+                                extra=[declaration]) + points.astype("<f8").tobytes())
+    cloud = read_cloud(path)
+    np.testing.assert_allclose(cloud.points, points * factor, rtol=1e-12)
+    assert cloud.declared_units == cloud.file_units == {1000.0: "m", 1.0: "mm", 25.4: "in"}[factor]
+    # Asking for the same unit explicitly changes nothing.
+    np.testing.assert_array_equal(read_cloud(path, units=cloud.file_units).points, cloud.points)
+
+
+def test_units_default_to_mm_when_the_file_is_silent(tmp_path):
+    points, _ = cylinder_cloud()
+    path = tmp_path / "silent.ply"
+    write_ply(path, points, comments=["units are written in the job sheet"])  # free text
+    cloud = read_cloud(path)
+    assert cloud.declared_units is None and cloud.file_units == "mm"
+    np.testing.assert_array_equal(cloud.points, points)
+
+
+def test_explicit_units_contradicting_the_file_are_refused_naming_both(tmp_path):
+    points, _ = cylinder_cloud()
+    path = tmp_path / "metres.ply"
+    write_ply(path, points / 1000.0, comments=["units m"])
+    with pytest.raises(InputError) as caught:
+        read_cloud(path, units="mm")
+    message = str(caught.value)
+    assert message.startswith(f"{path}: ") and "'mm'" in message and "'m'" in message
+
+
+@pytest.mark.parametrize("comments, fragment", [
+    (["units furlong"], "unknown units 'furlong'"),
+    (["units m", "units mm"], "declares units 'mm' after 'm'"),
+])
+def test_bad_unit_declarations_are_refused(tmp_path, comments, fragment):
+    points, _ = cylinder_cloud()
+    path = tmp_path / "bad_units.ply"
+    write_ply(path, points, comments=comments)
+    with pytest.raises(InputError, match=rf"^{path}: line \d+: {fragment}"):
+        read_cloud(path)
+
+
+@pytest.mark.parametrize("name, header, separator", [
+    ("comma_header.csv", "x,y,z\n", ","),
+    ("upper_header.xyz", "X Y Z\n", " "),
+    ("cloudcompare.txt", "//X Y Z\n", " "),
+    ("comment_header.xyz", "# scanner export\n#x y z\n", " "),
+    ("two_headers.csv", "scan 17 of part A\nx,y,z\n", ","),
+    ("semicolon.csv", "x;y;z\n", ";"),
+])
+def test_text_header_lines_and_separators_are_accepted(tmp_path, name, header, separator):
+    points, _ = cylinder_cloud(n=60)
+    cloud = read_cloud(write_xyz(tmp_path / name, points, header, separator))
+    np.testing.assert_array_equal(cloud.points, points)
+
+
+def test_semicolon_separated_decimal_commas_are_decimals(tmp_path):
+    points, _ = cylinder_cloud(n=60)
+    rows = [";".join(f"{v:.6f}".replace(".", ",") for v in p) for p in points]
+    path = tmp_path / "european.csv"
+    path.write_text("X;Y;Z\n" + "\n".join(rows) + "\n")
+    cloud = read_cloud(path)
+    np.testing.assert_allclose(cloud.points, np.round(points, 6), atol=1e-12)
+
+
+def test_non_numeric_line_in_the_body_is_refused_with_its_line_number(tmp_path):
+    points, _ = cylinder_cloud(n=60)
+    lines = ["x,y,z"] + [",".join(str(v) for v in p) for p in points]
+    lines.insert(31, "x,y,z")  # a second header pasted in the middle: line 32
+    path = tmp_path / "pasted.csv"
+    path.write_text("\n".join(lines))
+    with pytest.raises(InputError, match=rf"^{path}: line 32: malformed number 'x'"):
+        read_cloud(path)
+
+
+def test_only_header_lines_is_a_clear_error(tmp_path):
+    path = tmp_path / "header_only.csv"
+    path.write_text("x,y,z\nnx,ny,nz\n")
+    with pytest.raises(InputError, match=r"header_only\.csv: no data rows \(2 header lines"):
+        read_cloud(path)
+
+
+@pytest.mark.parametrize("value, units", [(1e300, "mm"), (2e9, "mm"), (2e6, "m")])
+def test_absurd_coordinates_are_refused(tmp_path, value, units):
+    points, _ = cylinder_cloud(n=200)
+    points[:10] = value  # ten points at an absurd distance
+    path = write_xyz(tmp_path / "absurd.xyz", points)
+    with pytest.raises(InputError, match=rf"^{path}: coordinate .* is beyond ±1e\+09 mm"):
+        read_cloud(path, units=units)
+
+
+def test_a_part_far_from_the_origin_reads_exactly(tmp_path):
+    points, _ = cylinder_cloud(n=200)
+    far = points + np.array([1e6, -1e6, 1e6])
+    cloud = read_cloud(write_xyz(tmp_path / "far.xyz", far))
+    np.testing.assert_array_equal(cloud.points, far)
+
+
+def test_mesh_with_absurd_vertices_is_refused(tmp_path):
+    vertices, faces = box_mesh()
+    path = tmp_path / "huge.stl"
+    write_stl_binary(path, vertices * 1e30, faces)  # float32 STL: 1e30 still fits
+    with pytest.raises(InputError, match=rf"^{path}: mesh vertex coordinate .* is beyond"):
+        read_cloud(path)
+
+
+def test_cloud_reading_records_default_to_nothing_dropped():
+    points, _ = cylinder_cloud(n=10)
+    cloud = Cloud(points=points, normals=None, viewpoint=None, source="x", sha256="0")
+    assert (cloud.dropped_zero_rows, cloud.collapsed_duplicates, cloud.dropped_nonfinite_rows) == (0, 0, 0)
+    assert cloud.declared_units is None and cloud.file_units == "mm"
+
+
+@pytest.mark.parametrize("literal_only", [True, False])
+def test_liblzf_and_the_python_decoder_agree(literal_only):
+    pytest.importorskip("lzf")
+    from metrology.io import _lzf_decompress, _lzf_decompress_python
+
+    rng = np.random.default_rng(2)
+    data = np.round(rng.normal(0, 3, 3000)).astype("<f4").tobytes()
+    compressed = lzf_compress(data, literal_only=literal_only)
+    assert _lzf_decompress(compressed, len(data), "x") == data
+    assert _lzf_decompress_python(compressed, len(data), "x") == data
+    for corrupt in (compressed[:-3], b"\xe0\xff\xff\x00" + compressed):
+        with pytest.raises(InputError):
+            decoded = _lzf_decompress(corrupt, len(data), "x")
+            if len(decoded) != len(data):
+                raise InputError("x: short")
+        with pytest.raises(InputError):
+            _lzf_decompress_python(corrupt, len(data), "x")
+
+
+def test_binary_compressed_pcd_reads_the_same_without_liblzf(tmp_path, monkeypatch):
+    points, _ = cylinder_cloud(n=64)
+    points[:, 2] = np.round(points[:, 2])
+    columns = b"".join(points[:, i].astype("<f4").tobytes() for i in range(3))
+    compressed = lzf_compress(columns)
+    path = tmp_path / "c.pcd"
+    path.write_bytes(pcd_header("x y z".split(), [4, 4, 4], "F F F".split(), len(points),
+                                "binary_compressed") + struct.pack("<II", len(compressed), len(columns))
+                     + compressed)
+    with_module = read_cloud(path).points
+    monkeypatch.setitem(__import__("sys").modules, "lzf", None)  # import lzf now fails
+    np.testing.assert_array_equal(read_cloud(path).points, with_module)
+    np.testing.assert_allclose(with_module, points.astype(np.float32))
