@@ -545,6 +545,22 @@ def _delimited_rows(data: bytes) -> tuple[list[bytes], list[int], int]:
     return rows[n_header:], numbers[n_header:], n_header
 
 
+def _count(word: str) -> int | None:
+    """A header's element or point count: ASCII digits only (no sign, no ``_``), else None.
+
+    At most 18 digits, so the value always fits an int64 offset and the conversion never meets
+    Python's limit on long digit strings.
+    """
+    return int(word) if re.fullmatch(r"[0-9]{1,18}", word) else None
+
+
+def _as_float64(values: np.ndarray) -> np.ndarray:
+    """``values`` as float64; a signalling NaN in a float32 file becomes a plain NaN, silently
+    (it is dropped as non-finite later; NumPy would otherwise warn on stderr)."""
+    with np.errstate(invalid="ignore"):
+        return np.asarray(values, dtype=np.float64)
+
+
 def _is_number(token: bytes) -> bool:
     try:
         float(token)
@@ -732,9 +748,10 @@ def _parse_ply_header(data: bytes, source: str) -> _PlyHeader:
         elif keyword == "obj_info":
             declared_units = _ply_units(words[1:], declared_units, source, number)
         elif keyword == "element":
-            if len(words) != 3 or not words[2].isdigit():
+            count = _count(words[2]) if len(words) == 3 else None
+            if count is None:
                 raise InputError(f"{source}: line {number}: malformed element line {line.strip()!r}")
-            elements.append((words[1], int(words[2]), []))
+            elements.append((words[1], count, []))
         elif keyword == "property":
             if not elements:
                 raise InputError(f"{source}: line {number}: property before any element")
@@ -746,6 +763,8 @@ def _parse_ply_header(data: bytes, source: str) -> _PlyHeader:
                 prop = _PlyProperty(words[2], _PLY_TYPES[words[1]])
             else:
                 raise InputError(f"{source}: line {number}: malformed property {line.strip()!r}")
+            if any(p.name == prop.name for p in elements[-1][2]):
+                raise InputError(f"{source}: line {number}: property {prop.name!r} declared twice")
             elements[-1][2].append(prop)
         else:
             raise InputError(f"{source}: line {number}: unknown PLY header keyword {keyword!r}")
@@ -796,14 +815,14 @@ def _parse_ply(data: bytes, source: str, mesh_points: int, seed: int) -> _RawClo
     else:
         columns = _read_ply_binary(data, header, source)
     vertices = columns["vertex"]
-    points = np.column_stack([vertices["x"], vertices["y"], vertices["z"]]).astype(np.float64)
+    points = _as_float64(np.column_stack([vertices["x"], vertices["y"], vertices["z"]]))
     faces = columns.get("face")
     if faces is not None and len(faces) > 0:
         sampled = _sample_mesh(points, faces, source, mesh_points, seed, header.viewpoint)
         return dataclasses.replace(sampled, declared_units=header.declared_units)
     normals = None
     if {"nx", "ny", "nz"} <= names:
-        normals = np.column_stack([vertices["nx"], vertices["ny"], vertices["nz"]]).astype(np.float64)
+        normals = _as_float64(np.column_stack([vertices["nx"], vertices["ny"], vertices["nz"]]))
     return _RawCloud(points=points, normals=normals, viewpoint=header.viewpoint,
                      declared_units=header.declared_units)
 
@@ -912,6 +931,8 @@ def _read_binary_list_element(
     Fast path: if every instance has the same list lengths as the first (all triangles, say),
     the element is one fixed-size record array. Otherwise fall back to an instance-by-instance walk.
     """
+    if element.count == 0:
+        return [], offset
     index_name = _face_index_property(element)
     first_lengths: list[int] = []
     cursor = offset
@@ -920,15 +941,13 @@ def _read_binary_list_element(
             if prop.count_dtype is None:
                 cursor += np.dtype(prop.dtype).itemsize
                 continue
-            length = int(np.frombuffer(data, byte_order + prop.count_dtype, 1, cursor)[0])
+            length = _list_length(data, cursor, byte_order + prop.count_dtype, element, source)
             first_lengths.append(length)
             cursor += np.dtype(prop.count_dtype).itemsize + length * np.dtype(prop.dtype).itemsize
-    except ValueError:
-        if element.count == 0:
-            return [], offset
+    except InputError:
+        raise
+    except ValueError:  # np.frombuffer past the end of the data
         raise InputError(f"{source}: truncated in the {element.name} element") from None
-    if element.count == 0:
-        return [], offset
     fields = []
     lengths_iter = iter(first_lengths)
     for prop in element.properties:
@@ -951,6 +970,14 @@ def _read_binary_list_element(
     return _walk_binary_list_element(data, offset, element, byte_order, index_name, source)
 
 
+def _list_length(data: bytes, offset: int, count_dtype: str, element: _PlyElement, source: str) -> int:
+    """The length prefix of one list at ``offset``; ValueError past the end of the data."""
+    value = np.frombuffer(data, count_dtype, 1, offset)[0]
+    if not (0 <= value < len(data) and value == int(value)):  # else every later row misaligns
+        raise InputError(f"{source}: a list in the {element.name} element has an impossible length {value}")
+    return int(value)
+
+
 def _walk_binary_list_element(
     data: bytes, offset: int, element: _PlyElement, byte_order: str, index_name: str | None,
     source: str,
@@ -962,13 +989,15 @@ def _walk_binary_list_element(
                 if prop.count_dtype is None:
                     offset += np.dtype(prop.dtype).itemsize
                     continue
-                length = int(np.frombuffer(data, byte_order + prop.count_dtype, 1, offset)[0])
+                length = _list_length(data, offset, byte_order + prop.count_dtype, element, source)
                 offset += np.dtype(prop.count_dtype).itemsize
                 values = np.frombuffer(data, byte_order + prop.dtype, length, offset)
                 offset += length * np.dtype(prop.dtype).itemsize
                 if prop.name == index_name:
                     polygons.append(values.astype(np.int64))
-    except ValueError:
+    except InputError:
+        raise
+    except ValueError:  # np.frombuffer past the end of the data
         raise InputError(
             f"{source}: truncated: the {element.name} element ends before its "
             f"{element.count} declared rows"
@@ -1046,11 +1075,15 @@ def _parse_trimesh_file(
         raise InputError(f"{source}: not a readable {extension[1:].upper()} mesh ({message})") from None
     vertices = np.asarray(getattr(loaded, "vertices", np.empty((0, 3))), dtype=np.float64)
     faces = np.asarray(getattr(loaded, "faces", np.empty((0, 3))), dtype=np.int64)
+    if vertices.size and (vertices.ndim != 2 or vertices.shape[1] != 3):  # e.g. `v 1 2` lines
+        raise InputError(f"{source}: vertices are not x y z triples (shape {vertices.shape})")
     if faces.size == 0:
         if extension == ".obj" and len(vertices) > 0:
             return _RawCloud(points=vertices)  # an OBJ of bare `v` lines is a point cloud
         raise InputError(f"{source}: no faces: not a usable {extension[1:].upper()} mesh")
-    return _sample_mesh(vertices, faces.reshape(-1, 3), source, mesh_points, seed)
+    if faces.ndim != 2 or faces.shape[1] != 3:  # e.g. `f 1 2` lines: edges, not triangles
+        raise InputError(f"{source}: faces are not triangles (shape {faces.shape}): not a usable mesh")
+    return _sample_mesh(vertices, faces, source, mesh_points, seed)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -1059,6 +1092,8 @@ def _parse_trimesh_file(
 
 _PCD_TYPES = {("F", 4): "f4", ("F", 8): "f8", ("I", 1): "i1", ("I", 2): "i2", ("I", 4): "i4",
               ("I", 8): "i8", ("U", 1): "u1", ("U", 2): "u2", ("U", 4): "u4", ("U", 8): "u8"}
+#: Largest PCD field COUNT accepted (PCL's widest descriptor, VFH, has 308 components).
+_MAX_FIELD_COUNT = 1 << 16
 _PCD_KEYWORDS = ("VERSION", "FIELDS", "SIZE", "TYPE", "COUNT", "WIDTH", "HEIGHT", "VIEWPOINT",
                  "POINTS", "DATA")
 
@@ -1107,8 +1142,10 @@ def _parse_pcd(data: bytes, source: str) -> _RawCloud:
     dtypes = []
     for name, size, kind, count in zip(fields, sizes, types, counts):
         code = _PCD_TYPES.get((kind.upper(), size))
-        if code is None or count < 1:
+        if code is None:
             raise InputError(f"{source}: PCD field {name!r} has unsupported TYPE {kind} SIZE {size}")
+        if not 1 <= count <= _MAX_FIELD_COUNT:
+            raise InputError(f"{source}: PCD field {name!r} has COUNT {count} (expected 1 to {_MAX_FIELD_COUNT})")
         dtypes.append((name, "<" + code, count))
     for required in ("x", "y", "z"):
         if required not in fields:
@@ -1134,7 +1171,7 @@ def _parse_pcd(data: bytes, source: str) -> _RawCloud:
         raise InputError(f"{source}: unknown PCD DATA mode {mode!r}")
 
     def first_component(name: str) -> np.ndarray:
-        values = np.asarray(columns[name], dtype=np.float64)
+        values = _as_float64(columns[name])
         return values[:, 0] if values.ndim == 2 else values
 
     points = np.column_stack([first_component(c) for c in ("x", "y", "z")])
@@ -1164,9 +1201,10 @@ def _pcd_single_int(entries, key, source, default=None) -> int:
             raise InputError(f"{source}: PCD header has no {key}")
         return default
     words = entries[key]
-    if len(words) != 1 or not words[0].isdigit():
+    value = _count(words[0]) if len(words) == 1 else None
+    if value is None:
         raise InputError(f"{source}: PCD {key} must be one non-negative integer")
-    return int(words[0])
+    return value
 
 
 def _pcd_ascii(body: bytes, dtypes, n_points: int, first_line: int, source: str) -> dict:
@@ -1215,6 +1253,11 @@ def _pcd_binary_compressed(body: bytes, dtypes, n_points: int, source: str) -> d
             f"{source}: header sizes disagree: {n_points} points take {n_points * record_size} "
             f"bytes but the compressed block says {uncompressed_size}"
         )
+    if uncompressed_size > _LZF_MAX_RATIO * compressed_size:  # checked before allocating it
+        raise InputError(
+            f"{source}: corrupt binary_compressed PCD: {compressed_size} compressed bytes cannot "
+            f"hold {uncompressed_size}"
+        )
     if len(body) - 8 < compressed_size:
         raise InputError(
             f"{source}: truncated: compressed block declares {compressed_size} bytes, "
@@ -1231,6 +1274,10 @@ def _pcd_binary_compressed(body: bytes, dtypes, n_points: int, source: str) -> d
         columns[name] = np.frombuffer(raw, dtype=dtype, count=n_points, offset=offset)
         offset += n_points * dtype.itemsize
     return columns
+
+
+#: Most bytes one LZF input byte can stand for: a 3-byte back-reference copies at most 264 bytes.
+_LZF_MAX_RATIO = 88
 
 
 def _lzf_decompress(compressed: bytes, expected_size: int, source: str) -> bytes:
