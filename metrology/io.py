@@ -1255,8 +1255,8 @@ def _pcd_binary_compressed(body: bytes, dtypes, n_points: int, source: str) -> d
         )
     if uncompressed_size > _LZF_MAX_RATIO * compressed_size:  # checked before allocating it
         raise InputError(
-            f"{source}: corrupt binary_compressed PCD: {compressed_size} compressed bytes cannot "
-            f"hold {uncompressed_size}"
+            f"{source}: corrupt LZF data in binary_compressed PCD: {compressed_size} compressed "
+            f"bytes cannot hold {uncompressed_size}"
         )
     if len(body) - 8 < compressed_size:
         raise InputError(

@@ -9,6 +9,7 @@ from __future__ import annotations
 import hashlib
 import os
 import struct
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -825,3 +826,52 @@ def test_binary_compressed_pcd_reads_the_same_without_liblzf(tmp_path, monkeypat
     monkeypatch.setitem(__import__("sys").modules, "lzf", None)  # import lzf now fails
     np.testing.assert_array_equal(read_cloud(path).points, with_module)
     np.testing.assert_allclose(with_module, points.astype(np.float32))
+
+
+# ------------------------------------------------------------------------------------------
+# Inputs the reader fuzz (tests/test_fuzz_readers.py) found crashing, now clean refusals
+# ------------------------------------------------------------------------------------------
+
+
+def _fuzz_found_inputs() -> list[tuple[str, bytes, str]]:
+    """(file name, bytes, expected message fragment) for each input the fuzz found crashing."""
+    points, normals = cylinder_cloud(n=60)
+    xyz = points.astype("<f4")
+    pcd = pcd_header(["x", "y", "z"], [4] * 3, ["F"] * 3, 60, "binary")
+    sig_nan = xyz.copy().view("<u4")
+    sig_nan[0, 0] = 0x7F800001  # a signalling NaN: casting it to float64 warned on stderr
+    ply = ply_header("binary_little_endian", 60, ["float x", "float y", "float z"])
+    vertices, faces = box_mesh()
+    mesh_header = ply_header("binary_little_endian", 8, ["float x", "float y", "float z"]).replace(
+        b"end_header\n", b"element face 12\nproperty list char int vertex_indices\nend_header\n")
+    face_rows = b"".join(struct.pack("<b3i", -1 if i == 0 else 3, *f) for i, f in enumerate(faces))
+    squeezed = struct.pack("<II", 4, 720) + bytes([0xE0, 0xFF, 0xFF, 0x00])
+    return [
+        ("huge_count.pcd", pcd.replace(b"COUNT 1 1 1", b"COUNT 1 4294967296 1"), "COUNT 4294967296"),
+        ("signalling_nan.pcd", pcd + sig_nan.tobytes(), ""),  # accepted: the NaN row is dropped
+        ("two_d.obj", b"".join(b"v %g %g\n" % (p[0], p[1]) for p in points) + b"f 1 2 3\n",
+         "not x y z triples"),
+        ("twice.ply", ply.replace(b"property float z", b"property float z\nproperty float z"),
+         "declared twice"),
+        ("negative_list.ply", mesh_header + vertices.astype("<f4").tobytes() + face_rows,
+         "impossible length -1"),
+        ("digits.ply", ply.replace(b"element vertex 60", b"element vertex " + b"9" * 5000), "malformed element"),
+        ("superscript.ply", ply.replace(b"element vertex 60", "element vertex 6²".encode("latin-1")),
+         "malformed element"),
+        ("ratio.pcd", pcd_header(["x", "y", "z"], [4] * 3, ["F"] * 3, 60, "binary_compressed") + squeezed,
+         "cannot hold 720"),
+    ]
+
+
+@pytest.mark.parametrize("name, data, fragment", [pytest.param(*case, id=case[0]) for case in _fuzz_found_inputs()])
+def test_fuzz_found_inputs_read_cleanly(tmp_path, name, data, fragment):
+    path = tmp_path / name
+    path.write_bytes(data)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", RuntimeWarning)
+        if not fragment:
+            assert read_cloud(path).n_points == 59
+            return
+        with pytest.raises(InputError) as caught:
+            read_cloud(path)
+    assert str(caught.value).startswith(f"{path}: ") and fragment in str(caught.value)
