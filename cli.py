@@ -76,7 +76,7 @@ def scan() -> None:
 @click.argument("inner", type=click.Path(dir_okay=True))
 @click.argument("outer", type=click.Path(dir_okay=True))
 @click.option("-o", "--output", type=click.Path(dir_okay=False), default=None, help="Write pose.json here (default: stdout).")
-@click.option("--units", type=UNITS, default=None, help="Length unit of both scans (default: the file's declared units, else mm).")
+@click.option("--units", type=UNITS, default="mm", show_default=True, help="Length unit of both scans.")
 @click.option("--lever-mm", type=float, default=None, help="Lever d of Eq. 5 (default: the profile's lever_mm).")
 @click.option("--inner-radius-mm", type=float, default=None, help="Nominal spigot radius (default: the profile's).")
 @click.option("--outer-radius-mm", type=float, default=None, help="Nominal bore radius (default: the profile's).")
@@ -129,7 +129,7 @@ def scan_fit(inner, outer, output, units, lever_mm, inner_radius_mm, outer_radiu
 
 @scan.command("cylinder")
 @click.argument("cloud", type=click.Path(dir_okay=True))
-@click.option("--units", type=UNITS, default=None, help="Length unit of the scan (default: the file's declared units, else mm).")
+@click.option("--units", type=UNITS, default="mm", show_default=True, help="Length unit of the scan.")
 @click.option("--radius-mm", type=float, default=None, help="Nominal radius (default: the cylinder with most inliers).")
 @click.option("--radius-tolerance-mm", type=float, default=None,
               help="Half-width of the radius window (default: 1 mm, or 25% of the radius when larger).")
