@@ -1,10 +1,15 @@
 """Every way a point cloud enters or leaves the program.
 
 This is the only module that opens input files. It reads PLY, PCD, XYZ, PTS, STL, OBJ (and E57 when
-the optional ``pye57`` package is installed), converts lengths to millimetres at load, and refuses
-anything a fit could not use: a missing, empty, truncated or lying file, malformed numbers, too few
-finite points, or points that all lie on a line or a plane. Every refusal is an :class:`InputError`
-whose message is one line starting with the file name.
+the optional ``pye57`` package is installed), converts lengths to millimetres at load (in the unit
+asked for, else the one the file declares, else mm), and refuses anything a fit could not use: a
+missing, empty, truncated or lying file, malformed numbers, too few finite points, coordinates
+beyond any physical scan, or points that all lie on a line or a plane. Every refusal is an
+:class:`InputError` whose message is one line starting with the file name.
+
+Scanner realities are handled, not refused (SPEC §3): non-finite rows, rows at exactly (0, 0, 0)
+(the usual "no return" marker) and exact duplicate points are dropped and counted on the
+:class:`Cloud`; text tables may carry header lines and comma or semicolon separators.
 
 It also holds the atomic writers every output goes through (temporary file in the same folder,
 fsync, ``os.replace``), and :func:`write_ply`, the binary PLY writer of synthetic scans.
@@ -1264,10 +1269,6 @@ def _pcd_binary_compressed(body: bytes, dtypes, n_points: int, source: str) -> d
             f"{len(body) - 8} present"
         )
     raw = _lzf_decompress(body[8: 8 + compressed_size], uncompressed_size, source)
-    if len(raw) != uncompressed_size:
-        raise InputError(
-            f"{source}: corrupt or truncated LZF data: {len(raw)} of {uncompressed_size} bytes decoded"
-        )
     columns, offset = {}, 0
     for name, code, count in dtypes:  # column-major: all x, then all y, ...
         dtype = np.dtype((code, (count,))) if count > 1 else np.dtype(code)
@@ -1281,8 +1282,11 @@ _LZF_MAX_RATIO = 88
 
 
 def _lzf_decompress(compressed: bytes, expected_size: int, source: str) -> bytes:
-    """Decompress an LZF block of known output size: liblzf itself when the optional ``lzf``
-    module (package python-lzf) is importable, else the pure-Python decoder below."""
+    """Decompress an LZF block of exactly ``expected_size`` bytes, or raise InputError.
+
+    liblzf (C) does it when its binding, package python-lzf (module ``lzf``), is importable; the
+    pure-Python decoder, a per-byte loop, stands in for it otherwise.
+    """
     try:
         import lzf
     except ImportError:
@@ -1296,6 +1300,10 @@ def _lzf_decompress(compressed: bytes, expected_size: int, source: str) -> bytes
         output = None
     if output is None:
         raise InputError(f"{source}: corrupt LZF data in binary_compressed PCD")
+    if len(output) != expected_size:
+        raise InputError(
+            f"{source}: corrupt or truncated LZF data: {len(output)} of {expected_size} bytes decoded"
+        )
     return output
 
 

@@ -806,9 +806,7 @@ def test_liblzf_and_the_python_decoder_agree(literal_only):
     assert _lzf_decompress_python(compressed, len(data), "x") == data
     for corrupt in (compressed[:-3], b"\xe0\xff\xff\x00" + compressed):
         with pytest.raises(InputError):
-            decoded = _lzf_decompress(corrupt, len(data), "x")
-            if len(decoded) != len(data):
-                raise InputError("x: short")
+            _lzf_decompress(corrupt, len(data), "x")
         with pytest.raises(InputError):
             _lzf_decompress_python(corrupt, len(data), "x")
 
