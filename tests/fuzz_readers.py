@@ -287,8 +287,7 @@ class Reader:
 
     name : table label; suffix : the file extension it is fed; read : path -> result;
     check : raises PropertyViolation unless the result is valid; seed : a valid file's bytes;
-    weight : relative number of examples (few for slow readers); known_crash : the reason the
-    suite expects this reader to fail the property today (its owner's bug), else None.
+    weight : relative number of examples (few for slow readers).
     """
 
     name: str
@@ -297,7 +296,6 @@ class Reader:
     check: Callable[[object], None]
     seed: Callable[[], bytes]
     weight: float = 1.0
-    known_crash: str | None = None
 
 
 READERS: tuple[Reader, ...] = (
@@ -467,13 +465,13 @@ def mutated(draw, seed: bytes) -> bytes:
 
 
 @lru_cache(maxsize=None)
-def _seed_bytes(reader: Reader) -> bytes:
+def seed_bytes(reader: Reader) -> bytes:
     return reader.seed()
 
 
 def file_contents(reader: Reader) -> st.SearchStrategy[bytes]:
     """What the fuzz feeds ``reader``: mostly mutations of its valid seed file, some random bytes."""
-    seed = _seed_bytes(reader)
+    seed = seed_bytes(reader)
     return st.one_of(
         st.binary(max_size=1024),
         st.builds(lambda head, tail: seed[:head] + tail, st.integers(0, len(seed)), st.binary(max_size=256)),
@@ -485,4 +483,4 @@ def file_contents(reader: Reader) -> st.SearchStrategy[bytes]:
 
 def seed_is_accepted(reader: Reader, folder: Path) -> bool:
     """The unmutated seed passes, so mutations start from a file the reader does accept."""
-    return outcome(reader, _seed_bytes(reader), folder) == "accepted"
+    return outcome(reader, seed_bytes(reader), folder) == "accepted"

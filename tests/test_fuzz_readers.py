@@ -16,7 +16,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from conftest import REPO
-from fuzz_readers import READERS, Reader, file_contents, mutated, outcome, seed_is_accepted, _seed_bytes
+from fuzz_readers import READERS, Reader, file_contents, mutated, outcome, seed_bytes, seed_is_accepted
 
 #: Examples per reader in the suite (scaled by each reader's weight): a few hundred in all.
 SUITE_EXAMPLES = 40
@@ -68,8 +68,10 @@ _READER = {r.name: r for r in READERS}
 
 #: The crashing inputs the fuzz found in readers of other owners, each a deterministic repro.
 KNOWN_CRASH_INPUTS = [
-    ("profile TOML", "5000-digit integer", lambda s: _with_value(s, b"lever_mm = 40.0", b"lever_mm = " + b"9" * 5000)),
-    ("profile TOML", "value nested 100000 deep", lambda s: _with_value(s, b"lever_mm = 40.0", b"lever_mm = " + b"[" * 100_000)),
+    ("profile TOML", "5000-digit integer",
+     lambda s: _with_value(s, b"lever_mm = 40.0", b"lever_mm = " + b"9" * 5000)),
+    ("profile TOML", "value nested 100000 deep",
+     lambda s: _with_value(s, b"lever_mm = 40.0", b"lever_mm = " + b"[" * 100_000)),
     ("FE table CSV", "stress -1e308", lambda s: b"d_b_mm,stress_mpa\n0.0,-1e308\n0.1,4.3\n"),
     ("FE table CSV", "d_b 1e-300", lambda s: b"d_b_mm,stress_mpa\n0.0,2\n1e-300,4.3\n"),
     ("pose.json", "nested 100000 deep", lambda s: b"[" * 100_000),
@@ -85,7 +87,7 @@ KNOWN_CRASH_INPUTS = [
 ])
 def test_known_crash_input_gets_a_valid_result_or_a_clean_input_error(name, what, make, tmp_path):
     reader = _READER[name]
-    outcome(reader, make(_seed_bytes(reader)), tmp_path)
+    outcome(reader, make(seed_bytes(reader)), tmp_path)
 
 
 CLI_READER = next(r for r in READERS if r.name == "cloud .ply binary")
@@ -97,7 +99,7 @@ def test_cli_scan_cylinder_on_mutated_files_exits_0_or_3_with_one_clean_line(tmp
     seen = []
 
     @_settings(4)
-    @given(st.one_of(mutated(_seed_bytes(CLI_READER)), st.binary(max_size=256)))
+    @given(st.one_of(mutated(seed_bytes(CLI_READER)), st.binary(max_size=256)))
     def clean_exit(data: bytes) -> None:
         path = tmp_path / f"scan{len(seen)}.ply"
         path.write_bytes(data)
