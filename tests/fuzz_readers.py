@@ -466,6 +466,7 @@ def mutated(draw, seed: bytes) -> bytes:
 
 @lru_cache(maxsize=None)
 def seed_bytes(reader: Reader) -> bytes:
+    """The reader's valid seed file, built once."""
     return reader.seed()
 
 
