@@ -9,13 +9,49 @@ imported inside the commands, so ``oring --help`` answers at once.
 from __future__ import annotations
 
 import json
+import math
 import os
 import sys
 
 import click
 
+from metrology.files import STDOUT, check_output, check_output_folder, plot_format, write_output
+
 EXIT_OK, EXIT_UNEXPECTED, EXIT_USAGE, EXIT_INPUT, EXIT_NO_SAFE_PATH = 0, 1, 2, 3, 4
 UNITS = click.Choice(["mm", "m", "in"])
+
+
+class FiniteFloat(click.ParamType):
+    """A finite number, optionally bounded below (``low``, or above it when ``open_low``).
+
+    click's ``FloatRange`` lets NaN through every bound and infinity through one-sided ones; here
+    both are refused, so a bad value is exit 2 naming the option, never a failure deep inside.
+    """
+
+    name = "number"
+
+    def __init__(self, low: float | None = None, *, open_low: bool = False) -> None:
+        self.low, self.open_low = low, open_low
+
+    def convert(self, value, param, ctx) -> float:
+        try:
+            number = float(value)
+        except (TypeError, ValueError):
+            self.fail(f"{value!r} is not a number", param, ctx)
+        if not math.isfinite(number):
+            self.fail(f"{value!r} is not a finite number", param, ctx)
+        if self.low is not None and (number < self.low or (self.open_low and number == self.low)):
+            self.fail(f"{number:g} is not {'>' if self.open_low else '≥'} {self.low:g}", param, ctx)
+        return number
+
+
+#: Option types: a length or angle that may be any finite value, a non-negative one, a positive one.
+FINITE, NON_NEGATIVE, POSITIVE = FiniteFloat(), FiniteFloat(0.0), FiniteFloat(0.0, open_low=True)
+#: Paths are plain strings: our readers and :func:`check_output` answer with exit 3 naming the file
+#: (click's own checks would answer exit 2, and test readability as click sees it, not as we read).
+PATH = click.Path(readable=False)
+#: A seed every generator we seed accepts (numpy, torch: below 2**64).
+SEED = click.IntRange(0, 2**32 - 1)
 
 
 def _version() -> str:
@@ -36,15 +72,29 @@ def _dump_json(document: dict) -> str:
 
 
 def _emit_json(document: dict, output: str | None) -> None:
-    """Write a JSON document to ``output`` atomically, or to stdout."""
+    """Write a JSON document to ``output`` (:func:`_write`), or to stdout when None or ``-``."""
     text = _dump_json(document)
-    if output:
-        from metrology.io import atomic_write_text
-
-        atomic_write_text(output, text)
-        _log(f"wrote {output}")
+    if output and output != STDOUT:
+        _write(output, text)
     else:
         click.echo(text, nl=False)
+
+
+def _write(target: str, data: bytes | str) -> None:
+    """Write one finished output (SPEC §7's rules: :func:`metrology.files.write_output`)."""
+    write_output(target, data)
+    if target != STDOUT:
+        _log(f"wrote {target}")
+
+
+def _check_outputs(*outputs: tuple[str, str | None]) -> None:
+    """Refuse, before any work, each ``(option, target)`` that could not be written (exit 3).
+
+    ``--plot`` targets must also name a figure format by their extension; None is no output.
+    """
+    for option, target in outputs:
+        if target is not None:
+            check_output(target, option, plot=option == "--plot")
 
 
 def _load_profile(path: str | None):
@@ -54,10 +104,10 @@ def _load_profile(path: str | None):
 
 
 profile_option = click.option(
-    "--profile", "profile_path", type=click.Path(dir_okay=False), default=None,
+    "--profile", "profile_path", type=PATH, default=None,
     help="Device profile (TOML, SPEC §6); default: the one shipped in the package.",
 )
-seed_option = click.option("--seed", type=int, default=0, show_default=True, help="Random seed (same seed, same output).")
+seed_option = click.option("--seed", type=SEED, default=0, show_default=True, help="Random seed (same seed, same output).")
 
 
 @click.group(context_settings={"help_option_names": ["-h", "--help"]})
@@ -73,17 +123,18 @@ def scan() -> None:
 
 
 @scan.command("fit")
-@click.argument("inner", type=click.Path(dir_okay=True))
-@click.argument("outer", type=click.Path(dir_okay=True))
-@click.option("-o", "--output", type=click.Path(dir_okay=False), default=None, help="Write pose.json here (default: stdout).")
+@click.argument("inner", type=PATH)
+@click.argument("outer", type=PATH)
+@click.option("-o", "--output", type=PATH, default=None, help="Write pose.json here (default, or -: stdout).")
 @click.option("--units", type=UNITS, default="mm", show_default=True, help="Length unit of both scans.")
-@click.option("--lever-mm", type=float, default=None, help="Lever d of Eq. 5 (default: the profile's lever_mm).")
-@click.option("--inner-radius-mm", type=float, default=None, help="Nominal spigot radius (default: the profile's).")
-@click.option("--outer-radius-mm", type=float, default=None, help="Nominal bore radius (default: the profile's).")
-@click.option("--radius-tolerance-mm", type=float, default=1.0, show_default=True, help="Half-width of the radius window.")
-@click.option("--mating-plane-mm", type=float, default=0.0, show_default=True,
+@click.option("--lever-mm", type=NON_NEGATIVE, default=None, help="Lever d of Eq. 5 (default: the profile's lever_mm).")
+@click.option("--inner-radius-mm", type=POSITIVE, default=None, help="Nominal spigot radius (default: the profile's).")
+@click.option("--outer-radius-mm", type=POSITIVE, default=None, help="Nominal bore radius (default: the profile's).")
+@click.option("--radius-tolerance-mm", type=POSITIVE, default=1.0, show_default=True, help="Half-width of the radius window.")
+@click.option("--mating-plane-mm", type=FINITE, default=0.0, show_default=True,
               help="Axial offset of the mating plane from the bore's front edge.")
-@click.option("--plot", "plot_path", type=click.Path(dir_okay=False), default=None, help="Residual maps and axes (PNG).")
+@click.option("--plot", "plot_path", type=PATH, default=None,
+              help="Residual maps and axes (.png, .pdf or .svg).")
 @profile_option
 @seed_option
 def scan_fit(inner, outer, output, units, lever_mm, inner_radius_mm, outer_radius_mm, radius_tolerance_mm,
@@ -92,6 +143,7 @@ def scan_fit(inner, outer, output, units, lever_mm, inner_radius_mm, outer_radiu
     from metrology.measure import measure_pair
     from metrology.pose import pose_document
 
+    _check_outputs(("-o", output), ("--plot", plot_path))
     profile = _load_profile(profile_path)
     settings = {
         "units": units,
@@ -108,7 +160,18 @@ def scan_fit(inner, outer, output, units, lever_mm, inner_radius_mm, outer_radiu
         lever_mm=settings["lever_mm"], mating_plane_offset_mm=mating_plane_mm, seed=seed,
     )
     document = pose_document(m.pose, m.inner_fit, m.outer_fit, version=_version(), settings=settings)
+    figure = None
+    if plot_path:  # rendered before anything is written: a failing plot leaves no half-done set
+        from metrology.plot import plot_fit_residuals
+
+        figure = plot_fit_residuals(
+            [("inner " + os.path.basename(inner), m.inner_fit, m.inner_cloud.points),
+             ("outer " + os.path.basename(outer), m.outer_fit, m.outer_cloud.points)],
+            pose=document, path=None, fmt=plot_format(plot_path),
+        )
     _emit_json(document, output)
+    if figure is not None:
+        _write(plot_path, figure)
     p = m.pose
     for name, fit in (("inner", m.inner_fit), ("outer", m.outer_fit)):
         _log(f"  {name}: r = {fit.cylinder.radius:.4f} ± {fit.sigma_radius_mm:.4f} mm, "
@@ -116,32 +179,24 @@ def scan_fit(inner, outer, output, units, lever_mm, inner_radius_mm, outer_radiu
              f"arc {fit.arc_deg:.0f}°")
     _log(f"  d_a = {p.d_a_mm:.4f} ± {p.sigma_d_a_mm:.4f} mm   θ = {p.theta_deg:.4f} ± {p.sigma_theta_deg:.4f}°   "
          f"d_b = {p.d_b_mm:.4f} ± {p.sigma_d_b_mm:.4f} mm (lever {p.lever_mm:g} mm)")
-    if plot_path:
-        from metrology.plot import plot_fit_residuals
-
-        plot_fit_residuals(
-            [("inner " + os.path.basename(inner), m.inner_fit, m.inner_cloud.points),
-             ("outer " + os.path.basename(outer), m.outer_fit, m.outer_cloud.points)],
-            pose=document, path=plot_path,
-        )
-        _log(f"wrote {plot_path}")
 
 
 @scan.command("cylinder")
-@click.argument("cloud", type=click.Path(dir_okay=True))
+@click.argument("cloud", type=PATH)
 @click.option("--units", type=UNITS, default="mm", show_default=True, help="Length unit of the scan.")
-@click.option("--radius-mm", type=float, default=None, help="Nominal radius (default: the cylinder with most inliers).")
-@click.option("--radius-tolerance-mm", type=float, default=None,
+@click.option("--radius-mm", type=POSITIVE, default=None, help="Nominal radius (default: the cylinder with most inliers).")
+@click.option("--radius-tolerance-mm", type=POSITIVE, default=None,
               help="Half-width of the radius window (default: 1 mm, or 25% of the radius when larger).")
 @click.option("--role", type=click.Choice(["inner", "outer"]), default=None, help="Convex spigot or concave bore.")
 @click.option("--json", "as_json", is_flag=True, help="Print the fit as JSON (pose.json's inner/outer object).")
-@click.option("--plot", "plot_path", type=click.Path(dir_okay=False), default=None, help="Residual map (PNG).")
+@click.option("--plot", "plot_path", type=PATH, default=None, help="Residual map (.png, .pdf or .svg).")
 @seed_option
 def scan_cylinder(cloud, units, radius_mm, radius_tolerance_mm, role, as_json, plot_path, seed) -> None:
     """Fit one cylinder to one cloud."""
     from metrology.fit import fit_cylinder, to_dict
     from metrology.io import read_cloud
 
+    _check_outputs(("--plot", plot_path))
     if radius_tolerance_mm is None:
         radius_tolerance_mm = max(1.0, 0.25 * radius_mm) if radius_mm else 1.0
     points = read_cloud(cloud, units=units, seed=seed)
@@ -152,16 +207,19 @@ def scan_cylinder(cloud, units, radius_mm, radius_tolerance_mm, role, as_json, p
                f"({c.direction[0]:.5f}, {c.direction[1]:.5f}, {c.direction[2]:.5f}), "
                f"{int(fit.inlier_mask.sum())}/{fit.n_points} inliers, RMS {1000 * fit.rms_residual_mm:.1f} µm, "
                f"arc {fit.arc_deg:.0f}°, length {fit.axial_range_mm[1] - fit.axial_range_mm[0]:.2f} mm")
+    figure = None
+    if plot_path:
+        from metrology.plot import plot_fit_residuals
+
+        figure = plot_fit_residuals([(os.path.basename(cloud), fit, points.points)], pose=None, path=None,
+                                    fmt=plot_format(plot_path))
     if as_json:
         _emit_json(to_dict(fit), None)
         _log(summary)
     else:
         click.echo(summary)
-    if plot_path:
-        from metrology.plot import plot_fit_residuals
-
-        plot_fit_residuals([(os.path.basename(cloud), fit, points.points)], pose=None, path=plot_path)
-        _log(f"wrote {plot_path}")
+    if figure is not None:
+        _write(plot_path, figure)
 
 
 # ------------------------------------------------------------------------------------------ samples
@@ -171,17 +229,18 @@ def samples() -> None:
 
 
 @samples.command("make")
-@click.option("-o", "--output", "folder", type=click.Path(file_okay=False), required=True, help="Folder for inner.ply, outer.ply, truth.json.")
-@click.option("--d-a-mm", type=float, default=0.09, show_default=True, help="Offset of the inner axis at the mating plane.")
-@click.option("--theta-deg", type=float, default=0.05, show_default=True, help="Tilt between the axes.")
-@click.option("--direction-deg", type=float, default=0.0, show_default=True, help="Direction of the offset.")
-@click.option("--tilt-direction-deg", type=float, default=None, help="Direction of the tilt (default: the offset's).")
-@click.option("--gap-mm", type=float, default=5.0, show_default=True, help="Axial gap before docking.")
-@click.option("--noise-mm", type=float, default=0.02, show_default=True, help="Scanner noise along the beam (1σ).")
-@click.option("--arc-deg", type=float, default=360.0, show_default=True, help="Angular coverage of the scan.")
-@click.option("--outliers", type=float, default=0.0, show_default=True, help="Fraction of stray points.")
+@click.option("-o", "--output", "folder", type=PATH, required=True, help="Folder for inner.ply, outer.ply, truth.json.")
+@click.option("--d-a-mm", type=NON_NEGATIVE, default=0.09, show_default=True, help="Offset of the inner axis at the mating plane.")
+@click.option("--theta-deg", type=NON_NEGATIVE, default=0.05, show_default=True, help="Tilt between the axes.")
+@click.option("--direction-deg", type=FINITE, default=0.0, show_default=True, help="Direction of the offset.")
+@click.option("--tilt-direction-deg", type=FINITE, default=None, help="Direction of the tilt (default: the offset's).")
+@click.option("--gap-mm", type=NON_NEGATIVE, default=5.0, show_default=True, help="Axial gap before docking.")
+@click.option("--noise-mm", type=NON_NEGATIVE, default=0.02, show_default=True, help="Scanner noise along the beam (1σ).")
+@click.option("--arc-deg", type=click.FloatRange(120.0, 360.0), default=360.0, show_default=True,
+              help="Angular coverage of the scan.")
+@click.option("--outliers", type=click.FloatRange(0.0, 0.5), default=0.0, show_default=True, help="Fraction of stray points.")
 @click.option("--fixture-plane", is_flag=True, help="Add a fixture plane under the parts.")
-@click.option("--points", "points_per_part", type=int, default=100_000, show_default=True, help="Points per part (about).")
+@click.option("--points", "points_per_part", type=click.IntRange(100, 5_000_000), default=100_000, show_default=True, help="Points per part (about).")
 @click.option("--units", type=UNITS, default="mm", show_default=True, help="Length unit of the written files.")
 @profile_option
 @seed_option
@@ -190,6 +249,9 @@ def samples_make(folder, d_a_mm, theta_deg, direction_deg, tilt_direction_deg, g
     """Write a synthetic scan pair with its truth (inner.ply, outer.ply, truth.json)."""
     from metrology.simulate import DeviceGeometry, make_scans, write_pair
 
+    check_output_folder(folder, "-o")
+    _check_outputs(*(("-o", os.path.join(folder, name)) for name in ("inner.ply", "outer.ply", "truth.json")
+                     if os.path.lexists(os.path.join(folder, name))))
     profile = _load_profile(profile_path)
     geometry = DeviceGeometry.from_radii(profile.inner_radius_mm, profile.outer_radius_mm)
     pair = make_scans(
@@ -237,16 +299,19 @@ def _pose_from_file(path: str) -> dict:
 
 
 @cli.command()
-@click.option("--from-scan", "pose_path", type=click.Path(dir_okay=True), default=None, help="pose.json from `oring scan fit`.")
-@click.option("--d-a-mm", type=float, default=None, help="Offset at the mating plane (without a scan).")
-@click.option("--theta-deg", type=float, default=None, help="Tilt between the axes (without a scan).")
-@click.option("--direction-deg", type=float, default=0.0, show_default=True, help="Offset direction (without a scan).")
-@click.option("-o", "--output", type=click.Path(dir_okay=False), default=None, help="Write path.json here (default: stdout).")
-@click.option("--csv", "csv_path", type=click.Path(dir_okay=False), default=None, help="Machine moves, one row a step.")
-@click.option("--plot", "plot_path", type=click.Path(dir_okay=False), default=None, help="The path in the deviation plane (PNG).")
-@click.option("--policy", "policy_path", type=click.Path(dir_okay=False), default=None, help="Policy weights (default: shipped).")
-@click.option("--candidates", type=click.IntRange(min=1), default=32, show_default=True, help="Greedy plus sampled candidate paths.")
-@click.option("--beam-width", type=click.IntRange(min=0), default=16, show_default=True, help="Width of the Q-guided beam search (0: off).")
+@click.option("--from-scan", "pose_path", type=PATH, default=None, help="pose.json from `oring scan fit`.")
+@click.option("--d-a-mm", type=NON_NEGATIVE, default=None, help="Offset at the mating plane (without a scan).")
+@click.option("--theta-deg", type=NON_NEGATIVE, default=None, help="Tilt between the axes (without a scan).")
+@click.option("--direction-deg", type=FINITE, default=0.0, show_default=True, help="Offset direction (without a scan).")
+@click.option("-o", "--output", type=PATH, default=None, help="Write path.json here (default, or -: stdout).")
+@click.option("--csv", "csv_path", type=PATH, default=None, help="Machine moves, one row a step.")
+@click.option("--plot", "plot_path", type=PATH, default=None,
+              help="The path in the deviation plane (.png, .pdf or .svg).")
+@click.option("--policy", "policy_path", type=PATH, default=None, help="Policy weights (default: shipped).")
+@click.option("--candidates", type=click.IntRange(1, 4096), default=32, show_default=True,
+              help="Greedy plus sampled candidate paths.")
+@click.option("--beam-width", type=click.IntRange(0, 1024), default=16, show_default=True,
+              help="Width of the Q-guided beam search (0: off).")
 @profile_option
 @seed_option
 def plan(pose_path, d_a_mm, theta_deg, direction_deg, output, csv_path, plot_path, policy_path, candidates,
@@ -256,6 +321,7 @@ def plan(pose_path, d_a_mm, theta_deg, direction_deg, output, csv_path, plot_pat
         raise click.UsageError("give --from-scan pose.json, or both --d-a-mm and --theta-deg")
     if pose_path is not None and (d_a_mm is not None or theta_deg is not None):
         raise click.UsageError("--from-scan and --d-a-mm/--theta-deg exclude each other")
+    _check_outputs(("-o", output), ("--csv", csv_path), ("--plot", plot_path))
     profile = _load_profile(profile_path)
     if pose_path is not None:
         pose = _pose_from_file(pose_path)
@@ -278,18 +344,18 @@ def plan(pose_path, d_a_mm, theta_deg, direction_deg, output, csv_path, plot_pat
     result = plan_path(d_a_mm, theta_deg, direction_deg, profile=profile, policy=policy, n_candidates=candidates,
                        beam_width=beam_width, seed=seed)
     document = result.document
-    _emit_json(document, output)
-    if csv_path:
-        from metrology.io import atomic_write_text
-
-        atomic_write_text(csv_path, moves_csv(result.path))
-        _log(f"wrote {csv_path}")
-    if plot_path:
+    figure = None
+    if plot_path:  # rendered before anything is written: a failing plot leaves no half-done set
         from planner.baselines import DirectPlanner, plan_path
         from planner.plot import plot_path as draw
 
-        draw(result.path, profile, plot_path, direct=plan_path(DirectPlanner(), result.path.pose, profile))
-        _log(f"wrote {plot_path}")
+        figure = draw(result.path, profile, None, direct=plan_path(DirectPlanner(), result.path.pose, profile),
+                      fmt=plot_format(plot_path))
+    _emit_json(document, output)
+    if csv_path:
+        _write(csv_path, moves_csv(result.path))
+    if figure is not None:
+        _write(plot_path, figure)
     s, d = document["summary"], document["direct"]
     _log(f"  planned: {s['n_steps']} moves, peak contact d_b {s['max_contact_d_b_mm']:.3f} mm, "
          f"P(damage) {100 * s['p_damage']:.2f}% -> {'SAFE' if s['safe'] else 'NOT SAFE'}")
@@ -303,10 +369,12 @@ def plan(pose_path, d_a_mm, theta_deg, direction_deg, output, csv_path, plot_pat
 # -------------------------------------------------------------------------------------- train, eval
 @cli.command()
 @click.option("--algo", type=click.Choice(["ddqn", "dqn"]), default="ddqn", show_default=True, help="Dueling double-DQN or plain DQN.")
-@click.option("-o", "--output", type=click.Path(dir_okay=False), required=True, help="Weights file to write (.pt).")
+@click.option("-o", "--output", type=PATH, required=True, help="Weights file to write (.pt; -: stdout).")
 @click.option("--steps", "total_env_steps", type=click.IntRange(min=1), default=None, help="Environment steps (default: the config's).")
-@click.option("--log-csv", type=click.Path(dir_okay=False), default=None, help="Training log (default: next to the weights).")
-@click.option("--plot", "plot_path", type=click.Path(dir_okay=False), default=None, help="Training curve (default: next to the weights).")
+@click.option("--log-csv", type=PATH, default=None,
+              help="Training log (default: next to the weights; none when the weights go to stdout).")
+@click.option("--plot", "plot_path", type=PATH, default=None,
+              help="Training curve, .png, .pdf or .svg (default: next to the weights; none for stdout).")
 @click.option("--dueling/--no-dueling", default=None,
               help="Dueling head (default: on for ddqn, off for plain dqn, as in the paper's Fig. 17).")
 @click.option("--device", type=click.Choice(["auto", "cpu", "cuda"]), default="cpu", show_default=True, help="Torch device.")
@@ -316,29 +384,37 @@ def train(algo, output, total_env_steps, log_csv, plot_path, dueling, device, pr
     """Train a planner policy on the assembly environment (progress on stderr)."""
     import dataclasses
 
-    from planner.dqn import TrainConfig, train as run_training
+    from planner.dqn import TrainConfig, train as run_training, write_log_csv
     from planner.policy import save_policy
     from planner.plot import plot_training
 
+    if output != STDOUT:
+        stem = os.path.splitext(output)[0]
+        log_csv = log_csv or stem + "_log.csv"
+        plot_path = plot_path or stem + "_curve.png"
+    _check_outputs(("-o", output), ("--log-csv", log_csv), ("--plot", plot_path))  # before minutes of training
     profile = _load_profile(profile_path)
     config = TrainConfig(algo=algo, dueling=(algo == "ddqn") if dueling is None else dueling, seed=seed, device=device)
     if total_env_steps is not None:
         config = dataclasses.replace(config, total_env_steps=total_env_steps)
-    stem = os.path.splitext(output)[0]
-    log_csv = log_csv or stem + "_log.csv"
-    plot_path = plot_path or stem + "_curve.png"
-    result = run_training(config, profile, log_csv=log_csv)
+    result = run_training(config, profile, log_csv=None)
+    figure = plot_training({algo: result.log}, None, fmt=plot_format(plot_path)) if plot_path else None
     save_policy(result, output, profile=profile)
-    plot_training({algo: log_csv}, plot_path)
-    _log(f"wrote {output}, {log_csv}, {plot_path}")
-    click.echo(output)
+    if log_csv:
+        write_log_csv(result.log, log_csv)
+    if figure is not None:
+        write_output(plot_path, figure)
+    _log("wrote " + ", ".join(t for t in (output, log_csv, plot_path) if t and t != STDOUT))
+    if output != STDOUT:
+        click.echo(output)
 
 
 @cli.command()
-@click.option("--policy", "policy_path", type=click.Path(dir_okay=False), default=None, help="Policy weights (default: shipped).")
-@click.option("--out", "out_dir", type=click.Path(file_okay=False), default="evaluation", show_default=True, help="Folder for report.md and PNGs.")
-@click.option("--n-random", type=click.IntRange(min=1), default=10_000, show_default=True, help="Random in-range poses to evaluate.")
-@click.option("--curves", multiple=True, type=click.Path(dir_okay=False), help="Training log CSVs to plot (repeatable).")
+@click.option("--policy", "policy_path", type=PATH, default=None, help="Policy weights (default: shipped).")
+@click.option("--out", "out_dir", type=PATH, default="evaluation", show_default=True, help="Folder for report.md and PNGs.")
+@click.option("--n-random", type=click.IntRange(1, 10_000_000), default=10_000, show_default=True,
+              help="Random in-range poses to evaluate.")
+@click.option("--curves", multiple=True, type=PATH, help="Training log CSVs to plot (repeatable).")
 @profile_option
 @seed_option
 def evaluate(policy_path, out_dir, n_random, curves, profile_path, seed) -> None:
@@ -346,6 +422,7 @@ def evaluate(policy_path, out_dir, n_random, curves, profile_path, seed) -> None
     from planner.evaluate import evaluate as run_evaluation
     from planner.policy import load_policy
 
+    check_output_folder(out_dir, "--out")
     profile = _load_profile(profile_path)
     policy = load_policy(policy_path, profile=profile)
     report = run_evaluation(policy, profile, n_random=n_random, seed=seed, out_dir=out_dir, curve_logs=list(curves))
@@ -353,8 +430,8 @@ def evaluate(policy_path, out_dir, n_random, curves, profile_path, seed) -> None
 
 
 @cli.command()
-@click.option("--d-b-mm", type=float, default=None, help="Deviation in contact, mm.")
-@click.option("--table", "table_path", type=click.Path(dir_okay=True), default=None, help="FE results CSV (d_b_mm,stress_mpa).")
+@click.option("--d-b-mm", type=NON_NEGATIVE, default=None, help="Deviation in contact, mm.")
+@click.option("--table", "table_path", type=PATH, default=None, help="FE results CSV (d_b_mm,stress_mpa).")
 @click.option("--variant", type=click.Choice(["normal", "linear"]), default="normal", show_default=True,
               help="P(damage): normal shear strength, or the paper's linear variant.")
 @profile_option
@@ -364,9 +441,11 @@ def damage(d_b_mm, table_path, variant, profile_path) -> None:
 
     if d_b_mm is None and table_path is None:
         raise click.UsageError("give --d-b-mm, --table, or both")
-    if d_b_mm is not None and not (d_b_mm >= 0):
-        raise click.BadParameter(f"must be a non-negative number, got {d_b_mm}", param_hint="--d-b-mm")
     profile = _load_profile(profile_path)
+    if d_b_mm is not None and d_b_mm > profile.outer_radius_mm:
+        # A deviation wider than the bore is no contact the stress line describes (and overflows it).
+        raise click.BadParameter(f"{d_b_mm:g} mm is more than the bore's radius ({profile.outer_radius_mm:g} mm): "
+                                 f"not a contact deviation", param_hint="'--d-b-mm'")
     model = DamageModel.from_fe_table(table_path, profile, variant=variant) if table_path else DamageModel.from_profile(profile, variant=variant)
     document = {"schema": "oring.damage/1", "oring_version": _version(), "model": model.to_dict()}
     if d_b_mm is not None:
@@ -392,7 +471,11 @@ def main(argv: list[str] | None = None) -> None:
         _log("aborted")
         sys.exit(EXIT_UNEXPECTED)
     except click.ClickException as err:
-        err.show()
+        # One line, as for every other error: the command, the option, what is wrong.
+        context = getattr(err, "ctx", None)
+        where = f"{context.command_path}: " if context is not None else ""
+        hint = f" (see {context.command_path} --help)" if context is not None else ""
+        _log(f"error: {where}{' '.join(err.format_message().split())}{hint}")
         sys.exit(EXIT_USAGE)
     except SystemExit:
         raise

@@ -63,80 +63,11 @@ class InputError(ValueError):
 
 
 # ---------------------------------------------------------------------------------------------
-# Atomic writes
+# Atomic writes: they live in the foundation module files.py (SPEC §7's output rules), re-exported
+# here for the writers below and for older callers.
 # ---------------------------------------------------------------------------------------------
 
-
-def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> None:
-    """Write ``data`` to ``path`` whole or not at all.
-
-    The bytes go to a temporary file in the target's folder (so the final rename never crosses
-    file systems), are flushed and fsync'ed, then ``os.replace`` moves the file into place. On any
-    exception the temporary file is removed and a file already at ``path`` is left untouched.
-
-    Parameters
-    ----------
-    path : str or os.PathLike
-        Target file. Its folder must exist.
-    data : bytes
-        The complete file content.
-    """
-    if not isinstance(data, (bytes, bytearray, memoryview)):
-        raise TypeError(f"data: expected bytes, got {type(data).__name__}")
-    target = Path(path)
-    folder = target.parent if str(target.parent) else Path(".")
-    descriptor, temp_name = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=folder)
-    try:
-        with os.fdopen(descriptor, "wb") as handle:
-            handle.write(data)
-            handle.flush()
-            os.fsync(handle.fileno())
-        # mkstemp creates 0600 files; give the result the permissions a plain open() would have.
-        os.chmod(temp_name, 0o666 & ~_current_umask())
-        os.replace(temp_name, target)
-    except BaseException:
-        try:
-            os.unlink(temp_name)
-        except FileNotFoundError:
-            pass
-        raise
-    _fsync_folder(folder)
-
-
-def atomic_write_text(path: str | os.PathLike, text: str) -> None:
-    """Write ``text`` (UTF-8, newlines untranslated) to ``path`` atomically.
-
-    Parameters
-    ----------
-    path : str or os.PathLike
-        Target file. Its folder must exist.
-    text : str
-        The complete file content. Newlines are written as given, so the same text gives the
-        same bytes on every platform.
-    """
-    if not isinstance(text, str):
-        raise TypeError(f"text: expected str, got {type(text).__name__}")
-    atomic_write_bytes(path, text.encode("utf-8"))
-
-
-def _current_umask() -> int:
-    mask = os.umask(0)
-    os.umask(mask)
-    return mask
-
-
-def _fsync_folder(folder: Path) -> None:
-    # Make the rename itself durable; not every platform lets a folder be opened, hence best-effort.
-    try:
-        descriptor = os.open(folder, os.O_RDONLY)
-    except OSError:
-        return
-    try:
-        os.fsync(descriptor)
-    except OSError:
-        pass
-    finally:
-        os.close(descriptor)
+from .files import atomic_write_bytes, atomic_write_text  # noqa: E402
 
 
 # ---------------------------------------------------------------------------------------------

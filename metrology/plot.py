@@ -5,16 +5,15 @@ matplotlib (Agg backend) is imported inside :func:`plot_fit_residuals`, so impor
 
 from __future__ import annotations
 
-import io
-import os
-
 import numpy as np
 
+from .files import save_figure
 from .geometry import angles_around_axis
 
 
-def plot_fit_residuals(fits, pose=None, path="fit.png", *, max_points_drawn: int = 50000, seed: int = 0) -> None:
-    """Draw every part's inlier residuals (µm) over angle (deg) × axial position (mm); save a PNG.
+def plot_fit_residuals(fits, pose=None, path="fit.png", *, max_points_drawn: int = 50000, seed: int = 0,
+                       fmt: str | None = None) -> bytes:
+    """Draw every part's inlier residuals (µm) over angle (deg) × axial position (mm); return the figure.
 
     Parameters
     ----------
@@ -24,19 +23,24 @@ def plot_fit_residuals(fits, pose=None, path="fit.png", *, max_points_drawn: int
         Relative pose; when it has ``offset_mm`` (2,) a last panel shows the two axes where they cross
         the mating plane (the outer axis at the origin), with ``d_a_mm`` / ``theta_deg`` in the title
         when given.
-    path : str or os.PathLike
-        Output PNG, written whole or not at all (temporary file, then rename).
+    path : str, os.PathLike or None
+        Output figure (``-``: stdout), written by :func:`metrology.files.write_output`; None: render only.
     max_points_drawn : int
         Larger inlier sets are thinned (seeded) for drawing; the colour scale uses every inlier.
     seed : int
         Seed of that thinning.
+    fmt : {"png", "pdf", "svg"} or None
+        Figure format; default: the one ``path``'s extension names (PNG when ``path`` is None).
+
+    Returns
+    -------
+    bytes
+        The rendered figure.
     """
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-
-    from .io import atomic_write_bytes
 
     fits = list(fits)
     if not fits:
@@ -89,8 +93,4 @@ def plot_fit_residuals(fits, pose=None, path="fit.png", *, max_points_drawn: int
         panel.set_title(title, fontsize=9)
         panel.legend(loc="upper right", fontsize=8)
     figure.tight_layout()
-    buffer = io.BytesIO()
-    # Fixed metadata: the same fit gives the same bytes.
-    figure.savefig(buffer, format="png", dpi=110, metadata={"Software": None})
-    plt.close(figure)
-    atomic_write_bytes(os.fspath(path), buffer.getvalue())
+    return save_figure(figure, path, fmt)

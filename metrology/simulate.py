@@ -34,7 +34,7 @@ import functools
 import json
 import math
 import sys
-from dataclasses import asdict, dataclass, fields
+from dataclasses import asdict, dataclass, fields, replace
 from pathlib import Path
 from typing import Callable, Sequence
 
@@ -46,7 +46,7 @@ from metrology.pose import assembly_frame
 TRUTH_SCHEMA = "oring.truth/1"
 
 #: Length of one file unit in mm (the PLY files are written in these units).
-UNIT_MM = {unit: UNITS_TO_MM[unit] for unit in ("mm", "m")}  # io's table; the scanner writes mm or m
+UNIT_MM = UNITS_TO_MM  # io's table: the scanner writes every unit the reader reads
 
 #: Labels of points that do not lie on a part surface.
 STRAY_LABEL = "stray"
@@ -547,6 +547,13 @@ def inner_viewpoints(geometry: DeviceGeometry, arc_deg: float = 360.0,
     return stations
 
 
+def _raised_above(station: Viewpoint, plate_y_mm: float, clearance_mm: float = 5.0) -> Viewpoint:
+    """``station`` moved up (device +y) to ``clearance_mm`` above the plate at ``y = plate_y_mm``."""
+    position = np.array(station.position, dtype=np.float64)
+    position[1] = plate_y_mm + clearance_mm
+    return replace(station, position=position)
+
+
 def outer_viewpoints(geometry: DeviceGeometry, arc_deg: float = 360.0,
                      arc_centre_deg: float = 90.0) -> list[Viewpoint]:
     """Stations looking into the outer part's mouth, outer (device) frame (mm).
@@ -827,7 +834,7 @@ def make_scans(*, d_a_mm: float = 0.09, theta_deg: float = 0.05, offset_directio
         Fraction of each cloud that is stray points, uniform in a box around the part.
     fixture_plane : bool
         Put a plate under the parts; it is scanned too, and stations below it are dropped.
-    units : {"mm", "m"}
+    units : {"mm", "m", "in"}
         Units of the returned points and of the PLY files (truth stays in mm).
     scanner_pose : {"random", "identity"}
         Rigid pose of the device in the scanner frame (random: seeded from ``seed``).
@@ -891,7 +898,10 @@ def make_scans(*, d_a_mm: float = 0.09, theta_deg: float = 0.05, offset_directio
         # A station under the plate would see only its underside: the plate hides that side.
         plate_y = fixture.vertices[0, 1]
         inner_stations = [v for v in inner_stations if v.position[1] > plate_y]
-        outer_stations = [v for v in outer_stations if v.position[1] > plate_y]
+        # A bore is seen through its mouth from the side opposite the wall, so the upper wall (an
+        # arc centred on top) needs stations low down: raised to just above the plate, they still
+        # look into the mouth, instead of leaving that wall unseen.
+        outer_stations = [v if v.position[1] > plate_y else _raised_above(v, plate_y) for v in outer_stations]
 
     device_to_inner = np.linalg.inv(inner_to_device)
     _progress(f"ray casting inner part ({len(inner_stations)} stations)")
@@ -1005,7 +1015,7 @@ def write_pair(pair: SyntheticPair, folder: str | Path) -> PairPaths:
     """Write ``inner.ply``, ``outer.ply`` (binary, points + normals) and ``truth.json``.
 
     Each PLY carries ``comment viewpoint X Y Z`` (first station, file units,
-    scanner frame) and ``comment units mm|m``.  Every file is written atomically.
+    scanner frame) and ``comment units mm|m|in``.  Every file is written atomically.
     """
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)

@@ -11,6 +11,8 @@ from typing import Mapping, Sequence
 
 import numpy as np
 
+from metrology.files import save_figure
+
 __all__ = ["plot_path", "plot_training", "plot_histogram"]
 
 
@@ -23,16 +25,9 @@ def _pyplot():
     return plt
 
 
-def _save(fig, out_png) -> None:
-    """Render to PNG bytes, then write atomically (a figure is written whole or not at all)."""
-    import io
-
-    from metrology.io import atomic_write_bytes
-
-    buffer = io.BytesIO()
-    # Fixed metadata so the same figure gives the same bytes.
-    fig.savefig(buffer, format="png", dpi=110, metadata={"Software": None})
-    atomic_write_bytes(Path(out_png), buffer.getvalue())
+#: ``_save(fig, out, fmt=None) -> bytes``: render in ``fmt`` (default: ``out``'s extension), close,
+#: write to ``out`` unless None. The one figure saver, shared with the metrology's plots.
+_save = save_figure
 
 
 def _path_arrays(path) -> dict[str, np.ndarray]:
@@ -46,7 +41,7 @@ def _path_arrays(path) -> dict[str, np.ndarray]:
     }
 
 
-def plot_path(path, profile, out_png, *, title: str | None = None, direct=None) -> None:
+def plot_path(path, profile, out_png, *, title: str | None = None, direct=None, fmt: str | None = None) -> bytes:
     """Plot an assembly path in the deviation plane, like paper Figs. 18–19.
 
     Left: the inner part's centre in the deviation plane — insertion depth (mm) against lateral
@@ -59,12 +54,19 @@ def plot_path(path, profile, out_png, *, title: str | None = None, direct=None) 
         States from start to end (``lateral_mm``, ``depth_mm``, ``d_b_mm``, ``stage``).
     profile : DeviceProfile
         Gives the contact depth, the seat, ``d_bmax_mm`` and the capture range.
-    out_png : path-like
-        Output PNG (written atomically).
+    out_png : path-like or None
+        Output figure (written by :func:`metrology.files.write_output`); None: render only.
     title : str, optional
         Figure title.
     direct : PlannedPath, optional
         The uncorrected (direct) insertion, drawn dashed for comparison.
+    fmt : {"png", "pdf", "svg"}, optional
+        Figure format (default: the one ``out_png``'s extension names; PNG for None).
+
+    Returns
+    -------
+    bytes
+        The rendered figure.
     """
     plt = _pyplot()
     data = _path_arrays(path)
@@ -106,21 +108,29 @@ def plot_path(path, profile, out_png, *, title: str | None = None, direct=None) 
     if title:
         fig.suptitle(title)
     fig.tight_layout()
-    _save(fig, out_png)
-    plt.close(fig)
+    return _save(fig, out_png, fmt)
 
 
-def plot_training(logs: Mapping[str, Sequence], out_png, *, metric: str = "mean_return") -> None:
+def plot_training(logs: Mapping[str, Sequence], out_png, *, metric: str = "mean_return",
+                  fmt: str | None = None) -> bytes:
     """Training curves, one line per run (paper Fig. 17: DQN vs DDQN).
 
     Parameters
     ----------
     logs : mapping name -> sequence of LogRow, or a log CSV path
         e.g. ``{"DDQN": read_log_csv(a), "DQN": "dqn_log.csv"}``.
-    out_png : path-like
+    out_png : path-like or None
+        Output figure; None: render only.
     metric : str
         Left-panel quantity (a :class:`planner.dqn.LogRow` field); the right panel is always the
         greedy evaluation success rate.
+    fmt : {"png", "pdf", "svg"}, optional
+        Figure format (default: the one ``out_png``'s extension names).
+
+    Returns
+    -------
+    bytes
+        The rendered figure.
     """
     from planner.dqn import read_log_csv
 
@@ -143,12 +153,11 @@ def plot_training(logs: Mapping[str, Sequence], out_png, *, metric: str = "mean_
         axis.grid(alpha=0.3)
         axis.legend(fontsize=8)
     fig.tight_layout()
-    _save(fig, out_png)
-    plt.close(fig)
+    return _save(fig, out_png, fmt)
 
 
 def plot_histogram(values: Mapping[str, np.ndarray], out_png, *, xlabel: str,
-                   vline: float | None = None, vline_label: str = "") -> None:
+                   vline: float | None = None, vline_label: str = "", fmt: str | None = None) -> bytes:
     """Overlaid histograms (e.g. peak contact d_b of planned vs direct assembly).
 
     Parameters
@@ -159,6 +168,13 @@ def plot_histogram(values: Mapping[str, np.ndarray], out_png, *, xlabel: str,
         Axis label with its unit.
     vline : float, optional
         A threshold to mark (e.g. d_bmax).
+    fmt : {"png", "pdf", "svg"}, optional
+        Figure format (default: the one ``out_png``'s extension names).
+
+    Returns
+    -------
+    bytes
+        The rendered figure.
     """
     plt = _pyplot()
     fig, axis = plt.subplots(figsize=(6, 4))
@@ -174,5 +190,4 @@ def plot_histogram(values: Mapping[str, np.ndarray], out_png, *, xlabel: str,
     axis.set_ylabel("poses")
     axis.legend(fontsize=8)
     fig.tight_layout()
-    _save(fig, out_png)
-    plt.close(fig)
+    return _save(fig, out_png, fmt)

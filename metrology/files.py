@@ -1,0 +1,378 @@
+"""Where every output goes: checked before any work, then written whole, never clobbering.
+
+Two calls carry SPEC §7's output rules for every command:
+
+* :func:`check_output` runs before any work starts and refuses a target that could not be
+  written (missing folder, a folder, a read-only file, a folder without write permission, a plot
+  name whose extension is not png/pdf/svg) with an :class:`~metrology.io.InputError` naming the
+  target, so no fit or training is spent on a result that could not be kept.
+* :func:`write_output` writes the finished bytes: ``-`` is stdout; a FIFO, a character device or
+  ``/dev/stdout`` is opened and written into (never replaced by a regular file); a symlink is
+  followed and its target replaced, the link kept; a regular file is written to a temporary file
+  in its folder, fsync'ed, then renamed over the target (whole or not at all), keeping the mode
+  of the file it replaces.
+
+:func:`render_figure` / :func:`save_figure` are the one figure saver of both plot modules: the
+format is the one the file name's extension names, with fixed metadata so the same figure gives
+the same bytes.
+"""
+
+from __future__ import annotations
+
+import io
+import os
+import re
+import stat
+import sys
+import tempfile
+from pathlib import Path
+
+__all__ = [
+    "STDOUT",
+    "PLOT_FORMATS",
+    "check_output",
+    "check_output_folder",
+    "write_output",
+    "atomic_write_bytes",
+    "atomic_write_text",
+    "plot_format",
+    "render_figure",
+    "save_figure",
+]
+
+#: The target name that means standard output.
+STDOUT = "-"
+
+#: Figure formats a ``--plot`` target may name by its extension.
+PLOT_FORMATS = ("png", "pdf", "svg")
+
+# Metadata fields matplotlib would fill with the version or the time; dropped so bytes repeat.
+_FIXED_METADATA = {
+    "png": {"Software": None},
+    "pdf": {"Creator": None, "Producer": None, "CreationDate": None},
+    "svg": {"Creator": None, "Date": None},
+}
+
+# Names that reach an already open stream of this process: written into, never resolved.
+_OPEN_STREAM = re.compile(r"^/(dev/(stdout|stderr|fd/\d+)|proc/(self|\d+)/fd/\d+)$")
+
+
+def _input_error(message: str) -> Exception:
+    # InputError lives in io, which re-exports this module's writers: imported at call time so
+    # that either module may be imported first.
+    from .io import InputError
+
+    return InputError(message)
+
+
+# ---------------------------------------------------------------------------------------------
+# Checking, before any work
+# ---------------------------------------------------------------------------------------------
+
+
+def check_output(target: str | os.PathLike, option: str, *, plot: bool = False) -> None:
+    """Refuse an output target that could not be written, before any work is spent on it.
+
+    Parameters
+    ----------
+    target : str or os.PathLike
+        The output as the user gave it; ``"-"`` is stdout and always accepted.
+    option : str
+        The option that named it (``"-o"``, ``"--plot"``), for the message.
+    plot : bool
+        The target is a figure: its extension must name one of :data:`PLOT_FORMATS`.
+
+    Raises
+    ------
+    InputError
+        One line naming the option and the target, e.g. ``"-o nodir/pose.json: no such folder
+        'nodir'"``.
+    """
+    name = os.fspath(target)
+    if plot:
+        _check_plot_name(name, option)
+    if name == STDOUT:
+        return
+    problem = _unwritable_because(name)
+    if problem:
+        raise _input_error(f"{option} {name}: {problem}")
+
+
+def check_output_folder(target: str | os.PathLike, option: str) -> None:
+    """Refuse an output folder that could not be created or written into, before any work.
+
+    Parameters
+    ----------
+    target : str or os.PathLike
+        A folder; it may not exist yet (it and its missing parents are created later).
+    option : str
+        The option that named it, for the message.
+
+    Raises
+    ------
+    InputError
+        One line naming the option and the folder.
+    """
+    name = os.fspath(target)
+    if name == STDOUT or not name:
+        raise _input_error(f"{option} {name!r}: a folder is needed here")
+    existing = os.path.realpath(name)
+    while not os.path.exists(existing):  # the first ancestor that exists is where mkdir starts
+        existing = os.path.dirname(existing)
+    if not os.path.isdir(existing):
+        what = "is a file, not a folder" if existing == os.path.realpath(name) else f"{existing!r} is not a folder"
+        raise _input_error(f"{option} {name}: {what}")
+    if not os.access(existing, os.W_OK | os.X_OK):
+        raise _input_error(f"{option} {name}: folder {existing!r} is not writable")
+
+
+def _check_plot_name(name: str, option: str) -> None:
+    try:
+        plot_format(name)
+    except ValueError as err:
+        raise _input_error(f"{option} {name}: {err}") from None
+
+
+def _unwritable_because(name: str) -> str | None:
+    """Why ``name`` cannot be written, or None when it can."""
+    if not name:
+        return "empty file name"
+    if _OPEN_STREAM.match(name):
+        return None if os.access(name, os.W_OK) else "cannot be written"
+    resolved = _final_target(name)
+    try:
+        status = os.stat(resolved)
+    except FileNotFoundError:
+        return _folder_unwritable_because(os.path.dirname(resolved))
+    except OSError as err:
+        return f"cannot be written ({err.strerror or err})"
+    if stat.S_ISDIR(status.st_mode):
+        return "is a folder, not a file"
+    if stat.S_ISFIFO(status.st_mode) or stat.S_ISCHR(status.st_mode):
+        return None if os.access(resolved, os.W_OK) else "cannot be written (permission denied)"
+    if not stat.S_ISREG(status.st_mode):
+        return "is neither a regular file, a FIFO nor a device"
+    # Mode bits too: os.access says yes to root for a 0444 file, and a read-only file means "keep".
+    if not (status.st_mode & 0o222) or not os.access(resolved, os.W_OK):
+        return "is read-only"
+    return _folder_unwritable_because(os.path.dirname(resolved))
+
+
+def _final_target(name: str) -> str:
+    # A symlink is followed to the file it names (that is what gets replaced); any other name is
+    # kept as given, so messages show the user's own spelling.
+    return os.path.realpath(name) if os.path.islink(name) else name
+
+
+def _folder_unwritable_because(folder: str) -> str | None:
+    # The temporary file goes next to the target, so its folder must exist and be writable.
+    folder = folder or "."
+    if not os.path.exists(folder):
+        return f"no such folder {folder!r}"
+    if not os.path.isdir(folder):
+        return f"{folder!r} is not a folder"
+    if not os.access(folder, os.W_OK | os.X_OK):
+        return f"folder {folder!r} is not writable"
+    return None
+
+
+# ---------------------------------------------------------------------------------------------
+# Writing, after the work
+# ---------------------------------------------------------------------------------------------
+
+
+def write_output(target: str | os.PathLike, data: bytes | str) -> None:
+    """Write a finished output whole or not at all, never replacing a stream or a link.
+
+    ``-`` is stdout. A FIFO, a character device or an open stream of this process
+    (``/dev/stdout``) is opened and written into. A symlink is followed: its target is written,
+    the link stays. A regular file is replaced: the bytes go to a temporary file in the target's
+    folder (so the rename never crosses file systems), are flushed and fsync'ed, get the mode of
+    the file they replace (a new file: what a plain ``open()`` would give), and ``os.replace``
+    moves them into place. On any error the temporary file is removed and the file at ``target``
+    is left untouched.
+
+    Parameters
+    ----------
+    target : str or os.PathLike
+        ``"-"``, a regular file (its folder must exist), a symlink, a FIFO or a character device.
+        A read-only target is refused.
+    data : bytes or str
+        The complete content; text is written as UTF-8, newlines untranslated (the same text
+        gives the same bytes on every platform).
+
+    Raises
+    ------
+    InputError
+        The target cannot be written; the message names ``target``, not the temporary file.
+    """
+    data = data.encode("utf-8") if isinstance(data, str) else bytes(data)
+    name = os.fspath(target)
+    if name == STDOUT:
+        _write_stdout(data)
+        return
+    problem = _unwritable_because(name)
+    if problem:
+        raise _input_error(f"{name}: {problem}")
+    try:
+        if _is_stream(name):
+            _write_into(name, data)
+        else:
+            _replace_file(Path(_final_target(name)), data)
+    except OSError as err:
+        raise _input_error(f"{name}: cannot write ({err.strerror or err})") from None
+
+
+def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> None:
+    """:func:`write_output` for bytes (a str is a caller's mistake: ``TypeError``)."""
+    if not isinstance(data, (bytes, bytearray, memoryview)):
+        raise TypeError(f"data: expected bytes, got {type(data).__name__}")
+    write_output(path, data)
+
+
+def atomic_write_text(path: str | os.PathLike, text: str) -> None:
+    """:func:`write_output` for text, UTF-8 (bytes are a caller's mistake: ``TypeError``)."""
+    if not isinstance(text, str):
+        raise TypeError(f"text: expected str, got {type(text).__name__}")
+    write_output(path, text)
+
+
+def _write_stdout(data: bytes) -> None:
+    sys.stdout.flush()  # text printed before must come first
+    stream = getattr(sys.stdout, "buffer", None)
+    if stream is None:  # a text-only stand-in (e.g. a test's StringIO)
+        sys.stdout.write(data.decode("utf-8", errors="replace"))
+    else:
+        stream.write(data)
+        stream.flush()
+
+
+def _is_stream(name: str) -> bool:
+    if _OPEN_STREAM.match(name):
+        return True
+    try:
+        mode = os.stat(name).st_mode
+    except FileNotFoundError:
+        return False
+    return stat.S_ISFIFO(mode) or stat.S_ISCHR(mode)
+
+
+def _write_into(name: str, data: bytes) -> None:
+    # Append: /dev/stdout may be a file the shell opened, with this process's earlier output in it.
+    descriptor = os.open(name, os.O_WRONLY | os.O_APPEND)
+    with os.fdopen(descriptor, "wb") as handle:
+        handle.write(data)
+
+
+def _replace_file(target: Path, data: bytes) -> None:
+    folder = target.parent
+    try:
+        mode = stat.S_IMODE(os.stat(target).st_mode)
+    except FileNotFoundError:
+        mode = 0o666 & ~_current_umask()
+    descriptor, temp_name = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=folder)
+    try:
+        with os.fdopen(descriptor, "wb") as handle:
+            handle.write(data)
+            handle.flush()
+            os.fsync(handle.fileno())
+        os.chmod(temp_name, mode)  # mkstemp creates 0600 files
+        os.replace(temp_name, target)
+    except BaseException:
+        try:
+            os.unlink(temp_name)
+        except FileNotFoundError:
+            pass
+        raise
+    _fsync_folder(folder)
+
+
+def _current_umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
+def _fsync_folder(folder: Path) -> None:
+    # Make the rename itself durable; not every platform lets a folder be opened, hence best-effort.
+    try:
+        descriptor = os.open(folder, os.O_RDONLY)
+    except OSError:
+        return
+    try:
+        os.fsync(descriptor)
+    except OSError:
+        pass
+    finally:
+        os.close(descriptor)
+
+
+# ---------------------------------------------------------------------------------------------
+# Figures
+# ---------------------------------------------------------------------------------------------
+
+
+def plot_format(target: str | os.PathLike) -> str:
+    """The figure format a target names by its extension (``"-"``, stdout, is PNG).
+
+    Raises
+    ------
+    ValueError
+        The extension is none of :data:`PLOT_FORMATS`.
+    """
+    name = os.fspath(target)
+    if name == STDOUT:
+        return "png"
+    extension = os.path.splitext(name)[1].lower().lstrip(".")
+    if extension not in PLOT_FORMATS:
+        raise ValueError(f"unknown figure format {('.' + extension) if extension else '(no extension)'!r} "
+                         f"(expected .png, .pdf or .svg)")
+    return extension
+
+
+def render_figure(figure, fmt: str = "png") -> bytes:
+    """The bytes of a matplotlib figure in ``fmt`` (png, pdf, svg), same figure → same bytes.
+
+    Parameters
+    ----------
+    figure : matplotlib.figure.Figure
+    fmt : {"png", "pdf", "svg"}
+    """
+    import matplotlib
+
+    if fmt not in PLOT_FORMATS:
+        raise ValueError(f"fmt: expected one of {PLOT_FORMATS}, got {fmt!r}")
+    buffer = io.BytesIO()
+    # A fixed salt: SVG element ids are otherwise random on every save.
+    with matplotlib.rc_context({"svg.hashsalt": "oring"}):
+        figure.savefig(buffer, format=fmt, dpi=110, metadata=_FIXED_METADATA[fmt])
+    return buffer.getvalue()
+
+
+def save_figure(figure, target=None, fmt: str | None = None) -> bytes:
+    """Render ``figure``, close it, write it to ``target`` when given, and return its bytes.
+
+    Parameters
+    ----------
+    figure : matplotlib.figure.Figure
+    target : str, os.PathLike or None
+        Where to write (by :func:`write_output`); None renders only.
+    fmt : {"png", "pdf", "svg"} or None
+        Format; default: the one the target's extension names (PNG without a target).
+
+    Returns
+    -------
+    bytes
+        The rendered figure.
+    """
+    import matplotlib.pyplot as plt
+
+    if fmt is None:
+        fmt = plot_format(target) if target is not None else "png"
+    try:
+        data = render_figure(figure, fmt)
+    finally:
+        plt.close(figure)
+    if target is not None:
+        write_output(target, data)
+    return data
