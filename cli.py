@@ -21,8 +21,14 @@ EXIT_OK, EXIT_UNEXPECTED, EXIT_USAGE, EXIT_INPUT, EXIT_NO_SAFE_PATH = 0, 1, 2, 3
 UNITS = click.Choice(["mm", "m", "in"])
 
 
+#: Largest magnitude a length (mm) or angle (deg) option takes: far beyond any device, and small
+#: enough that every product and sine of it stays finite (1e308 would overflow into inf).
+MAX_MAGNITUDE = 1e6
+
+
 class FiniteFloat(click.ParamType):
-    """A finite number, optionally bounded below (``low``, or above it when ``open_low``).
+    """A finite number within ±:data:`MAX_MAGNITUDE`, optionally bounded below (``low``, or above
+    it when ``open_low``).
 
     click's ``FloatRange`` lets NaN through every bound and infinity through one-sided ones; here
     both are refused, so a bad value is exit 2 naming the option, never a failure deep inside.
@@ -40,9 +46,11 @@ class FiniteFloat(click.ParamType):
             self.fail(f"{value!r} is not a number", param, ctx)
         if not math.isfinite(number):
             self.fail(f"{value!r} is not a finite number", param, ctx)
+        if abs(number) > MAX_MAGNITUDE:
+            self.fail(f"{number:g} is beyond ±{MAX_MAGNITUDE:g}", param, ctx)
         if self.low is not None and (number < self.low or (self.open_low and number == self.low)):
             self.fail(f"{number:g} is not {'>' if self.open_low else '≥'} {self.low:g}", param, ctx)
-        return number
+        return number + 0.0  # -0.0 becomes 0.0: "-0.0000 mm" in a summary would puzzle
 
 
 #: Option types: a length or angle that may be any finite value, a non-negative one, a positive one.
@@ -279,6 +287,8 @@ def _pose_from_file(path: str) -> dict:
         raise InputError(f"{path}: no such file") from None
     except IsADirectoryError:
         raise InputError(f"{path}: is a directory, not a pose.json") from None
+    except OSError as err:  # permission denied and the like: exit 3, not a bug
+        raise InputError(f"{path}: cannot read ({err.strerror or err})") from None
     except (UnicodeDecodeError, json.JSONDecodeError) as err:
         raise InputError(f"{path}: not valid JSON ({err})") from None
     if not isinstance(document, dict):
@@ -382,17 +392,18 @@ def plan(pose_path, d_a_mm, theta_deg, direction_deg, output, csv_path, plot_pat
 @seed_option
 def train(algo, output, total_env_steps, log_csv, plot_path, dueling, device, profile_path, seed) -> None:
     """Train a planner policy on the assembly environment (progress on stderr)."""
+    if output != STDOUT:
+        stem = os.path.splitext(output)[0]
+        log_csv = log_csv or stem + "_log.csv"
+        plot_path = plot_path or stem + "_curve.png"
+    _check_outputs(("-o", output), ("--log-csv", log_csv), ("--plot", plot_path))  # before minutes of training
+
     import dataclasses
 
     from planner.dqn import TrainConfig, train as run_training, write_log_csv
     from planner.policy import save_policy
     from planner.plot import plot_training
 
-    if output != STDOUT:
-        stem = os.path.splitext(output)[0]
-        log_csv = log_csv or stem + "_log.csv"
-        plot_path = plot_path or stem + "_curve.png"
-    _check_outputs(("-o", output), ("--log-csv", log_csv), ("--plot", plot_path))  # before minutes of training
     profile = _load_profile(profile_path)
     config = TrainConfig(algo=algo, dueling=(algo == "ddqn") if dueling is None else dueling, seed=seed, device=device)
     if total_env_steps is not None:

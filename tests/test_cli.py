@@ -8,6 +8,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from conftest import REPO
@@ -152,3 +153,130 @@ def test_out_of_range_sample_has_no_safe_path(tmp_path):
     run("scan", "fit", "samples/out_of_range/inner.ply", "samples/out_of_range/outer.ply", "-o", pose, check_exit=0)
     proc = run("plan", "--from-scan", pose, check_exit=4)
     assert "capture range" in proc.stderr and "Traceback" not in proc.stderr
+
+
+# ------------------------------------------------------------------ outputs and exit codes (SPEC §7)
+def run_here(capsys, *args) -> tuple[int, str, str]:
+    """Run the CLI in this process (for refusals that come before any work): exit code, stdout, stderr."""
+    import cli
+
+    with pytest.raises(SystemExit) as done:
+        cli.main([str(a) for a in args])
+    captured = capsys.readouterr()
+    return done.value.code, captured.out, captured.err
+
+
+def one_line(text: str) -> str:
+    lines = [line for line in text.splitlines() if line.strip()]
+    assert len(lines) == 1 and "Traceback" not in text, text
+    return lines[0]
+
+
+@pytest.mark.parametrize("args,option", [
+    (("scan", "fit", "a.ply", "b.ply", "--lever-mm", "-1"), "--lever-mm"),
+    (("scan", "fit", "a.ply", "b.ply", "--lever-mm", "1e308"), "--lever-mm"),
+    (("scan", "fit", "a.ply", "b.ply", "--radius-tolerance-mm", "0"), "--radius-tolerance-mm"),
+    (("scan", "fit", "a.ply", "b.ply", "--inner-radius-mm", "nan"), "--inner-radius-mm"),
+    (("scan", "fit", "a.ply", "b.ply", "--outer-radius-mm", "-inf"), "--outer-radius-mm"),
+    (("scan", "fit", "a.ply", "b.ply", "--mating-plane-mm", "1e308"), "--mating-plane-mm"),
+    (("scan", "fit", "a.ply", "b.ply", "--seed", "-1"), "--seed"),
+    (("scan", "cylinder", "a.ply", "--radius-mm", "0"), "--radius-mm"),
+    (("scan", "cylinder", "a.ply", "--radius-tolerance-mm", "inf"), "--radius-tolerance-mm"),
+    (("plan", "--d-a-mm", "nan", "--theta-deg", "0.05"), "--d-a-mm"),
+    (("plan", "--d-a-mm", "0.05", "--theta-deg", "-0.01"), "--theta-deg"),
+    (("plan", "--d-a-mm", "0.05", "--theta-deg", "0.05", "--direction-deg", "inf"), "--direction-deg"),
+    (("plan", "--d-a-mm", "0.05", "--theta-deg", "0.05", "--candidates", "0"), "--candidates"),
+    (("damage", "--d-b-mm", "nan"), "--d-b-mm"),
+    (("damage", "--d-b-mm", "1e308"), "--d-b-mm"),
+    (("damage", "--d-b-mm", "1000"), "--d-b-mm"),  # wider than the bore: no contact deviation
+    (("samples", "make", "-o", "x", "--noise-mm", "-0.1"), "--noise-mm"),
+    (("samples", "make", "-o", "x", "--arc-deg", "90"), "--arc-deg"),
+    (("samples", "make", "-o", "x", "--points", "1"), "--points"),
+    (("evaluate", "--n-random", "0"), "--n-random"),
+    (("train", "-o", "p.pt", "--steps", "0"), "--steps"),
+])
+def test_bad_option_value_exits_2_naming_the_option(capsys, args, option):
+    code, out, err = run_here(capsys, *args)
+    assert code == 2 and out == ""
+    assert f"'{option}'" in one_line(err)
+
+
+def test_unreadable_input_exits_3(tmp_path, nominal_pair):
+    from test_outputs import unprivileged
+
+    secret = tmp_path / "secret.ply"
+    secret.write_bytes(Path(nominal_pair["inner"]).read_bytes())
+    secret.chmod(0o000)
+    for args in (("scan", "cylinder", secret), ("plan", "--from-scan", secret),
+                 ("damage", "--d-b-mm", "0.1", "--profile", secret)):
+        proc = subprocess.run(unprivileged() + ORING + [str(a) for a in args], capture_output=True, text=True,
+                              cwd=REPO, env={**os.environ, "PYTHONPATH": str(REPO)}, timeout=120)
+        assert proc.returncode == 3, (args, proc.stderr)
+        assert_one_clean_error_line(proc, "secret.ply", "ermission denied")
+
+
+def test_missing_folder_is_refused_before_the_fit_names_the_target(tmp_path, nominal_pair, capsys):
+    target = tmp_path / "nodir" / "pose.json"
+    code, out, err = run_here(capsys, "scan", "fit", nominal_pair["inner"], nominal_pair["outer"], "-o", target)
+    line = one_line(err)  # no fit summary: refused before the fit
+    assert code == 3 and out == ""
+    assert str(target) in line and ".tmp" not in line
+
+
+def test_unknown_plot_extension_refused_before_work_and_nothing_written(tmp_path, nominal_pair, capsys):
+    pose = tmp_path / "pose.json"
+    code, _, err = run_here(capsys, "scan", "fit", nominal_pair["inner"], nominal_pair["outer"], "-o", pose,
+                            "--plot", tmp_path / "fit.jpg")
+    assert code == 3 and "fit.jpg: unknown figure format" in one_line(err)
+    assert os.listdir(tmp_path) == []
+
+
+def test_train_into_a_missing_folder_is_refused_before_training(tmp_path, capsys):
+    code, _, err = run_here(capsys, "train", "-o", tmp_path / "nodir" / "p.pt", "--steps", 10)
+    assert code == 3 and "nodir" in one_line(err)  # one line: no training progress was printed
+
+
+def test_read_only_output_is_refused_before_planning_and_kept(tmp_path, capsys):
+    target = tmp_path / "path.json"
+    target.write_text("signed off")
+    target.chmod(0o444)
+    code, _, err = run_here(capsys, "plan", "--d-a-mm", 0.05, "--theta-deg", 0.05, "-o", target)
+    assert code == 3 and one_line(err).endswith("path.json: is read-only")
+    assert target.read_text() == "signed off"
+
+
+def test_dash_is_stdout(nominal_pair, tmp_path):
+    proc = run("scan", "fit", nominal_pair["inner"], nominal_pair["outer"], "-o", "-", cwd=tmp_path, check_exit=0)
+    assert json.loads(proc.stdout)["schema"] == "oring.pose/1"
+    assert os.listdir(tmp_path) == []  # no file named "-"
+
+
+def test_plot_svg_writes_svg(nominal_pair, tmp_path, capsys):
+    figure = tmp_path / "fit.svg"
+    code, _, _ = run_here(capsys, "scan", "cylinder", nominal_pair["inner"], "--plot", figure)
+    assert code == 0 and figure.read_bytes().startswith(b"<?xml") and b"<svg" in figure.read_bytes()
+
+
+def test_samples_make_in_inches_fits_back_to_the_truth(tmp_path, capsys):
+    code, _, err = run_here(capsys, "samples", "make", "-o", tmp_path, "--units", "in", "--points", 3000)
+    assert code == 0, err
+    from metrology.io import read_cloud
+
+    truth = json.loads((tmp_path / "truth.json").read_text())
+    points_in = read_cloud(tmp_path / "outer.ply", units="in").points / 25.4  # back to the file's numbers
+    assert truth["units"] == "in"
+    assert np.abs(points_in).max() < 30.0  # a ~100 mm part in inches, not in mm
+    code, out, err = run_here(capsys, "scan", "fit", tmp_path / "inner.ply", tmp_path / "outer.ply", "--units", "in")
+    assert code == 0, err
+    assert abs(json.loads(out)["d_a_mm"] - truth["d_a_mm"]) < 0.01
+
+
+def test_samples_make_partial_arc_with_fixture_plane(tmp_path, capsys):
+    code, _, err = run_here(capsys, "samples", "make", "-o", tmp_path, "--arc-deg", 120, "--fixture-plane",
+                            "--points", 3000)
+    assert code == 0, err
+    truth = json.loads((tmp_path / "truth.json").read_text())
+    assert truth["outer"]["label_counts"]["bore1"] > 0.1 * 3000  # the bore wall is seen despite the plate
+    code, out, err = run_here(capsys, "scan", "fit", tmp_path / "inner.ply", tmp_path / "outer.ply")
+    assert code == 0, err
+    assert abs(json.loads(out)["d_a_mm"] - truth["d_a_mm"]) < 0.01

@@ -565,10 +565,11 @@ def test_failed_atomic_write_leaves_old_file_and_no_temp(tmp_path, monkeypatch):
         raise OSError("disk gone")
 
     monkeypatch.setattr(os, "replace", broken_replace)
-    with pytest.raises(OSError, match="disk gone"):
+    # A failed write is an InputError naming the target (SPEC §7: exit 3), not the temporary file.
+    with pytest.raises(InputError, match="pose.json: cannot write .disk gone"):
         atomic_write_bytes(target, b"new content")
     points, _ = cylinder_cloud()
-    with pytest.raises(OSError, match="disk gone"):
+    with pytest.raises(InputError, match="pose.json: cannot write .disk gone"):
         write_ply(target, points)
     monkeypatch.undo()
     assert target.read_bytes() == b"old content"
@@ -579,7 +580,7 @@ def test_failed_fsync_leaves_old_file(tmp_path, monkeypatch):
     target = tmp_path / "path.csv"
     target.write_bytes(b"keep me")
     monkeypatch.setattr(os, "fsync", lambda fd: (_ for _ in ()).throw(OSError("io error")))
-    with pytest.raises(OSError):
+    with pytest.raises(InputError, match="path.csv: cannot write .io error"):
         atomic_write_text(target, "half")
     monkeypatch.undo()
     assert target.read_bytes() == b"keep me"
