@@ -1,9 +1,11 @@
 """``oring``: the command line, a thin shell over the ``metrology`` and ``planner`` APIs.
 
-Each command parses its options, calls the API, prints JSON to stdout (or ``-o FILE``, written
-atomically) and a human summary to stderr, and exits with SPEC §7's code: 0 done, 2 usage, 3 input
-unreadable or invalid, 4 no safe path, 1 anything unexpected. Heavy libraries (open3d, torch) are
-imported inside the commands, so ``oring --help`` answers at once.
+Each command parses its options, checks every output it will write (``metrology.files``) before any
+work, calls the API, renders every result in memory, then writes them: JSON to stdout (or ``-o
+FILE``), a human summary to stderr. It exits with SPEC §7's code: 0 done, 2 usage (an option's value
+included), 3 input unreadable or invalid (an output that cannot be written included), 4 no safe path,
+1 only for a bug. Heavy libraries (open3d, torch) are imported inside the commands, so ``oring
+--help`` answers at once.
 """
 
 from __future__ import annotations
@@ -82,7 +84,7 @@ def _dump_json(document: dict) -> str:
 def _emit_json(document: dict, output: str | None) -> None:
     """Write a JSON document to ``output`` (:func:`_write`), or to stdout when None or ``-``."""
     text = _dump_json(document)
-    if output and output != STDOUT:
+    if output is not None and output != STDOUT:
         _write(output, text)
     else:
         click.echo(text, nl=False)
@@ -98,11 +100,22 @@ def _write(target: str, data: bytes | str) -> None:
 def _check_outputs(*outputs: tuple[str, str | None]) -> None:
     """Refuse, before any work, each ``(option, target)`` that could not be written (exit 3).
 
-    ``--plot`` targets must also name a figure format by their extension; None is no output.
+    ``--plot`` targets must also name a figure format by their extension; None is no output. Two
+    outputs into one file (or both to stdout) would leave only the last, or a mix: refused too.
     """
+    from metrology.io import InputError
+
+    taken: dict[str, str] = {}
     for option, target in outputs:
-        if target is not None:
-            check_output(target, option, plot=option == "--plot")
+        if target is None:
+            continue
+        check_output(target, option, plot=option == "--plot")
+        if target != STDOUT and os.path.realpath(target).startswith("/dev/"):
+            continue  # /dev/null may take several outputs
+        key = target if target == STDOUT else os.path.realpath(target)
+        if key in taken:
+            raise InputError(f"{option} {target}: {taken[key]} already writes there")
+        taken[key] = option
 
 
 def _load_profile(path: str | None):
@@ -151,7 +164,7 @@ def scan_fit(inner, outer, output, units, lever_mm, inner_radius_mm, outer_radiu
     from metrology.measure import measure_pair
     from metrology.pose import pose_document
 
-    _check_outputs(("-o", output), ("--plot", plot_path))
+    _check_outputs(("-o", STDOUT if output is None else output), ("--plot", plot_path))
     profile = _load_profile(profile_path)
     settings = {
         "units": units,
@@ -204,7 +217,7 @@ def scan_cylinder(cloud, units, radius_mm, radius_tolerance_mm, role, as_json, p
     from metrology.fit import fit_cylinder, to_dict
     from metrology.io import read_cloud
 
-    _check_outputs(("--plot", plot_path))
+    _check_outputs(("the fit summary", STDOUT), ("--plot", plot_path))
     if radius_tolerance_mm is None:
         radius_tolerance_mm = max(1.0, 0.25 * radius_mm) if radius_mm else 1.0
     points = read_cloud(cloud, units=units, seed=seed)
@@ -331,7 +344,7 @@ def plan(pose_path, d_a_mm, theta_deg, direction_deg, output, csv_path, plot_pat
         raise click.UsageError("give --from-scan pose.json, or both --d-a-mm and --theta-deg")
     if pose_path is not None and (d_a_mm is not None or theta_deg is not None):
         raise click.UsageError("--from-scan and --d-a-mm/--theta-deg exclude each other")
-    _check_outputs(("-o", output), ("--csv", csv_path), ("--plot", plot_path))
+    _check_outputs(("-o", STDOUT if output is None else output), ("--csv", csv_path), ("--plot", plot_path))
     profile = _load_profile(profile_path)
     if pose_path is not None:
         pose = _pose_from_file(pose_path)

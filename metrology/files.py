@@ -5,7 +5,8 @@ Two calls carry SPEC §7's output rules for every command:
 * :func:`check_output` runs before any work starts and refuses a target that could not be
   written (missing folder, a folder, a read-only file, a folder without write permission, a plot
   name whose extension is not png/pdf/svg) with an :class:`~metrology.io.InputError` naming the
-  target, so no fit or training is spent on a result that could not be kept.
+  target, so no fit or training is spent on a result that could not be kept;
+  :func:`check_output_folder` does the same for an output folder.
 * :func:`write_output` writes the finished bytes: ``-`` is stdout; a FIFO, a character device or
   ``/dev/stdout`` is opened and written into (never replaced by a regular file); a symlink is
   followed and its target replaced, the link kept; a regular file is written to a temporary file
@@ -95,7 +96,7 @@ def check_output(target: str | os.PathLike, option: str, *, plot: bool = False) 
         return
     problem = _unwritable_because(name)
     if problem:
-        raise _input_error(f"{option} {name}: {problem}")
+        raise _input_error(f"{option} {name or repr(name)}: {problem}")
 
 
 def check_output_folder(target: str | os.PathLike, option: str) -> None:
@@ -120,7 +121,7 @@ def check_output_folder(target: str | os.PathLike, option: str) -> None:
     while not os.path.exists(existing):  # the first ancestor that exists is where mkdir starts
         existing = os.path.dirname(existing)
     if not os.path.isdir(existing):
-        what = "is a file, not a folder" if existing == os.path.realpath(name) else f"{existing!r} is not a folder"
+        what = "is not a folder" if existing == os.path.realpath(name) else f"{existing!r} is not a folder"
         raise _input_error(f"{option} {name}: {what}")
     if not os.access(existing, os.W_OK | os.X_OK):
         raise _input_error(f"{option} {name}: folder {existing!r} is not writable")

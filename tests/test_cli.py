@@ -280,3 +280,12 @@ def test_samples_make_partial_arc_with_fixture_plane(tmp_path, capsys):
     code, out, err = run_here(capsys, "scan", "fit", tmp_path / "inner.ply", tmp_path / "outer.ply")
     assert code == 0, err
     assert abs(json.loads(out)["d_a_mm"] - truth["d_a_mm"]) < 0.01
+
+
+def test_two_outputs_into_one_file_are_refused(tmp_path, capsys):
+    target = tmp_path / "path.json"
+    code, _, err = run_here(capsys, "plan", "--d-a-mm", 0.05, "--theta-deg", 0.05, "-o", target, "--csv", target)
+    assert code == 3 and "--csv" in one_line(err) and "-o already writes there" in err
+    code, _, err = run_here(capsys, "plan", "--d-a-mm", 0.05, "--theta-deg", 0.05, "--plot", "-")
+    assert code == 3 and "--plot -" in one_line(err)  # path.json already goes to stdout
+    assert os.listdir(tmp_path) == []

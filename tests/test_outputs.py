@@ -173,7 +173,7 @@ def test_non_writable_folder_is_refused(tmp_path):
 
 def test_output_folder_that_is_a_file_is_refused(tmp_path):
     (tmp_path / "scans").write_text("a file")
-    with pytest.raises(InputError, match=r"^-o .*scans: is a file, not a folder$"):
+    with pytest.raises(InputError, match=r"^-o .*scans: is not a folder$"):
         check_output_folder(tmp_path / "scans", "-o")
     with pytest.raises(InputError, match="is not a folder"):
         check_output_folder(tmp_path / "scans" / "deeper", "--out")
