@@ -29,8 +29,8 @@ MAX_MAGNITUDE = 1e6
 
 
 class FiniteFloat(click.ParamType):
-    """A finite number within ±:data:`MAX_MAGNITUDE`, optionally bounded below (``low``, or above
-    it when ``open_low``).
+    """A finite number within ±:data:`MAX_MAGNITUDE`, optionally at least ``low`` (more than
+    ``low`` when ``open_low``).
 
     click's ``FloatRange`` lets NaN through every bound and infinity through one-sided ones; here
     both are refused, so a bad value is exit 2 naming the option, never a failure deep inside.
@@ -58,7 +58,7 @@ class FiniteFloat(click.ParamType):
 #: Option types: a length or angle that may be any finite value, a non-negative one, a positive one.
 FINITE, NON_NEGATIVE, POSITIVE = FiniteFloat(), FiniteFloat(0.0), FiniteFloat(0.0, open_low=True)
 #: Paths are plain strings: our readers and :func:`check_output` answer with exit 3 naming the file
-#: (click's own checks would answer exit 2, and test readability as click sees it, not as we read).
+#: (click's own existence and permission checks would answer first, with exit 2).
 PATH = click.Path(readable=False)
 #: A seed every generator we seed accepts (numpy, torch: below 2**64).
 SEED = click.IntRange(0, 2**32 - 1)
@@ -494,6 +494,9 @@ def main(argv: list[str] | None = None) -> None:
     except click.exceptions.Abort:
         _log("aborted")
         sys.exit(EXIT_UNEXPECTED)
+    except _NO_ARGS_IS_HELP as err:  # `oring` or `oring scan` alone: the help, as click shows it
+        err.show()
+        sys.exit(EXIT_USAGE)
     except click.ClickException as err:
         # One line, as for every other error: the command, the option, what is wrong.
         context = getattr(err, "ctx", None)
@@ -521,6 +524,10 @@ def main(argv: list[str] | None = None) -> None:
         _log(f"unexpected error: {type(err).__name__}: {err} (set ORING_DEBUG=1 for a traceback)")
         sys.exit(EXIT_UNEXPECTED)
     sys.exit(EXIT_OK)
+
+
+#: click (≥ 8.2) raises this, with the help as its message, for a group called without a command.
+_NO_ARGS_IS_HELP = getattr(click.exceptions, "NoArgsIsHelpError", ())
 
 
 def _no_safe_path_error():

@@ -289,3 +289,8 @@ def test_two_outputs_into_one_file_are_refused(tmp_path, capsys):
     code, _, err = run_here(capsys, "plan", "--d-a-mm", 0.05, "--theta-deg", 0.05, "--plot", "-")
     assert code == 3 and "--plot -" in one_line(err)  # path.json already goes to stdout
     assert os.listdir(tmp_path) == []
+
+
+def test_group_without_command_shows_the_help(capsys):
+    code, out, err = run_here(capsys, "scan")
+    assert code == 2 and "Commands:" in out + err and "cylinder" in out + err
