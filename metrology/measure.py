@@ -31,7 +31,7 @@ def measure_pair(
     inner_path: str,
     outer_path: str,
     *,
-    units: str = "mm",
+    units: str | None = None,
     inner_radius_mm: float | None = 39.8,
     outer_radius_mm: float | None = 40.0,
     radius_tolerance_mm: float = 1.0,
@@ -46,8 +46,8 @@ def measure_pair(
     ----------
     inner_path, outer_path : str
         Scans of the inner part (convex spigot) and the outer part (concave bore), same scanner frame.
-    units : {"mm", "m", "in"}
-        Length unit of both files.
+    units : {"mm", "m", "in"} or None
+        Length unit of both files; None: each file's declared unit (PLY ``comment units``), else mm.
     inner_radius_mm, outer_radius_mm : float or None
         Nominal radii of the first steps (SPEC §6); None searches for the cylinder with most inliers.
     radius_tolerance_mm : float
@@ -95,4 +95,18 @@ def measure_pair(
         pose = relative_pose(oriented_inner, oriented_outer, lever_mm=lever_mm, mating_plane=plane)
     except ValueError as err:
         raise InputError(f"{inner_path}: {err}") from None
+    bore_length_mm = float(np.ptp(outer_fit.axial_range_mm))
+    if abs(mating_plane_offset_mm) > bore_length_mm:
+        raise InputError(f"{outer_path}: a mating plane shifted by {mating_plane_offset_mm:g} mm lies beyond the "
+                         f"bore, which is {bore_length_mm:.1f} mm long")
+    pose = dataclasses.replace(pose, warnings=_pose_warnings(inner_fit, outer_fit, pose))
     return PairMeasurement(inner_cloud, outer_cloud, inner_fit, outer_fit, pose)
+
+
+def _pose_warnings(inner_fit: CylinderFit, outer_fit: CylinderFit, pose: RelativePose) -> tuple[str, ...]:
+    """pose.json ``quality.warnings``: each fit's, and a datum weaker than the front face."""
+    warnings = [f"inner: {text}" for text in inner_fit.warnings] + [f"outer: {text}" for text in outer_fit.warnings]
+    if pose.mating_plane.reference == "bore_edge":
+        warnings.append(f"outer: no front face found; the mating plane is at the bore's front edge "
+                        f"(axial σ {pose.mating_plane.sigma_axial_mm:.2f} mm)")
+    return tuple(warnings)
