@@ -103,7 +103,7 @@ def _check_outputs(*outputs: tuple[str, str | None]) -> None:
     ``--plot`` targets must also name a figure format by their extension; None is no output. Two
     outputs into one file (or both to stdout) would leave only the last, or a mix: refused too.
     """
-    from metrology.io import InputError
+    from metrology.files import InputError
 
     taken: dict[str, str] = {}
     for option, target in outputs:
@@ -354,7 +354,7 @@ def _pose_from_flags(values: dict):
     try:
         clean = check_pose_values(values)
     except PoseFieldError as err:
-        raise click.BadParameter(err.problem, param_hint=POSE_OPTIONS[err.field]) from None
+        raise click.BadParameter(err.problem, param_hint=f"'{POSE_OPTIONS[err.field]}'") from None
     uncertainty = PoseUncertainty.from_sigmas(clean["sigma_d_a_mm"], clean["sigma_theta_deg"], clean["theta_deg"])
     provenance = {"source": "command line",
                   "sigma": {"d_a_mm": clean["sigma_d_a_mm"], "theta_deg": clean["sigma_theta_deg"]}}
@@ -580,7 +580,7 @@ def main(argv: list[str] | None = None) -> None:
         _log("interrupted")
         sys.exit(EXIT_UNEXPECTED)
     except Exception as err:  # noqa: BLE001 - the one place that turns errors into exit codes
-        from metrology.io import InputError
+        from metrology.files import InputError
 
         no_safe = _no_safe_path_error()
         if isinstance(err, InputError):

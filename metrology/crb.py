@@ -40,7 +40,7 @@ from typing import Protocol
 import numpy as np
 
 from .geometry import perpendicular_basis
-from .io import InputError
+from .files import InputError
 
 #: Names of the five local parameters, in covariance order.
 PARAMETER_NAMES = ("shift0_mm", "shift1_mm", "tilt0_rad", "tilt1_rad", "radius_mm")

@@ -18,7 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .geometry import Cylinder, angles_around_axis, angular_coverage_deg
-from .io import InputError
+from .files import InputError
 from .refine import fit_coaxial
 
 ROLES = {"inner": True, "outer": False}  # role → required convexity (True: convex spigot)

@@ -1,5 +1,7 @@
-"""Where every output goes: checked before any work, then written whole, never clobbering.
+"""The foundation under every module that touches a file: the one error, the guarded read, the writes.
 
+:class:`InputError` is the one error for bad input (exit 3); :func:`read_input` is how every input file
+is read (refusing devices, folders, empty and oversized files, with one line naming the file).
 Two calls carry SPEC §7's output rules for every command:
 
 * :func:`check_output` runs before any work starts and refuses a target that could not be
@@ -29,6 +31,8 @@ import tempfile
 from pathlib import Path
 
 __all__ = [
+    "InputError",
+    "read_input",
     "STDOUT",
     "PLOT_FORMATS",
     "check_output",
@@ -58,12 +62,56 @@ _FIXED_METADATA = {
 _OPEN_STREAM = re.compile(r"^/(dev/(stdout|stderr|fd/\d+)|proc/(self|\d+)/fd/\d+)$")
 
 
-def _input_error(message: str) -> Exception:
-    # InputError lives in io, which re-exports this module's writers: imported at call time so
-    # that either module may be imported first.
-    from .io import InputError
+class InputError(ValueError):
+    """Input unreadable or invalid (also an output that cannot be written).
 
-    return InputError(message)
+    ``str(err)`` is a single line starting with the file name (or, for a non-file input, the
+    field name), e.g. ``"inner.ply: no finite points"``. The CLI turns it into exit code 3.
+    """
+
+    def __init__(self, message: str) -> None:
+        # One line, always: a multi-line message would break the CLI's one-line error contract.
+        super().__init__(" ".join(str(message).split()))
+
+
+#: Largest input file read (a 1M-point binary PLY is 24 MB): a device or a runaway pipe is stopped here.
+MAX_INPUT_BYTES = 2 * 1024**3
+
+
+def read_input(path: str | os.PathLike, what: str) -> bytes:
+    """The bytes of an input file, or an :class:`InputError` naming it and saying why not.
+
+    Refused: a missing file, a folder, a device (``/dev/zero`` would be read forever), a file that
+    cannot be read (permission), an empty one, one over :data:`MAX_INPUT_BYTES`. A FIFO (a shell's
+    process substitution) is read, up to that limit.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+    what : str
+        What the file should be, for the messages ("point-cloud file", "pose.json", ...).
+    """
+    source = os.fspath(path)
+    try:
+        mode = os.stat(source).st_mode
+    except FileNotFoundError:
+        raise InputError(f"{source}: no such file") from None
+    except OSError as err:
+        raise InputError(f"{source}: cannot read ({err.strerror or err})") from None
+    if stat.S_ISDIR(mode):
+        raise InputError(f"{source}: is a directory, not a {what}")
+    if not (stat.S_ISREG(mode) or stat.S_ISFIFO(mode)):
+        raise InputError(f"{source}: is a device or socket, not a {what}")
+    try:
+        with open(source, "rb") as handle:
+            data = handle.read(MAX_INPUT_BYTES + 1)
+    except OSError as err:
+        raise InputError(f"{source}: cannot read ({err.strerror or err})") from None
+    if not data:
+        raise InputError(f"{source}: empty file")
+    if len(data) > MAX_INPUT_BYTES:
+        raise InputError(f"{source}: larger than {MAX_INPUT_BYTES // 1024**3} GiB, not a {what}")
+    return data
 
 
 # ---------------------------------------------------------------------------------------------
@@ -96,7 +144,7 @@ def check_output(target: str | os.PathLike, option: str, *, plot: bool = False) 
         return
     problem = _unwritable_because(name)
     if problem:
-        raise _input_error(f"{option} {name or repr(name)}: {problem}")
+        raise InputError(f"{option} {name or repr(name)}: {problem}")
 
 
 def check_output_folder(target: str | os.PathLike, option: str) -> None:
@@ -116,22 +164,22 @@ def check_output_folder(target: str | os.PathLike, option: str) -> None:
     """
     name = os.fspath(target)
     if name == STDOUT or not name:
-        raise _input_error(f"{option} {name!r}: a folder is needed here")
+        raise InputError(f"{option} {name!r}: a folder is needed here")
     existing = os.path.realpath(name)
     while not os.path.exists(existing):  # the first ancestor that exists is where mkdir starts
         existing = os.path.dirname(existing)
     if not os.path.isdir(existing):
         what = "is not a folder" if existing == os.path.realpath(name) else f"{existing!r} is not a folder"
-        raise _input_error(f"{option} {name}: {what}")
+        raise InputError(f"{option} {name}: {what}")
     if not os.access(existing, os.W_OK | os.X_OK):
-        raise _input_error(f"{option} {name}: folder {existing!r} is not writable")
+        raise InputError(f"{option} {name}: folder {existing!r} is not writable")
 
 
 def _check_plot_name(name: str, option: str) -> None:
     try:
         plot_format(name)
     except ValueError as err:
-        raise _input_error(f"{option} {name}: {err}") from None
+        raise InputError(f"{option} {name}: {err}") from None
 
 
 def _unwritable_because(name: str) -> str | None:
@@ -214,14 +262,14 @@ def write_output(target: str | os.PathLike, data: bytes | str) -> None:
         return
     problem = _unwritable_because(name)
     if problem:
-        raise _input_error(f"{name}: {problem}")
+        raise InputError(f"{name}: {problem}")
     try:
         if _is_stream(name):
             _write_into(name, data)
         else:
             _replace_file(Path(_final_target(name)), data)
     except OSError as err:
-        raise _input_error(f"{name}: cannot write ({err.strerror or err})") from None
+        raise InputError(f"{name}: cannot write ({err.strerror or err})") from None
 
 
 def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> None:

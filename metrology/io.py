@@ -69,24 +69,12 @@ _MESH_EXTENSIONS = (".stl", ".obj")
 _OPTIONAL_EXTENSIONS = (".e57",)
 
 
-class InputError(ValueError):
-    """Input unreadable or invalid.
-
-    ``str(err)`` is a single line starting with the file name (or, for a non-file input, the
-    field name), e.g. ``"inner.ply: no finite points"``. The CLI turns it into exit code 3.
-    """
-
-    def __init__(self, message: str) -> None:
-        # One line, always: a multi-line message would break the CLI's one-line error contract.
-        super().__init__(" ".join(str(message).split()))
-
-
 # ---------------------------------------------------------------------------------------------
 # Atomic writes: they live in the foundation module files.py (SPEC §7's output rules), re-exported
 # here for the writers below and for older callers.
 # ---------------------------------------------------------------------------------------------
 
-from .files import atomic_write_bytes, atomic_write_text  # noqa: E402
+from .files import InputError, atomic_write_bytes, atomic_write_text, read_input  # noqa: E402
 
 
 # ---------------------------------------------------------------------------------------------
@@ -285,18 +273,7 @@ def _resolve_units(requested: str | None, declared: str | None, source: str) -> 
 
 
 def _read_file_bytes(source: str) -> bytes:
-    file_path = Path(source)
-    if file_path.is_dir():
-        raise InputError(f"{source}: is a directory, not a point-cloud file")
-    try:
-        data = file_path.read_bytes()
-    except FileNotFoundError:
-        raise InputError(f"{source}: no such file") from None
-    except OSError as error:
-        raise InputError(f"{source}: cannot read ({error.strerror or error})") from None
-    if not data:
-        raise InputError(f"{source}: empty file")
-    return data
+    return read_input(source, "point-cloud file")
 
 
 def _finish_cloud(raw: _RawCloud, source: str, sha256: str, file_units: str) -> Cloud:

@@ -19,6 +19,8 @@ datum's axial uncertainty (three independent measurements).
 from __future__ import annotations
 
 import dataclasses
+import hashlib
+import json
 import math
 from dataclasses import dataclass
 
@@ -26,7 +28,8 @@ import numpy as np
 
 from .datum import MatingPlane, bore_edge_plane
 from .fit import MM_DECIMALS, SIGMA_DECIMALS, UNIT_DECIMALS, CylinderFit, rounded, rounded_list, to_dict
-from .io import UNITS_TO_MM, InputError
+from .files import InputError, read_input
+from .io import UNITS_TO_MM
 
 POSE_SCHEMA = "oring.pose/1"
 
@@ -503,22 +506,12 @@ def read_pose(path) -> PoseRecord:
         JSON, unknown schema or units, a field missing, mistyped, out of range or inconsistent, or
         ``quality.credible`` false ("pose was not measured credibly").
     """
-    import hashlib
-    import json
-
     where = str(path)
+    raw = read_input(path, "pose.json")
     try:
-        with open(path, "rb") as handle:
-            raw = handle.read()
         document = json.loads(raw.decode("utf-8"))
-    except FileNotFoundError:
-        raise InputError(f"{where}: no such file") from None
-    except IsADirectoryError:
-        raise InputError(f"{where}: is a directory, not a pose.json") from None
-    except OSError as err:
-        raise InputError(f"{where}: cannot read: {err.strerror or err}") from None
-    except (UnicodeDecodeError, json.JSONDecodeError, RecursionError) as err:
-        raise InputError(f"{where}: not valid JSON ({err})") from None
+    except (ValueError, RecursionError) as err:  # bad UTF-8, bad JSON, a 5000-digit integer, deep nesting
+        raise InputError(f"{where}: not valid JSON ({str(err)[:200]})") from None
     if not isinstance(document, dict):
         raise InputError(f"{where}: not a pose document (a JSON object is expected)")
     if document.get("schema") != POSE_SCHEMA:

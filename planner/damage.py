@@ -30,7 +30,7 @@ from pathlib import Path
 
 import numpy as np
 
-from metrology.io import InputError
+from metrology.files import InputError, read_input
 from planner.profile import DeviceProfile, load_profile
 
 # The standard normal CDF through math.erfc: scipy.special would cost `oring plan` ~0.2 s of import.
@@ -116,16 +116,19 @@ class DamageModel:
         """
         source = str(csv_path)
         try:
-            text = Path(csv_path).read_text(encoding="utf-8")
-        except (OSError, UnicodeDecodeError) as err:
-            raise InputError(f"{source}: cannot read: {getattr(err, 'strerror', None) or err}") from err
+            text = read_input(csv_path, "FE table (CSV)").decode("utf-8")
+        except UnicodeDecodeError as err:
+            raise InputError(f"{source}: not UTF-8 text ({err.reason} at byte {err.start})") from None
         d_b, stress = _parse_fe_table(text, source)
         if profile is None:
             profile = load_profile()
         slope, intercept = np.polyfit(d_b, stress, 1)
-        return cls(stress_at_zero_mpa=float(intercept), stress_slope_mpa_per_mm=float(slope),
-                   strength_mean_mpa=profile.strength_mean_mpa, strength_std_mpa=profile.strength_std_mpa,
-                   failure_threshold_mpa=profile.stress_at_dbmax_mpa, variant=variant, source=source)
+        try:
+            return cls(stress_at_zero_mpa=float(intercept), stress_slope_mpa_per_mm=float(slope),
+                       strength_mean_mpa=profile.strength_mean_mpa, strength_std_mpa=profile.strength_std_mpa,
+                       failure_threshold_mpa=profile.stress_at_dbmax_mpa, variant=variant, source=source)
+        except InputError as err:
+            raise InputError(f"{source}: {err}") from None
 
     @property
     def one_sigma_stress_mpa(self) -> float:
@@ -177,6 +180,13 @@ def _same_kind(template, values):
     return float(values) if np.ndim(template) == 0 else np.asarray(values, dtype=np.float64)
 
 
+#: Physical bounds of an FE table's rows: deviations beyond 10 mm are no O-ring contact, stresses beyond
+#: 10 GPa no rubber, and deviations closer than 1 nm cannot fix a slope.
+FE_MAX_D_B_MM = 10.0
+FE_MAX_STRESS_MPA = 1e4
+FE_MIN_D_B_SPAN_MM = 1e-6
+
+
 def _parse_fe_table(text: str, source: str) -> tuple[np.ndarray, np.ndarray]:
     """(d_b (m,) mm, stress (m,) MPa) from the CSV text of an FE table."""
     lines = [(number, line.strip()) for number, line in enumerate(text.splitlines(), start=1)]
@@ -198,12 +208,16 @@ def _parse_fe_table(text: str, source: str) -> tuple[np.ndarray, np.ndarray]:
             raise InputError(f"{source}: line {number}: not a number: {line!r}") from None
         if not (math.isfinite(d_b) and math.isfinite(stress)):
             raise InputError(f"{source}: line {number}: values must be finite, got {line!r}")
-        if d_b < 0.0:
-            raise InputError(f"{source}: line {number}: d_b_mm must be ≥ 0, got {d_b}")
+        if not 0.0 <= d_b <= FE_MAX_D_B_MM:
+            raise InputError(f"{source}: line {number}: d_b_mm must lie in [0, {FE_MAX_D_B_MM:g}] mm, got {d_b}")
+        if abs(stress) > FE_MAX_STRESS_MPA:
+            raise InputError(f"{source}: line {number}: stress_mpa must lie within ±{FE_MAX_STRESS_MPA:g} MPa "
+                             f"(an O-ring's contact stress), got {stress}")
         rows.append((d_b, stress))
     if len(rows) < 2:
         raise InputError(f"{source}: needs at least 2 rows to fit a line, got {len(rows)}")
     table = np.array(rows, dtype=np.float64)
-    if np.ptp(table[:, 0]) == 0.0:
-        raise InputError(f"{source}: all rows have the same d_b_mm ({table[0, 0]}): no slope to fit")
+    if np.ptp(table[:, 0]) < FE_MIN_D_B_SPAN_MM:
+        raise InputError(f"{source}: the rows' d_b_mm span {np.ptp(table[:, 0]):g} mm: no slope to fit "
+                         f"(at least {FE_MIN_D_B_SPAN_MM:g} mm apart are needed)")
     return table[:, 0], table[:, 1]

@@ -162,7 +162,7 @@ class TrainConfig:
 
     def __post_init__(self) -> None:
         # Validate here so that a bad CLI flag or a corrupted weights file fails with the field's name.
-        from metrology.io import InputError
+        from metrology.files import InputError
 
         if self.algo not in ALGORITHMS:
             raise InputError(f"algo: {self.algo!r} is not one of {ALGORITHMS}")
@@ -456,11 +456,11 @@ def resolve_device(device: str) -> str:
     if device == "auto":
         return "cuda" if torch.cuda.is_available() else "cpu"
     if device == "cuda" and not torch.cuda.is_available():
-        from metrology.io import InputError
+        from metrology.files import InputError
 
         raise InputError("device: 'cuda' was asked for but torch sees no CUDA device")
     if device not in DEVICES:
-        from metrology.io import InputError
+        from metrology.files import InputError
 
         raise InputError(f"device: {device!r} is not one of {DEVICES}")
     return device
@@ -496,7 +496,7 @@ def write_log_csv(rows: tuple[LogRow, ...] | list[LogRow], path) -> None:
 
 def read_log_csv(path) -> tuple[LogRow, ...]:
     """Read a log written by :func:`write_log_csv`; bad file → ``InputError`` naming it."""
-    from metrology.io import InputError
+    from metrology.files import InputError
 
     try:
         with open(path, newline="", encoding="utf-8") as handle:

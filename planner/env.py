@@ -23,7 +23,7 @@ import gymnasium
 import numpy as np
 from gymnasium import spaces
 
-from metrology.io import InputError
+from metrology.files import InputError
 from planner.profile import LENGTH_TOLERANCE_MM, DeviceProfile, load_profile
 
 ENV_ID = "oring/Assembly-v0"

@@ -27,7 +27,7 @@ from typing import Sequence
 
 import numpy as np
 
-from metrology.io import InputError
+from metrology.files import InputError
 
 __all__ = ["PAPER_TABLE2_MM", "TABLE1_POSES", "PoseSetResult", "table1_poses", "verify_greedy", "verify_planned",
            "evaluate"]

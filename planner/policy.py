@@ -22,6 +22,7 @@ torch is imported inside functions: the CLI imports this module lazily, but keep
 from __future__ import annotations
 
 import hashlib
+import io
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
@@ -29,7 +30,7 @@ from typing import Any
 
 import numpy as np
 
-from metrology.io import InputError
+from metrology.files import InputError, read_input
 
 __all__ = [
     "POLICY_FORMAT",
@@ -192,10 +193,9 @@ def load_policy(path=None, *, profile=None) -> Policy:
 
     file_path = _default_weights_path() if path is None else Path(path)
     name = str(path) if path is not None else f"planner/weights/{DEFAULT_WEIGHTS}"
-    if not file_path.is_file():
-        raise InputError(f"{name}: no such policy file")
+    raw = read_input(file_path, "policy file") if path is not None else file_path.read_bytes()
     try:
-        blob = torch.load(file_path, map_location="cpu", weights_only=True)
+        blob = torch.load(io.BytesIO(raw), map_location="cpu", weights_only=True)
     except Exception as err:  # torch raises many types (UnpicklingError, RuntimeError, EOFError...)
         raise InputError(f"{name}: not a readable policy file ({type(err).__name__}); "
                          f"corrupted or not written by `oring train`") from err

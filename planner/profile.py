@@ -19,7 +19,7 @@ from importlib import resources
 from pathlib import Path
 from typing import Any, Mapping
 
-from metrology.io import InputError
+from metrology.files import InputError, read_input
 
 #: Name under which the shipped profile is reported in messages and documents.
 DEFAULT_PROFILE_NAME = "default_profile.toml"
@@ -205,14 +205,11 @@ def load_profile(path: str | Path | None = None) -> DeviceProfile:
         raw = resources.files("planner").joinpath(source).read_bytes()
     else:
         source = str(path)
-        try:
-            raw = Path(path).read_bytes()
-        except OSError as err:
-            raise InputError(f"{source}: cannot read: {err.strerror or err}") from err
+        raw = read_input(path, "device profile (TOML)")
     try:
         data = tomllib.loads(raw.decode("utf-8"))
-    except (UnicodeDecodeError, tomllib.TOMLDecodeError) as err:
-        raise InputError(f"{source}: not a valid TOML file: {err}") from err
+    except (ValueError, RecursionError) as err:  # bad UTF-8 or TOML, a 5000-digit integer, deep nesting
+        raise InputError(f"{source}: not a valid TOML file: {str(err)[:200]}") from None
     return DeviceProfile.from_mapping(data, source)
 
 

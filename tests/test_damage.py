@@ -67,9 +67,10 @@ def test_fe_table_replaces_the_line_by_least_squares(tmp_path):
     ("d_b_mm,stress_mpa\n0,2\n", "at least 2 rows"),
     ("d_b_mm,stress_mpa\n0,2\n0.1,four\n", "line 3: not a number"),
     ("d_b_mm,stress_mpa\n0,2\n0.1\n", "line 3: expected 2 values"),
-    ("d_b_mm,stress_mpa\n0,2\n-0.1,4\n", "line 3: d_b_mm must be"),
+    ("d_b_mm,stress_mpa\n0,2\n-0.1,4\n", "line 3: d_b_mm must lie in"),
     ("d_b_mm,stress_mpa\n0,2\n0.1,inf\n", "finite"),
-    ("d_b_mm,stress_mpa\n0.1,2\n0.1,4\n", "same d_b_mm"),
+    ("d_b_mm,stress_mpa\n0.1,2\n0.1,4\n", "no slope to fit"),
+    ("d_b_mm,stress_mpa\n0.0,-1e308\n0.1,4.3\n", "stress_mpa must lie within"),
 ])
 def test_bad_fe_tables_are_refused(tmp_path, text, words):
     table = tmp_path / "fe.csv"
@@ -80,5 +81,5 @@ def test_bad_fe_tables_are_refused(tmp_path, text, words):
 
 
 def test_missing_fe_table(tmp_path):
-    with pytest.raises(InputError, match="nothing.csv: cannot read"):
+    with pytest.raises(InputError, match="nothing.csv: no such file"):
         DamageModel.from_fe_table(tmp_path / "nothing.csv")

@@ -21,15 +21,8 @@ from fuzz_readers import READERS, Reader, file_contents, mutated, outcome, seed_
 #: Examples per reader in the suite (scaled by each reader's weight): a few hundred in all.
 SUITE_EXAMPLES = 40
 
-#: Crashes found in readers this branch does not own, for their owners to fix (see the report).
-KNOWN_CRASHES = {
-    "profile TOML": "planner/profile.py: a 5000-digit integer raises ValueError (int digit limit), "
-                    "a value nested 100000 deep raises RecursionError (tomllib)",
-    "FE table CSV": "planner/damage.py: stress 1e308 or d_b 1e-300 overflows np.polyfit (RuntimeWarning, "
-                    "then an InputError without the path, or LinAlgError)",
-    "pose.json": "cli._pose_from_file: deep nesting raises RecursionError, a 5000-digit integer ValueError; "
-                 "theta_deg 359.9 is accepted",
-}
+#: Crashes the fuzz once found, each kept below as a deterministic repro (all fixed).
+KNOWN_CRASHES: dict[str, str] = {}
 
 
 def _param(reader: Reader):
@@ -66,7 +59,7 @@ def _with_value(seed: bytes, old: bytes, new: bytes) -> bytes:
 
 _READER = {r.name: r for r in READERS}
 
-#: The crashing inputs the fuzz found in readers of other owners, each a deterministic repro.
+#: The crashing inputs the fuzz found, each a deterministic repro: a clean refusal now.
 KNOWN_CRASH_INPUTS = [
     ("profile TOML", "5000-digit integer",
      lambda s: _with_value(s, b"lever_mm = 40.0", b"lever_mm = " + b"9" * 5000)),
@@ -81,9 +74,7 @@ KNOWN_CRASH_INPUTS = [
 
 
 @pytest.mark.parametrize("name, what, make", [
-    pytest.param(name, what, make, id=f"{name}: {what}",
-                 marks=pytest.mark.xfail(reason=KNOWN_CRASHES[name], strict=False))
-    for name, what, make in KNOWN_CRASH_INPUTS
+    pytest.param(name, what, make, id=f"{name}: {what}") for name, what, make in KNOWN_CRASH_INPUTS
 ])
 def test_known_crash_input_gets_a_valid_result_or_a_clean_input_error(name, what, make, tmp_path):
     reader = _READER[name]

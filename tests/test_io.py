@@ -874,3 +874,28 @@ def test_fuzz_found_inputs_read_cleanly(tmp_path, name, data, fragment):
         with pytest.raises(InputError) as caught:
             read_cloud(path)
     assert str(caught.value).startswith(f"{path}: ") and fragment in str(caught.value)
+
+
+def test_a_device_is_refused_not_read_forever():
+    # /dev/zero would be read until memory runs out: every reader refuses devices up front.
+    from metrology.files import read_input
+
+    with pytest.raises(InputError, match=r"^/dev/zero: is a device or socket, not a point-cloud file$"):
+        read_cloud("/dev/zero")
+    with pytest.raises(InputError, match=r"^/dev/null: is a device"):
+        read_input("/dev/null", "pose.json")
+
+
+def test_a_fifo_is_read_like_a_file(tmp_path):
+    # A shell's process substitution, `oring scan cylinder <(zcat scan.xyz.gz)`, hands us a pipe.
+    import threading
+
+    fifo = tmp_path / "scan.xyz"
+    os.mkfifo(fifo)
+    rng = np.random.default_rng(0)
+    text = "".join(f"{x:.6f} {y:.6f} {z:.6f}\n" for x, y, z in rng.normal(size=(200, 3)))
+    writer = threading.Thread(target=lambda: fifo.write_text(text))
+    writer.start()
+    cloud = read_cloud(fifo)
+    writer.join()
+    assert cloud.n_points == 200

@@ -185,7 +185,7 @@ def test_mating_plane_datum_and_normal_are_checked(tmp_path):
     refused(tmp_path, document, "mating_plane.normal", "unit vector")
 
 
-@pytest.mark.parametrize("content, words", [(b"", "not valid JSON"), (b"[1, 2]", "JSON object"),
+@pytest.mark.parametrize("content, words", [(b"", "empty file"), (b"[1, 2]", "JSON object"),
                                             (b'{"schema": "oring.path/1"}', "unknown schema"),
                                             (b"\xff\xfe", "not valid JSON")])
 def test_unreadable_documents_are_refused(tmp_path, content, words):

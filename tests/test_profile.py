@@ -111,7 +111,7 @@ def test_bad_profiles_are_refused_with_file_and_key(tmp_path, change, key, words
 
 
 def test_unreadable_and_malformed_files(tmp_path):
-    with pytest.raises(InputError, match=r"^.*missing\.toml: cannot read"):
+    with pytest.raises(InputError, match=r"^.*missing\.toml: no such file"):
         load_profile(tmp_path / "missing.toml")
     broken = tmp_path / "broken.toml"
     broken.write_text("lever_mm = = 3\n")
