@@ -185,6 +185,7 @@ def scan_fit(inner, outer, output, units, lever_mm, inner_radius_mm, outer_radiu
         inner, outer, units=units, inner_radius_mm=settings["inner_radius_mm"],
         outer_radius_mm=settings["outer_radius_mm"], radius_tolerance_mm=radius_tolerance_mm,
         lever_mm=settings["lever_mm"], mating_plane_offset_mm=mating_plane_mm, viewpoint_mm=viewpoint_mm, seed=seed,
+        progress=_log,
     )
     file_units = {m.inner_cloud.file_units, m.outer_cloud.file_units}
     settings["units"] = file_units.pop() if len(file_units) == 1 else {

@@ -526,6 +526,19 @@ def _polish(cylinder, points, normals, threshold_mm, cos_angle_tolerance, convex
     return cylinder
 
 
+#: Unit mix-ups a found radius reveals: (scale of the found radius to the nominal, the --units to try).
+_UNIT_MIXUPS = ((1e-3, "m"), (1.0 / 25.4, "in"), (1e3, "mm"), (25.4, "mm"))
+
+
+def _units_hint(found_mm: float, nominal_mm: float) -> str:
+    """"; try --units m" when the found radius is the nominal one in another unit (within 5 %)."""
+    for scale, units in _UNIT_MIXUPS:
+        if abs(found_mm / (nominal_mm * scale) - 1.0) < 0.05:
+            return f"; is the file in {'metres' if units == 'm' else 'inches' if units == 'in' else 'mm'}? "\
+                   f"try --units {units}"
+    return ""
+
+
 def detect_cylinder(
     sample: OrientedSample,
     *,
@@ -668,7 +681,8 @@ def detect_cylinder(
                 role=None, threshold_mm=threshold_mm, angle_tolerance_deg=angle_tolerance_deg, rng=rng,
                 confidence=confidence, min_iterations=min_iterations, max_iterations=max_iterations,
                 min_arc_deg=min_arc_deg, remove_planes=False)
-            best_found = f"best found: {anything.cylinder.radius:.1f} mm"
+            best_found = f"best found: {anything.cylinder.radius:.4g} mm" + _units_hint(
+                anything.cylinder.radius, nominal_radius_mm)
         except InputError:
             best_found = "none found at any radius"
         raise InputError(f"{source}: no cylinder near the nominal radius {nominal_radius_mm:g} mm ({best_found})")

@@ -6,7 +6,9 @@ This is the Python API behind ``oring scan fit``: files → clouds → cylinder 
 from __future__ import annotations
 
 import dataclasses
+import time
 from dataclasses import dataclass
+from typing import Callable
 
 import numpy as np
 
@@ -14,6 +16,10 @@ from .datum import locate_mating_plane
 from .fit import CylinderFit, fit_cylinder
 from .io import Cloud, InputError, read_cloud
 from .pose import RelativePose, oriented_pair, relative_pose
+
+
+#: Clouds at least this large get progress lines: their fit takes about a second or more.
+PROGRESS_POINTS = 500_000
 
 
 @dataclass(frozen=True)
@@ -39,6 +45,7 @@ def measure_pair(
     mating_plane_offset_mm: float = 0.0,
     viewpoint_mm=None,
     seed: int = 0,
+    progress: Callable[[str], None] | None = None,
 ) -> PairMeasurement:
     """Read, fit and relate an inner-part scan and an outer-part scan.
 
@@ -61,6 +68,9 @@ def measure_pair(
         (spigot or bore) becomes evidence. None: the files' own viewpoint or normals, if any.
     seed : int
         Seed of the RANSAC detection (same seed → same result).
+    progress : callable or None
+        Called with a line before and after fitting a cloud of at least ``PROGRESS_POINTS`` points
+        (the command line prints it on stderr).
 
     Raises
     ------
@@ -72,14 +82,16 @@ def measure_pair(
     if viewpoint_mm is not None:
         inner_cloud = dataclasses.replace(inner_cloud, viewpoint=np.asarray(viewpoint_mm, dtype=np.float64))
         outer_cloud = dataclasses.replace(outer_cloud, viewpoint=np.asarray(viewpoint_mm, dtype=np.float64))
-    inner_fit = fit_cylinder(
-        inner_cloud, nominal_radius_mm=inner_radius_mm, role="inner",
-        radius_tolerance_mm=radius_tolerance_mm, seed=seed,
-    )
-    outer_fit = fit_cylinder(
-        outer_cloud, nominal_radius_mm=outer_radius_mm, role="outer",
-        radius_tolerance_mm=radius_tolerance_mm, seed=seed,
-    )
+    fits = []
+    for cloud, nominal_mm, role in ((inner_cloud, inner_radius_mm, "inner"), (outer_cloud, outer_radius_mm, "outer")):
+        started = time.perf_counter()
+        if progress is not None and cloud.n_points >= PROGRESS_POINTS:
+            progress(f"fitting {cloud.source} ({cloud.n_points:,} points, {role} part)…")
+        fits.append(fit_cylinder(cloud, nominal_radius_mm=nominal_mm, role=role,
+                                 radius_tolerance_mm=radius_tolerance_mm, seed=seed))
+        if progress is not None and cloud.n_points >= PROGRESS_POINTS:
+            progress(f"fitted {cloud.source} in {time.perf_counter() - started:.1f} s")
+    inner_fit, outer_fit = fits
     # A spigot wider than its bore cannot go in: the two files are almost surely swapped.
     if inner_fit.cylinder.radius >= outer_fit.cylinder.radius:
         raise InputError(

@@ -65,6 +65,7 @@ def plot_fit_residuals(fits, pose=None, path="fit.png", *, max_points_drawn: int
         image = panel.scatter(angle, axial, c=residuals_um[shown], s=1.0, cmap="coolwarm",
                               vmin=-limit, vmax=limit, rasterized=True)
         figure.colorbar(image, ax=panel, label="residual (µm)")
+        _mark_mating_plane(panel, pose, fit, axial)
         panel.set_xlim(0, 360)
         panel.set_xlabel("angle around axis (deg)")
         panel.set_ylabel("axial position (mm)")
@@ -78,6 +79,11 @@ def plot_fit_residuals(fits, pose=None, path="fit.png", *, max_points_drawn: int
         panel.plot([0], [0], "o", color="tab:blue", label="outer axis")
         panel.plot([offset_um[0]], [offset_um[1]], "x", color="tab:red", markersize=10, label="inner axis")
         panel.plot([0, offset_um[0]], [0, offset_um[1]], "-", color="0.5", linewidth=0.8)
+        if "covariance" in pose:
+            ellipse_um = _sigma_ellipse(np.asarray(pose["covariance"], dtype=np.float64)[:2, :2], k_sigma=3.0)
+            panel.plot(offset_um[0] + 1000.0 * ellipse_um[:, 0], offset_um[1] + 1000.0 * ellipse_um[:, 1],
+                       "-", color="tab:red", linewidth=0.8, label="inner axis, 3σ")
+            reach = max(reach, 1.2 * float(np.abs(offset_um + 1000.0 * ellipse_um).max()))
         panel.set_xlim(-reach, reach)
         panel.set_ylim(-reach, reach)
         panel.set_aspect("equal")
@@ -94,3 +100,25 @@ def plot_fit_residuals(fits, pose=None, path="fit.png", *, max_points_drawn: int
         panel.legend(loc="upper right", fontsize=8)
     figure.tight_layout()
     return save_figure(figure, path, fmt)
+
+
+def _mark_mating_plane(panel, pose, fit, axial_drawn) -> None:
+    """A dashed line where the pose's mating plane crosses this part's axis, named by its datum."""
+    plane = None if pose is None else pose.get("mating_plane")
+    if not plane or "point_mm" not in plane:
+        return
+    at_mm = float((np.asarray(plane["point_mm"], dtype=np.float64) - fit.cylinder.point) @ fit.cylinder.direction)
+    low, high = (float(axial_drawn.min()), float(axial_drawn.max())) if axial_drawn.size else (at_mm, at_mm)
+    margin = 0.25 * max(high - low, 1.0)
+    if low - margin <= at_mm <= high + margin:
+        panel.axhline(at_mm, color="k", linestyle="--", linewidth=0.8)
+        panel.annotate(f"mating plane ({str(plane.get('datum', '')).replace('_', ' ')})", (2.0, at_mm),
+                       fontsize=7, va="bottom")
+
+
+def _sigma_ellipse(covariance_2x2: np.ndarray, *, k_sigma: float, n: int = 90) -> np.ndarray:
+    """(n, 2) points of the k-σ ellipse of a 2-D covariance, centred at 0."""
+    values, vectors = np.linalg.eigh(0.5 * (covariance_2x2 + covariance_2x2.T))
+    angle = np.linspace(0.0, 2.0 * np.pi, n)
+    circle = np.stack([np.cos(angle), np.sin(angle)], axis=1)
+    return k_sigma * (circle * np.sqrt(np.maximum(values, 0.0))) @ vectors.T

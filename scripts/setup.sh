@@ -19,3 +19,6 @@ fi
 # The CPU build of torch first (it lies on disk here); a bare 'torch' would pull a multi-GB CUDA build.
 .venv/bin/python -m pip install -q torch==2.13.0 >&2
 .venv/bin/python -m pip install -q -e '.[dev]' >&2
+# liblzf (a C build) speeds up binary_compressed PCD; without a compiler the pure-Python decoder is used.
+.venv/bin/python -m pip install -q -e '.[fast]' >&2 \
+  || echo "setup: python-lzf could not be built; binary_compressed PCD files are decoded in pure Python" >&2

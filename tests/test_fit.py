@@ -237,7 +237,7 @@ def test_no_cylinder_near_the_nominal_radius_names_the_file_and_what_was_found()
         fit_cylinder(cloud, nominal_radius_mm=39.8, role="inner")
     message = str(error.value)
     assert message.startswith("inner.ply: no cylinder near the nominal radius 39.8 mm")
-    assert "best found: 50.0 mm" in message and "\n" not in message
+    assert "best found: 50 mm" in message and "\n" not in message and "try --units" not in message
 
 
 def test_swapped_parts_are_reported():

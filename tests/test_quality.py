@@ -111,3 +111,12 @@ def test_real_tube_scan_is_accepted():
     fit = fit_cylinder(read_cloud(path, units="mm"))
     assert abs(fit.cylinder.radius - 16.8) < 0.3
     assert abs(abs(float(fit.cylinder.direction @ np.array([0.045, -0.014, -0.999]))) - 1.0) < 1e-3
+
+
+@pytest.mark.parametrize("scale, units", [(1e-3, "m"), (1 / 25.4, "in")])
+def test_a_radius_off_by_a_unit_factor_hints_at_units(scale, units):
+    """A scan in metres (or inches) read as mm: the cylinder is there, 1000× (25.4×) too small."""
+    rng = np.random.default_rng(6)
+    points = surface_of_revolution(rng, 20000, lambda t: np.full_like(t, 39.8), length=40.0) * scale
+    with pytest.raises(InputError, match=rf"no cylinder near the nominal radius 39.8 mm .*try --units {units}\)$"):
+        fit_cylinder(points, nominal_radius_mm=39.8)
