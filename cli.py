@@ -403,58 +403,29 @@ def plan(pose_path, d_a_mm, theta_deg, direction_deg, sigma_d_a_mm, sigma_theta_
         defaults = {"direction_deg": 0.0, "sigma_d_a_mm": 0.0, "sigma_theta_deg": 0.0}
         pose, uncertainty, provenance = _pose_from_flags({k: defaults[k] if v is None else v for k, v in typed.items()})
 
-    from planner.check import require_feasible
+    from planner.document import moves_csv, verdict_lines
+    from planner.planning import plan as plan_pose
+    from planner.plot import plot_path as draw_path
 
-    require_feasible(pose["d_a_mm"], pose["theta_deg"], profile)  # an impossible pose needs no network: exit 4 at once
-
-    from planner.path import moves_csv
-    from planner.policy import load_policy, plan as plan_path
-
-    policy = load_policy(policy_path, profile=profile)
-    result = plan_path(pose["d_a_mm"], pose["theta_deg"], pose["direction_deg"], profile=profile, policy=policy,
+    # plan() refuses an impossible pose (exit 4) before it reads any weights.
+    result = plan_pose(pose["d_a_mm"], pose["theta_deg"], pose["direction_deg"], profile=profile, policy=policy_path,
                        n_candidates=candidates, beam_width=beam_width, seed=seed, uncertainty=uncertainty,
                        pose_inputs=provenance)
-    document = result.document
-    figure = None
-    if plot_path:  # rendered before anything is written: a failing plot leaves no half-done set
-        from planner.baselines import DirectPlanner, plan_path
-        from planner.plot import plot_path as draw
-
-        figure = draw(result.path, profile, None, direct=plan_path(DirectPlanner(), result.path.pose, profile),
-                      fmt=plot_format(plot_path))
-    _emit_json(document, output)
+    # Rendered before anything is written: a failing plot leaves no half-done set.
+    figure = draw_path(result.path, profile, None, direct=result.direct, fmt=plot_format(plot_path)) \
+        if plot_path else None
+    _emit_json(result.document, output)
     if csv_path and result.safe:  # a controller runs this file: no moves for a path that is not safe
         _write(csv_path, moves_csv(result.path))
     if figure is not None:
         _write(plot_path, figure)
-    for line in _verdict_lines(document, profile):
+    for line in verdict_lines(result.document, profile):
         _log(line)
     if not result.safe:
         if csv_path:
             _log(f"  {csv_path} not written: the path is not safe")
         _log(f"no safe path: {result.reason}")
         sys.exit(EXIT_NO_SAFE_PATH)
-
-
-def _verdict_lines(document: dict, profile) -> list[str]:
-    """The stderr summary: SAFE only for a safe path, P(damage) always beside the verdict."""
-    s, d = document["summary"], document["direct"]
-    sigma_d_b = document["pose"]["measurement_uncertainty"]["sigma_d_b_mm"]
-    limit = f"max {100 * profile.max_p_damage:g}%"
-
-    def verdict(block: dict) -> str:
-        if block["safe"]:
-            return "SAFE"
-        return "NOT SAFE: " + ("exceeds d_bmax" if not block["within_d_bmax"] else f"P(damage) above {limit}")
-
-    def peak(block: dict) -> str:
-        value = block["max_contact_d_b_mm"]
-        return "never engaged" if value is None else f"peak contact d_b {value:.3f} mm"
-
-    return [f"  planned: {s['n_steps']} moves, {peak(s)}, P(damage) {100 * s['p_damage']:.2f}% "
-            f"({limit}; {100 * s['p_damage_strength_only']:.2f}% at the measured pose, σ(d_b) {sigma_d_b:.3f} mm) "
-            f"-> {verdict(s)}",
-            f"  direct insertion: {peak(d)}, P(damage) {100 * d['p_damage']:.2f}% -> {verdict(d)}"]
 
 
 # -------------------------------------------------------------------------------------- train, eval
@@ -481,9 +452,10 @@ def train(algo, output, total_env_steps, log_csv, plot_path, dueling, device, pr
 
     import dataclasses
 
-    from planner.dqn import TrainConfig, train as run_training, write_log_csv
-    from planner.policy import save_policy
+    from planner.dqn import TrainConfig, train as run_training
     from planner.plot import plot_training
+    from planner.policy_file import save_policy
+    from planner.train_log import write_log_csv
 
     profile = _load_profile(profile_path)
     config = TrainConfig(algo=algo, dueling=(algo == "ddqn") if dueling is None else dueling, seed=seed, device=device)
@@ -514,7 +486,7 @@ def train(algo, output, total_env_steps, log_csv, plot_path, dueling, device, pr
 def evaluate(policy_path, out_dir, n_random, curves, measurement_pose, profile_path, seed) -> None:
     """Evaluate a policy: success rate, the paper's Tables 2–3, path length vs the oracle, robustness."""
     from planner.evaluate import evaluate as run_evaluation
-    from planner.policy import load_policy
+    from planner.policy_file import load_policy
 
     check_output_folder(out_dir, "--out")
     profile = _load_profile(profile_path)
@@ -575,8 +547,6 @@ def main(argv: list[str] | None = None) -> None:
         hint = f" (see {context.command_path} --help)" if context is not None else ""
         _log(f"error: {where}{' '.join(err.format_message().split())}{hint}")
         sys.exit(EXIT_USAGE)
-    except SystemExit:
-        raise
     except KeyboardInterrupt:
         _log("interrupted")
         sys.exit(EXIT_UNEXPECTED)

@@ -51,7 +51,7 @@ def vec_throughput(profile, n_envs: int, n_steps: int, seed: int = 0) -> float:
     """Env steps per second of VecAssemblyEnv under uniformly random actions."""
     env = VecAssemblyEnv(n_envs, profile, seed=seed)
     env.reset()
-    actions = np.random.default_rng(seed).integers(0, env.action_space.n, size=(n_steps, n_envs))
+    actions = np.random.default_rng(seed).integers(0, env.single_action_space.n, size=(n_steps, n_envs))
     start = time.perf_counter()
     for row in actions:
         env.step(row)

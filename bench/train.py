@@ -79,7 +79,7 @@ def main(argv=None) -> int:
 
     from planner.dqn import TrainConfig, train
     from planner.env import tilt_term_mm
-    from planner.policy import rollout_batch
+    from planner.rollout import rollout_batch
     from planner.profile import load_profile
 
     torch.set_num_threads(1)
@@ -102,7 +102,7 @@ def main(argv=None) -> int:
     print(f"[bench] ours: {config.total_env_steps} env steps", file=sys.stderr)
     ours = train(config, profile, log_csv=args.log_csv)
     if args.save_weights:
-        from planner.policy import save_policy
+        from planner.policy_file import save_policy
 
         save_policy(ours, args.save_weights, profile=profile)
     rows.append(score("ours ddqn (dueling)", ours.online, ours.wall_s))

@@ -1,10 +1,13 @@
 """Planner: the O-ring damage model, the assembly environment, baselines and the learned policy.
 
-Public API (imported lazily, so ``import planner`` pulls in neither torch nor gymnasium)::
+Public API::
 
     load_profile(path=None)                           -> DeviceProfile
     plan(d_a_mm, theta_deg, direction_deg=0.0, ...)   -> PlanResult
     check_path(path, profile)                         -> PathCheck
+
+The names are resolved on first use (PEP 562), so ``import planner`` pulls in neither torch nor
+gymnasium: ``plan`` needs both, the profile and the checker need neither.
 """
 
 from importlib import import_module
@@ -13,7 +16,7 @@ _EXPORTS = {
     "DeviceProfile": "profile", "load_profile": "profile",
     "DamageModel": "damage",
     "check_path": "check", "NoSafePathError": "check",
-    "plan": "policy", "load_policy": "policy",
+    "plan": "planning", "PlanResult": "planning", "load_policy": "policy_file",
 }
 __all__ = sorted(_EXPORTS)
 

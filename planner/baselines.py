@@ -3,7 +3,7 @@
 A planner is anything with a ``name`` and ``plan_actions(d_a_mm, theta_deg, profile)``
 returning action indices (into :data:`planner.env.ACTIONS`); :func:`plan_path` turns its
 answer into a :class:`planner.path.PlannedPath` through the one :func:`planner.path.rollout`.
-The learned policy offers the same interface.
+The learned planner, :func:`planner.planning.plan`, rolls its candidates out the same way.
 """
 
 from __future__ import annotations

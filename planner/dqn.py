@@ -1,15 +1,15 @@
-"""Deep Q-learning for the assembly planner: network, replay buffer, trainer.
+"""Deep Q-learning for the assembly planner: the trainer, its replay buffer and n-step returns.
 
-CleanRL-style, readable top to bottom. One trainer serves both algorithms of the paper (§5.1):
+CleanRL-style: :func:`train` reads top to bottom — act ε-greedily, step the vectorised env,
+store n-step transitions, learn on a replay batch, update the target net, log — with its helpers
+below it. One trainer serves both algorithms of the paper (§5.1):
 
 * ``algo="dqn"``  — target ``r + γⁿ · max_a Q_target(s', a)``;
 * ``algo="ddqn"`` — double DQN: the *online* net picks ``a* = argmax_a Q_online(s', a)``,
   the *target* net values it, ``r + γⁿ · Q_target(s', a*)`` (removes the max-operator's
   overestimation bias).
 
-Either can use the dueling head (``dueling=True``): a shared MLP feeds a state-value head ``V(s)``
-and an advantage head ``A(s, a)``, combined as ``Q = V + A − mean_a A`` (the mean makes the
-split identifiable).
+Either can use the dueling head (:class:`planner.network.QNetwork`).
 
 Returns are n-step (``n_step``): an assembly takes 40+ moves and the reward that matters (seated,
 +Z) comes at the very end, so bootstrapping over several real rewards propagates it much faster
@@ -19,42 +19,34 @@ Training runs on :class:`planner.env.VecAssemblyEnv` (many poses stepped at once
 Everything random flows from ``TrainConfig.seed``: one :class:`numpy.random.Generator` (ε-greedy
 draws and replay sampling), ``torch.manual_seed`` (weight initialisation) and the environment's
 seed. On the CPU, with the same seed, two runs give the same weights bit for bit.
-
-torch is imported inside functions (and :class:`QNetwork` is built by a factory) so that importing
-this module stays cheap for the command line.
 """
 
 from __future__ import annotations
 
-import csv
-import io
-import sys
+import contextlib
 import time
-from dataclasses import asdict, dataclass, field, fields
-from typing import Any, Callable
+from dataclasses import asdict, dataclass, fields
+from typing import Any, Callable, Iterator
 
 import numpy as np
+import torch
+import torch.nn.functional as F
 
-__all__ = [
-    "TrainConfig",
-    "LogRow",
-    "TrainResult",
-    "ReplayBuffer",
-    "QNetwork",
-    "build_q_network",
-    "resolve_device",
-    "train",
-    "write_log_csv",
-    "read_log_csv",
-    "stderr_progress",
-]
+from metrology.files import InputError
+from planner.env import ACTIONS, OBSERVATION_LAYOUT, VecAssemblyEnv, tilt_term_mm
+from planner.network import QNetwork
+from planner.profile import DeviceProfile
+from planner.rollout import greedy_rollout
+from planner.train_log import LogRow, stderr_progress, write_log_csv
+
+__all__ = ["TrainConfig", "TrainResult", "ReplayBuffer", "resolve_device", "train", "greedy_scores"]
 
 ALGORITHMS = ("ddqn", "dqn")
 DEVICES = ("auto", "cpu", "cuda")
 
 
 # --------------------------------------------------------------------------------------------
-# Configuration and results
+# Configuration and result
 # --------------------------------------------------------------------------------------------
 @dataclass(frozen=True)
 class TrainConfig:
@@ -162,8 +154,6 @@ class TrainConfig:
 
     def __post_init__(self) -> None:
         # Validate here so that a bad CLI flag or a corrupted weights file fails with the field's name.
-        from metrology.files import InputError
-
         if self.algo not in ALGORITHMS:
             raise InputError(f"algo: {self.algo!r} is not one of {ALGORITHMS}")
         if self.device not in DEVICES:
@@ -210,57 +200,13 @@ class TrainConfig:
 
 
 @dataclass(frozen=True)
-class LogRow:
-    """One training-log row (one per ``log_interval`` env steps).
-
-    Attributes
-    ----------
-    env_steps : int
-        Transitions collected so far (all envs).
-    wall_s : float
-        Seconds since training started.
-    episodes : int
-        Episodes finished so far.
-    mean_return : float
-        Mean undiscounted return of the episodes finished in this interval (NaN if none).
-    success_rate : float
-        Fraction of those episodes that ended seated (behaviour policy, ε-greedy).
-    eval_success_rate : float
-        Greedy policy's seated-and-safe fraction on the fixed evaluation poses (NaN if disabled).
-    eval_near_floor_rate : float
-        Fraction of those poses seated safely with a peak contact ``d_b`` within one lateral
-        step of the floor ``d·sin θ`` (the product's promise; what ``keep_best`` ranks by).
-    loss : float
-        Mean TD loss of this interval's gradient steps (NaN before learning starts).
-    epsilon : float
-        Exploration rate at the end of the interval.
-    """
-
-    env_steps: int
-    wall_s: float
-    episodes: int
-    mean_return: float
-    success_rate: float
-    eval_success_rate: float
-    eval_near_floor_rate: float
-    loss: float
-    epsilon: float
-
-
-LOG_COLUMNS = tuple(f.name for f in fields(LogRow))
-_INT_COLUMNS = ("env_steps", "episodes")
-
-
-@dataclass(frozen=True)
 class TrainResult:
     """What :func:`train` returns.
 
     Attributes
     ----------
-    online : torch.nn.Module
+    online : QNetwork
         The trained Q-network (on the CPU, eval mode) — the one the policy uses.
-    target : torch.nn.Module
-        The target network at the end of training (on the CPU).
     config : TrainConfig
         The configuration that produced it.
     log : tuple of LogRow
@@ -269,20 +215,276 @@ class TrainResult:
         Transitions actually collected.
     wall_s : float
         Training wall time, s.
-    observation_layout : tuple of str
-        The environment's observation layout the net was trained on.
-    actions : tuple of (int, int)
-        The environment's action set (index = network output).
     """
 
     online: Any
-    target: Any
     config: TrainConfig
     log: tuple[LogRow, ...]
     env_steps: int
     wall_s: float
-    observation_layout: tuple[str, ...] = field(default=())
-    actions: tuple[tuple[int, int], ...] = field(default=())
+
+
+# --------------------------------------------------------------------------------------------
+# Trainer
+# --------------------------------------------------------------------------------------------
+def train(config: TrainConfig, profile: DeviceProfile,
+          progress: Callable[[LogRow, int], None] | None = stderr_progress, log_csv=None) -> TrainResult:
+    """Train a (dueling) DQN / double DQN on the vectorised assembly environment.
+
+    Parameters
+    ----------
+    config : TrainConfig
+        The run's knobs and its one seed.
+    profile : DeviceProfile
+        Device the environment simulates (SPEC §6).
+    progress : callable(LogRow, total_env_steps) or None
+        Called at each log row; the default prints one line on stderr. None = silent.
+    log_csv : path or None
+        Where to write the training log (CSV), if anywhere.
+
+    Returns
+    -------
+    TrainResult
+        The online net (CPU, eval mode; the best-scoring one with ``keep_best``), the log, the
+        steps and time it took.
+    """
+    with _torch_threads(config.torch_threads):
+        device = resolve_device(config.device)
+        rng = np.random.default_rng(config.seed)
+        torch.manual_seed(config.seed)
+        envs = VecAssemblyEnv(n_envs=config.n_envs, profile=profile, seed=config.seed,
+                              max_steps=config.episode_max_steps)
+        obs, _ = envs.reset(seed=config.seed)
+
+        q_network = QNetwork(len(OBSERVATION_LAYOUT), len(ACTIONS), config.hidden_sizes, config.dueling).to(device)
+        target_network = QNetwork(len(OBSERVATION_LAYOUT), len(ACTIONS), config.hidden_sizes,
+                                  config.dueling).to(device)
+        target_network.load_state_dict(q_network.state_dict())
+        target_network.eval()
+        optimizer = torch.optim.Adam(q_network.parameters(), lr=config.learning_rate)
+        buffer = ReplayBuffer(min(config.buffer_size, config.total_env_steps), len(OBSERVATION_LAYOUT))
+        n_step = _NStepAccumulator(config.n_envs, config.n_step, config.gamma, buffer)
+        recorder = _Recorder(config, profile, device, progress)
+
+        env_steps = vector_steps = gradient_updates = 0
+        while env_steps < config.total_env_steps:
+            # --- act: ε-greedy over the online net (paper Eq. 10) ---
+            actions = _epsilon_greedy(q_network, obs, _epsilon(config, env_steps), rng, device)
+            next_obs, rewards, terminated, truncated, info = envs.step(actions)
+            done = terminated | truncated
+            rewards, terminated, truncated = _stall_is_failure(config, rewards, terminated, truncated)
+            n_step.push(obs, actions, rewards, _real_next_obs(next_obs, done, info), terminated, truncated)
+            recorder.episodes(rewards, done, info["seated"] & terminated)
+            obs = next_obs
+            env_steps += config.n_envs
+            vector_steps += 1
+
+            # --- learn: (double) DQN target on an n-step replay batch, Polyak target update ---
+            if env_steps >= config.learning_starts and vector_steps % config.train_frequency == 0:
+                _anneal_learning_rate(optimizer, config, env_steps)
+                for _ in range(config.gradient_steps):
+                    batch = buffer.sample(config.batch_size, rng)
+                    recorder.losses.append(_gradient_step(q_network, target_network, optimizer, batch, config, device))
+                    gradient_updates += 1
+                    if gradient_updates % config.target_update_interval == 0:
+                        _polyak_update(target_network, q_network, config.tau)
+
+            # --- log (and score the greedy policy) ---
+            if env_steps >= recorder.next_log or env_steps >= config.total_env_steps:
+                recorder.log_row(q_network, env_steps)
+
+        wall_s = recorder.wall_s()
+        online = q_network.cpu()
+        if recorder.best_state is not None:
+            online.load_state_dict(recorder.best_state)
+        online.eval()
+        if log_csv is not None:
+            write_log_csv(recorder.log, log_csv)
+        return TrainResult(online=online, config=config, log=tuple(recorder.log), env_steps=env_steps,
+                           wall_s=wall_s)
+
+
+@contextlib.contextmanager
+def _torch_threads(n_threads: int) -> Iterator[None]:
+    """Run with ``n_threads`` intra-op torch threads, then restore the caller's setting."""
+    previous = torch.get_num_threads()
+    torch.set_num_threads(n_threads)
+    try:
+        yield
+    finally:
+        torch.set_num_threads(previous)
+
+
+def _epsilon(config: TrainConfig, env_steps: int) -> float:
+    """ε of the behaviour policy: linear from ``epsilon_start`` to ``epsilon_end``, then held."""
+    decay_steps = max(1.0, config.epsilon_decay_fraction * config.total_env_steps)
+    fraction = min(1.0, env_steps / decay_steps)
+    return config.epsilon_start + fraction * (config.epsilon_end - config.epsilon_start)
+
+
+def _epsilon_greedy(q_network, obs: np.ndarray, epsilon: float, rng: np.random.Generator, device: str) -> np.ndarray:
+    """(n,) actions: the online net's argmax, each replaced by a uniform draw with probability ε.
+
+    Both draws are made for every env every step, so the random stream does not depend on ε.
+    """
+    with torch.no_grad():
+        greedy = q_network(torch.as_tensor(obs, device=device)).argmax(dim=1).cpu().numpy()
+    explore = rng.random(len(greedy)) < epsilon
+    return np.where(explore, rng.integers(0, len(ACTIONS), size=len(greedy)), greedy)
+
+
+def _stall_is_failure(config: TrainConfig, rewards: np.ndarray, terminated: np.ndarray,
+                      truncated: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """A stalled (truncated) assembly is a failed one: reward ``−stall_penalty``, terminated, no
+    bootstrap (see :attr:`TrainConfig.stall_penalty`); unchanged when the penalty is 0."""
+    if config.stall_penalty > 0 and truncated.any():
+        return (np.where(truncated, -config.stall_penalty, rewards), terminated | truncated,
+                np.zeros_like(truncated))
+    return rewards, terminated, truncated
+
+
+def _real_next_obs(next_obs: np.ndarray, done: np.ndarray, info: dict) -> np.ndarray:
+    """The observation each move led to: the env auto-resets finished rows of ``next_obs``, their
+    real successor is in ``info["final_obs"]``."""
+    real_next = next_obs.copy()
+    if done.any():
+        real_next[done] = info["final_obs"][done]
+    return real_next
+
+
+def _anneal_learning_rate(optimizer, config: TrainConfig, env_steps: int) -> None:
+    """Adam's step size, linear from ``learning_rate`` to ``learning_rate_end`` over training."""
+    progress_fraction = min(1.0, env_steps / config.total_env_steps)
+    for group in optimizer.param_groups:
+        group["lr"] = config.learning_rate + progress_fraction * (config.learning_rate_end - config.learning_rate)
+
+
+def _gradient_step(q_network, target_network, optimizer, batch: dict[str, np.ndarray], config: TrainConfig,
+                   device: str) -> float:
+    """One Huber-loss step on the n-step TD target; returns the loss."""
+    b_obs = torch.as_tensor(batch["obs"], device=device)
+    b_next = torch.as_tensor(batch["next_obs"], device=device)
+    b_actions = torch.as_tensor(batch["actions"], device=device)
+    b_returns = torch.as_tensor(batch["returns"], device=device)
+    b_discounts = torch.as_tensor(batch["discounts"], device=device)
+    with torch.no_grad():
+        target_q = target_network(b_next)
+        if config.algo == "ddqn":
+            # Double DQN: the online net chooses, the target net evaluates.
+            best_next = q_network(b_next).argmax(dim=1, keepdim=True)
+            next_value = target_q.gather(1, best_next).squeeze(1)
+        else:
+            next_value = target_q.max(dim=1).values
+        td_target = b_returns + b_discounts * next_value
+    predicted = q_network(b_obs).gather(1, b_actions.unsqueeze(1)).squeeze(1)
+    loss = F.huber_loss(predicted, td_target, delta=config.huber_delta)
+    optimizer.zero_grad()
+    loss.backward()
+    torch.nn.utils.clip_grad_norm_(q_network.parameters(), config.max_grad_norm)
+    optimizer.step()
+    return float(loss.detach())
+
+
+def _polyak_update(target_network, q_network, tau: float) -> None:
+    """``θ' ← τθ + (1−τ)θ'`` (τ = 1: a hard copy)."""
+    with torch.no_grad():
+        for p_target, p_online in zip(target_network.parameters(), q_network.parameters()):
+            p_target.mul_(1.0 - tau).add_(p_online, alpha=tau)
+
+
+class _Recorder:
+    """The training curve: episode returns and successes, losses, the greedy score at each log
+    row on a fixed pose set, and (``keep_best``) the online weights of the best-scoring row."""
+
+    def __init__(self, config: TrainConfig, profile: DeviceProfile, device: str,
+                 progress: Callable[[LogRow, int], None] | None) -> None:
+        self.config, self.profile, self.device, self.progress = config, profile, device, progress
+        self.eval_d_a, self.eval_theta = _fixed_eval_poses(profile, config.eval_poses, config.seed)
+        self.episode_returns = np.zeros(config.n_envs)
+        self.returns: list[float] = []
+        self.successes: list[bool] = []
+        self.losses: list[float] = []
+        self.n_episodes = 0
+        self.log: list[LogRow] = []
+        self.best_eval, self.best_state = (-1.0, -1.0), None
+        self.next_log = config.log_interval
+        self.start = time.perf_counter()
+
+    def wall_s(self) -> float:
+        return time.perf_counter() - self.start
+
+    def episodes(self, rewards: np.ndarray, done: np.ndarray, succeeded: np.ndarray) -> None:
+        """Add a vector step's rewards; close the episodes that ended (``done``)."""
+        self.episode_returns += rewards
+        if done.any():
+            for env_index in np.flatnonzero(done):
+                self.returns.append(float(self.episode_returns[env_index]))
+                self.successes.append(bool(succeeded[env_index]))
+            self.episode_returns[done] = 0.0
+            self.n_episodes += int(done.sum())
+
+    def log_row(self, q_network, env_steps: int) -> None:
+        """Score the greedy policy, keep the best weights, append a :class:`LogRow` and report it."""
+        config = self.config
+        self.next_log += config.log_interval
+        eval_rate = near_floor_rate = float("nan")
+        if config.eval_poses:
+            q_network.eval()
+            eval_rate, near_floor_rate = greedy_scores(q_network, self.profile, self.eval_d_a, self.eval_theta,
+                                                       self.device)
+            q_network.train()
+            if config.keep_best and (near_floor_rate, eval_rate) >= self.best_eval:
+                self.best_eval = (near_floor_rate, eval_rate)
+                self.best_state = {k: v.detach().cpu().clone() for k, v in q_network.state_dict().items()}
+        row = LogRow(env_steps=env_steps, wall_s=self.wall_s(), episodes=self.n_episodes,
+                     mean_return=_mean(self.returns), success_rate=_mean(self.successes),
+                     eval_success_rate=eval_rate, eval_near_floor_rate=near_floor_rate, loss=_mean(self.losses),
+                     epsilon=_epsilon(config, env_steps))
+        self.log.append(row)
+        self.returns, self.successes, self.losses = [], [], []
+        if self.progress is not None:
+            self.progress(row, config.total_env_steps)
+
+
+def _mean(values: list) -> float:
+    return float(np.mean(values)) if values else float("nan")
+
+
+def _fixed_eval_poses(profile: DeviceProfile, n: int, seed: int) -> tuple[np.ndarray, np.ndarray]:
+    """Seeded uniform poses over the feasible set (d_a mm, θ deg), independent of training."""
+    rng = np.random.default_rng([seed, 0x0E7A1])
+    d_a = rng.uniform(0.0, profile.capture_range_mm, size=n)
+    theta = rng.uniform(0.0, profile.max_feasible_tilt_deg, size=n)
+    return d_a, theta
+
+
+def greedy_scores(net, profile: DeviceProfile, d_a_mm: np.ndarray, theta_deg: np.ndarray,
+                  device: str = "cpu") -> tuple[float, float]:
+    """(seated-safely fraction, seated-safely-within-one-step-of-the-floor fraction) of the
+    greedy policy of ``net`` (batched, no grad).
+
+    Parameters
+    ----------
+    net : QNetwork
+    profile : DeviceProfile
+    d_a_mm : (n,) float, mm
+    theta_deg : (n,) float, deg
+    """
+    outcome = greedy_rollout(net, profile, d_a_mm, theta_deg, device=device)
+    floor = tilt_term_mm(np.asarray(theta_deg, dtype=float), profile)
+    near = outcome.safe & (outcome.peak_contact_d_b_mm <= floor + profile.lateral_step_mm + 1e-9)
+    return float(np.mean(outcome.safe)), float(np.mean(near))
+
+
+def resolve_device(device: str) -> str:
+    """Map ``"auto"`` to ``"cuda"`` when available, else ``"cpu"``; validate the others."""
+    if device == "auto":
+        return "cuda" if torch.cuda.is_available() else "cpu"
+    if device == "cuda" and not torch.cuda.is_available():
+        raise InputError("device: 'cuda' was asked for but torch sees no CUDA device")
+    if device not in DEVICES:
+        raise InputError(f"device: {device!r} is not one of {DEVICES}")
+    return device
 
 
 # --------------------------------------------------------------------------------------------
@@ -371,386 +573,3 @@ class _NStepAccumulator:
                     self._emit(env, next_obs[env], bool(terminated[env]))
             elif len(self.pending[env]) == self.n_step:
                 self._emit(env, next_obs[env], False)
-
-
-# --------------------------------------------------------------------------------------------
-# Network
-# --------------------------------------------------------------------------------------------
-def build_q_network(obs_dim: int, n_actions: int, hidden_sizes: tuple[int, ...] = (64, 64),
-                    dueling: bool = True):
-    """Build a :class:`QNetwork` (torch imported here, not at module import).
-
-    Parameters
-    ----------
-    obs_dim : int
-        Observation length (normalised features).
-    n_actions : int
-        Number of discrete actions.
-    hidden_sizes : tuple of int
-        Shared MLP widths.
-    dueling : bool
-        Value + advantage heads (True) or one linear Q head.
-
-    Returns
-    -------
-    QNetwork
-        ``forward(obs: (b, obs_dim) float32) -> (b, n_actions)`` Q-values, in return units.
-    """
-    return _q_network_class()(obs_dim, n_actions, tuple(hidden_sizes), bool(dueling))
-
-
-_QNET_CLASS = None
-
-
-def _q_network_class():
-    """Define ``QNetwork`` on first use, so torch is only imported when a network is needed."""
-    global _QNET_CLASS
-    if _QNET_CLASS is not None:
-        return _QNET_CLASS
-    import torch
-    from torch import nn
-
-    class QNetwork(nn.Module):
-        """MLP Q-function; dueling: ``Q(s, a) = V(s) + A(s, a) − mean_a A(s, a)``."""
-
-        def __init__(self, obs_dim: int, n_actions: int, hidden_sizes: tuple[int, ...],
-                     dueling: bool) -> None:
-            super().__init__()
-            self.obs_dim, self.n_actions = int(obs_dim), int(n_actions)
-            self.hidden_sizes, self.dueling = tuple(hidden_sizes), bool(dueling)
-            layers: list[nn.Module] = []
-            width = self.obs_dim
-            for h in self.hidden_sizes:
-                layers += [nn.Linear(width, h), nn.ReLU()]
-                width = h
-            self.body = nn.Sequential(*layers)
-            if self.dueling:
-                self.value_head = nn.Linear(width, 1)
-                self.advantage_head = nn.Linear(width, self.n_actions)
-            else:
-                self.q_head = nn.Linear(width, self.n_actions)
-
-        def forward(self, obs: "torch.Tensor") -> "torch.Tensor":
-            features = self.body(obs)
-            if not self.dueling:
-                return self.q_head(features)
-            advantage = self.advantage_head(features)
-            return self.value_head(features) + advantage - advantage.mean(dim=1, keepdim=True)
-
-    _QNET_CLASS = QNetwork
-    globals()["QNetwork"] = QNetwork
-    return QNetwork
-
-
-def __getattr__(name: str):
-    # ``from planner.dqn import QNetwork`` works too; torch is imported only at that moment.
-    if name == "QNetwork":
-        return _q_network_class()
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-
-
-def resolve_device(device: str) -> str:
-    """Map ``"auto"`` to ``"cuda"`` when available, else ``"cpu"``; validate the others."""
-    import torch
-
-    if device == "auto":
-        return "cuda" if torch.cuda.is_available() else "cpu"
-    if device == "cuda" and not torch.cuda.is_available():
-        from metrology.files import InputError
-
-        raise InputError("device: 'cuda' was asked for but torch sees no CUDA device")
-    if device not in DEVICES:
-        from metrology.files import InputError
-
-        raise InputError(f"device: {device!r} is not one of {DEVICES}")
-    return device
-
-
-# --------------------------------------------------------------------------------------------
-# Progress and log files
-# --------------------------------------------------------------------------------------------
-def stderr_progress(row: LogRow, total_env_steps: int) -> None:
-    """Default progress callback: one line per log row on stderr (stdout stays for results)."""
-    print(f"[train] {row.env_steps:>8d}/{total_env_steps} steps  {row.wall_s:6.1f} s  "
-          f"episodes {row.episodes:>6d}  return {row.mean_return:+.3f}  "
-          f"success {row.success_rate:.3f}  greedy {row.eval_success_rate:.3f} "
-          f"(near floor {row.eval_near_floor_rate:.3f})  "
-          f"loss {row.loss:.2e}  eps {row.epsilon:.3f}", file=sys.stderr, flush=True)
-
-
-def _format_log_csv(rows: tuple[LogRow, ...] | list[LogRow]) -> str:
-    buffer = io.StringIO()
-    writer = csv.writer(buffer, lineterminator="\n")
-    writer.writerow(LOG_COLUMNS)
-    for row in rows:
-        writer.writerow([f"{v:.6g}" if isinstance(v, float) else v for v in asdict(row).values()])
-    return buffer.getvalue()
-
-
-def write_log_csv(rows: tuple[LogRow, ...] | list[LogRow], path) -> None:
-    """Write the training log as CSV (columns = :class:`LogRow` fields), atomically."""
-    from metrology.io import atomic_write_text
-
-    atomic_write_text(path, _format_log_csv(rows))
-
-
-def read_log_csv(path) -> tuple[LogRow, ...]:
-    """Read a log written by :func:`write_log_csv`; bad file → ``InputError`` naming it."""
-    from metrology.files import InputError
-
-    try:
-        with open(path, newline="", encoding="utf-8") as handle:
-            reader = csv.DictReader(handle)
-            missing = set(LOG_COLUMNS) - set(reader.fieldnames or ())
-            if missing:
-                raise InputError(f"{path}: not a training log (missing columns {sorted(missing)})")
-            rows = []
-            for raw in reader:
-                rows.append(LogRow(**{
-                    name: int(float(raw[name])) if name in _INT_COLUMNS else float(raw[name])
-                    for name in LOG_COLUMNS}))
-    except OSError as err:
-        raise InputError(f"{path}: cannot read training log ({err.strerror})") from err
-    except (ValueError, KeyError) as err:
-        if isinstance(err, InputError):
-            raise
-        raise InputError(f"{path}: malformed training log ({err})") from err
-    if not rows:
-        raise InputError(f"{path}: training log has no rows")
-    return tuple(rows)
-
-
-# --------------------------------------------------------------------------------------------
-# Environment adapter
-# --------------------------------------------------------------------------------------------
-def _split_step(step_out) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict]:
-    obs, reward, terminated, truncated, info = step_out
-    return (np.asarray(obs, dtype=np.float32), np.asarray(reward, dtype=np.float64),
-            np.asarray(terminated, dtype=bool), np.asarray(truncated, dtype=bool), info)
-
-
-def _reset_obs(reset_out) -> np.ndarray:
-    # VecAssemblyEnv.reset may return obs or (obs, info), like Gymnasium's.
-    obs = reset_out[0] if isinstance(reset_out, tuple) else reset_out
-    return np.asarray(obs, dtype=np.float32)
-
-
-def _episode_succeeded(reward: np.ndarray, terminated: np.ndarray, info: dict) -> np.ndarray:
-    """Seated-and-safe flags of the envs that just ended.
-
-    The env's info says so when it can ("seated"); otherwise the Eq. 9 reward does: the only
-    terminal move with a positive reward is reaching the seat.
-    """
-    if isinstance(info, dict) and "seated" in info:
-        return np.asarray(info["seated"], dtype=bool) & terminated
-    return terminated & (reward > 0)
-
-
-def _fixed_eval_poses(profile, n: int, seed: int) -> tuple[np.ndarray, np.ndarray]:
-    """Seeded uniform poses over the feasible set (d_a mm, θ deg), independent of training."""
-    rng = np.random.default_rng([seed, 0x0E7A1])
-    d_a = rng.uniform(0.0, profile.capture_range_mm, size=n)
-    theta = rng.uniform(0.0, profile.max_feasible_tilt_deg, size=n)
-    return d_a, theta
-
-
-def greedy_scores(net, profile, d_a_mm: np.ndarray, theta_deg: np.ndarray,
-                  device: str = "cpu") -> tuple[float, float]:
-    """(seated-safely fraction, seated-safely-within-one-step-of-the-floor fraction) of the
-    greedy policy of ``net`` (batched, no grad).
-
-    Parameters
-    ----------
-    net : QNetwork
-    profile : DeviceProfile
-    d_a_mm : (n,) float, mm
-    theta_deg : (n,) float, deg
-    """
-    from planner.env import tilt_term_mm
-    from planner.policy import greedy_rollout
-
-    outcome = greedy_rollout(net, profile, d_a_mm, theta_deg, device=device)
-    floor = tilt_term_mm(np.asarray(theta_deg, dtype=float), profile)
-    near = outcome.safe & (outcome.peak_contact_d_b_mm <= floor + profile.lateral_step_mm + 1e-9)
-    return float(np.mean(outcome.safe)), float(np.mean(near))
-
-
-def greedy_success_rate(net, profile, d_a_mm: np.ndarray, theta_deg: np.ndarray,
-                        device: str = "cpu") -> float:
-    """Fraction of poses the greedy policy of ``net`` seats safely (see :func:`greedy_scores`)."""
-    return greedy_scores(net, profile, d_a_mm, theta_deg, device)[0]
-
-
-# --------------------------------------------------------------------------------------------
-# Trainer
-# --------------------------------------------------------------------------------------------
-def _epsilon(config: TrainConfig, env_steps: int) -> float:
-    decay_steps = max(1.0, config.epsilon_decay_fraction * config.total_env_steps)
-    fraction = min(1.0, env_steps / decay_steps)
-    return config.epsilon_start + fraction * (config.epsilon_end - config.epsilon_start)
-
-
-def train(config: TrainConfig, profile, progress: Callable[[LogRow, int], None] | None = stderr_progress,
-          log_csv=None) -> TrainResult:
-    """Train a (dueling) DQN / double DQN on the vectorised assembly environment.
-
-    Parameters
-    ----------
-    config : TrainConfig
-        The run's knobs and its one seed.
-    profile : DeviceProfile
-        Device the environment simulates (SPEC §6).
-    progress : callable(LogRow, total_env_steps) or None
-        Called at each log row; the default prints one line on stderr. None = silent.
-    log_csv : path or None
-        Where to write the training log (CSV), if anywhere.
-
-    Returns
-    -------
-    TrainResult
-        Online and target nets (CPU, eval mode), the log, the steps and time it took.
-    """
-    import torch
-    import torch.nn.functional as F
-
-    from planner import env as env_mod
-
-    previous_threads = torch.get_num_threads()
-    torch.set_num_threads(config.torch_threads)
-    try:
-        device = resolve_device(config.device)
-        rng = np.random.default_rng(config.seed)
-        torch.manual_seed(config.seed)
-
-        vec_env = env_mod.VecAssemblyEnv(n_envs=config.n_envs, profile=profile, seed=config.seed,
-                                         max_steps=config.episode_max_steps)
-        obs = _reset_obs(vec_env.reset(seed=config.seed))
-        obs_dim = obs.shape[1]
-        n_actions = len(env_mod.ACTIONS)
-
-        online = build_q_network(obs_dim, n_actions, config.hidden_sizes, config.dueling).to(device)
-        target = build_q_network(obs_dim, n_actions, config.hidden_sizes, config.dueling).to(device)
-        target.load_state_dict(online.state_dict())
-        target.eval()
-        optimizer = torch.optim.Adam(online.parameters(), lr=config.learning_rate)
-
-        buffer = ReplayBuffer(min(config.buffer_size, config.total_env_steps), obs_dim)
-        n_step = _NStepAccumulator(config.n_envs, config.n_step, config.gamma, buffer)
-        eval_d_a, eval_theta = _fixed_eval_poses(profile, config.eval_poses, config.seed)
-
-        episode_returns = np.zeros(config.n_envs)
-        interval_returns: list[float] = []
-        interval_successes: list[bool] = []
-        interval_losses: list[float] = []
-        episodes = 0
-        gradient_updates = 0
-        log: list[LogRow] = []
-        best_eval, best_state = (-1.0, -1.0), None
-        start = time.perf_counter()
-        env_steps, vector_steps, next_log = 0, 0, config.log_interval
-
-        while env_steps < config.total_env_steps:
-            # --- act: ε-greedy over the online net (paper Eq. 10) ---
-            epsilon = _epsilon(config, env_steps)
-            with torch.no_grad():
-                q_values = online(torch.as_tensor(obs, device=device))
-                actions = q_values.argmax(dim=1).cpu().numpy()
-            explore = rng.random(config.n_envs) < epsilon
-            actions = np.where(explore, rng.integers(0, n_actions, size=config.n_envs), actions)
-
-            next_obs, rewards, terminated, truncated, info = _split_step(vec_env.step(actions))
-            done = terminated | truncated
-            if config.stall_penalty > 0 and truncated.any():
-                # A stalled assembly is a failed one (see TrainConfig.stall_penalty).
-                rewards = np.where(truncated, -config.stall_penalty, rewards)
-                terminated, truncated = terminated | truncated, np.zeros_like(truncated)
-            # Auto-reset: the real successor of a finished episode is in info["final_obs"].
-            real_next = next_obs.copy()
-            if done.any():
-                real_next[done] = np.asarray(info["final_obs"], dtype=np.float32)[done]
-            n_step.push(obs, actions, rewards, real_next, terminated, truncated)
-
-            episode_returns += rewards
-            if done.any():
-                succeeded = _episode_succeeded(rewards, terminated, info)
-                for env_index in np.flatnonzero(done):
-                    interval_returns.append(float(episode_returns[env_index]))
-                    interval_successes.append(bool(succeeded[env_index]))
-                episode_returns[done] = 0.0
-                episodes += int(done.sum())
-            obs = next_obs
-            env_steps += config.n_envs
-            vector_steps += 1
-
-            # --- learn: (double) DQN target on an n-step replay batch ---
-            if env_steps >= config.learning_starts and vector_steps % config.train_frequency == 0:
-                progress_fraction = min(1.0, env_steps / config.total_env_steps)
-                for group in optimizer.param_groups:
-                    group["lr"] = config.learning_rate + progress_fraction * (
-                        config.learning_rate_end - config.learning_rate)
-                for _ in range(config.gradient_steps):
-                    batch = buffer.sample(config.batch_size, rng)
-                    b_obs = torch.as_tensor(batch["obs"], device=device)
-                    b_next = torch.as_tensor(batch["next_obs"], device=device)
-                    b_actions = torch.as_tensor(batch["actions"], device=device)
-                    b_returns = torch.as_tensor(batch["returns"], device=device)
-                    b_discounts = torch.as_tensor(batch["discounts"], device=device)
-                    with torch.no_grad():
-                        target_q = target(b_next)
-                        if config.algo == "ddqn":
-                            # Double DQN: the online net chooses, the target net evaluates.
-                            best_next = online(b_next).argmax(dim=1, keepdim=True)
-                            next_value = target_q.gather(1, best_next).squeeze(1)
-                        else:
-                            next_value = target_q.max(dim=1).values
-                        td_target = b_returns + b_discounts * next_value
-                    predicted = online(b_obs).gather(1, b_actions.unsqueeze(1)).squeeze(1)
-                    loss = F.huber_loss(predicted, td_target, delta=config.huber_delta)
-                    optimizer.zero_grad()
-                    loss.backward()
-                    torch.nn.utils.clip_grad_norm_(online.parameters(), config.max_grad_norm)
-                    optimizer.step()
-                    interval_losses.append(float(loss.detach()))
-                    gradient_updates += 1
-                    if gradient_updates % config.target_update_interval == 0:
-                        with torch.no_grad():
-                            for p_target, p_online in zip(target.parameters(), online.parameters()):
-                                p_target.mul_(1.0 - config.tau).add_(p_online, alpha=config.tau)
-
-            # --- log ---
-            if env_steps >= next_log or env_steps >= config.total_env_steps:
-                next_log += config.log_interval
-                eval_rate = near_floor_rate = float("nan")
-                if config.eval_poses:
-                    online.eval()
-                    eval_rate, near_floor_rate = greedy_scores(online, profile, eval_d_a, eval_theta, device)
-                    online.train()
-                    if config.keep_best and (near_floor_rate, eval_rate) >= best_eval:
-                        best_eval = (near_floor_rate, eval_rate)
-                        best_state = {k: v.detach().cpu().clone() for k, v in online.state_dict().items()}
-                row = LogRow(
-                    env_steps=env_steps, wall_s=time.perf_counter() - start, episodes=episodes,
-                    mean_return=float(np.mean(interval_returns)) if interval_returns else float("nan"),
-                    success_rate=float(np.mean(interval_successes)) if interval_successes else float("nan"),
-                    eval_success_rate=eval_rate, eval_near_floor_rate=near_floor_rate,
-                    loss=float(np.mean(interval_losses)) if interval_losses else float("nan"),
-                    epsilon=_epsilon(config, env_steps))
-                log.append(row)
-                interval_returns, interval_successes, interval_losses = [], [], []
-                if progress is not None:
-                    progress(row, config.total_env_steps)
-
-        wall_s = time.perf_counter() - start
-        online = online.cpu()
-        if best_state is not None:
-            online.load_state_dict(best_state)
-        online.eval()
-        target = target.cpu().eval()
-        if log_csv is not None:
-            write_log_csv(log, log_csv)
-        return TrainResult(online=online, target=target, config=config, log=tuple(log),
-                           env_steps=env_steps, wall_s=wall_s,
-                           observation_layout=tuple(env_mod.OBSERVATION_LAYOUT),
-                           actions=tuple(tuple(int(x) for x in a) for a in env_mod.ACTIONS))
-    finally:
-        torch.set_num_threads(previous_threads)

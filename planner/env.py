@@ -1,4 +1,4 @@
-"""The assembly environment: one step rule, a Gymnasium env and its vectorised numpy twin.
+"""The assembly environment: one step rule, a Gymnasium env and its vectorised numpy twin (a VectorEnv).
 
 Everything here follows docs/design.md, "The assembly environment, exactly". The state of
 one episode is kept as integers where the actuator is exact — ``lateral_index`` (lateral
@@ -22,6 +22,8 @@ from typing import Any, Mapping, Sequence
 import gymnasium
 import numpy as np
 from gymnasium import spaces
+from gymnasium.vector import AutoresetMode, VectorEnv
+from gymnasium.vector.utils import batch_space
 
 from metrology.files import InputError
 from planner.profile import LENGTH_TOLERANCE_MM, DeviceProfile, load_profile
@@ -484,8 +486,13 @@ class AssemblyEnv(gymnasium.Env):
                 "d_a_mm": float(batch.d_a_mm[0]), "theta_deg": float(batch.theta_deg[0])}
 
 
-class VecAssemblyEnv:
+class VecAssemblyEnv(VectorEnv):
     """n assembly episodes stepped at once in numpy, with the step rule of :class:`AssemblyEnv`.
+
+    A Gymnasium ``VectorEnv`` computed as one batch (not n copies of :class:`AssemblyEnv`):
+    ``reset(seed=..., options=...) -> (obs, info)``, ``step(actions) -> (obs, reward,
+    terminated, truncated, info)``, ``num_envs``, ``single_observation_space`` /
+    ``single_action_space`` and their batched ``observation_space`` / ``action_space``.
 
     Parameters
     ----------
@@ -499,15 +506,18 @@ class VecAssemblyEnv:
 
     Notes
     -----
-    ``step`` resets finished episodes at once (Gymnasium's same-step autoreset): the returned
-    observation of a finished episode is its new start, ``info["final_obs"]`` holds the
-    observation each move actually led to (for every row; equal to the returned one where the
-    episode goes on), so a replay buffer stores ``(obs, action, reward, info["final_obs"],
-    terminated)``. The other ``info`` arrays (n,) describe the move too, before any reset:
-    ``d_b_mm``, ``y_true_mm``, ``z_mm``, ``stage`` (int8 codes into :data:`STAGES`), ``event``
-    (codes into :data:`EVENTS`), ``seated`` (bool: this move reached the seat safely),
-    ``episode_steps`` (moves made in that episode).
+    Autoreset is Gymnasium's same-step mode (``metadata["autoreset_mode"]``): ``step`` resets
+    finished episodes at once, the returned observation of a finished episode is its new start,
+    and ``info["final_obs"]`` holds the observation each move actually led to — for every row
+    (equal to the returned one where the episode goes on), as one (n, obs_dim) array rather than
+    Gymnasium's masked object array, so a replay buffer stores ``(obs, action, reward,
+    info["final_obs"], terminated)`` without unpacking. The other ``info`` arrays (n,) describe
+    the move too, before any reset: ``d_b_mm``, ``y_true_mm``, ``z_mm``, ``stage`` (int8 codes
+    into :data:`STAGES`), ``event`` (codes into :data:`EVENTS`), ``seated`` (bool: this move
+    reached the seat safely), ``episode_steps`` (moves made in that episode).
     """
+
+    metadata = {"autoreset_mode": AutoresetMode.SAME_STEP, "render_modes": []}
 
     def __init__(self, n_envs: int, profile: DeviceProfile | str | Path | None = None, seed: int = 0, *,
                  max_steps: int = DEFAULT_MAX_STEPS, reward_scale: float = 1.0, reward_k_mm: float | None = None,
@@ -515,35 +525,41 @@ class VecAssemblyEnv:
         if int(n_envs) != n_envs or n_envs < 1:
             raise InputError(f"n_envs: must be a positive integer, got {n_envs!r}")
         _check_options(max_steps, reward_scale, reward_k_mm, actuator_noise_mm)
-        self.n_envs = int(n_envs)
+        self.num_envs = int(n_envs)
         self.profile = _resolve_profile(profile)
         self.max_steps = int(max_steps)
-        self.action_space = spaces.Discrete(len(ACTIONS))
-        self.observation_space = spaces.Box(OBSERVATION_LOW, OBSERVATION_HIGH, dtype=np.float32)
-        self.obs_dim = len(OBSERVATION_LAYOUT)
+        self.single_action_space = spaces.Discrete(len(ACTIONS))
+        self.single_observation_space = spaces.Box(OBSERVATION_LOW, OBSERVATION_HIGH, dtype=np.float32)
+        self.action_space = batch_space(self.single_action_space, self.num_envs)
+        self.observation_space = batch_space(self.single_observation_space, self.num_envs)
         self.rng = np.random.default_rng(seed)
-        self._batch = _EpisodeBatch(self.n_envs, self.profile, reward_k_mm, reward_scale, actuator_noise_mm,
+        self._batch = _EpisodeBatch(self.num_envs, self.profile, reward_k_mm, reward_scale, actuator_noise_mm,
                                     _measurement_sigmas(measurement_noise))
 
-    def reset(self, seed: int | None = None) -> np.ndarray:
-        """Start every episode from a random feasible pose; returns obs (n, obs_dim) float32."""
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        """Start every episode; returns ``(obs (n, obs_dim) float32, {})``.
+
+        ``seed`` re-seeds the generator. Without options each episode starts from a random
+        feasible pose; ``options={"d_a_mm": (n,), "theta_deg": (n,)}`` (mm, deg) starts episode i
+        from the pose (d_a_mm[i], theta_deg[i]) — measurement errors are still drawn when
+        ``measurement_noise`` is set.
+        """
         if seed is not None:
             self.rng = np.random.default_rng(seed)
-        self._restart(np.ones(self.n_envs, dtype=bool))
-        return self._batch.observation()
-
-    def reset_to(self, d_a_mm: Sequence[float], theta_deg: Sequence[float]) -> np.ndarray:
-        """Start episode i from the pose (d_a_mm[i], theta_deg[i]) (mm, deg); returns obs (n, obs_dim).
-
-        Measurement errors are still drawn when ``measurement_noise`` is set.
-        """
-        d_a = np.asarray(d_a_mm, dtype=np.float64).reshape(-1)
-        theta = np.asarray(theta_deg, dtype=np.float64).reshape(-1)
-        if d_a.shape != (self.n_envs,) or theta.shape != (self.n_envs,):
-            raise InputError(f"d_a_mm: expected {self.n_envs} poses, got {d_a.size} offsets and {theta.size} tilts")
+        options = dict(options or {})
+        unknown = set(options) - {"d_a_mm", "theta_deg"}
+        if unknown:
+            raise InputError(f"options: unknown key(s) {sorted(unknown)}; expected 'd_a_mm', 'theta_deg'")
+        if not options:
+            self._restart(np.ones(self.num_envs, dtype=bool))
+            return self._batch.observation(), {}
+        d_a = np.asarray(options.get("d_a_mm"), dtype=np.float64).reshape(-1)
+        theta = np.asarray(options.get("theta_deg"), dtype=np.float64).reshape(-1)
+        if d_a.shape != (self.num_envs,) or theta.shape != (self.num_envs,):
+            raise InputError(f"d_a_mm: expected {self.num_envs} poses, got {d_a.size} offsets and {theta.size} tilts")
         _check_pose(d_a, theta)
-        self._batch.start(slice(None), d_a, theta, self.rng.standard_normal(size=(self.n_envs, 2)))
-        return self._batch.observation()
+        self._batch.start(slice(None), d_a, theta, self.rng.standard_normal(size=(self.num_envs, 2)))
+        return self._batch.observation(), {}
 
     def step(self, actions) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, np.ndarray]]:
         """One move per episode: actions (n,) int → (obs, reward, terminated, truncated, info).
@@ -551,8 +567,8 @@ class VecAssemblyEnv:
         Shapes: obs (n, obs_dim) float32; reward (n,) float64; terminated, truncated (n,) bool.
         """
         actions = np.asarray(actions).reshape(-1)
-        if actions.shape != (self.n_envs,):
-            raise InputError(f"actions: expected {self.n_envs}, got {actions.size}")
+        if actions.shape != (self.num_envs,):
+            raise InputError(f"actions: expected {self.num_envs}, got {actions.size}")
         move = self._batch.advance(actions, self.rng)
         terminated = move.terminated
         truncated = ~terminated & (self._batch.steps >= self.max_steps)

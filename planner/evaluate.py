@@ -5,7 +5,7 @@
 * success rate and peak contact deviation of the greedy policy over ``n_random`` seeded poses,
   drawn over the whole feasible set and over the measured ranges of Table 1 — every path
   verified by :func:`planner.check.check_path`, not by the policy's own claims;
-* Table 2: the 20 Table 1 poses planned with :func:`planner.policy.plan`, beside the paper's
+* Table 2: the 20 Table 1 poses planned with :func:`planner.planning.plan`, beside the paper's
   maximum deviations (poses 1–9);
 * Table 3 as a Monte Carlo: direct vs planned assembly under the damage model, fraction damaged;
 * Table 3 again with the metrology's own σ (a pose.json's covariance) as measurement noise: what
@@ -27,7 +27,20 @@ from typing import Sequence
 
 import numpy as np
 
-from metrology.files import InputError
+from metrology.files import InputError, atomic_write_text
+from metrology.pose import read_pose
+from planner.baselines import DirectPlanner, OraclePlanner, plan_path
+from planner.check import check_path
+from planner.damage import DamageModel
+from planner.env import tilt_term_mm
+from planner.path import StartPose, rollout
+from planner.planning import plan
+from planner.plot import plot_histogram, plot_p_damage_vs_sigma, plot_path, plot_training
+from planner.policy_file import Policy
+from planner.profile import LENGTH_TOLERANCE_MM, DeviceProfile
+from planner.rollout import greedy_rollout, rollout_batch
+from planner.train_log import read_log_csv
+from planner.verdict import PoseUncertainty, path_p_damage, true_peak_d_b_mm
 
 __all__ = ["PAPER_TABLE2_MM", "TABLE1_POSES", "PoseSetResult", "table1_poses", "verify_greedy", "verify_planned",
            "evaluate"]
@@ -73,9 +86,6 @@ def measurement_uncertainty(path=None):
     InputError
         The file is missing or invalid (:func:`metrology.pose.read_pose`).
     """
-    from metrology.pose import read_pose
-    from planner.verdict import PoseUncertainty
-
     record = read_pose(default_measurement_pose() if path is None else path)
     return PoseUncertainty.from_pose_covariance(record.covariance, record.direction_deg, record.tilt,
                                                 source=f"{Path(record.source).name} covariance")
@@ -159,12 +169,6 @@ def verify_greedy(policy, profile, d_a_mm, theta_deg) -> PoseSetResult:
     profile : DeviceProfile
     d_a_mm, theta_deg : (n,) float, mm and deg
     """
-    from planner.check import check_path
-    from planner.damage import DamageModel
-    from planner.env import tilt_term_mm
-    from planner.path import StartPose, rollout
-    from planner.policy import greedy_rollout
-
     d_a = np.asarray(d_a_mm, dtype=float)
     theta = np.asarray(theta_deg, dtype=float)
     batch = greedy_rollout(policy.net, profile, d_a, theta)
@@ -194,7 +198,7 @@ def _engaged_extremes(path) -> tuple[float, float]:
 
 
 def verify_planned(policy, profile, d_a_mm, theta_deg, *, seed: int = 0) -> PoseSetResult:
-    """What :func:`planner.policy.plan` delivers on each pose, every path checked by ``check_path``.
+    """What :func:`planner.planning.plan` delivers on each pose, every path checked by ``check_path``.
 
     ``plan`` keeps the lowest-peak safe candidate and the greedy path is one of its candidates,
     so wherever the (batched) greedy path is already safe and within one lateral step of the
@@ -202,9 +206,6 @@ def verify_planned(policy, profile, d_a_mm, theta_deg, *, seed: int = 0) -> Pose
     rates are therefore exactly ``plan``'s; on greedy-kept poses the peak, length and P(damage)
     are the greedy path's (an upper bound on ``plan``'s peak).
     """
-    from planner.check import check_path
-    from planner.policy import plan
-
     greedy = verify_greedy(policy, profile, d_a_mm, theta_deg)
     safe, peak = greedy.safe.copy(), greedy.peak_contact_d_b_mm.copy()
     n_moves, p_damage = greedy.n_moves.copy(), greedy.p_damage.copy()
@@ -229,11 +230,6 @@ def _random_poses(rng: np.random.Generator, n: int, d_a_max_mm: float, theta_max
 
 def _direct_outcome(profile, d_a_mm, theta_deg) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Direct insertion of each pose, checked: (safe, peak contact d_b mm, p_damage)."""
-    from planner.baselines import DirectPlanner, plan_path
-    from planner.check import check_path
-    from planner.damage import DamageModel
-    from planner.path import StartPose
-
     damage = DamageModel.from_profile(profile)
     direct = DirectPlanner()
     out_safe, out_peak, out_p = [], [], []
@@ -248,8 +244,6 @@ def _direct_outcome(profile, d_a_mm, theta_deg) -> tuple[np.ndarray, np.ndarray,
 
 def _noisy_success(policy, profile, d_a, theta, env_options: dict) -> tuple[float, float]:
     """Success rate and median peak contact d_b (mm) judged by the environment's true state."""
-    from planner.policy import rollout_batch
-
     batch = rollout_batch(policy.net, profile, d_a, theta, epsilon=0.0, seed=1, env_options=env_options)
     return float(np.mean(batch.safe)), float(np.nanmedian(batch.peak_contact_d_b_mm))
 
@@ -262,11 +256,6 @@ def _measurement_table3(profile, measured: PoseSetResult, uncertainty, rng: np.r
     ignores σ (strength only) is set beside the one over σ: what each calls SAFE, and how many of
     those really damage.
     """
-    from planner.damage import DamageModel
-    from planner.env import tilt_term_mm
-    from planner.profile import LENGTH_TOLERANCE_MM
-    from planner.verdict import path_p_damage, true_peak_d_b_mm
-
     _log("Table 3 under the metrology's measurement noise")
     damage = DamageModel.from_profile(profile)
     count = min(MEASUREMENT_TABLE3_POSES, measured.d_a_mm.size)
@@ -307,10 +296,6 @@ def _fraction(damaged: np.ndarray, called: np.ndarray) -> str:
 
 def _sigma_figure(policy, profile, pose1, uncertainty, out: Path, seed: int) -> list[str]:
     """P(damage) of Table 1's pose 1, planned at each σ(d_b) of the scan's error shape; report lines."""
-    from planner.plot import plot_p_damage_vs_sigma
-    from planner.policy import plan
-    from planner.verdict import PoseUncertainty
-
     number, d_a, theta = pose1
     _log(f"P(damage) against σ(d_b), Table 1 pose {number}")
     scan_sigma = uncertainty.sigma_d_b_mm(profile.lever_mm)
@@ -337,14 +322,14 @@ def _sigma_figure(policy, profile, pose1, uncertainty, out: Path, seed: int) -> 
             *table, "", f"![P(damage) vs σ]({name})", ""]
 
 
-def evaluate(policy, profile, *, n_random: int = 10_000, seed: int = 0, out_dir="evaluation",
+def evaluate(policy: Policy, profile: DeviceProfile, *, n_random: int = 10_000, seed: int = 0, out_dir="evaluation",
              curve_logs: Sequence = (), table1_csv=None, measurement_pose=None) -> Path:
     """Evaluate a policy and write ``report.md`` and PNGs into ``out_dir``.
 
     Parameters
     ----------
     policy : Policy
-        From :func:`planner.policy.load_policy`.
+        From :func:`planner.policy_file.load_policy`.
     profile : DeviceProfile
     n_random : int
         Random poses per distribution (feasible set, and Table 1's measured ranges).
@@ -366,27 +351,38 @@ def evaluate(policy, profile, *, n_random: int = 10_000, seed: int = 0, out_dir=
     pathlib.Path
         The written ``report.md``.
     """
-    from metrology.io import atomic_write_text
-    from planner.baselines import OraclePlanner
-    from planner.dqn import read_log_csv
-    from planner.plot import plot_histogram, plot_path, plot_training
-    from planner.policy import plan
-
     if isinstance(n_random, bool) or not isinstance(n_random, (int, np.integer)) or n_random < 1:
         raise InputError(f"n_random: must be a positive integer, got {n_random!r}")
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    rng = np.random.default_rng(seed)
+    rng = np.random.default_rng(seed)  # one stream, drawn from section by section in this order
     lines = [f"# Planner evaluation — policy `{policy.name}` ({policy.algorithm}, "
              f"dueling={policy.metadata['dueling']}, sha256 {policy.sha256[:12]}…)", "",
              f"Seed {seed}. Every path below is verified by `check_path`; d_b in mm.", ""]
+    sets, section = _random_pose_sets(policy, profile, n_random, rng)
+    lines += section
+    lines += _table2(policy, profile, table1_csv, seed, out)
+    measured = sets[("Table 1 ranges", "plan()")]
+    lines += _table3(profile, measured, rng, out)
+    lines += _measurement_noise_sections(policy, profile, measured, rng, table1_csv, measurement_pose, seed, out)
+    lines += _oracle_lengths(policy, profile, sets[("feasible set", "greedy")], seed)
+    lines += _noise_robustness(policy, profile, measured, n_random)
+    if curve_logs:
+        lines += _training_curves(curve_logs, out)
+    report = out / "report.md"
+    atomic_write_text(report, "\n".join(lines))
+    _log(f"wrote {report}")
+    return report
 
-    # --- 1. random poses: the whole feasible set and the measured ranges -------------------
-    lines += ["## Random poses: the network alone (greedy) and `plan()`", "",
-              "`plan()` = greedy + sampled candidates + Q-guided beam, safest kept (what `oring plan` runs).", "",
-              "| distribution | planner | poses | safe (check_path) | safe & peak ≤ floor + 1 step | "
-              "median peak contact d_b | median (peak − floor) | max (peak − floor) | median moves |",
-              "|---|---|---|---|---|---|---|---|---|"]
+
+def _random_pose_sets(policy, profile, n_random: int, rng: np.random.Generator):
+    """Greedy and ``plan()`` on random poses of the whole feasible set and of Table 1's ranges:
+    ``({(distribution, planner): PoseSetResult}, report lines)``."""
+    lines = ["## Random poses: the network alone (greedy) and `plan()`", "",
+             "`plan()` = greedy + sampled candidates + Q-guided beam, safest kept (what `oring plan` runs).", "",
+             "| distribution | planner | poses | safe (check_path) | safe & peak ≤ floor + 1 step | "
+             "median peak contact d_b | median (peak − floor) | max (peak − floor) | median moves |",
+             "|---|---|---|---|---|---|---|---|---|"]
     sets = {}
     for label, d_a_max, theta_max in (
             ("feasible set", profile.capture_range_mm, profile.max_feasible_tilt_deg),
@@ -405,12 +401,15 @@ def evaluate(policy, profile, *, n_random: int = 10_000, seed: int = 0, out_dir=
     lines += ["", "The floor is the tilt term d·sin θ, which no lateral move can remove. For `plan()`, the rates "
               "are exact; peaks and lengths are the greedy path's wherever greedy already met the promise "
               "(`planner.evaluate.verify_planned`).", ""]
+    return sets, lines
 
-    # --- 2. Table 2 ---------------------------------------------------------------------
+
+def _table2(policy, profile, table1_csv, seed: int, out: Path) -> list[str]:
+    """Table 2: the Table 1 poses planned, beside the paper's peaks; the first one's path figure."""
     _log("Table 2: the Table 1 poses")
-    lines += ["## Table 2 — maximum deviation of the planned paths (Table 1 poses)", "",
-              "| No. | d_a (mm) | θ (°) | floor d·sin θ | planned peak d_b | paper | direct peak d_b | "
-              "moves | safe |", "|---|---|---|---|---|---|---|---|---|"]
+    lines = ["## Table 2 — maximum deviation of the planned paths (Table 1 poses)", "",
+             "| No. | d_a (mm) | θ (°) | floor d·sin θ | planned peak d_b | paper | direct peak d_b | "
+             "moves | safe |", "|---|---|---|---|---|---|---|---|---|"]
     first_path = None
     for number, d_a, theta in table1_poses(table1_csv):
         result = plan(d_a, theta, profile=profile, policy=policy, seed=seed)
@@ -423,68 +422,73 @@ def evaluate(policy, profile, *, n_random: int = 10_000, seed: int = 0, out_dir=
                      f"{paper} | {direct['max_contact_d_b_mm']:.4f} | {summary['n_steps']} | "
                      f"{'yes' if result.safe else 'NO'} |")
     if first_path is not None:
-        from planner.baselines import DirectPlanner, plan_path
-
         number, result = first_path
         plot_path(result.path, profile, out / "path_table1_pose1.png",
                   title=f"Table 1 pose {number}: d_a {result.path.d_a_mm:g} mm, θ {result.path.theta_deg:g}°",
-                  direct=plan_path(DirectPlanner(), result.path.pose, profile))
-    lines += ["", "![path](path_table1_pose1.png)", ""]
+                  direct=result.direct)
+    return lines + ["", "![path](path_table1_pose1.png)", ""]
 
-    # --- 3. Table 3 as a Monte Carlo -----------------------------------------------------
+
+def _table3(profile, measured: PoseSetResult, rng: np.random.Generator, out: Path) -> list[str]:
+    """Table 3 as a Monte Carlo: direct vs planned, one O-ring strength draw per assembly."""
     _log("Table 3: direct vs planned Monte Carlo")
-    measured = sets[("Table 1 ranges", "plan()")]
     direct_safe, direct_peak, direct_p = _direct_outcome(profile, measured.d_a_mm, measured.theta_deg)
     draws = rng.random(measured.d_a_mm.size)  # one strength draw per assembly, shared by both methods
     damaged_direct = draws < direct_p
     damaged_planned = draws < measured.p_damage
-    lines += ["## Table 3 — direct vs planned assembly (Monte Carlo, damage model)", "",
-              f"{measured.d_a_mm.size} poses over Table 1's ranges; each assembly draws one O-ring "
-              "strength (the same draw for both methods).", "",
-              "| method | fraction damaged (MC) | mean P(damage) | within d_bmax | median peak contact d_b |",
-              "|---|---|---|---|---|",
-              f"| direct | {damaged_direct.mean():.4f} | {direct_p.mean():.4f} | {direct_safe.mean():.4f} | "
-              f"{np.nanmedian(direct_peak):.4f} |",
-              f"| planned (`plan()`) | {damaged_planned.mean():.4f} | {measured.p_damage.mean():.4f} | "
-              f"{measured.success_rate:.4f} | {np.nanmedian(measured.peak_contact_d_b_mm):.4f} |",
-              "", "The paper's bench test (10 assemblies): direct 5 damaged, planned 1 with minor damage.", ""]
     plot_histogram({"direct": direct_peak[np.isfinite(direct_peak)],
                     "planned": measured.peak_contact_d_b_mm[np.isfinite(measured.peak_contact_d_b_mm)]},
                    out / "peak_d_b_direct_vs_planned.png", xlabel="peak contact d_b (mm)",
                    vline=profile.d_bmax_mm, vline_label="d_bmax")
-    lines += ["![peak d_b](peak_d_b_direct_vs_planned.png)", ""]
+    return ["## Table 3 — direct vs planned assembly (Monte Carlo, damage model)", "",
+            f"{measured.d_a_mm.size} poses over Table 1's ranges; each assembly draws one O-ring "
+            "strength (the same draw for both methods).", "",
+            "| method | fraction damaged (MC) | mean P(damage) | within d_bmax | median peak contact d_b |",
+            "|---|---|---|---|---|",
+            f"| direct | {damaged_direct.mean():.4f} | {direct_p.mean():.4f} | {direct_safe.mean():.4f} | "
+            f"{np.nanmedian(direct_peak):.4f} |",
+            f"| planned (`plan()`) | {damaged_planned.mean():.4f} | {measured.p_damage.mean():.4f} | "
+            f"{measured.success_rate:.4f} | {np.nanmedian(measured.peak_contact_d_b_mm):.4f} |",
+            "", "The paper's bench test (10 assemblies): direct 5 damaged, planned 1 with minor damage.", "",
+            "![peak d_b](peak_d_b_direct_vs_planned.png)", ""]
 
-    # --- 3b. Table 3 under the metrology's own measurement noise, and P(damage) vs σ --------
+
+def _measurement_noise_sections(policy, profile, measured: PoseSetResult, rng: np.random.Generator, table1_csv,
+                                measurement_pose, seed: int, out: Path) -> list[str]:
+    """Table 3 under the metrology's own σ, and P(damage) against σ; skipped (with a note) when the
+    default sample pose is missing or invalid — a pose.json given by the caller must be valid."""
     try:
         uncertainty = measurement_uncertainty(measurement_pose)
     except InputError as err:
         if measurement_pose is not None:
             raise
         _log(f"measurement-noise Table 3 skipped: {err}")
-        lines += ["## Table 3 under measurement noise — skipped", "", f"No valid sample pose: {err}", ""]
-    else:
-        lines += _measurement_table3(profile, measured, uncertainty, rng)
-        lines += _sigma_figure(policy, profile, table1_poses(table1_csv)[0], uncertainty, out, seed)
+        return ["## Table 3 under measurement noise — skipped", "", f"No valid sample pose: {err}", ""]
+    return (_measurement_table3(profile, measured, uncertainty, rng)
+            + _sigma_figure(policy, profile, table1_poses(table1_csv)[0], uncertainty, out, seed))
 
-    # --- 4. path length vs the oracle ------------------------------------------------------
+
+def _oracle_lengths(policy, profile, feasible: PoseSetResult, seed: int) -> list[str]:
+    """Path length of ``plan()`` against the exact oracle on the first poses of the feasible set."""
     _log(f"oracle on {ORACLE_POSES} poses")
-    feasible = sets[("feasible set", "greedy")]
     count = min(ORACLE_POSES, feasible.d_a_mm.size)
     oracle = OraclePlanner()
     oracle_moves = np.array([len(oracle.plan_actions(float(feasible.d_a_mm[i]), float(feasible.theta_deg[i]),
                                                      profile)) for i in range(count)])
     policy_moves = np.array([plan(float(feasible.d_a_mm[i]), float(feasible.theta_deg[i]), profile=profile,
                                   policy=policy, seed=seed).check.n_steps for i in range(count)])
-    lines += ["## Path length vs the oracle", "",
-              f"{count} poses of the feasible set: median moves `plan()` {np.median(policy_moves):.0f}, "
-              f"oracle {np.median(oracle_moves):.0f} (ratio {np.median(policy_moves) / np.median(oracle_moves):.3f}); "
-              f"mean extra moves {np.mean(policy_moves - oracle_moves):.2f}.", ""]
+    return ["## Path length vs the oracle", "",
+            f"{count} poses of the feasible set: median moves `plan()` {np.median(policy_moves):.0f}, "
+            f"oracle {np.median(oracle_moves):.0f} (ratio {np.median(policy_moves) / np.median(oracle_moves):.3f}); "
+            f"mean extra moves {np.mean(policy_moves - oracle_moves):.2f}.", ""]
 
-    # --- 5. robustness -------------------------------------------------------------------
+
+def _noise_robustness(policy, profile, measured: PoseSetResult, n_random: int) -> list[str]:
+    """The greedy policy under actuator and measurement noise, judged on the environment's true state."""
     _log("noise robustness")
     n_noise = min(n_random, 2000)
-    lines += ["## Under noise (environment's true state; greedy policy)", "",
-              "| condition | poses | success | median peak contact d_b |", "|---|---|---|---|"]
+    lines = ["## Under noise (environment's true state; greedy policy)", "",
+             "| condition | poses | success | median peak contact d_b |", "|---|---|---|---|"]
     d_a, theta = measured.d_a_mm[:n_noise], measured.theta_deg[:n_noise]
     for label, options in (("no noise", {}),
                            (f"actuator σ {ACTUATOR_NOISE_MM} mm per lateral move",
@@ -493,21 +497,17 @@ def evaluate(policy, profile, *, n_random: int = 10_000, seed: int = 0, out_dir=
                             f"θ {MEASUREMENT_NOISE['theta_deg']}°", {"measurement_noise": MEASUREMENT_NOISE})):
         rate, median_peak = _noisy_success(policy, profile, d_a, theta, options)
         lines.append(f"| {label} | {n_noise} | {rate:.4f} | {median_peak:.4f} |")
-    lines.append("")
+    return lines + [""]
 
-    # --- 6. training curves ----------------------------------------------------------------
-    if curve_logs:
-        logs = {Path(p).stem: read_log_csv(p) for p in curve_logs}
-        plot_training(logs, out / "training_curves.png")
-        lines += ["## Training curves (paper Fig. 17)", "", "![training](training_curves.png)", "",
-                  "| run | env steps | wall s | final greedy success | best greedy success |",
-                  "|---|---|---|---|---|"]
-        for name, rows in logs.items():
-            lines.append(f"| {name} | {rows[-1].env_steps} | {rows[-1].wall_s:.0f} | "
-                         f"{rows[-1].eval_success_rate:.3f} | {max(r.eval_success_rate for r in rows):.3f} |")
-        lines.append("")
 
-    report = out / "report.md"
-    atomic_write_text(report, "\n".join(lines))
-    _log(f"wrote {report}")
-    return report
+def _training_curves(curve_logs: Sequence, out: Path) -> list[str]:
+    """Training curves from log CSVs (paper Fig. 17) and their final and best greedy scores."""
+    logs = {Path(p).stem: read_log_csv(p) for p in curve_logs}
+    plot_training(logs, out / "training_curves.png")
+    lines = ["## Training curves (paper Fig. 17)", "", "![training](training_curves.png)", "",
+             "| run | env steps | wall s | final greedy success | best greedy success |",
+             "|---|---|---|---|---|"]
+    for name, rows in logs.items():
+        lines.append(f"| {name} | {rows[-1].env_steps} | {rows[-1].wall_s:.0f} | "
+                     f"{rows[-1].eval_success_rate:.3f} | {max(r.eval_success_rate for r in rows):.3f} |")
+    return lines + [""]

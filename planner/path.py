@@ -1,4 +1,4 @@
-"""Planned paths: states from an action sequence, and the ``oring.path/1`` document (SPEC §5).
+"""Planned paths: the states an action sequence visits, and the machine moves between them.
 
 :func:`rollout` is the one way a sequence of actions becomes states: it runs the env's own
 :func:`planner.env.step_rule` (without actuator error), so a path planned by the oracle, by
@@ -9,24 +9,14 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any, Mapping, Sequence
+from typing import Any, Mapping, Sequence
 
 import numpy as np
 
 from metrology.files import InputError
 from metrology.pose import check_pose_values
-from planner.env import ACTIONS, STAGES, lateral_mm, depth_mm, deviation_mm, stage_code, step_rule, tilt_term_mm
+from planner.env import ACTIONS, STAGES, depth_mm, deviation_mm, lateral_mm, stage_code, step_rule, tilt_term_mm
 from planner.profile import DeviceProfile
-
-if TYPE_CHECKING:  # imported for annotations only; check.py imports this module
-    from planner.check import PathCheck
-    from planner.damage import DamageModel
-
-PATH_SCHEMA = "oring.path/1"
-MM_DIGITS = 6  # 1 nm: far below the 0.01 mm actuator step, and stable bytes
-MPA_DIGITS = 6
-PROBABILITY_DIGITS = 9  # significant digits
-DEG_DIGITS = 7
 
 
 @dataclass(frozen=True)
@@ -172,127 +162,3 @@ def machine_moves_mm(path: PlannedPath) -> np.ndarray:
     phi = math.radians(path.direction_deg)
     d_lateral, d_depth = np.diff(lateral), np.diff(depth)
     return np.stack([d_lateral * math.cos(phi), d_lateral * math.sin(phi), d_depth], axis=1).reshape(-1, 3)
-
-
-def summary_dict(check: "PathCheck") -> dict[str, Any]:
-    """path.json's ``summary`` of a checked path (SPEC §5): ``p_damage`` over strength and measurement."""
-    return {"reached": check.reached, "n_steps": check.n_steps,
-            "max_contact_d_b_mm": _optional(check.max_contact_d_b_mm, MM_DIGITS),
-            "max_stress_mpa": _optional(check.max_stress_mpa, MPA_DIGITS),
-            "within_d_bmax": check.within_d_bmax, "p_damage": _probability(check.p_damage),
-            "p_damage_strength_only": _probability(check.p_damage_strength_only), "safe": check.safe}
-
-
-def direct_dict(check: "PathCheck") -> dict[str, Any]:
-    """path.json's ``direct`` block from the check of the uncorrected (direct) path."""
-    return {"max_contact_d_b_mm": _optional(check.max_contact_d_b_mm, MM_DIGITS),
-            "within_d_bmax": check.within_d_bmax, "p_damage": _probability(check.p_damage),
-            "p_damage_strength_only": _probability(check.p_damage_strength_only), "safe": check.safe}
-
-
-def path_document(path: PlannedPath, check: "PathCheck", damage: "DamageModel", policy_info: Mapping[str, Any],
-                  direct_summary: "PathCheck | Mapping[str, Any]", profile: DeviceProfile,
-                  pose_inputs: Mapping[str, Any], *, version: str | None = None) -> dict[str, Any]:
-    """The ``oring.path/1`` document of SPEC §5.
-
-    Parameters
-    ----------
-    path : PlannedPath
-    check : PathCheck
-        ``check_path(path, profile, damage=damage)``.
-    damage : DamageModel
-        Recorded as ``damage_model``.
-    policy_info : mapping
-        ``{"name", "algorithm", "sha256", ...}`` of the planner.
-    direct_summary : PathCheck or mapping
-        The direct path's check (turned into ``direct`` by :func:`direct_dict`) or that dict.
-    profile : DeviceProfile
-        Recorded as ``profile``.
-    pose_inputs : mapping
-        The pose inputs used (source file, sha256, d_a_mm, theta_deg, direction_deg, ...).
-    version : str, optional
-        ``oring_version``; default the installed package's version.
-
-    Returns
-    -------
-    dict
-        Floats rounded (mm to 6 decimals), ready for ``json.dumps(..., allow_nan=False)``.
-    """
-    direct = dict(direct_summary) if isinstance(direct_summary, Mapping) else direct_dict(direct_summary)
-    return {
-        "schema": PATH_SCHEMA,
-        "oring_version": version or _package_version(),
-        "pose": _rounded(dict(pose_inputs)),
-        "policy": _rounded(dict(policy_info)),
-        "planner": path.planner,
-        "profile": profile.to_dict(),
-        "damage_model": _rounded(damage.to_dict()),
-        "steps": [{"lateral_mm": _round(s.lateral_mm, MM_DIGITS), "depth_mm": _round(s.depth_mm, MM_DIGITS),
-                   "d_b_mm": _round(s.d_b_mm, MM_DIGITS), "stage": s.stage} for s in path.states],
-        "machine_mm": [[_round(v, MM_DIGITS) for v in row] for row in machine_moves_mm(path)],
-        "summary": summary_dict(check),
-        "check": {"valid": check.valid, "errors": list(check.errors)},
-        "direct": direct,
-    }
-
-
-def moves_csv(path: PlannedPath) -> str:
-    """The machine moves as CSV text for a controller: ``step,dx_mm,dy_mm,dz_mm``, one row a move.
-
-    ``step`` counts from 1; the values are inner-part moves in the assembly frame (mm).
-    """
-    lines = ["step,dx_mm,dy_mm,dz_mm"]
-    for number, row in enumerate(machine_moves_mm(path), start=1):
-        lines.append(f"{number}," + ",".join(f"{_round(v, MM_DIGITS):.{MM_DIGITS}f}" for v in row))
-    return "\n".join(lines) + "\n"
-
-
-def _round(value: float, digits: int) -> float:
-    rounded = round(float(value), digits)
-    return 0.0 if rounded == 0 else rounded  # no "-0.0" in files
-
-
-def _probability(value: float) -> float:
-    """9 significant digits: a 1e-12 chance stays visible, and the bytes stay stable."""
-    return float(f"{float(value):.{PROBABILITY_DIGITS}g}")
-
-
-def _optional(value: float | None, digits: int) -> float | None:
-    return None if value is None else _round(value, digits)
-
-
-def _rounded(data: dict[str, Any]) -> dict[str, Any]:
-    """Floats of a dict rounded to MM_DIGITS (angles keep DEG_DIGITS) for stable bytes.
-
-    Nested dicts are rounded the same way; lists of numbers (a covariance, a unit vector) keep
-    :data:`PROBABILITY_DIGITS` significant digits, since their entries can be far below 1e-6.
-    """
-    out = {}
-    for key, value in data.items():
-        if isinstance(value, float):
-            out[key] = _round(value, DEG_DIGITS if key.endswith("_deg") else MM_DIGITS)
-        elif isinstance(value, dict):
-            out[key] = _rounded(value)
-        elif isinstance(value, (list, tuple)):
-            out[key] = _significant(value)
-        else:
-            out[key] = value
-    return out
-
-
-def _significant(values):
-    """Nested lists of numbers at PROBABILITY_DIGITS significant digits (other items unchanged)."""
-    if isinstance(values, (list, tuple)):
-        return [_significant(v) for v in values]
-    if isinstance(values, float):
-        return _probability(values) + 0.0
-    return values
-
-
-def _package_version() -> str:
-    from importlib import metadata
-
-    try:
-        return metadata.version("oring")
-    except metadata.PackageNotFoundError:
-        return "unknown"

@@ -6,7 +6,6 @@ this module costs nothing for the command line.
 
 from __future__ import annotations
 
-from pathlib import Path
 from typing import Mapping, Sequence
 
 import numpy as np
@@ -117,12 +116,12 @@ def plot_training(logs: Mapping[str, Sequence], out_png, *, metric: str = "mean_
 
     Parameters
     ----------
-    logs : mapping name -> sequence of LogRow, or a log CSV path
-        e.g. ``{"DDQN": read_log_csv(a), "DQN": "dqn_log.csv"}``.
+    logs : mapping name -> sequence of LogRow
+        e.g. ``{"DDQN": read_log_csv(a), "DQN": read_log_csv(b)}`` (:mod:`planner.train_log`).
     out_png : path-like or None
         Output figure; None: render only.
     metric : str
-        Left-panel quantity (a :class:`planner.dqn.LogRow` field); the right panel is always the
+        Left-panel quantity (a :class:`planner.train_log.LogRow` field); the right panel is always the
         greedy evaluation success rate.
     fmt : {"png", "pdf", "svg"}, optional
         Figure format (default: the one ``out_png``'s extension names).
@@ -132,13 +131,9 @@ def plot_training(logs: Mapping[str, Sequence], out_png, *, metric: str = "mean_
     bytes
         The rendered figure.
     """
-    from planner.dqn import read_log_csv
-
     plt = _pyplot()
     fig, (ax_metric, ax_success) = plt.subplots(1, 2, figsize=(10, 4))
     for name, rows in logs.items():
-        if isinstance(rows, (str, Path)):  # a log CSV path, as `oring train` passes it
-            rows = read_log_csv(rows)
         wall = np.array([r.wall_s for r in rows])
         ax_metric.plot(wall, [getattr(r, metric) for r in rows], label=name)
         ax_success.plot(wall, [r.eval_success_rate for r in rows], label=name)

@@ -222,7 +222,7 @@ def _check_damage_model(model) -> None:
 def _check_policy(policy) -> None:
     import torch
 
-    from planner.policy import Policy
+    from planner.policy_file import Policy
 
     _require(isinstance(policy, Policy), f"not a Policy but {type(policy).__name__}")
     observation = torch.zeros(1, len(policy.metadata["observation_layout"]))
@@ -271,7 +271,7 @@ def _read_fe_table(path: str):
 
 
 def _read_policy(path: str):
-    from planner.policy import load_policy
+    from planner.policy_file import load_policy
 
     return load_policy(path)
 

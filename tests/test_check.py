@@ -10,7 +10,8 @@ from planner.check import (OFFSET_BEYOND_CAPTURE, TILT_BEYOND_D_BMAX, NoSafePath
                            infeasibility_reason, require_feasible)
 from planner.damage import DamageModel
 from planner.env import ACTIONS
-from planner.path import PathState, StartPose, moves_csv, path_document, rollout
+from planner.document import moves_csv, path_document
+from planner.path import PathState, StartPose, rollout
 from planner.profile import load_profile
 
 PROFILE = load_profile()

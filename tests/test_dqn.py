@@ -10,8 +10,10 @@ import pytest
 torch = pytest.importorskip("torch")
 
 from metrology.io import InputError
-from planner.dqn import (LogRow, ReplayBuffer, TrainConfig, _NStepAccumulator, build_q_network,
-                         read_log_csv, train, write_log_csv)
+from planner.dqn import ReplayBuffer, TrainConfig, _NStepAccumulator, greedy_scores, train
+from planner.env import ACTIONS, OBSERVATION_LAYOUT
+from planner.network import QNetwork
+from planner.train_log import LogRow, read_log_csv, write_log_csv
 from planner.profile import load_profile
 
 torch.set_num_threads(1)
@@ -24,7 +26,7 @@ def profile():
 
 def test_dueling_head_is_value_plus_centred_advantage():
     torch.manual_seed(3)
-    net = build_q_network(4, 5, (16, 16), dueling=True)
+    net = QNetwork(4, 5, (16, 16), dueling=True)
     obs = torch.randn(7, 4)
     q = net(obs)
     features = net.body(obs)
@@ -121,18 +123,14 @@ def test_plain_dqn_trains_too(profile, tmp_path):
 
 
 def test_short_training_beats_an_untrained_net(profile):
-    from planner.dqn import greedy_success_rate
-
     rng = np.random.default_rng(42)
     d_a = rng.uniform(0.0, 0.15, 200)
     theta = rng.uniform(0.0, 0.1, 200)
     torch.manual_seed(0)
-    from planner.env import ACTIONS, OBSERVATION_LAYOUT
-
-    untrained = build_q_network(len(OBSERVATION_LAYOUT), len(ACTIONS), (64, 64), dueling=True).eval()
-    before = greedy_success_rate(untrained, profile, d_a, theta)
+    untrained = QNetwork(len(OBSERVATION_LAYOUT), len(ACTIONS), (64, 64), dueling=True).eval()
+    before, _ = greedy_scores(untrained, profile, d_a, theta)
     config = dataclasses.replace(TrainConfig(), total_env_steps=40_000, learning_starts=4_000,
                                  log_interval=40_000, eval_poses=0, epsilon_decay_fraction=0.5, seed=0)
     result = train(config, profile, progress=None)
-    after = greedy_success_rate(result.online, profile, d_a, theta)
+    after, _ = greedy_scores(result.online, profile, d_a, theta)
     assert after >= before + 0.3, (before, after)

@@ -139,7 +139,7 @@ def test_vectorised_twin_steps_exactly_like_the_single_env():
     theta = rng.uniform(0, 0.13, n)
     actions = rng.choice([LEFT, RIGHT, AXIAL, LEFT_AXIAL, AXIAL, AXIAL], size=(60, n))
     vec = VecAssemblyEnv(n, seed=1)
-    vec_obs = vec.reset_to(d_a, theta)
+    vec_obs, _ = vec.reset(options={"d_a_mm": d_a, "theta_deg": theta})
     singles = [AssemblyEnv() for _ in range(n)]
     single_obs = [env.reset(options={"d_a_mm": a, "theta_deg": t})[0] for env, a, t in zip(singles, d_a, theta)]
     assert np.array_equal(vec_obs, np.stack(single_obs))
@@ -159,11 +159,20 @@ def test_vectorised_twin_steps_exactly_like_the_single_env():
 
 
 def test_vectorised_reset_is_seeded():
-    a = VecAssemblyEnv(64, seed=4).reset()
-    b = VecAssemblyEnv(64, seed=4).reset()
-    c = VecAssemblyEnv(64, seed=5).reset()
-    assert a.shape == (64, len(OBSERVATION_LAYOUT)) and a.dtype == np.float32
+    a, info = VecAssemblyEnv(64, seed=4).reset()
+    b, _ = VecAssemblyEnv(64, seed=4).reset()
+    c, _ = VecAssemblyEnv(64, seed=5).reset()
+    assert a.shape == (64, len(OBSERVATION_LAYOUT)) and a.dtype == np.float32 and info == {}
     assert np.array_equal(a, b) and not np.array_equal(a, c)
+    assert VecAssemblyEnv(64).observation_space.contains(a)
+
+
+def test_vectorised_twin_is_a_gymnasium_vector_env_with_same_step_autoreset():
+    vec = VecAssemblyEnv(3, seed=0)
+    assert isinstance(vec, gymnasium.vector.VectorEnv) and vec.num_envs == 3
+    assert vec.metadata["autoreset_mode"] == gymnasium.vector.AutoresetMode.SAME_STEP
+    assert vec.single_action_space.n == len(ACTIONS) and vec.action_space.shape == (3,)
+    assert vec.observation_space.shape == (3, len(OBSERVATION_LAYOUT))
 
 
 def test_deviation_is_eq5_worst_case():

@@ -13,7 +13,9 @@ torch = pytest.importorskip("torch")
 from metrology.io import InputError
 from planner.check import NoSafePathError, check_path
 from planner.evaluate import table1_poses, verify_planned
-from planner.policy import DEFAULT_WEIGHTS, _default_weights_path, load_policy, plan, straightened
+from planner.planning import plan
+from planner.policy_file import DEFAULT_WEIGHTS, default_weights_path, load_policy
+from planner.straighten import straightened
 from planner.profile import load_profile
 
 torch.set_num_threads(1)
@@ -30,7 +32,7 @@ def policy(profile):
 
 
 def test_shipped_file_is_small_and_loads_with_weights_only():
-    path = _default_weights_path()
+    path = default_weights_path()
     assert path.name == DEFAULT_WEIGHTS
     assert path.stat().st_size < 300_000
     blob = torch.load(path, map_location="cpu", weights_only=True)
@@ -98,7 +100,7 @@ def test_infeasible_poses_raise_before_planning(policy, profile):
 
 
 def test_corrupted_and_wrong_format_files_are_input_errors(tmp_path, profile):
-    original = _default_weights_path().read_bytes()
+    original = default_weights_path().read_bytes()
     truncated = tmp_path / "truncated.pt"
     truncated.write_bytes(original[: len(original) // 2])
     with pytest.raises(InputError, match="^.*truncated.pt"):
@@ -109,7 +111,7 @@ def test_corrupted_and_wrong_format_files_are_input_errors(tmp_path, profile):
         load_policy(garbage)
     with pytest.raises(InputError, match="missing.pt"):
         load_policy(tmp_path / "missing.pt")
-    blob = torch.load(_default_weights_path(), map_location="cpu", weights_only=True)
+    blob = torch.load(default_weights_path(), map_location="cpu", weights_only=True)
     wrong = dict(blob, metadata=dict(blob["metadata"], format="other/9"))
     torch.save(wrong, tmp_path / "wrong.pt")
     with pytest.raises(InputError, match="wrong.pt: format"):

@@ -122,13 +122,13 @@ def test_infeasibility_says_what_actually_blocks():
 @pytest.fixture(scope="module")
 def policy():
     pytest.importorskip("torch")
-    from planner.policy import load_policy
+    from planner.policy_file import load_policy
 
     return load_policy(profile=PROFILE)
 
 
 def test_candidates_are_ranked_by_p_damage_first(policy, monkeypatch):
-    import planner.policy as policy_module
+    import planner.planning as policy_module
 
     index = {move: i for i, move in enumerate(ACTIONS)}
     start = StartPose(0.005, 0.05)
@@ -147,7 +147,7 @@ def test_candidates_are_ranked_by_p_damage_first(policy, monkeypatch):
 
 
 def test_plan_names_the_scan_as_the_cause_when_sigma_blocks(policy):
-    from planner.policy import plan
+    from planner.planning import plan
 
     result = plan(0.149, 0.1, profile=PROFILE, policy=policy, uncertainty=PoseUncertainty.from_sigmas(0.04, 0.0, 0.1))
     assert not result.safe and result.cause == SCAN_TOO_UNCERTAIN
@@ -159,7 +159,7 @@ def test_plan_names_the_scan_as_the_cause_when_sigma_blocks(policy):
 
 def test_the_api_refuses_a_wrapped_tilt_too(policy):
     from metrology.io import InputError
-    from planner.policy import plan
+    from planner.planning import plan
 
     for theta in (359.9, 180.0, 90.0):
         with pytest.raises(InputError, match="^theta_deg: must lie in \\[0, 90\\)"):
@@ -169,7 +169,7 @@ def test_the_api_refuses_a_wrapped_tilt_too(policy):
 
 
 def test_shipped_policy_is_valid_for_the_new_profile_keys(policy):
-    from planner.policy import load_policy, policy_from_training
+    from planner.policy_file import load_policy, policy_from_training
 
     assert load_policy(profile=load_profile("paper")).sha256 == policy.sha256
     assert load_policy(profile=dataclasses.replace(PROFILE, max_p_damage=0.2)).sha256 == policy.sha256

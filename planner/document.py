@@ -1,0 +1,166 @@
+"""The ``oring.path/1`` document (SPEC §5), the controller's moves CSV, and the verdict's summary lines.
+
+Everything a checked path becomes for the outside: path.json (floats rounded for stable bytes),
+``step,dx_mm,dy_mm,dz_mm`` rows, and the two stderr lines ``oring plan`` prints beside them.
+"""
+
+from __future__ import annotations
+
+from importlib import metadata
+from typing import Any, Mapping
+
+from planner.check import PathCheck
+from planner.damage import DamageModel
+from planner.path import PlannedPath, machine_moves_mm
+from planner.profile import DeviceProfile
+
+__all__ = ["PATH_SCHEMA", "path_document", "summary_dict", "direct_dict", "moves_csv", "verdict_lines"]
+
+PATH_SCHEMA = "oring.path/1"
+MM_DIGITS = 6  # 1 nm: far below the 0.01 mm actuator step, and stable bytes
+MPA_DIGITS = 6
+PROBABILITY_DIGITS = 9  # significant digits
+DEG_DIGITS = 7
+
+
+def summary_dict(check: PathCheck) -> dict[str, Any]:
+    """path.json's ``summary`` of a checked path (SPEC §5): ``p_damage`` over strength and measurement."""
+    return {"reached": check.reached, "n_steps": check.n_steps,
+            "max_contact_d_b_mm": _optional(check.max_contact_d_b_mm, MM_DIGITS),
+            "max_stress_mpa": _optional(check.max_stress_mpa, MPA_DIGITS),
+            "within_d_bmax": check.within_d_bmax, "p_damage": _probability(check.p_damage),
+            "p_damage_strength_only": _probability(check.p_damage_strength_only), "safe": check.safe}
+
+
+def direct_dict(check: PathCheck) -> dict[str, Any]:
+    """path.json's ``direct`` block from the check of the uncorrected (direct) path."""
+    return {"max_contact_d_b_mm": _optional(check.max_contact_d_b_mm, MM_DIGITS),
+            "within_d_bmax": check.within_d_bmax, "p_damage": _probability(check.p_damage),
+            "p_damage_strength_only": _probability(check.p_damage_strength_only), "safe": check.safe}
+
+
+def path_document(path: PlannedPath, check: PathCheck, damage: DamageModel, policy_info: Mapping[str, Any],
+                  direct_summary: PathCheck | Mapping[str, Any], profile: DeviceProfile,
+                  pose_inputs: Mapping[str, Any], *, version: str | None = None) -> dict[str, Any]:
+    """The ``oring.path/1`` document of SPEC §5.
+
+    Parameters
+    ----------
+    path : PlannedPath
+    check : PathCheck
+        ``check_path(path, profile, damage=damage)``.
+    damage : DamageModel
+        Recorded as ``damage_model``.
+    policy_info : mapping
+        ``{"name", "algorithm", "sha256", ...}`` of the planner.
+    direct_summary : PathCheck or mapping
+        The direct path's check (turned into ``direct`` by :func:`direct_dict`) or that dict.
+    profile : DeviceProfile
+        Recorded as ``profile``.
+    pose_inputs : mapping
+        The pose inputs used (source file, sha256, d_a_mm, theta_deg, direction_deg, ...).
+    version : str, optional
+        ``oring_version``; default the installed package's version.
+
+    Returns
+    -------
+    dict
+        Floats rounded (mm to 6 decimals), ready for ``json.dumps(..., allow_nan=False)``.
+    """
+    direct = dict(direct_summary) if isinstance(direct_summary, Mapping) else direct_dict(direct_summary)
+    return {
+        "schema": PATH_SCHEMA,
+        "oring_version": version or _package_version(),
+        "pose": _rounded(dict(pose_inputs)),
+        "policy": _rounded(dict(policy_info)),
+        "planner": path.planner,
+        "profile": profile.to_dict(),
+        "damage_model": _rounded(damage.to_dict()),
+        "steps": [{"lateral_mm": _round(s.lateral_mm, MM_DIGITS), "depth_mm": _round(s.depth_mm, MM_DIGITS),
+                   "d_b_mm": _round(s.d_b_mm, MM_DIGITS), "stage": s.stage} for s in path.states],
+        "machine_mm": [[_round(v, MM_DIGITS) for v in row] for row in machine_moves_mm(path)],
+        "summary": summary_dict(check),
+        "check": {"valid": check.valid, "errors": list(check.errors)},
+        "direct": direct,
+    }
+
+
+def moves_csv(path: PlannedPath) -> str:
+    """The machine moves as CSV text for a controller: ``step,dx_mm,dy_mm,dz_mm``, one row a move.
+
+    ``step`` counts from 1; the values are inner-part moves in the assembly frame (mm).
+    """
+    lines = ["step,dx_mm,dy_mm,dz_mm"]
+    for number, row in enumerate(machine_moves_mm(path), start=1):
+        lines.append(f"{number}," + ",".join(f"{_round(v, MM_DIGITS):.{MM_DIGITS}f}" for v in row))
+    return "\n".join(lines) + "\n"
+
+
+def verdict_lines(document: Mapping[str, Any], profile: DeviceProfile) -> list[str]:
+    """The stderr summary of a path document: SAFE only for a safe path, P(damage) always beside it."""
+    s, d = document["summary"], document["direct"]
+    sigma_d_b = document["pose"]["measurement_uncertainty"]["sigma_d_b_mm"]
+    limit = f"max {100 * profile.max_p_damage:g}%"
+
+    def verdict(block: Mapping[str, Any]) -> str:
+        if block["safe"]:
+            return "SAFE"
+        return "NOT SAFE: " + ("exceeds d_bmax" if not block["within_d_bmax"] else f"P(damage) above {limit}")
+
+    def peak(block: Mapping[str, Any]) -> str:
+        value = block["max_contact_d_b_mm"]
+        return "never engaged" if value is None else f"peak contact d_b {value:.3f} mm"
+
+    return [f"  planned: {s['n_steps']} moves, {peak(s)}, P(damage) {100 * s['p_damage']:.2f}% "
+            f"({limit}; {100 * s['p_damage_strength_only']:.2f}% at the measured pose, σ(d_b) {sigma_d_b:.3f} mm) "
+            f"-> {verdict(s)}",
+            f"  direct insertion: {peak(d)}, P(damage) {100 * d['p_damage']:.2f}% -> {verdict(d)}"]
+
+
+def _round(value: float, digits: int) -> float:
+    rounded = round(float(value), digits)
+    return 0.0 if rounded == 0 else rounded  # no "-0.0" in files
+
+
+def _probability(value: float) -> float:
+    """9 significant digits: a 1e-12 chance stays visible, and the bytes stay stable."""
+    return float(f"{float(value):.{PROBABILITY_DIGITS}g}")
+
+
+def _optional(value: float | None, digits: int) -> float | None:
+    return None if value is None else _round(value, digits)
+
+
+def _rounded(data: dict[str, Any]) -> dict[str, Any]:
+    """Floats of a dict rounded to MM_DIGITS (angles keep DEG_DIGITS) for stable bytes.
+
+    Nested dicts are rounded the same way; lists of numbers (a covariance, a unit vector) keep
+    :data:`PROBABILITY_DIGITS` significant digits, since their entries can be far below 1e-6.
+    """
+    out = {}
+    for key, value in data.items():
+        if isinstance(value, float):
+            out[key] = _round(value, DEG_DIGITS if key.endswith("_deg") else MM_DIGITS)
+        elif isinstance(value, dict):
+            out[key] = _rounded(value)
+        elif isinstance(value, (list, tuple)):
+            out[key] = _significant(value)
+        else:
+            out[key] = value
+    return out
+
+
+def _significant(values):
+    """Nested lists of numbers at PROBABILITY_DIGITS significant digits (other items unchanged)."""
+    if isinstance(values, (list, tuple)):
+        return [_significant(v) for v in values]
+    if isinstance(values, float):
+        return _probability(values) + 0.0
+    return values
+
+
+def _package_version() -> str:
+    try:
+        return metadata.version("oring")
+    except metadata.PackageNotFoundError:
+        return "unknown"

@@ -1,0 +1,225 @@
+"""The Q-network on the environment's one step rule: batched rollouts and a Q-guided beam search.
+
+Both ask the network for Q values of many states at once without gradients; torch is imported
+inside them (the network itself is any torch module ``(b, obs_dim) float32 -> (b, n_actions)``,
+e.g. :class:`planner.network.QNetwork`). Rollouts step :class:`planner.env.VecAssemblyEnv`; the
+beam expands partial paths with :func:`planner.env.step_rule` directly. Neither judges a path:
+:func:`planner.check.check_path` does.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from metrology.files import InputError
+from planner.env import (ACTIONS, CONTACT, DEFAULT_MAX_STEPS, NO_EVENT, SEAT_REACHED, VecAssemblyEnv, lateral_mm,
+                         observation_of, step_rule, tilt_term_mm)
+from planner.profile import DeviceProfile
+
+__all__ = ["RolloutBatch", "rollout_batch", "greedy_rollout", "beam_candidates", "BEAM_EXTRA_MOVES"]
+
+#: The beam stops this many moves after its first seated path (longer paths are not wanted).
+BEAM_EXTRA_MOVES = 2
+
+
+@dataclass(frozen=True)
+class RolloutBatch:
+    """Outcome of rolling a policy out from n poses at once.
+
+    Attributes
+    ----------
+    actions : (n, max_moves) int
+        Action indices into ``env.ACTIONS``, padded with -1 after each episode's end.
+    n_moves : (n,) int
+        Moves until the episode ended (or the step limit).
+    safe : (n,) bool
+        Ended seated without leaving the range or exceeding ``d_bmax`` (the environment's verdict).
+    peak_contact_d_b_mm : (n,) float, mm
+        Largest ``d_b`` over the engaged states of the path (NaN if never engaged).
+    """
+
+    actions: np.ndarray
+    n_moves: np.ndarray
+    safe: np.ndarray
+    peak_contact_d_b_mm: np.ndarray
+
+    def action_sequence(self, i: int) -> tuple[int, ...]:
+        """The i-th rollout's actions, unpadded."""
+        return tuple(int(a) for a in self.actions[i, : self.n_moves[i]])
+
+
+def rollout_batch(net, profile: DeviceProfile, d_a_mm, theta_deg, *, epsilon=0.0, temperature=0.0,
+                  seed: int | None = None, device: str = "cpu", env_options: dict | None = None) -> RolloutBatch:
+    """Roll the Q-network's (ε-)greedy or Boltzmann policy out from many poses at once.
+
+    Parameters
+    ----------
+    net : torch.nn.Module
+        ``(b, obs_dim) float32 -> (b, n_actions)`` Q values.
+    profile : DeviceProfile
+    d_a_mm : (n,) float, mm
+        Start offsets.
+    theta_deg : (n,) float, deg
+        Start tilts.
+    epsilon : float or (n,) float
+        Probability of a uniformly random action at each move (0 = greedy), per rollout.
+    temperature : float or (n,) float
+        Boltzmann temperature, in Q (return) units, per rollout: where > 0 the action is drawn
+        with probability ∝ exp((Q − max Q)/temperature), so near-tied moves (the net's
+        "correct now or next move" choices) are tried while clearly bad ones (leaving the range,
+        damage) are not. 0 = greedy (then ε applies).
+    seed : int or None
+        Seed of the ε / Boltzmann draws (required when either is > 0, so candidates are reproducible).
+    device : str
+        torch device of ``net``.
+    env_options : dict or None
+        Extra keyword arguments for :class:`planner.env.VecAssemblyEnv` (e.g. noise).
+    """
+    d_a = np.atleast_1d(np.asarray(d_a_mm, dtype=float))
+    theta = np.atleast_1d(np.asarray(theta_deg, dtype=float))
+    n = d_a.shape[0]
+    epsilon = np.broadcast_to(np.asarray(epsilon, dtype=float), (n,))
+    temperature = np.broadcast_to(np.asarray(temperature, dtype=float), (n,))
+    sampled = bool(np.any(epsilon > 0) or np.any(temperature > 0))
+    if sampled and seed is None:
+        raise InputError("seed: required for sampled candidates (reproducibility)")
+    rng = np.random.default_rng(seed)
+    vec_env = VecAssemblyEnv(n_envs=n, profile=profile, seed=0 if seed is None else seed, **(env_options or {}))
+    obs, _ = vec_env.reset(options={"d_a_mm": d_a, "theta_deg": theta})
+    actions = np.full((n, vec_env.max_steps), -1, dtype=np.int64)
+    active = np.ones(n, dtype=bool)
+    n_moves = np.zeros(n, dtype=np.int64)
+    safe = np.zeros(n, dtype=bool)
+    peak = np.full(n, np.nan)
+    for move in range(vec_env.max_steps):
+        q_values = _q_values(net, obs, device)
+        chosen = q_values.argmax(axis=1)
+        if sampled:
+            chosen = _explore(chosen, q_values, epsilon, temperature, rng)
+        obs, _, terminated, truncated, info = vec_env.step(chosen)
+        actions[active, move] = chosen[active]
+        n_moves[active] += 1
+        # info describes the move just made (before the env's auto-reset).
+        engaged = (info["stage"] >= CONTACT) & active
+        peak[engaged] = np.fmax(peak[engaged], info["d_b_mm"][engaged])
+        ended = active & (terminated | truncated)
+        safe[ended] = (terminated & info["seated"])[ended]
+        active &= ~ended
+        if not active.any():
+            break
+    return RolloutBatch(actions=actions, n_moves=n_moves, safe=safe, peak_contact_d_b_mm=peak)
+
+
+def greedy_rollout(net, profile: DeviceProfile, d_a_mm, theta_deg, *, device: str = "cpu",
+                   env_options: dict | None = None) -> RolloutBatch:
+    """Greedy rollouts from many poses (see :func:`rollout_batch`)."""
+    return rollout_batch(net, profile, d_a_mm, theta_deg, epsilon=0.0, seed=0, device=device,
+                         env_options=env_options)
+
+
+def _q_values(net, obs: np.ndarray, device: str) -> np.ndarray:
+    """(b, n_actions) float64 Q values of (b, obs_dim) observations, without gradients."""
+    import torch
+
+    with torch.no_grad():
+        return net(torch.as_tensor(obs, device=device)).cpu().numpy().astype(np.float64)
+
+
+def _explore(chosen: np.ndarray, q_values: np.ndarray, epsilon: np.ndarray, temperature: np.ndarray,
+             rng: np.random.Generator) -> np.ndarray:
+    """Replace greedy choices by ε-uniform or Boltzmann draws, per rollout.
+
+    Every random number is drawn every move, so one rollout's draws don't depend on the others'.
+    """
+    n, n_actions = q_values.shape
+    explore = rng.random(n) < epsilon
+    uniform_action = rng.integers(0, n_actions, size=n)
+    chosen = np.where(explore, uniform_action, chosen)
+    u = rng.random(n)
+    boltzmann = temperature > 0
+    if boltzmann.any():
+        gaps = q_values[boltzmann] - q_values[boltzmann].max(axis=1, keepdims=True)
+        weights = np.exp(gaps / temperature[boltzmann, None])
+        cumulative = np.cumsum(weights / weights.sum(axis=1, keepdims=True), axis=1)
+        drawn = (u[boltzmann, None] > cumulative).sum(axis=1)
+        chosen[boltzmann] = np.minimum(drawn, n_actions - 1)
+    return chosen
+
+
+def beam_candidates(net, profile: DeviceProfile, d_a_mm: float, theta_deg: float, width: int, *,
+                    device: str = "cpu") -> tuple[tuple[int, ...], ...]:
+    """Action sequences of the seated paths found by a beam search guided by the Q-network.
+
+    The greedy rollout follows the network's top action; where the network's Q values of two
+    moves differ by less than it resolves (the "correct now or at the next move" choices near
+    zero offset), greedy can pick the worse one. The beam keeps the ``width`` partial paths of
+    highest estimated return — reward so far plus ``Q(s, a)`` — so near-tied alternatives
+    survive, while moves the network clearly rejects are never expanded. Partial paths that reach
+    the same state keep the one with the lower peak engaged ``d_b``, then the higher estimate.
+    Deterministic: no random draws.
+
+    Parameters
+    ----------
+    net : torch.nn.Module
+    profile : DeviceProfile
+    d_a_mm : float, mm
+    theta_deg : float, deg
+    width : int
+        Partial paths kept after each move (≥ 1).
+    device : str
+        torch device of ``net``.
+
+    Returns
+    -------
+    tuple of tuple of int
+        The seated paths, in the order they were completed.
+    """
+    n_actions = len(ACTIONS)
+    tilt = float(tilt_term_mm(theta_deg, profile))
+    lateral = np.zeros(1, dtype=np.int64)
+    depth = np.zeros(1, dtype=np.int64)
+    cumulative = np.zeros(1)
+    peak = np.full(1, -np.inf)
+    histories: list[tuple[int, ...]] = [()]
+    seated: list[tuple[int, ...]] = []
+    for moves in range(DEFAULT_MAX_STEPS):
+        if not histories or (seated and moves >= len(seated[0]) + BEAM_EXTRA_MOVES):
+            break
+        y = lateral_mm(d_a_mm, lateral, 0.0, profile)
+        q_values = _q_values(net, observation_of(y, depth, np.full(len(y), tilt), profile), device)
+        parent = np.repeat(np.arange(len(histories)), n_actions)
+        action = np.tile(np.arange(n_actions), len(histories))
+        move = step_rule(np.full(len(parent), d_a_mm), np.full(len(parent), tilt), lateral[parent],
+                         depth[parent], np.zeros(len(parent)), action, profile)
+        engaged = np.asarray(move.stage) >= CONTACT
+        child_peak = np.where(engaged, np.maximum(peak[parent], move.d_b_mm), peak[parent])
+        estimate = cumulative[parent] + q_values[parent, action]
+        event = np.asarray(move.event)
+        for child in np.flatnonzero(event == SEAT_REACHED):
+            seated.append(histories[parent[child]] + (int(action[child]),))
+        kept = _best_distinct(np.flatnonzero(event == NO_EVENT), move, child_peak, estimate, width)
+        histories = [histories[parent[c]] + (int(action[c]),) for c in kept]
+        lateral, depth = move.lateral_index[kept], move.depth_index[kept]
+        cumulative = cumulative[parent[kept]] + np.asarray(move.reward)[kept]
+        peak = child_peak[kept]
+    return tuple(seated)
+
+
+def _best_distinct(alive: np.ndarray, move, child_peak: np.ndarray, estimate: np.ndarray, width: int) -> np.ndarray:
+    """The ``width`` best children, one per state: higher estimate, then lower peak; a later child
+    reaching a kept state with a lower peak takes its place. Stable, so ties keep expansion order."""
+    alive = alive[np.lexsort((child_peak[alive], -estimate[alive]))]
+    kept, seen = [], {}
+    for child in alive:
+        state = (int(move.lateral_index[child]), int(move.depth_index[child]))
+        if state in seen:
+            if child_peak[child] < child_peak[seen[state]]:
+                kept[kept.index(seen[state])] = child
+                seen[state] = child
+            continue
+        if len(kept) < width:
+            seen[state] = child
+            kept.append(child)
+    return np.asarray(kept, dtype=np.int64)
