@@ -17,7 +17,7 @@ import sys
 
 import click
 
-from metrology.files import STDOUT, check_output, check_output_folder, plot_format, write_output
+from metrology.files import STDOUT, InputError, check_output, check_output_folder, plot_format, write_output
 
 EXIT_OK, EXIT_UNEXPECTED, EXIT_USAGE, EXIT_INPUT, EXIT_NO_SAFE_PATH = 0, 1, 2, 3, 4
 UNITS = click.Choice(["mm", "m", "in"])
@@ -551,8 +551,6 @@ def main(argv: list[str] | None = None) -> None:
         _log("interrupted")
         sys.exit(EXIT_UNEXPECTED)
     except Exception as err:  # noqa: BLE001 - the one place that turns errors into exit codes
-        from metrology.files import InputError
-
         no_safe = _no_safe_path_error()
         if isinstance(err, InputError):
             _log(f"error: {err}")
@@ -572,7 +570,8 @@ _NO_ARGS_IS_HELP = getattr(click.exceptions, "NoArgsIsHelpError", ())
 
 
 def _no_safe_path_error():
-    """The planner's NoSafePathError class, if the planner is importable (it is light: no torch)."""
+    """The planner's NoSafePathError class; None if the planner cannot be imported (the error being
+    mapped may be that). Imported here, not at start-up: ``planner.check`` imports gymnasium."""
     try:
         from planner.check import NoSafePathError
     except ImportError:

@@ -33,7 +33,7 @@ import numpy as np
 from metrology.files import InputError, read_input
 from planner.profile import DeviceProfile, load_profile
 
-# The standard normal CDF through math.erfc: scipy.special would cost `oring plan` ~0.2 s of import.
+# The standard normal CDF through math.erfc, so that `oring plan` does not import scipy (docs/planner.md).
 _erfc = np.frompyfunc(math.erfc, 1, 1)
 
 

@@ -12,6 +12,7 @@ torch = pytest.importorskip("torch")
 
 from metrology.io import InputError
 from planner.check import NoSafePathError, check_path
+from planner.env import ACTIONS
 from planner.evaluate import table1_poses, verify_planned
 from planner.planning import plan
 from planner.policy_file import DEFAULT_WEIGHTS, default_weights_path, load_policy
@@ -99,6 +100,23 @@ def test_infeasible_poses_raise_before_planning(policy, profile):
         plan(float("nan"), 0.01, profile=profile, policy=policy)
 
 
+def test_plan_reads_a_weights_file_only_for_a_feasible_pose(profile, tmp_path):
+    missing = tmp_path / "missing.pt"
+    with pytest.raises(NoSafePathError, match="capture"):  # exit 4 at once: no weights are read
+        plan(profile.capture_range_mm + 0.05, 0.01, profile=profile, policy=missing)
+    with pytest.raises(InputError, match="missing.pt: no such file"):
+        plan(0.05, 0.01, profile=profile, policy=missing)
+
+
+def test_plan_returns_the_direct_insertion_it_compares_against(policy, profile):
+    result = plan(0.149, 0.1, profile=profile, policy=policy)
+    assert set(result.direct.actions) == {ACTIONS.index((0, 1))} and result.direct.n_steps == profile.n_axial_moves
+    assert result.direct.states[0].lateral_mm == result.path.states[0].lateral_mm == 0.149
+    direct = check_path(result.direct, profile)
+    assert result.document["direct"]["max_contact_d_b_mm"] == pytest.approx(direct.max_contact_d_b_mm, abs=1e-6)
+    assert result.document["direct"]["within_d_bmax"] is direct.within_d_bmax is False
+
+
 def test_corrupted_and_wrong_format_files_are_input_errors(tmp_path, profile):
     original = default_weights_path().read_bytes()
     truncated = tmp_path / "truncated.pt"
@@ -136,7 +154,6 @@ def test_profile_mismatch_says_retrain(policy, profile):
 
 
 def test_straightening_keeps_the_contact_stage_and_removes_approach_wander(profile):
-    from planner.env import ACTIONS
     from planner.path import StartPose, rollout
 
     index = {move: i for i, move in enumerate(ACTIONS)}
