@@ -168,7 +168,7 @@ def scan_fit(inner, outer, output, units, lever_mm, inner_radius_mm, outer_radiu
              mating_plane_mm, viewpoint_mm, plot_path, profile_path, seed) -> None:
     """Fit both parts and write their relative pose (d_a, θ, d_b: the paper's Eqs. 4–5) as pose.json."""
     from metrology.measure import measure_pair
-    from metrology.pose import pose_document
+    from metrology.pose_file import pose_document
 
     _check_outputs(("-o", STDOUT if output is None else output), ("--plot", plot_path))
     profile = _load_profile(profile_path)
@@ -327,7 +327,7 @@ POSE_OPTIONS = {"d_a_mm": "--d-a-mm", "theta_deg": "--theta-deg", "direction_deg
 
 def _pose_from_file(path: str, profile):
     """``(pose numbers, uncertainty, provenance)`` from a pose.json (exit 3 on any bad field)."""
-    from metrology.pose import read_pose
+    from metrology.pose_file import read_pose
     from planner.verdict import uncertainty_of_pose
 
     record = read_pose(path)
@@ -349,7 +349,7 @@ def _pose_from_file(path: str, profile):
 
 def _pose_from_flags(values: dict):
     """``(pose numbers, uncertainty, provenance)`` from the typed options, range-checked (exit 2)."""
-    from metrology.pose import PoseFieldError, check_pose_values
+    from metrology.pose_file import PoseFieldError, check_pose_values
     from planner.verdict import PoseUncertainty
 
     try:

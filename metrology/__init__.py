@@ -14,7 +14,7 @@ _EXPORTS = {
     "Cloud": "io", "InputError": "io", "read_cloud": "io", "write_ply": "io",
     "Cylinder": "geometry",
     "CylinderFit": "fit", "fit_cylinder": "fit",
-    "RelativePose": "pose", "relative_pose": "pose", "pose_document": "pose",
+    "RelativePose": "pose", "relative_pose": "pose", "pose_document": "pose_file", "read_pose": "pose_file",
     "PairMeasurement": "measure", "measure_pair": "measure",
 }
 __all__ = sorted(_EXPORTS)

@@ -7,17 +7,19 @@ them in distance (``|residual| < threshold``) and in normal (``|n·ê| > cos(ang
 convexity (oriented normals pointing away from the axis = convex spigot, toward it = concave bore).
 The best few are polished by least squares on their inliers and rescored on the whole sample.
 
-open3d is imported inside :func:`_normals_and_covariances` only, so importing this module stays light.
+Normals and the cloud's own noise come from :mod:`metrology.noise` (open3d, imported there lazily).
 """
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
 import numpy as np
 
 from .geometry import Cylinder, angles_around_axis, angular_coverage_deg
+from .noise import NoiseEstimate, normals_and_covariances, noise_from_covariances
 from .files import InputError
 from .refine import fit_coaxial
 
@@ -33,9 +35,6 @@ _LEADERS = 16  # candidates kept from the screening for rescoring
 _POLISHED_CANDIDATES = 2  # best rescored candidates polished and counted on the whole sample
 _POLISHING_POINTS = 2500  # points the polishing least squares runs on (detection needs ~threshold accuracy)
 _POLISH_TOLERANCE = 0.01  # polishing stops once a Gauss–Newton step is below this share of the threshold
-_NORMAL_NEIGHBOURS = 8  # estimate_normals (and the noise of the detection sample): k of the local PCA
-_NOISE_QUANTILE = 0.1  # estimate_noise: quantile of the local plane-fit σ that measures the noise
-_NOISE_QUERIES_PER_POINT = 0.05  # estimate_noise: neighbourhoods measured per point (at least 500)
 
 
 @dataclass(frozen=True)
@@ -66,235 +65,12 @@ class Detection:
     ----------
     cylinder : Cylinder
         Detected cylinder (accurate to a fraction of the threshold).
-    inliers : int
-        Sample points agreeing with it (distance, normal, convexity when a role is given).
-    sample_size : int
-        Points in the detection sample (after plane removal).
     convex : bool or None
         Majority convexity of its inliers (None when the normals cannot tell: a split vote).
-    arc_deg : float
-        Angular coverage of its sample inliers, degrees.
-    iterations : int
-        Candidate pairs drawn.
-    planes_removed : int
-        Dominant planes removed before the search.
     """
 
     cylinder: Cylinder
-    inliers: int
-    sample_size: int
     convex: bool | None
-    arc_deg: float
-    iterations: int
-    planes_removed: int
-
-
-def voxel_downsample(points, voxel_mm: float, normals=None):
-    """Average the points (and normals) falling in each cube of side ``voxel_mm``.
-
-    Voxels are ordered by their integer keys, so the result does not depend on the order of the input.
-
-    Parameters
-    ----------
-    points : (n, 3) float, mm
-    voxel_mm : float, mm
-        Voxel side, > 0.
-    normals : (n, 3) float or None
-        Averaged and renormalised with the points when given.
-
-    Returns
-    -------
-    points : (v, 3) float, mm
-    normals : (v, 3) float or None
-    """
-    points = np.asarray(points, dtype=np.float64)
-    if not voxel_mm > 0:
-        raise ValueError(f"voxel_mm: expected a positive size, got {voxel_mm!r}")
-    cells = np.floor((points - points.min(axis=0)) / voxel_mm).astype(np.int64)
-    extent = cells.max(axis=0) + 1
-    keys = (cells[:, 0] * extent[1] + cells[:, 1]) * extent[2] + cells[:, 2]
-    _, group, counts = np.unique(keys, return_inverse=True, return_counts=True)
-    group = group.reshape(-1)
-
-    def mean_of(values):
-        return np.stack([np.bincount(group, weights=values[:, k]) for k in range(3)], axis=1) / counts[:, None]
-
-    averaged = mean_of(points)
-    if normals is None:
-        return averaged, None
-    averaged_normals = mean_of(np.asarray(normals, dtype=np.float64))
-    norms = np.linalg.norm(averaged_normals, axis=1, keepdims=True)
-    return averaged, averaged_normals / np.where(norms > 0, norms, 1.0)
-
-
-def _normals_and_covariances(points, viewpoint=None) -> tuple[np.ndarray, np.ndarray]:
-    """Oriented unit normals (s, 3) and the neighbourhood covariances (s, 3, 3) they came from (open3d)."""
-    import open3d as o3d
-
-    points = np.ascontiguousarray(points, dtype=np.float64)
-    cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(points))
-    search = o3d.geometry.KDTreeSearchParamKNN(knn=_NORMAL_NEIGHBOURS)
-    # Covariances first: estimate_normals then reuses them (same cost as normals alone), and they also
-    # give the noise level for free (noise_from_covariances) instead of a second KD-tree.
-    cloud.estimate_covariances(search)
-    cloud.estimate_normals(search)
-    normals = np.asarray(cloud.normals).copy()
-    viewpoint = np.zeros(3) if viewpoint is None else np.asarray(viewpoint, dtype=np.float64)
-    flip = np.einsum("ij,ij->i", normals, viewpoint - points) < 0
-    normals[flip] *= -1.0
-    return normals, np.asarray(cloud.covariances).copy()
-
-
-def estimate_normals(points, viewpoint=None) -> np.ndarray:
-    """Unit normals by local PCA (open3d, KD-tree k-nearest search), oriented toward ``viewpoint``.
-
-    ``_NORMAL_NEIGHBOURS`` (8) neighbours: RANSAC only needs normals within its angle tolerance (20°),
-    an 8-point plane fit is well within that on 20 µm metrology scans and still usable on 0.5 mm
-    noise (fit checked), and the k-nearest search — most of the fixed cost of a 10k-point fit —
-    takes about 15 % less than with 12.
-
-    Parameters
-    ----------
-    points : (s, 3) float, mm
-    viewpoint : (3,) float or None, mm
-        Sensor position; None: the origin.
-
-    Returns
-    -------
-    (s, 3) float
-        Unit normals with ``n·(viewpoint − p) ≥ 0``.
-    """
-    return _normals_and_covariances(points, viewpoint)[0]
-
-
-@dataclass(frozen=True)
-class NoiseEstimate:
-    """Noise level and point spacing measured on a cloud itself (no scanner data sheet needed).
-
-    Attributes
-    ----------
-    sigma_mm : float, mm
-        Noise along the surface normal, from the per-neighbourhood plane-fit σ (``sqrt(Σ d² / (k − 3))``,
-        ``Σ d²`` = the smallest eigenvalue of the neighbourhood's scatter matrix): their 10th percentile,
-        divided by that percentile of the same estimator on pure Gaussian noise (a χ with k − 3 degrees
-        of freedom). Clutter, edges, curvature and the line-like neighbourhoods of sparse scan lines
-        only ever inflate the per-neighbourhood value, so the low quantile is the one that measures the
-        noise; the χ factor makes it unbiased on a clean surface.
-    spacing_mm : float, mm
-        Median nearest-neighbour distance.
-    """
-
-    sigma_mm: float
-    spacing_mm: float
-
-
-def _chi_square_quantile(probability: float, dof: int) -> float:
-    """Quantile of the χ² distribution with ``dof`` degrees of freedom (pure Python, ~1e-12 relative).
-
-    Wilson–Hilferty's normal approximation, then Newton steps on the regularised lower incomplete gamma
-    function (its series). Avoids importing scipy.stats, which alone costs ~1 s of a fresh process's start.
-    """
-    from statistics import NormalDist
-
-    half = 0.5 * dof
-    z = NormalDist().inv_cdf(probability)
-    cube = 1.0 - 2.0 / (9.0 * dof) + z * math.sqrt(2.0 / (9.0 * dof))
-    x = dof * cube**3 if cube > 0 else dof * 1e-3
-    for _ in range(100):  # Newton on log x (robust in the lower tail); a handful suffice from Wilson–Hilferty
-        t = 0.5 * x
-        term = total = 1.0 / half  # P(a, t) = t^a e^-t / Γ(a) · Σ t^n / (a (a+1) … (a+n))
-        n = 0
-        while term > 1e-17 * total:
-            n += 1
-            term *= t / (half + n)
-            total += term
-        log_prefactor = half * math.log(t) - t - math.lgamma(half)
-        cdf = math.exp(log_prefactor) * total
-        density_times_x = math.exp(log_prefactor)  # x · d/dx P(a, x/2) = t^a e^-t / Γ(a)
-        step = max(min((cdf - probability) / density_times_x, 1.0), -1.0)
-        x *= math.exp(-step)
-        if abs(step) < 1e-14:
-            break
-    return x
-
-
-def estimate_noise(points, *, rng: np.random.Generator, neighbours: int = 16, queries: int | None = None) -> NoiseEstimate:
-    """Noise level and spacing of a cloud from local PCA on ``queries`` random neighbourhoods.
-
-    Parameters
-    ----------
-    points : (s, 3) float, mm
-        The cloud (usually the detection sample), at least ``neighbours`` points.
-    rng : numpy.random.Generator
-        Chooses the query points (same seed → same estimate).
-    neighbours : int
-        Neighbourhood size k (small: little curvature inside, yet enough points for a plane).
-    queries : int or None
-        Neighbourhoods measured (a low quantile over them ignores edges, clutter and mixed pixels).
-        None: 5 % of the points, between 500 and 2000 (the 10 % quantile of 500 is good to a few %,
-        and the threshold it sets is checked against the detected surface's own residuals anyway).
-
-    Returns
-    -------
-    NoiseEstimate
-    """
-    from scipy.spatial import cKDTree
-
-    points = np.asarray(points, dtype=np.float64)
-    if points.shape[0] < neighbours:
-        raise ValueError(f"points: {points.shape[0]} points cannot give {neighbours}-point neighbourhoods")
-    if queries is None:
-        queries = int(np.clip(_NOISE_QUERIES_PER_POINT * points.shape[0], 500, 2000))
-    origin = points.mean(axis=0)  # precision: covariances of mm-sized patches far from the origin
-    centred = points - origin
-    chosen = rng.choice(points.shape[0], min(queries, points.shape[0]), replace=False)
-    distances, index = cKDTree(centred).query(centred[chosen], k=neighbours, workers=1)
-    patches = centred[index]
-    patches -= patches.mean(axis=1, keepdims=True)
-    smallest = np.linalg.eigvalsh(np.einsum("nki,nkj->nij", patches, patches))[:, 0]
-    return NoiseEstimate(sigma_mm=_noise_sigma(smallest, neighbours), spacing_mm=float(np.median(distances[:, 1])))
-
-
-def _noise_sigma(smallest_scatter, neighbours: int) -> float:
-    """Noise σ (mm) from the smallest scatter eigenvalues ``Σ d²`` (mm²) of k-point neighbourhoods.
-
-    The low quantile of the per-neighbourhood plane-fit σ over that of pure Gaussian noise (see
-    :class:`NoiseEstimate`).
-    """
-    dof = neighbours - 3
-    sigma = np.sqrt(np.maximum(smallest_scatter, 0.0) / dof)
-    gaussian_quantile = math.sqrt(_chi_square_quantile(_NOISE_QUANTILE, dof) / dof)
-    return float(np.quantile(sigma, _NOISE_QUANTILE) / gaussian_quantile)
-
-
-def noise_from_covariances(normals, covariances, neighbours: int = _NORMAL_NEIGHBOURS) -> NoiseEstimate:
-    """The :class:`NoiseEstimate` of the neighbourhoods that gave the normals, without another search.
-
-    Parameters
-    ----------
-    normals : (s, 3) float
-        Unit normals, the smallest-eigenvalue eigenvectors of ``covariances`` (either sign).
-    covariances : (s, 3, 3) float, mm²
-        Covariance (normalised by k) of each point's ``neighbours`` nearest points, itself included.
-    neighbours : int
-        k of those neighbourhoods.
-
-    Returns
-    -------
-    NoiseEstimate
-        ``sigma_mm`` as :func:`estimate_noise` over every neighbourhood (``nᵀCn·k`` is the smallest
-        scatter eigenvalue, so no eigen-solve is needed); ``spacing_mm`` the median nearest-neighbour
-        distance that a uniform (Poisson) sampling of the same density would have, from the in-plane
-        spread ``T = trace − nᵀCn`` of the neighbourhoods: the k nearest fill a disc of area k/ρ with
-        ``T = k / (2πρ)``, and the median nearest-neighbour distance is ``sqrt(ln 2 / (πρ))``. On a
-        regular grid it reads about half the grid pitch; it only sets a floor far below the noise.
-    """
-    normals = np.asarray(normals, dtype=np.float64)
-    covariances = np.asarray(covariances, dtype=np.float64)
-    smallest = np.einsum("ni,nij,nj->n", normals, covariances, normals)
-    in_plane = np.maximum(np.trace(covariances, axis1=1, axis2=2) - smallest, 0.0)
-    spacing = math.sqrt(2.0 * math.log(2.0) * float(np.median(in_plane)) / neighbours)
-    return NoiseEstimate(sigma_mm=_noise_sigma(neighbours * smallest, neighbours), spacing_mm=spacing)
 
 
 def detection_sample(points, normals, viewpoint, *, max_points: int, rng: np.random.Generator) -> OrientedSample:
@@ -313,14 +89,14 @@ def detection_sample(points, normals, viewpoint, *, max_points: int, rng: np.ran
         normals = None if normals is None else np.asarray(normals)[chosen]
     if normals is not None:
         return OrientedSample(points=points, normals=np.asarray(normals, dtype=np.float64))
-    normals, covariances = _normals_and_covariances(points, viewpoint)
+    normals, covariances = normals_and_covariances(points, viewpoint)
     return OrientedSample(points=points, normals=normals, noise=noise_from_covariances(normals, covariances))
 
 
 def remove_dominant_planes(
     sample: OrientedSample, *, threshold_mm: float, cos_angle_tolerance: float, rng: np.random.Generator,
     dominance: float = 0.2, max_planes: int = 3,
-) -> tuple[OrientedSample, int]:
+) -> OrientedSample:
     """Remove planes (fixture, table) holding more than ``dominance`` of the sample.
 
     One oriented point defines a plane candidate; the best of a batch (distance and normal agreement) is
@@ -329,12 +105,10 @@ def remove_dominant_planes(
 
     Returns
     -------
-    sample : OrientedSample
+    OrientedSample
         The sample without the planes' inliers.
-    planes_removed : int
     """
     points, normals = sample.points, sample.normals
-    removed = 0
     for _ in range(max_planes):
         if points.shape[0] < 100:
             break
@@ -364,8 +138,7 @@ def remove_dominant_planes(
         if np.count_nonzero(inliers) < dominance * points.shape[0]:
             break
         points, normals = points[~inliers], normals[~inliers]
-        removed += 1
-    return OrientedSample(points, normals), removed
+    return OrientedSample(points, normals)
 
 
 def pair_candidates(p1, n1, p2, n2, *, min_sin_angle: float = math.sin(math.radians(5.0))):
@@ -425,11 +198,10 @@ def scoring_dtype(threshold_mm: float, extent_mm: float):
 def thin_product(rows, columns, dtype=np.float64) -> np.ndarray:
     """``rows @ columns.T`` for thin factors, (m, d) and (k, d) with d ≤ 5 → (m, k) in ``dtype``.
 
-    float64 goes through einsum, which does not thread: BLAS's double-precision product with so short
-    an inner dimension is badly slow here (8 ms for 1000 × 3 × 256 on a busy 2-core machine, against
-    ~1 ms, its threads waiting on each other). The float32 product (when :func:`scoring_dtype` allows)
-    has no such trouble and is the fastest by far: 0.03 ms for 1000 × 5 × 256 with both cores busy,
-    against 1.7 ms for d outer products (numpy's OpenBLAS).
+    float64 goes through einsum, which does not thread: BLAS's double-precision product with so short an
+    inner dimension is slow, its threads waiting on each other. The float32 product (when
+    :func:`scoring_dtype` allows) has no such trouble and is the fastest (timings: docs/metrology.md,
+    "Speed notes").
     """
     if dtype == np.float64:
         return np.einsum("ij,kj->ik", rows, columns)
@@ -587,9 +359,8 @@ def detect_cylinder(
         raise ValueError(f"role: expected 'inner', 'outer' or None, got {role!r}")
     wanted_convex = None if role is None else ROLES[role]
     cos_tolerance = math.cos(math.radians(angle_tolerance_deg))
-    planes_removed = 0
     if remove_planes:
-        sample, planes_removed = remove_dominant_planes(
+        sample = remove_dominant_planes(
             sample, threshold_mm=threshold_mm, cos_angle_tolerance=cos_tolerance, rng=rng)
     n_sample = sample.points.shape[0]
     if n_sample < 50:
@@ -607,14 +378,57 @@ def detect_cylinder(
         radius_high = nominal_radius_mm + radius_tolerance_mm
     # Two scoring sets: every candidate is screened on a small one, the leaders rescored on a larger one.
     scoring = rng.choice(n_sample, min(_SCORING_POINTS, n_sample), replace=False)
-    scoring_points, scoring_normals = points[scoring], normals[scoring]
-    screening_points = scoring_points[:_SCREENING_POINTS]  # the choice is random: its head is a random subset
-    screening_normals = scoring_normals[:_SCREENING_POINTS]
-    n_scoring = screening_points.shape[0]
+    window = (radius_low, radius_high)
+    score = functools.partial(_role_scores, threshold_mm=threshold_mm, cos_tolerance=cos_tolerance,
+                              wanted_convex=wanted_convex, dtype=dtype)
+    leaders, best_right, best_wrong = _draw_leaders(
+        points, normals, scoring[:_SCREENING_POINTS], window, score, rng, confidence=confidence,
+        min_iterations=min_iterations, max_iterations=max_iterations)
+    n_screening = min(_SCREENING_POINTS, scoring.size)
+    if wanted_convex is not None and best_wrong > 2 * best_right and best_wrong >= 0.02 * n_screening:
+        found = "convex spigot" if not wanted_convex else "concave bore"
+        expected = "convex spigot" if wanted_convex else "concave bore"
+        raise InputError(f"{source}: looks like a {found}, not a {expected} — inner and outer swapped?")
 
+    polishing = np.sort(rng.choice(n_sample, min(_POLISHING_POINTS, n_sample), replace=False))
+    best, best_mask, best_radial = _best_polished(leaders, points, normals, scoring, polishing, window, score,
+                                                  threshold_mm, cos_tolerance, wanted_convex)
+    best_count = 0 if best_mask is None else int(np.count_nonzero(best_mask))
+    arc = angular_coverage_deg(angles_around_axis(points[best_mask], best)) if best is not None else 0.0
+    if best is None or best_count < max(20, 0.01 * n_sample) or arc < min_arc_deg:
+        raise _miss(sample, source, nominal_radius_mm, radius_tolerance_mm, threshold_mm, angle_tolerance_deg, rng,
+                    confidence=confidence, min_iterations=min_iterations, max_iterations=max_iterations,
+                    min_arc_deg=min_arc_deg)
+    votes_convex = int(np.count_nonzero(best_radial[best_mask] > 0))
+    votes_concave = best_count - votes_convex
+    # Trust the vote only when it is lopsided; a split vote means the normals were not oriented.
+    convex = True if votes_convex >= 0.8 * best_count else False if votes_concave >= 0.8 * best_count else None
+    return Detection(cylinder=Cylinder(best.point + origin, best.direction, best.radius), convex=convex)
+
+
+@dataclass(frozen=True)
+class _Leaders:
+    """The best candidates of the screening: centres (k, 3), directions (k, 3), radii (k,), mm."""
+
+    centres: np.ndarray
+    directions: np.ndarray
+    radii: np.ndarray
+
+
+def _draw_leaders(points, normals, screening, window, score, rng, *, confidence, min_iterations, max_iterations):
+    """(_Leaders or None, best score, best wrong-convexity score) of the candidate pairs drawn.
+
+    Pairs are drawn in batches and screened on ``points[screening]``; only the ``_LEADERS`` best are kept
+    (memory stays flat over thousands of batches). Drawing stops once a better candidate would have been
+    found with probability ``confidence`` (P(a pair from the best inlier set) = w², w its inlier ratio).
+    """
+    screening_points, screening_normals = points[screening], normals[screening]
+    n_screening = screening_points.shape[0]
+    radius_low, radius_high = window
     kept_centres, kept_directions, kept_radii, kept_scores = [], [], [], []
     best_right, best_wrong = 0, 0
     drawn, needed = 0, min_iterations
+    n_sample = points.shape[0]
     while drawn < min(needed, max_iterations):
         pairs = rng.integers(0, n_sample, size=(_BATCH, 2))
         drawn += _BATCH
@@ -628,68 +442,64 @@ def detect_cylinder(
                 needed = max_iterations
             continue
         centres, directions, radii = centres[valid], directions[valid], radii[valid]
-        scores, wrong = _role_scores(screening_points, screening_normals, centres, directions, radii,
-                                     threshold_mm, cos_tolerance, wanted_convex, dtype)
+        scores, wrong = score(screening_points, screening_normals, centres, directions, radii)
         best_right, best_wrong = max(best_right, int(scores.max())), max(best_wrong, int(wrong.max()))
         kept_centres.append(centres), kept_directions.append(directions)
         kept_radii.append(radii), kept_scores.append(scores)
-        # Keep only the leaders, so memory stays flat over thousands of batches.
         scores_all = np.concatenate(kept_scores)
         top = np.argsort(-scores_all, kind="stable")[:_LEADERS]
         kept_centres = [np.concatenate(kept_centres)[top]]
         kept_directions = [np.concatenate(kept_directions)[top]]
         kept_radii = [np.concatenate(kept_radii)[top]]
         kept_scores = [scores_all[top]]
-        # Adaptive stop: P(one pair drawn from the best inlier set) = w², w = best inlier ratio.
-        ratio = best_right / n_scoring
+        ratio = best_right / n_screening
         if ratio > 0:
             p_good = min(ratio * ratio, 1.0 - 1e-12)
             needed = max(min_iterations, int(math.ceil(math.log(1.0 - confidence) / math.log(1.0 - p_good))))
         else:
             needed = max_iterations
+    leaders = _Leaders(kept_centres[0], kept_directions[0], kept_radii[0]) if kept_scores else None
+    return leaders, best_right, best_wrong
 
-    if wanted_convex is not None and best_wrong > 2 * best_right and best_wrong >= 0.02 * n_scoring:
-        found = "convex spigot" if not wanted_convex else "concave bore"
-        expected = "convex spigot" if wanted_convex else "concave bore"
-        raise InputError(f"{source}: looks like a {found}, not a {expected} — inner and outer swapped?")
 
+def _best_polished(leaders, points, normals, scoring, polishing, window, score, threshold_mm, cos_tolerance,
+                   wanted_convex):
+    """(Cylinder or None, inlier mask, normals' radial components) of the best polished leader.
+
+    The leaders are rescored on the larger ``points[scoring]`` (the screening's ranking is noisy near the
+    top); the best ``_POLISHED_CANDIDATES`` are polished by least squares on ``points[polishing]`` and
+    counted on every point.
+    """
     best, best_count, best_mask, best_radial = None, 0, None, None
-    polishing = np.sort(rng.choice(n_sample, min(_POLISHING_POINTS, n_sample), replace=False))
-    if kept_scores:
-        # Rescore the leaders on the larger set: the screening's ranking is noisy near the top.
-        rescored, _ = _role_scores(scoring_points, scoring_normals, kept_centres[0], kept_directions[0],
-                                   kept_radii[0], threshold_mm, cos_tolerance, wanted_convex, dtype)
-        order = np.argsort(-rescored, kind="stable")[:_POLISHED_CANDIDATES]
-        for centre, direction, radius in zip(kept_centres[0][order], kept_directions[0][order],
-                                             kept_radii[0][order]):
-            polished = _polish(Cylinder(centre, direction, radius), points[polishing], normals[polishing],
-                               threshold_mm, cos_tolerance, wanted_convex)
-            if polished is None or not radius_low <= polished.radius <= radius_high:
-                continue
-            mask, normal_radial = _inliers_of(polished, points, normals, threshold_mm, cos_tolerance, wanted_convex)
-            count = int(np.count_nonzero(mask))
-            if count > best_count:
-                best, best_count, best_mask, best_radial = polished, count, mask, normal_radial
-    arc = angular_coverage_deg(angles_around_axis(points[best_mask], best)) if best is not None else 0.0
-    if best is None or best_count < max(20, 0.01 * n_sample) or arc < min_arc_deg:
-        if nominal_radius_mm is None:
-            raise InputError(f"{source}: no cylinder found")
-        # Say what is there instead: the best cylinder of any radius and convexity.
-        try:
-            anything = detect_cylinder(
-                sample, source=source, nominal_radius_mm=None, radius_tolerance_mm=radius_tolerance_mm,
-                role=None, threshold_mm=threshold_mm, angle_tolerance_deg=angle_tolerance_deg, rng=rng,
-                confidence=confidence, min_iterations=min_iterations, max_iterations=max_iterations,
-                min_arc_deg=min_arc_deg, remove_planes=False)
-            best_found = f"best found: {anything.cylinder.radius:.4g} mm" + _units_hint(
-                anything.cylinder.radius, nominal_radius_mm)
-        except InputError:
-            best_found = "none found at any radius"
-        raise InputError(f"{source}: no cylinder near the nominal radius {nominal_radius_mm:g} mm ({best_found})")
-    votes_convex = int(np.count_nonzero(best_radial[best_mask] > 0))
-    votes_concave = best_count - votes_convex
-    # Trust the vote only when it is lopsided; a split vote means the normals were not oriented.
-    convex = True if votes_convex >= 0.8 * best_count else False if votes_concave >= 0.8 * best_count else None
-    cylinder = Cylinder(best.point + origin, best.direction, best.radius)
-    return Detection(cylinder=cylinder, inliers=best_count, sample_size=n_sample, convex=convex,
-                     arc_deg=arc, iterations=drawn, planes_removed=planes_removed)
+    if leaders is None:
+        return best, best_mask, best_radial
+    rescored, _ = score(points[scoring], normals[scoring], leaders.centres, leaders.directions, leaders.radii)
+    order = np.argsort(-rescored, kind="stable")[:_POLISHED_CANDIDATES]
+    for centre, direction, radius in zip(leaders.centres[order], leaders.directions[order], leaders.radii[order]):
+        polished = _polish(Cylinder(centre, direction, radius), points[polishing], normals[polishing],
+                           threshold_mm, cos_tolerance, wanted_convex)
+        if polished is None or not window[0] <= polished.radius <= window[1]:
+            continue
+        mask, normal_radial = _inliers_of(polished, points, normals, threshold_mm, cos_tolerance, wanted_convex)
+        count = int(np.count_nonzero(mask))
+        if count > best_count:
+            best, best_count, best_mask, best_radial = polished, count, mask, normal_radial
+    return best, best_mask, best_radial
+
+
+def _miss(sample, source, nominal_radius_mm, radius_tolerance_mm, threshold_mm, angle_tolerance_deg, rng,
+          **search) -> InputError:
+    """The error for a search that found nothing in its window, saying what is there instead: the best
+    cylinder of any radius and convexity (and a --units hint when that is the nominal one in m or in)."""
+    if nominal_radius_mm is None:
+        return InputError(f"{source}: no cylinder found")
+    try:
+        anything = detect_cylinder(
+            sample, source=source, nominal_radius_mm=None, radius_tolerance_mm=radius_tolerance_mm, role=None,
+            threshold_mm=threshold_mm, angle_tolerance_deg=angle_tolerance_deg, rng=rng, remove_planes=False,
+            **search)
+        best_found = f"best found: {anything.cylinder.radius:.4g} mm" + _units_hint(
+            anything.cylinder.radius, nominal_radius_mm)
+    except InputError:
+        best_found = "none found at any radius"
+    return InputError(f"{source}: no cylinder near the nominal radius {nominal_radius_mm:g} mm ({best_found})")

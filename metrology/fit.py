@@ -14,17 +14,22 @@ from dataclasses import dataclass
 import numpy as np
 
 from .datum import BRIDGED_GAP_TO_RADIUS, dense_axial_run
-from .detect import ROLES, detect_cylinder, detection_sample, estimate_noise, voxel_downsample
+from .detect import ROLES, detect_cylinder, detection_sample
+from .noise import estimate_noise
 from .geometry import Cylinder, angles_around_axis, angular_coverage_deg, canonical_direction
 from .io import Cloud, InputError
 from .quality import assess_fit
-from .refine import find_coaxial_steps, robust_sigma, trimmed_fit
+from .refine import robust_sigma, trimmed_fit
+from .steps import find_coaxial_steps
 
 MIN_POINTS = 50  # fewer points than this cannot give a trustworthy 5-parameter fit
 _BAND_THRESHOLDS = 4.0  # refinement looks at points within this many detection thresholds
 _NOISE_TO_THRESHOLD = 4.0  # automatic inlier threshold = this many local noise σ (keeps 99.99 % of a Gaussian)
 _THRESHOLD_ROUNDS = 3  # most re-detections while the automatic threshold settles
 _SEED_FIT_POINTS = 60000  # the fit that only seeds the search for coaxial steps runs on about this many
+#: Detection works on a seeded random selection of at most this many points (normals, noise, RANSAC, the
+#: search for steps); refinement always uses every point. Fewer lose a stepped part's short coaxial steps.
+MAX_DETECTION_POINTS = 30000
 
 
 @dataclass(frozen=True)
@@ -58,9 +63,9 @@ class CylinderFit:
     cylinder : Cylinder
         Axis point (at the axial middle of the inliers), unit direction, radius of the nominal step (mm).
     n_points : int
-        Points the fit saw (the cloud's points, or its voxels when ``voxel_mm`` was given).
+        Points of the cloud the fit was given.
     inlier_mask : (n_points,) bool
-        Inliers of every step; False for dropped (non-finite, outlier-removed) points.
+        Inliers of every step; False for dropped (non-finite) points.
     residuals : (m,) float, mm
         Signed residual of each inlier to its own step, in the order of ``inlier_mask``'s True entries.
     rms_residual_mm, form_error_mm : float, mm
@@ -134,15 +139,6 @@ def _unpack(cloud_or_points):
     return points, None, None, "points", hashlib.sha256(np.ascontiguousarray(points).tobytes()).hexdigest()
 
 
-def _statistical_inliers(points) -> np.ndarray:
-    """Indices of the points kept by open3d's statistical outlier removal (20 neighbours, 2 σ)."""
-    import open3d as o3d
-
-    cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(np.ascontiguousarray(points)))
-    _, kept = cloud.remove_statistical_outlier(nb_neighbors=20, std_ratio=2.0)
-    return np.sort(np.asarray(kept, dtype=np.int64))
-
-
 def fit_cylinder(cloud_or_points, *, nominal_radius_mm: float | None = None, radius_tolerance_mm: float = 1.0,
                  **options) -> CylinderFit:
     """Fit the cylinder of one scanned part (SPEC §3), then pass it through the quality gate.
@@ -169,9 +165,6 @@ def fit_cylinder_unchecked(
     role: str | None = None,
     radius_tolerance_mm: float = 1.0,
     seed: int = 0,
-    voxel_mm: float | None = None,
-    outlier_removal: bool = False,
-    max_points_detect: int = 30000,
     inlier_threshold_mm: float | None = None,
     angle_tolerance_deg: float = 20.0,
     k_sigma: float = 3.0,
@@ -187,25 +180,18 @@ def fit_cylinder_unchecked(
     nominal_radius_mm : float or None, mm
         Expected radius of the nominal (first) step; None: the cylinder with most inliers.
     role : {"inner", "outer"} or None
-        "inner": convex spigot, "outer": concave bore; a contradiction is an error.
+        "inner": convex spigot, "outer": concave bore. With oriented normals (from the file, or a
+        viewpoint) only points of that convexity count and a contradiction is an error; without, the role
+        acts through the radius window alone.
     radius_tolerance_mm : float, mm
         Half-width of the radius window around the nominal.
     seed : int
         Seed of every random choice (same input + seed → identical result).
-    voxel_mm : float or None, mm
-        Voxel-downsample the whole cloud first (the fit then sees voxel centroids).
-    outlier_removal : bool
-        Statistical outlier removal before fitting.
-    max_points_detect : int
-        Detection works on a seeded random selection of at most this many points (normals, noise, RANSAC,
-        the search for steps); refinement always uses every point. Fewer (8000) would cut the fixed
-        cost at 10k points but lose the short coaxial steps of a stepped part (test_regression).
     inlier_threshold_mm : float or None, mm
         RANSAC inlier distance; also the starting trimming band (then k·σ takes over). None: measured on
-        the cloud, ``4 σ_local`` (from the neighbourhoods of the estimated normals,
-        :func:`metrology.detect.noise_from_covariances`, or :func:`metrology.detect.estimate_noise` when the
-        cloud has normals), so a 20 µm metrology scan and a
-        millimetre-noise stereo scan both work without tuning; an explicit value wins.
+        the cloud, ``4 σ_local`` (:func:`metrology.noise.noise_from_covariances`, or
+        :func:`metrology.noise.estimate_noise` when the cloud has normals), so a 20 µm metrology scan and
+        a millimetre-noise stereo scan both work without tuning; an explicit value wins.
     angle_tolerance_deg : float, degrees
         RANSAC normal agreement.
     k_sigma : float
@@ -225,120 +211,137 @@ def fit_cylinder_unchecked(
         One line starting with the source: too few points, no cylinder near the nominal radius, or the
         role's convexity contradicted.
     """
-    points, normals, viewpoint, source, sha256 = _unpack(cloud_or_points)
+    _check_options(role, nominal_radius_mm, radius_tolerance_mm=radius_tolerance_mm,
+                   inlier_threshold_mm=inlier_threshold_mm, k_sigma=k_sigma, angle_tolerance_deg=angle_tolerance_deg)
+    work = _working_cloud(cloud_or_points)
+    # Convexity needs oriented normals: normals from the file, or a viewpoint to turn estimated ones
+    # toward. Without either (merged views, a part frame with the origin inside the part) estimated
+    # normals face an arbitrary side, so no convexity vote is taken (SPEC §3).
+    oriented = work.normals is not None or work.viewpoint is not None
+    rng = np.random.default_rng(seed)
+    sample = detection_sample(work.points, work.normals, work.viewpoint, max_points=MAX_DETECTION_POINTS, rng=rng)
+    noise = sample.noise if sample.noise is not None else estimate_noise(sample.points, rng=rng)
+    cos_tolerance = math.cos(math.radians(angle_tolerance_deg))
+
+    def detect(threshold_mm):
+        return detect_cylinder(
+            sample, source=work.source, nominal_radius_mm=nominal_radius_mm, radius_tolerance_mm=radius_tolerance_mm,
+            role=role if oriented else None, threshold_mm=threshold_mm, angle_tolerance_deg=angle_tolerance_deg,
+            rng=rng, remove_planes=remove_planes,
+        )
+
+    if inlier_threshold_mm is None:
+        detection, inlier_threshold_mm = _detect_at_measured_threshold(detect, sample, noise, cos_tolerance)
+    else:
+        detection = detect(inlier_threshold_mm)
+    convex = detection.convex if oriented else None
+    start = Cylinder(detection.cylinder.point, canonical_direction(detection.cylinder.direction),
+                     detection.cylinder.radius)
+    try:
+        result, candidate_index = _refine(work, sample, start, convex, inlier_threshold_mm, cos_tolerance,
+                                          angle_tolerance_deg, k_sigma, fit_steps)
+    except ValueError as error:
+        raise InputError(f"{work.source}: least-squares refinement failed ({error})") from None
+    return _report(result, work, candidate_index, convex, noise.sigma_mm)
+
+
+@dataclass(frozen=True)
+class _WorkCloud:
+    """The points a fit works on: finite, centred on ``centre`` (a part 1e6 mm from the origin would lose
+    digits in every product of the fit: neighbourhood covariances, expanded distances).
+
+    points : (w, 3) float, mm, relative to ``centre``; normals : (w, 3) or None; viewpoint : (3,) or None,
+    relative to ``centre``; kept : (w,) int, their indices in the given cloud of ``n_points``.
+    """
+
+    points: np.ndarray
+    normals: np.ndarray | None
+    viewpoint: np.ndarray | None
+    kept: np.ndarray
+    n_points: int
+    centre: np.ndarray
+    source: str
+    sha256: str
+
+
+def _check_options(role, nominal_radius_mm, **positive) -> None:
+    """InputError unless ``role`` is known and every option that must be a positive number is one."""
     if role is not None and role not in ROLES:
         raise InputError(f"role: expected 'inner', 'outer' or None, got {role!r}")
-    for name, value in (("radius_tolerance_mm", radius_tolerance_mm), ("inlier_threshold_mm", inlier_threshold_mm),
-                        ("k_sigma", k_sigma), ("angle_tolerance_deg", angle_tolerance_deg)):
-        if name == "inlier_threshold_mm" and value is None:
+    for name, value in positive.items():
+        if value is None and name == "inlier_threshold_mm":
             continue
         if not (isinstance(value, (int, float, np.integer, np.floating)) and np.isfinite(value) and value > 0):
             raise InputError(f"{name}: expected a positive number, got {value!r}")
     if nominal_radius_mm is not None and not (np.isfinite(nominal_radius_mm) and nominal_radius_mm > 0):
         raise InputError(f"nominal_radius_mm: expected a positive radius, got {nominal_radius_mm!r}")
-    if voxel_mm is not None and not (np.isfinite(voxel_mm) and voxel_mm > 0):
-        raise InputError(f"voxel_mm: expected a positive size, got {voxel_mm!r}")
-    if not (isinstance(max_points_detect, (int, np.integer)) and max_points_detect >= 1000):
-        raise InputError(f"max_points_detect: expected an integer >= 1000, got {max_points_detect!r}")
 
-    # --- clean: the mask the user gets back indexes the given points (or the voxels) ---------------
+
+def _working_cloud(cloud_or_points) -> _WorkCloud:
+    """The finite points (and normals) of the input, centred; InputError when fewer than ``MIN_POINTS``."""
+    points, normals, viewpoint, source, sha256 = _unpack(cloud_or_points)
     finite = np.all(np.isfinite(points), axis=1)
     if normals is not None:
         finite &= np.all(np.isfinite(normals), axis=1)
     kept = np.flatnonzero(finite)
-    n_points = points.shape[0]
-    if outlier_removal and kept.size >= MIN_POINTS:
-        kept = kept[_statistical_inliers(points[kept])]
-    work_points = points[kept]
-    work_normals = None if normals is None else normals[kept]
-    if voxel_mm is not None and kept.size:
-        work_points, work_normals = voxel_downsample(work_points, voxel_mm, work_normals)
-        kept = np.arange(work_points.shape[0])
-        n_points = work_points.shape[0]
-    if work_points.shape[0] < MIN_POINTS:
-        raise InputError(f"{source}: only {work_points.shape[0]} usable points, a cylinder fit needs {MIN_POINTS}")
-    # Centre the coordinates: a part 1e6 mm from the origin would lose digits in every product below
-    # (neighbourhood covariances, expanded distances); the axis point is moved back in _report.
-    centre = work_points.mean(axis=0)
-    work_points = work_points - centre
-    if viewpoint is not None:
-        viewpoint = np.asarray(viewpoint, dtype=np.float64) - centre
+    if kept.size < MIN_POINTS:
+        raise InputError(f"{source}: only {kept.size} usable points, a cylinder fit needs {MIN_POINTS}")
+    centre = points[kept].mean(axis=0)
+    return _WorkCloud(
+        points=points[kept] - centre, normals=None if normals is None else normals[kept],
+        viewpoint=None if viewpoint is None else np.asarray(viewpoint, dtype=np.float64) - centre,
+        kept=kept, n_points=points.shape[0], centre=centre, source=source, sha256=sha256,
+    )
 
-    # --- detect ------------------------------------------------------------------------------------
-    # Convexity needs oriented normals: normals from the file, or a viewpoint to turn estimated ones
-    # toward. Without either (merged views, a part frame with the origin inside the part) estimated
-    # normals face an arbitrary side, so no convexity vote is taken and the role acts only through
-    # the radius window (SPEC §3).
-    oriented = work_normals is not None or viewpoint is not None
-    convexity_role = role if oriented else None
-    rng = np.random.default_rng(seed)
-    sample = detection_sample(work_points, work_normals, viewpoint, max_points=max_points_detect, rng=rng)
-    cos_tolerance = math.cos(math.radians(angle_tolerance_deg))
 
-    def detect(threshold_mm):
-        return detect_cylinder(
-            sample, source=source, nominal_radius_mm=nominal_radius_mm, radius_tolerance_mm=radius_tolerance_mm,
-            role=convexity_role, threshold_mm=threshold_mm, angle_tolerance_deg=angle_tolerance_deg, rng=rng,
-            remove_planes=remove_planes,
-        )
+def _detect_at_measured_threshold(detect, sample, noise, cos_tolerance):
+    """(Detection, threshold mm) with the inlier threshold measured on the cloud, not assumed.
 
-    noise = sample.noise if sample.noise is not None else estimate_noise(sample.points, rng=rng)
-    if inlier_threshold_mm is not None:
-        detection = detect(inlier_threshold_mm)
-    else:
-        # Local noise is a good first guess on dense scans, but clutter in a sparse cloud inflates it
-        # (a stray point in a neighbourhood); the spread of the detected cylinder's own residuals then
-        # tells the real noise, and detection reruns at that scale until the two agree within 2×.
-        inlier_threshold_mm = _automatic_threshold(noise)
-        detection = detect(inlier_threshold_mm)
-        for _ in range(_THRESHOLD_ROUNDS):
-            measured = _NOISE_TO_THRESHOLD * _sample_residual_sigma(detection.cylinder, sample, inlier_threshold_mm,
-                                                                    cos_tolerance)
-            if not measured < 0.5 * inlier_threshold_mm:
-                break
-            inlier_threshold_mm = measured
-            detection = detect(inlier_threshold_mm)
-    convex = detection.convex if oriented else None
-    start = Cylinder(detection.cylinder.point, canonical_direction(detection.cylinder.direction),
-                     detection.cylinder.radius)
+    Local noise is a good first guess on dense scans, but clutter in a sparse cloud inflates it (a stray
+    point in a neighbourhood); the spread of the detected cylinder's own residuals then tells the real
+    noise, and detection reruns at that scale until the two agree within 2×.
+    """
+    threshold_mm = _automatic_threshold(noise)
+    detection = detect(threshold_mm)
+    for _ in range(_THRESHOLD_ROUNDS):
+        measured = _NOISE_TO_THRESHOLD * _sample_residual_sigma(detection.cylinder, sample, threshold_mm,
+                                                                cos_tolerance)
+        if not measured < 0.5 * threshold_mm:
+            break
+        threshold_mm = measured
+        detection = detect(threshold_mm)
+    return detection, threshold_mm
 
-    # --- refine: trimmed least squares on the points near the cylinder, then coaxial steps ----------
-    band = _BAND_THRESHOLDS * inlier_threshold_mm
-    near = np.flatnonzero(np.abs(start.radial_residuals(work_points)) < band)
-    if work_normals is not None:
+
+def _refine(work: _WorkCloud, sample, start: Cylinder, convex, threshold_mm, cos_tolerance, angle_tolerance_deg,
+            k_sigma, fit_steps):
+    """(TrimmedFit, candidate indices into ``work.points``): trimmed least squares near the detected
+    cylinder, jointly with the coaxial steps found beside it when ``fit_steps``."""
+    band = _BAND_THRESHOLDS * threshold_mm
+    near = np.flatnonzero(np.abs(start.radial_residuals(work.points)) < band)
+    if work.normals is not None:
         # With a normal for every point, edge points of chamfers and shoulders (within k·σ of the radius
         # but tilted) are dropped before trimming: at a partial arc's end they would tilt the axis.
-        near = near[_normals_radial(work_points[near], work_normals[near], start, cos_tolerance)]
+        near = near[_normals_radial(work.points[near], work.normals[near], start, cos_tolerance)]
     if near.size < MIN_POINTS:
-        raise InputError(f"{source}: only {near.size} points near the detected cylinder, need {MIN_POINTS}")
-    main = None
-    warm_start_points, main_threshold_mm = _SEED_FIT_POINTS, inlier_threshold_mm
-    try:
-        if fit_steps:
-            # This fit only seeds the search for steps (on the detection sample), so an evenly strided
-            # share of the band gives its axis well enough; every point is fitted once, at the end.
-            stride = max(1, near.size // _SEED_FIT_POINTS)
-            seed_fit = trimmed_fit(work_points[near[::stride]], start, initial_threshold_mm=inlier_threshold_mm,
-                                   k_sigma=k_sigma)
-            joint = _fit_with_steps(work_points, work_normals, sample, seed_fit, convex,
-                                    inlier_threshold_mm, angle_tolerance_deg, k_sigma)
-            if joint is not None:
-                result, candidate_index = joint
-                return _report(result, work_points, candidate_index, kept, n_points, source, sha256, convex,
-                               noise.sigma_mm, centre)
-            if stride == 1:
-                main = seed_fit  # it already saw every point
-            else:
-                # The seed fit is exactly the warm start trimmed_fit would compute (a strided share of
-                # the band, converged): start from it instead of computing it a second time.
-                start = seed_fit.solution.cylinder()
-                warm_start_points, main_threshold_mm = None, k_sigma * seed_fit.sigma_robust
-        if main is None:
-            main = trimmed_fit(work_points[near], start, initial_threshold_mm=main_threshold_mm, k_sigma=k_sigma,
-                               warm_start_points=warm_start_points)
-    except ValueError as error:
-        raise InputError(f"{source}: least-squares refinement failed ({error})") from None
-    return _report(main, work_points, near, kept, n_points, source, sha256, convex, noise.sigma_mm, centre)
+        raise InputError(f"{work.source}: only {near.size} points near the detected cylinder, need {MIN_POINTS}")
+    if not fit_steps:
+        return trimmed_fit(work.points[near], start, initial_threshold_mm=threshold_mm, k_sigma=k_sigma), near
+    # This fit only seeds the search for steps (on the detection sample), so an evenly strided share of
+    # the band gives its axis well enough; every point is fitted once, at the end.
+    stride = max(1, near.size // _SEED_FIT_POINTS)
+    seed_fit = trimmed_fit(work.points[near[::stride]], start, initial_threshold_mm=threshold_mm, k_sigma=k_sigma)
+    joint = _fit_with_steps(work.points, work.normals, sample, seed_fit, convex, threshold_mm,
+                            angle_tolerance_deg, k_sigma)
+    if joint is not None:
+        return joint
+    if stride == 1:
+        return seed_fit, near  # it already saw every point
+    # The seed fit is exactly the warm start trimmed_fit would compute (a strided share of the band,
+    # converged): start from it instead of computing it a second time.
+    return trimmed_fit(work.points[near], seed_fit.solution.cylinder(),
+                       initial_threshold_mm=k_sigma * seed_fit.sigma_robust, k_sigma=k_sigma,
+                       warm_start_points=None), near
 
 
 def _normals_radial(points, normals, cylinder: Cylinder, cos_tolerance: float) -> np.ndarray:
@@ -418,12 +421,13 @@ def _fit_with_steps(points, normals, sample, main, convex, threshold_mm, angle_t
     return None
 
 
-def _report(result, points, candidate_index, kept, n_points, source, sha256, convex, noise_mm, centre) -> CylinderFit:
-    """Assemble the CylinderFit from a trimmed (joint) fit on points centred at ``centre`` (3,), mm."""
+def _report(result, work: _WorkCloud, candidate_index, convex, noise_mm) -> CylinderFit:
+    """Assemble the CylinderFit of a trimmed (joint) fit on ``work.points[candidate_index]``."""
     solution = result.solution
     cylinder = solution.cylinder(0)
-    inlier_points_index = kept[candidate_index[result.inlier_index]]
-    mask = np.zeros(n_points, dtype=bool)
+    points, centre = work.points, work.centre
+    inlier_points_index = work.kept[candidate_index[result.inlier_index]]
+    mask = np.zeros(work.n_points, dtype=bool)
     mask[inlier_points_index] = True
     # kept, candidate_index and inlier_index all ascend, so the residuals already follow the mask's order.
     residuals = solution.residuals
@@ -442,7 +446,7 @@ def _report(result, points, candidate_index, kept, n_points, source, sha256, con
         ))
     return CylinderFit(
         cylinder=Cylinder(cylinder.point + centre, cylinder.direction, cylinder.radius),
-        n_points=int(n_points),
+        n_points=int(work.n_points),
         inlier_mask=mask,
         residuals=residuals,
         rms_residual_mm=float(math.sqrt(np.mean(residuals**2))),
@@ -455,8 +459,8 @@ def _report(result, points, candidate_index, kept, n_points, source, sha256, con
         sigma_position_mm=float(math.sqrt(0.5 * (covariance[0, 0] + covariance[1, 1]))),
         sigma_radius_mm=steps[0].sigma_radius_mm,
         steps=tuple(steps),
-        source=source,
-        sha256=sha256,
+        source=work.source,
+        sha256=work.sha256,
         convex=convex,
         noise_sigma_mm=float(noise_mm),
         inlier_axial_mm=axial,

@@ -71,9 +71,9 @@ def measurement_uncertainty(path=None):
     Raises
     ------
     InputError
-        The file is missing or invalid (:func:`metrology.pose.read_pose`).
+        The file is missing or invalid (:func:`metrology.pose_file.read_pose`).
     """
-    from metrology.pose import read_pose
+    from metrology.pose_file import read_pose
     from planner.verdict import PoseUncertainty
 
     record = read_pose(default_measurement_pose() if path is None else path)

@@ -14,7 +14,7 @@ from typing import TYPE_CHECKING, Any, Mapping, Sequence
 import numpy as np
 
 from metrology.files import InputError
-from metrology.pose import check_pose_values
+from metrology.pose_file import check_pose_values
 from planner.env import ACTIONS, STAGES, lateral_mm, depth_mm, deviation_mm, stage_code, step_rule, tilt_term_mm
 from planner.profile import DeviceProfile
 

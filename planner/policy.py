@@ -610,7 +610,7 @@ def plan(d_a_mm: float, theta_deg: float, direction_deg: float = 0.0, *, profile
     InputError
         Invalid pose values (named by field), or a policy trained for another profile.
     """
-    from metrology.pose import check_pose_values
+    from metrology.pose_file import check_pose_values
     from planner.baselines import DirectPlanner, plan_path
     from planner.check import check_path, require_feasible
     from planner.damage import DamageModel

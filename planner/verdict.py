@@ -155,7 +155,7 @@ def uncertainty_of_pose(record) -> tuple[PoseUncertainty, str | None]:
 
     Parameters
     ----------
-    record : metrology.pose.PoseRecord
+    record : metrology.pose_file.PoseRecord
 
     Returns
     -------

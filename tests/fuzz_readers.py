@@ -33,7 +33,7 @@ from metrology.io import MAX_COORDINATE_MM, MIN_POINTS, Cloud, InputError, read_
 REPO = Path(__file__).resolve().parents[1]
 
 #: The pose.json reader under test, as (module, function). Retarget the harness here.
-POSE_READER = ("metrology.pose", "read_pose")
+POSE_READER = ("metrology.pose_file", "read_pose")
 
 #: Points sampled from each mesh: enough for a valid cloud, few enough to keep examples fast.
 FUZZ_MESH_POINTS = 2000

@@ -381,7 +381,7 @@ def test_few_iterations_per_trimming_round_reach_the_same_fit():
 def test_chi_square_quantile_matches_scipy():
     from scipy.stats import chi2
 
-    from metrology.detect import _chi_square_quantile
+    from metrology.noise import _chi_square_quantile
 
     for dof in (1, 3, 13, 40):
         for probability in (0.01, 0.1, 0.5, 0.95):
@@ -402,7 +402,8 @@ def _partial_arc_cloud(n_points, seed, arc_deg=120.0, noise_mm=0.02):
 
 def test_float32_scoring_counts_like_float64():
     """The float32 candidate scores (the speed path) agree with float64 to a point or two per candidate."""
-    from metrology.detect import estimate_normals, pair_candidates, score_candidates, scoring_dtype
+    from metrology.detect import pair_candidates, score_candidates, scoring_dtype
+    from metrology.noise import estimate_normals
 
     _, points = _partial_arc_cloud(4000, seed=3, arc_deg=200.0)
     points = points - points.mean(axis=0)

@@ -270,7 +270,7 @@ def test_a_large_sigma_in_pose_json_is_not_ignored_for_a_zero_covariance(tmp_pat
 
 
 def test_an_understated_covariance_is_scaled_up_to_the_files_sigma(tmp_path):
-    from metrology.pose import read_pose
+    from metrology.pose_file import read_pose
     from planner.verdict import uncertainty_of_pose
 
     document = pose_document(sigma_offset_mm=0.001)
