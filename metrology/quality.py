@@ -43,7 +43,7 @@ PROFILE_RMS_FACTOR_REFUSE = 2.0
 PROFILE_RMS_FACTOR_WARN = 1.2
 PROFILE_CHANGE_TO_NOISE = 5.0
 _PROFILE_BAND_TO_RADIUS = 0.02  # the cone is fitted to points within 2 % of the radius (or 10 σ) of the cylinder
-_PROFILE_POINTS = 50_000  # an evenly strided share of the band beyond this many
+_PROFILE_POINTS = 5_000  # an evenly strided share of the band beyond this many: a ratio of RMS needs no more
 #: A quadratic trend of the residuals along the axis (a barrel, a bent part) of this many noise σ,
 #: significant at this many standard errors, is reported as a warning.
 TREND_TO_NOISE_WARN = 2.0
