@@ -296,7 +296,7 @@ def read_pose(path) -> PoseRecord:
         raise _FieldError(where, "mating_plane.normal", f"must be a unit vector, has length {np.linalg.norm(normal):.9g}")
     sigma_axial = check_pose_values({"sigma_axial_mm": fields.number(plane, "mating_plane.sigma_axial_mm") * mm},
                                     where=where)["sigma_axial_mm"]
-    _check_pose_consistency(pose, offset, tilt, where)
+    _check_pose_consistency(pose, offset, tilt, where, tolerance_mm=POSE_LENGTH_TOLERANCE_MM * mm)
     return PoseRecord(
         source=where, sha256=hashlib.sha256(raw).hexdigest(), **pose,
         offset_mm=(float(offset[0]), float(offset[1])), tilt=(float(tilt[0]), float(tilt[1])),
@@ -384,22 +384,27 @@ def _short(value) -> str:
     return text if len(text) <= 60 else text[:57] + "..."
 
 
-def _check_pose_consistency(pose: dict, offset: np.ndarray, tilt: np.ndarray, where: str) -> None:
-    """Refuse a pose whose fields disagree with one another (an edited or corrupted file)."""
+def _check_pose_consistency(pose: dict, offset: np.ndarray, tilt: np.ndarray, where: str, *,
+                            tolerance_mm: float) -> None:
+    """Refuse a pose whose fields disagree with one another (an edited or corrupted file).
+
+    ``tolerance_mm`` is the rounding slack of the file's own length unit, in mm (6 decimals of a metre
+    are 1000× coarser than 6 decimals of a millimetre).
+    """
     sin_theta = math.sin(math.radians(pose["theta_deg"]))
     expected_d_b = pose["d_a_mm"] + pose["lever_mm"] * sin_theta
-    if abs(pose["d_b_mm"] - expected_d_b) > POSE_LENGTH_TOLERANCE_MM:
+    if abs(pose["d_b_mm"] - expected_d_b) > tolerance_mm:
         raise _FieldError(where, "d_b_mm", f"{pose['d_b_mm']} mm disagrees with d_a + lever·sin θ = "
                                            f"{expected_d_b:.6f} mm")
     offset_norm = float(np.linalg.norm(offset))
-    if abs(offset_norm - pose["d_a_mm"]) > POSE_LENGTH_TOLERANCE_MM:
+    if abs(offset_norm - pose["d_a_mm"]) > tolerance_mm:
         raise _FieldError(where, "offset_mm", f"has length {offset_norm:.6f} mm, but d_a_mm is {pose['d_a_mm']} mm")
     tilt_norm = float(np.linalg.norm(tilt))
     if abs(tilt_norm - sin_theta) > POSE_SIN_TOLERANCE:
         raise _FieldError(where, "tilt", f"has length {tilt_norm:.9f}, but sin θ is {sin_theta:.9f}")
     if offset_norm > 0.0:
         # The direction of a short offset is uncertain in its rounding: allow what 3e-6 mm turns it by.
-        allowed_deg = max(1e-3, math.degrees(POSE_LENGTH_TOLERANCE_MM / offset_norm))
+        allowed_deg = max(1e-3, math.degrees(tolerance_mm / offset_norm))
         actual = math.degrees(math.atan2(offset[1], offset[0])) % 360.0
         turn = abs((pose["direction_deg"] - actual + 180.0) % 360.0 - 180.0)
         if turn > allowed_deg:

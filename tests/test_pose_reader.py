@@ -258,3 +258,29 @@ def test_random_bytes_in_a_pose_file_are_refused_cleanly(tmp_path, noise, positi
     for content in (noise, valid[:position] + noise + valid[position + len(noise):]):
         path.write_bytes(content)
         _accepted_or_refused(path)
+
+
+def test_a_pose_written_in_metres_reads_back_as_the_same_pose_in_mm(tmp_path):
+    """The committed pose with every length divided by 1000 and units "m": 6 decimals of a metre are
+    coarser than 6 of a millimetre, so the consistency checks must allow the file's own rounding."""
+    from conftest import REPO
+
+    document = json.loads((REPO / "samples" / "pose.json").read_text())
+    metres = json.loads(json.dumps(document))
+    for key in ("d_a_mm", "d_b_mm", "lever_mm"):
+        metres[key] = round(document[key] / 1000.0, 9)
+    metres["offset_mm"] = [round(value / 1000.0, 9) for value in document["offset_mm"]]
+    for key in ("d_a_mm", "d_b_mm"):
+        metres["sigma"][key] = document["sigma"][key] / 1000.0
+    metres["mating_plane"]["point_mm"] = [value / 1000.0 for value in document["mating_plane"]["point_mm"]]
+    metres["mating_plane"]["sigma_axial_mm"] = document["mating_plane"]["sigma_axial_mm"] / 1000.0
+    metres["covariance"] = [[value / (1000.0 if i < 2 else 1.0) / (1000.0 if j < 2 else 1.0)
+                             for j, value in enumerate(row)] for i, row in enumerate(document["covariance"])]
+    metres["units"] = {"length": "m", "angle": "deg"}
+    (tmp_path / "mm.json").write_text(json.dumps(document))
+    (tmp_path / "m.json").write_text(json.dumps(metres))
+    in_mm, in_m = read_pose(tmp_path / "mm.json"), read_pose(tmp_path / "m.json")
+    assert in_m.d_a_mm == pytest.approx(in_mm.d_a_mm, abs=1e-9)
+    assert in_m.d_b_mm == pytest.approx(in_mm.d_b_mm, abs=1e-9)
+    assert in_m.lever_mm == pytest.approx(40.0) and in_m.theta_deg == in_mm.theta_deg
+    np.testing.assert_allclose(in_m.covariance, in_mm.covariance, rtol=1e-9, atol=1e-18)
