@@ -28,7 +28,7 @@ from typing import Sequence
 import numpy as np
 
 from metrology.files import InputError, atomic_write_text
-from metrology.pose import read_pose
+from metrology.pose_file import read_pose
 from planner.baselines import DirectPlanner, OraclePlanner, plan_path
 from planner.check import check_path
 from planner.damage import DamageModel
@@ -84,7 +84,7 @@ def measurement_uncertainty(path=None):
     Raises
     ------
     InputError
-        The file is missing or invalid (:func:`metrology.pose.read_pose`).
+        The file is missing or invalid (:func:`metrology.pose_file.read_pose`).
     """
     record = read_pose(default_measurement_pose() if path is None else path)
     return PoseUncertainty.from_pose_covariance(record.covariance, record.direction_deg, record.tilt,

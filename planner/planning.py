@@ -16,7 +16,7 @@ from typing import Iterator
 import numpy as np
 
 from metrology.files import InputError
-from metrology.pose import check_pose_values
+from metrology.pose_file import check_pose_values
 from planner.baselines import DirectPlanner, plan_path
 from planner.check import NO_SAFE_PATH_FOUND, SCAN_TOO_UNCERTAIN, PathCheck, check_path, require_feasible
 from planner.damage import DamageModel
