@@ -798,7 +798,7 @@ def test_cloud_reading_records_default_to_nothing_dropped():
 @pytest.mark.parametrize("literal_only", [True, False])
 def test_liblzf_and_the_python_decoder_agree(literal_only):
     pytest.importorskip("lzf")
-    from metrology.io import _lzf_decompress, _lzf_decompress_python
+    from metrology.formats.pcd import _lzf_decompress, _lzf_decompress_python
 
     rng = np.random.default_rng(2)
     data = np.round(rng.normal(0, 3, 3000)).astype("<f4").tobytes()
