@@ -11,6 +11,10 @@ __all__ = ["read_e57"]
 
 
 def read_e57(source: str) -> RawCloud:
+    """Read every scan of an E57 file, in its world frame, through pye57 (which opens ``source``).
+
+    Returns the points of all scans stacked, declared in metres as the E57 standard fixes.
+    """
     try:
         import pye57
     except ImportError:

@@ -26,7 +26,17 @@ def sample_mesh(
 ) -> RawCloud:
     """Sample ``mesh_points`` points uniformly by area; normals are the face normals.
 
-    vertices : (v, 3) float, file units; faces : (f, 3) int.
+    Parameters
+    ----------
+    vertices : (v, 3) float, file units
+    faces : (f, 3) int
+        Vertex indices of each triangle.
+    source : str
+        The path as given, the start of every error message.
+    mesh_points, seed : int
+        How many points, and the seed that makes them repeat.
+    viewpoint : (3,) float or None, file units
+        Passed through to the result.
     """
     import trimesh  # heavy: keep out of `oring --help`
 
@@ -49,7 +59,12 @@ def sample_mesh(
 def read_mesh(
     data: bytes, source: str, extension: str, mesh_points: int, seed: int
 ) -> RawCloud:
-    """STL (ascii or binary) and OBJ through trimesh, then area sampling."""
+    """Parse an STL (ascii or binary) or OBJ file's bytes through trimesh and sample it by area.
+
+    ``extension`` is ``".stl"`` or ``".obj"``. An OBJ of bare ``v`` lines (no faces) is returned
+    as its vertices, a point cloud; other meshes give ``mesh_points`` samples of
+    :func:`sample_mesh`.
+    """
     import trimesh  # heavy: keep out of `oring --help`
 
     try:

@@ -24,6 +24,11 @@ _PCD_KEYWORDS = ("VERSION", "FIELDS", "SIZE", "TYPE", "COUNT", "WIDTH", "HEIGHT"
 
 
 def read_pcd(data: bytes, source: str) -> RawCloud:
+    """Parse a PCD file's bytes (DATA ascii, binary or binary_compressed).
+
+    Returns the first component of the ``x y z`` fields as points, of ``normal_x normal_y
+    normal_z`` as normals if all three are present, and the VIEWPOINT translation, in file units.
+    """
     entries: dict[str, list[str]] = {}
     position = 0
     line_number = 0

@@ -161,6 +161,22 @@ def _ply_units(words: list[str], declared: str | None, source: str, number: int)
 
 
 def read_ply(data: bytes, source: str, mesh_points: int, seed: int) -> RawCloud:
+    """Parse a PLY file's bytes: its vertices, or ``mesh_points`` samples of its faces if it has any.
+
+    Parameters
+    ----------
+    data : bytes
+        The whole file.
+    source : str
+        The path as given, the start of every error message.
+    mesh_points, seed : int
+        Sample count and seed of the area sampling of a mesh (:func:`.mesh.sample_mesh`).
+
+    Returns
+    -------
+    RawCloud
+        Points (and ``nx ny nz`` normals, the viewpoint, the declared units) in file units.
+    """
     header = _parse_ply_header(data, source)
     vertex = next((e for e in header.elements if e.name == "vertex"), None)
     if vertex is None:
