@@ -9,12 +9,15 @@ import pytest
 from gymnasium.utils.env_checker import check_env
 
 from planner.env import (ACTIONS, ENV_ID, EVENTS, OBSERVATION_LAYOUT, STAGES, AssemblyEnv, VecAssemblyEnv,
-                         deviation_mm)
+                         default_reward_k_mm, deviation_mm, stage_code, tilt_term_mm)
 from planner.profile import load_profile
 
 AXIAL, LEFT, RIGHT, LEFT_AXIAL = ACTIONS.index((0, 1)), ACTIONS.index((-1, 0)), ACTIONS.index((1, 0)), ACTIONS.index((-1, 1))
 PROFILE = load_profile()
-K_MM = PROFILE.d_bmax_mm * PROFILE.n_contact_moves  # 2.0 mm by default: a contact stage at d_bmax costs Z
+# Expectations below are computed by hand from the paper's formulas and SPEC §6's numbers (lever 40 mm,
+# insertion 40 mm, contact_start 0.5, d_bmax 0.1 mm, axial step 1 mm), never by calling the code under test.
+# Eq. 9's k = d_bmax · n_contact_moves = 0.1 mm · (40 − 0.5·40 mm) / 1 mm = 0.1 · 20 = 2.0 mm.
+K_MM = 2.0
 
 
 def start(d_a_mm, theta_deg=0.0, **options):
@@ -46,10 +49,11 @@ def test_approach_moves_earn_nothing():
 
 def test_engaged_moves_cost_d_b_over_k_and_the_seat_pays_plus_z():
     env, _, _ = start(0.05, 0.05)
-    tilt = 40.0 * np.sin(np.radians(0.05))
+    # d_b = 0.05 + 40·sin 0.05° = 0.05 + 40 × 0.000872665 = 0.05 + 0.034906581 = 0.084906581 mm;
+    # Eq. 9: −(d_b / k)·Z = −0.084906581 / 2.0 = −0.042453290 per contact step.
     rewards = [env.step(AXIAL)[1] for _ in range(39)]
     assert rewards[:19] == [0.0] * 19                    # depths 1..19 mm: approach
-    assert rewards[19:] == pytest.approx([-(0.05 + tilt) / K_MM] * 20)   # depths 20..39 mm: contact
+    assert rewards[19:] == pytest.approx([-0.042453290] * 20, abs=1e-9)   # depths 20..39 mm: contact
     obs, reward, terminated, _, info = env.step(AXIAL)
     assert reward == 1.0 and terminated and info["stage"] == "seated" and info["event"] == "seated"
     assert obs[1] == pytest.approx(1.0)
@@ -169,6 +173,60 @@ def test_vectorised_reset_is_seeded():
 def test_deviation_is_eq5_worst_case():
     assert deviation_mm(-0.03, 0.02) == pytest.approx(0.05)
     assert np.allclose(deviation_mm(np.array([0.01, -0.01]), 0.0), [0.01, 0.01])
+
+
+@pytest.mark.parametrize("theta_deg, tilt_mm", [
+    (0.1, 0.0698131346),    # 40·sin 0.1°  = 40 × 0.00174532837 (θ in rad 0.00174532925: 3.5e-8 mm more)
+    (0.05, 0.0349065806),   # 40·sin 0.05° = 40 × 0.00087266452
+    (0.02, 0.0139626337),   # 40·sin 0.02° = 40 × 0.00034906584
+    (30.0, 20.0),           # 40·sin 30°   = 40 × 0.5 (tan 30° would give 23.09, θ in rad 20.94)
+    (0.0, 0.0),
+])
+def test_tilt_term_is_lever_times_sine_by_hand(theta_deg, tilt_mm):
+    assert tilt_term_mm(theta_deg, PROFILE) == pytest.approx(tilt_mm, abs=1e-10)
+
+
+@pytest.mark.parametrize("d_a_mm, theta_deg, d_b_mm", [
+    (0.149, 0.1, 0.2188131346),    # Table 1 pose 1:  0.149 + 40·sin 0.1°  = 0.149 + 0.0698131346
+    (0.09, 0.05, 0.1249065806),    # Table 1 pose 2:  0.09  + 40·sin 0.05° = 0.09  + 0.0349065806
+    (0.022, 0.02, 0.0359626337),   # Table 1 pose 5:  0.022 + 40·sin 0.02° = 0.022 + 0.0139626337
+    (0.05, 0.1, 0.1198131346),     # 0.05 + 0.0698131346
+])
+def test_eq5_d_b_of_table_1_poses_by_hand(d_a_mm, theta_deg, d_b_mm):
+    tilt = tilt_term_mm(theta_deg, PROFILE)
+    assert deviation_mm(d_a_mm, tilt) == pytest.approx(d_b_mm, abs=1e-10)
+    assert deviation_mm(-d_a_mm, tilt) == pytest.approx(d_b_mm, abs=1e-10)   # |y|: either side of the axis
+    # The env reports the same d_b for its start state.
+    assert start(d_a_mm, theta_deg)[2]["d_b_mm"] == pytest.approx(d_b_mm, abs=1e-10)
+
+
+def test_stage_boundaries_are_exactly_contact_start_times_insertion():
+    # z_contact = contact_start · insertion = 0.5 · 40 mm = 20 mm; seated at insertion = 40 mm.
+    assert PROFILE.z_contact_mm == 20.0
+    depths = [0.0, 19.0, 19.999, 20.0, 20.001, 39.0, 39.999, 40.0]
+    expected = ["approach", "approach", "approach", "contact", "contact", "contact", "contact", "seated"]
+    assert [STAGES[int(code)] for code in stage_code(np.array(depths), PROFILE)] == expected
+
+
+def test_eq9_reward_of_each_branch_for_known_steps():
+    assert default_reward_k_mm(PROFILE) == K_MM
+    # Approach (z = 1 mm): 0.
+    env, _, _ = start(0.1, 0.05)
+    assert env.step(AXIAL)[1] == 0.0
+    # Table 1 pose 2 (0.09 mm, 0.05°) corrected by one diagonal step at z = 19 → 20 mm: y = 0.08,
+    # d_b = 0.08 + 0.0349065806 = 0.1149065806 > d_bmax 0.1 → damage, −Z.
+    env, _, _ = start(0.09, 0.05)
+    for _ in range(19):
+        env.step(AXIAL)
+    _, reward, terminated, _, info = env.step(LEFT_AXIAL)
+    assert (reward, terminated, info["event"]) == (-1.0, True, "damage")
+    assert info["d_b_mm"] == pytest.approx(0.1149065806, abs=1e-10)
+    # 0.05 mm, 0.02° in contact at z = 20: d_b = 0.05 + 0.0139626337 = 0.0639626337; −d_b/k = −0.0319813169.
+    env, _, _ = start(0.05, 0.02)
+    for _ in range(19):
+        env.step(AXIAL)
+    _, reward, terminated, _, info = env.step(AXIAL)
+    assert reward == pytest.approx(-0.0319813169, abs=1e-10) and not terminated and info["stage"] == "contact"
 
 
 def test_fine_observation_entries_resolve_one_actuator_step_and_the_moves_left():
