@@ -58,19 +58,21 @@ class Mutation:
     tests: tuple[str, ...]
 
 
+# Mutations of functions the checker shares with the env run the checker's tests first: the table
+# then shows whether the checker's own hand-computed expectations catch them.
 MUTATIONS: tuple[Mutation, ...] = (
     # Eq. 5, d_b = |y| + d·sin θ, in the env (which the checker re-derives with).
     Mutation("eq5: |y| + 0.5·t", "return np.abs(y_mm) + tilt_mm", "return np.abs(y_mm) + 0.5 * tilt_mm",
-             ENV_TESTS + CHECK_TESTS),
+             CHECK_TESTS + ENV_TESTS),
     Mutation("eq5: y + t (signed offset)", "return np.abs(y_mm) + tilt_mm", "return y_mm + tilt_mm",
-             ENV_TESTS + CHECK_TESTS),
+             CHECK_TESTS + ENV_TESTS),
     # The tilt term d·sin θ.
     Mutation("tilt: lever·θ_rad·0.5", "return profile.lever_mm * np.sin(np.radians(theta_deg))",
-             "return profile.lever_mm * np.radians(theta_deg) * 0.5", ENV_TESTS + CHECK_TESTS),
+             "return profile.lever_mm * np.radians(theta_deg) * 0.5", CHECK_TESTS + ENV_TESTS),
     Mutation("tilt: lever·θ_rad (small angle)", "return profile.lever_mm * np.sin(np.radians(theta_deg))",
-             "return profile.lever_mm * np.radians(theta_deg)", ENV_TESTS + CHECK_TESTS),
+             "return profile.lever_mm * np.radians(theta_deg)", CHECK_TESTS + ENV_TESTS),
     Mutation("tilt: lever·tan θ", "return profile.lever_mm * np.sin(np.radians(theta_deg))",
-             "return profile.lever_mm * np.tan(np.radians(theta_deg))", ENV_TESTS + CHECK_TESTS),
+             "return profile.lever_mm * np.tan(np.radians(theta_deg))", CHECK_TESTS + ENV_TESTS),
     # The checker's own re-derivation (it must not drift from Eq. 5 either).
     Mutation("checker: d_b with half the tilt", "d_b = deviation_mm(lateral, tilt)",
              "d_b = deviation_mm(lateral, 0.5 * tilt)", CHECK_TESTS),
@@ -114,9 +116,9 @@ MUTATIONS: tuple[Mutation, ...] = (
     Mutation("feasibility: no half step in the floor", "floor = tilt + half_step", "floor = tilt", CHECK_TESTS),
     # The stage boundary z_contact = contact_start · insertion.
     Mutation("stages: contact starts after z_contact", "engaged = z >= profile.z_contact_mm - LENGTH_TOLERANCE_MM",
-             "engaged = z > profile.z_contact_mm + LENGTH_TOLERANCE_MM", ENV_TESTS + CHECK_TESTS),
+             "engaged = z > profile.z_contact_mm + LENGTH_TOLERANCE_MM", CHECK_TESTS + ENV_TESTS),
     Mutation("stages: z_contact one axial step deeper", "return self.contact_start * self.insertion_mm",
-             "return self.contact_start * self.insertion_mm + self.axial_step_mm", ENV_TESTS + CHECK_TESTS),
+             "return self.contact_start * self.insertion_mm + self.axial_step_mm", CHECK_TESTS + ENV_TESTS),
     # Eq. 9's reward.
     Mutation("reward: contact penalty sign", "np.where(penalised, -(d_b / k_mm) * reward_scale, 0.0)",
              "np.where(penalised, (d_b / k_mm) * reward_scale, 0.0)", ENV_TESTS),

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -140,11 +141,27 @@ def test_damage_command_hand_values():
     assert document["p_damage"] == pytest.approx(norm.cdf((3.84 - 4.6) / 0.32), abs=1e-6)
 
 
+def without_version(text: str) -> str:
+    """pose.json text with its one ``"oring_version"`` line normalised: the only bytes a version bump changes."""
+    normalised, count = re.subn(r'^  "oring_version": "[^"\n]*",$', '  "oring_version": "*",', text, flags=re.MULTILINE)
+    assert count == 1, "expected exactly one top-level oring_version line"
+    return normalised
+
+
 def test_committed_sample_pose_is_what_the_fit_gives_on_the_nominal_pair():
-    # `oring plan --from-scan samples/pose.json` must work out of the box, on a pose that is current.
+    # `oring plan --from-scan samples/pose.json` must work out of the box, on a pose that is current:
+    # byte for byte but for the package version it was written with.
     proc = run("scan", "fit", "samples/nominal/inner.ply", "samples/nominal/outer.ply", check_exit=0)
-    assert proc.stdout.encode() == (REPO / "samples" / "pose.json").read_bytes()
+    assert without_version(proc.stdout) == without_version((REPO / "samples" / "pose.json").read_text())
     run("plan", "--from-scan", "samples/pose.json", check_exit=0)
+
+
+def test_the_version_normalisation_hides_the_version_and_nothing_else():
+    text = (REPO / "samples" / "pose.json").read_text()
+    bumped = re.sub(r'"oring_version": "[^"]*"', '"oring_version": "99.0.0"', text)
+    assert bumped != text and without_version(bumped) == without_version(text)
+    changed = text.replace('"schema": "oring.pose/1"', '"schema": "oring.pose/2"')
+    assert without_version(changed) != without_version(text)
 
 
 def test_out_of_range_sample_has_no_safe_path(tmp_path):

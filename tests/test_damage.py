@@ -1,7 +1,5 @@
 """The O-ring damage model against the paper's numbers and hand calculations."""
 
-import math
-
 import numpy as np
 import pytest
 
@@ -41,12 +39,34 @@ def test_linear_variant_follows_the_papers_reading():
     assert linear.p_damage_at(5.5) == 1.0          # "considered damaged"
 
 
+@pytest.mark.parametrize("stress_mpa, p", [
+    (4.6, 0.5),                 # Φ(0)
+    (4.92, 0.841344746),        # Φ((4.92 − 4.6)/0.32) = Φ(1): the paper's 84.1344 %
+    (4.28, 0.158655254),        # Φ(−1) = 1 − Φ(1)
+    (5.24, 0.977249868),        # Φ(2)
+    (3.96, 0.022750132),        # Φ(−2)
+    (3.84, 0.008774475),        # Φ((3.84 − 4.6)/0.32) = Φ(−2.375)
+    (4.3, 0.174250712),         # Φ(−0.9375): the failure threshold itself
+])
+def test_normal_model_is_phi_of_the_standardised_stress_by_hand(model, stress_mpa, p):
+    assert model.p_damage_at(stress_mpa) == pytest.approx(p, abs=1e-9)
+
+
+@pytest.mark.parametrize("d_b_mm, stress_mpa, p", [
+    (0.08, 3.84, 0.008774475),          # 2.0 + 23 × 0.08 = 3.84 MPa → Φ(−2.375)
+    (0.1, 4.3, 0.174250712),            # 2.0 + 23 × 0.1 = 4.3 MPa (d_bmax) → Φ(−0.9375)
+    (0.2188131346, 7.0327021, 1.0),    # Table 1 pose 1 direct: 2 + 23 × 0.2188131346; Φ(7.602) = 1 − 1.5e-14
+])
+def test_stress_and_p_damage_at_known_deviations_by_hand(model, d_b_mm, stress_mpa, p):
+    assert model.stress_mpa(d_b_mm) == pytest.approx(stress_mpa, abs=1e-7)
+    assert model.p_damage(d_b_mm) == pytest.approx(p, abs=1e-9)
+
+
 def test_path_probability_is_that_of_the_worst_engaged_state(model):
     d_b = [0.02, 0.09, 0.05]
-    assert model.path_p_damage(d_b) == pytest.approx(model.p_damage(0.09))
+    # The worst is 0.09 mm: stress 2.0 + 23 × 0.09 = 4.07 MPa, P = Φ((4.07 − 4.6)/0.32) = Φ(−1.65625) = 0.048835601.
+    assert model.path_p_damage(d_b) == pytest.approx(0.048835601, abs=1e-9)
     assert model.path_p_damage([]) == 0.0
-    expected = 0.5 * (1.0 + math.erf((model.stress_mpa(0.09) - 4.6) / 0.32 / math.sqrt(2.0)))
-    assert model.path_p_damage(d_b) == pytest.approx(expected)
 
 
 def test_fe_table_replaces_the_line_by_least_squares(tmp_path):

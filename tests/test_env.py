@@ -227,6 +227,12 @@ def test_eq9_reward_of_each_branch_for_known_steps():
         env.step(AXIAL)
     _, reward, terminated, _, info = env.step(AXIAL)
     assert reward == pytest.approx(-0.0319813169, abs=1e-10) and not terminated and info["stage"] == "contact"
+    # ... 19 more contact steps, then the seat at z = 40 mm: +Z.
+    rewards = [env.step(AXIAL)[1] for _ in range(20)]
+    assert rewards[:-1] == pytest.approx([-0.0319813169] * 19, abs=1e-10) and rewards[-1] == 1.0
+    # Beyond the capture range (|y| = 0.2 + 0.01 = 0.21 > 0.2 mm), even in the approach: −Z.
+    env, _, _ = start(0.2, 0.0)
+    assert env.step(RIGHT)[1] == -1.0
 
 
 def test_fine_observation_entries_resolve_one_actuator_step_and_the_moves_left():

@@ -122,3 +122,53 @@ def test_bad_lever_is_rejected():
     inner, outer = tilted_pair(0.09, 0.05)
     with pytest.raises(ValueError):
         relative_pose(inner, outer, lever_mm=-1.0)
+
+
+def fits_at(origin, frame, offset_xy, tilt_xy):
+    """An outer fit whose bore's front edge (the mating plane) is at ``origin``, axis = ``frame[2]``, and an
+    inner fit whose axis crosses that plane at ``offset_xy`` (frame x, y) with direction components
+    ``tilt_xy`` along frame x, y: the two-axis pose written down directly, no generator in between."""
+    x, y, z = (np.asarray(row, float) for row in frame)
+    origin = np.asarray(origin, float)
+    outer = make_fit(origin + 10.0 * z, z, 40.0, axial_range=(-10.0, 10.0))  # front edge 10 mm before the point
+    tx, ty = tilt_xy
+    a_i = tx * x + ty * y + math.sqrt(1.0 - tx * tx - ty * ty) * z
+    crossing = origin + offset_xy[0] * x + offset_xy[1] * y
+    return make_fit(crossing - 25.0 * a_i, a_i, 39.8), outer
+
+
+# Hand-computed two-axis cases. Offset (0.03, 0.04) mm: d_a = √(0.03² + 0.04²) = 0.05 mm (Eq. 4), direction
+# atan2(0.04, 0.03) = 53.1301024°. The tilt vector is across the offset, so both axes of the plane matter.
+@pytest.mark.parametrize("tilt_xy, theta_deg, d_b_mm", [
+    # |tilt| = √(0.0008² + 0.0006²) = 0.001 = sin θ: θ = asin 0.001 = 0.0572957891°; d_b = 0.05 + 40·0.001 = 0.09.
+    ((0.0008, -0.0006), 0.0572957891, 0.09),
+    # |tilt| = √(0.48² + 0.36²) = 0.6: θ = asin 0.6 = 36.8698976° (cos 0.8, tan 0.75); d_b = 0.05 + 40·0.6 = 24.05.
+    ((-0.48, 0.36), 36.8698976, 24.05),
+])
+def test_an_analytic_two_axis_pose_by_hand(tilt_xy, theta_deg, d_b_mm):
+    # Outer axis along scanner z: the assembly frame is the scanner frame (x = scanner X).
+    inner, outer = fits_at([0.0, 0.0, 0.0], np.eye(3), (0.03, 0.04), tilt_xy)
+    pose = relative_pose(inner, outer, lever_mm=40.0)
+    assert pose.d_a_mm == pytest.approx(0.05, abs=1e-9)
+    assert pose.theta_deg == pytest.approx(theta_deg, abs=1e-7)
+    assert pose.d_b_mm == pytest.approx(d_b_mm, abs=1e-9)
+    assert pose.direction_deg == pytest.approx(53.1301024, abs=1e-7)
+    np.testing.assert_allclose(pose.offset_mm, [0.03, 0.04], atol=1e-9)
+    np.testing.assert_allclose(pose.tilt, tilt_xy, atol=1e-12)
+    np.testing.assert_allclose(pose.frame, np.eye(3), atol=1e-12)
+
+
+def test_the_assembly_frame_of_a_tilted_outer_axis_by_hand():
+    # Outer axis z = (0, sin 30°, cos 30°) = (0, 0.5, 0.8660254): scanner X = (1, 0, 0) is already in the
+    # mating plane, so x = (1, 0, 0) and y = z × x = (0·0 − 0.8660254·0, 0.8660254·1 − 0·0, 0·0 − 0.5·1)
+    # = (0, 0.8660254, −0.5). The frame's origin is the front edge's centre (5, −3, 7).
+    frame = [[1.0, 0.0, 0.0], [0.0, 0.8660254038, -0.5], [0.0, 0.5, 0.8660254038]]
+    inner, outer = fits_at([5.0, -3.0, 7.0], frame, (0.03, 0.04), (-0.48, 0.36))
+    pose = relative_pose(inner, outer, lever_mm=40.0)
+    np.testing.assert_allclose(pose.frame, frame, atol=1e-9)
+    np.testing.assert_allclose(pose.mating_plane_point_mm, [5.0, -3.0, 7.0], atol=1e-9)
+    np.testing.assert_allclose(pose.offset_mm, [0.03, 0.04], atol=1e-9)
+    assert pose.d_a_mm == pytest.approx(0.05, abs=1e-9)
+    assert pose.theta_deg == pytest.approx(36.8698976, abs=1e-7)
+    assert pose.d_b_mm == pytest.approx(24.05, abs=1e-9)
+    assert pose.direction_deg == pytest.approx(53.1301024, abs=1e-7)
