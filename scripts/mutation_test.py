@@ -186,10 +186,11 @@ def try_mutation(root: Path, mutation: Mutation) -> Outcome:
         code, output = run_tests(root, mutation.tests)
     finally:
         path.write_text(original, encoding="utf-8")
-    # Exit 1 is "tests failed"; anything else (collection error, crash) also means the suite noticed,
-    # but say which so a broken mutation is not mistaken for a good test.
-    killed = code != 0
-    killed_by = first_failure(output) if code == 1 else (f"pytest exit {code}" if killed else "—")
+    # Only exit 1 ("tests failed") kills a mutant. Any other failure (a syntax error, a collection error)
+    # says the mutation itself is broken, which proves nothing about the tests.
+    killed = code == 1
+    killed_by = (first_failure(output) if killed else
+                 "—" if code == 0 else f"mutation broke the run (pytest exit {code}): fix the mutation")
     return Outcome(mutation, str(path.relative_to(root)), killed, killed_by, time.perf_counter() - started)
 
 
@@ -223,7 +224,7 @@ def main(argv: list[str] | None = None) -> int:
     bad = [o for o in outcomes if not o.killed]
     print(f"\n{len(outcomes) - len(bad)}/{len(outcomes)} mutants killed in {time.perf_counter() - started:.0f} s")
     for outcome in bad:
-        reason = outcome.killed_by if outcome.applied_in is None else "its tests still pass: a test is missing"
+        reason = outcome.killed_by if outcome.killed_by != "—" else "its tests still pass: a test is missing"
         print(f"NOT KILLED: {outcome.mutation.name}: {reason}")
     return 1 if bad else 0
 
