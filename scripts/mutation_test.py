@@ -62,7 +62,7 @@ class Mutation:
 # then shows whether the checker's own hand-computed expectations catch them.
 MUTATIONS: tuple[Mutation, ...] = (
     # Eq. 5, d_b = |y| + d·sin θ, in the env (which the checker re-derives with).
-    Mutation("eq5: |y| + 0.5·t", "return np.abs(y_mm) + tilt_mm", "return np.abs(y_mm) + 0.5 * tilt_mm",
+    Mutation("eq5: abs(y) + 0.5·t", "return np.abs(y_mm) + tilt_mm", "return np.abs(y_mm) + 0.5 * tilt_mm",
              CHECK_TESTS + ENV_TESTS),
     Mutation("eq5: y + t (signed offset)", "return np.abs(y_mm) + tilt_mm", "return y_mm + tilt_mm",
              CHECK_TESTS + ENV_TESTS),
@@ -81,7 +81,7 @@ MUTATIONS: tuple[Mutation, ...] = (
              "d_b = d_a + 0.5 * lever_mm * math.sin(theta)", POSE_TESTS),
     Mutation("pose eq5: d_a + d·tan θ", "d_b = d_a + lever_mm * math.sin(theta)",
              "d_b = d_a + lever_mm * math.tan(theta)", POSE_TESTS),
-    Mutation("pose eq4: |x| + |y| for the distance", "d_a = float(np.linalg.norm(offset))",
+    Mutation("pose eq4: abs(x) + abs(y) for the distance", "d_a = float(np.linalg.norm(offset))",
              "d_a = float(np.abs(offset).sum())", POSE_TESTS),
     Mutation("frame: y = x × z (left-handed)", "y = np.cross(z, x)", "y = np.cross(x, z)",
              POSE_TESTS + END_TO_END_TESTS),
