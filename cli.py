@@ -120,7 +120,7 @@ def _check_outputs(*outputs: tuple[str, str | None]) -> None:
 
 def _load_profile(path: str | None):
     """The device profile: a shipped one by name (``default``, ``paper``) or a user's TOML file."""
-    from planner.profile import load_profile
+    from metrology.profile import load_profile
 
     return load_profile(path)
 
@@ -307,7 +307,7 @@ def samples_make(folder, d_a_mm, theta_deg, direction_deg, tilt_direction_deg, g
     _check_outputs(*(("-o", os.path.join(folder, name)) for name in ("inner.ply", "outer.ply", "truth.json")
                      if os.path.lexists(os.path.join(folder, name))))
     profile = _load_profile(profile_path)
-    geometry = DeviceGeometry.from_radii(profile.inner_radius_mm, profile.outer_radius_mm)
+    geometry = DeviceGeometry.from_profile(profile)
     pair = make_scans(
         d_a_mm=d_a_mm, theta_deg=theta_deg, offset_direction_deg=direction_deg,
         tilt_direction_deg=tilt_direction_deg, gap_mm=gap_mm, noise_mm=noise_mm, arc_deg=arc_deg,

@@ -1,6 +1,6 @@
 """Planner baselines on the 20 measured poses of the paper's Table 1, and the env's speed.
 
-For each pose (d_a mm, θ deg) of ``samples/table1_poses.csv`` (columns number,d_a_mm,theta_deg):
+For each pose (d_a mm, θ deg) of Table 1 (:func:`planner.table1.table1_poses`, or ``--poses`` CSV):
 
 - direct: the paper's direct assembly, axial moves only: its peak engaged d_b (mm), whether it is
   safe (d_b ≤ d_bmax in every contact state) and its P(damage) (normal strength model, SPEC §4);
@@ -13,13 +13,12 @@ Then the number of poses the direct assembly damages, and the throughput of
 Table (markdown) on stdout; progress on stderr. Usage::
 
     .venv/bin/python bench/baselines.py
-    .venv/bin/python bench/baselines.py --poses samples/table1_poses.csv --profile my.toml --vec-steps 0
+    .venv/bin/python bench/baselines.py --poses my_poses.csv --profile my.toml --vec-steps 0
 """
 
 from __future__ import annotations
 
 import argparse
-import csv
 import sys
 import time
 from pathlib import Path
@@ -28,24 +27,11 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from metrology.io import InputError  # noqa: E402
 from planner.baselines import DirectPlanner, OraclePlanner, plan_path  # noqa: E402
 from planner.check import check_path  # noqa: E402
 from planner.env import VecAssemblyEnv, tilt_term_mm  # noqa: E402
 from planner.profile import load_profile  # noqa: E402
-
-DEFAULT_POSES = Path(__file__).resolve().parent.parent / "samples" / "table1_poses.csv"
-
-
-def read_poses(path: Path) -> list[tuple[str, float, float]]:
-    """(number, d_a mm, θ deg) rows of a poses CSV."""
-    try:
-        with open(path, newline="") as handle:
-            rows = list(csv.DictReader(handle))
-        return [(row["number"], float(row["d_a_mm"]), float(row["theta_deg"])) for row in rows]
-    except (OSError, KeyError, ValueError) as err:
-        raise InputError(f"{path}: cannot read poses (columns number,d_a_mm,theta_deg): {err}") from err
-
+from planner.table1 import table1_poses  # noqa: E402
 
 def vec_throughput(profile, n_envs: int, n_steps: int, seed: int = 0) -> float:
     """Env steps per second of VecAssemblyEnv under uniformly random actions."""
@@ -62,14 +48,14 @@ def main(argv: list[str] | None = None) -> int:
     from planner.evaluate import PAPER_TABLE2_MM
 
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--poses", type=Path, default=DEFAULT_POSES)
+    parser.add_argument("--poses", type=Path, default=None, help="poses CSV number,d_a_mm,theta_deg (default: Table 1)")
     parser.add_argument("--profile", type=Path, default=None, help="device profile TOML (default: shipped)")
     parser.add_argument("--vec-envs", type=int, default=1024)
     parser.add_argument("--vec-steps", type=int, default=2000, help="0 skips the throughput measurement")
     args = parser.parse_args(argv)
 
     profile = load_profile(args.profile)
-    poses = read_poses(args.poses)
+    poses = table1_poses(args.poses)
     direct, oracle = DirectPlanner(), OraclePlanner()
     print("| pose | d_a (mm) | θ (°) | direct peak d_b (mm) | direct safe | direct P(damage) "
           "| oracle moves | oracle peak d_b (mm) | floor d·sinθ (mm) | paper Table 2 (mm) |")

@@ -43,6 +43,7 @@ __all__ = [
     "plot_format",
     "render_figure",
     "save_figure",
+    "package_version",
 ]
 
 #: The target name that means standard output.
@@ -425,3 +426,16 @@ def save_figure(figure, target=None, fmt: str | None = None) -> bytes:
     if target is not None:
         write_output(target, data)
     return data
+
+
+def package_version() -> str:
+    """The installed ``oring`` package's version, which every written document records.
+
+    ``"0.0.0+unknown"`` when the code runs from a checkout that was never installed.
+    """
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version("oring")
+    except PackageNotFoundError:
+        return "0.0.0+unknown"

@@ -17,6 +17,7 @@ from .datum import BRIDGED_GAP_TO_RADIUS, dense_axial_run
 from .detect import ROLES, detect_cylinder, detection_sample, estimate_noise, voxel_downsample
 from .geometry import Cylinder, angles_around_axis, angular_coverage_deg, canonical_direction
 from .io import Cloud, InputError
+from .numbers import rounded, rounded_list
 from .quality import assess_fit
 from .refine import find_coaxial_steps, robust_sigma, trimmed_fit
 
@@ -461,16 +462,6 @@ def _report(result, points, candidate_index, kept, n_points, source, sha256, con
         noise_sigma_mm=float(noise_mm),
         inlier_axial_mm=axial,
     )
-
-
-def rounded(value: float, decimals: int) -> float:
-    """``value`` rounded to ``decimals`` as a plain float, with −0.0 written as 0.0 (stable JSON)."""
-    rounded = round(float(value), decimals)
-    return 0.0 if rounded == 0 else rounded
-
-
-def rounded_list(values, decimals: int) -> list[float]:
-    return [rounded(value, decimals) for value in np.asarray(values, dtype=np.float64).reshape(-1)]
 
 
 MM_DECIMALS = 6  # 1 nm: far below any scanner's noise, stable across platforms

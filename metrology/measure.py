@@ -16,6 +16,7 @@ from .datum import locate_mating_plane
 from .fit import CylinderFit, fit_cylinder
 from .io import Cloud, InputError, read_cloud
 from .pose import RelativePose, oriented_pair, relative_pose
+from .profile import DeviceProfile, default_profile
 
 
 #: Clouds at least this large get progress lines: their fit takes about a second or more.
@@ -38,10 +39,11 @@ def measure_pair(
     outer_path: str,
     *,
     units: str | None = None,
-    inner_radius_mm: float | None = 39.8,
-    outer_radius_mm: float | None = 40.0,
+    profile: DeviceProfile | None = None,
+    inner_radius_mm: float | None = None,
+    outer_radius_mm: float | None = None,
     radius_tolerance_mm: float = 1.0,
-    lever_mm: float = 40.0,
+    lever_mm: float | None = None,
     mating_plane_offset_mm: float = 0.0,
     viewpoint_mm=None,
     seed: int = 0,
@@ -55,12 +57,15 @@ def measure_pair(
         Scans of the inner part (convex spigot) and the outer part (concave bore), same scanner frame.
     units : {"mm", "m", "in"} or None
         Length unit of both files; None: each file's declared unit (PLY ``comment units``), else mm.
+    profile : DeviceProfile or None
+        The device (SPEC §6) whose nominal radii and lever are used where the arguments below are
+        None; None: the shipped profile.
     inner_radius_mm, outer_radius_mm : float or None
-        Nominal radii of the first steps (SPEC §6); None searches for the cylinder with most inliers.
+        Nominal radii of the first steps, mm (None: the profile's).
     radius_tolerance_mm : float
         Half-width of the radius window around each nominal, mm.
-    lever_mm : float
-        The lever ``d`` of Eq. 5, mm.
+    lever_mm : float or None
+        The lever ``d`` of Eq. 5, mm (None: the profile's).
     mating_plane_offset_mm : float
         Axial shift of the mating plane from the physical datum (front face, else bore edge), mm.
     viewpoint_mm : (3,) float or None, mm
@@ -77,6 +82,10 @@ def measure_pair(
     InputError
         A file is unreadable or invalid, no cylinder is found, or the parts are given the wrong way round.
     """
+    profile = default_profile() if profile is None else profile
+    inner_radius_mm = profile.inner_radius_mm if inner_radius_mm is None else inner_radius_mm
+    outer_radius_mm = profile.outer_radius_mm if outer_radius_mm is None else outer_radius_mm
+    lever_mm = profile.lever_mm if lever_mm is None else lever_mm
     inner_cloud = read_cloud(inner_path, units=units, seed=seed)
     outer_cloud = read_cloud(outer_path, units=units, seed=seed)
     if viewpoint_mm is not None:

@@ -30,6 +30,7 @@ from .datum import MatingPlane, bore_edge_plane
 from .fit import MM_DECIMALS, SIGMA_DECIMALS, UNIT_DECIMALS, CylinderFit, rounded, rounded_list, to_dict
 from .files import InputError, read_input
 from .io import UNITS_TO_MM
+from .profile import default_profile, tilt_term_mm
 
 POSE_SCHEMA = "oring.pose/1"
 
@@ -158,7 +159,7 @@ def relative_pose(
     inner: CylinderFit,
     outer: CylinderFit,
     *,
-    lever_mm: float = 40.0,
+    lever_mm: float | None = None,
     mating_plane: MatingPlane | None = None,
     mating_plane_offset_mm: float = 0.0,
 ) -> RelativePose:
@@ -168,8 +169,8 @@ def relative_pose(
     ----------
     inner, outer : CylinderFit
         Fits of the inner part's spigot and the outer part's bore, in the same (scanner) frame.
-    lever_mm : float
-        The lever ``d`` of Eq. 5, mm (> 0).
+    lever_mm : float or None
+        The lever ``d`` of Eq. 5, mm (> 0); None: the shipped profile's ``lever_mm``.
     mating_plane : MatingPlane or None
         The datum located on the outer cloud (:func:`metrology.datum.locate_mating_plane`, along the
         oriented outer axis from ``outer.cylinder.point``); None: the bore's front edge, the front end of
@@ -182,6 +183,7 @@ def relative_pose(
     -------
     RelativePose
     """
+    lever_mm = default_profile().lever_mm if lever_mm is None else lever_mm
     if not (math.isfinite(lever_mm) and lever_mm > 0):
         raise ValueError(f"lever_mm must be a positive finite length, got {lever_mm}")
     if not math.isfinite(mating_plane_offset_mm):
@@ -199,7 +201,7 @@ def relative_pose(
     d_a = float(np.linalg.norm(offset))
     sin_theta = float(np.linalg.norm(np.cross(a_i, a_o)))
     theta = math.atan2(sin_theta, float(a_i @ a_o))
-    d_b = d_a + lever_mm * math.sin(theta)
+    d_b = d_a + float(tilt_term_mm(math.degrees(theta), lever_mm))
 
     covariance = _covariance(inner, outer, plane_axial, mating_plane.sigma_axial_mm)
     sigma_d_a, sigma_theta, sigma_d_b = _scalar_sigmas(covariance, offset, tilt, lever_mm, theta)

@@ -86,7 +86,7 @@ def deviation_mm(y_mm, tilt_mm):
 
 def tilt_term_mm(theta_deg, profile: DeviceProfile):
     """``lever_mm · sin θ`` (mm) for θ in degrees; scalar or (n,) array."""
-    return profile.lever_mm * np.sin(np.radians(theta_deg))
+    return profile.tilt_term_mm(theta_deg)
 
 
 def lateral_mm(d_a_mm, lateral_index, lateral_error_mm, profile: DeviceProfile):

@@ -28,18 +28,12 @@ from typing import Sequence
 import numpy as np
 
 from metrology.files import InputError
+from planner.table1 import table1_poses
 
-__all__ = ["PAPER_TABLE2_MM", "TABLE1_POSES", "PoseSetResult", "table1_poses", "verify_greedy", "verify_planned",
-           "evaluate"]
+__all__ = ["PAPER_TABLE2_MM", "PoseSetResult", "verify_greedy", "verify_planned", "evaluate"]
 
 #: The paper's Table 2, maximum deviation (mm) of the planned paths for Table 1 poses 1–9.
 PAPER_TABLE2_MM = (0.051, 0.058, 0.047, 0.045, 0.030, 0.081, 0.038, 0.080, 0.049)
-#: The paper's Table 1 (number, d_a mm, θ deg), used when samples/table1_poses.csv is absent.
-TABLE1_POSES = (
-    (1, 0.149, 0.1), (2, 0.09, 0.05), (3, 0.055, 0.07), (4, 0.068, 0.06), (5, 0.022, 0.02),
-    (6, 0.041, 0.03), (7, 0.017, 0.01), (8, 0.033, 0.02), (9, 0.095, 0.07), (10, 0.087, 0.06),
-    (11, 0.133, 0.1), (12, 0.047, 0.05), (13, 0.045, 0.05), (14, 0.018, 0.01), (15, 0.035, 0.02),
-    (16, 0.056, 0.06), (17, 0.048, 0.05), (18, 0.038, 0.03), (19, 0.067, 0.07), (20, 0.045, 0.05))
 #: Measured ranges of Table 1 (the distribution results are reported on, SPEC §5).
 MEASURED_D_A_MAX_MM = 0.15
 MEASURED_THETA_MAX_DEG = 0.1
@@ -83,32 +77,6 @@ def measurement_uncertainty(path=None):
 
 def _log(message: str) -> None:
     print(f"[evaluate] {message}", file=sys.stderr, flush=True)
-
-
-def table1_poses(path: str | Path | None = None) -> tuple[tuple[int, float, float], ...]:
-    """Table 1 poses ``(number, d_a_mm, theta_deg)`` from a CSV or the paper's table.
-
-    Parameters
-    ----------
-    path : path-like or None
-        CSV with columns ``number,d_a_mm,theta_deg``; None = ``samples/table1_poses.csv`` of the
-        repository if present, else :data:`TABLE1_POSES`.
-    """
-    import csv
-
-    if path is None:
-        candidate = Path(__file__).resolve().parents[1] / "samples" / "table1_poses.csv"
-        if not candidate.is_file():
-            return TABLE1_POSES
-        path = candidate
-    try:
-        with open(path, newline="", encoding="utf-8") as handle:
-            rows = [(int(r["number"]), float(r["d_a_mm"]), float(r["theta_deg"])) for r in csv.DictReader(handle)]
-    except (OSError, KeyError, ValueError, TypeError) as err:
-        raise InputError(f"{path}: not a number,d_a_mm,theta_deg table ({err})") from err
-    if not rows:
-        raise InputError(f"{path}: no poses")
-    return tuple(rows)
 
 
 @dataclass(frozen=True)
@@ -418,7 +386,7 @@ def evaluate(policy, profile, *, n_random: int = 10_000, seed: int = 0, out_dir=
             first_path = (number, result)
         summary, direct = result.document["summary"], result.document["direct"]
         paper = f"{PAPER_TABLE2_MM[number - 1]:.3f}" if 1 <= number <= len(PAPER_TABLE2_MM) else "—"
-        floor = profile.lever_mm * np.sin(np.radians(theta))
+        floor = profile.tilt_term_mm(theta)
         lines.append(f"| {number} | {d_a:.3f} | {theta:.3f} | {floor:.4f} | {summary['max_contact_d_b_mm']:.4f} | "
                      f"{paper} | {direct['max_contact_d_b_mm']:.4f} | {summary['n_steps']} | "
                      f"{'yes' if result.safe else 'NO'} |")

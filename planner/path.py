@@ -13,7 +13,8 @@ from typing import TYPE_CHECKING, Any, Mapping, Sequence
 
 import numpy as np
 
-from metrology.files import InputError
+from metrology.files import InputError, package_version
+from metrology.numbers import rounded, rounded_optional, significant
 from metrology.pose import check_pose_values
 from planner.env import ACTIONS, STAGES, lateral_mm, depth_mm, deviation_mm, stage_code, step_rule, tilt_term_mm
 from planner.profile import DeviceProfile
@@ -25,7 +26,7 @@ if TYPE_CHECKING:  # imported for annotations only; check.py imports this module
 PATH_SCHEMA = "oring.path/1"
 MM_DIGITS = 6  # 1 nm: far below the 0.01 mm actuator step, and stable bytes
 MPA_DIGITS = 6
-PROBABILITY_DIGITS = 9  # significant digits
+PROBABILITY_DIGITS = 9  # significant digits: a 1e-12 chance stays visible
 DEG_DIGITS = 7
 
 
@@ -177,17 +178,19 @@ def machine_moves_mm(path: PlannedPath) -> np.ndarray:
 def summary_dict(check: "PathCheck") -> dict[str, Any]:
     """path.json's ``summary`` of a checked path (SPEC §5): ``p_damage`` over strength and measurement."""
     return {"reached": check.reached, "n_steps": check.n_steps,
-            "max_contact_d_b_mm": _optional(check.max_contact_d_b_mm, MM_DIGITS),
-            "max_stress_mpa": _optional(check.max_stress_mpa, MPA_DIGITS),
-            "within_d_bmax": check.within_d_bmax, "p_damage": _probability(check.p_damage),
-            "p_damage_strength_only": _probability(check.p_damage_strength_only), "safe": check.safe}
+            "max_contact_d_b_mm": rounded_optional(check.max_contact_d_b_mm, MM_DIGITS),
+            "max_stress_mpa": rounded_optional(check.max_stress_mpa, MPA_DIGITS),
+            "within_d_bmax": check.within_d_bmax, "p_damage": significant(check.p_damage, PROBABILITY_DIGITS),
+            "p_damage_strength_only": significant(check.p_damage_strength_only, PROBABILITY_DIGITS),
+            "safe": check.safe}
 
 
 def direct_dict(check: "PathCheck") -> dict[str, Any]:
     """path.json's ``direct`` block from the check of the uncorrected (direct) path."""
-    return {"max_contact_d_b_mm": _optional(check.max_contact_d_b_mm, MM_DIGITS),
-            "within_d_bmax": check.within_d_bmax, "p_damage": _probability(check.p_damage),
-            "p_damage_strength_only": _probability(check.p_damage_strength_only), "safe": check.safe}
+    return {"max_contact_d_b_mm": rounded_optional(check.max_contact_d_b_mm, MM_DIGITS),
+            "within_d_bmax": check.within_d_bmax, "p_damage": significant(check.p_damage, PROBABILITY_DIGITS),
+            "p_damage_strength_only": significant(check.p_damage_strength_only, PROBABILITY_DIGITS),
+            "safe": check.safe}
 
 
 def path_document(path: PlannedPath, check: "PathCheck", damage: "DamageModel", policy_info: Mapping[str, Any],
@@ -221,15 +224,15 @@ def path_document(path: PlannedPath, check: "PathCheck", damage: "DamageModel", 
     direct = dict(direct_summary) if isinstance(direct_summary, Mapping) else direct_dict(direct_summary)
     return {
         "schema": PATH_SCHEMA,
-        "oring_version": version or _package_version(),
+        "oring_version": version or package_version(),
         "pose": _rounded(dict(pose_inputs)),
         "policy": _rounded(dict(policy_info)),
         "planner": path.planner,
         "profile": profile.to_dict(),
         "damage_model": _rounded(damage.to_dict()),
-        "steps": [{"lateral_mm": _round(s.lateral_mm, MM_DIGITS), "depth_mm": _round(s.depth_mm, MM_DIGITS),
-                   "d_b_mm": _round(s.d_b_mm, MM_DIGITS), "stage": s.stage} for s in path.states],
-        "machine_mm": [[_round(v, MM_DIGITS) for v in row] for row in machine_moves_mm(path)],
+        "steps": [{"lateral_mm": rounded(s.lateral_mm, MM_DIGITS), "depth_mm": rounded(s.depth_mm, MM_DIGITS),
+                   "d_b_mm": rounded(s.d_b_mm, MM_DIGITS), "stage": s.stage} for s in path.states],
+        "machine_mm": [[rounded(v, MM_DIGITS) for v in row] for row in machine_moves_mm(path)],
         "summary": summary_dict(check),
         "check": {"valid": check.valid, "errors": list(check.errors)},
         "direct": direct,
@@ -243,22 +246,8 @@ def moves_csv(path: PlannedPath) -> str:
     """
     lines = ["step,dx_mm,dy_mm,dz_mm"]
     for number, row in enumerate(machine_moves_mm(path), start=1):
-        lines.append(f"{number}," + ",".join(f"{_round(v, MM_DIGITS):.{MM_DIGITS}f}" for v in row))
+        lines.append(f"{number}," + ",".join(f"{rounded(v, MM_DIGITS):.{MM_DIGITS}f}" for v in row))
     return "\n".join(lines) + "\n"
-
-
-def _round(value: float, digits: int) -> float:
-    rounded = round(float(value), digits)
-    return 0.0 if rounded == 0 else rounded  # no "-0.0" in files
-
-
-def _probability(value: float) -> float:
-    """9 significant digits: a 1e-12 chance stays visible, and the bytes stay stable."""
-    return float(f"{float(value):.{PROBABILITY_DIGITS}g}")
-
-
-def _optional(value: float | None, digits: int) -> float | None:
-    return None if value is None else _round(value, digits)
 
 
 def _rounded(data: dict[str, Any]) -> dict[str, Any]:
@@ -270,7 +259,7 @@ def _rounded(data: dict[str, Any]) -> dict[str, Any]:
     out = {}
     for key, value in data.items():
         if isinstance(value, float):
-            out[key] = _round(value, DEG_DIGITS if key.endswith("_deg") else MM_DIGITS)
+            out[key] = rounded(value, DEG_DIGITS if key.endswith("_deg") else MM_DIGITS)
         elif isinstance(value, dict):
             out[key] = _rounded(value)
         elif isinstance(value, (list, tuple)):
@@ -285,14 +274,5 @@ def _significant(values):
     if isinstance(values, (list, tuple)):
         return [_significant(v) for v in values]
     if isinstance(values, float):
-        return _probability(values) + 0.0
+        return significant(values, PROBABILITY_DIGITS)
     return values
-
-
-def _package_version() -> str:
-    from importlib import metadata
-
-    try:
-        return metadata.version("oring")
-    except metadata.PackageNotFoundError:
-        return "unknown"

@@ -163,7 +163,7 @@ def _obj() -> bytes:
 
 
 def _profile_toml() -> bytes:
-    return (REPO / "planner" / "default_profile.toml").read_bytes()
+    return (REPO / "metrology" / "profiles" / "default.toml").read_bytes()
 
 
 def _fe_table() -> bytes:

@@ -8,12 +8,10 @@ import pytest
 from planner.baselines import DirectPlanner, OraclePlanner, Planner, plan_path
 from planner.check import OFFSET_BEYOND_CAPTURE, TILT_AND_HALF_STEP_BEYOND_D_BMAX, NoSafePathError, check_path
 from planner.env import ACTIONS, AXIAL_ACTION, CONTACT, DAMAGE, OUT_OF_RANGE, SEAT_REACHED, step_rule, tilt_term_mm
-from planner.profile import DeviceProfile, load_profile
+from metrology.profile import DeviceProfile, load_profile
+from planner.table1 import table1_poses
 
 PROFILE = load_profile()
-TABLE1 = [(0.149, 0.1), (0.09, 0.05), (0.055, 0.07), (0.068, 0.06), (0.022, 0.02), (0.041, 0.03), (0.017, 0.01),
-          (0.033, 0.02), (0.095, 0.07), (0.087, 0.06), (0.133, 0.1), (0.047, 0.05), (0.045, 0.05), (0.018, 0.01),
-          (0.035, 0.02), (0.056, 0.06), (0.048, 0.05), (0.038, 0.03), (0.067, 0.07), (0.045, 0.05)]
 # Small enough to enumerate every action sequence: 4 axial moves, 2 of them in contact.
 SMALL = DeviceProfile(**dict(PROFILE.to_dict(), insertion_mm=4.0, axial_step_mm=1.0, capture_range_mm=0.04,
                              lateral_step_mm=0.01, d_bmax_mm=0.02, max_p_damage=1.0))  # the d_bmax rule
@@ -62,7 +60,7 @@ def test_oracle_matches_brute_force_on_a_small_device(d_a_mm, theta_deg):
 
 def test_oracle_is_deterministic_and_safe_on_table1():
     oracle = OraclePlanner()
-    for d_a, theta in TABLE1:
+    for _, d_a, theta in table1_poses():
         actions = oracle.plan_actions(d_a, theta, PROFILE)
         assert actions == oracle.plan_actions(d_a, theta, PROFILE)
         check = check_path(plan_path(oracle, {"d_a_mm": d_a, "theta_deg": theta}, PROFILE), PROFILE)

@@ -5,7 +5,7 @@ import math
 import pytest
 
 from metrology.io import InputError
-from planner.profile import DeviceProfile, load_profile
+from metrology.profile import DeviceProfile, load_profile, tilt_term_mm
 
 SPEC_DEFAULTS = {
     "inner_radius_mm": 39.8, "outer_radius_mm": 40.0, "lever_mm": 40.0, "insertion_mm": 40.0,
@@ -122,3 +122,24 @@ def test_unreadable_and_malformed_files(tmp_path):
 def test_direct_construction_is_validated_too():
     with pytest.raises(InputError, match="contact_start"):
         DeviceProfile(**dict(SPEC_DEFAULTS, contact_start=1.5))
+
+
+def test_tilt_term_is_lever_times_sin_theta():
+    # Hand-computed: 40·sin(0.1°) = 0.0698131346 mm (Table 1 pose 1's floor), 40·sin 30° = 20 mm.
+    assert tilt_term_mm(0.1, 40.0) == pytest.approx(0.0698131346, abs=1e-10)
+    assert tilt_term_mm(30.0, 40.0) == pytest.approx(20.0, rel=1e-12)
+    assert tilt_term_mm(0.0, 40.0) == 0.0
+    # Scalar or array, degrees in; the profile's method uses its own lever.
+    assert tilt_term_mm([0.1, 30.0], 40.0) == pytest.approx([0.0698131346, 20.0])
+    short = DeviceProfile(**dict(SPEC_DEFAULTS, lever_mm=25.0))
+    assert short.tilt_term_mm(0.05) == pytest.approx(0.0218166129, abs=1e-10)
+
+
+def test_shipped_profiles_are_package_data_of_metrology():
+    from importlib import resources
+
+    folder = resources.files("metrology").joinpath("profiles")
+    assert sorted(entry.name for entry in folder.iterdir() if entry.name.endswith(".toml")) == \
+        ["default.toml", "paper.toml"]
+    # The name `--profile default` and the file under it are the same profile.
+    assert load_profile("default") == load_profile(folder.joinpath("default.toml"))

@@ -1,23 +1,21 @@
 """Synthetic scans: the points are where the meshes are, and the truth is what the meshes say."""
 from __future__ import annotations
 
-import csv
 import json
 import math
-from pathlib import Path
 
 import numpy as np
 import pytest
 
-from metrology import simulate
+from metrology import device_mesh, scanner, simulate
+from metrology.profile import DeviceProfile, load_profile
 from metrology.io import InputError, read_cloud
 
 NOISE_MM = 0.02
 SMALL = 3000  # points per part: enough for statistics, fast to cast
-ROOT = Path(__file__).resolve().parents[1]
 
 
-def _distance(mesh: simulate.PartMesh, points: np.ndarray) -> np.ndarray:
+def _distance(mesh: device_mesh.PartMesh, points: np.ndarray) -> np.ndarray:
     """Unsigned distance (mm) from points to a mesh, by Open3D's closest-point query."""
     import open3d as o3d
 
@@ -27,7 +25,7 @@ def _distance(mesh: simulate.PartMesh, points: np.ndarray) -> np.ndarray:
     return scene.compute_distance(o3d.core.Tensor(points.astype(np.float32))).numpy()
 
 
-def _signed_distance(mesh: simulate.PartMesh, points: np.ndarray) -> np.ndarray:
+def _signed_distance(mesh: device_mesh.PartMesh, points: np.ndarray) -> np.ndarray:
     """Signed distance (mm), negative inside the (watertight) solid."""
     import open3d as o3d
 
@@ -58,11 +56,11 @@ def _parts(p: simulate.SyntheticPair):
 def test_points_lie_on_the_surface_they_were_cast_on(pair):
     for name, points, labels, mesh in _parts(pair):
         assert len(points) == SMALL
-        surface = ~np.isin(labels, [simulate.MIXED_LABEL, simulate.STRAY_LABEL])
+        surface = ~np.isin(labels, [scanner.MIXED_LABEL, scanner.STRAY_LABEL])
         distances = np.empty(len(points))
         for label in np.unique(labels[surface]):
             here = labels == label
-            target = pair.fixture if label == simulate.FIXTURE_LABEL else mesh.select([label])
+            target = pair.fixture if label == device_mesh.FIXTURE_LABEL else mesh.select([label])
             distances[here] = _distance(target, points[here])
         distances = distances[surface]
         # Range noise along the beam: the distance to the surface is at most |noise|.
@@ -139,10 +137,10 @@ def _azimuth(points: np.ndarray, reference: np.ndarray) -> np.ndarray:
 
 
 def test_a_single_station_sees_only_the_far_side_of_the_bore():
-    g = simulate.DeviceGeometry()
+    g = device_mesh.DeviceGeometry()
     station = simulate.outer_viewpoints(g)[0]
-    scan = simulate.scan_part(simulate.outer_mesh(g), [station], 3000, rng=np.random.default_rng(0),
-                              scanner=simulate.ScannerModel(noise_mm=0.0))
+    scan = scanner.scan_part(device_mesh.outer_mesh(g), [station], 3000, rng=np.random.default_rng(0),
+                              scanner=scanner.ScannerModel(noise_mm=0.0))
     bore = np.isin(scan.labels, ["bore1", "bore2"])
     assert bore.sum() > 200
     # Wall points at azimuth w face the axis; they face the station only where
@@ -153,10 +151,10 @@ def test_a_single_station_sees_only_the_far_side_of_the_bore():
 
 
 def test_a_single_station_does_not_see_the_far_side_of_the_spigot():
-    g = simulate.DeviceGeometry()
+    g = device_mesh.DeviceGeometry()
     station = simulate.inner_viewpoints(g)[0]  # square to the axis, 260 mm out
-    scan = simulate.scan_part(simulate.inner_mesh(g), [station], 3000, rng=np.random.default_rng(0),
-                              scanner=simulate.ScannerModel(noise_mm=0.0))
+    scan = scanner.scan_part(device_mesh.inner_mesh(g), [station], 3000, rng=np.random.default_rng(0),
+                              scanner=scanner.ScannerModel(noise_mm=0.0))
     spigot = scan.labels == "spigot1"
     assert spigot.sum() > 200
     cos_to_station = _azimuth(scan.points[spigot], station.position)
@@ -169,7 +167,7 @@ def test_a_single_station_does_not_see_the_far_side_of_the_spigot():
 def test_no_points_inside_solid_material():
     p = simulate.make_scans(points_per_part=SMALL, noise_mm=NOISE_MM, mixed_pixel_probability=1.0, seed=5)
     for name, points, labels, mesh in _parts(p):
-        assert (labels == simulate.MIXED_LABEL).sum() > 0, name  # mixed points exist and are checked too
+        assert (labels == scanner.MIXED_LABEL).sum() > 0, name  # mixed points exist and are checked too
         signed = _signed_distance(mesh, points)
         assert signed.min() > -5 * NOISE_MM, (name, signed.min())
 
@@ -179,7 +177,7 @@ def test_stray_fraction_is_honoured():
     # The stray box is "around the part" in the device frame: check it there.
     to_device = np.linalg.inv(np.asarray(p.truth["device_to_scanner"]))
     for name, points, labels, mesh in _parts(p):
-        stray = labels == simulate.STRAY_LABEL
+        stray = labels == scanner.STRAY_LABEL
         assert stray.sum() == 200 and len(points) == 2000, name
         local = mesh.transformed(to_device).vertices
         lo, hi = local.min(axis=0) - 20.0, local.max(axis=0) + 20.0
@@ -244,14 +242,18 @@ def test_bad_inputs_name_their_field():
     with pytest.raises(InputError, match=r"^units:"):
         simulate.make_scans(units="furlong")
     with pytest.raises(InputError, match=r"^inner_radius_mm:"):
-        simulate.DeviceGeometry.from_radii(40.0, 39.8)
+        device_mesh.DeviceGeometry(inner_radius_mm=40.0, outer_radius_mm=39.8)
     with pytest.raises(InputError, match=r"^d_a_mm:"):
         simulate.make_scans(d_a_mm=float("nan"))
 
 
-def test_geometry_follows_the_first_step_radii():
-    g = simulate.DeviceGeometry.from_radii(29.8, 30.0)
-    inner, outer = simulate.inner_mesh(g), simulate.outer_mesh(g)
+def test_geometry_follows_the_profiles_first_step_radii():
+    shipped = load_profile()
+    assert (device_mesh.DeviceGeometry().inner_radius_mm, device_mesh.DeviceGeometry().outer_radius_mm) == \
+        (shipped.inner_radius_mm, shipped.outer_radius_mm)
+    g = device_mesh.DeviceGeometry.from_profile(
+        DeviceProfile(**dict(shipped.to_dict(), inner_radius_mm=29.8, outer_radius_mm=30.0)))
+    inner, outer = device_mesh.inner_mesh(g), device_mesh.outer_mesh(g)
     spigot = inner.vertices[np.unique(inner.select(["spigot1"]).faces)]
     bore = outer.vertices[np.unique(outer.select(["bore1"]).faces)]
     np.testing.assert_allclose(np.hypot(spigot[:, 0], spigot[:, 1]), 29.8, atol=1e-9)
@@ -273,14 +275,3 @@ def test_sample_sets_are_small_and_carry_truth(tmp_path):
         truth = json.loads(paths.truth.read_text())
         assert truth["d_a_mm"] == pytest.approx(simulate.SAMPLE_SETS[name]["d_a_mm"])
     assert json.loads(written["out_of_range"].truth.read_text())["d_a_mm"] > 0.2  # beyond capture range
-
-
-def test_table1_has_the_papers_twenty_poses():
-    with open(ROOT / "samples" / "table1_poses.csv", newline="") as handle:
-        rows = list(csv.DictReader(handle))
-    assert [int(r["number"]) for r in rows] == list(range(1, 21))
-    d_a = np.array([float(r["d_a_mm"]) for r in rows])
-    theta = np.array([float(r["theta_deg"]) for r in rows])
-    # The paper's measured ranges (Table 1 text): d_a 0-0.15 mm, theta 0-0.1 deg.
-    assert d_a.max() == 0.149 and theta.max() == 0.1 and d_a.min() > 0 and theta.min() > 0
-    assert (float(rows[1]["d_a_mm"]), float(rows[1]["theta_deg"])) == (0.09, 0.05)

@@ -1,0 +1,31 @@
+"""Numbers for stable documents: the one rounding of every float that pose.json and path.json carry.
+
+A written value is rounded to a fixed number of decimals (lengths, angles, unit vectors) or of
+significant digits (probabilities, covariances: values far below 1e-6 stay visible), and −0.0 is
+written as 0.0, so the same result always serialises to the same bytes on every platform.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def rounded(value: float, decimals: int) -> float:
+    """``value`` rounded to ``decimals`` as a plain float, with −0.0 written as 0.0."""
+    result = round(float(value), decimals)
+    return 0.0 if result == 0 else result
+
+
+def rounded_list(values, decimals: int) -> list[float]:
+    """Every entry of ``values`` (any shape, flattened) rounded by :func:`rounded`."""
+    return [rounded(value, decimals) for value in np.asarray(values, dtype=np.float64).reshape(-1)]
+
+
+def significant(value: float, digits: int) -> float:
+    """``value`` at ``digits`` significant digits as a plain float, with −0.0 written as 0.0."""
+    return float(f"{float(value):.{digits}g}") + 0.0
+
+
+def rounded_optional(value: float | None, decimals: int) -> float | None:
+    """:func:`rounded`, with None (a quantity that does not exist, e.g. no contact step) kept as None."""
+    return None if value is None else rounded(value, decimals)
