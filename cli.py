@@ -17,7 +17,7 @@ import sys
 
 import click
 
-from metrology.files import STDOUT, check_output, check_output_folder, plot_format, write_output
+from metrology.files import STDOUT, check_output, check_output_folder, package_version, plot_format, write_output
 
 EXIT_OK, EXIT_UNEXPECTED, EXIT_USAGE, EXIT_INPUT, EXIT_NO_SAFE_PATH = 0, 1, 2, 3, 4
 UNITS = click.Choice(["mm", "m", "in"])
@@ -62,15 +62,6 @@ FINITE, NON_NEGATIVE, POSITIVE = FiniteFloat(), FiniteFloat(0.0), FiniteFloat(0.
 PATH = click.Path(readable=False)
 #: A seed every generator we seed accepts (numpy, torch: below 2**64).
 SEED = click.IntRange(0, 2**32 - 1)
-
-
-def _version() -> str:
-    from importlib.metadata import PackageNotFoundError, version
-
-    try:
-        return version("oring")
-    except PackageNotFoundError:
-        return "0.0.0+unknown"
 
 
 def _log(message: str) -> None:
@@ -192,7 +183,7 @@ def scan_fit(inner, outer, output, units, lever_mm, inner_radius_mm, outer_radiu
         "inner": m.inner_cloud.file_units, "outer": m.outer_cloud.file_units}
     if viewpoint_mm is not None:
         settings["viewpoint_mm"] = [float(value) for value in viewpoint_mm]
-    document = pose_document(m.pose, m.inner_fit, m.outer_fit, version=_version(), settings=settings)
+    document = pose_document(m.pose, m.inner_fit, m.outer_fit, version=package_version(), settings=settings)
     figure = None
     if plot_path:  # rendered before anything is written: a failing plot leaves no half-done set
         from metrology.plot import plot_fit_residuals
@@ -542,7 +533,7 @@ def damage(d_b_mm, table_path, variant, profile_path) -> None:
         raise click.BadParameter(f"{d_b_mm:g} mm is more than the bore's radius ({profile.outer_radius_mm:g} mm): "
                                  f"not a contact deviation", param_hint="'--d-b-mm'")
     model = DamageModel.from_fe_table(table_path, profile, variant=variant) if table_path else DamageModel.from_profile(profile, variant=variant)
-    document = {"schema": "oring.damage/1", "oring_version": _version(), "model": model.to_dict()}
+    document = {"schema": "oring.damage/1", "oring_version": package_version(), "model": model.to_dict()}
     if d_b_mm is not None:
         stress = float(model.stress_mpa(d_b_mm))
         document.update({
