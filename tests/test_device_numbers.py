@@ -78,10 +78,10 @@ def test_a_users_table_is_read_and_a_bad_one_refused(tmp_path):
 def test_the_package_ships_the_profiles_and_table1():
     with open(REPO / "pyproject.toml", "rb") as handle:
         package_data = tomllib.load(handle)["tool"]["setuptools"]["package-data"]
-    shipped = [("metrology", f"profiles/{name}") for name in SHIPPED_PROFILES.values()]
-    shipped.append(("planner", f"data/{TABLE1_CSV}"))
+    shipped = [("metrology.profiles", name) for name in SHIPPED_PROFILES.values()]
+    shipped.append(("planner.data", TABLE1_CSV))
     for package, name in shipped:
-        assert (REPO / package / name).is_file(), name
+        assert (REPO.joinpath(*package.split(".")) / name).is_file(), name
         assert any(fnmatch.fnmatch(name, pattern) for pattern in package_data.get(package, ())), (package, name)
 
 
