@@ -26,6 +26,7 @@ import numpy as np
 
 from .datum import MatingPlane, bore_edge_plane
 from .fit import CylinderFit
+from .profile import default_profile, tilt_term_mm
 
 # Scanner X is replaced by scanner Y as the frame's x reference when it lies this close to the axis.
 _X_REFERENCE_MIN_ANGLE_DEG = 10.0
@@ -152,7 +153,7 @@ def relative_pose(
     inner: CylinderFit,
     outer: CylinderFit,
     *,
-    lever_mm: float = 40.0,
+    lever_mm: float | None = None,
     mating_plane: MatingPlane | None = None,
     mating_plane_offset_mm: float = 0.0,
 ) -> RelativePose:
@@ -162,8 +163,8 @@ def relative_pose(
     ----------
     inner, outer : CylinderFit
         Fits of the inner part's spigot and the outer part's bore, in the same (scanner) frame.
-    lever_mm : float
-        The lever ``d`` of Eq. 5, mm (> 0).
+    lever_mm : float or None
+        The lever ``d`` of Eq. 5, mm (> 0); None: the shipped profile's ``lever_mm``.
     mating_plane : MatingPlane or None
         The datum located on the outer cloud (:func:`metrology.datum.locate_mating_plane`, along the
         oriented outer axis from ``outer.cylinder.point``); None: the bore's front edge, the front end of
@@ -176,6 +177,7 @@ def relative_pose(
     -------
     RelativePose
     """
+    lever_mm = default_profile().lever_mm if lever_mm is None else lever_mm
     if not (math.isfinite(lever_mm) and lever_mm > 0):
         raise ValueError(f"lever_mm must be a positive finite length, got {lever_mm}")
     if not math.isfinite(mating_plane_offset_mm):
@@ -193,7 +195,7 @@ def relative_pose(
     d_a = float(np.linalg.norm(offset))
     sin_theta = float(np.linalg.norm(np.cross(a_i, a_o)))
     theta = math.atan2(sin_theta, float(a_i @ a_o))
-    d_b = d_a + lever_mm * math.sin(theta)
+    d_b = d_a + float(tilt_term_mm(math.degrees(theta), lever_mm))
 
     covariance = _covariance(inner, outer, plane_axial, mating_plane.sigma_axial_mm)
     sigma_d_a, sigma_theta, sigma_d_b = _scalar_sigmas(covariance, offset, tilt, lever_mm, theta)
