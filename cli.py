@@ -17,7 +17,9 @@ import sys
 
 import click
 
-from metrology.files import STDOUT, InputError, check_output, check_output_folder, plot_format, write_output
+from metrology.numbers import MM_DECIMALS, rounded
+from metrology.files import (STDOUT, InputError, check_output, check_output_folder, package_version, plot_format,
+                             write_output)
 
 EXIT_OK, EXIT_UNEXPECTED, EXIT_USAGE, EXIT_INPUT, EXIT_NO_SAFE_PATH = 0, 1, 2, 3, 4
 UNITS = click.Choice(["mm", "m", "in"])
@@ -62,15 +64,6 @@ FINITE, NON_NEGATIVE, POSITIVE = FiniteFloat(), FiniteFloat(0.0), FiniteFloat(0.
 PATH = click.Path(readable=False)
 #: A seed every generator we seed accepts (numpy, torch: below 2**64).
 SEED = click.IntRange(0, 2**32 - 1)
-
-
-def _version() -> str:
-    from importlib.metadata import PackageNotFoundError, version
-
-    try:
-        return version("oring")
-    except PackageNotFoundError:
-        return "0.0.0+unknown"
 
 
 def _log(message: str) -> None:
@@ -120,7 +113,7 @@ def _check_outputs(*outputs: tuple[str, str | None]) -> None:
 
 def _load_profile(path: str | None):
     """The device profile: a shipped one by name (``default``, ``paper``) or a user's TOML file."""
-    from planner.profile import load_profile
+    from metrology.profile import load_profile
 
     return load_profile(path)
 
@@ -192,7 +185,7 @@ def scan_fit(inner, outer, output, units, lever_mm, inner_radius_mm, outer_radiu
         "inner": m.inner_cloud.file_units, "outer": m.outer_cloud.file_units}
     if viewpoint_mm is not None:
         settings["viewpoint_mm"] = [float(value) for value in viewpoint_mm]
-    document = pose_document(m.pose, m.inner_fit, m.outer_fit, version=_version(), settings=settings)
+    document = pose_document(m.pose, m.inner_fit, m.outer_fit, version=package_version(), settings=settings)
     figure = None
     if plot_path:  # rendered before anything is written: a failing plot leaves no half-done set
         from metrology.plot import plot_fit_residuals
@@ -307,7 +300,7 @@ def samples_make(folder, d_a_mm, theta_deg, direction_deg, tilt_direction_deg, g
     _check_outputs(*(("-o", os.path.join(folder, name)) for name in ("inner.ply", "outer.ply", "truth.json")
                      if os.path.lexists(os.path.join(folder, name))))
     profile = _load_profile(profile_path)
-    geometry = DeviceGeometry.from_radii(profile.inner_radius_mm, profile.outer_radius_mm)
+    geometry = DeviceGeometry.from_profile(profile)
     pair = make_scans(
         d_a_mm=d_a_mm, theta_deg=theta_deg, offset_direction_deg=direction_deg,
         tilt_direction_deg=tilt_direction_deg, gap_mm=gap_mm, noise_mm=noise_mm, arc_deg=arc_deg,
@@ -514,13 +507,13 @@ def damage(d_b_mm, table_path, variant, profile_path) -> None:
         raise click.BadParameter(f"{d_b_mm:g} mm is more than the bore's radius ({profile.outer_radius_mm:g} mm): "
                                  f"not a contact deviation", param_hint="'--d-b-mm'")
     model = DamageModel.from_fe_table(table_path, profile, variant=variant) if table_path else DamageModel.from_profile(profile, variant=variant)
-    document = {"schema": "oring.damage/1", "oring_version": _version(), "model": model.to_dict()}
+    document = {"schema": "oring.damage/1", "oring_version": package_version(), "model": model.to_dict()}
     if d_b_mm is not None:
         stress = float(model.stress_mpa(d_b_mm))
         document.update({
-            "d_b_mm": round(d_b_mm, 6),
-            "stress_mpa": round(stress, 6),
-            "p_damage": round(float(model.p_damage_at(stress)), 6),
+            "d_b_mm": rounded(d_b_mm, MM_DECIMALS),
+            "stress_mpa": rounded(stress, MM_DECIMALS),
+            "p_damage": rounded(float(model.p_damage_at(stress)), MM_DECIMALS),
             "within_d_bmax": bool(d_b_mm <= profile.d_bmax_mm),
         })
         _log(f"  d_b {d_b_mm:.4f} mm -> stress {stress:.3f} MPa -> P(damage) {100 * document['p_damage']:.2f}%")

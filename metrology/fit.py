@@ -18,6 +18,7 @@ from .detect import ROLES, detect_cylinder, detection_sample
 from .noise import estimate_noise
 from .geometry import Cylinder, angles_around_axis, angular_coverage_deg, canonical_direction
 from .io import Cloud, InputError
+from .numbers import MM_DECIMALS, SIGMA_DECIMALS, UNIT_DECIMALS, rounded, rounded_list
 from .quality import assess_fit
 from .refine import robust_sigma, trimmed_fit
 from .steps import find_coaxial_steps
@@ -467,19 +468,6 @@ def _report(result, work: _WorkCloud, candidate_index, convex, noise_mm) -> Cyli
     )
 
 
-def rounded(value: float, decimals: int) -> float:
-    """``value`` rounded to ``decimals`` as a plain float, with −0.0 written as 0.0 (stable JSON)."""
-    rounded = round(float(value), decimals)
-    return 0.0 if rounded == 0 else rounded
-
-
-def rounded_list(values, decimals: int) -> list[float]:
-    return [rounded(value, decimals) for value in np.asarray(values, dtype=np.float64).reshape(-1)]
-
-
-MM_DECIMALS = 6  # 1 nm: far below any scanner's noise, stable across platforms
-UNIT_DECIMALS = 9  # direction cosines: 1e-9 rad
-SIGMA_DECIMALS = 9  # standard errors can be far below a micrometre / a millidegree
 
 
 def to_dict(fit: CylinderFit) -> dict:

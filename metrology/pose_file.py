@@ -16,7 +16,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from .files import InputError, read_input
-from .fit import MM_DECIMALS, SIGMA_DECIMALS, UNIT_DECIMALS, CylinderFit, rounded, rounded_list, to_dict
+from .fit import CylinderFit, to_dict
+from .numbers import DEG_DECIMALS, MM_DECIMALS, SIGMA_DECIMALS, UNIT_DECIMALS, rounded, rounded_list
+from .profile import tilt_term_mm
 from .io import UNITS_TO_MM
 from .pose import RelativePose, oriented_pair
 
@@ -54,7 +56,7 @@ def pose_document(
             "points": int(pose.mating_plane.n_points),
         },
         "d_a_mm": mm(pose.d_a_mm),
-        "theta_deg": rounded(pose.theta_deg, 7),
+        "theta_deg": rounded(pose.theta_deg, DEG_DECIMALS),
         "lever_mm": mm(pose.lever_mm),
         "d_b_mm": mm(pose.d_b_mm),
         "offset_mm": rounded_list(pose.offset_mm, MM_DECIMALS),
@@ -62,7 +64,7 @@ def pose_document(
         "tilt": rounded_list(pose.tilt, UNIT_DECIMALS),
         "sigma": {
             "d_a_mm": mm(pose.sigma_d_a_mm),
-            "theta_deg": rounded(pose.sigma_theta_deg, 7),
+            "theta_deg": rounded(pose.sigma_theta_deg, DEG_DECIMALS),
             "d_b_mm": mm(pose.sigma_d_b_mm),
         },
         "covariance": [[float(f"{value:.6e}") for value in row] for row in np.asarray(pose.covariance)],
@@ -392,7 +394,7 @@ def _check_pose_consistency(pose: dict, offset: np.ndarray, tilt: np.ndarray, wh
     are 1000× coarser than 6 decimals of a millimetre).
     """
     sin_theta = math.sin(math.radians(pose["theta_deg"]))
-    expected_d_b = pose["d_a_mm"] + pose["lever_mm"] * sin_theta
+    expected_d_b = pose["d_a_mm"] + float(tilt_term_mm(pose["theta_deg"], pose["lever_mm"]))
     if abs(pose["d_b_mm"] - expected_d_b) > tolerance_mm:
         raise _FieldError(where, "d_b_mm", f"{pose['d_b_mm']} mm disagrees with d_a + lever·sin θ = "
                                            f"{expected_d_b:.6f} mm")

@@ -13,15 +13,15 @@ gymnasium: ``plan`` needs both, the profile and the checker need neither.
 from importlib import import_module
 
 _EXPORTS = {
-    "DeviceProfile": "profile", "load_profile": "profile",
-    "DamageModel": "damage",
-    "check_path": "check", "NoSafePathError": "check",
-    "plan": "planning", "PlanResult": "planning", "load_policy": "policy_file",
+    "DeviceProfile": "metrology.profile", "load_profile": "metrology.profile",
+    "DamageModel": "planner.damage",
+    "check_path": "planner.check", "NoSafePathError": "planner.check",
+    "plan": "planner.planning", "PlanResult": "planner.planning", "load_policy": "planner.policy_file",
 }
 __all__ = sorted(_EXPORTS)
 
 
 def __getattr__(name: str):
     if name in _EXPORTS:
-        return getattr(import_module(f".{_EXPORTS[name]}", __name__), name)
+        return getattr(import_module(_EXPORTS[name]), name)
     raise AttributeError(f"module 'planner' has no attribute {name!r}")

@@ -12,10 +12,10 @@ from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
+from metrology.profile import LENGTH_TOLERANCE_MM, DeviceProfile
 from planner.check import NoSafePathError, require_feasible
 from planner.env import ACTIONS, AXIAL_ACTION, deviation_mm, tilt_term_mm
 from planner.path import PlannedPath, StartPose, rollout
-from planner.profile import LENGTH_TOLERANCE_MM, DeviceProfile
 
 
 @runtime_checkable

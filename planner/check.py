@@ -18,10 +18,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from metrology.profile import LENGTH_TOLERANCE_MM, DeviceProfile
 from planner.damage import DamageModel
 from planner.env import ACTIONS, CONTACT, SEATED, STAGES, deviation_mm, depth_mm, stage_code, tilt_term_mm
 from planner.path import PlannedPath
-from planner.profile import LENGTH_TOLERANCE_MM, DeviceProfile
 from planner.verdict import PoseUncertainty, path_p_damage
 
 #: Stated and re-derived lengths closer than this agree (mm). Paths read back from path.json

@@ -31,7 +31,7 @@ from pathlib import Path
 import numpy as np
 
 from metrology.files import InputError, read_input
-from planner.profile import DeviceProfile, load_profile
+from metrology.profile import DeviceProfile, load_profile
 
 # The standard normal CDF through math.erfc, so that `oring plan` does not import scipy (docs/planner.md).
 _erfc = np.frompyfunc(math.erfc, 1, 1)

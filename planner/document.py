@@ -6,37 +6,38 @@ Everything a checked path becomes for the outside: path.json (floats rounded for
 
 from __future__ import annotations
 
-from importlib import metadata
 from typing import Any, Mapping
 
+from metrology.files import package_version
+from metrology.numbers import DEG_DECIMALS, MM_DECIMALS, rounded, rounded_optional, significant
+from metrology.profile import DeviceProfile
 from planner.check import PathCheck
 from planner.damage import DamageModel
 from planner.path import PlannedPath, machine_moves_mm
-from planner.profile import DeviceProfile
 
 __all__ = ["PATH_SCHEMA", "path_document", "summary_dict", "direct_dict", "moves_csv", "verdict_lines"]
 
 PATH_SCHEMA = "oring.path/1"
-MM_DIGITS = 6  # 1 nm: far below the 0.01 mm actuator step, and stable bytes
 MPA_DIGITS = 6
-PROBABILITY_DIGITS = 9  # significant digits
-DEG_DIGITS = 7
+PROBABILITY_DIGITS = 9  # significant digits: a 1e-12 chance stays visible
 
 
 def summary_dict(check: PathCheck) -> dict[str, Any]:
     """path.json's ``summary`` of a checked path (SPEC §5): ``p_damage`` over strength and measurement."""
     return {"reached": check.reached, "n_steps": check.n_steps,
-            "max_contact_d_b_mm": _optional(check.max_contact_d_b_mm, MM_DIGITS),
-            "max_stress_mpa": _optional(check.max_stress_mpa, MPA_DIGITS),
-            "within_d_bmax": check.within_d_bmax, "p_damage": _probability(check.p_damage),
-            "p_damage_strength_only": _probability(check.p_damage_strength_only), "safe": check.safe}
+            "max_contact_d_b_mm": rounded_optional(check.max_contact_d_b_mm, MM_DECIMALS),
+            "max_stress_mpa": rounded_optional(check.max_stress_mpa, MPA_DIGITS),
+            "within_d_bmax": check.within_d_bmax, "p_damage": significant(check.p_damage, PROBABILITY_DIGITS),
+            "p_damage_strength_only": significant(check.p_damage_strength_only, PROBABILITY_DIGITS),
+            "safe": check.safe}
 
 
 def direct_dict(check: PathCheck) -> dict[str, Any]:
     """path.json's ``direct`` block from the check of the uncorrected (direct) path."""
-    return {"max_contact_d_b_mm": _optional(check.max_contact_d_b_mm, MM_DIGITS),
-            "within_d_bmax": check.within_d_bmax, "p_damage": _probability(check.p_damage),
-            "p_damage_strength_only": _probability(check.p_damage_strength_only), "safe": check.safe}
+    return {"max_contact_d_b_mm": rounded_optional(check.max_contact_d_b_mm, MM_DECIMALS),
+            "within_d_bmax": check.within_d_bmax, "p_damage": significant(check.p_damage, PROBABILITY_DIGITS),
+            "p_damage_strength_only": significant(check.p_damage_strength_only, PROBABILITY_DIGITS),
+            "safe": check.safe}
 
 
 def path_document(path: PlannedPath, check: PathCheck, damage: DamageModel, policy_info: Mapping[str, Any],
@@ -70,15 +71,15 @@ def path_document(path: PlannedPath, check: PathCheck, damage: DamageModel, poli
     direct = dict(direct_summary) if isinstance(direct_summary, Mapping) else direct_dict(direct_summary)
     return {
         "schema": PATH_SCHEMA,
-        "oring_version": version or _package_version(),
+        "oring_version": version or package_version(),
         "pose": _rounded(dict(pose_inputs)),
         "policy": _rounded(dict(policy_info)),
         "planner": path.planner,
         "profile": profile.to_dict(),
         "damage_model": _rounded(damage.to_dict()),
-        "steps": [{"lateral_mm": _round(s.lateral_mm, MM_DIGITS), "depth_mm": _round(s.depth_mm, MM_DIGITS),
-                   "d_b_mm": _round(s.d_b_mm, MM_DIGITS), "stage": s.stage} for s in path.states],
-        "machine_mm": [[_round(v, MM_DIGITS) for v in row] for row in machine_moves_mm(path)],
+        "steps": [{"lateral_mm": rounded(s.lateral_mm, MM_DECIMALS), "depth_mm": rounded(s.depth_mm, MM_DECIMALS),
+                   "d_b_mm": rounded(s.d_b_mm, MM_DECIMALS), "stage": s.stage} for s in path.states],
+        "machine_mm": [[rounded(v, MM_DECIMALS) for v in row] for row in machine_moves_mm(path)],
         "summary": summary_dict(check),
         "check": {"valid": check.valid, "errors": list(check.errors)},
         "direct": direct,
@@ -92,7 +93,7 @@ def moves_csv(path: PlannedPath) -> str:
     """
     lines = ["step,dx_mm,dy_mm,dz_mm"]
     for number, row in enumerate(machine_moves_mm(path), start=1):
-        lines.append(f"{number}," + ",".join(f"{_round(v, MM_DIGITS):.{MM_DIGITS}f}" for v in row))
+        lines.append(f"{number}," + ",".join(f"{rounded(v, MM_DECIMALS):.{MM_DECIMALS}f}" for v in row))
     return "\n".join(lines) + "\n"
 
 
@@ -117,22 +118,8 @@ def verdict_lines(document: Mapping[str, Any], profile: DeviceProfile) -> list[s
             f"  direct insertion: {peak(d)}, P(damage) {100 * d['p_damage']:.2f}% -> {verdict(d)}"]
 
 
-def _round(value: float, digits: int) -> float:
-    rounded = round(float(value), digits)
-    return 0.0 if rounded == 0 else rounded  # no "-0.0" in files
-
-
-def _probability(value: float) -> float:
-    """9 significant digits: a 1e-12 chance stays visible, and the bytes stay stable."""
-    return float(f"{float(value):.{PROBABILITY_DIGITS}g}")
-
-
-def _optional(value: float | None, digits: int) -> float | None:
-    return None if value is None else _round(value, digits)
-
-
 def _rounded(data: dict[str, Any]) -> dict[str, Any]:
-    """Floats of a dict rounded to MM_DIGITS (angles keep DEG_DIGITS) for stable bytes.
+    """Floats of a dict rounded to MM_DECIMALS (angles keep DEG_DECIMALS) for stable bytes.
 
     Nested dicts are rounded the same way; lists of numbers (a covariance, a unit vector) keep
     :data:`PROBABILITY_DIGITS` significant digits, since their entries can be far below 1e-6.
@@ -140,7 +127,7 @@ def _rounded(data: dict[str, Any]) -> dict[str, Any]:
     out = {}
     for key, value in data.items():
         if isinstance(value, float):
-            out[key] = _round(value, DEG_DIGITS if key.endswith("_deg") else MM_DIGITS)
+            out[key] = rounded(value, DEG_DECIMALS if key.endswith("_deg") else MM_DECIMALS)
         elif isinstance(value, dict):
             out[key] = _rounded(value)
         elif isinstance(value, (list, tuple)):
@@ -155,12 +142,5 @@ def _significant(values):
     if isinstance(values, (list, tuple)):
         return [_significant(v) for v in values]
     if isinstance(values, float):
-        return _probability(values) + 0.0
+        return significant(values, PROBABILITY_DIGITS)
     return values
-
-
-def _package_version() -> str:
-    try:
-        return metadata.version("oring")
-    except metadata.PackageNotFoundError:
-        return "unknown"

@@ -33,9 +33,9 @@ import torch
 import torch.nn.functional as F
 
 from metrology.files import InputError
+from metrology.profile import DeviceProfile
 from planner.env import ACTIONS, OBSERVATION_LAYOUT, VecAssemblyEnv, tilt_term_mm
 from planner.network import QNetwork
-from planner.profile import DeviceProfile
 from planner.rollout import greedy_rollout
 from planner.train_log import LogRow, stderr_progress, write_log_csv
 

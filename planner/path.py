@@ -15,8 +15,8 @@ import numpy as np
 
 from metrology.files import InputError
 from metrology.pose_file import check_pose_values
+from metrology.profile import DeviceProfile
 from planner.env import ACTIONS, STAGES, depth_mm, deviation_mm, lateral_mm, stage_code, step_rule, tilt_term_mm
-from planner.profile import DeviceProfile
 
 
 @dataclass(frozen=True)

@@ -17,6 +17,7 @@ import numpy as np
 
 from metrology.files import InputError
 from metrology.pose_file import check_pose_values
+from metrology.profile import DeviceProfile, load_profile
 from planner.baselines import DirectPlanner, plan_path
 from planner.check import NO_SAFE_PATH_FOUND, SCAN_TOO_UNCERTAIN, PathCheck, check_path, require_feasible
 from planner.damage import DamageModel
@@ -24,7 +25,6 @@ from planner.document import path_document
 from planner.env import ACTIONS
 from planner.path import PlannedPath, StartPose, rollout
 from planner.policy_file import Policy, load_policy, require_trained_for
-from planner.profile import DeviceProfile, load_profile
 from planner.rollout import beam_candidates, rollout_batch
 from planner.straighten import straightened
 from planner.verdict import LOCAL_LAYOUT, MC_SAMPLES, MC_SEED, PoseUncertainty

@@ -26,9 +26,9 @@ import numpy as np
 import torch
 
 from metrology.files import InputError, atomic_write_bytes, read_input
+from metrology.profile import DeviceProfile
 from planner.env import ACTIONS, OBSERVATION_LAYOUT
 from planner.network import QNetwork
-from planner.profile import DeviceProfile
 
 __all__ = ["POLICY_FORMAT", "DEFAULT_WEIGHTS", "ENV_PROFILE_KEYS", "Policy", "default_weights_path",
            "save_policy", "load_policy", "policy_from_training", "require_trained_for"]

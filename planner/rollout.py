@@ -14,9 +14,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from metrology.files import InputError
+from metrology.profile import DeviceProfile
 from planner.env import (ACTIONS, CONTACT, DEFAULT_MAX_STEPS, NO_EVENT, SEAT_REACHED, VecAssemblyEnv, lateral_mm,
                          observation_of, step_rule, tilt_term_mm)
-from planner.profile import DeviceProfile
 
 __all__ = ["RolloutBatch", "rollout_batch", "greedy_rollout", "beam_candidates", "BEAM_EXTRA_MOVES"]
 

@@ -7,8 +7,8 @@ the approach direct; :func:`planner.planning.plan` adds the straightened twin of
 
 from __future__ import annotations
 
+from metrology.profile import DeviceProfile
 from planner.env import ACTIONS
-from planner.profile import DeviceProfile
 
 __all__ = ["straightened"]
 

@@ -10,11 +10,11 @@ import pytest
 torch = pytest.importorskip("torch")
 
 from metrology.io import InputError
+from metrology.profile import load_profile
 from planner.dqn import ReplayBuffer, TrainConfig, _NStepAccumulator, greedy_scores, train
 from planner.env import ACTIONS, OBSERVATION_LAYOUT
 from planner.network import QNetwork
 from planner.train_log import LogRow, read_log_csv, write_log_csv
-from planner.profile import load_profile
 
 torch.set_num_threads(1)
 

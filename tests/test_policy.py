@@ -11,13 +11,13 @@ import pytest
 torch = pytest.importorskip("torch")
 
 from metrology.io import InputError
+from metrology.profile import load_profile
 from planner.check import NoSafePathError, check_path
 from planner.env import ACTIONS
 from planner.evaluate import table1_poses, verify_planned
 from planner.planning import plan
 from planner.policy_file import DEFAULT_WEIGHTS, default_weights_path, load_policy
 from planner.straighten import straightened
-from planner.profile import load_profile
 
 torch.set_num_threads(1)
 

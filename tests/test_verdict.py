@@ -14,13 +14,13 @@ import pytest
 from scipy.stats import norm
 
 from conftest import REPO
+from metrology.profile import load_profile
 from planner.baselines import DirectPlanner, plan_path
 from planner.check import (SCAN_TOO_UNCERTAIN, TILT_AND_HALF_STEP_BEYOND_D_BMAX, TILT_BEYOND_MAX_P_DAMAGE,
                            check_path, infeasibility)
 from planner.damage import DamageModel
 from planner.env import ACTIONS
 from planner.path import StartPose, rollout
-from planner.profile import load_profile
 from planner.verdict import PoseUncertainty, path_p_damage
 from pose_docs import pose_document, write_pose
 
