@@ -30,7 +30,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 from planner.baselines import DirectPlanner, OraclePlanner, plan_path  # noqa: E402
 from planner.check import check_path  # noqa: E402
 from planner.env import VecAssemblyEnv, tilt_term_mm  # noqa: E402
-from planner.profile import load_profile  # noqa: E402
+from metrology.profile import load_profile  # noqa: E402
 from planner.table1 import table1_poses  # noqa: E402
 
 def vec_throughput(profile, n_envs: int, n_steps: int, seed: int = 0) -> float:

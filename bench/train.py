@@ -80,7 +80,7 @@ def main(argv=None) -> int:
     from planner.dqn import TrainConfig, train
     from planner.env import tilt_term_mm
     from planner.rollout import rollout_batch
-    from planner.profile import load_profile
+    from metrology.profile import load_profile
 
     torch.set_num_threads(1)
     profile = load_profile()

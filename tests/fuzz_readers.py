@@ -206,7 +206,7 @@ def _finite_numbers(values) -> bool:
 
 
 def _check_profile(profile) -> None:
-    from planner.profile import DeviceProfile
+    from metrology.profile import DeviceProfile
 
     _require(isinstance(profile, DeviceProfile), f"not a DeviceProfile but {type(profile).__name__}")
     _require(_finite_numbers(profile.to_dict().values()), "a non-finite value")
@@ -259,7 +259,7 @@ def _read_cloud_python_lzf(path: str) -> Cloud:
 
 
 def _read_profile(path: str):
-    from planner.profile import load_profile
+    from metrology.profile import load_profile
 
     return load_profile(path)
 

@@ -13,7 +13,7 @@ from planner.damage import DamageModel
 from planner.env import ACTIONS
 from planner.document import moves_csv, path_document
 from planner.path import PathState, StartPose, rollout
-from planner.profile import load_profile
+from metrology.profile import load_profile
 
 PROFILE = load_profile()
 PAPER = load_profile("paper")  # the same device, max_p_damage = 1: d_bmax alone decides "safe"

@@ -5,7 +5,7 @@ import pytest
 
 from metrology.io import InputError
 from planner.damage import DamageModel
-from planner.profile import load_profile
+from metrology.profile import load_profile
 
 
 @pytest.fixture(scope="module")

@@ -35,7 +35,7 @@ def test_passes_gymnasium_env_checker_and_is_registered():
 
 
 def test_importing_planner_does_not_import_gymnasium():
-    code = "import sys, planner, planner.profile; print('gymnasium' in sys.modules)"
+    code = "import sys, planner, metrology.profile; print('gymnasium' in sys.modules)"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "False"
 
