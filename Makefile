@@ -3,7 +3,7 @@
 PY := .venv/bin/python
 STAMP := .venv/.oring-installed
 
-.PHONY: setup demo test samples bench clean
+.PHONY: setup demo test mutation samples bench clean
 
 setup: $(STAMP)
 
@@ -18,6 +18,10 @@ demo: $(STAMP)
 
 test: $(STAMP)
 	$(PY) -m pytest -q
+
+# Mutants of the model (Eq. 4, 5, 9, the damage CDF, the checker's limits) that the suite must kill.
+mutation: $(STAMP)
+	$(PY) scripts/mutation_test.py
 
 # The benchmarks (peers: CGAL, pyransac3d, scikit-spatial, Stable-Baselines3): tables on stdout.
 bench: $(STAMP)

@@ -35,6 +35,7 @@ from functools import lru_cache
 import numpy as np
 
 from metrology.files import InputError
+from planner.env import deviation_mm
 
 #: Draws of the measurement error (antithetic pairs): the estimate's standard error is then about
 #: 0.3 % of P(damage) at σ(d_b) = 2 µm and 2 % at 20 µm for Table 1's pose 1 (docs/verdict.md).
@@ -241,7 +242,8 @@ def true_peak_d_b_mm(lateral_min_mm, lateral_max_mm, tilt_mm, lever_mm: float, e
     """
     along, across, tilt_along, tilt_across = (errors[:, k] for k in range(4))
     reach = np.maximum(lateral_max_mm + along, -(lateral_min_mm + along))
-    return np.hypot(reach, across) + np.hypot(tilt_mm + lever_mm * tilt_along, lever_mm * tilt_across)
+    # Eq. 5 with the true offset and tilt vectors' lengths: through the one deviation function.
+    return deviation_mm(np.hypot(reach, across), np.hypot(tilt_mm + lever_mm * tilt_along, lever_mm * tilt_across))
 
 
 @lru_cache(maxsize=4)
