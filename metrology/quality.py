@@ -11,14 +11,10 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
 
 import numpy as np
 
 from .refine import fit_radius_profile
-
-if TYPE_CHECKING:  # fit.py runs the gate: a run-time import here would be circular
-    from .fit import CylinderFit
 
 #: Residual RMS over the cloud's own (local, neighbourhood) noise beyond which the points do not lie on
 #: the fitted cylinder. Real sensors' noise is spatially correlated, so a true cylinder's RMS exceeds the
@@ -73,13 +69,14 @@ class FitQuality:
     trend_mm: float
 
 
-def assess_fit(fit: "CylinderFit", points=None, *, nominal_radius_mm: float | None = None,
+def assess_fit(fit, points=None, *, nominal_radius_mm: float | None = None,
                radius_tolerance_mm: float | None = None) -> FitQuality:
     """Judge ``fit`` against the cloud's noise, its radius window and the shape of its inliers.
 
     Parameters
     ----------
-    fit : CylinderFit
+    fit : metrology.fit.CylinderFit
+        (fit.py runs this gate, so this module does not import it: no import circle.)
     points : (n, 3) float or None, mm
         The cloud the fit saw (the frame of ``fit.cylinder``), for the cone test; None skips it.
     nominal_radius_mm, radius_tolerance_mm : float or None, mm
@@ -140,7 +137,7 @@ def assess_fit(fit: "CylinderFit", points=None, *, nominal_radius_mm: float | No
     return FitQuality(credible=not refusals, refusals=tuple(refusals), warnings=tuple(warnings), trend_mm=trend)
 
 
-def _profile_test(points: np.ndarray, fit: "CylinderFit", sigma_mm: float):
+def _profile_test(points: np.ndarray, fit, sigma_mm: float):
     """The ProfileFit of the points near the cylinder, or None when its radius change is not real (below
     ``PROFILE_CHANGE_TO_NOISE`` σ, or under ``TREND_SIGNIFICANCE`` standard errors)."""
     cylinder = fit.cylinder
@@ -157,7 +154,7 @@ def _profile_test(points: np.ndarray, fit: "CylinderFit", sigma_mm: float):
     return profile
 
 
-def _axial_trend(fit: "CylinderFit") -> tuple[float, float]:
+def _axial_trend(fit) -> tuple[float, float]:
     """(largest change mm, significance in standard errors) of a quadratic in the axial position fitted
     to the nominal step's residuals.
 
