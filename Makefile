@@ -29,6 +29,8 @@ bench: $(STAMP)
 	$(PY) bench/fit.py
 	$(PY) bench/baselines.py
 	$(PY) bench/train.py
+	$(PY) bench/coverage.py
+	$(PY) bench/fuzz.py
 
 # Regenerate the committed samples (synthetic pairs with truth) and the nominal pair's pose.json.
 samples: $(STAMP)

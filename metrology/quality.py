@@ -38,6 +38,10 @@ WEAK_LENGTH_TO_RADIUS = 0.3
 PROFILE_RMS_FACTOR_REFUSE = 2.0
 PROFILE_RMS_FACTOR_WARN = 1.2
 PROFILE_CHANGE_TO_NOISE = 5.0
+#: The profile is fitted only when the trimmed fit's RMS exceeds the noise by this factor (or its
+#: residuals trend): cones of 0.3°–3° and the sphere reach 3.1–5.6× (their trimmed residuals carry the
+#: taper), a clean cylinder about 1×.
+PROFILE_SCREEN_RMS_TO_NOISE = 1.5
 _PROFILE_BAND_TO_RADIUS = 0.02  # the cone is fitted to points within 2 % of the radius (or 10 σ) of the cylinder
 _PROFILE_POINTS = 5_000  # an evenly strided share of the band beyond this many: a ratio of RMS needs no more
 #: A quadratic trend of the residuals along the axis (a barrel, a bent part) of this many noise σ,
@@ -119,7 +123,14 @@ def assess_fit(fit, points=None, *, nominal_radius_mm: float | None = None,
             refusals.append(f"radius {radius:.3f} mm drifted out of its window {nominal_radius_mm:g} ± "
                             f"{radius_tolerance_mm:g} mm")
     sigma = noise if math.isfinite(noise) and noise > 0 else rms
-    if points is not None:
+    trend, significance = _axial_trend(fit)
+    trending = significance > TREND_SIGNIFICANCE and trend > max(TREND_FLOOR_TO_RADIUS * radius,
+                                                                 TREND_TO_NOISE_WARN * sigma)
+    if trending:
+        warnings.append(f"the residuals trend by {_um(trend)} along the axis (taper or barrel form)")
+    # A cone or sphere leaves its mark on the trimmed fit: residuals well above the noise, or a trend.
+    # A fit with neither needs no second model (a clean part costs no extra pass).
+    if points is not None and (trending or rms > PROFILE_SCREEN_RMS_TO_NOISE * sigma):
         profile = _profile_test(np.asarray(points, dtype=np.float64), fit, sigma)
         if profile is not None:
             clause = (f"a radius changing along the axis by {_um(profile.change_mm)} ("
@@ -131,9 +142,6 @@ def assess_fit(fit, points=None, *, nominal_radius_mm: float | None = None,
                 refusals.append(clause + ": not a cylinder")
             elif factor > PROFILE_RMS_FACTOR_WARN:
                 warnings.append(clause)
-    trend, significance = _axial_trend(fit)
-    if significance > TREND_SIGNIFICANCE and trend > max(TREND_FLOOR_TO_RADIUS * radius, TREND_TO_NOISE_WARN * sigma):
-        warnings.append(f"the residuals trend by {_um(trend)} along the axis (taper or barrel form)")
     return FitQuality(credible=not refusals, refusals=tuple(refusals), warnings=tuple(warnings), trend_mm=trend)
 
 

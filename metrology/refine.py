@@ -238,7 +238,9 @@ def fit_coaxial(
             break
     point, residuals, jacobian, axial, basis = (current.point, current.residuals, current.jacobian,
                                                 current.axial, current.basis)
-    covariance = _honest_covariance(jacobian, residuals, axial, dof)
+    # A fit to a tolerance (RANSAC polishing) only places the cylinder: its covariance goes unused.
+    covariance = (_honest_covariance(jacobian, residuals, axial, dof) if tolerance_mm == 0.0
+                  else _white_covariance(jacobian, residuals, dof))
     return CoaxialSolution(
         point=point, direction=direction, radii=radii, basis=basis, covariance=covariance,
         residuals=residuals, axial=axial, iterations=iterations, converged=converged,
@@ -247,6 +249,14 @@ def fit_coaxial(
 
 _AXIAL_BLOCKS = 8  # blocks along the axis for the cluster-robust covariance
 _ANGULAR_BLOCKS = 12  # and around it (30° sectors)
+
+
+def _white_covariance(jacobian, residuals, dof: int) -> np.ndarray:
+    """``s²(JᵀJ)⁻¹``, ``s² = RSS/dof``: the covariance for independent residuals (inf where singular)."""
+    try:
+        return float(residuals @ residuals) / dof * np.linalg.inv(jacobian.T @ jacobian)
+    except np.linalg.LinAlgError:
+        return np.full((jacobian.shape[1], jacobian.shape[1]), np.inf)
 
 
 def _honest_covariance(jacobian, residuals, axial, dof: int) -> np.ndarray:
