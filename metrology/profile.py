@@ -3,7 +3,7 @@
 Both packages take the device's numbers from here: metrology its nominal radii and the lever of Eq. 5
 (:func:`default_profile`), the planner everything. A profile is a TOML file with the keys of
 :class:`DeviceProfile` (all required but the verdict's ``max_p_damage`` and ``contact_model``, which
-default to :data:`OPTIONAL_DEFAULTS`). The package ships two by name — ``default``
+default to :data:`OPTIONAL_DEFAULTS`, and ``contact_planes_mm``, which defaults to ``[0, −lever_mm]``). The package ships two by name — ``default``
 (``metrology/profiles/default.toml``) and ``paper`` (``metrology/profiles/paper.toml``: the paper's
 ``d_bmax``-only rule, ``max_p_damage = 1``) — and ``--profile FILE`` replaces them as a whole. Every
 problem with a profile is an :class:`metrology.files.InputError` whose one line reads
@@ -32,14 +32,18 @@ DEFAULT_PROFILE_NAME = "default.toml"
 SHIPPED_PROFILES = {"default": DEFAULT_PROFILE_NAME, "paper": "paper.toml"}
 #: The package folder that holds the shipped profiles.
 PROFILES_FOLDER = "profiles"
-#: Contact models a profile may name (SPEC §5) and the ones this version implements.
+#: Contact models a profile may name (SPEC §5): Eq. 5's worst case, the contact planes' vector
+#: model, or "auto" (vector for a pose that carries ``offset_mm`` and ``tilt``, else paper).
 CONTACT_MODELS = ("paper", "vector", "auto")
-IMPLEMENTED_CONTACT_MODELS = ("paper",)
 #: Keys a user's TOML may leave out, with the value they then take (SPEC §6). The contact model
-#: defaults to "paper", the only one implemented (SPEC's "auto" would pick "vector" for a scan).
+#: defaults to "paper" (SPEC's default is "auto"): the planner's policy and path.json follow the
+#: paper's model until the vector model is wired into ``oring plan``.
 OPTIONAL_DEFAULTS = {"max_p_damage": 0.01, "contact_model": "paper"}
 #: Keys that are not numbers.
 TEXT_KEYS = ("contact_model",)
+#: Keys that are lists of numbers; left out, ``contact_planes_mm`` is ``[0, −lever_mm]`` (SPEC §5:
+#: the mating plane and the lever ``d`` behind it), so it follows the lever rather than repeat it.
+LIST_KEYS = ("contact_planes_mm",)
 
 #: Two lengths closer than this are the same length (mm). It absorbs floating-point
 #: round-off in sums of actuator steps, far below any machine's resolution.
@@ -82,8 +86,11 @@ class DeviceProfile:
         Largest P(damage) — over the O-ring strength and the pose's measurement uncertainty — a
         path may carry and still be called safe; 1 leaves ``d_bmax`` as the only limit (the paper).
     contact_model : str
-        ``"paper"`` (Eq. 5's worst case in the deviation plane); ``"vector"`` and ``"auto"``
-        are refused until the vector model is implemented.
+        ``"paper"`` (Eq. 5's worst case in the deviation plane), ``"vector"`` (the contact planes'
+        deviations, :mod:`planner.contact`) or ``"auto"`` (vector for a scan's pose, else paper).
+    contact_planes_mm : tuple of float, mm
+        Axial positions (assembly frame, at the start) of the O-rings' contact planes on the inner
+        part, at least two distinct ones; ``None`` (the default) means ``(0, −lever_mm)``.
     """
 
     inner_radius_mm: float
@@ -101,8 +108,13 @@ class DeviceProfile:
     strength_std_mpa: float
     max_p_damage: float = OPTIONAL_DEFAULTS["max_p_damage"]
     contact_model: str = OPTIONAL_DEFAULTS["contact_model"]
+    contact_planes_mm: tuple[float, ...] | None = None
 
     def __post_init__(self) -> None:
+        planes = _default_planes(self.lever_mm) if self.contact_planes_mm is None else self.contact_planes_mm
+        _check_planes(planes, source="DeviceProfile")
+        # A frozen dataclass: the derived default and a list typed by the caller become one tuple.
+        object.__setattr__(self, "contact_planes_mm", tuple(float(z) for z in planes))
         _check_values(self.to_dict(), source="DeviceProfile")
 
     # -- derived quantities -------------------------------------------------------------
@@ -148,9 +160,10 @@ class DeviceProfile:
         """The tilt's share of the deviation with this profile's lever: :func:`tilt_term_mm` (mm)."""
         return tilt_term_mm(theta_deg, self.lever_mm)
 
-    def to_dict(self) -> dict[str, float | str]:
-        """The profile as ``{key: value}`` in SPEC §6 order (TOML keys, JSON-ready)."""
-        return {field.name: getattr(self, field.name) for field in dataclasses.fields(self)}
+    def to_dict(self) -> dict[str, float | str | list[float]]:
+        """The profile as ``{key: value}`` in SPEC §6 order (TOML keys, JSON-ready; lists for list keys)."""
+        return {field.name: list(value) if field.name in LIST_KEYS else value
+                for field in dataclasses.fields(self) for value in (getattr(self, field.name),)}
 
     @classmethod
     def from_mapping(cls, data: Mapping[str, Any], source: str = "profile") -> "DeviceProfile":
@@ -160,7 +173,8 @@ class DeviceProfile:
         ----------
         data : mapping
             The SPEC §6 keys (those of :data:`OPTIONAL_DEFAULTS` may be missing), each an int or
-            float (not a bool), ``contact_model`` a string.
+            float (not a bool), ``contact_model`` a string, ``contact_planes_mm`` a list of numbers
+            (missing: ``[0, −lever_mm]``).
         source : str
             What the messages start with: the file name, or e.g. ``"weights.pt: profile"``.
 
@@ -175,16 +189,21 @@ class DeviceProfile:
                 raise InputError(f"{source}: key '{key}': unknown key (expected one of {', '.join(names)})")
         data = {**OPTIONAL_DEFAULTS, **data}
         for key in names:
-            if key not in data:
+            if key not in data and key not in LIST_KEYS:
                 raise InputError(f"{source}: key '{key}': missing")
-            value = data[key]
+            value = data.get(key)
             if key in TEXT_KEYS:
                 if not isinstance(value, str):
                     raise InputError(f"{source}: key '{key}': expected a string, got {type(value).__name__} {value!r}")
-            # bool is an int subclass: `true` in a TOML file is a mistake, not 1.
-            elif isinstance(value, bool) or not isinstance(value, (int, float)):
+            elif key in LIST_KEYS:
+                if value is not None and not (isinstance(value, (list, tuple)) and all(map(_is_number, value))):
+                    raise InputError(f"{source}: key '{key}': expected a list of numbers, got {value!r}")
+            elif not _is_number(value):
                 raise InputError(f"{source}: key '{key}': expected a number, got {type(value).__name__} {value!r}")
-        values = {key: data[key] if key in TEXT_KEYS else float(data[key]) for key in names}
+        values = {key: data.get(key) if key in TEXT_KEYS + LIST_KEYS else float(data[key]) for key in names}
+        planes = values["contact_planes_mm"]
+        values["contact_planes_mm"] = _default_planes(values["lever_mm"]) if planes is None else [float(z) for z in planes]
+        _check_planes(values["contact_planes_mm"], source)
         _check_values(values, source)
         return cls(**values)
 
@@ -247,6 +266,31 @@ def tilt_term_mm(theta_deg, lever_mm):
     return lever_mm * np.sin(np.radians(theta_deg))
 
 
+def _is_number(value) -> bool:
+    """An int or float, not a bool (``true`` in a TOML file is a mistake, not 1)."""
+    return isinstance(value, (int, float)) and not isinstance(value, bool)
+
+
+def _default_planes(lever_mm: float) -> list[float]:
+    """SPEC §5's contact planes when a profile names none: the mating plane and ``d`` behind it (mm)."""
+    return [0.0, -float(lever_mm)]
+
+
+def _check_planes(planes, source: str) -> None:
+    """Raise InputError unless ``planes`` holds ≥ 2 finite positions, not all equal (mm)."""
+    def fail(message: str) -> None:
+        raise InputError(f"{source}: key 'contact_planes_mm': {message}")
+
+    if not all(map(_is_number, planes)):
+        fail(f"expected a list of numbers, got {list(planes)!r}")
+    if len(planes) < 2:
+        fail(f"needs at least two contact planes, got {len(planes)}")
+    if not all(math.isfinite(z) for z in planes):
+        fail(f"must be finite, got {list(planes)!r}")
+    if max(planes) == min(planes):
+        fail(f"needs two distinct axial positions (the tilt acts over their span), got {list(planes)!r}")
+
+
 def _ceil_count(ratio: float) -> int:
     """``ceil(ratio)``, forgiving round-off: 40.000000000001 moves are 40 moves."""
     return int(math.ceil(ratio - 1e-9))
@@ -269,10 +313,7 @@ def _check_values(values: Mapping[str, float], source: str) -> None:
 
     if values["contact_model"] not in CONTACT_MODELS:
         fail("contact_model", f"expected one of {', '.join(map(repr, CONTACT_MODELS))}, got {values['contact_model']!r}")
-    if values["contact_model"] not in IMPLEMENTED_CONTACT_MODELS:
-        fail("contact_model", f"{values['contact_model']!r} is not implemented in this version: "
-                              f"only {', '.join(map(repr, IMPLEMENTED_CONTACT_MODELS))}")
-    values = {key: value for key, value in values.items() if key not in TEXT_KEYS}
+    values = {key: value for key, value in values.items() if key not in TEXT_KEYS + LIST_KEYS}
     for key, value in values.items():
         if not math.isfinite(value):
             fail(key, f"must be finite, got {value}")

@@ -10,7 +10,8 @@ here gives the very same floats::
     z = min(depth_index · axial_step_mm, insertion_mm)               (mm)
     t = lever_mm · sin θ                                             (mm, constant)
 
-Importing this module registers ``"oring/Assembly-v0"`` with Gymnasium.
+Importing this module registers ``"oring/Assembly-v0"`` with Gymnasium, and ``"oring/AssemblyXY-v0"``
+(:mod:`planner.env_xy`, the vector contact model's two-axis env, imported when made).
 """
 
 from __future__ import annotations
@@ -217,8 +218,41 @@ def step_rule(d_a_mm, tilt_mm, lateral_index, depth_index, lateral_error_mm, act
     z = depth_mm(new_depth, profile)
     d_b = deviation_mm(y, tilt_mm)
     stage = stage_code(z, profile)
+    reward, terminated, event = eq9_outcome(np.abs(y), d_b, stage, profile, k_mm, reward_scale)
+    return Transition(lateral_index=new_lateral, depth_index=new_depth, lateral_error_mm=new_error,
+                      y_mm=y, z_mm=z, d_b_mm=d_b, stage=stage, reward=reward,
+                      terminated=terminated, event=event)
+
+
+def eq9_outcome(offset_norm_mm, d_b, stage, profile: DeviceProfile, k_mm: float, reward_scale: float):
+    """Eq. 9's reward, termination and event of the states n moves reached (every env's one rule).
+
+    Parameters
+    ----------
+    offset_norm_mm : (n,) float, mm
+        Distance of the inner axis from the outer axis in the mating plane (``|y|``; the length
+        of the offset vector in the XY env): beyond ``capture_range_mm`` the attempt is lost.
+    d_b : (n,) float, mm
+        The contact model's deviation of each state.
+    stage : (n,) int8
+        Stage codes (:func:`stage_code`).
+    profile : DeviceProfile
+    k_mm : float, mm
+        Eq. 9's ``k``.
+    reward_scale : float
+        Eq. 9's ``Z``.
+
+    Returns
+    -------
+    reward : (n,) float64
+        In order: out of range → −Z; engaged and ``d_b > d_bmax`` → −Z (damage); seated → +Z;
+        engaged → ``−(d_b/k)·Z``; else 0.
+    terminated : (n,) bool
+    event : (n,) int8
+        Index into :data:`EVENTS`.
+    """
     engaged = stage >= CONTACT
-    out_of_range = np.abs(y) > profile.capture_range_mm + LENGTH_TOLERANCE_MM
+    out_of_range = offset_norm_mm > profile.capture_range_mm + LENGTH_TOLERANCE_MM
     damage = ~out_of_range & engaged & (d_b > profile.d_bmax_mm + LENGTH_TOLERANCE_MM)
     seated = ~out_of_range & ~damage & (stage == SEATED)
     penalised = ~out_of_range & ~damage & ~seated & engaged
@@ -226,9 +260,7 @@ def step_rule(d_a_mm, tilt_mm, lateral_index, depth_index, lateral_error_mm, act
                       np.where(seated, reward_scale,
                                np.where(penalised, -(d_b / k_mm) * reward_scale, 0.0)))
     event = np.select([out_of_range, damage, seated], [OUT_OF_RANGE, DAMAGE, SEAT_REACHED], NO_EVENT).astype(np.int8)
-    return Transition(lateral_index=new_lateral, depth_index=new_depth, lateral_error_mm=new_error,
-                      y_mm=y, z_mm=z, d_b_mm=d_b, stage=stage, reward=reward,
-                      terminated=out_of_range | damage | seated, event=event)
+    return reward, out_of_range | damage | seated, event
 
 
 def _resolve_profile(profile: DeviceProfile | str | Path | None) -> DeviceProfile:
@@ -592,3 +624,6 @@ class VecAssemblyEnv(VectorEnv):
 
 if ENV_ID not in gymnasium.registry:
     gymnasium.register(id=ENV_ID, entry_point="planner.env:AssemblyEnv")
+# The vector contact model's two-axis env (planner.env_xy, imported when made).
+if "oring/AssemblyXY-v0" not in gymnasium.registry:
+    gymnasium.register(id="oring/AssemblyXY-v0", entry_point="planner.env_xy:AssemblyXYEnv")

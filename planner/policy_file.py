@@ -193,7 +193,7 @@ def _metadata(state_dict: dict, result, profile: DeviceProfile) -> dict:
         "hidden_sizes": [int(h) for h in train_config.hidden_sizes],
         "observation_layout": layout,
         "actions": actions,
-        "profile": {k: v if isinstance(v, str) else float(v) for k, v in profile.to_dict().items()},
+        "profile": {k: v if isinstance(v, (str, list)) else float(v) for k, v in profile.to_dict().items()},
         "train_config": train_config.to_dict(),
         "seed": int(train_config.seed),
         "env_steps": int(result.env_steps),
