@@ -12,8 +12,9 @@ SPEC_DEFAULTS = {
     "contact_start": 0.5, "capture_range_mm": 0.2, "d_bmax_mm": 0.1, "lateral_step_mm": 0.01,
     "axial_step_mm": 1.0, "stress_at_zero_mpa": 2.0, "stress_at_dbmax_mpa": 4.3,
     "strength_mean_mpa": 4.6, "strength_std_mpa": 0.32, "max_p_damage": 0.01,
-    # SPEC §6's default is "auto"; only "paper" is implemented, so the shipped profile names it.
-    "contact_model": "paper",
+    # SPEC §6's default is "auto"; the shipped profile keeps "paper" until `oring plan` plans with the
+    # vector model, so behaviour does not change.
+    "contact_model": "paper", "contact_planes_mm": [0.0, -40.0],
 }
 
 
@@ -61,12 +62,47 @@ def test_max_p_damage_and_contact_model_are_optional_in_a_user_profile(tmp_path)
     assert load_profile(write_profile(tmp_path, dict(values, max_p_damage=0.05))).max_p_damage == 0.05
 
 
-@pytest.mark.parametrize("model, words", [("vector", "not implemented"), ("auto", "not implemented"),
-                                          ("magic", "expected one of")])
-def test_unimplemented_contact_models_are_refused_clearly(tmp_path, model, words):
-    path = write_profile(tmp_path, dict(SPEC_DEFAULTS, contact_model=model))
-    with pytest.raises(InputError, match=rf"key 'contact_model': .*{words}"):
+@pytest.mark.parametrize("model", ["paper", "vector", "auto"])
+def test_every_contact_model_is_accepted(tmp_path, model):
+    assert load_profile(write_profile(tmp_path, dict(SPEC_DEFAULTS, contact_model=model))).contact_model == model
+
+
+def test_unknown_contact_model_is_refused_clearly(tmp_path):
+    path = write_profile(tmp_path, dict(SPEC_DEFAULTS, contact_model="magic"))
+    with pytest.raises(InputError, match=r"key 'contact_model': expected one of 'paper', 'vector', 'auto'"):
         load_profile(path)
+
+
+def test_contact_planes_follow_the_lever_unless_given(tmp_path):
+    values = {k: v for k, v in SPEC_DEFAULTS.items() if k != "contact_planes_mm"}
+    # Left out: [0, −lever_mm], whatever the lever.
+    assert load_profile(write_profile(tmp_path, dict(values, lever_mm=55.0))).contact_planes_mm == (0.0, -55.0)
+    assert DeviceProfile(**dict(values, lever_mm=25.0)).contact_planes_mm == (0.0, -25.0)
+    # Given: kept as typed (three planes, ints are numbers), a list again in to_dict.
+    given = load_profile(write_profile(tmp_path, dict(values, contact_planes_mm=[2, -18.5, -38])))
+    assert given.contact_planes_mm == (2.0, -18.5, -38.0)
+    assert given.to_dict()["contact_planes_mm"] == [2.0, -18.5, -38.0]
+    assert DeviceProfile.from_mapping(given.to_dict()) == given
+
+
+@pytest.mark.parametrize("planes, words", [
+    ("[0.0]", "at least two"),
+    ("[]", "at least two"),
+    ("[-10.0, -10.0]", "two distinct"),
+    ("[0.0, nan]", "finite"),
+    ("[0.0, inf]", "finite"),
+    ('[0.0, "a"]', "list of numbers"),
+    ("[true, 1.0]", "list of numbers"),
+    ("-40.0", "list of numbers"),
+])
+def test_bad_contact_planes_are_refused_with_file_and_key(tmp_path, planes, words):
+    values = {k: v for k, v in SPEC_DEFAULTS.items() if k != "contact_planes_mm"}
+    path = write_profile(tmp_path, values)
+    path.write_text(path.read_text() + f"contact_planes_mm = {planes}\n")
+    with pytest.raises(InputError) as err:
+        load_profile(path)
+    message = str(err.value)
+    assert message.startswith(f"{path}: key 'contact_planes_mm':") and words in message and "\n" not in message, message
 
 
 def test_user_profile_round_trips(tmp_path):
