@@ -2,8 +2,8 @@
 
 The states of one pose are the grid (i_x, i_y, k) of net x, y moves and axial moves, with the XY
 env's own arithmetic (:func:`planner.env_xy.states_xy`). A path may visit the states the env does not
-end — ``|o + Δ|`` within the capture range, and ``d_b ≤ d_bmax`` while engaged — and ends at the
-seat. Its cost is its peak: the largest ``d_b`` over its engaged states (approach states cost 0).
+end (:func:`planner.env.eq9_outcome`: ``|o + Δ|`` within the capture range, and ``d_b ≤ d_bmax`` while
+engaged) and ends at the seat. Its cost is its peak: the largest ``d_b`` over its engaged states (approach states cost 0).
 :func:`oracle_xy` returns, lexicographically,
 
 1. a path with the lowest peak (minimax / bottleneck shortest path);
@@ -30,7 +30,7 @@ import numpy as np
 
 from metrology.profile import LENGTH_TOLERANCE_MM, DeviceProfile
 from planner.check import NO_SAFE_PATH_FOUND, NoSafePathError
-from planner.env import CONTACT
+from planner.env import CONTACT, NO_EVENT, SEAT_REACHED, eq9_outcome
 from planner.env_xy import XY_ACTIONS, states_xy
 
 #: The eight lateral-only moves and the nine lateral parts of the axial moves, as (dx, dy).
@@ -149,8 +149,9 @@ def oracle_xy(offset_mm, tilt, profile: DeviceProfile) -> OraclePathXY:
                        np.column_stack([i_x.ravel(), i_y.ravel()]), k.ravel(), profile)
     d_b = states.d_b_mm.reshape(shape)
     engaged = (states.stage >= CONTACT).reshape(shape)
-    in_range = (states.offset_norm_mm <= reach).reshape(shape)
-    allowed = in_range & (~engaged | (d_b <= profile.d_bmax_mm + LENGTH_TOLERANCE_MM))
+    # The states the env does not end, by the env's own rule (out of range and damage end an episode).
+    _, _, event = eq9_outcome(states.offset_norm_mm, states.d_b_mm, states.stage, profile, 1.0, 1.0)
+    allowed = np.isin(event, (NO_EVENT, SEAT_REACHED)).reshape(shape)
     cost = np.where(engaged, d_b, 0.0)
     start = (-low[0], -low[1], 0)
 

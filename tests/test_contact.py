@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from metrology.io import InputError
-from metrology.profile import load_profile
+from metrology.profile import DeviceProfile, load_profile
 from planner.check import (OFFSET_BEYOND_CAPTURE, TILT_AND_HALF_STEP_BEYOND_D_BMAX, TILT_BEYOND_D_BMAX,
                            TILT_BEYOND_MAX_P_DAMAGE)
 from planner.contact import (centre_plane_mm, contact_deviations_mm, contact_span_mm, max_feasible_tilt_deg,
@@ -79,13 +79,13 @@ def test_infeasibility_causes():
 
 
 def test_contact_model_resolution():
-    auto = load_profile().__class__(**dict(SPEC_DEFAULTS, contact_model="auto"))
+    auto = DeviceProfile(**dict(SPEC_DEFAULTS, contact_model="auto"))
     scan = {"d_a_mm": 0.05, "theta_deg": 0.05, "offset_mm": [0.05, 0.0], "tilt": [0.0, 0.0008]}
     typed = {"d_a_mm": 0.05, "theta_deg": 0.05}
     assert resolve_contact_model(auto, scan) == "vector" and resolve_contact_model(auto, typed) == "paper"
     paper = load_profile("paper")
     assert resolve_contact_model(paper, scan) == "paper"
-    vector = auto.__class__(**dict(SPEC_DEFAULTS, contact_model="vector"))
+    vector = DeviceProfile(**dict(SPEC_DEFAULTS, contact_model="vector"))
     assert resolve_contact_model(vector, scan) == "vector"
     with pytest.raises(InputError, match="needs the offset_mm and tilt"):
         resolve_contact_model(vector, typed)
@@ -94,7 +94,7 @@ def test_contact_model_resolution():
 def test_contact_planes_of_the_profile_are_used():
     # Planes at +5 and −35 mm: the span is still 40 mm, the centre at −15 mm.
     # o = (0.05, 0), τ = (0.001, 0): e = |0.05 + 0.005|, |0.05 − 0.035| = 0.055, 0.015.
-    profile = load_profile().__class__(**dict(SPEC_DEFAULTS, contact_planes_mm=[5.0, -35.0]))
+    profile = DeviceProfile(**dict(SPEC_DEFAULTS, contact_planes_mm=[5.0, -35.0]))
     assert contact_span_mm(profile) == 40.0 and centre_plane_mm(profile) == -15.0
     e = contact_deviations_mm([0.05, 0.0], [0.001, 0.0], [0.0, 0.0], profile.contact_planes_mm)
     assert e == pytest.approx([0.055, 0.015], abs=1e-12)

@@ -9,6 +9,7 @@ import pytest
 from gymnasium.utils.env_checker import check_env
 
 import planner.env  # noqa: F401  (registers the environments)
+from metrology.io import InputError
 from metrology.profile import DeviceProfile, load_profile
 from planner.contact import max_feasible_tilt_deg, vector_deviation_mm
 from planner.env_xy import (XY_ACTIONS, XY_AXIAL_ACTION, XY_OBSERVATION_LAYOUT, AssemblyXYEnv, VecAssemblyXYEnv,
@@ -17,7 +18,6 @@ from planner.oracle_xy import oracle_xy
 from tests.test_profile import SPEC_DEFAULTS
 
 PROFILE = load_profile()
-ONE = np.ones(1, dtype=np.int64)
 
 
 def one_move(offset, tilt, lateral, depth, action):
@@ -84,7 +84,7 @@ def test_reset_options_start_at_a_given_pose():
     assert info["offset_mm"] == [0.03, -0.04] and info["tilt"] == [0.0, 0.001]
     # e_0 = 0.05, e_1 = |(0.03, −0.08)| = 0.0854400375.
     assert info["contact_d_b_mm"] == pytest.approx([0.05, 0.0854400375]) and obs[5] == pytest.approx(0.854400375)
-    with pytest.raises(Exception, match="tilt"):
+    with pytest.raises(InputError, match="tilt: .*below 1"):
         env.reset(options={"offset_mm": [0.0, 0.0], "tilt": [1.0, 0.5]})
 
 
