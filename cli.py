@@ -321,9 +321,11 @@ POSE_OPTIONS = {"d_a_mm": "--d-a-mm", "theta_deg": "--theta-deg", "direction_deg
 def _pose_from_file(path: str, profile):
     """``(pose numbers, uncertainty, provenance)`` from a pose.json (exit 3 on any bad field)."""
     from metrology.pose_file import read_pose
+    from planner.contact import require_planned_model
     from planner.verdict import uncertainty_of_pose
 
     record = read_pose(path)
+    require_planned_model(profile, record, where=path)
     if abs(record.lever_mm - profile.lever_mm) > 1e-9:
         _log(f"note: {path} used lever {record.lever_mm:g} mm; the profile's {profile.lever_mm:g} mm is used")
     for warning in record.warnings:
@@ -393,8 +395,11 @@ def plan(pose_path, d_a_mm, theta_deg, direction_deg, sigma_d_a_mm, sigma_theta_
     if pose_path is not None:
         pose, uncertainty, provenance = _pose_from_file(pose_path, profile)
     else:
+        from planner.contact import require_planned_model
+
         defaults = {"direction_deg": 0.0, "sigma_d_a_mm": 0.0, "sigma_theta_deg": 0.0}
         pose, uncertainty, provenance = _pose_from_flags({k: defaults[k] if v is None else v for k, v in typed.items()})
+        require_planned_model(profile, pose, where=profile_path or "profile")
 
     from planner.document import moves_csv, verdict_lines
     from planner.planning import plan as plan_pose

@@ -98,3 +98,29 @@ def test_contact_planes_of_the_profile_are_used():
     assert contact_span_mm(profile) == 40.0 and centre_plane_mm(profile) == -15.0
     e = contact_deviations_mm([0.05, 0.0], [0.001, 0.0], [0.0, 0.0], profile.contact_planes_mm)
     assert e == pytest.approx([0.055, 0.015], abs=1e-12)
+
+
+def test_plan_refuses_a_model_it_has_no_policy_for_rather_than_planning_with_another(tmp_path):
+    """A profile asking for the vector model (or "auto" on a scan) must not silently get a paper-model plan."""
+    import dataclasses
+    import subprocess
+    import sys
+
+    from conftest import REPO
+    from metrology.files import InputError
+    from metrology.profile import load_profile
+    from planner.contact import require_planned_model
+
+    auto = dataclasses.replace(load_profile(), contact_model="auto")
+    scan = {"offset_mm": [0.05, 0.0], "tilt": [0.0, 0.001]}
+    with pytest.raises(InputError, match=r"^pose.json: contact_model 'auto' resolves to 'vector'"):
+        require_planned_model(auto, scan, where="pose.json")
+    assert require_planned_model(auto, {"d_a_mm": 0.05}) == "paper"  # magnitudes typed by hand
+    vector = tmp_path / "vector.toml"
+    vector.write_text((REPO / "metrology" / "profiles" / "default.toml").read_text().replace(
+        'contact_model = "paper"', 'contact_model = "vector"'))
+    proc = subprocess.run([sys.executable, "-c", "import cli; cli.main()", "plan", "--from-scan",
+                           str(REPO / "samples" / "pose.json"), "--profile", str(vector)],
+                          text=True, capture_output=True, cwd=REPO, timeout=120)
+    assert proc.returncode == 3 and proc.stdout == ""
+    assert "resolves to 'vector'" in proc.stderr and "Traceback" not in proc.stderr
