@@ -96,8 +96,6 @@ def _check_outputs(*outputs: tuple[str, str | None]) -> None:
     ``--plot`` targets must also name a figure format by their extension; None is no output. Two
     outputs into one file (or both to stdout) would leave only the last, or a mix: refused too.
     """
-    from metrology.files import InputError
-
     taken: dict[str, str] = {}
     for option, target in outputs:
         if target is None:
