@@ -367,7 +367,7 @@ def _pose_from_flags(values: dict):
 @click.option("--csv", "csv_path", type=PATH, default=None, help="Machine moves, one row a step.")
 @click.option("--plot", "plot_path", type=PATH, default=None,
               help="The path in the deviation plane (.png, .pdf or .svg).")
-@click.option("--policy", "policy_path", type=PATH, default=None, help="Policy weights (default: shipped).")
+@click.option("--policy", "policy_path", type=PATH, default=None, help="Policy weights, .safetensors (default: shipped).")
 @click.option("--candidates", type=click.IntRange(1, 4096), default=32, show_default=True,
               help="Greedy plus sampled candidate paths.")
 @click.option("--beam-width", type=click.IntRange(0, 1024), default=16, show_default=True,
@@ -424,7 +424,7 @@ def plan(pose_path, d_a_mm, theta_deg, direction_deg, sigma_d_a_mm, sigma_theta_
 # -------------------------------------------------------------------------------------- train, eval
 @cli.command()
 @click.option("--algo", type=click.Choice(["ddqn", "dqn"]), default="ddqn", show_default=True, help="Dueling double-DQN or plain DQN.")
-@click.option("-o", "--output", type=PATH, required=True, help="Weights file to write (.pt; -: stdout).")
+@click.option("-o", "--output", type=PATH, required=True, help="Weights file to write (.safetensors; -: stdout).")
 @click.option("--steps", "total_env_steps", type=click.IntRange(min=1), default=None, help="Environment steps (default: the config's).")
 @click.option("--log-csv", type=PATH, default=None,
               help="Training log (default: next to the weights; none when the weights go to stdout).")
@@ -437,6 +437,9 @@ def plan(pose_path, d_a_mm, theta_deg, direction_deg, sigma_d_a_mm, sigma_theta_
 @seed_option
 def train(algo, output, total_env_steps, log_csv, plot_path, dueling, device, profile_path, seed) -> None:
     """Train a planner policy on the assembly environment (progress on stderr)."""
+    from planner.policy_file import require_safetensors_target
+
+    require_safetensors_target(output)  # a pickle's name (.pt) is refused before minutes of training
     if output != STDOUT:
         stem = os.path.splitext(output)[0]
         log_csv = log_csv or stem + "_log.csv"
@@ -467,7 +470,7 @@ def train(algo, output, total_env_steps, log_csv, plot_path, dueling, device, pr
 
 
 @cli.command()
-@click.option("--policy", "policy_path", type=PATH, default=None, help="Policy weights (default: shipped).")
+@click.option("--policy", "policy_path", type=PATH, default=None, help="Policy weights, .safetensors (default: shipped).")
 @click.option("--out", "out_dir", type=PATH, default="evaluation", show_default=True, help="Folder for report.md and PNGs.")
 @click.option("--n-random", type=click.IntRange(1, 10_000_000), default=10_000, show_default=True,
               help="Random in-range poses to evaluate.")

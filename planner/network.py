@@ -3,8 +3,9 @@
 Dueling (``dueling=True``): a shared MLP feeds a state-value head ``V(s)`` and an advantage head
 ``A(s, a)``, combined as ``Q = V + A − mean_a A`` (the mean makes the split identifiable).
 
-This module imports torch at its top, and so does every module that imports it (the trainer,
-the weights file): the command line imports those inside the commands that need a network, so
+This is the training side: it imports torch at its top, and so does the trainer that imports it;
+the command line imports that inside ``oring train``. Planning runs the same network in numpy
+(:class:`planner.inference.NumpyQNetwork`, from the same parameter names), so ``oring plan``,
 ``oring --help`` and ``import planner`` stay free of torch.
 """
 

@@ -1,48 +1,63 @@
-"""The learned planner's weights on disk: save, load, validate.
+"""The learned planner's weights on disk: save, load, validate — safetensors, no pickle, no torch.
 
-Weights file (``torch.save`` of plain data, loadable with ``torch.load(weights_only=True)``)::
+Weights file (``.safetensors``): the network's float32 parameters, named as
+:class:`planner.network.QNetwork`'s ``state_dict`` names them, and in the header's
+``__metadata__`` one string entry, ``"oring.policy"``, holding the metadata as JSON::
 
-    {"state_dict": {name: tensor},
-     "metadata": {"format": "oring.policy/1", "algorithm", "dueling", "hidden_sizes",
-                  "observation_layout", "actions", "profile", "train_config", "seed",
-                  "env_steps", "sha256"}}
+    {"format": "oring.policy/2", "algorithm", "dueling", "hidden_sizes", "observation_layout",
+     "actions", "contact_model", "profile", "train_config", "seed", "env_steps", "sha256"}
 
-``sha256`` is the digest of the state dict's content (names, dtypes, shapes and bytes, in name
-order), so a file whose tensors were altered is caught even when it still unpickles. A file is
-refused when its observation layout or actions differ from :mod:`planner.env`'s, or when it was
-trained for a profile whose environment keys (:data:`ENV_PROFILE_KEYS`) differ from the one in use.
+One file, not weights plus a sidecar: the metadata cannot be separated from, or paired with the
+wrong, tensors, and a file is written whole or not at all. ``sha256`` is the digest of the
+tensors' content (names, dtypes, shapes and bytes, in name order), so a file whose numbers were
+altered is caught even when it still parses. A file is refused when its observation layout or
+actions differ from :mod:`planner.env`'s, when it was trained under another contact model, or
+for a profile whose environment keys (:data:`ENV_PROFILE_KEYS`) differ from the one in use.
+Reading runs in numpy (:class:`planner.inference.NumpyQNetwork`): this module never imports torch.
+A pickled ``.pt`` file of the first format is refused with the command that converts it
+(:mod:`planner.convert_weights`).
 """
 
 from __future__ import annotations
 
 import hashlib
-import io
+import json
+import struct
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
-from typing import Any
 
 import numpy as np
-import torch
 
 from metrology.files import InputError, atomic_write_bytes, read_input
 from metrology.profile import DeviceProfile
 from planner.env import ACTIONS, OBSERVATION_LAYOUT
-from planner.network import QNetwork
+from planner.inference import NumpyQNetwork
 
-__all__ = ["POLICY_FORMAT", "DEFAULT_WEIGHTS", "ENV_PROFILE_KEYS", "Policy", "default_weights_path",
-           "save_policy", "load_policy", "policy_from_training", "require_trained_for"]
+__all__ = ["POLICY_FORMAT", "HEADER_KEY", "DEFAULT_WEIGHTS", "ENV_CONTACT_MODEL", "ENV_PROFILE_KEYS", "Policy",
+           "default_weights_path", "save_policy", "write_policy", "load_policy", "policy_from_training",
+           "require_trained_for", "require_safetensors_target", "tensors_sha256"]
 
-POLICY_FORMAT = "oring.policy/1"
+POLICY_FORMAT = "oring.policy/2"
+#: The safetensors ``__metadata__`` key whose string value is the metadata JSON.
+HEADER_KEY = "oring.policy"
 #: Shipped weights, inside the package (``planner/weights/``).
-DEFAULT_WEIGHTS = "ddqn_default.pt"
+DEFAULT_WEIGHTS = "ddqn_default.safetensors"
+#: The contact model of the environment policies are trained in (:mod:`planner.env`, ``oring/Assembly-v0``).
+ENV_CONTACT_MODEL = "paper"
 #: Profile keys that change the environment the policy was trained in (dynamics, reward, start
 #: distribution). The radii, the damage-model numbers and the verdict's ``max_p_damage`` do not:
 #: a policy stays valid for them (``max_p_damage`` only narrows the start distribution, inside the
 #: one a policy trained at the paper's rule has seen).
 ENV_PROFILE_KEYS = ("lever_mm", "insertion_mm", "contact_start", "capture_range_mm", "d_bmax_mm",
                     "lateral_step_mm", "axial_step_mm")
-_REQUIRED_METADATA = ("algorithm", "dueling", "hidden_sizes", "observation_layout", "actions", "profile", "sha256")
+#: Pickled PyTorch files (the first weights format): never unpickled, refused with the conversion command.
+PICKLED_SUFFIXES = (".pt", ".pth")
+#: How a torch.save file starts: a zip archive (torch ≥ 1.6) or a bare pickle (protocol 2–5).
+_PICKLED_MAGIC = (b"PK\x03\x04", b"\x80\x02", b"\x80\x03", b"\x80\x04", b"\x80\x05")
+#: Metadata entries a file must have, with the JSON type each must be.
+_REQUIRED_METADATA = {"algorithm": str, "dueling": bool, "hidden_sizes": list, "observation_layout": list,
+                      "actions": list, "contact_model": str, "profile": dict, "sha256": str}
 
 
 @dataclass(frozen=True)
@@ -51,17 +66,17 @@ class Policy:
 
     Attributes
     ----------
-    net : QNetwork
-        On the CPU, eval mode: ``(b, obs_dim) float32 -> (b, n_actions)``.
+    net : NumpyQNetwork
+        ``(b, obs_dim) float32 -> (b, n_actions) float32`` Q values, in numpy.
     metadata : dict
         The weights file's metadata (see module docstring).
     name : str
         File name it was loaded from (or "<in memory>").
     sha256 : str
-        Content digest of the state dict.
+        Content digest of the tensors.
     """
 
-    net: Any
+    net: NumpyQNetwork
     metadata: dict
     name: str
     sha256: str
@@ -73,7 +88,7 @@ class Policy:
 
 
 def default_weights_path() -> Path:
-    """The shipped weights file, ``planner/weights/ddqn_default.pt``."""
+    """The shipped weights file, ``planner/weights/ddqn_default.safetensors``."""
     return Path(str(resources.files("planner") / "weights" / DEFAULT_WEIGHTS))
 
 
@@ -83,135 +98,203 @@ def save_policy(result, path, *, profile: DeviceProfile) -> str:
     Parameters
     ----------
     result : TrainResult
-        From :func:`planner.dqn.train`: its online net, config and env steps are saved.
+        From :func:`planner.dqn.train`: its online net (torch), config and env steps are saved.
     path : path-like
-        Output ``.pt`` file.
+        Output ``.safetensors`` file (``-``: stdout); a ``.pt`` name is refused.
     profile : DeviceProfile
         Profile the net was trained for.
     """
-    state_dict = {k: v.detach().cpu().clone() for k, v in result.online.state_dict().items()}
-    metadata = _metadata(state_dict, result, profile)
-    buffer = io.BytesIO()
-    torch.save({"state_dict": state_dict, "metadata": metadata}, buffer)
-    atomic_write_bytes(Path(path), buffer.getvalue())
+    return write_policy(_arrays_of(result.online), _training_metadata(result, profile), path)
+
+
+def write_policy(arrays: dict, metadata: dict, path) -> str:
+    """Write ``arrays`` and ``metadata`` (without ``format``/``sha256``: they are set here) as a
+    weights file, atomically; return the tensors' sha256.
+
+    Parameters
+    ----------
+    arrays : dict of str to float32 ndarray
+        The network's parameters, named as :func:`planner.inference.parameter_shapes` names them.
+    metadata : dict
+        JSON-ready metadata (see module docstring).
+    path : path-like
+        Output file; a ``.pt`` name is refused (:func:`require_safetensors_target`).
+    """
+    from safetensors.numpy import save
+
+    require_safetensors_target(path)
+    arrays = {name: np.ascontiguousarray(array) for name, array in arrays.items()}
+    metadata = {**metadata, "format": POLICY_FORMAT, "sha256": tensors_sha256(arrays)}
+    header = json.dumps(metadata, sort_keys=True, ensure_ascii=False, allow_nan=False)
+    atomic_write_bytes(Path(path), save(arrays, metadata={HEADER_KEY: header}))
     return metadata["sha256"]
+
+
+def require_safetensors_target(path) -> None:
+    """Refuse (:class:`InputError`) to write weights under a pickle's name (``.pt``, ``.pth``)."""
+    name = Path(path)
+    if name.suffix.lower() in PICKLED_SUFFIXES:
+        raise InputError(f"{path}: weights are written as safetensors, not a pickled {name.suffix}: "
+                         f"name it {name.with_suffix('.safetensors')}")
 
 
 def policy_from_training(result, profile: DeviceProfile) -> Policy:
     """Wrap a :class:`planner.dqn.TrainResult` as an in-memory :class:`Policy` (no file)."""
-    state_dict = {k: v.detach().cpu() for k, v in result.online.state_dict().items()}
-    metadata = _metadata(state_dict, result, profile)
-    return Policy(net=result.online, metadata=metadata, name="<in memory>", sha256=metadata["sha256"])
+    arrays = _arrays_of(result.online)
+    metadata = {**_training_metadata(result, profile), "format": POLICY_FORMAT, "sha256": tensors_sha256(arrays)}
+    return Policy(net=_network(arrays, metadata), metadata=metadata, name="<in memory>", sha256=metadata["sha256"])
 
 
-def load_policy(path=None, *, profile: DeviceProfile | None = None) -> Policy:
-    """Load a weights file, on the CPU, with ``weights_only=True``.
+def load_policy(path=None, *, profile: DeviceProfile | None = None, contact_model: str | None = None) -> Policy:
+    """Load a weights file into a numpy network.
 
     Parameters
     ----------
     path : path-like or None
-        Weights file; None = the shipped ``planner/weights/ddqn_default.pt``.
+        Weights file; None = the shipped ``planner/weights/ddqn_default.safetensors``.
     profile : DeviceProfile or None
         When given, the policy must have been trained for it (:func:`require_trained_for`).
+    contact_model : str or None
+        The contact model it will plan under (with ``profile``; default: the profile's).
 
     Raises
     ------
     InputError
-        Missing, unreadable, corrupted or wrong-format file (the message starts with its name);
-        observation/action layout different from :mod:`planner.env`'s; profile mismatch.
+        Missing, unreadable, corrupted, pickled or wrong-format file (the message starts with its
+        name); observation/action layout different from :mod:`planner.env`'s; profile or contact
+        model mismatch.
     """
     name = str(path) if path is not None else f"planner/weights/{DEFAULT_WEIGHTS}"
     raw = read_input(path, "policy file") if path is not None else default_weights_path().read_bytes()
-    metadata, state_dict = _read_blob(raw, name)
-    sha = _state_dict_sha256(state_dict)
+    arrays, metadata = _read_file(raw, name)
+    sha = tensors_sha256(arrays)
     if sha != metadata["sha256"]:
         raise InputError(f"{name}: weights content sha256 {sha[:12]}… does not match the recorded "
-                         f"{str(metadata['sha256'])[:12]}…: the file is corrupted")
+                         f"{metadata['sha256'][:12]}…: the file is corrupted")
     layout, actions = _env_layout()
-    if list(metadata["observation_layout"]) != layout or [list(a) for a in metadata["actions"]] != actions:
+    if metadata["observation_layout"] != layout or metadata["actions"] != actions:
         raise InputError(f"{name}: trained for observation layout {metadata['observation_layout']} and "
                          f"actions {metadata['actions']}, but the environment has {layout} and {actions}: "
                          f"retrain with `oring train`")
-    policy_name = Path(name).name
-    if profile is not None:
-        _require_profile(name, metadata["profile"], profile)
-    net = QNetwork(len(layout), len(actions), tuple(metadata["hidden_sizes"]), bool(metadata["dueling"]))
     try:
-        net.load_state_dict(state_dict)
-    except RuntimeError as err:
-        raise InputError(f"{name}: state_dict does not fit the network its metadata describes") from err
-    net.eval()
-    return Policy(net=net, metadata=metadata, name=policy_name, sha256=sha)
+        net = _network(arrays, metadata)
+    except ValueError as err:
+        raise InputError(f"{name}: the tensors do not fit the network its metadata describes: {err}") from None
+    policy = Policy(net=net, metadata=metadata, name=Path(name).name, sha256=sha)
+    if profile is not None:
+        require_trained_for(policy, profile, contact_model)
+    return policy
 
 
-def require_trained_for(policy: Policy, profile: DeviceProfile) -> None:
+def require_trained_for(policy: Policy, profile: DeviceProfile, contact_model: str | None = None) -> None:
     """Raise the one-line "retrain" :class:`InputError` when ``policy`` was trained for another
-    environment than ``profile``'s (:data:`ENV_PROFILE_KEYS`)."""
-    _require_profile(policy.name, policy.metadata["profile"], profile)
-
-
-def _require_profile(name: str, trained: dict, profile: DeviceProfile) -> None:
-    in_use = profile.to_dict()
-    differing = [k for k in ENV_PROFILE_KEYS
-                 if not np.isclose(float(trained.get(k, np.nan)), float(in_use[k]), rtol=1e-9, atol=1e-12)]
+    environment than ``profile``'s (:data:`ENV_PROFILE_KEYS`) or under another contact model than
+    ``contact_model`` (default: the profile's; ``"auto"`` must be resolved by the caller first)."""
+    model = profile.contact_model if contact_model is None else contact_model
+    if model == "auto":
+        raise ValueError("contact_model 'auto' must be resolved for the pose before a policy is checked")
+    if policy.metadata["contact_model"] != model:
+        raise InputError(f"policy {policy.name} was trained for the {policy.metadata['contact_model']!r} contact "
+                         f"model, not {model!r}: use a {model!r} policy or retrain with `oring train`")
+    trained, in_use = policy.metadata["profile"], profile.to_dict()
+    differing = [k for k in ENV_PROFILE_KEYS if not _same_number(trained.get(k), in_use[k])]
     if differing:
         was = ", ".join(f"{k}={trained.get(k)!r}" for k in differing)
         now = ", ".join(f"{k}={in_use[k]!r}" for k in differing)
-        raise InputError(f"policy {name} was trained for profile {was} ≠ {now}: "
+        raise InputError(f"policy {policy.name} was trained for profile {was} ≠ {now}: "
                          f"retrain with `oring train --profile …`")
 
 
-def _read_blob(raw: bytes, name: str) -> tuple[dict, dict]:
-    """``(metadata, state_dict)`` of a weights file's bytes, or an InputError naming the file."""
+def tensors_sha256(arrays: dict) -> str:
+    """Digest of names, dtypes, shapes and little-endian bytes, in name order (same numbers → same hex)."""
+    digest = hashlib.sha256()
+    for name in sorted(arrays):
+        array = np.asarray(arrays[name])
+        digest.update(name.encode())
+        digest.update(array.dtype.name.encode())
+        digest.update(str(tuple(array.shape)).encode())
+        digest.update(np.ascontiguousarray(array, dtype=array.dtype.newbyteorder("<")).tobytes())
+    return digest.hexdigest()
+
+
+def _same_number(trained, in_use) -> bool:
+    numeric = isinstance(trained, (int, float)) and not isinstance(trained, bool)
+    return numeric and bool(np.isclose(float(trained), float(in_use), rtol=1e-9, atol=1e-12))
+
+
+def _read_file(raw: bytes, name: str) -> tuple[dict, dict]:
+    """``(arrays, metadata)`` of a weights file's bytes, or an InputError naming the file."""
+    from safetensors.numpy import load
+
+    if Path(name).suffix.lower() in PICKLED_SUFFIXES or raw.startswith(_PICKLED_MAGIC):
+        raise InputError(f"{name}: a pickled PyTorch weights file, no longer read: convert it with "
+                         f"`python -m planner.convert_weights {name} {Path(name).with_suffix('.safetensors')}`")
     try:
-        blob = torch.load(io.BytesIO(raw), map_location="cpu", weights_only=True)
-    except Exception as err:  # torch raises many types (UnpicklingError, RuntimeError, EOFError...)
-        raise InputError(f"{name}: not a readable policy file ({type(err).__name__}); "
-                         f"corrupted or not written by `oring train`") from err
-    if not isinstance(blob, dict) or not isinstance(blob.get("metadata"), dict) \
-            or not isinstance(blob.get("state_dict"), dict):
-        raise InputError(f"{name}: not an {POLICY_FORMAT} weights file (no state_dict/metadata)")
-    metadata, state_dict = blob["metadata"], blob["state_dict"]
+        arrays = load(raw)
+    except Exception as err:  # the Rust reader raises SafetensorError; numpy views may raise others
+        raise InputError(f"{name}: not a readable safetensors policy file ({type(err).__name__}); "
+                         f"corrupted or not written by `oring train`") from None
+    return arrays, _metadata_of(_header_metadata(raw), name)
+
+
+def _header_metadata(raw: bytes) -> dict:
+    """The safetensors header's ``__metadata__`` (the reader has validated the header already)."""
+    (length,) = struct.unpack("<Q", raw[:8])
+    return json.loads(raw[8:8 + length]).get("__metadata__") or {}
+
+
+def _metadata_of(header: dict, name: str) -> dict:
+    """The policy metadata in a header's ``__metadata__``, type-checked, or an InputError."""
+    if HEADER_KEY not in header:
+        raise InputError(f"{name}: not an {POLICY_FORMAT} weights file (no {HEADER_KEY!r} metadata)")
+    try:
+        metadata = json.loads(header[HEADER_KEY])
+    except ValueError:
+        raise InputError(f"{name}: its {HEADER_KEY!r} metadata is not JSON") from None
+    if not isinstance(metadata, dict):
+        raise InputError(f"{name}: its {HEADER_KEY!r} metadata is not a JSON object")
     if metadata.get("format") != POLICY_FORMAT:
         raise InputError(f"{name}: format {metadata.get('format')!r} is not {POLICY_FORMAT!r}")
     missing = [k for k in _REQUIRED_METADATA if k not in metadata]
     if missing:
         raise InputError(f"{name}: metadata lacks {', '.join(missing)}")
-    if not all(isinstance(v, torch.Tensor) for v in state_dict.values()):
-        raise InputError(f"{name}: state_dict holds non-tensor entries")
-    return metadata, state_dict
+    wrong = [k for k, kind in _REQUIRED_METADATA.items() if not isinstance(metadata[k], kind)]
+    hidden = metadata["hidden_sizes"]
+    if not all(isinstance(h, int) and not isinstance(h, bool) and 0 < h <= 4096 for h in hidden):
+        wrong.append("hidden_sizes")
+    if wrong:
+        raise InputError(f"{name}: metadata {', '.join(wrong)} of the wrong type or out of range")
+    return metadata
 
 
-def _metadata(state_dict: dict, result, profile: DeviceProfile) -> dict:
-    """The weights file's metadata (plain str/int/float/bool/list/dict only)."""
+def _network(arrays: dict, metadata: dict) -> NumpyQNetwork:
+    layout, actions = _env_layout()
+    return NumpyQNetwork.from_arrays(arrays, len(layout), len(actions), tuple(metadata["hidden_sizes"]),
+                                     bool(metadata["dueling"]))
+
+
+def _arrays_of(torch_net) -> dict:
+    """A torch module's parameters as float32 numpy arrays (copies, on the CPU)."""
+    return {k: v.detach().cpu().numpy().copy() for k, v in torch_net.state_dict().items()}
+
+
+def _training_metadata(result, profile: DeviceProfile) -> dict:
+    """The weights file's metadata but ``format``/``sha256`` (plain str/int/float/bool/list/dict only)."""
     train_config = result.config
     layout, actions = _env_layout()
     return {
-        "format": POLICY_FORMAT,
         "algorithm": train_config.algo,
         "dueling": bool(train_config.dueling),
         "hidden_sizes": [int(h) for h in train_config.hidden_sizes],
         "observation_layout": layout,
         "actions": actions,
+        "contact_model": ENV_CONTACT_MODEL,
         "profile": {k: v if isinstance(v, str) else float(v) for k, v in profile.to_dict().items()},
         "train_config": train_config.to_dict(),
         "seed": int(train_config.seed),
         "env_steps": int(result.env_steps),
-        "sha256": _state_dict_sha256(state_dict),
     }
 
 
 def _env_layout() -> tuple[list[str], list[list[int]]]:
     return [str(x) for x in OBSERVATION_LAYOUT], [[int(v) for v in action] for action in ACTIONS]
-
-
-def _state_dict_sha256(state_dict: dict) -> str:
-    """Digest of names, dtypes, shapes and raw bytes, in name order (same weights → same hex)."""
-    digest = hashlib.sha256()
-    for name in sorted(state_dict):
-        tensor = state_dict[name].detach().cpu().contiguous()
-        digest.update(name.encode())
-        digest.update(str(tensor.dtype).encode())
-        digest.update(str(tuple(tensor.shape)).encode())
-        digest.update(tensor.numpy().tobytes())
-    return digest.hexdigest()

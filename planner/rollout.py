@@ -1,8 +1,10 @@
 """The Q-network on the environment's one step rule: batched rollouts and a Q-guided beam search.
 
-Both ask the network for Q values of many states at once without gradients; torch is imported
-inside them (the network itself is any torch module ``(b, obs_dim) float32 -> (b, n_actions)``,
-e.g. :class:`planner.network.QNetwork`). Rollouts step :class:`planner.env.VecAssemblyEnv`; the
+Both ask the network for Q values of many states at once: planning's network is a
+:class:`planner.inference.NumpyQNetwork` (numpy, what a loaded policy holds), while training
+scores its torch :class:`planner.network.QNetwork` (any torch module ``(b, obs_dim) float32 ->
+(b, n_actions)``) as it learns, without gradients; torch is imported only for such a module, so
+planning never imports it. Rollouts step :class:`planner.env.VecAssemblyEnv`; the
 beam expands partial paths with :func:`planner.env.step_rule` directly. Neither judges a path:
 :func:`planner.check.check_path` does.
 """
@@ -17,6 +19,7 @@ from metrology.files import InputError
 from metrology.profile import DeviceProfile
 from planner.env import (ACTIONS, CONTACT, DEFAULT_MAX_STEPS, NO_EVENT, SEAT_REACHED, VecAssemblyEnv, lateral_mm,
                          observation_of, step_rule, tilt_term_mm)
+from planner.inference import NumpyQNetwork
 
 __all__ = ["RolloutBatch", "rollout_batch", "greedy_rollout", "beam_candidates", "BEAM_EXTRA_MOVES"]
 
@@ -56,7 +59,7 @@ def rollout_batch(net, profile: DeviceProfile, d_a_mm, theta_deg, *, epsilon=0.0
 
     Parameters
     ----------
-    net : torch.nn.Module
+    net : NumpyQNetwork or torch.nn.Module
         ``(b, obs_dim) float32 -> (b, n_actions)`` Q values.
     profile : DeviceProfile
     d_a_mm : (n,) float, mm
@@ -73,7 +76,7 @@ def rollout_batch(net, profile: DeviceProfile, d_a_mm, theta_deg, *, epsilon=0.0
     seed : int or None
         Seed of the ε / Boltzmann draws (required when either is > 0, so candidates are reproducible).
     device : str
-        torch device of ``net``.
+        torch device of ``net`` (a torch module only).
     env_options : dict or None
         Extra keyword arguments for :class:`planner.env.VecAssemblyEnv` (e.g. noise).
     """
@@ -120,7 +123,9 @@ def greedy_rollout(net, profile: DeviceProfile, d_a_mm, theta_deg, *, device: st
 
 
 def _q_values(net, obs: np.ndarray, device: str) -> np.ndarray:
-    """(b, n_actions) float64 Q values of (b, obs_dim) observations, without gradients."""
+    """(b, n_actions) float64 Q values of (b, obs_dim) float32 observations (a torch module: without gradients)."""
+    if isinstance(net, NumpyQNetwork):
+        return net(obs).astype(np.float64)
     import torch
 
     with torch.no_grad():
@@ -162,14 +167,14 @@ def beam_candidates(net, profile: DeviceProfile, d_a_mm: float, theta_deg: float
 
     Parameters
     ----------
-    net : torch.nn.Module
+    net : NumpyQNetwork or torch.nn.Module
     profile : DeviceProfile
     d_a_mm : float, mm
     theta_deg : float, deg
     width : int
         Partial paths kept after each move (≥ 1).
     device : str
-        torch device of ``net``.
+        torch device of ``net`` (a torch module only).
 
     Returns
     -------
