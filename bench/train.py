@@ -6,7 +6,7 @@ steps, one after the other in this one run, then both greedy policies are scored
 seeded 10,000 feasible poses by the environment's own verdict (seated without damage).
 
     .venv/bin/python bench/train.py [--steps N] [--poses 10000] [--seed 0] \
-        [--save-weights planner/weights/ddqn_default.pt --log-csv planner/weights/ddqn_default_log.csv]
+        [--save-weights planner/weights/ddqn_default.safetensors --log-csv planner/weights/ddqn_default_log.csv]
 
 ``--save-weights``/``--log-csv`` keep our run (the default ``TrainConfig``, i.e. exactly what
 ``oring train`` does) as the shipped policy, so one run gives both the weights and the comparison.

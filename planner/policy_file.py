@@ -249,7 +249,7 @@ def _metadata_of(header: dict, name: str) -> dict:
         raise InputError(f"{name}: not an {POLICY_FORMAT} weights file (no {HEADER_KEY!r} metadata)")
     try:
         metadata = json.loads(header[HEADER_KEY])
-    except ValueError:
+    except (ValueError, RecursionError):  # RecursionError: nesting deeper than Python's stack
         raise InputError(f"{name}: its {HEADER_KEY!r} metadata is not JSON") from None
     if not isinstance(metadata, dict):
         raise InputError(f"{name}: its {HEADER_KEY!r} metadata is not a JSON object")

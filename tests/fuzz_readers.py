@@ -171,7 +171,7 @@ def _fe_table() -> bytes:
 
 
 def _policy_weights() -> bytes:
-    return (REPO / "planner" / "weights" / "ddqn_default.pt").read_bytes()
+    return (REPO / "planner" / "weights" / "ddqn_default.safetensors").read_bytes()
 
 
 def _pose_json() -> bytes:
@@ -220,15 +220,13 @@ def _check_damage_model(model) -> None:
 
 
 def _check_policy(policy) -> None:
-    import torch
-
     from planner.policy_file import Policy
 
     _require(isinstance(policy, Policy), f"not a Policy but {type(policy).__name__}")
-    observation = torch.zeros(1, len(policy.metadata["observation_layout"]))
-    with torch.no_grad():
-        q_values = policy.net(observation)
-    _require(bool(torch.isfinite(q_values).all()), "non-finite Q-values")
+    observation = np.zeros((1, len(policy.metadata["observation_layout"])), dtype=np.float32)
+    q_values = policy.net(observation)
+    _require(q_values.shape == (1, len(policy.metadata["actions"])), f"Q-values of shape {q_values.shape}")
+    _require(bool(np.isfinite(q_values).all()), "non-finite Q-values")
 
 
 def _check_pose(pose) -> None:
@@ -315,7 +313,7 @@ READERS: tuple[Reader, ...] = (
     Reader("profile TOML", ".toml", _read_profile, _check_profile, _profile_toml),
     Reader("FE table CSV", ".csv", _read_fe_table, _check_damage_model, _fe_table),
     Reader("pose.json", ".json", _read_pose, _check_pose, _pose_json),
-    Reader("policy weights", ".pt", _read_policy, _check_policy, _policy_weights, weight=0.2),
+    Reader("policy weights", ".safetensors", _read_policy, _check_policy, _policy_weights, weight=0.2),
 )
 
 

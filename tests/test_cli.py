@@ -209,7 +209,7 @@ def one_line(text: str) -> str:
     (("samples", "make", "-o", "x", "--arc-deg", "90"), "--arc-deg"),
     (("samples", "make", "-o", "x", "--points", "1"), "--points"),
     (("evaluate", "--n-random", "0"), "--n-random"),
-    (("train", "-o", "p.pt", "--steps", "0"), "--steps"),
+    (("train", "-o", "p.safetensors", "--steps", "0"), "--steps"),
 ])
 def test_bad_option_value_exits_2_naming_the_option(capsys, args, option):
     code, out, err = run_here(capsys, *args)
@@ -248,8 +248,34 @@ def test_unknown_plot_extension_refused_before_work_and_nothing_written(tmp_path
 
 
 def test_train_into_a_missing_folder_is_refused_before_training(tmp_path, capsys):
-    code, _, err = run_here(capsys, "train", "-o", tmp_path / "nodir" / "p.pt", "--steps", 10)
+    code, _, err = run_here(capsys, "train", "-o", tmp_path / "nodir" / "p.safetensors", "--steps", 10)
     assert code == 3 and "nodir" in one_line(err)  # one line: no training progress was printed
+
+
+def test_train_refuses_a_pickled_pt_name_before_training(tmp_path, capsys):
+    target = tmp_path / "p.pt"
+    code, out, err = run_here(capsys, "train", "-o", target, "--steps", 10)
+    line = one_line(err)  # one line: no training progress was printed
+    assert code == 3 and out == "" and line.endswith(f"{target}: weights are written as safetensors, not a "
+                                                     f"pickled .pt: name it {tmp_path / 'p.safetensors'}")
+    assert os.listdir(tmp_path) == []
+
+
+def test_train_writes_safetensors_that_plan_reads(tmp_path):
+    from planner.policy_file import load_policy
+
+    weights = tmp_path / "tiny.safetensors"
+    trained = run("train", "-o", weights, "--steps", 64, "--seed", 3, check_exit=0)
+    assert trained.stdout.strip() == str(weights)
+    assert weights.read_bytes()[8:9] == b"{"  # a safetensors header, not a pickle
+    policy = load_policy(weights)
+    assert policy.metadata["env_steps"] == 64 and policy.metadata["seed"] == 3
+    assert policy.metadata["contact_model"] == "paper"
+    path_json = tmp_path / "path.json"
+    planned = run("plan", "--policy", weights, "--d-a-mm", 0.05, "--theta-deg", 0.02, "-o", path_json)
+    assert planned.returncode in (0, 4), planned.stderr  # an untrained net may find no safe path; it was read
+    document = json.loads(path_json.read_text())
+    assert document["policy"]["name"] == "tiny.safetensors" and document["policy"]["sha256"] == policy.sha256
 
 
 def test_read_only_output_is_refused_before_planning_and_kept(tmp_path, capsys):

@@ -4,22 +4,24 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import os
+import struct
+import subprocess
+import sys
 
 import numpy as np
 import pytest
+from safetensors.numpy import load as load_tensors, save as save_tensors
 
-torch = pytest.importorskip("torch")
-
+from conftest import REPO
 from metrology.io import InputError
 from metrology.profile import load_profile
 from planner.check import NoSafePathError, check_path
-from planner.env import ACTIONS
+from planner.env import ACTIONS, OBSERVATION_LAYOUT, VecAssemblyEnv
 from planner.evaluate import table1_poses, verify_planned
 from planner.planning import plan
-from planner.policy_file import DEFAULT_WEIGHTS, default_weights_path, load_policy
+from planner.policy_file import DEFAULT_WEIGHTS, HEADER_KEY, default_weights_path, load_policy
 from planner.straighten import straightened
-
-torch.set_num_threads(1)
 
 
 @pytest.fixture(scope="module")
@@ -32,13 +34,74 @@ def policy(profile):
     return load_policy(profile=profile)
 
 
-def test_shipped_file_is_small_and_loads_with_weights_only():
+def _header(raw: bytes) -> dict:
+    """A safetensors file's JSON header (tensor entries and ``__metadata__``)."""
+    (length,) = struct.unpack("<Q", raw[:8])
+    return json.loads(raw[8:8 + length])
+
+
+def _policy_bytes(arrays: dict, metadata: dict) -> bytes:
+    """A weights file of these tensors and metadata, written here, not by the code under test."""
+    return save_tensors(arrays, metadata={HEADER_KEY: json.dumps(metadata)})
+
+
+def test_shipped_file_is_small_safetensors_with_its_metadata_in_the_header():
     path = default_weights_path()
-    assert path.name == DEFAULT_WEIGHTS
+    assert path.name == DEFAULT_WEIGHTS and path.suffix == ".safetensors"
     assert path.stat().st_size < 300_000
-    blob = torch.load(path, map_location="cpu", weights_only=True)
-    assert blob["metadata"]["format"] == "oring.policy/1"
-    assert blob["metadata"]["algorithm"] == "ddqn" and blob["metadata"]["dueling"] is True
+    raw = path.read_bytes()
+    metadata = json.loads(_header(raw)["__metadata__"][HEADER_KEY])
+    assert metadata["format"] == "oring.policy/2" and metadata["contact_model"] == "paper"
+    assert metadata["algorithm"] == "ddqn" and metadata["dueling"] is True and metadata["seed"] == 0
+    assert metadata["observation_layout"] == list(OBSERVATION_LAYOUT)
+    assert {a.dtype for a in load_tensors(raw).values()} == {np.dtype(np.float32)}
+
+
+def test_numpy_q_values_match_torch(policy, profile):
+    torch = pytest.importorskip("torch")
+    from planner.inference import NumpyQNetwork
+    from planner.network import QNetwork
+
+    torch.manual_seed(3)
+    rng = np.random.default_rng(3)
+    obs = rng.uniform(-1.5, 1.5, (2048, len(OBSERVATION_LAYOUT))).astype(np.float32)
+    shipped = QNetwork(len(OBSERVATION_LAYOUT), len(ACTIONS), (64, 64), dueling=True).eval()
+    shipped.load_state_dict({k: torch.from_numpy(v) for k, v in load_tensors(default_weights_path().read_bytes()).items()})
+    pairs = [(policy.net, shipped)]
+    for hidden, dueling in (((16, 8, 4), True), ((32,), False)):  # both heads, other depths
+        untrained = QNetwork(len(OBSERVATION_LAYOUT), len(ACTIONS), hidden, dueling=dueling).eval()
+        arrays = {k: v.numpy() for k, v in untrained.state_dict().items()}
+        pairs.append((NumpyQNetwork.from_arrays(arrays, len(OBSERVATION_LAYOUT), len(ACTIONS), hidden, dueling),
+                      untrained))
+    for numpy_net, torch_net in pairs:
+        with torch.no_grad():
+            expected = torch_net(torch.from_numpy(obs)).numpy()
+        got = numpy_net(obs)
+        assert got.dtype == np.float32 and got.shape == expected.shape
+        # Float32 both, summed in another order: a few ulps of each row's scale.
+        scale = np.abs(expected).max(axis=1)
+        assert (np.abs(got - expected).max(axis=1) <= 2e-6 * scale).all()
+    # The greedy decisions on the states a path visits are the same.
+    env = VecAssemblyEnv(n_envs=64, profile=profile, seed=5)
+    states, _ = env.reset(seed=5)
+    for _ in range(40):
+        with torch.no_grad():
+            chosen = shipped(torch.from_numpy(states)).numpy().argmax(axis=1)
+        assert np.array_equal(policy.net(states).argmax(axis=1), chosen)
+        states = env.step(chosen)[0]
+
+
+def test_oring_plan_imports_no_torch(tmp_path):
+    script = ("import sys, cli\n"
+              "try:\n    cli.main(['plan', '--d-a-mm', '0.09', '--theta-deg', '0.05', '-o', sys.argv[1]])\n"
+              "except SystemExit as done:\n    assert done.code == 0, done.code\n"
+              "heavy = sorted(m for m in sys.modules if m.split('.')[0] in ('torch', 'open3d'))\n"
+              "print(heavy)\nassert not heavy\n")
+    out = tmp_path / "path.json"
+    proc = subprocess.run([sys.executable, "-c", script, str(out)], capture_output=True, text=True, cwd=REPO,
+                          timeout=300, env={**os.environ, "PYTHONPATH": str(REPO)})
+    assert proc.returncode == 0, proc.stdout + proc.stderr[-2000:]
+    assert json.loads(out.read_text())["summary"]["safe"] is True  # it did plan, with the shipped weights
 
 
 def test_table1_poses_all_planned_safe_near_the_tilt_floor(policy, profile):
@@ -101,10 +164,10 @@ def test_infeasible_poses_raise_before_planning(policy, profile):
 
 
 def test_plan_reads_a_weights_file_only_for_a_feasible_pose(profile, tmp_path):
-    missing = tmp_path / "missing.pt"
+    missing = tmp_path / "missing.safetensors"
     with pytest.raises(NoSafePathError, match="capture"):  # exit 4 at once: no weights are read
         plan(profile.capture_range_mm + 0.05, 0.01, profile=profile, policy=missing)
-    with pytest.raises(InputError, match="missing.pt: no such file"):
+    with pytest.raises(InputError, match="missing.safetensors: no such file"):
         plan(0.05, 0.01, profile=profile, policy=missing)
 
 
@@ -117,30 +180,86 @@ def test_plan_returns_the_direct_insertion_it_compares_against(policy, profile):
     assert result.document["direct"]["within_d_bmax"] is direct.within_d_bmax is False
 
 
+def _shipped():
+    """``(arrays, metadata)`` of the shipped weights file, read here with safetensors itself."""
+    raw = default_weights_path().read_bytes()
+    return load_tensors(raw), json.loads(_header(raw)["__metadata__"][HEADER_KEY])
+
+
 def test_corrupted_and_wrong_format_files_are_input_errors(tmp_path, profile):
     original = default_weights_path().read_bytes()
-    truncated = tmp_path / "truncated.pt"
+    truncated = tmp_path / "truncated.safetensors"
     truncated.write_bytes(original[: len(original) // 2])
-    with pytest.raises(InputError, match="^.*truncated.pt"):
+    with pytest.raises(InputError, match="^.*truncated.safetensors: not a readable safetensors policy file"):
         load_policy(truncated)
-    garbage = tmp_path / "garbage.pt"
+    garbage = tmp_path / "garbage.safetensors"
     garbage.write_bytes(b"not a policy at all")
-    with pytest.raises(InputError, match="garbage.pt"):
+    with pytest.raises(InputError, match="garbage.safetensors"):
         load_policy(garbage)
-    with pytest.raises(InputError, match="missing.pt"):
-        load_policy(tmp_path / "missing.pt")
-    blob = torch.load(default_weights_path(), map_location="cpu", weights_only=True)
-    wrong = dict(blob, metadata=dict(blob["metadata"], format="other/9"))
-    torch.save(wrong, tmp_path / "wrong.pt")
-    with pytest.raises(InputError, match="wrong.pt: format"):
-        load_policy(tmp_path / "wrong.pt")
-    # Tensors altered after saving: the content sha256 catches it.
-    tampered = {k: v.clone() for k, v in blob["state_dict"].items()}
-    first = next(iter(tampered))
-    tampered[first] += 1.0
-    torch.save(dict(blob, state_dict=tampered), tmp_path / "tampered.pt")
-    with pytest.raises(InputError, match="tampered.pt: .*corrupted"):
-        load_policy(tmp_path / "tampered.pt")
+    with pytest.raises(InputError, match="missing.safetensors: no such file"):
+        load_policy(tmp_path / "missing.safetensors")
+    arrays, metadata = _shipped()
+    cases = {"wrong format": (dict(metadata, format="other/9"), "format 'other/9'"),
+             "no model": ({k: v for k, v in metadata.items() if k != "contact_model"}, "lacks contact_model"),
+             "bad sizes": (dict(metadata, hidden_sizes=["64", 64]), "hidden_sizes of the wrong type"),
+             "other sizes": (dict(metadata, hidden_sizes=[64, 32]), "tensors do not fit the network")}
+    for case, (changed, message) in cases.items():
+        path = tmp_path / f"{case}.safetensors"
+        path.write_bytes(_policy_bytes(arrays, changed))
+        with pytest.raises(InputError, match=f"^{path}: .*{message}"):
+            load_policy(path)
+    plain = tmp_path / "plain.safetensors"
+    plain.write_bytes(save_tensors(arrays))  # a safetensors file, but not a policy
+    with pytest.raises(InputError, match="plain.safetensors: not an oring.policy/2 weights file"):
+        load_policy(plain)
+
+
+def test_a_tampered_weights_file_is_refused(tmp_path):
+    arrays, metadata = _shipped()
+    tampered = dict(arrays)
+    tampered["body.0.bias"] = arrays["body.0.bias"] + np.float32(1e-3)  # still a valid network, other numbers
+    path = tmp_path / "tampered.safetensors"
+    path.write_bytes(_policy_bytes(tampered, metadata))
+    with pytest.raises(InputError, match=f"^{path}: weights content sha256 .* does not match .*corrupted"):
+        load_policy(path)
+    same = tmp_path / "same.safetensors"  # the untouched numbers, rewritten: accepted
+    same.write_bytes(_policy_bytes(arrays, metadata))
+    assert load_policy(same).sha256 == metadata["sha256"]
+
+
+def test_a_pickled_pt_file_is_refused_with_a_conversion_hint(tmp_path):
+    torch = pytest.importorskip("torch")
+    from planner.convert_weights import LEGACY_FORMAT, _legacy_sha256, main as convert
+
+    arrays, metadata = _shipped()
+    state_dict = {k: torch.from_numpy(v.copy()) for k, v in arrays.items()}
+    legacy = {k: v for k, v in metadata.items() if k != "contact_model"}
+    legacy.update(format=LEGACY_FORMAT, sha256=_legacy_sha256(state_dict))
+    old = tmp_path / "old.pt"
+    torch.save({"state_dict": state_dict, "metadata": legacy}, old)
+    hint = "a pickled PyTorch weights file, no longer read: convert it with `python -m planner.convert_weights"
+    with pytest.raises(InputError, match=f"^{old}: {hint} {old} {tmp_path / 'old.safetensors'}`$"):
+        load_policy(old)
+    renamed = tmp_path / "renamed.safetensors"  # a pickle under the new name: never unpickled
+    renamed.write_bytes(old.read_bytes())
+    with pytest.raises(InputError, match=f"^{renamed}: {hint}"):
+        load_policy(renamed)
+    # The hint's command gives the same numbers back: the shipped file's tensors and sha256.
+    new = tmp_path / "old.safetensors"
+    assert convert([str(old), str(new)]) == 0
+    converted = load_policy(new)
+    assert converted.sha256 == metadata["sha256"] and converted.metadata["contact_model"] == "paper"
+    assert new.read_bytes() == default_weights_path().read_bytes()
+
+
+def test_a_policy_for_another_contact_model_is_refused(policy, profile):
+    from planner.policy_file import require_trained_for
+
+    with pytest.raises(InputError, match=r"trained for the 'paper' contact model, not 'vector'"):
+        require_trained_for(policy, profile, contact_model="vector")
+    other = dataclasses.replace(policy, metadata=dict(policy.metadata, contact_model="vector"))
+    with pytest.raises(InputError, match=r"trained for the 'vector' contact model, not 'paper'"):
+        plan(0.05, 0.02, profile=profile, policy=other)
 
 
 def test_profile_mismatch_says_retrain(policy, profile):

@@ -19,7 +19,7 @@ from planner.baselines import DirectPlanner, plan_path
 from planner.check import (SCAN_TOO_UNCERTAIN, TILT_AND_HALF_STEP_BEYOND_D_BMAX, TILT_BEYOND_MAX_P_DAMAGE,
                            check_path, infeasibility)
 from planner.damage import DamageModel
-from planner.env import ACTIONS
+from planner.env import ACTIONS, OBSERVATION_LAYOUT
 from planner.path import StartPose, rollout
 from planner.verdict import PoseUncertainty, path_p_damage
 from pose_docs import pose_document, write_pose
@@ -121,7 +121,6 @@ def test_infeasibility_says_what_actually_blocks():
 
 @pytest.fixture(scope="module")
 def policy():
-    pytest.importorskip("torch")
     from planner.policy_file import load_policy
 
     return load_policy(profile=PROFILE)
@@ -174,11 +173,13 @@ def test_shipped_policy_is_valid_for_the_new_profile_keys(policy):
     assert load_policy(profile=load_profile("paper")).sha256 == policy.sha256
     assert load_policy(profile=dataclasses.replace(PROFILE, max_p_damage=0.2)).sha256 == policy.sha256
 
-    class Result:  # what policy_from_training reads of a TrainResult
-        online, config, env_steps = policy.net, None, 1
-
+    pytest.importorskip("torch")
     from planner.dqn import TrainConfig
-    Result.config = TrainConfig()
+    from planner.network import QNetwork
+
+    class Result:  # what policy_from_training reads of a TrainResult
+        online, config, env_steps = QNetwork(len(OBSERVATION_LAYOUT), len(ACTIONS)), TrainConfig(), 1
+
     metadata = policy_from_training(Result, PROFILE).metadata
     assert metadata["profile"]["contact_model"] == "paper" and metadata["profile"]["max_p_damage"] == 0.01
 
