@@ -12,7 +12,8 @@ the CLI is run as ``python -c "import cli; cli.main()"``, what the ``oring`` scr
 checkout), then in-process after one load of the shipped weights: one greedy path
 (:func:`planner.rollout.greedy_rollout`, best of ``--greedy-repeats``) and one whole ``plan()``
 (32 candidates + the beam + the checker). ``--baseline-tree`` adds the same ``oring plan`` run
-from another checkout (e.g. one that still plans with torch), in the same run. Prints a markdown table and the two target ratios on stdout.
+from another checkout (e.g. one that still plans with torch), in the same run. Prints a markdown
+table and the two target ratios on stdout.
 """
 
 from __future__ import annotations

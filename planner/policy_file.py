@@ -226,9 +226,13 @@ def _read_file(raw: bytes, name: str) -> tuple[dict, dict]:
     """``(arrays, metadata)`` of a weights file's bytes, or an InputError naming the file."""
     from safetensors.numpy import load
 
-    if Path(name).suffix.lower() in PICKLED_SUFFIXES or raw.startswith(_PICKLED_MAGIC):
+    source = Path(name)
+    if source.suffix.lower() in PICKLED_SUFFIXES or raw.startswith(_PICKLED_MAGIC):
+        # The suggested target never is the source (a pickle already named .safetensors).
+        target = source.with_suffix(".safetensors") if source.suffix.lower() in PICKLED_SUFFIXES \
+            else source.with_name(f"{source.stem}_converted.safetensors")
         raise InputError(f"{name}: a pickled PyTorch weights file, no longer read: convert it with "
-                         f"`python -m planner.convert_weights {name} {Path(name).with_suffix('.safetensors')}`")
+                         f"`python -m planner.convert_weights {name} {target}`")
     try:
         arrays = load(raw)
     except Exception as err:  # the Rust reader raises SafetensorError; numpy views may raise others

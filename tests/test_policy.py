@@ -5,6 +5,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import os
+import re
 import struct
 import subprocess
 import sys
@@ -66,7 +67,8 @@ def test_numpy_q_values_match_torch(policy, profile):
     rng = np.random.default_rng(3)
     obs = rng.uniform(-1.5, 1.5, (2048, len(OBSERVATION_LAYOUT))).astype(np.float32)
     shipped = QNetwork(len(OBSERVATION_LAYOUT), len(ACTIONS), (64, 64), dueling=True).eval()
-    shipped.load_state_dict({k: torch.from_numpy(v) for k, v in load_tensors(default_weights_path().read_bytes()).items()})
+    shipped_arrays = load_tensors(default_weights_path().read_bytes())
+    shipped.load_state_dict({k: torch.from_numpy(v) for k, v in shipped_arrays.items()})
     pairs = [(policy.net, shipped)]
     for hidden, dueling in (((16, 8, 4), True), ((32,), False)):  # both heads, other depths
         untrained = QNetwork(len(OBSERVATION_LAYOUT), len(ACTIONS), hidden, dueling=dueling).eval()
@@ -206,7 +208,7 @@ def test_corrupted_and_wrong_format_files_are_input_errors(tmp_path, profile):
     for case, (changed, message) in cases.items():
         path = tmp_path / f"{case}.safetensors"
         path.write_bytes(_policy_bytes(arrays, changed))
-        with pytest.raises(InputError, match=f"^{path}: .*{message}"):
+        with pytest.raises(InputError, match=f"^{re.escape(str(path))}: .*{message}"):
             load_policy(path)
     plain = tmp_path / "plain.safetensors"
     plain.write_bytes(save_tensors(arrays))  # a safetensors file, but not a policy
@@ -220,7 +222,7 @@ def test_a_tampered_weights_file_is_refused(tmp_path):
     tampered["body.0.bias"] = arrays["body.0.bias"] + np.float32(1e-3)  # still a valid network, other numbers
     path = tmp_path / "tampered.safetensors"
     path.write_bytes(_policy_bytes(tampered, metadata))
-    with pytest.raises(InputError, match=f"^{path}: weights content sha256 .* does not match .*corrupted"):
+    with pytest.raises(InputError, match=f"^{re.escape(str(path))}: weights content sha256 .* does not match .*corrupted"):
         load_policy(path)
     same = tmp_path / "same.safetensors"  # the untouched numbers, rewritten: accepted
     same.write_bytes(_policy_bytes(arrays, metadata))
@@ -235,14 +237,17 @@ def test_a_pickled_pt_file_is_refused_with_a_conversion_hint(tmp_path):
     state_dict = {k: torch.from_numpy(v.copy()) for k, v in arrays.items()}
     legacy = {k: v for k, v in metadata.items() if k != "contact_model"}
     legacy.update(format=LEGACY_FORMAT, sha256=_legacy_sha256(state_dict))
+    # The shipped tensors are the retired ddqn_default.pt's, not retrained: its recorded digest.
+    assert legacy["sha256"] == "08756933359715f61370d3d0c146526c58550cac4cdc154596bf324cd4cafa10"
     old = tmp_path / "old.pt"
     torch.save({"state_dict": state_dict, "metadata": legacy}, old)
     hint = "a pickled PyTorch weights file, no longer read: convert it with `python -m planner.convert_weights"
-    with pytest.raises(InputError, match=f"^{old}: {hint} {old} {tmp_path / 'old.safetensors'}`$"):
+    with pytest.raises(InputError, match=re.escape(f"{old}: {hint} {old} {tmp_path / 'old.safetensors'}`") + "$"):
         load_policy(old)
     renamed = tmp_path / "renamed.safetensors"  # a pickle under the new name: never unpickled
     renamed.write_bytes(old.read_bytes())
-    with pytest.raises(InputError, match=f"^{renamed}: {hint}"):
+    suggested = tmp_path / "renamed_converted.safetensors"  # never the source itself
+    with pytest.raises(InputError, match=re.escape(f"{renamed}: {hint} {renamed} {suggested}`") + "$"):
         load_policy(renamed)
     # The hint's command gives the same numbers back: the shipped file's tensors and sha256.
     new = tmp_path / "old.safetensors"
