@@ -28,6 +28,7 @@ from importlib import resources
 from pathlib import Path
 
 import numpy as np
+from safetensors.numpy import load as load_tensors, save as save_tensors
 
 from metrology.files import InputError, atomic_write_bytes, read_input
 from metrology.profile import DeviceProfile
@@ -120,13 +121,11 @@ def write_policy(arrays: dict, metadata: dict, path) -> str:
     path : path-like
         Output file; a ``.pt`` name is refused (:func:`require_safetensors_target`).
     """
-    from safetensors.numpy import save
-
     require_safetensors_target(path)
     arrays = {name: np.ascontiguousarray(array) for name, array in arrays.items()}
     metadata = {**metadata, "format": POLICY_FORMAT, "sha256": tensors_sha256(arrays)}
     header = json.dumps(metadata, sort_keys=True, ensure_ascii=False, allow_nan=False)
-    atomic_write_bytes(Path(path), save(arrays, metadata={HEADER_KEY: header}))
+    atomic_write_bytes(Path(path), save_tensors(arrays, metadata={HEADER_KEY: header}))
     return metadata["sha256"]
 
 
@@ -224,8 +223,6 @@ def _same_number(trained, in_use) -> bool:
 
 def _read_file(raw: bytes, name: str) -> tuple[dict, dict]:
     """``(arrays, metadata)`` of a weights file's bytes, or an InputError naming the file."""
-    from safetensors.numpy import load
-
     source = Path(name)
     if source.suffix.lower() in PICKLED_SUFFIXES or raw.startswith(_PICKLED_MAGIC):
         # The suggested target never is the source (a pickle already named .safetensors).
@@ -234,7 +231,7 @@ def _read_file(raw: bytes, name: str) -> tuple[dict, dict]:
         raise InputError(f"{name}: a pickled PyTorch weights file, no longer read: convert it with "
                          f"`python -m planner.convert_weights {name} {target}`")
     try:
-        arrays = load(raw)
+        arrays = load_tensors(raw)
     except Exception as err:  # the Rust reader raises SafetensorError; numpy views may raise others
         raise InputError(f"{name}: not a readable safetensors policy file ({type(err).__name__}); "
                          f"corrupted or not written by `oring train`") from None
