@@ -19,6 +19,10 @@ from .pose import RelativePose, oriented_pair, relative_pose
 from .profile import DeviceProfile, default_profile
 
 
+#: Largest ratio of the two parts' residual RMS (same scanner, same session) that is still two cylinder fits.
+#: Measured: 1.41 on the simulator's nominal and partial-arc samples, 1.00–1.13 on 100 pairs of the
+#: independent generator's cells, 123 on a 2,000-point ray-cast pair whose inner fit was 12° off.
+PAIR_RMS_RATIO = 5.0
 #: Clouds at least this large get progress lines: their fit takes about a second or more.
 PROGRESS_POINTS = 500_000
 
@@ -101,6 +105,7 @@ def measure_pair(
         if progress is not None and cloud.n_points >= PROGRESS_POINTS:
             progress(f"fitted {cloud.source} in {time.perf_counter() - started:.1f} s")
     inner_fit, outer_fit = fits
+    _require_alike_residuals(inner_fit, outer_fit)
     # A spigot wider than its bore cannot go in: the two files are almost surely swapped.
     if inner_fit.cylinder.radius >= outer_fit.cylinder.radius:
         raise InputError(
@@ -122,6 +127,22 @@ def measure_pair(
                          f"bore, which is {bore_length_mm:.1f} mm long")
     pose = dataclasses.replace(pose, warnings=_pose_warnings(inner_fit, outer_fit, pose))
     return PairMeasurement(inner_cloud, outer_cloud, inner_fit, outer_fit, pose)
+
+
+def _require_alike_residuals(inner_fit: CylinderFit, outer_fit: CylinderFit) -> None:
+    """Refuse the pair when one part's residuals are far above the other's.
+
+    Both parts are scanned by the same scanner in one session, so a true cylinder fit of each leaves
+    residuals of the same size. A fit whose RMS is ``PAIR_RMS_RATIO`` times the other's has fitted
+    something else (a mix of steps, grooves and O-rings in a sparse scan, tilted by degrees), even where
+    its own cloud's noise estimate, inflated by the sparse neighbourhoods, cannot tell.
+    """
+    rms = {fit.source: fit.steps[0].rms_residual_mm for fit in (inner_fit, outer_fit)}
+    (worse, worse_rms), (better, better_rms) = sorted(rms.items(), key=lambda item: -item[1])
+    if worse_rms > PAIR_RMS_RATIO * max(better_rms, 1e-12):
+        raise InputError(f"{worse}: not a credible cylinder: residual RMS {1000 * worse_rms:.1f} µm is "
+                         f"{worse_rms / max(better_rms, 1e-12):.0f}× that of {better} ({1000 * better_rms:.1f} µm), "
+                         "scanned by the same scanner")
 
 
 def _pose_warnings(inner_fit: CylinderFit, outer_fit: CylinderFit, pose: RelativePose) -> tuple[str, ...]:

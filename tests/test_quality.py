@@ -120,3 +120,17 @@ def test_a_radius_off_by_a_unit_factor_hints_at_units(scale, units):
     points = surface_of_revolution(rng, 20000, lambda t: np.full_like(t, 39.8), length=40.0) * scale
     with pytest.raises(InputError, match=rf"no cylinder near the nominal radius 39.8 mm .*try --units {units}\)$"):
         fit_cylinder(points, nominal_radius_mm=39.8)
+
+
+def test_a_pair_whose_one_fit_is_far_rougher_than_the_other_is_refused(tmp_path):
+    """A 2,000-point ray-cast pair (seed 2) once gave d_a 7.85 mm, θ 12.3° with exit 0: the inner fit had
+    mixed both steps and the O-rings (RMS 1.6 mm) while the bore fitted at 13 µm. Both parts come from the
+    same scanner, so one fit 120× rougher than the other is refused, naming that file."""
+    from metrology.measure import measure_pair
+    from metrology.simulate import make_scans, write_pair
+
+    pair = make_scans(d_a_mm=0.09, theta_deg=0.05, offset_direction_deg=40.0, noise_mm=0.02,
+                      points_per_part=2000, seed=2)
+    paths = write_pair(pair, tmp_path)
+    with pytest.raises(InputError, match=r"inner\.ply: not a credible cylinder"):
+        measure_pair(str(paths.inner), str(paths.outer))
