@@ -2,7 +2,7 @@
 
 Public API (imported lazily, so ``import metrology`` stays light)::
 
-    read_cloud(path, units="mm")                      -> Cloud
+    read_cloud(path, units=None)                      -> Cloud  (None: the file's declared unit, else mm)
     fit_cylinder(cloud, nominal_radius_mm=, role=)    -> CylinderFit
     relative_pose(inner_fit, outer_fit, lever_mm=)    -> RelativePose
     measure_pair(inner_path, outer_path, ...)         -> PairMeasurement
@@ -11,7 +11,7 @@ Public API (imported lazily, so ``import metrology`` stays light)::
 from importlib import import_module
 
 _EXPORTS = {
-    "Cloud": "io", "InputError": "io", "read_cloud": "io", "write_ply": "io",
+    "Cloud": "io", "InputError": "files", "read_cloud": "io", "write_ply": "io",
     "Cylinder": "geometry",
     "CylinderFit": "fit", "fit_cylinder": "fit",
     "RelativePose": "pose", "relative_pose": "pose", "pose_document": "pose_file", "read_pose": "pose_file",
