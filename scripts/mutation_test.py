@@ -46,6 +46,7 @@ CHECK_TESTS = ("tests/test_check.py",)
 DAMAGE_TESTS = ("tests/test_damage.py",)
 POSE_TESTS = ("tests/test_pose.py",)
 END_TO_END_TESTS = ("tests/test_end_to_end.py",)
+VECTOR_TESTS = ("tests/test_contact.py", "tests/test_env_xy.py")
 
 
 @dataclass(frozen=True)
@@ -66,6 +67,18 @@ MUTATIONS: tuple[Mutation, ...] = (
              CHECK_TESTS + ENV_TESTS),
     Mutation("eq5: y + t (signed offset)", "return np.abs(y_mm) + tilt_mm", "return y_mm + tilt_mm",
              CHECK_TESTS + ENV_TESTS),
+    # The vector model, e_k = |o + z_k·τ + Δ|, d_b = max_k e_k (SPEC §5).
+    Mutation("vector: correction subtracted", "x = (offset_mm[..., 0:1] + planes * tilt[..., 0:1]) + correction_mm[..., 0:1]",
+             "x = (offset_mm[..., 0:1] + planes * tilt[..., 0:1]) - correction_mm[..., 0:1]", VECTOR_TESTS),
+    Mutation("vector: tilt with the wrong sign", "y = (offset_mm[..., 1:2] + planes * tilt[..., 1:2]) + correction_mm[..., 1:2]",
+             "y = (offset_mm[..., 1:2] - planes * tilt[..., 1:2]) + correction_mm[..., 1:2]", VECTOR_TESTS),
+    Mutation("vector: d_b the best plane, not the worst",
+             "return contact_deviations_mm(offset_mm, tilt, correction_mm, planes_mm).max(axis=-1)",
+             "return contact_deviations_mm(offset_mm, tilt, correction_mm, planes_mm).min(axis=-1)", VECTOR_TESTS),
+    Mutation("vector: the floor without the half",
+             "return contact_span_mm(profile) * np.asarray(sin_theta, dtype=np.float64) / 2.0 + half_diagonal_step_mm(profile)",
+             "return contact_span_mm(profile) * np.asarray(sin_theta, dtype=np.float64) + half_diagonal_step_mm(profile)",
+             VECTOR_TESTS),
     # The tilt term d·sin θ.
     Mutation("tilt: lever·θ_rad·0.5", "return lever_mm * np.sin(np.radians(theta_deg))",
              "return lever_mm * np.radians(theta_deg) * 0.5", CHECK_TESTS + ENV_TESTS),
