@@ -425,6 +425,10 @@ def plan(pose_path, d_a_mm, theta_deg, direction_deg, sigma_d_a_mm, sigma_theta_
 
 
 # -------------------------------------------------------------------------------------- train, eval
+#: ``oring train --env`` names and the environments they train in (planner.env_spec's ids).
+TRAIN_ENVS = {"paper": "oring/Assembly-v0", "xy": "oring/AssemblyXY-v0"}
+
+
 @cli.command()
 @click.option("--algo", type=click.Choice(["ddqn", "dqn"]), default="ddqn", show_default=True, help="Dueling double-DQN or plain DQN.")
 @click.option("-o", "--output", type=PATH, required=True, help="Weights file to write (.safetensors; -: stdout).")
@@ -436,10 +440,12 @@ def plan(pose_path, d_a_mm, theta_deg, direction_deg, sigma_d_a_mm, sigma_theta_
 @click.option("--dueling/--no-dueling", default=None,
               help="Dueling head (default: on for ddqn, off for plain dqn, as in the paper's Fig. 17).")
 @click.option("--device", type=click.Choice(["auto", "cpu", "cuda"]), default="cpu", show_default=True, help="Torch device.")
+@click.option("--env", "env_name", type=click.Choice(list(TRAIN_ENVS)), default="paper", show_default=True,
+              help="paper: oring/Assembly-v0 (the paper model's YOZ plane); xy: oring/AssemblyXY-v0 (the vector model).")
 @profile_option
 @seed_option
-def train(algo, output, total_env_steps, log_csv, plot_path, dueling, device, profile_path, seed) -> None:
-    """Train a planner policy on the assembly environment (progress on stderr)."""
+def train(algo, output, total_env_steps, log_csv, plot_path, dueling, device, env_name, profile_path, seed) -> None:
+    """Train a planner policy on an assembly environment (progress on stderr)."""
     from planner.policy_file import require_safetensors_target
 
     require_safetensors_target(output)  # a pickle's name (.pt) is refused before minutes of training
@@ -460,7 +466,7 @@ def train(algo, output, total_env_steps, log_csv, plot_path, dueling, device, pr
     config = TrainConfig(algo=algo, dueling=(algo == "ddqn") if dueling is None else dueling, seed=seed, device=device)
     if total_env_steps is not None:
         config = dataclasses.replace(config, total_env_steps=total_env_steps)
-    result = run_training(config, profile, log_csv=None)
+    result = run_training(config, profile, log_csv=None, env_id=TRAIN_ENVS[env_name])
     figure = plot_training({algo: result.log}, None, fmt=plot_format(plot_path)) if plot_path else None
     save_policy(result, output, profile=profile)
     if log_csv:

@@ -15,7 +15,10 @@ Returns are n-step (``n_step``): an assembly takes 40+ moves and the reward that
 +Z) comes at the very end, so bootstrapping over several real rewards propagates it much faster
 than one-step targets.
 
-Training runs on :class:`planner.env.VecAssemblyEnv` (many poses stepped at once in numpy).
+Training runs on an environment's vectorised twin (many poses stepped at once in numpy), chosen by
+``env_id`` (:mod:`planner.env_spec`): :class:`planner.env.VecAssemblyEnv` for the paper's
+``oring/Assembly-v0``, :class:`planner.env_xy.VecAssemblyXYEnv` for ``oring/AssemblyXY-v0``; the
+loop is the same, only the network's input and output sizes and the greedy evaluation differ.
 Everything random flows from ``TrainConfig.seed``: one :class:`numpy.random.Generator` (ε-greedy
 draws and replay sampling), ``torch.manual_seed`` (weight initialisation) and the environment's
 seed. On the CPU, with the same seed, two runs give the same weights bit for bit.
@@ -24,6 +27,7 @@ seed. On the CPU, with the same seed, two runs give the same weights bit for bit
 from __future__ import annotations
 
 import contextlib
+import math
 import time
 from dataclasses import asdict, dataclass, fields
 from typing import Any, Callable, Iterator
@@ -34,12 +38,16 @@ import torch.nn.functional as F
 
 from metrology.files import InputError
 from metrology.profile import DeviceProfile
-from planner.env import ACTIONS, OBSERVATION_LAYOUT, VecAssemblyEnv, tilt_term_mm
+from planner.contact import contact_span_mm
+from planner.env import ENV_ID, tilt_term_mm
+from planner.env_spec import EnvSpec, env_spec
+from planner.env_xy import ENV_ID_XY, feasible_poses_xy
 from planner.network import QNetwork
-from planner.rollout import greedy_rollout
+from planner.rollout import greedy_rollout, greedy_rollout_xy
 from planner.train_log import LogRow, stderr_progress, write_log_csv
 
-__all__ = ["TrainConfig", "TrainResult", "ReplayBuffer", "resolve_device", "train", "greedy_scores"]
+__all__ = ["TrainConfig", "TrainResult", "ReplayBuffer", "resolve_device", "train", "greedy_scores",
+           "greedy_scores_xy"]
 
 ALGORITHMS = ("ddqn", "dqn")
 DEVICES = ("auto", "cpu", "cuda")
@@ -215,6 +223,8 @@ class TrainResult:
         Transitions actually collected.
     wall_s : float
         Training wall time, s.
+    env_id : str
+        The environment it was trained in (:data:`planner.env_spec.ENV_SPECS`).
     """
 
     online: Any
@@ -222,14 +232,16 @@ class TrainResult:
     log: tuple[LogRow, ...]
     env_steps: int
     wall_s: float
+    env_id: str = ENV_ID
 
 
 # --------------------------------------------------------------------------------------------
 # Trainer
 # --------------------------------------------------------------------------------------------
 def train(config: TrainConfig, profile: DeviceProfile,
-          progress: Callable[[LogRow, int], None] | None = stderr_progress, log_csv=None) -> TrainResult:
-    """Train a (dueling) DQN / double DQN on the vectorised assembly environment.
+          progress: Callable[[LogRow, int], None] | None = stderr_progress, log_csv=None,
+          env_id: str = ENV_ID) -> TrainResult:
+    """Train a (dueling) DQN / double DQN on an assembly environment's vectorised twin.
 
     Parameters
     ----------
@@ -241,6 +253,8 @@ def train(config: TrainConfig, profile: DeviceProfile,
         Called at each log row; the default prints one line on stderr. None = silent.
     log_csv : path or None
         Where to write the training log (CSV), if anywhere.
+    env_id : str
+        The environment, a key of :data:`planner.env_spec.ENV_SPECS` (default: the paper's).
 
     Returns
     -------
@@ -248,28 +262,28 @@ def train(config: TrainConfig, profile: DeviceProfile,
         The online net (CPU, eval mode; the best-scoring one with ``keep_best``), the log, the
         steps and time it took.
     """
+    spec = env_spec(env_id)
     with _torch_threads(config.torch_threads):
         device = resolve_device(config.device)
         rng = np.random.default_rng(config.seed)
         torch.manual_seed(config.seed)
-        envs = VecAssemblyEnv(n_envs=config.n_envs, profile=profile, seed=config.seed,
-                              max_steps=config.episode_max_steps)
+        envs = spec.vec_env(n_envs=config.n_envs, profile=profile, seed=config.seed,
+                            max_steps=config.episode_max_steps)
         obs, _ = envs.reset(seed=config.seed)
 
-        q_network = QNetwork(len(OBSERVATION_LAYOUT), len(ACTIONS), config.hidden_sizes, config.dueling).to(device)
-        target_network = QNetwork(len(OBSERVATION_LAYOUT), len(ACTIONS), config.hidden_sizes,
-                                  config.dueling).to(device)
+        q_network = QNetwork(spec.obs_dim, spec.n_actions, config.hidden_sizes, config.dueling).to(device)
+        target_network = QNetwork(spec.obs_dim, spec.n_actions, config.hidden_sizes, config.dueling).to(device)
         target_network.load_state_dict(q_network.state_dict())
         target_network.eval()
         optimizer = torch.optim.Adam(q_network.parameters(), lr=config.learning_rate)
-        buffer = ReplayBuffer(min(config.buffer_size, config.total_env_steps), len(OBSERVATION_LAYOUT))
+        buffer = ReplayBuffer(min(config.buffer_size, config.total_env_steps), spec.obs_dim)
         n_step = _NStepAccumulator(config.n_envs, config.n_step, config.gamma, buffer)
-        recorder = _Recorder(config, profile, device, progress)
+        recorder = _Recorder(config, profile, device, progress, spec)
 
         env_steps = vector_steps = gradient_updates = 0
         while env_steps < config.total_env_steps:
             # --- act: ε-greedy over the online net (paper Eq. 10) ---
-            actions = _epsilon_greedy(q_network, obs, _epsilon(config, env_steps), rng, device)
+            actions = _epsilon_greedy(q_network, obs, _epsilon(config, env_steps), rng, device, spec.n_actions)
             next_obs, rewards, terminated, truncated, info = envs.step(actions)
             done = terminated | truncated
             rewards, terminated, truncated = _stall_is_failure(config, rewards, terminated, truncated)
@@ -301,7 +315,7 @@ def train(config: TrainConfig, profile: DeviceProfile,
         if log_csv is not None:
             write_log_csv(recorder.log, log_csv)
         return TrainResult(online=online, config=config, log=tuple(recorder.log), env_steps=env_steps,
-                           wall_s=wall_s)
+                           wall_s=wall_s, env_id=spec.env_id)
 
 
 @contextlib.contextmanager
@@ -322,7 +336,8 @@ def _epsilon(config: TrainConfig, env_steps: int) -> float:
     return config.epsilon_start + fraction * (config.epsilon_end - config.epsilon_start)
 
 
-def _epsilon_greedy(q_network, obs: np.ndarray, epsilon: float, rng: np.random.Generator, device: str) -> np.ndarray:
+def _epsilon_greedy(q_network, obs: np.ndarray, epsilon: float, rng: np.random.Generator, device: str,
+                    n_actions: int) -> np.ndarray:
     """(n,) actions: the online net's argmax, each replaced by a uniform draw with probability ε.
 
     Both draws are made for every env every step, so the random stream does not depend on ε.
@@ -330,7 +345,7 @@ def _epsilon_greedy(q_network, obs: np.ndarray, epsilon: float, rng: np.random.G
     with torch.no_grad():
         greedy = q_network(torch.as_tensor(obs, device=device)).argmax(dim=1).cpu().numpy()
     explore = rng.random(len(greedy)) < epsilon
-    return np.where(explore, rng.integers(0, len(ACTIONS), size=len(greedy)), greedy)
+    return np.where(explore, rng.integers(0, n_actions, size=len(greedy)), greedy)
 
 
 def _stall_is_failure(config: TrainConfig, rewards: np.ndarray, terminated: np.ndarray,
@@ -397,9 +412,10 @@ class _Recorder:
     row on a fixed pose set, and (``keep_best``) the online weights of the best-scoring row."""
 
     def __init__(self, config: TrainConfig, profile: DeviceProfile, device: str,
-                 progress: Callable[[LogRow, int], None] | None) -> None:
+                 progress: Callable[[LogRow, int], None] | None, spec: EnvSpec) -> None:
         self.config, self.profile, self.device, self.progress = config, profile, device, progress
-        self.eval_d_a, self.eval_theta = _fixed_eval_poses(profile, config.eval_poses, config.seed)
+        draw_poses, self.scores = _EVALUATIONS[spec.env_id]
+        self.eval_poses = draw_poses(profile, config.eval_poses, config.seed)
         self.episode_returns = np.zeros(config.n_envs)
         self.returns: list[float] = []
         self.successes: list[bool] = []
@@ -430,8 +446,7 @@ class _Recorder:
         eval_rate = near_floor_rate = float("nan")
         if config.eval_poses:
             q_network.eval()
-            eval_rate, near_floor_rate = greedy_scores(q_network, self.profile, self.eval_d_a, self.eval_theta,
-                                                       self.device)
+            eval_rate, near_floor_rate = self.scores(q_network, self.profile, *self.eval_poses, self.device)
             q_network.train()
             if config.keep_best and (near_floor_rate, eval_rate) >= self.best_eval:
                 self.best_eval = (near_floor_rate, eval_rate)
@@ -458,6 +473,12 @@ def _fixed_eval_poses(profile: DeviceProfile, n: int, seed: int) -> tuple[np.nda
     return d_a, theta
 
 
+def _fixed_eval_poses_xy(profile: DeviceProfile, n: int, seed: int) -> tuple[np.ndarray, np.ndarray]:
+    """Seeded XY env starts over the vector model's feasible set (offsets (n, 2) mm, tilts (n, 2)),
+    independent of training."""
+    return feasible_poses_xy(np.random.default_rng([seed, 0x0E7A1]), n, profile)
+
+
 def greedy_scores(net, profile: DeviceProfile, d_a_mm: np.ndarray, theta_deg: np.ndarray,
                   device: str = "cpu") -> tuple[float, float]:
     """(seated-safely fraction, seated-safely-within-one-step-of-the-floor fraction) of the
@@ -474,6 +495,29 @@ def greedy_scores(net, profile: DeviceProfile, d_a_mm: np.ndarray, theta_deg: np
     floor = tilt_term_mm(np.asarray(theta_deg, dtype=float), profile)
     near = outcome.safe & (outcome.peak_contact_d_b_mm <= floor + profile.lateral_step_mm + 1e-9)
     return float(np.mean(outcome.safe)), float(np.mean(near))
+
+
+def greedy_scores_xy(net, profile: DeviceProfile, offset_mm: np.ndarray, tilt: np.ndarray,
+                     device: str = "cpu") -> tuple[float, float]:
+    """(seated-safely fraction, seated-safely-within-one-diagonal-step-of-``span·sin θ/2`` fraction)
+    of the greedy policy of a net trained for ``oring/AssemblyXY-v0`` (batched, no grad).
+
+    Parameters
+    ----------
+    net : QNetwork or NumpyQNetwork
+    profile : DeviceProfile
+    offset_mm : (n, 2) float, mm
+    tilt : (n, 2) float
+    """
+    outcome = greedy_rollout_xy(net, profile, offset_mm, tilt, device=device)
+    sin_theta = np.hypot(tilt[:, 0], tilt[:, 1])
+    floor = contact_span_mm(profile) * sin_theta / 2.0
+    near = outcome.safe & (outcome.peak_contact_d_b_mm <= floor + math.sqrt(2.0) * profile.lateral_step_mm + 1e-9)
+    return float(np.mean(outcome.safe)), float(np.mean(near))
+
+
+#: Per environment: the fixed evaluation poses (profile, n, seed) and the greedy scores on them.
+_EVALUATIONS = {ENV_ID: (_fixed_eval_poses, greedy_scores), ENV_ID_XY: (_fixed_eval_poses_xy, greedy_scores_xy)}
 
 
 def resolve_device(device: str) -> str:

@@ -222,6 +222,29 @@ def _pose_arrays(offset_mm, tilt, n: int) -> tuple[np.ndarray, np.ndarray]:
     return arrays[0], arrays[1]
 
 
+def feasible_poses_xy(rng: np.random.Generator, m: int, profile: DeviceProfile,
+                      max_tilt_deg: float | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """m start poses over the vector model's feasible set, the XY env's random starts.
+
+    ``|o| ~ U[0, capture_range]``, ``θ ~ U[0, θ_max]`` (default
+    :func:`planner.contact.max_feasible_tilt_deg`), the offset's and the tilt's directions
+    independent and uniform.
+
+    Returns
+    -------
+    offset_mm : (m, 2) float, mm
+    tilt : (m, 2) float
+    """
+    max_tilt_deg = max_feasible_tilt_deg(profile) if max_tilt_deg is None else max_tilt_deg
+    offset_norm = rng.uniform(0.0, profile.capture_range_mm, size=m)
+    offset_angle = rng.uniform(0.0, 2.0 * math.pi, size=m)
+    theta = np.radians(rng.uniform(0.0, max_tilt_deg, size=m))
+    tilt_angle = rng.uniform(0.0, 2.0 * math.pi, size=m)
+    offset = offset_norm[:, None] * np.column_stack([np.cos(offset_angle), np.sin(offset_angle)])
+    tilt = np.sin(theta)[:, None] * np.column_stack([np.cos(tilt_angle), np.sin(tilt_angle)])
+    return offset, tilt
+
+
 class _EpisodeBatchXY:
     """State arrays of n XY episodes and their observation; shared by both env classes."""
 
@@ -245,15 +268,8 @@ class _EpisodeBatchXY:
         self.steps[index] = 0
 
     def draw_poses(self, rng: np.random.Generator, m: int) -> tuple[np.ndarray, np.ndarray]:
-        """m start poses over the vector model's feasible set: |o| ~ U[0, capture], θ ~ U[0, θ_max],
-        the offset's and the tilt's directions independent and uniform."""
-        offset_norm = rng.uniform(0.0, self.profile.capture_range_mm, size=m)
-        offset_angle = rng.uniform(0.0, 2.0 * math.pi, size=m)
-        theta = np.radians(rng.uniform(0.0, self.max_tilt_deg, size=m))
-        tilt_angle = rng.uniform(0.0, 2.0 * math.pi, size=m)
-        offset = offset_norm[:, None] * np.column_stack([np.cos(offset_angle), np.sin(offset_angle)])
-        tilt = np.sin(theta)[:, None] * np.column_stack([np.cos(tilt_angle), np.sin(tilt_angle)])
-        return offset, tilt
+        """m start poses over the vector model's feasible set (:func:`feasible_poses_xy`)."""
+        return feasible_poses_xy(rng, m, self.profile, self.max_tilt_deg)
 
     def advance(self, actions) -> TransitionXY:
         move = step_rule_xy(self.offset_mm, self.tilt, self.lateral_index, self.depth_index, actions, self.profile,

@@ -10,8 +10,10 @@ Weights file (``.safetensors``): the network's float32 parameters, named as
 One file, not weights plus a sidecar: the metadata cannot be separated from, or paired with the
 wrong, tensors, and a file is written whole or not at all. ``sha256`` is the digest of the
 tensors' content (names, dtypes, shapes and bytes, in name order), so a file whose numbers were
-altered is caught even when it still parses. A file is refused when its observation layout or
-actions differ from :mod:`planner.env`'s, when it was trained under another contact model, or
+altered is caught even when it still parses. A file is refused when its observation layout,
+actions or contact model differ from the environment's it is read for (:mod:`planner.env_spec`:
+the paper's ``oring/Assembly-v0`` by default, ``oring/AssemblyXY-v0`` for a ``"vector"`` policy),
+when it was trained under another contact model than the one planned with, or
 for a profile whose environment keys (:data:`ENV_PROFILE_KEYS`) differ from the one in use.
 Reading runs in numpy (:class:`planner.inference.NumpyQNetwork`): this module never imports torch.
 A pickled ``.pt`` file of the first format is refused with the command that converts it
@@ -32,7 +34,8 @@ from safetensors.numpy import load as load_tensors, save as save_tensors
 
 from metrology.files import InputError, atomic_write_bytes, read_input
 from metrology.profile import DeviceProfile
-from planner.env import ACTIONS, OBSERVATION_LAYOUT
+from planner.env import ENV_ID
+from planner.env_spec import EnvSpec, env_spec
 from planner.inference import NumpyQNetwork
 
 __all__ = ["POLICY_FORMAT", "HEADER_KEY", "DEFAULT_WEIGHTS", "ENV_CONTACT_MODEL", "ENV_PROFILE_KEYS", "Policy",
@@ -45,7 +48,7 @@ HEADER_KEY = "oring.policy"
 #: Shipped weights, inside the package (``planner/weights/``).
 DEFAULT_WEIGHTS = "ddqn_default.safetensors"
 #: The contact model of the environment policies are trained in (:mod:`planner.env`, ``oring/Assembly-v0``).
-ENV_CONTACT_MODEL = "paper"
+ENV_CONTACT_MODEL = env_spec(ENV_ID).contact_model
 #: Profile keys that change the environment the policy was trained in (dynamics, reward, start
 #: distribution). The radii, the damage-model numbers and the verdict's ``max_p_damage`` do not:
 #: a policy stays valid for them (``max_p_damage`` only narrows the start distribution, inside the
@@ -141,10 +144,11 @@ def policy_from_training(result, profile: DeviceProfile) -> Policy:
     """Wrap a :class:`planner.dqn.TrainResult` as an in-memory :class:`Policy` (no file)."""
     arrays = _arrays_of(result.online)
     metadata = {**_training_metadata(result, profile), "format": POLICY_FORMAT, "sha256": tensors_sha256(arrays)}
-    return Policy(net=_network(arrays, metadata), metadata=metadata, name="<in memory>", sha256=metadata["sha256"])
+    return Policy(net=_network(arrays, metadata, env_spec(result.env_id)), metadata=metadata, name="<in memory>", sha256=metadata["sha256"])
 
 
-def load_policy(path=None, *, profile: DeviceProfile | None = None, contact_model: str | None = None) -> Policy:
+def load_policy(path=None, *, profile: DeviceProfile | None = None, contact_model: str | None = None,
+                env_id: str = ENV_ID) -> Policy:
     """Load a weights file into a numpy network.
 
     Parameters
@@ -155,13 +159,15 @@ def load_policy(path=None, *, profile: DeviceProfile | None = None, contact_mode
         When given, the policy must have been trained for it (:func:`require_trained_for`).
     contact_model : str or None
         The contact model it will plan under (with ``profile``; default: the profile's).
+    env_id : str
+        The environment the policy must have been trained in (:data:`planner.env_spec.ENV_SPECS`).
 
     Raises
     ------
     InputError
         Missing, unreadable, corrupted, pickled or wrong-format file (the message starts with its
-        name); observation/action layout different from :mod:`planner.env`'s; profile or contact
-        model mismatch.
+        name); observation/action layout or contact model different from ``env_id``'s; profile
+        or contact model mismatch.
     """
     name = str(path) if path is not None else f"planner/weights/{DEFAULT_WEIGHTS}"
     raw = read_input(path, "policy file") if path is not None else default_weights_path().read_bytes()
@@ -170,13 +176,17 @@ def load_policy(path=None, *, profile: DeviceProfile | None = None, contact_mode
     if sha != metadata["sha256"]:
         raise InputError(f"{name}: weights content sha256 {sha[:12]}… does not match the recorded "
                          f"{metadata['sha256'][:12]}…: the file is corrupted")
-    layout, actions = _env_layout()
+    spec = env_spec(env_id)
+    layout, actions = spec.layout_json()
     if metadata["observation_layout"] != layout or metadata["actions"] != actions:
         raise InputError(f"{name}: trained for observation layout {metadata['observation_layout']} and "
-                         f"actions {metadata['actions']}, but the environment has {layout} and {actions}: "
+                         f"actions {metadata['actions']}, but {spec.env_id} has {layout} and {actions}: "
                          f"retrain with `oring train`")
+    if metadata["contact_model"] != spec.contact_model:
+        raise InputError(f"{name}: trained under the {metadata['contact_model']!r} contact model, but {spec.env_id} "
+                         f"judges by {spec.contact_model!r}: the file is inconsistent; retrain with `oring train`")
     try:
-        net = _network(arrays, metadata)
+        net = _network(arrays, metadata, spec)
     except ValueError as err:
         raise InputError(f"{name}: the tensors do not fit the network its metadata describes: {err}") from None
     policy = Policy(net=net, metadata=metadata, name=Path(name).name, sha256=sha)
@@ -268,9 +278,8 @@ def _metadata_of(header: dict, name: str) -> dict:
     return metadata
 
 
-def _network(arrays: dict, metadata: dict) -> NumpyQNetwork:
-    layout, actions = _env_layout()
-    return NumpyQNetwork.from_arrays(arrays, len(layout), len(actions), tuple(metadata["hidden_sizes"]),
+def _network(arrays: dict, metadata: dict, spec: EnvSpec) -> NumpyQNetwork:
+    return NumpyQNetwork.from_arrays(arrays, spec.obs_dim, spec.n_actions, tuple(metadata["hidden_sizes"]),
                                      bool(metadata["dueling"]))
 
 
@@ -282,20 +291,18 @@ def _arrays_of(torch_net) -> dict:
 def _training_metadata(result, profile: DeviceProfile) -> dict:
     """The weights file's metadata but ``format``/``sha256`` (plain str/int/float/bool/list/dict only)."""
     train_config = result.config
-    layout, actions = _env_layout()
+    spec = env_spec(result.env_id)
+    layout, actions = spec.layout_json()
     return {
         "algorithm": train_config.algo,
         "dueling": bool(train_config.dueling),
         "hidden_sizes": [int(h) for h in train_config.hidden_sizes],
         "observation_layout": layout,
         "actions": actions,
-        "contact_model": ENV_CONTACT_MODEL,
+        "contact_model": spec.contact_model,
         "profile": {k: v if isinstance(v, (str, list)) else float(v) for k, v in profile.to_dict().items()},
         "train_config": train_config.to_dict(),
         "seed": int(train_config.seed),
         "env_steps": int(result.env_steps),
     }
 
-
-def _env_layout() -> tuple[list[str], list[list[int]]]:
-    return [str(x) for x in OBSERVATION_LAYOUT], [[int(v) for v in action] for action in ACTIONS]

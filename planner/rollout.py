@@ -4,7 +4,8 @@ Both ask the network for Q values of many states at once: planning's network is 
 :class:`planner.inference.NumpyQNetwork` (numpy, what a loaded policy holds), while training
 scores its torch :class:`planner.network.QNetwork` (any torch module ``(b, obs_dim) float32 ->
 (b, n_actions)``) as it learns, without gradients; torch is imported only for such a module, so
-planning never imports it. Rollouts step :class:`planner.env.VecAssemblyEnv`; the
+planning never imports it. Rollouts step :class:`planner.env.VecAssemblyEnv` (or, for a net
+trained in ``oring/AssemblyXY-v0``, :class:`planner.env_xy.VecAssemblyXYEnv`); the
 beam expands partial paths with :func:`planner.env.step_rule` directly. Neither judges a path:
 :func:`planner.check.check_path` does.
 """
@@ -19,9 +20,10 @@ from metrology.files import InputError
 from metrology.profile import DeviceProfile
 from planner.env import (ACTIONS, CONTACT, DEFAULT_MAX_STEPS, NO_EVENT, SEAT_REACHED, VecAssemblyEnv, lateral_mm,
                          observation_of, step_rule, tilt_term_mm)
+from planner.env_xy import VecAssemblyXYEnv
 from planner.inference import NumpyQNetwork
 
-__all__ = ["RolloutBatch", "rollout_batch", "greedy_rollout", "beam_candidates", "BEAM_EXTRA_MOVES"]
+__all__ = ["RolloutBatch", "rollout_batch", "greedy_rollout", "greedy_rollout_xy", "beam_candidates", "BEAM_EXTRA_MOVES"]
 
 #: The beam stops this many moves after its first seated path (longer paths are not wanted).
 BEAM_EXTRA_MOVES = 2
@@ -91,6 +93,14 @@ def rollout_batch(net, profile: DeviceProfile, d_a_mm, theta_deg, *, epsilon=0.0
     rng = np.random.default_rng(seed)
     vec_env = VecAssemblyEnv(n_envs=n, profile=profile, seed=0 if seed is None else seed, **(env_options or {}))
     obs, _ = vec_env.reset(options={"d_a_mm": d_a, "theta_deg": theta})
+    return _roll_out(net, vec_env, obs, epsilon, temperature, rng if sampled else None, device)
+
+
+def _roll_out(net, vec_env, obs: np.ndarray, epsilon: np.ndarray, temperature: np.ndarray,
+              rng: np.random.Generator | None, device: str) -> RolloutBatch:
+    """Step ``vec_env`` (either environment's twin, just reset to ``obs``) with the net's policy
+    until every episode has ended once; ``rng`` None = greedy."""
+    n = vec_env.num_envs
     actions = np.full((n, vec_env.max_steps), -1, dtype=np.int64)
     active = np.ones(n, dtype=bool)
     n_moves = np.zeros(n, dtype=np.int64)
@@ -99,7 +109,7 @@ def rollout_batch(net, profile: DeviceProfile, d_a_mm, theta_deg, *, epsilon=0.0
     for move in range(vec_env.max_steps):
         q_values = _q_values(net, obs, device)
         chosen = q_values.argmax(axis=1)
-        if sampled:
+        if rng is not None:
             chosen = _explore(chosen, q_values, epsilon, temperature, rng)
         obs, _, terminated, truncated, info = vec_env.step(chosen)
         actions[active, move] = chosen[active]
@@ -120,6 +130,33 @@ def greedy_rollout(net, profile: DeviceProfile, d_a_mm, theta_deg, *, device: st
     """Greedy rollouts from many poses (see :func:`rollout_batch`)."""
     return rollout_batch(net, profile, d_a_mm, theta_deg, epsilon=0.0, seed=0, device=device,
                          env_options=env_options)
+
+
+def greedy_rollout_xy(net, profile: DeviceProfile, offset_mm, tilt, *, device: str = "cpu") -> RolloutBatch:
+    """Greedy rollouts of a net trained for ``oring/AssemblyXY-v0`` from many poses, on its vector twin.
+
+    Parameters
+    ----------
+    net : NumpyQNetwork or torch.nn.Module
+        ``(b, 12) float32 -> (b, 17)`` Q values.
+    profile : DeviceProfile
+    offset_mm : (n, 2) float, mm
+        Start offsets ``o``.
+    tilt : (n, 2) float
+        Tilts ``τ``.
+    device : str
+        torch device of ``net`` (a torch module only).
+
+    Returns
+    -------
+    RolloutBatch
+        Actions index :data:`planner.env_xy.XY_ACTIONS`; the peak is the vector ``d_b``'s.
+    """
+    offset_mm = np.atleast_2d(np.asarray(offset_mm, dtype=float))
+    vec_env = VecAssemblyXYEnv(n_envs=offset_mm.shape[0], profile=profile)
+    obs, _ = vec_env.reset(options={"offset_mm": offset_mm, "tilt": tilt})
+    zeros = np.zeros(vec_env.num_envs)
+    return _roll_out(net, vec_env, obs, zeros, zeros, None, device)
 
 
 def _q_values(net, obs: np.ndarray, device: str) -> np.ndarray:
