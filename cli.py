@@ -457,13 +457,14 @@ def train(algo, output, total_env_steps, log_csv, plot_path, dueling, device, en
 
     import dataclasses
 
-    from planner.dqn import TrainConfig, train as run_training
+    from planner.dqn import default_config, train as run_training
     from planner.plot import plot_training
     from planner.policy_file import save_policy
     from planner.train_log import write_log_csv
 
     profile = _load_profile(profile_path)
-    config = TrainConfig(algo=algo, dueling=(algo == "ddqn") if dueling is None else dueling, seed=seed, device=device)
+    config = default_config(TRAIN_ENVS[env_name], algo=algo, dueling=(algo == "ddqn") if dueling is None else dueling,
+                            seed=seed, device=device)
     if total_env_steps is not None:
         config = dataclasses.replace(config, total_env_steps=total_env_steps)
     result = run_training(config, profile, log_csv=None, env_id=TRAIN_ENVS[env_name])

@@ -46,7 +46,7 @@ from planner.network import QNetwork
 from planner.rollout import greedy_rollout, greedy_rollout_xy
 from planner.train_log import LogRow, stderr_progress, write_log_csv
 
-__all__ = ["TrainConfig", "TrainResult", "ReplayBuffer", "resolve_device", "train", "greedy_scores",
+__all__ = ["TrainConfig", "default_config", "TrainResult", "ReplayBuffer", "resolve_device", "train", "greedy_scores",
            "greedy_scores_xy"]
 
 ALGORITHMS = ("ddqn", "dqn")
@@ -119,9 +119,10 @@ class TrainConfig:
         Size of the fixed, seeded pose set the greedy policy is scored on at each log row
         (0 = no greedy evaluation).
     keep_best : bool
-        Return the online net of the log row with the best greedy evaluation — seated safely
-        within one lateral step of the tilt floor, then seated safely (ties: the later row) —
-        rather than the last one; DQN's greedy policy can oscillate late in training.
+        Return the online net of the log row with the best greedy evaluation — for the paper env
+        seated safely within one lateral step of the tilt floor, then seated safely; for the XY env
+        seated safely, then within one diagonal step of its floor (ties: the later row) — rather
+        than the last one; DQN's greedy policy can oscillate late in training.
     seed : int
         The one seed of the run.
     device : {"auto", "cpu", "cuda"}
@@ -205,6 +206,16 @@ class TrainConfig:
         if "hidden_sizes" in kwargs:
             kwargs["hidden_sizes"] = tuple(kwargs["hidden_sizes"])
         return cls(**kwargs)
+
+
+#: Per environment, what its shipped policy's recipe changes in :class:`TrainConfig`'s defaults.
+_RECIPES: dict[str, dict[str, Any]] = {ENV_ID: {}, ENV_ID_XY: {}}
+
+
+def default_config(env_id: str = ENV_ID, **changes) -> TrainConfig:
+    """The shipped policy's recipe for ``env_id`` (:data:`planner.env_spec.ENV_SPECS`), with ``changes``."""
+    env_spec(env_id)  # an unknown id fails with the known ones
+    return TrainConfig(**{**_RECIPES[env_id], **changes})
 
 
 @dataclass(frozen=True)
@@ -414,7 +425,7 @@ class _Recorder:
     def __init__(self, config: TrainConfig, profile: DeviceProfile, device: str,
                  progress: Callable[[LogRow, int], None] | None, spec: EnvSpec) -> None:
         self.config, self.profile, self.device, self.progress = config, profile, device, progress
-        draw_poses, self.scores = _EVALUATIONS[spec.env_id]
+        draw_poses, self.scores, self.rank = _EVALUATIONS[spec.env_id]
         self.eval_poses = draw_poses(profile, config.eval_poses, config.seed)
         self.episode_returns = np.zeros(config.n_envs)
         self.returns: list[float] = []
@@ -448,8 +459,8 @@ class _Recorder:
             q_network.eval()
             eval_rate, near_floor_rate = self.scores(q_network, self.profile, *self.eval_poses, self.device)
             q_network.train()
-            if config.keep_best and (near_floor_rate, eval_rate) >= self.best_eval:
-                self.best_eval = (near_floor_rate, eval_rate)
+            if config.keep_best and self.rank(eval_rate, near_floor_rate) >= self.best_eval:
+                self.best_eval = self.rank(eval_rate, near_floor_rate)
                 self.best_state = {k: v.detach().cpu().clone() for k, v in q_network.state_dict().items()}
         row = LogRow(env_steps=env_steps, wall_s=self.wall_s(), episodes=self.n_episodes,
                      mean_return=_mean(self.returns), success_rate=_mean(self.successes),
@@ -516,8 +527,11 @@ def greedy_scores_xy(net, profile: DeviceProfile, offset_mm: np.ndarray, tilt: n
     return float(np.mean(outcome.safe)), float(np.mean(near))
 
 
-#: Per environment: the fixed evaluation poses (profile, n, seed) and the greedy scores on them.
-_EVALUATIONS = {ENV_ID: (_fixed_eval_poses, greedy_scores), ENV_ID_XY: (_fixed_eval_poses_xy, greedy_scores_xy)}
+#: Per environment: the fixed evaluation poses (profile, n, seed), the greedy scores on them, and
+#: how ``keep_best`` ranks a (safe, near-floor) pair. The paper policy is kept for its paths near
+#: the floor; the XY policy for its safe rate first, its target as the planner on its own (issue 11).
+_EVALUATIONS = {ENV_ID: (_fixed_eval_poses, greedy_scores, lambda safe, near: (near, safe)),
+                ENV_ID_XY: (_fixed_eval_poses_xy, greedy_scores_xy, lambda safe, near: (safe, near))}
 
 
 def resolve_device(device: str) -> str:

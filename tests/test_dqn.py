@@ -134,3 +134,33 @@ def test_short_training_beats_an_untrained_net(profile):
     result = train(config, profile, progress=None)
     after, _ = greedy_scores(result.online, profile, d_a, theta)
     assert after >= before + 0.3, (before, after)
+
+
+def test_xy_env_trains_with_its_own_sizes_and_its_file_is_read_only_for_it(profile, tmp_path):
+    from planner.env_xy import ENV_ID_XY, XY_ACTIONS, XY_OBSERVATION_LAYOUT
+    from planner.policy_file import load_policy, save_policy
+
+    result = train(_tiny(), profile, progress=None, env_id=ENV_ID_XY)
+    again = train(_tiny(), profile, progress=None, env_id=ENV_ID_XY)
+    assert (result.online.obs_dim, result.online.n_actions) == (len(XY_OBSERVATION_LAYOUT), len(XY_ACTIONS))
+    assert result.online(torch.zeros(1, len(XY_OBSERVATION_LAYOUT))).shape == (1, len(XY_ACTIONS))
+    assert all(np.isfinite(row.eval_success_rate) for row in result.log)  # the greedy evaluation ran on the XY twin
+    path = tmp_path / "xy.safetensors"
+    assert save_policy(result, path, profile=profile) == save_policy(again, tmp_path / "again.safetensors",
+                                                                     profile=profile)
+    policy = load_policy(path, profile=profile, contact_model="vector", env_id=ENV_ID_XY)
+    assert policy.metadata["contact_model"] == "vector"
+    assert policy.net(np.zeros((2, len(XY_OBSERVATION_LAYOUT)), dtype=np.float32)).shape == (2, len(XY_ACTIONS))
+    with pytest.raises(InputError, match="observation layout"):
+        load_policy(path)  # read for the paper env (the default): refused, not misread
+    with pytest.raises(InputError, match="'vector' contact model, not 'paper'"):
+        load_policy(path, profile=profile, contact_model="paper", env_id=ENV_ID_XY)
+    paper = tmp_path / "paper.safetensors"
+    save_policy(train(_tiny(), profile, progress=None), paper, profile=profile)
+    with pytest.raises(InputError, match="observation layout"):
+        load_policy(paper, env_id=ENV_ID_XY)
+
+
+def test_unknown_env_is_refused_by_name(profile):
+    with pytest.raises(InputError, match="env: 'oring/Nope-v0'"):
+        train(_tiny(), profile, progress=None, env_id="oring/Nope-v0")
