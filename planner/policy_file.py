@@ -144,7 +144,8 @@ def policy_from_training(result, profile: DeviceProfile) -> Policy:
     """Wrap a :class:`planner.dqn.TrainResult` as an in-memory :class:`Policy` (no file)."""
     arrays = _arrays_of(result.online)
     metadata = {**_training_metadata(result, profile), "format": POLICY_FORMAT, "sha256": tensors_sha256(arrays)}
-    return Policy(net=_network(arrays, metadata, env_spec(result.env_id)), metadata=metadata, name="<in memory>", sha256=metadata["sha256"])
+    return Policy(net=_network(arrays, metadata, env_spec(_env_id_of(result))), metadata=metadata, name="<in memory>",
+                  sha256=metadata["sha256"])
 
 
 def load_policy(path=None, *, profile: DeviceProfile | None = None, contact_model: str | None = None,
@@ -291,7 +292,7 @@ def _arrays_of(torch_net) -> dict:
 def _training_metadata(result, profile: DeviceProfile) -> dict:
     """The weights file's metadata but ``format``/``sha256`` (plain str/int/float/bool/list/dict only)."""
     train_config = result.config
-    spec = env_spec(result.env_id)
+    spec = env_spec(_env_id_of(result))
     layout, actions = spec.layout_json()
     return {
         "algorithm": train_config.algo,
@@ -306,3 +307,8 @@ def _training_metadata(result, profile: DeviceProfile) -> dict:
         "env_steps": int(result.env_steps),
     }
 
+
+
+def _env_id_of(result) -> str:
+    """The environment a training result is of (a result without ``env_id`` is the paper env's, as before the choice)."""
+    return getattr(result, "env_id", ENV_ID)
