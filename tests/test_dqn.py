@@ -11,7 +11,8 @@ torch = pytest.importorskip("torch")
 
 from metrology.io import InputError
 from metrology.profile import load_profile
-from planner.dqn import ReplayBuffer, TrainConfig, _NStepAccumulator, greedy_scores, train
+from planner.dqn import TrainConfig, greedy_scores, train
+from planner.replay import NStepAccumulator, ReplayBuffer
 from planner.env import ACTIONS, OBSERVATION_LAYOUT
 from planner.network import QNetwork
 from planner.train_log import LogRow, read_log_csv, write_log_csv
@@ -53,7 +54,7 @@ def test_replay_buffer_overwrites_oldest_and_samples_what_was_stored():
 def test_n_step_returns_bootstrap_only_when_not_terminated():
     gamma = 0.5
     buffer = ReplayBuffer(capacity=10, obs_dim=1)
-    acc = _NStepAccumulator(n_envs=1, n_step=2, gamma=gamma, buffer=buffer)
+    acc = NStepAccumulator(n_envs=1, n_step=2, gamma=gamma, buffer=buffer)
     rewards = [1.0, 2.0, 4.0]
     for t, r in enumerate(rewards):
         last = t == len(rewards) - 1
@@ -69,7 +70,7 @@ def test_n_step_returns_bootstrap_only_when_not_terminated():
 
 def test_truncation_bootstraps_from_the_final_observation():
     buffer = ReplayBuffer(capacity=10, obs_dim=1)
-    acc = _NStepAccumulator(n_envs=1, n_step=3, gamma=0.9, buffer=buffer)
+    acc = NStepAccumulator(n_envs=1, n_step=3, gamma=0.9, buffer=buffer)
     acc.push(np.array([[0.0]], np.float32), np.array([1]), np.array([0.0]),
              np.array([[7.0]], np.float32), np.array([False]), np.array([True]))
     assert buffer.size == 1
