@@ -518,6 +518,22 @@ class AssemblyEnv(gymnasium.Env):
                 "d_a_mm": float(batch.d_a_mm[0]), "theta_deg": float(batch.theta_deg[0])}
 
 
+def set_up_vector_env(env: VectorEnv, n_envs, profile, max_steps, n_actions: int, observation_low,
+                      observation_high, seed) -> None:
+    """The attributes every vectorised twin sets alike: ``num_envs``, ``profile``, ``max_steps``, the single
+    and batched spaces, and the seeded generator ``rng``."""
+    if int(n_envs) != n_envs or n_envs < 1:
+        raise InputError(f"n_envs: must be a positive integer, got {n_envs!r}")
+    env.num_envs = int(n_envs)
+    env.profile = _resolve_profile(profile)
+    env.max_steps = int(max_steps)
+    env.single_action_space = spaces.Discrete(n_actions)
+    env.single_observation_space = spaces.Box(observation_low, observation_high, dtype=np.float32)
+    env.action_space = batch_space(env.single_action_space, env.num_envs)
+    env.observation_space = batch_space(env.single_observation_space, env.num_envs)
+    env.rng = np.random.default_rng(seed)
+
+
 class VecAssemblyEnv(VectorEnv):
     """n assembly episodes stepped at once in numpy, with the step rule of :class:`AssemblyEnv`.
 
@@ -554,17 +570,8 @@ class VecAssemblyEnv(VectorEnv):
     def __init__(self, n_envs: int, profile: DeviceProfile | str | Path | None = None, seed: int = 0, *,
                  max_steps: int = DEFAULT_MAX_STEPS, reward_scale: float = 1.0, reward_k_mm: float | None = None,
                  actuator_noise_mm: float = 0.0, measurement_noise=None):
-        if int(n_envs) != n_envs or n_envs < 1:
-            raise InputError(f"n_envs: must be a positive integer, got {n_envs!r}")
         _check_options(max_steps, reward_scale, reward_k_mm, actuator_noise_mm)
-        self.num_envs = int(n_envs)
-        self.profile = _resolve_profile(profile)
-        self.max_steps = int(max_steps)
-        self.single_action_space = spaces.Discrete(len(ACTIONS))
-        self.single_observation_space = spaces.Box(OBSERVATION_LOW, OBSERVATION_HIGH, dtype=np.float32)
-        self.action_space = batch_space(self.single_action_space, self.num_envs)
-        self.observation_space = batch_space(self.single_observation_space, self.num_envs)
-        self.rng = np.random.default_rng(seed)
+        set_up_vector_env(self, n_envs, profile, max_steps, len(ACTIONS), OBSERVATION_LOW, OBSERVATION_HIGH, seed)
         self._batch = _EpisodeBatch(self.num_envs, self.profile, reward_k_mm, reward_scale, actuator_noise_mm,
                                     _measurement_sigmas(measurement_noise))
 

@@ -26,13 +26,13 @@ import gymnasium
 import numpy as np
 from gymnasium import spaces
 from gymnasium.vector import AutoresetMode, VectorEnv
-from gymnasium.vector.utils import batch_space
 
 from metrology.files import InputError
 from metrology.profile import DeviceProfile
 from planner.contact import centre_plane_mm, contact_deviations_mm, contact_span_mm, max_feasible_tilt_deg
 from planner.env import (DEFAULT_MAX_STEPS, EVENTS, SEAT_REACHED, STAGES, _check_options, _resolve_profile,
-                         approach_moves_left, default_reward_k_mm, depth_mm, eq9_outcome, stage_code)
+                         approach_moves_left, default_reward_k_mm, depth_mm, eq9_outcome, set_up_vector_env,
+                         stage_code)
 
 ENV_ID_XY = "oring/AssemblyXY-v0"
 
@@ -412,17 +412,9 @@ class VecAssemblyXYEnv(VectorEnv):
 
     def __init__(self, n_envs: int, profile: DeviceProfile | str | Path | None = None, seed: int = 0, *,
                  max_steps: int = DEFAULT_MAX_STEPS, reward_scale: float = 1.0, reward_k_mm: float | None = None):
-        if int(n_envs) != n_envs or n_envs < 1:
-            raise InputError(f"n_envs: must be a positive integer, got {n_envs!r}")
         _check_options(max_steps, reward_scale, reward_k_mm, 0.0)
-        self.num_envs = int(n_envs)
-        self.profile = _resolve_profile(profile)
-        self.max_steps = int(max_steps)
-        self.single_action_space = spaces.Discrete(len(XY_ACTIONS))
-        self.single_observation_space = spaces.Box(XY_OBSERVATION_LOW, XY_OBSERVATION_HIGH, dtype=np.float32)
-        self.action_space = batch_space(self.single_action_space, self.num_envs)
-        self.observation_space = batch_space(self.single_observation_space, self.num_envs)
-        self.rng = np.random.default_rng(seed)
+        set_up_vector_env(self, n_envs, profile, max_steps, len(XY_ACTIONS), XY_OBSERVATION_LOW,
+                          XY_OBSERVATION_HIGH, seed)
         self._batch = _EpisodeBatchXY(self.num_envs, self.profile, reward_k_mm, reward_scale)
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
