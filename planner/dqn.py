@@ -42,6 +42,7 @@ from planner.contact import contact_span_mm
 from planner.env import ENV_ID, tilt_term_mm
 from planner.env_spec import EnvSpec, env_spec
 from planner.env_xy import ENV_ID_XY, feasible_poses_xy
+from planner.frame import FramedQNetwork
 from planner.network import QNetwork
 from planner.replay import NStepAccumulator, ReplayBuffer
 from planner.rollout import greedy_rollout, greedy_rollout_xy
@@ -226,7 +227,8 @@ class TrainResult:
     Attributes
     ----------
     online : QNetwork
-        The trained Q-network (on the CPU, eval mode) — the one the policy uses.
+        The trained Q-network (on the CPU, eval mode) — the one the policy uses; for an env with a
+        symmetry frame its inputs and outputs are in that frame (:attr:`q_function` is in the env's).
     config : TrainConfig
         The configuration that produced it.
     log : tuple of LogRow
@@ -245,6 +247,11 @@ class TrainResult:
     env_steps: int
     wall_s: float
     env_id: str = ENV_ID
+
+    @property
+    def q_function(self):
+        """The policy's Q values of the env's own observations and actions (:func:`answering_network`)."""
+        return answering_network(self.online, env_spec(self.env_id))
 
 
 # --------------------------------------------------------------------------------------------
@@ -295,11 +302,16 @@ def train(config: TrainConfig, profile: DeviceProfile,
         env_steps = vector_steps = gradient_updates = 0
         while env_steps < config.total_env_steps:
             # --- act: ε-greedy over the online net (paper Eq. 10) ---
-            actions = _epsilon_greedy(q_network, obs, _epsilon(config, env_steps), rng, device, spec.n_actions)
+            # (in the env's symmetry frame where it has one: the net and the replay see only that frame)
+            obs_in_frame, codes = _in_frame(spec, obs)
+            actions_in_frame = _epsilon_greedy(q_network, obs_in_frame, _epsilon(config, env_steps), rng, device,
+                                               spec.n_actions)
+            actions = actions_in_frame if codes is None else spec.frame.actions_from_frame(actions_in_frame, codes)
             next_obs, rewards, terminated, truncated, info = envs.step(actions)
             done = terminated | truncated
             rewards, terminated, truncated = _stall_is_failure(config, rewards, terminated, truncated)
-            n_step.push(obs, actions, rewards, _real_next_obs(next_obs, done, info), terminated, truncated)
+            next_in_frame, _ = _in_frame(spec, _real_next_obs(next_obs, done, info))
+            n_step.push(obs_in_frame, actions_in_frame, rewards, next_in_frame, terminated, truncated)
             recorder.episodes(rewards, done, info["seated"] & terminated)
             obs = next_obs
             env_steps += config.n_envs
@@ -328,6 +340,27 @@ def train(config: TrainConfig, profile: DeviceProfile,
             write_log_csv(recorder.log, log_csv)
         return TrainResult(online=online, config=config, log=tuple(recorder.log), env_steps=env_steps,
                            wall_s=wall_s, env_id=spec.env_id)
+
+
+def _in_frame(spec: EnvSpec, obs: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
+    """Observations in ``spec``'s symmetry frame and their D4 codes; unchanged (codes None) without one."""
+    if spec.frame is None:
+        return obs, None
+    codes = spec.frame.codes(obs)
+    return spec.frame.to_frame(obs, codes), codes
+
+
+def answering_network(q_network, spec: EnvSpec, device: str = "cpu"):
+    """The trained torch net as every caller sees a policy: Q values of the env's own observations and
+    actions (its :class:`planner.frame.FramedQNetwork` where the env has a symmetry frame)."""
+    if spec.frame is None:
+        return q_network
+
+    def q_in_frame(obs: np.ndarray) -> np.ndarray:
+        with torch.no_grad():
+            return q_network(torch.as_tensor(obs, device=device)).cpu().numpy()
+
+    return FramedQNetwork(q_in_frame, spec.frame)
 
 
 @contextlib.contextmanager
@@ -425,7 +458,7 @@ class _Recorder:
 
     def __init__(self, config: TrainConfig, profile: DeviceProfile, device: str,
                  progress: Callable[[LogRow, int], None] | None, spec: EnvSpec) -> None:
-        self.config, self.profile, self.device, self.progress = config, profile, device, progress
+        self.config, self.profile, self.device, self.progress, self.spec = config, profile, device, progress, spec
         draw_poses, self.scores, self.rank = _EVALUATIONS[spec.env_id]
         self.eval_poses = draw_poses(profile, config.eval_poses, config.seed)
         self.episode_returns = np.zeros(config.n_envs)
@@ -458,7 +491,8 @@ class _Recorder:
         eval_rate = near_floor_rate = float("nan")
         if config.eval_poses:
             q_network.eval()
-            eval_rate, near_floor_rate = self.scores(q_network, self.profile, *self.eval_poses, self.device)
+            eval_rate, near_floor_rate = self.scores(answering_network(q_network, self.spec, self.device),
+                                                     self.profile, *self.eval_poses, self.device)
             q_network.train()
             if config.keep_best and self.rank(eval_rate, near_floor_rate) >= self.best_eval:
                 self.best_eval = self.rank(eval_rate, near_floor_rate)

@@ -12,7 +12,8 @@ from dataclasses import dataclass
 
 from metrology.files import InputError
 from planner.env import ACTIONS, ENV_ID, OBSERVATION_LAYOUT, VecAssemblyEnv
-from planner.env_xy import ENV_ID_XY, XY_ACTIONS, XY_OBSERVATION_LAYOUT, VecAssemblyXYEnv
+from planner.env_xy import ENV_ID_XY, XY_ACTIONS, XY_FRAME, XY_OBSERVATION_LAYOUT, VecAssemblyXYEnv
+from planner.frame import ObservationFrame
 
 __all__ = ["EnvSpec", "ENV_SPECS", "env_spec"]
 
@@ -33,6 +34,9 @@ class EnvSpec:
         The action table (an action is an index into it).
     contact_model : str
         The contact model of its reward (:data:`planner.contact.MODELS`).
+    frame : ObservationFrame or None
+        The symmetry a policy of this env is trained in (:mod:`planner.frame`); None = the raw
+        observations.
     """
 
     env_id: str
@@ -40,6 +44,7 @@ class EnvSpec:
     observation_layout: tuple[str, ...]
     actions: tuple[tuple[int, ...], ...]
     contact_model: str
+    frame: ObservationFrame | None = None
 
     @property
     def obs_dim(self) -> int:
@@ -56,7 +61,7 @@ class EnvSpec:
 
 ENV_SPECS: dict[str, EnvSpec] = {
     ENV_ID: EnvSpec(ENV_ID, VecAssemblyEnv, OBSERVATION_LAYOUT, ACTIONS, "paper"),
-    ENV_ID_XY: EnvSpec(ENV_ID_XY, VecAssemblyXYEnv, XY_OBSERVATION_LAYOUT, XY_ACTIONS, "vector"),
+    ENV_ID_XY: EnvSpec(ENV_ID_XY, VecAssemblyXYEnv, XY_OBSERVATION_LAYOUT, XY_ACTIONS, "vector", XY_FRAME),
 }
 
 

@@ -33,6 +33,7 @@ from planner.contact import centre_plane_mm, contact_deviations_mm, contact_span
 from planner.env import (DEFAULT_MAX_STEPS, EVENTS, SEAT_REACHED, STAGES, _check_options, _resolve_profile,
                          approach_moves_left, default_reward_k_mm, depth_mm, eq9_outcome, set_up_vector_env,
                          stage_code)
+from planner.frame import ObservationFrame
 
 ENV_ID_XY = "oring/AssemblyXY-v0"
 
@@ -63,6 +64,12 @@ FINE_RANGE_STEPS = 4.0
 # capture range); observations are clipped into them, which touches only terminal or absurd states.
 XY_OBSERVATION_LOW = np.array([-2, -2, 0, -2, -2, 0, -2, -2, -1, -1, 0, -1], dtype=np.float32)
 XY_OBSERVATION_HIGH = np.array([2, 2, 1, 2, 2, 4, 2, 2, 1, 1, 1, 1], dtype=np.float32)
+#: The layout's square symmetry (:mod:`planner.frame`): its (x, y) entries — offset, half tilt,
+#: centre, fine centre — and the frame brought into one octant by the half tilt (by the centre
+#: when the tilt is zero). A policy trained in this frame records its name.
+XY_FRAME = ObservationFrame(name="d4:half_tilt,centre", vector_pairs=((0, 1), (3, 4), (6, 7), (8, 9)),
+                            key_pairs=((3, 4), (6, 7)), action_lateral=tuple(m[:2] for m in XY_ACTIONS),
+                            action_axial=tuple(m[2] for m in XY_ACTIONS))
 
 
 @dataclass(frozen=True)

@@ -36,6 +36,7 @@ from metrology.files import InputError, atomic_write_bytes, read_input
 from metrology.profile import DeviceProfile
 from planner.env import ENV_ID
 from planner.env_spec import EnvSpec, env_spec
+from planner.frame import FramedQNetwork
 from planner.inference import NumpyQNetwork
 
 __all__ = ["POLICY_FORMAT", "HEADER_KEY", "DEFAULT_WEIGHTS", "ENV_CONTACT_MODEL", "ENV_PROFILE_KEYS", "Policy",
@@ -70,8 +71,9 @@ class Policy:
 
     Attributes
     ----------
-    net : NumpyQNetwork
-        ``(b, obs_dim) float32 -> (b, n_actions) float32`` Q values, in numpy.
+    net : NumpyQNetwork or FramedQNetwork
+        ``(b, obs_dim) float32 -> (b, n_actions) float32`` Q values of the env's observations and
+        actions, in numpy.
     metadata : dict
         The weights file's metadata (see module docstring).
     name : str
@@ -274,14 +276,25 @@ def _metadata_of(header: dict, name: str) -> dict:
     hidden = metadata["hidden_sizes"]
     if not all(isinstance(h, int) and not isinstance(h, bool) and 0 < h <= 4096 for h in hidden):
         wrong.append("hidden_sizes")
+    if not isinstance(metadata.get("observation_frame", ""), (str, type(None))):
+        wrong.append("observation_frame")
     if wrong:
         raise InputError(f"{name}: metadata {', '.join(wrong)} of the wrong type or out of range")
     return metadata
 
 
-def _network(arrays: dict, metadata: dict, spec: EnvSpec) -> NumpyQNetwork:
-    return NumpyQNetwork.from_arrays(arrays, spec.obs_dim, spec.n_actions, tuple(metadata["hidden_sizes"]),
-                                     bool(metadata["dueling"]))
+def _network(arrays: dict, metadata: dict, spec: EnvSpec) -> NumpyQNetwork | FramedQNetwork:
+    """The numpy network of these tensors, answering in the env's frame (wrapped in its symmetry frame
+    when the file says it was trained in one; ``observation_frame`` absent or null = raw observations)."""
+    net = NumpyQNetwork.from_arrays(arrays, spec.obs_dim, spec.n_actions, tuple(metadata["hidden_sizes"]),
+                                    bool(metadata["dueling"]))
+    frame_name = metadata.get("observation_frame")
+    if frame_name is None:
+        return net
+    if spec.frame is None or frame_name != spec.frame.name:
+        raise ValueError(f"it was trained in the symmetry frame {frame_name!r}, but {spec.env_id} has "
+                         f"{None if spec.frame is None else spec.frame.name!r}")
+    return FramedQNetwork(net, spec.frame)
 
 
 def _arrays_of(torch_net) -> dict:
@@ -301,6 +314,7 @@ def _training_metadata(result, profile: DeviceProfile) -> dict:
         "observation_layout": layout,
         "actions": actions,
         "contact_model": spec.contact_model,
+        **({} if spec.frame is None else {"observation_frame": spec.frame.name}),
         "profile": {k: v if isinstance(v, (str, list)) else float(v) for k, v in profile.to_dict().items()},
         "train_config": train_config.to_dict(),
         "seed": int(train_config.seed),

@@ -21,6 +21,7 @@ from metrology.profile import DeviceProfile
 from planner.env import (ACTIONS, CONTACT, DEFAULT_MAX_STEPS, NO_EVENT, SEAT_REACHED, VecAssemblyEnv, lateral_mm,
                          observation_of, step_rule, tilt_term_mm)
 from planner.env_xy import VecAssemblyXYEnv
+from planner.frame import FramedQNetwork
 from planner.inference import NumpyQNetwork
 
 __all__ = ["RolloutBatch", "rollout_batch", "greedy_rollout", "greedy_rollout_xy", "beam_candidates", "BEAM_EXTRA_MOVES"]
@@ -161,7 +162,7 @@ def greedy_rollout_xy(net, profile: DeviceProfile, offset_mm, tilt, *, device: s
 
 def _q_values(net, obs: np.ndarray, device: str) -> np.ndarray:
     """(b, n_actions) float64 Q values of (b, obs_dim) float32 observations (a torch module: without gradients)."""
-    if isinstance(net, NumpyQNetwork):
+    if isinstance(net, (NumpyQNetwork, FramedQNetwork)):
         return net(obs).astype(np.float64)
     import torch
 
