@@ -224,7 +224,8 @@ def step_rule(d_a_mm, tilt_mm, lateral_index, depth_index, lateral_error_mm, act
                       terminated=terminated, event=event)
 
 
-def eq9_outcome(offset_norm_mm, d_b, stage, profile: DeviceProfile, k_mm: float, reward_scale: float):
+def eq9_outcome(offset_norm_mm, d_b, stage, profile: DeviceProfile, k_mm: float, reward_scale: float,
+                damage_limit_mm: float | None = None):
     """Eq. 9's reward, termination and event of the states n moves reached (every env's one rule).
 
     Parameters
@@ -241,11 +242,14 @@ def eq9_outcome(offset_norm_mm, d_b, stage, profile: DeviceProfile, k_mm: float,
         Eq. 9's ``k``.
     reward_scale : float
         Eq. 9's ``Z``.
+    damage_limit_mm : float, optional, mm
+        The deviation beyond which contact counts as damage; default ``d_bmax_mm`` (Eq. 9 as the
+        paper has it).
 
     Returns
     -------
     reward : (n,) float64
-        In order: out of range → −Z; engaged and ``d_b > d_bmax`` → −Z (damage); seated → +Z;
+        In order: out of range → −Z; engaged and ``d_b`` beyond the damage limit → −Z (damage); seated → +Z;
         engaged → ``−(d_b/k)·Z``; else 0.
     terminated : (n,) bool
     event : (n,) int8
@@ -253,7 +257,8 @@ def eq9_outcome(offset_norm_mm, d_b, stage, profile: DeviceProfile, k_mm: float,
     """
     engaged = stage >= CONTACT
     out_of_range = offset_norm_mm > profile.capture_range_mm + LENGTH_TOLERANCE_MM
-    damage = ~out_of_range & engaged & (d_b > profile.d_bmax_mm + LENGTH_TOLERANCE_MM)
+    limit_mm = profile.d_bmax_mm if damage_limit_mm is None else damage_limit_mm
+    damage = ~out_of_range & engaged & (d_b > limit_mm + LENGTH_TOLERANCE_MM)
     seated = ~out_of_range & ~damage & (stage == SEATED)
     penalised = ~out_of_range & ~damage & ~seated & engaged
     reward = np.where(out_of_range | damage, -reward_scale,

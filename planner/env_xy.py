@@ -72,6 +72,18 @@ XY_FRAME = ObservationFrame(name="d4:half_tilt,centre", vector_pairs=((0, 1), (3
                             action_axial=tuple(m[2] for m in XY_ACTIONS))
 
 
+def damage_limit_mm(profile: DeviceProfile) -> float:
+    """The XY env's damage limit (mm): the largest deviation a safe path may reach, SPEC §4's
+    ``d_bmax`` together with the ``max_p_damage`` stress (:attr:`DeviceProfile.max_safe_d_b_mm`,
+    0.0807 mm by default; ``d_bmax`` with ``--profile paper``).
+
+    The vector model's feasible set and its tilt limit are defined by this limit, and a path
+    between it and ``d_bmax`` is not one ``oring plan`` may call safe; an env that rewarded such a
+    path as seated would train a policy for another verdict than the one it is judged by.
+    """
+    return profile.max_safe_d_b_mm
+
+
 @dataclass(frozen=True)
 class StatesXY:
     """What n states of the XY env are (every array's first axis is n).
@@ -184,7 +196,7 @@ def step_rule_xy(offset_mm, tilt, lateral_index, depth_index, actions, profile: 
     new_depth = np.asarray(depth_index, dtype=np.int64) + _ACTION_AXIAL[actions]
     states = states_xy(offset_mm, tilt, new_lateral, new_depth, profile)
     reward, terminated, event = eq9_outcome(states.offset_norm_mm, states.d_b_mm, states.stage, profile,
-                                            k_mm, reward_scale)
+                                            k_mm, reward_scale, damage_limit_mm(profile))
     return TransitionXY(lateral_index=new_lateral, depth_index=new_depth, states=states, reward=reward,
                         terminated=terminated, event=event)
 
@@ -302,7 +314,7 @@ class AssemblyXYEnv(gymnasium.Env):
     ``insertion_mm``. The agent moves it by one actuator step along x and/or y while it inserts.
     From ``z_contact = contact_start · insertion_mm`` on the O-rings are engaged and each contact
     plane k of the profile's ``contact_planes_mm`` sits at ``e_k = |o + z_k·τ + Δ|`` from the
-    bore's axis (:mod:`planner.contact`); ``d_b = max_k e_k`` above ``d_bmax_mm`` damages them. The
+    bore's axis (:mod:`planner.contact`); ``d_b = max_k e_k`` above the safe limit damages them. The
     tilt cannot be corrected, but centring the part between its contact planes holds ``d_b`` at
     ``span·sin θ / 2`` (``d·sin θ / 2`` by default), half the paper model's floor.
 
@@ -330,7 +342,8 @@ class AssemblyXYEnv(gymnasium.Env):
 
     ## Rewards (Eq. 9, ``Z = reward_scale``, from the state a move leads to)
     - ``|o + Δ| > capture_range_mm``: −Z, terminated (out of range);
-    - else engaged and ``d_b > d_bmax_mm``: −Z, terminated (damage);
+    - else engaged and ``d_b`` above :func:`damage_limit_mm` (``d_bmax_mm``, or less where the
+      ``max_p_damage`` stress comes first: 0.0807 mm by default): −Z, terminated (damage);
     - else seated: +Z, terminated;
     - else engaged: ``−(d_b / k)·Z``, ``k = reward_k_mm`` (default ``d_bmax_mm · n_contact_moves``);
     - else (approach): 0.

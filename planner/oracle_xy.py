@@ -2,7 +2,7 @@
 
 The states of one pose are the grid (i_x, i_y, k) of net x, y moves and axial moves, with the XY
 env's own arithmetic (:func:`planner.env_xy.states_xy`). A path may visit the states the env does not
-end (:func:`planner.env.eq9_outcome`: ``|o + Δ|`` within the capture range, and ``d_b ≤ d_bmax`` while
+end (:func:`planner.env.eq9_outcome`: ``|o + Δ|`` within the capture range, and ``d_b`` within the env's damage limit (:func:`planner.env_xy.damage_limit_mm`) while
 engaged) and ends at the seat. Its cost is its peak: the largest ``d_b`` over its engaged states (approach states cost 0).
 :func:`oracle_xy` returns, lexicographically,
 
@@ -31,7 +31,7 @@ import numpy as np
 from metrology.profile import LENGTH_TOLERANCE_MM, DeviceProfile
 from planner.check import NO_SAFE_PATH_FOUND, NoSafePathError
 from planner.env import CONTACT, NO_EVENT, SEAT_REACHED, eq9_outcome
-from planner.env_xy import XY_ACTIONS, states_xy
+from planner.env_xy import XY_ACTIONS, damage_limit_mm, states_xy
 
 #: The eight lateral-only moves and the nine lateral parts of the axial moves, as (dx, dy).
 _LATERAL_ONLY = tuple((dx, dy) for dx, dy, dz in XY_ACTIONS if dz == 0)
@@ -133,7 +133,7 @@ def oracle_xy(offset_mm, tilt, profile: DeviceProfile) -> OraclePathXY:
     Raises
     ------
     NoSafePathError
-        ``NO_SAFE_PATH_FOUND``: every path leaves the capture range or exceeds ``d_bmax`` in contact.
+        ``NO_SAFE_PATH_FOUND``: every path leaves the capture range or exceeds the damage limit in contact.
     """
     offset = np.asarray(offset_mm, dtype=np.float64).reshape(2)
     tilt = np.asarray(tilt, dtype=np.float64).reshape(2)
@@ -150,7 +150,8 @@ def oracle_xy(offset_mm, tilt, profile: DeviceProfile) -> OraclePathXY:
     d_b = states.d_b_mm.reshape(shape)
     engaged = (states.stage >= CONTACT).reshape(shape)
     # The states the env does not end, by the env's own rule (out of range and damage end an episode).
-    _, _, event = eq9_outcome(states.offset_norm_mm, states.d_b_mm, states.stage, profile, 1.0, 1.0)
+    _, _, event = eq9_outcome(states.offset_norm_mm, states.d_b_mm, states.stage, profile, 1.0, 1.0,
+                              damage_limit_mm(profile))
     allowed = np.isin(event, (NO_EVENT, SEAT_REACHED)).reshape(shape)
     cost = np.where(engaged, d_b, 0.0)
     start = (-low[0], -low[1], 0)
@@ -159,7 +160,7 @@ def oracle_xy(offset_mm, tilt, profile: DeviceProfile) -> OraclePathXY:
                      lambda dx, dy: 0.0)
     best_peak = float(peak[start])
     if not np.isfinite(best_peak):
-        raise NoSafePathError(NO_SAFE_PATH_FOUND, "no path stays within the capture range and d_bmax in contact")
+        raise NoSafePathError(NO_SAFE_PATH_FOUND, "no path stays within the capture range and the safe deviation in contact")
     # Costs are the very floats compared, so "≤ best_peak" admits exactly the paths of that peak.
     under_peak = allowed & (cost <= best_peak)
     path_cost = _backward(under_peak, 0.0, lambda best, layer: best, _move_cost)

@@ -39,7 +39,7 @@ from planner.env_spec import EnvSpec, env_spec
 from planner.frame import FramedQNetwork
 from planner.inference import NumpyQNetwork
 
-__all__ = ["POLICY_FORMAT", "HEADER_KEY", "DEFAULT_WEIGHTS", "ENV_CONTACT_MODEL", "ENV_PROFILE_KEYS", "Policy",
+__all__ = ["POLICY_FORMAT", "HEADER_KEY", "DEFAULT_WEIGHTS", "ENV_CONTACT_MODEL", "ENV_PROFILE_KEYS", "VECTOR_ENV_PROFILE_KEYS", "Policy",
            "default_weights_path", "save_policy", "write_policy", "load_policy", "policy_from_training",
            "require_trained_for", "require_safetensors_target", "tensors_sha256"]
 
@@ -56,6 +56,8 @@ ENV_CONTACT_MODEL = env_spec(ENV_ID).contact_model
 #: one a policy trained at the paper's rule has seen).
 ENV_PROFILE_KEYS = ("lever_mm", "insertion_mm", "contact_start", "capture_range_mm", "d_bmax_mm",
                     "lateral_step_mm", "axial_step_mm")
+#: Further keys that change the environment of a vector-model policy (where the O-rings touch).
+VECTOR_ENV_PROFILE_KEYS = ("contact_planes_mm",)
 #: Pickled PyTorch files (the first weights format): never unpickled, refused with the conversion command.
 PICKLED_SUFFIXES = (".pt", ".pth")
 #: How a torch.save file starts: a zip archive (torch ≥ 1.6) or a bare pickle (protocol 2–5).
@@ -209,7 +211,8 @@ def require_trained_for(policy: Policy, profile: DeviceProfile, contact_model: s
         raise InputError(f"policy {policy.name} was trained for the {policy.metadata['contact_model']!r} contact "
                          f"model, not {model!r}: use a {model!r} policy or retrain with `oring train`")
     trained, in_use = policy.metadata["profile"], profile.to_dict()
-    differing = [k for k in ENV_PROFILE_KEYS if not _same_number(trained.get(k), in_use[k])]
+    keys = ENV_PROFILE_KEYS + (VECTOR_ENV_PROFILE_KEYS if model == "vector" else ())
+    differing = [k for k in keys if not _same_number(trained.get(k), in_use[k])]
     if differing:
         was = ", ".join(f"{k}={trained.get(k)!r}" for k in differing)
         now = ", ".join(f"{k}={in_use[k]!r}" for k in differing)
@@ -230,6 +233,10 @@ def tensors_sha256(arrays: dict) -> str:
 
 
 def _same_number(trained, in_use) -> bool:
+    """Whether a trained profile value (a number, or a list of numbers) is the one in use."""
+    if isinstance(trained, list) or isinstance(in_use, (list, tuple)):
+        return (isinstance(trained, list) and isinstance(in_use, (list, tuple)) and len(trained) == len(in_use)
+                and all(_same_number(t, u) for t, u in zip(trained, in_use)))
     numeric = isinstance(trained, (int, float)) and not isinstance(trained, bool)
     return numeric and bool(np.isclose(float(trained), float(in_use), rtol=1e-9, atol=1e-12))
 

@@ -156,6 +156,14 @@ def test_xy_env_trains_with_its_own_sizes_and_its_file_is_read_only_for_it(profi
         load_policy(path)  # read for the paper env (the default): refused, not misread
     with pytest.raises(InputError, match="'vector' contact model, not 'paper'"):
         load_policy(path, profile=profile, contact_model="paper", env_id=ENV_ID_XY)
+    # where the O-rings touch is part of a vector policy's environment (not of a paper one's)
+    moved = dataclasses.replace(profile, contact_planes_mm=(0.0, -30.0))
+    with pytest.raises(InputError, match=r"contact_planes_mm=\[0.0, -40.0\] ≠ contact_planes_mm=\[0.0, -30.0\]"):
+        load_policy(path, profile=moved, contact_model="vector", env_id=ENV_ID_XY)
+    # trained in the square-symmetry frame, read back wrapped in it: it answers in the env's own frame
+    assert policy.metadata["observation_frame"] == "d4:half_tilt,centre"
+    obs = np.random.default_rng(0).uniform(-1, 1, (5, len(XY_OBSERVATION_LAYOUT))).astype(np.float32)
+    np.testing.assert_allclose(policy.net(obs), result.q_function(obs), atol=1e-6)
     paper = tmp_path / "paper.safetensors"
     save_policy(train(_tiny(), profile, progress=None), paper, profile=profile)
     with pytest.raises(InputError, match="observation layout"):

@@ -13,7 +13,7 @@ from metrology.io import InputError
 from metrology.profile import DeviceProfile, load_profile
 from planner.contact import max_feasible_tilt_deg, vector_deviation_mm
 from planner.env_xy import (XY_ACTIONS, XY_AXIAL_ACTION, XY_OBSERVATION_LAYOUT, AssemblyXYEnv, VecAssemblyXYEnv,
-                            step_rule_xy)
+                            damage_limit_mm, step_rule_xy)
 from planner.oracle_xy import oracle_xy
 from tests.test_profile import SPEC_DEFAULTS
 
@@ -47,11 +47,17 @@ def test_eq9_rewards_on_the_vector_deviation():
     assert move.reward[0] == pytest.approx(-0.025) and not move.terminated[0]
     # The same move at depth 19 (approach): 0.
     assert one_move([0.05, 0.0], [0.001, 0.0], [0, 0], 18, XY_AXIAL_ACTION).reward[0] == 0.0
-    # Tilt against the offset: e_1 = 0.05 + 0.04 = 0.09 → −0.045.
-    assert one_move([0.05, 0.0], [-0.001, 0.0], [0, 0], 19, XY_AXIAL_ACTION).reward[0] == pytest.approx(-0.045)
-    # Damage: o = (0.101, 0), τ = 0, engaged: d_b = 0.101 > 0.1 → −1, terminated.
-    damage = one_move([0.101, 0.0], [0.0, 0.0], [0, 0], 19, XY_AXIAL_ACTION)
-    assert damage.reward[0] == -1.0 and damage.terminated[0] and damage.event[0] == 2
+    # Tilt against the offset: e_1 = 0.05 + 0.03 = 0.08 → −0.04 (within the safe 0.0807 mm).
+    assert one_move([0.05, 0.0], [-0.00075, 0.0], [0, 0], 19, XY_AXIAL_ACTION).reward[0] == pytest.approx(-0.04)
+    # Damage is the safe limit of SPEC §4, not d_bmax alone: the 1 % stress μ + σ·Φ⁻¹(0.01) =
+    # 4.6 − 0.32·2.3263 = 3.8556 MPa on the line 2 + 23·d_b → 0.08068 mm.
+    limit_mm = (4.6 - 0.32 * 2.3263479 - 2.0) / 23.0
+    assert damage_limit_mm(PROFILE) == pytest.approx(limit_mm, abs=1e-6)
+    for d_b_mm, damaged in ((limit_mm - 2e-6, False), (limit_mm + 2e-6, True), (0.101, True)):
+        move = one_move([d_b_mm, 0.0], [0.0, 0.0], [0, 0], 19, XY_AXIAL_ACTION)
+        assert (move.reward[0] == -1.0 and move.terminated[0] and move.event[0] == 2) == damaged, d_b_mm
+    # With --profile paper (max_p_damage 1) the limit is d_bmax itself.
+    assert damage_limit_mm(load_profile("paper")) == 0.1
     # Out of range on the offset's length, not per axis: o = (0.15, 0.13) (|o| = 0.1985), move (+1, +1, 0)
     # → (0.16, 0.14), |·| = 0.2126 > 0.2 → −1, terminated, although each axis is within 0.2.
     away = one_move([0.15, 0.13], [0.0, 0.0], [0, 0], 0, XY_ACTIONS.index((1, 1, 0)))
