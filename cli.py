@@ -317,13 +317,13 @@ POSE_OPTIONS = {"d_a_mm": "--d-a-mm", "theta_deg": "--theta-deg", "direction_deg
 
 
 def _pose_from_file(path: str, profile):
-    """``(pose numbers, uncertainty, provenance)`` from a pose.json (exit 3 on any bad field)."""
+    """``(contact model, pose numbers, uncertainty, provenance)`` from a pose.json (exit 3 on any bad field)."""
     from metrology.pose_file import read_pose
     from planner.contact import require_planned_model
     from planner.verdict import uncertainty_of_pose
 
     record = read_pose(path)
-    require_planned_model(profile, record, where=path)
+    model = require_planned_model(profile, record, where=path)
     if abs(record.lever_mm - profile.lever_mm) > 1e-9:
         _log(f"note: {path} used lever {record.lever_mm:g} mm; the profile's {profile.lever_mm:g} mm is used")
     for warning in record.warnings:
@@ -336,8 +336,9 @@ def _pose_from_file(path: str, profile):
                             "d_b_mm": record.sigma_d_b_mm},
                   "covariance": [list(row) for row in record.covariance],
                   "quality_warnings": list(record.warnings)}
-    pose = {"d_a_mm": record.d_a_mm, "theta_deg": record.theta_deg, "direction_deg": record.direction_deg}
-    return pose, uncertainty, provenance
+    pose = {"d_a_mm": record.d_a_mm, "theta_deg": record.theta_deg, "direction_deg": record.direction_deg,
+            "offset_mm": record.offset_mm, "tilt": record.tilt}
+    return model, pose, uncertainty, provenance
 
 
 def _pose_from_flags(values: dict):
@@ -366,8 +367,10 @@ def _pose_from_flags(values: dict):
 @click.option("-o", "--output", type=PATH, default=None, help="Write path.json here (default, or -: stdout).")
 @click.option("--csv", "csv_path", type=PATH, default=None, help="Machine moves, one row a step.")
 @click.option("--plot", "plot_path", type=PATH, default=None,
-              help="The path in the deviation plane (.png, .pdf or .svg).")
-@click.option("--policy", "policy_path", type=PATH, default=None, help="Policy weights, .safetensors (default: shipped).")
+              help="The path: the deviation plane (paper model) or the mating plane's top view and each contact "
+                   "plane's deviation (vector model); .png, .pdf or .svg.")
+@click.option("--policy", "policy_path", type=PATH, default=None,
+              help="Policy weights, .safetensors (default: the shipped one of the pose's contact model).")
 @click.option("--candidates", type=click.IntRange(1, 4096), default=32, show_default=True,
               help="Greedy plus sampled candidate paths.")
 @click.option("--beam-width", type=click.IntRange(0, 1024), default=16, show_default=True,
@@ -391,25 +394,21 @@ def plan(pose_path, d_a_mm, theta_deg, direction_deg, sigma_d_a_mm, sigma_theta_
     _check_outputs(("-o", STDOUT if output is None else output), ("--csv", csv_path), ("--plot", plot_path))
     profile = _load_profile(profile_path)
     if pose_path is not None:
-        pose, uncertainty, provenance = _pose_from_file(pose_path, profile)
+        model, pose, uncertainty, provenance = _pose_from_file(pose_path, profile)
     else:
         from planner.contact import require_planned_model
 
         defaults = {"direction_deg": 0.0, "sigma_d_a_mm": 0.0, "sigma_theta_deg": 0.0}
         pose, uncertainty, provenance = _pose_from_flags({k: defaults[k] if v is None else v for k, v in typed.items()})
-        require_planned_model(profile, pose, where=profile_path or "profile")
+        model = require_planned_model(profile, pose, where=profile_path or "profile")
 
     from planner.document import moves_csv, verdict_lines
-    from planner.planning import plan as plan_pose
-    from planner.plot import plot_path as draw_path
 
-    # plan() refuses an impossible pose (exit 4) before it reads any weights.
-    result = plan_pose(pose["d_a_mm"], pose["theta_deg"], pose["direction_deg"], profile=profile, policy=policy_path,
-                       n_candidates=candidates, beam_width=beam_width, seed=seed, uncertainty=uncertainty,
-                       pose_inputs=provenance)
+    # Either planner refuses an impossible pose (exit 4) before it reads any weights.
+    result = _plan_with(model, pose, uncertainty, provenance, profile, policy=policy_path, n_candidates=candidates,
+                        beam_width=beam_width, seed=seed)
     # Rendered before anything is written: a failing plot leaves no half-done set.
-    figure = draw_path(result.path, profile, None, direct=result.direct, fmt=plot_format(plot_path)) \
-        if plot_path else None
+    figure = _draw_plan(model, result, profile, plot_format(plot_path)) if plot_path else None
     _emit_json(result.document, output)
     if csv_path and result.safe:  # a controller runs this file: no moves for a path that is not safe
         _write(csv_path, moves_csv(result.path))
@@ -422,6 +421,32 @@ def plan(pose_path, d_a_mm, theta_deg, direction_deg, sigma_d_a_mm, sigma_theta_
             _log(f"  {csv_path} not written: the path is not safe")
         _log(f"no safe path: {result.reason}")
         sys.exit(EXIT_NO_SAFE_PATH)
+
+
+def _plan_with(model: str, pose: dict, uncertainty, provenance: dict, profile, **search):
+    """``plan()`` (paper model: d_a, θ) or ``plan_xy()`` (vector model: the scan's offset and tilt vectors)."""
+    if model == "vector":
+        from planner.planning_xy import plan_xy
+
+        # The verdict draws its errors in pose.json's frame, from the uncertainty the file states at its largest.
+        covariance = uncertainty.assembly_covariance(pose["direction_deg"], pose["tilt"])
+        return plan_xy(pose["offset_mm"], pose["tilt"], profile=profile, covariance=covariance,
+                       covariance_source=uncertainty.source, pose_inputs=provenance, **search)
+    from planner.planning import plan as plan_pose
+
+    return plan_pose(pose["d_a_mm"], pose["theta_deg"], pose["direction_deg"], profile=profile,
+                     uncertainty=uncertainty, pose_inputs=provenance, **search)
+
+
+def _draw_plan(model: str, result, profile, fmt: str) -> bytes:
+    """The plan's figure: the deviation plane (paper model) or the mating-plane top view (vector model)."""
+    if model == "vector":
+        from planner.plot_xy import plot_path_xy
+
+        return plot_path_xy(result.path, profile, None, direct=result.direct, fmt=fmt)
+    from planner.plot import plot_path as draw_path
+
+    return draw_path(result.path, profile, None, direct=result.direct, fmt=fmt)
 
 
 # -------------------------------------------------------------------------------------- train, eval

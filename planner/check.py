@@ -230,25 +230,38 @@ def _move_errors(i: int, lateral: np.ndarray, depth: np.ndarray, stage: np.ndarr
     errors = []
     if stage[i - 1] == SEATED:
         errors.append(f"move {i}: the path goes on after the seat was reached")
-    lateral_steps = (lateral[i] - lateral[i - 1]) / profile.lateral_step_mm
-    lateral_move = int(round(lateral_steps)) if math.isfinite(lateral_steps) else 0
-    if abs(lateral_steps - lateral_move) * profile.lateral_step_mm > MATCH_TOLERANCE_MM or abs(lateral_move) > 1:
+    lateral_move = lateral_steps(lateral[i] - lateral[i - 1], profile)
+    if lateral_move is None:
         errors.append(f"move {i}: lateral change {lateral[i] - lateral[i - 1]:+.6f} mm is not 0 or one "
                       f"step of ±{profile.lateral_step_mm} mm")
-    full_axial = min(depth[i - 1] + profile.axial_step_mm, profile.insertion_mm) - depth[i - 1]
-    depth_change = depth[i] - depth[i - 1]
-    if abs(depth_change) <= MATCH_TOLERANCE_MM:
-        axial_move = 0
-    elif abs(depth_change - full_axial) <= MATCH_TOLERANCE_MM:
-        axial_move = 1
-    else:
-        axial_move = None
-        errors.append(f"move {i}: depth change {depth_change:+.6f} mm is not 0 or one axial step "
+    axial_move = axial_steps(depth[i - 1], depth[i], profile)
+    if axial_move is None:
+        errors.append(f"move {i}: depth change {depth[i] - depth[i - 1]:+.6f} mm is not 0 or one axial step "
                       f"of {profile.axial_step_mm} mm")
     if lateral_move == 0 and axial_move == 0:
         errors.append(f"move {i}: the state does not change")
-    if i - 1 < len(actions) and axial_move is not None and abs(lateral_move) <= 1:
+    if i - 1 < len(actions) and axial_move is not None and lateral_move is not None:
         action = actions[i - 1]
         if not (0 <= action < len(ACTIONS)) or ACTIONS[action] != (lateral_move, axial_move):
             errors.append(f"move {i}: action {action!r} does not make the move ({lateral_move:+d}, {axial_move:+d})")
     return errors
+
+
+def lateral_steps(change_mm: float, profile: DeviceProfile) -> int | None:
+    """A lateral change (mm) as actuator steps in {−1, 0, +1}, or None when it is not one of those."""
+    steps = change_mm / profile.lateral_step_mm
+    move = int(round(steps)) if math.isfinite(steps) else 0
+    if not math.isfinite(steps) or abs(steps - move) * profile.lateral_step_mm > MATCH_TOLERANCE_MM or abs(move) > 1:
+        return None
+    return move
+
+
+def axial_steps(depth_before_mm: float, depth_mm: float, profile: DeviceProfile) -> int | None:
+    """A depth change as axial steps: 0, 1 (one ``axial_step``, the last clipped at the seat), or None."""
+    full_axial = min(depth_before_mm + profile.axial_step_mm, profile.insertion_mm) - depth_before_mm
+    change = depth_mm - depth_before_mm
+    if abs(change) <= MATCH_TOLERANCE_MM:
+        return 0
+    if abs(change - full_axial) <= MATCH_TOLERANCE_MM:
+        return 1
+    return None

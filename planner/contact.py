@@ -183,7 +183,7 @@ def resolve_contact_model(profile: DeviceProfile, pose: Any) -> str:
 
 
 #: The contact models ``planner.plan`` has a trained policy for.
-PLANNED_MODELS = ("paper",)
+PLANNED_MODELS = ("paper", "vector")
 
 
 def require_planned_model(profile: DeviceProfile, pose: Any, *, where: str = "profile") -> str:

@@ -14,8 +14,9 @@ from metrology.profile import DeviceProfile
 from planner.check import PathCheck
 from planner.damage import DamageModel
 from planner.path import PlannedPath, machine_moves_mm
+from planner.path_xy import PlannedPathXY, machine_moves_xy
 
-__all__ = ["PATH_SCHEMA", "path_document", "summary_dict", "direct_dict", "moves_csv", "verdict_lines"]
+__all__ = ["PATH_SCHEMA", "path_document", "path_document_xy", "summary_dict", "direct_dict", "moves_csv", "verdict_lines"]
 
 PATH_SCHEMA = "oring.path/1"
 MPA_DIGITS = 6
@@ -68,37 +69,66 @@ def path_document(path: PlannedPath, check: PathCheck, damage: DamageModel, poli
     dict
         Floats rounded (mm to 6 decimals), ready for ``json.dumps(..., allow_nan=False)``.
     """
+    steps = [{"lateral_mm": rounded(s.lateral_mm, MM_DECIMALS), "depth_mm": rounded(s.depth_mm, MM_DECIMALS),
+              "d_b_mm": rounded(s.d_b_mm, MM_DECIMALS), "stage": s.stage} for s in path.states]
+    return _document(None, steps, machine_moves_mm(path), path.planner, check, damage, policy_info, direct_summary,
+                     profile, pose_inputs, version)
+
+
+def path_document_xy(path: PlannedPathXY, check: PathCheck, damage: DamageModel, policy_info: Mapping[str, Any],
+                     direct_summary: PathCheck | Mapping[str, Any], profile: DeviceProfile,
+                     pose_inputs: Mapping[str, Any], *, version: str | None = None) -> dict[str, Any]:
+    """The ``oring.path/1`` document of a vector-model path (SPEC path.json, ``"model": "vector"``).
+
+    As :func:`path_document`, with steps ``{depth_mm, d_b_mm, stage, correction_mm [x, y],
+    contact_d_b_mm [one per contact plane]}`` and ``machine_mm`` the changes of ``(Δx, Δy, depth)``.
+    """
+    steps = [{"depth_mm": rounded(s.depth_mm, MM_DECIMALS), "d_b_mm": rounded(s.d_b_mm, MM_DECIMALS),
+              "stage": s.stage, "correction_mm": [rounded(v, MM_DECIMALS) for v in s.correction_mm],
+              "contact_d_b_mm": [rounded(v, MM_DECIMALS) for v in s.contact_d_b_mm]} for s in path.states]
+    return _document("vector", steps, machine_moves_xy(path), path.planner, check, damage, policy_info,
+                     direct_summary, profile, pose_inputs, version)
+
+
+def _document(model: str | None, steps: list, machine_mm, planner: str, check: PathCheck, damage: DamageModel,
+              policy_info: Mapping[str, Any], direct_summary, profile: DeviceProfile, pose_inputs: Mapping[str, Any],
+              version: str | None) -> dict[str, Any]:
+    """The document's frame around either model's steps; ``model`` None leaves the key out (the paper
+    model's documents keep the bytes they had before the vector model)."""
     direct = dict(direct_summary) if isinstance(direct_summary, Mapping) else direct_dict(direct_summary)
+    head = {"schema": PATH_SCHEMA, "oring_version": version or package_version(), "pose": _rounded(dict(pose_inputs))}
+    if model is not None:
+        head["model"] = model
     return {
-        "schema": PATH_SCHEMA,
-        "oring_version": version or package_version(),
-        "pose": _rounded(dict(pose_inputs)),
+        **head,
         "policy": _rounded(dict(policy_info)),
-        "planner": path.planner,
+        "planner": planner,
         "profile": profile.to_dict(),
         "damage_model": _rounded(damage.to_dict()),
-        "steps": [{"lateral_mm": rounded(s.lateral_mm, MM_DECIMALS), "depth_mm": rounded(s.depth_mm, MM_DECIMALS),
-                   "d_b_mm": rounded(s.d_b_mm, MM_DECIMALS), "stage": s.stage} for s in path.states],
-        "machine_mm": [[rounded(v, MM_DECIMALS) for v in row] for row in machine_moves_mm(path)],
+        "steps": steps,
+        "machine_mm": [[rounded(v, MM_DECIMALS) for v in row] for row in machine_mm],
         "summary": summary_dict(check),
         "check": {"valid": check.valid, "errors": list(check.errors)},
         "direct": direct,
     }
 
 
-def moves_csv(path: PlannedPath) -> str:
+def moves_csv(path: PlannedPath | PlannedPathXY) -> str:
     """The machine moves as CSV text for a controller: ``step,dx_mm,dy_mm,dz_mm``, one row a move.
 
-    ``step`` counts from 1; the values are inner-part moves in the assembly frame (mm).
+    ``step`` counts from 1; the values are inner-part moves in the assembly frame (mm), of either
+    model's path.
     """
+    moves = machine_moves_xy(path) if isinstance(path, PlannedPathXY) else machine_moves_mm(path)
     lines = ["step,dx_mm,dy_mm,dz_mm"]
-    for number, row in enumerate(machine_moves_mm(path), start=1):
+    for number, row in enumerate(moves, start=1):
         lines.append(f"{number}," + ",".join(f"{rounded(v, MM_DECIMALS):.{MM_DECIMALS}f}" for v in row))
     return "\n".join(lines) + "\n"
 
 
 def verdict_lines(document: Mapping[str, Any], profile: DeviceProfile) -> list[str]:
-    """The stderr summary of a path document: SAFE only for a safe path, P(damage) always beside it."""
+    """The stderr summary of a path document: SAFE only for a safe path, P(damage) always beside it, and
+    the contact model it was planned with (a document without ``model`` is the paper model's)."""
     s, d = document["summary"], document["direct"]
     sigma_d_b = document["pose"]["measurement_uncertainty"]["sigma_d_b_mm"]
     limit = f"max {100 * profile.max_p_damage:g}%"
@@ -112,7 +142,7 @@ def verdict_lines(document: Mapping[str, Any], profile: DeviceProfile) -> list[s
         value = block["max_contact_d_b_mm"]
         return "never engaged" if value is None else f"peak contact d_b {value:.3f} mm"
 
-    return [f"  planned: {s['n_steps']} moves, {peak(s)}, P(damage) {100 * s['p_damage']:.2f}% "
+    return [f"  planned ({document.get('model', 'paper')} contact model): {s['n_steps']} moves, {peak(s)}, P(damage) {100 * s['p_damage']:.2f}% "
             f"({limit}; {100 * s['p_damage_strength_only']:.2f}% at the measured pose, σ(d_b) {sigma_d_b:.3f} mm) "
             f"-> {verdict(s)}",
             f"  direct insertion: {peak(d)}, P(damage) {100 * d['p_damage']:.2f}% -> {verdict(d)}"]

@@ -29,7 +29,7 @@ from planner.rollout import beam_candidates, rollout_batch
 from planner.straighten import straightened
 from planner.verdict import LOCAL_LAYOUT, MC_SAMPLES, MC_SEED, PoseUncertainty
 
-__all__ = ["PlanResult", "plan", "DEFAULT_BEAM_WIDTH", "CANDIDATE_EPSILON_RANGE", "CANDIDATE_TEMPERATURE_RANGE"]
+__all__ = ["PlanResult", "plan", "exploration_schedule", "verdict_reason", "uncertainty_record", "DEFAULT_BEAM_WIDTH", "CANDIDATE_EPSILON_RANGE", "CANDIDATE_TEMPERATURE_RANGE"]
 
 #: Range of ε over the ε-greedy candidates (paper Eq. 10's behaviour policy): from close
 #: neighbours of the greedy path to broader explorations of it.
@@ -128,10 +128,11 @@ def plan(d_a_mm: float, theta_deg: float, direction_deg: float = 0.0, *, profile
     _check_search_options(n_candidates=n_candidates, seed=seed, beam_width=beam_width)
     damage = DamageModel.from_profile(profile)
     require_feasible(start.d_a_mm, start.theta_deg, profile, damage)
+    # plan() is the paper model's planner whatever the profile's contact_model ("auto" resolves to it here).
     if isinstance(policy, Policy):
-        require_trained_for(policy, profile)
+        require_trained_for(policy, profile, "paper")
     else:
-        policy = load_policy(policy, profile=profile)
+        policy = load_policy(policy, profile=profile, contact_model="paper")
     uncertainty = PoseUncertainty.none() if uncertainty is None else uncertainty
     draws = uncertainty.errors()
 
@@ -174,15 +175,7 @@ def _candidate_paths(policy: Policy, start: StartPose, profile: DeviceProfile, n
     :func:`planner.rollout.beam_candidates` (none when ``beam_width`` is 0); then each of those
     :func:`planner.straighten.straightened`. Duplicate action sequences are yielded once.
     """
-    index = np.arange(n_candidates)
-    boltzmann = index % 2 == 1
-    epsilon_greedy = (index % 2 == 0) & (index > 0)
-    epsilon = np.zeros(n_candidates)
-    temperature = np.zeros(n_candidates)
-    if epsilon_greedy.any():
-        epsilon[epsilon_greedy] = np.linspace(*CANDIDATE_EPSILON_RANGE, num=int(epsilon_greedy.sum()))
-    if boltzmann.any():
-        temperature[boltzmann] = np.geomspace(*CANDIDATE_TEMPERATURE_RANGE, num=int(boltzmann.sum()))
+    epsilon, temperature = exploration_schedule(n_candidates)
     batch = rollout_batch(policy.net, profile, np.full(n_candidates, start.d_a_mm),
                           np.full(n_candidates, start.theta_deg), epsilon=epsilon, temperature=temperature,
                           seed=seed)
@@ -198,12 +191,32 @@ def _candidate_paths(policy: Policy, start: StartPose, profile: DeviceProfile, n
         yield candidate, rollout(actions, start, profile, planner=policy.name)
 
 
-def _safest(candidates: Iterator[tuple[int, PlannedPath]], judge) -> tuple[int, PlannedPath, PathCheck, int]:
+def exploration_schedule(n_candidates: int) -> tuple[np.ndarray, np.ndarray]:
+    """``(epsilon, temperature)``, each (n_candidates,): candidate 0 greedy, the odd ones Boltzmann
+    (:data:`CANDIDATE_TEMPERATURE_RANGE`, geometric), the other even ones ε-greedy (:data:`CANDIDATE_EPSILON_RANGE`)."""
+    index = np.arange(n_candidates)
+    boltzmann = index % 2 == 1
+    epsilon_greedy = (index % 2 == 0) & (index > 0)
+    epsilon = np.zeros(n_candidates)
+    temperature = np.zeros(n_candidates)
+    if epsilon_greedy.any():
+        epsilon[epsilon_greedy] = np.linspace(*CANDIDATE_EPSILON_RANGE, num=int(epsilon_greedy.sum()))
+    if boltzmann.any():
+        temperature[boltzmann] = np.geomspace(*CANDIDATE_TEMPERATURE_RANGE, num=int(boltzmann.sum()))
+    return epsilon, temperature
+
+
+def _lateral_moves(path: PlannedPath) -> int:
+    """Moves of a paper-model path with a lateral part."""
+    return sum(1 for action in path.actions if ACTIONS[action][0] != 0)
+
+
+def _safest(candidates: Iterator[tuple[int, PlannedPath]], judge, lateral_moves=_lateral_moves):
     """``(index, path, check, n_within)`` of the best candidate within ``d_bmax`` (the greedy one, the
     first yielded, when none is); n_within counts the candidates within ``d_bmax``.
 
-    Best: least likely to damage, then the lowest peak, the shortest, the least actuator travel,
-    the lowest index.
+    Best: least likely to damage, then the lowest peak, the shortest, the least actuator travel
+    (``lateral_moves(path)``), the lowest index. Either model's paths and checks.
     """
     best, greedy, n_within = None, None, 0
     for index, path in candidates:
@@ -213,8 +226,7 @@ def _safest(candidates: Iterator[tuple[int, PlannedPath]], judge) -> tuple[int, 
         if not verdict.within_d_bmax:
             continue
         n_within += 1
-        lateral_moves = sum(1 for action in path.actions if ACTIONS[action][0] != 0)
-        key = (verdict.p_damage, verdict.max_contact_d_b_mm, verdict.n_steps, lateral_moves, index)
+        key = (verdict.p_damage, verdict.max_contact_d_b_mm, verdict.n_steps, lateral_moves(path), index)
         if best is None or key < best[0]:
             best = (key, index, path, verdict)
     if best is None:
@@ -225,6 +237,13 @@ def _safest(candidates: Iterator[tuple[int, PlannedPath]], judge) -> tuple[int, 
 def _verdict_reason(index: int, n_candidates: int, n_within: int, verdict: PathCheck, profile: DeviceProfile,
                     sigma_d_b_mm: float) -> tuple[str | None, str]:
     """``(cause or None, sentence)`` for the selected candidate."""
+    kind = "greedy" if index == 0 else ("sampled" if index < n_candidates else "beam or straightened")
+    return verdict_reason(f"candidate {index} ({kind})", n_within, verdict, profile, sigma_d_b_mm)
+
+
+def verdict_reason(label: str, n_within: int, verdict: PathCheck, profile: DeviceProfile,
+                   sigma_d_b_mm: float) -> tuple[str | None, str]:
+    """``(cause or None, sentence)`` for the selected candidate, named ``label`` (either model)."""
     p, p_limit = verdict.p_damage, profile.max_p_damage
     if n_within == 0:
         return NO_SAFE_PATH_FOUND, (
@@ -232,8 +251,7 @@ def _verdict_reason(index: int, n_candidates: int, n_within: int, verdict: PathC
             + ("not seated" if not verdict.reached else f"peak contact d_b {verdict.max_contact_d_b_mm:.4f} mm")
             + ")")
     if verdict.safe:
-        kind = "greedy" if index == 0 else ("sampled" if index < n_candidates else "beam or straightened")
-        return None, (f"candidate {index} ({kind}), safest of {n_within} within d_bmax: P(damage) {100 * p:.2f}% "
+        return None, (f"{label}, safest of {n_within} within d_bmax: P(damage) {100 * p:.2f}% "
                       f"≤ max_p_damage {100 * p_limit:g}%, peak contact d_b {verdict.max_contact_d_b_mm:.4f} mm "
                       f"≤ d_bmax {profile.d_bmax_mm:g} mm in {verdict.n_steps} moves")
     if verdict.p_damage_strength_only <= p_limit:
@@ -248,9 +266,16 @@ def _verdict_reason(index: int, n_candidates: int, n_within: int, verdict: PathC
 
 def _uncertainty_record(uncertainty: PoseUncertainty, profile: DeviceProfile, verdict: PathCheck) -> dict:
     """path.json's ``pose.measurement_uncertainty``: what the verdict integrated over, and how."""
-    exact = uncertainty.is_zero
-    return {"source": uncertainty.source, "sigma_d_b_mm": uncertainty.sigma_d_b_mm(profile.lever_mm),
-            "layout": list(LOCAL_LAYOUT), "covariance": [list(row) for row in uncertainty.covariance],
+    return uncertainty_record(uncertainty.source, uncertainty.sigma_d_b_mm(profile.lever_mm), LOCAL_LAYOUT,
+                              uncertainty.covariance, verdict)
+
+
+def uncertainty_record(source: str, sigma_d_b_mm: float, layout, covariance, verdict: PathCheck) -> dict:
+    """path.json's ``pose.measurement_uncertainty`` (either model): the covariance (4, 4) in ``layout``'s
+    order that the verdict integrated over, and how."""
+    exact = not np.any(np.asarray(covariance, dtype=np.float64))
+    return {"source": source, "sigma_d_b_mm": sigma_d_b_mm,
+            "layout": list(layout), "covariance": [[float(v) for v in row] for row in covariance],
             "integral": "none (exact pose)" if exact else "Monte Carlo",
             "mc_samples": 0 if exact else MC_SAMPLES, "mc_seed": MC_SEED,
             "p_damage_stderr": verdict.p_damage_stderr}

@@ -20,10 +20,11 @@ from metrology.files import InputError
 from metrology.profile import DeviceProfile
 from planner.env import (ACTIONS, CONTACT, DEFAULT_MAX_STEPS, NO_EVENT, SEAT_REACHED, VecAssemblyEnv, lateral_mm,
                          observation_of, step_rule, tilt_term_mm)
-from planner.env_xy import VecAssemblyXYEnv
+from planner.env_xy import XY_ACTIONS, VecAssemblyXYEnv, observation_xy, step_rule_xy
 from planner.inference import NumpyQNetwork
 
-__all__ = ["RolloutBatch", "rollout_batch", "greedy_rollout", "greedy_rollout_xy", "beam_candidates", "BEAM_EXTRA_MOVES"]
+__all__ = ["RolloutBatch", "rollout_batch", "greedy_rollout", "greedy_rollout_xy", "rollout_batch_xy",
+           "beam_candidates", "beam_candidates_xy", "BEAM_EXTRA_MOVES"]
 
 #: The beam stops this many moves after its first seated path (longer paths are not wanted).
 BEAM_EXTRA_MOVES = 2
@@ -152,11 +153,36 @@ def greedy_rollout_xy(net, profile: DeviceProfile, offset_mm, tilt, *, device: s
     RolloutBatch
         Actions index :data:`planner.env_xy.XY_ACTIONS`; the peak is the vector ``d_b``'s.
     """
+    return rollout_batch_xy(net, profile, offset_mm, tilt, device=device)
+
+
+def rollout_batch_xy(net, profile: DeviceProfile, offset_mm, tilt, *, epsilon=0.0, temperature=0.0,
+                     seed: int | None = None, device: str = "cpu") -> RolloutBatch:
+    """:func:`rollout_batch` in ``oring/AssemblyXY-v0``: (ε-)greedy or Boltzmann rollouts from n poses.
+
+    Parameters
+    ----------
+    net : NumpyQNetwork or torch.nn.Module
+        ``(b, 12) float32 -> (b, 17)`` Q values.
+    profile : DeviceProfile
+    offset_mm : (n, 2) float, mm
+    tilt : (n, 2) float
+    epsilon, temperature : float or (n,) float
+        As for :func:`rollout_batch`.
+    seed : int or None
+        Seed of the draws (required when ε or the temperature is > 0).
+    device : str
+    """
     offset_mm = np.atleast_2d(np.asarray(offset_mm, dtype=float))
-    vec_env = VecAssemblyXYEnv(n_envs=offset_mm.shape[0], profile=profile)
+    n = offset_mm.shape[0]
+    epsilon = np.broadcast_to(np.asarray(epsilon, dtype=float), (n,))
+    temperature = np.broadcast_to(np.asarray(temperature, dtype=float), (n,))
+    sampled = bool(np.any(epsilon > 0) or np.any(temperature > 0))
+    if sampled and seed is None:
+        raise InputError("seed: required for sampled candidates (reproducibility)")
+    vec_env = VecAssemblyXYEnv(n_envs=n, profile=profile)
     obs, _ = vec_env.reset(options={"offset_mm": offset_mm, "tilt": tilt})
-    zeros = np.zeros(vec_env.num_envs)
-    return _roll_out(net, vec_env, obs, zeros, zeros, None, device)
+    return _roll_out(net, vec_env, obs, epsilon, temperature, np.random.default_rng(seed) if sampled else None, device)
 
 
 def _q_values(net, obs: np.ndarray, device: str) -> np.ndarray:
@@ -218,9 +244,47 @@ def beam_candidates(net, profile: DeviceProfile, d_a_mm: float, theta_deg: float
     tuple of tuple of int
         The seated paths, in the order they were completed.
     """
-    n_actions = len(ACTIONS)
     tilt = float(tilt_term_mm(theta_deg, profile))
-    lateral = np.zeros(1, dtype=np.int64)
+
+    def observe(lateral, depth):
+        return observation_of(lateral_mm(d_a_mm, lateral, 0.0, profile), depth, np.full(len(lateral), tilt), profile)
+
+    def advance(lateral, depth, action):
+        move = step_rule(np.full(len(action), d_a_mm), np.full(len(action), tilt), lateral, depth,
+                         np.zeros(len(action)), action, profile)
+        return move.lateral_index, move.depth_index, move.d_b_mm, move.stage, move.reward, move.event
+
+    return _beam_search(net, len(ACTIONS), observe, advance, np.zeros(1, dtype=np.int64), width, device)
+
+
+def beam_candidates_xy(net, profile: DeviceProfile, offset_mm, tilt, width: int, *,
+                       device: str = "cpu") -> tuple[tuple[int, ...], ...]:
+    """:func:`beam_candidates` in ``oring/AssemblyXY-v0``: seated paths (indices into
+    :data:`planner.env_xy.XY_ACTIONS`) of a Q-guided beam from the pose ``offset_mm`` (2,) mm, ``tilt`` (2,)."""
+    offset = np.asarray(offset_mm, dtype=np.float64).reshape(1, 2)
+    tilt = np.asarray(tilt, dtype=np.float64).reshape(1, 2)
+
+    def observe(lateral, depth):
+        n = len(depth)
+        return observation_xy(np.repeat(offset, n, axis=0), np.repeat(tilt, n, axis=0), lateral, depth, profile)
+
+    def advance(lateral, depth, action):
+        n = len(action)
+        move = step_rule_xy(np.repeat(offset, n, axis=0), np.repeat(tilt, n, axis=0), lateral, depth, action, profile)
+        return move.lateral_index, move.depth_index, move.states.d_b_mm, move.states.stage, move.reward, move.event
+
+    return _beam_search(net, len(XY_ACTIONS), observe, advance, np.zeros((1, 2), dtype=np.int64), width, device)
+
+
+def _beam_search(net, n_actions: int, observe, advance, start_lateral: np.ndarray, width: int,
+                 device: str) -> tuple[tuple[int, ...], ...]:
+    """The beam of :func:`beam_candidates` over either environment's step rule.
+
+    ``observe(lateral_index, depth_index)`` gives the net's (b, obs_dim) observations;
+    ``advance(lateral_index, depth_index, actions)`` applies one move to b partial paths and gives
+    ``(lateral_index, depth_index, d_b_mm, stage, reward, event)`` of the states reached.
+    """
+    lateral = start_lateral
     depth = np.zeros(1, dtype=np.int64)
     cumulative = np.zeros(1)
     peak = np.full(1, -np.inf)
@@ -229,33 +293,32 @@ def beam_candidates(net, profile: DeviceProfile, d_a_mm: float, theta_deg: float
     for moves in range(DEFAULT_MAX_STEPS):
         if not histories or (seated and moves >= len(seated[0]) + BEAM_EXTRA_MOVES):
             break
-        y = lateral_mm(d_a_mm, lateral, 0.0, profile)
-        q_values = _q_values(net, observation_of(y, depth, np.full(len(y), tilt), profile), device)
+        q_values = _q_values(net, observe(lateral, depth), device)
         parent = np.repeat(np.arange(len(histories)), n_actions)
         action = np.tile(np.arange(n_actions), len(histories))
-        move = step_rule(np.full(len(parent), d_a_mm), np.full(len(parent), tilt), lateral[parent],
-                         depth[parent], np.zeros(len(parent)), action, profile)
-        engaged = np.asarray(move.stage) >= CONTACT
-        child_peak = np.where(engaged, np.maximum(peak[parent], move.d_b_mm), peak[parent])
+        new_lateral, new_depth, d_b, stage, reward, event = advance(lateral[parent], depth[parent], action)
+        engaged = np.asarray(stage) >= CONTACT
+        child_peak = np.where(engaged, np.maximum(peak[parent], d_b), peak[parent])
         estimate = cumulative[parent] + q_values[parent, action]
-        event = np.asarray(move.event)
+        event = np.asarray(event)
         for child in np.flatnonzero(event == SEAT_REACHED):
             seated.append(histories[parent[child]] + (int(action[child]),))
-        kept = _best_distinct(np.flatnonzero(event == NO_EVENT), move, child_peak, estimate, width)
+        kept = _best_distinct(np.flatnonzero(event == NO_EVENT), new_lateral, new_depth, child_peak, estimate, width)
         histories = [histories[parent[c]] + (int(action[c]),) for c in kept]
-        lateral, depth = move.lateral_index[kept], move.depth_index[kept]
-        cumulative = cumulative[parent[kept]] + np.asarray(move.reward)[kept]
+        lateral, depth = new_lateral[kept], new_depth[kept]
+        cumulative = cumulative[parent[kept]] + np.asarray(reward)[kept]
         peak = child_peak[kept]
     return tuple(seated)
 
 
-def _best_distinct(alive: np.ndarray, move, child_peak: np.ndarray, estimate: np.ndarray, width: int) -> np.ndarray:
+def _best_distinct(alive: np.ndarray, lateral_index: np.ndarray, depth_index: np.ndarray, child_peak: np.ndarray,
+                   estimate: np.ndarray, width: int) -> np.ndarray:
     """The ``width`` best children, one per state: higher estimate, then lower peak; a later child
     reaching a kept state with a lower peak takes its place. Stable, so ties keep expansion order."""
     alive = alive[np.lexsort((child_peak[alive], -estimate[alive]))]
     kept, seen = [], {}
     for child in alive:
-        state = (int(move.lateral_index[child]), int(move.depth_index[child]))
+        state = (*np.atleast_1d(lateral_index[child]).tolist(), int(depth_index[child]))
         if state in seen:
             if child_peak[child] < child_peak[seen[state]]:
                 kept[kept.index(seen[state])] = child

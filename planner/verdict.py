@@ -98,16 +98,19 @@ class PoseUncertainty:
         tilt : (2,) float
             The measured tilt vector; its direction is ``t`` (``u`` where it is zero).
         """
-        phi = math.radians(direction_deg)
-        u = np.array([math.cos(phi), math.sin(phi)])
-        tilt = np.asarray(tilt, dtype=np.float64)
-        norm = float(np.linalg.norm(tilt))
-        t = tilt / norm if norm > 0.0 else u
-        rotation = np.zeros((4, 4))
-        rotation[0, :2], rotation[1, :2] = u, (-u[1], u[0])
-        rotation[2, 2:], rotation[3, 2:] = t, (-t[1], t[0])
+        rotation = _local_rotation(direction_deg, tilt)
         matrix = rotation @ np.asarray(covariance, dtype=np.float64) @ rotation.T
         return cls(_as_tuple(0.5 * (matrix + matrix.T)), source)
+
+    def assembly_covariance(self, direction_deg: float, tilt) -> np.ndarray:
+        """The covariance back in pose.json's assembly frame (offset x, y mm; tilt x, y): (4, 4).
+
+        The inverse of :meth:`from_pose_covariance` for the same ``direction_deg`` and ``tilt``:
+        what the vector model's verdict (:mod:`planner.check_xy`) draws its errors from.
+        """
+        rotation = _local_rotation(direction_deg, tilt)
+        matrix = rotation.T @ np.asarray(self.covariance, dtype=np.float64) @ rotation
+        return 0.5 * (matrix + matrix.T)
 
     @property
     def is_zero(self) -> bool:
@@ -214,7 +217,11 @@ def path_p_damage(engaged_lateral_mm, tilt_mm: float, lever_mm: float, damage, e
     if lateral.size == 0:
         return DamageEstimate(0.0, 0.0)
     peak = true_peak_d_b_mm(lateral.min(), lateral.max(), tilt_mm, lever_mm, errors)
-    p = np.asarray(damage.p_damage(peak), dtype=np.float64)
+    return estimate_of(np.asarray(damage.p_damage(peak), dtype=np.float64))
+
+
+def estimate_of(p: np.ndarray) -> DamageEstimate:
+    """The mean of P(damage) given each error draw ``p`` (n,), with its antithetic standard error."""
     if p.size == 1:
         return DamageEstimate(float(p[0]), 0.0)
     half = p.size // 2
@@ -253,6 +260,19 @@ def _standard_normal_pairs(n_samples: int, seed: int) -> np.ndarray:
     draws = np.concatenate([half, -half])
     draws.setflags(write=False)
     return draws
+
+
+def _local_rotation(direction_deg: float, tilt) -> np.ndarray:
+    """(4, 4) rotation from the assembly frame to :data:`LOCAL_LAYOUT`'s (u, ⊥u, t, ⊥t) frame."""
+    phi = math.radians(direction_deg)
+    u = np.array([math.cos(phi), math.sin(phi)])
+    tilt = np.asarray(tilt, dtype=np.float64)
+    norm = float(np.linalg.norm(tilt))
+    t = tilt / norm if norm > 0.0 else u
+    rotation = np.zeros((4, 4))
+    rotation[0, :2], rotation[1, :2] = u, (-u[1], u[0])
+    rotation[2, 2:], rotation[3, 2:] = t, (-t[1], t[0])
+    return rotation
 
 
 def _as_tuple(matrix: np.ndarray) -> tuple[tuple[float, ...], ...]:
