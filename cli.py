@@ -521,7 +521,7 @@ def evaluate(policy_path, out_dir, n_random, curves, measurement_pose, profile_p
 
     check_output_folder(out_dir, "--out")
     profile = _load_profile(profile_path)
-    policy = load_policy(policy_path, profile=profile)
+    policy = load_policy(policy_path, profile=profile, contact_model="paper")  # the paper model's policy
     report = run_evaluation(policy, profile, n_random=n_random, seed=seed, out_dir=out_dir, curve_logs=list(curves),
                             measurement_pose=measurement_pose)
     click.echo(str(report))

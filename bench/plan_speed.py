@@ -76,7 +76,7 @@ def main(argv=None) -> int:
     from planner.rollout import greedy_rollout
 
     profile = load_profile()
-    policy = load_policy(profile=profile)
+    policy = load_policy(profile=profile, contact_model="paper")
     greedy = best_call_s(lambda: greedy_rollout(policy.net, profile, [0.09], [0.05]), args.greedy_repeats)
     whole = best_call_s(lambda: plan(0.09, 0.05, profile=profile, policy=policy), args.repeats)
     rows += [("one greedy path (`greedy_rollout`, 1 pose), after load", greedy, "in-process"),

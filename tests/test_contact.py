@@ -100,9 +100,13 @@ def test_contact_planes_of_the_profile_are_used():
     assert e == pytest.approx([0.055, 0.015], abs=1e-12)
 
 
-def test_plan_refuses_a_model_it_has_no_policy_for_rather_than_planning_with_another(tmp_path):
-    """A profile asking for the vector model (or "auto" on a scan) must not silently get a paper-model plan."""
+def test_plan_uses_the_model_the_pose_resolves_to_and_refuses_vector_for_typed_magnitudes(tmp_path):
+    """"auto" is vector for a scan, paper for d_a/θ typed by hand; "vector" without the vectors is exit 3.
+
+    (Issue 11 changed this test: before a vector policy shipped, a scan under "auto" was refused.)
+    """
     import dataclasses
+    import json
     import subprocess
     import sys
 
@@ -113,14 +117,18 @@ def test_plan_refuses_a_model_it_has_no_policy_for_rather_than_planning_with_ano
 
     auto = dataclasses.replace(load_profile(), contact_model="auto")
     scan = {"offset_mm": [0.05, 0.0], "tilt": [0.0, 0.001]}
-    with pytest.raises(InputError, match=r"^pose.json: contact_model 'auto' resolves to 'vector'"):
-        require_planned_model(auto, scan, where="pose.json")
+    assert require_planned_model(auto, scan, where="pose.json") == "vector"
     assert require_planned_model(auto, {"d_a_mm": 0.05}) == "paper"  # magnitudes typed by hand
+    with pytest.raises(InputError, match=r"^pose: contact_model 'vector' needs the offset_mm and tilt"):
+        require_planned_model(dataclasses.replace(auto, contact_model="vector"), {"d_a_mm": 0.05})
     vector = tmp_path / "vector.toml"
     vector.write_text((REPO / "metrology" / "profiles" / "default.toml").read_text().replace(
-        'contact_model = "paper"', 'contact_model = "vector"'))
-    proc = subprocess.run([sys.executable, "-c", "import cli; cli.main()", "plan", "--from-scan",
-                           str(REPO / "samples" / "pose.json"), "--profile", str(vector)],
-                          text=True, capture_output=True, cwd=REPO, timeout=120)
-    assert proc.returncode == 3 and proc.stdout == ""
-    assert "resolves to 'vector'" in proc.stderr and "Traceback" not in proc.stderr
+        'contact_model = "auto"', 'contact_model = "vector"'))
+    oring = [sys.executable, "-c", "import cli; cli.main()", "plan", "--profile", str(vector)]
+    typed = subprocess.run(oring + ["--d-a-mm", "0.05", "--theta-deg", "0.05"], text=True, capture_output=True,
+                           cwd=REPO, timeout=120)
+    assert typed.returncode == 3 and typed.stdout == ""
+    assert "needs the offset_mm and tilt" in typed.stderr and "Traceback" not in typed.stderr
+    scanned = subprocess.run(oring + ["--from-scan", str(REPO / "samples" / "pose.json")], text=True,
+                             capture_output=True, cwd=REPO, timeout=120)
+    assert scanned.returncode == 0 and json.loads(scanned.stdout)["model"] == "vector"

@@ -32,7 +32,7 @@ def profile():
 
 @pytest.fixture(scope="module")
 def policy(profile):
-    return load_policy(profile=profile)
+    return load_policy(profile=profile, contact_model="paper")
 
 
 def _header(raw: bytes) -> dict:
@@ -270,11 +270,11 @@ def test_a_policy_for_another_contact_model_is_refused(policy, profile):
 def test_profile_mismatch_says_retrain(policy, profile):
     other = dataclasses.replace(profile, lateral_step_mm=0.02)
     with pytest.raises(InputError, match=r"trained for profile .*lateral_step_mm.*≠.*retrain with `oring train --profile"):
-        load_policy(profile=other)
+        load_policy(profile=other, contact_model="paper")
     with pytest.raises(InputError, match="retrain"):
         plan(0.05, 0.02, profile=other, policy=policy)
     # Damage-model numbers don't change the environment: the policy stays valid.
-    assert load_policy(profile=dataclasses.replace(profile, strength_mean_mpa=5.0)).sha256 == policy.sha256
+    assert load_policy(profile=dataclasses.replace(profile, strength_mean_mpa=5.0), contact_model="paper").sha256 == policy.sha256
 
 
 def test_straightening_keeps_the_contact_stage_and_removes_approach_wander(profile):

@@ -12,9 +12,8 @@ SPEC_DEFAULTS = {
     "contact_start": 0.5, "capture_range_mm": 0.2, "d_bmax_mm": 0.1, "lateral_step_mm": 0.01,
     "axial_step_mm": 1.0, "stress_at_zero_mpa": 2.0, "stress_at_dbmax_mpa": 4.3,
     "strength_mean_mpa": 4.6, "strength_std_mpa": 0.32, "max_p_damage": 0.01,
-    # SPEC §6's default is "auto"; the shipped profile keeps "paper" until `oring plan` plans with the
-    # vector model, so behaviour does not change.
-    "contact_model": "paper", "contact_planes_mm": [0.0, -40.0],
+    # SPEC §6's default: the vector model for a scan's pose.json, the paper model for typed magnitudes.
+    "contact_model": "auto", "contact_planes_mm": [0.0, -40.0],
 }
 
 
@@ -50,9 +49,10 @@ def test_profile_paper_uses_d_bmax_only():
     paper, default = load_profile("paper"), load_profile("default")
     assert paper.max_p_damage == 1.0 and paper.contact_model == "paper"
     assert paper.max_safe_d_b_mm == paper.d_bmax_mm
-    # Everything else is the default device.
-    assert {k: v for k, v in paper.to_dict().items() if k != "max_p_damage"} == \
-        {k: v for k, v in default.to_dict().items() if k != "max_p_damage"}
+    # Everything else is the default device (whose contact model is "auto", issue 11).
+    assert default.contact_model == "auto"
+    assert {k: v for k, v in paper.to_dict().items() if k not in ("max_p_damage", "contact_model")} == \
+        {k: v for k, v in default.to_dict().items() if k not in ("max_p_damage", "contact_model")}
 
 
 def test_max_p_damage_and_contact_model_are_optional_in_a_user_profile(tmp_path):

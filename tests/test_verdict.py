@@ -123,7 +123,7 @@ def test_infeasibility_says_what_actually_blocks():
 def policy():
     from planner.policy_file import load_policy
 
-    return load_policy(profile=PROFILE)
+    return load_policy(profile=PROFILE, contact_model="paper")
 
 
 def test_candidates_are_ranked_by_p_damage_first(policy, monkeypatch):
@@ -171,7 +171,7 @@ def test_shipped_policy_is_valid_for_the_new_profile_keys(policy):
     from planner.policy_file import load_policy, policy_from_training
 
     assert load_policy(profile=load_profile("paper")).sha256 == policy.sha256
-    assert load_policy(profile=dataclasses.replace(PROFILE, max_p_damage=0.2)).sha256 == policy.sha256
+    assert load_policy(profile=dataclasses.replace(PROFILE, max_p_damage=0.2), contact_model="paper").sha256 == policy.sha256
 
     pytest.importorskip("torch")
     from planner.dqn import TrainConfig
@@ -181,7 +181,7 @@ def test_shipped_policy_is_valid_for_the_new_profile_keys(policy):
         online, config, env_steps = QNetwork(len(OBSERVATION_LAYOUT), len(ACTIONS)), TrainConfig(), 1
 
     metadata = policy_from_training(Result, PROFILE).metadata
-    assert metadata["profile"]["contact_model"] == "paper" and metadata["profile"]["max_p_damage"] == 0.01
+    assert metadata["profile"]["contact_model"] == PROFILE.contact_model and metadata["profile"]["max_p_damage"] == 0.01
 
 
 # ---------------------------------------------------------------------------------- the command line
