@@ -29,7 +29,8 @@ from planner.rollout import beam_candidates, rollout_batch
 from planner.straighten import straightened
 from planner.verdict import LOCAL_LAYOUT, MC_SAMPLES, MC_SEED, PoseUncertainty
 
-__all__ = ["PlanResult", "plan", "exploration_schedule", "verdict_reason", "uncertainty_record", "DEFAULT_BEAM_WIDTH", "CANDIDATE_EPSILON_RANGE", "CANDIDATE_TEMPERATURE_RANGE"]
+__all__ = ["PlanResult", "plan", "exploration_schedule", "verdict_reason", "uncertainty_record", "DEFAULT_BEAM_WIDTH",
+           "CANDIDATE_EPSILON_RANGE", "CANDIDATE_TEMPERATURE_RANGE"]
 
 #: Range of ε over the ε-greedy candidates (paper Eq. 10's behaviour policy): from close
 #: neighbours of the greedy path to broader explorations of it.

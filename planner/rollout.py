@@ -260,7 +260,12 @@ def beam_candidates(net, profile: DeviceProfile, d_a_mm: float, theta_deg: float
 def beam_candidates_xy(net, profile: DeviceProfile, offset_mm, tilt, width: int, *,
                        device: str = "cpu") -> tuple[tuple[int, ...], ...]:
     """:func:`beam_candidates` in ``oring/AssemblyXY-v0``: seated paths (indices into
-    :data:`planner.env_xy.XY_ACTIONS`) of a Q-guided beam from the pose ``offset_mm`` (2,) mm, ``tilt`` (2,)."""
+    :data:`planner.env_xy.XY_ACTIONS`) of a Q-guided beam from the pose ``offset_mm`` (2,) mm, ``tilt`` (2,).
+
+    With 17 moves nearly every partial path seats at the last layer (hundreds of them): only the
+    ``width`` with the lowest peak engaged ``d_b`` are returned (ties in completion order), the ones
+    the checker's ranking could prefer.
+    """
     offset = np.asarray(offset_mm, dtype=np.float64).reshape(1, 2)
     tilt = np.asarray(tilt, dtype=np.float64).reshape(1, 2)
 
@@ -273,16 +278,21 @@ def beam_candidates_xy(net, profile: DeviceProfile, offset_mm, tilt, width: int,
         move = step_rule_xy(np.repeat(offset, n, axis=0), np.repeat(tilt, n, axis=0), lateral, depth, action, profile)
         return move.lateral_index, move.depth_index, move.states.d_b_mm, move.states.stage, move.reward, move.event
 
-    return _beam_search(net, len(XY_ACTIONS), observe, advance, np.zeros((1, 2), dtype=np.int64), width, device)
+    # A path twice the direct insertion's length is wanted by nobody: the beam stops there, not at the env's limit.
+    return _beam_search(net, len(XY_ACTIONS), observe, advance, np.zeros((1, 2), dtype=np.int64), width, device,
+                        lowest_peaks=True, max_moves=2 * profile.n_axial_moves)
 
 
 def _beam_search(net, n_actions: int, observe, advance, start_lateral: np.ndarray, width: int,
-                 device: str) -> tuple[tuple[int, ...], ...]:
+                 device: str, lowest_peaks: bool = False,
+                 max_moves: int = DEFAULT_MAX_STEPS) -> tuple[tuple[int, ...], ...]:
     """The beam of :func:`beam_candidates` over either environment's step rule.
 
     ``observe(lateral_index, depth_index)`` gives the net's (b, obs_dim) observations;
     ``advance(lateral_index, depth_index, actions)`` applies one move to b partial paths and gives
     ``(lateral_index, depth_index, d_b_mm, stage, reward, event)`` of the states reached.
+    ``lowest_peaks``: return only the ``width`` seated paths of lowest peak, else all in completion order;
+    partial paths are expanded for at most ``max_moves`` moves.
     """
     lateral = start_lateral
     depth = np.zeros(1, dtype=np.int64)
@@ -290,7 +300,8 @@ def _beam_search(net, n_actions: int, observe, advance, start_lateral: np.ndarra
     peak = np.full(1, -np.inf)
     histories: list[tuple[int, ...]] = [()]
     seated: list[tuple[int, ...]] = []
-    for moves in range(DEFAULT_MAX_STEPS):
+    seated_peaks: list[float] = []
+    for moves in range(max_moves):
         if not histories or (seated and moves >= len(seated[0]) + BEAM_EXTRA_MOVES):
             break
         q_values = _q_values(net, observe(lateral, depth), device)
@@ -303,11 +314,15 @@ def _beam_search(net, n_actions: int, observe, advance, start_lateral: np.ndarra
         event = np.asarray(event)
         for child in np.flatnonzero(event == SEAT_REACHED):
             seated.append(histories[parent[child]] + (int(action[child]),))
+            seated_peaks.append(float(child_peak[child]))
         kept = _best_distinct(np.flatnonzero(event == NO_EVENT), new_lateral, new_depth, child_peak, estimate, width)
         histories = [histories[parent[c]] + (int(action[c]),) for c in kept]
         lateral, depth = new_lateral[kept], new_depth[kept]
         cumulative = cumulative[parent[kept]] + np.asarray(reward)[kept]
         peak = child_peak[kept]
+    if lowest_peaks:
+        order = np.argsort(np.asarray(seated_peaks), kind="stable")[:width]
+        return tuple(seated[i] for i in order)
     return tuple(seated)
 
 
@@ -316,9 +331,11 @@ def _best_distinct(alive: np.ndarray, lateral_index: np.ndarray, depth_index: np
     """The ``width`` best children, one per state: higher estimate, then lower peak; a later child
     reaching a kept state with a lower peak takes its place. Stable, so ties keep expansion order."""
     alive = alive[np.lexsort((child_peak[alive], -estimate[alive]))]
+    # One (lateral index..., depth index) tuple per child, converted at once (the loop below is Python).
+    states = np.column_stack([lateral_index.reshape(len(depth_index), -1), depth_index]).tolist()
     kept, seen = [], {}
-    for child in alive:
-        state = (*np.atleast_1d(lateral_index[child]).tolist(), int(depth_index[child]))
+    for child in alive.tolist():
+        state = tuple(states[child])
         if state in seen:
             if child_peak[child] < child_peak[seen[state]]:
                 kept[kept.index(seen[state])] = child
