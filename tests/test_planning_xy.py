@@ -199,3 +199,12 @@ def test_oring_plan_from_the_sample_scan_plans_with_the_vector_model(tmp_path):
     assert paper.returncode == 0 and "planned (paper contact model)" in paper.stderr
     paper_document = json.loads(paper.stdout)
     assert "model" not in paper_document and "lateral_mm" in paper_document["steps"][0]
+
+
+def test_oring_plan_asks_for_a_rescan_when_the_scans_covariance_blocks_every_path(tmp_path):
+    pose = write_pose(tmp_path, pose_document(d_a_mm=0.1, theta_deg=0.1, sigma_offset_mm=0.03, sigma_tilt=2e-4))
+    proc = run("plan", "--from-scan", pose, "-o", tmp_path / "path.json", "--csv", tmp_path / "moves.csv")
+    assert proc.returncode == 4 and not (tmp_path / "moves.csv").exists()
+    assert "no safe path: σ(d_b) 0.029 mm is too uncertain to call any path safe: rescan" in proc.stderr
+    summary = json.loads((tmp_path / "path.json").read_text())["summary"]
+    assert summary["within_d_bmax"] and not summary["safe"] and summary["p_damage_strength_only"] < 0.01
