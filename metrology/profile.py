@@ -38,7 +38,7 @@ CONTACT_MODELS = ("paper", "vector", "auto")
 #: Keys a user's TOML may leave out, with the value they then take (SPEC §6). The contact model
 #: defaults to "paper" (SPEC's default is "auto"): the planner's policy and path.json follow the
 #: paper's model until the vector model is wired into ``oring plan``.
-OPTIONAL_DEFAULTS = {"max_p_damage": 0.01, "contact_model": "paper"}
+OPTIONAL_DEFAULTS = {"max_p_damage": 0.01, "contact_model": "auto"}
 #: Keys that are not numbers.
 TEXT_KEYS = ("contact_model",)
 #: Keys that are lists of numbers; left out, ``contact_planes_mm`` is ``[0, −lever_mm]`` (SPEC §5:

@@ -71,7 +71,7 @@ def path_document(path: PlannedPath, check: PathCheck, damage: DamageModel, poli
     """
     steps = [{"lateral_mm": rounded(s.lateral_mm, MM_DECIMALS), "depth_mm": rounded(s.depth_mm, MM_DECIMALS),
               "d_b_mm": rounded(s.d_b_mm, MM_DECIMALS), "stage": s.stage} for s in path.states]
-    return _document(None, steps, machine_moves_mm(path), path.planner, check, damage, policy_info, direct_summary,
+    return _document("paper", steps, machine_moves_mm(path), path.planner, check, damage, policy_info, direct_summary,
                      profile, pose_inputs, version)
 
 
@@ -90,17 +90,14 @@ def path_document_xy(path: PlannedPathXY, check: PathCheck, damage: DamageModel,
                      direct_summary, profile, pose_inputs, version)
 
 
-def _document(model: str | None, steps: list, machine_mm, planner: str, check: PathCheck, damage: DamageModel,
+def _document(model: str, steps: list, machine_mm, planner: str, check: PathCheck, damage: DamageModel,
               policy_info: Mapping[str, Any], direct_summary, profile: DeviceProfile, pose_inputs: Mapping[str, Any],
               version: str | None) -> dict[str, Any]:
-    """The document's frame around either model's steps; ``model`` None leaves the key out (the paper
-    model's documents keep the bytes they had before the vector model)."""
+    """The document's frame around either model's steps (``model``: ``"paper"`` or ``"vector"``)."""
     direct = dict(direct_summary) if isinstance(direct_summary, Mapping) else direct_dict(direct_summary)
-    head = {"schema": PATH_SCHEMA, "oring_version": version or package_version(), "pose": _rounded(dict(pose_inputs))}
-    if model is not None:
-        head["model"] = model
     return {
-        **head,
+        "schema": PATH_SCHEMA, "oring_version": version or package_version(), "pose": _rounded(dict(pose_inputs)),
+        "model": model,
         "policy": _rounded(dict(policy_info)),
         "planner": planner,
         "profile": profile.to_dict(),

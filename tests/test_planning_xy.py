@@ -198,7 +198,7 @@ def test_oring_plan_from_the_sample_scan_plans_with_the_vector_model(tmp_path):
     paper = run("plan", "--from-scan", REPO / "samples" / "pose.json", "--profile", "paper")
     assert paper.returncode == 0 and "planned (paper contact model)" in paper.stderr
     paper_document = json.loads(paper.stdout)
-    assert "model" not in paper_document and "lateral_mm" in paper_document["steps"][0]
+    assert paper_document["model"] == "paper" and "lateral_mm" in paper_document["steps"][0]
 
 
 def test_oring_plan_asks_for_a_rescan_when_the_scans_covariance_blocks_every_path(tmp_path):

@@ -58,7 +58,7 @@ def test_profile_paper_uses_d_bmax_only():
 def test_max_p_damage_and_contact_model_are_optional_in_a_user_profile(tmp_path):
     values = {k: v for k, v in SPEC_DEFAULTS.items() if k not in ("max_p_damage", "contact_model")}
     profile = load_profile(write_profile(tmp_path, values))
-    assert profile.max_p_damage == 0.01 and profile.contact_model == "paper"
+    assert profile.max_p_damage == 0.01 and profile.contact_model == "auto"  # SPEC §6 defaults
     assert load_profile(write_profile(tmp_path, dict(values, max_p_damage=0.05))).max_p_damage == 0.05
 
 
