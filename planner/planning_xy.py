@@ -1,8 +1,9 @@
 """``plan_xy``: the vector contact model's planner for one scanned pose — the network's path, a safety net, the verdict.
 
 The pose is the scan's offset ``o`` and tilt ``τ`` (pose.json ``offset_mm``, ``tilt``); the moves are
-the XY env's (:mod:`planner.env_xy`). Candidates come in stages, each only when the one before
-found no safe path:
+the XY env's (:mod:`planner.env_xy`). Candidates come in stages, each only when the ones before
+found no path that is safe and as low as the actuator allows — a peak within half a diagonal step of
+:func:`planner.contact.vector_floor_mm` (so within one diagonal step of ``span·sin θ/2``):
 
 1. ``"greedy"``: the trained network alone (:func:`planner.rollout.greedy_rollout_xy`) — the
    planner itself, not a proposal generator;
@@ -28,10 +29,10 @@ import numpy as np
 
 from metrology.files import InputError
 from metrology.pose_file import POSE_COVARIANCE_LAYOUT
-from metrology.profile import DeviceProfile, load_profile
+from metrology.profile import LENGTH_TOLERANCE_MM, DeviceProfile, load_profile
 from planner.check import NO_SAFE_PATH_FOUND, NoSafePathError, PathCheck
 from planner.check_xy import check_path_xy, pose_errors_xy, sigma_d_b_mm_xy
-from planner.contact import vector_infeasibility
+from planner.contact import half_diagonal_step_mm, vector_floor_mm, vector_infeasibility
 from planner.damage import DamageModel
 from planner.document import path_document_xy
 from planner.env_xy import ENV_ID_XY, XY_AXIAL_ACTION
@@ -169,8 +170,15 @@ def _search(policy: Policy, offset: np.ndarray, tilt: np.ndarray, profile: Devic
     """The stages of the module docstring: ``(index, path, check, n_within, source)`` of the winner.
 
     Stage 1's greedy path is candidate 0; each later stage adds its candidates to those already
-    judged and the safest of all is taken, so a later stage wins only when it does better.
+    judged and the safest of all is taken, so a later stage wins only when it does better. A stage
+    ends the search when its best is safe with its peak within half a diagonal step of the floor.
     """
+    good_enough_mm = float(vector_floor_mm(float(np.hypot(*tilt)), profile)) + half_diagonal_step_mm(profile)
+
+    def done(found) -> bool:
+        verdict = found[2]
+        return bool(verdict.safe) and verdict.max_contact_d_b_mm <= good_enough_mm + LENGTH_TOLERANCE_MM
+
     candidates: list[tuple[int, PlannedPathXY]] = []
     sources: list[str] = []
     seen: set[tuple[int, ...]] = set()
@@ -195,7 +203,7 @@ def _search(policy: Policy, offset: np.ndarray, tilt: np.ndarray, profile: Devic
 
     add(greedy_rollout_xy(policy.net, profile, offset[None], tilt[None]).action_sequence(0), "greedy", policy.name)
     found = best()
-    if found[2].safe:
+    if done(found):
         return found
     epsilon, temperature = exploration_schedule(n_candidates)
     batch = rollout_batch_xy(policy.net, profile, np.repeat(offset[None], n_candidates, axis=0),
@@ -207,7 +215,7 @@ def _search(policy: Policy, offset: np.ndarray, tilt: np.ndarray, profile: Devic
         for actions in beam_candidates_xy(policy.net, profile, offset, tilt, beam_width):
             add(actions, "beam", policy.name)
     found = best()
-    if found[2].safe:
+    if done(found):
         return found
     try:
         add(oracle_xy(offset, tilt, profile).actions, "oracle", "oracle")
