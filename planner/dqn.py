@@ -82,6 +82,12 @@ class TrainConfig:
         back and forth before contact cost only the discount ``(1−γ)·V`` — below the Q-error
         of a small net at high tilt — and greedy policies loop. 0 = plain bootstrapped
         truncation.
+    idle_move_penalty : float
+        Reward (in units of Z, as a loss) given for every move without an axial step. Eq. 9 does
+        not charge time, and a state whose value the net still rates negative (a high tilt it
+        often fails) is then worth more a move later (``γ·V > V``): greedy policies learn to step
+        sideways before contact instead of pressing in. A small charge above ``(1−γ)·|V|`` ends
+        that; the moves a far offset needs cost far less than the damage they avoid. 0 = Eq. 9 alone.
     total_env_steps : int
         Training budget, counted in single-environment transitions (``n_envs`` per vector step).
     learning_rate : float
@@ -139,6 +145,7 @@ class TrainConfig:
     n_envs: int = 8
     episode_max_steps: int = 100
     stall_penalty: float = 1.0
+    idle_move_penalty: float = 0.0
     total_env_steps: int = 400_000
     learning_rate: float = 1e-3
     learning_rate_end: float = 5e-5
@@ -183,8 +190,9 @@ class TrainConfig:
                 raise InputError(f"{name}: must be ≥ 0, got {getattr(self, name)!r}")
         if not 0.0 < self.gamma <= 1.0:
             raise InputError(f"gamma: must be in (0, 1], got {self.gamma!r}")
-        if not self.stall_penalty >= 0.0:
-            raise InputError(f"stall_penalty: must be ≥ 0, got {self.stall_penalty!r}")
+        for name in ("stall_penalty", "idle_move_penalty"):
+            if not getattr(self, name) >= 0.0:
+                raise InputError(f"{name}: must be ≥ 0, got {getattr(self, name)!r}")
         if not 0.0 < self.tau <= 1.0:
             raise InputError(f"tau: must be in (0, 1], got {self.tau!r}")
         for name in ("epsilon_start", "epsilon_end", "epsilon_decay_fraction"):
@@ -299,6 +307,7 @@ def train(config: TrainConfig, profile: DeviceProfile,
         n_step = NStepAccumulator(config.n_envs, config.n_step, config.gamma, buffer)
         recorder = _Recorder(config, profile, device, progress, spec)
 
+        idle_moves = np.array([move[-1] == 0 for move in spec.actions], dtype=np.float64)  # no axial step
         env_steps = vector_steps = gradient_updates = 0
         while env_steps < config.total_env_steps:
             # --- act: ε-greedy over the online net (paper Eq. 10) ---
@@ -309,6 +318,7 @@ def train(config: TrainConfig, profile: DeviceProfile,
             actions = actions_in_frame if codes is None else spec.frame.actions_from_frame(actions_in_frame, codes)
             next_obs, rewards, terminated, truncated, info = envs.step(actions)
             done = terminated | truncated
+            rewards = rewards - config.idle_move_penalty * idle_moves[actions]
             rewards, terminated, truncated = _stall_is_failure(config, rewards, terminated, truncated)
             next_in_frame, _ = _in_frame(spec, _real_next_obs(next_obs, done, info))
             n_step.push(obs_in_frame, actions_in_frame, rewards, next_in_frame, terminated, truncated)

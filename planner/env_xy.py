@@ -52,18 +52,24 @@ _ACTION_AXIAL = np.array([move[2] for move in XY_ACTIONS], dtype=np.int64)  # (1
 #: contact planes — the point a best path brings to the bore's axis (then ``d_b = span·sin θ/2``).
 #: The fine entries resolve ``c`` at the actuator's scale near zero; "slack" (Chebyshev distance of
 #: ``c`` in steps − free corrections left) says whether the centre can still be reached before contact.
+#: The last four, in steps and invariant under the square symmetry, say how near the damage limit
+#: ``L`` (:func:`damage_limit_mm`) a path is: the best any path can do (``L − |h|``, ``h`` the half
+#: tilt), where the centre lies along and across ``ĥ`` (the safe lens is narrow along ``ĥ``), and
+#: the margin of the deviation now.
 XY_OBSERVATION_LAYOUT: tuple[str, ...] = (
     "offset_x/capture_range", "offset_y/capture_range", "z/insertion",
     "half_tilt_x/d_bmax", "half_tilt_y/d_bmax", "d_b/d_bmax",
     "centre_x/capture_range", "centre_y/capture_range",
     "clip(centre_x/lateral_step, ±4)/4", "clip(centre_y/lateral_step, ±4)/4",
-    "approach_moves_left/n_approach_moves", "clip(max(|centre_x|, |centre_y|)/lateral_step - approach_moves_left, ±4)/4")
+    "approach_moves_left/n_approach_moves", "clip(max(|centre_x|, |centre_y|)/lateral_step - approach_moves_left, ±4)/4",
+    "clip((limit - |half_tilt|)/lateral_step, ±4)/4", "clip(centre·ĥ/lateral_step, ±4)/4",
+    "clip(|centre×ĥ|/lateral_step, 0, 8)/8", "clip((limit - d_b)/lateral_step, ±4)/4")
 #: Clip of the fine entries, in lateral steps.
 FINE_RANGE_STEPS = 4.0
 # Wide enough for every state of a feasible start (|o + Δ| ends at most a diagonal step past the
 # capture range); observations are clipped into them, which touches only terminal or absurd states.
-XY_OBSERVATION_LOW = np.array([-2, -2, 0, -2, -2, 0, -2, -2, -1, -1, 0, -1], dtype=np.float32)
-XY_OBSERVATION_HIGH = np.array([2, 2, 1, 2, 2, 4, 2, 2, 1, 1, 1, 1], dtype=np.float32)
+XY_OBSERVATION_LOW = np.array([-2, -2, 0, -2, -2, 0, -2, -2, -1, -1, 0, -1, -1, -1, 0, -1], dtype=np.float32)
+XY_OBSERVATION_HIGH = np.array([2, 2, 1, 2, 2, 4, 2, 2, 1, 1, 1, 1, 1, 1, 1, 1], dtype=np.float32)
 #: The layout's square symmetry (:mod:`planner.frame`): its (x, y) entries — offset, half tilt,
 #: centre, fine centre — and the frame brought into one octant by the half tilt (by the centre
 #: when the tilt is zero). A policy trained in this frame records its name.
@@ -206,7 +212,7 @@ def observation_xy(offset_mm, tilt, lateral_index, depth_index, profile: DeviceP
 
     Returns
     -------
-    (n, 12) float32, clipped to [XY_OBSERVATION_LOW, XY_OBSERVATION_HIGH].
+    (n, 16) float32, clipped to [XY_OBSERVATION_LOW, XY_OBSERVATION_HIGH].
     """
     offset_mm = np.asarray(offset_mm, dtype=np.float64)
     tilt = np.asarray(tilt, dtype=np.float64)
@@ -221,8 +227,28 @@ def observation_xy(offset_mm, tilt, lateral_index, depth_index, profile: DeviceP
     obs = np.column_stack([(offset_mm + states.correction_mm) / profile.capture_range_mm,
                            states.z_mm / profile.insertion_mm, half_tilt / profile.d_bmax_mm,
                            states.d_b_mm / profile.d_bmax_mm, centre / profile.capture_range_mm, fine,
-                           moves_left / n_approach, slack / FINE_RANGE_STEPS])
+                           moves_left / n_approach, slack / FINE_RANGE_STEPS,
+                           _limit_features(half_tilt, centre, states.d_b_mm, profile)])
     return np.clip(obs, XY_OBSERVATION_LOW, XY_OBSERVATION_HIGH).astype(np.float32)
+
+
+def _limit_features(half_tilt: np.ndarray, centre: np.ndarray, d_b_mm: np.ndarray, profile: DeviceProfile) -> np.ndarray:
+    """The layout's last four entries, (n, 4): the floor's and the deviation's margins to the damage
+    limit, and the centre along and across the half tilt's direction ``ĥ`` — all in actuator steps."""
+    step, limit = profile.lateral_step_mm, damage_limit_mm(profile)
+    length = np.hypot(half_tilt[:, 0], half_tilt[:, 1])
+    centre_length = np.hypot(centre[:, 0], centre[:, 1])
+    # ĥ; for a zero tilt the centre's own direction (then "along" is |c| and "across" 0), so that
+    # every entry is a function of the state alone, the same in every frame of the square symmetry.
+    direction = np.where((length > 0)[:, None], half_tilt / np.maximum(length, 1e-300)[:, None],
+                         centre / np.maximum(centre_length, 1e-300)[:, None])
+    along = np.einsum("ij,ij->i", centre, direction)
+    across = np.abs(centre[:, 0] * direction[:, 1] - centre[:, 1] * direction[:, 0])
+    fine = FINE_RANGE_STEPS
+    return np.column_stack([np.clip((limit - length) / step, -fine, fine) / fine,
+                            np.clip(along / step, -fine, fine) / fine,
+                            np.clip(across / step, 0.0, 2 * fine) / (2 * fine),
+                            np.clip((limit - d_b_mm) / step, -fine, fine) / fine])
 
 
 def _pose_arrays(offset_mm, tilt, n: int) -> tuple[np.ndarray, np.ndarray]:
@@ -326,7 +352,7 @@ class AssemblyXYEnv(gymnasium.Env):
     (1 mm), the depth clipped at ``insertion_mm``.
 
     ## Observation Space
-    ``Box(12,) float32``, entries :data:`XY_OBSERVATION_LAYOUT`, clipped to
+    ``Box(16,) float32``, entries :data:`XY_OBSERVATION_LAYOUT`, clipped to
     [XY_OBSERVATION_LOW, XY_OBSERVATION_HIGH]:
 
     | index | entry | meaning |
@@ -339,6 +365,10 @@ class AssemblyXYEnv(gymnasium.Env):
     | 8, 9 | clip(centre/lateral_step, ±4)/4 | ``c`` in actuator steps, fine near zero |
     | 10 | approach_moves_left/n_approach_moves | free corrections left before contact |
     | 11 | slack | ``max(|c_x|, |c_y|)/lateral_step − approach moves left``, clipped ±4, /4 |
+    | 12 | floor margin | ``(L − |h|)/lateral_step``, clipped ±4, /4; ``L`` the damage limit, ``h = span/2·τ`` |
+    | 13 | centre along ĥ | ``c·ĥ/lateral_step``, clipped ±4, /4 |
+    | 14 | centre across ĥ | ``|c × ĥ|/lateral_step``, clipped to [0, 8], /8 |
+    | 15 | deviation margin | ``(L − d_b)/lateral_step``, clipped ±4, /4 |
 
     ## Rewards (Eq. 9, ``Z = reward_scale``, from the state a move leads to)
     - ``|o + Δ| > capture_range_mm``: −Z, terminated (out of range);
@@ -413,7 +443,7 @@ class VecAssemblyXYEnv(VectorEnv):
     """n XY episodes stepped at once in numpy, with the step rule of :class:`AssemblyXYEnv`.
 
     A Gymnasium ``VectorEnv`` computed as one batch, like :class:`planner.env.VecAssemblyEnv`:
-    same-step autoreset (``metadata["autoreset_mode"]``), ``info["final_obs"]`` (n, 12) holds what
+    same-step autoreset (``metadata["autoreset_mode"]``), ``info["final_obs"]`` (n, 16) holds what
     every move led to, and the (n,) arrays ``d_b_mm``, ``offset_norm_mm``, ``z_mm``, ``stage``,
     ``event``, ``seated``, ``episode_steps`` plus ``contact_d_b_mm`` (n, m) and ``correction_mm``
     (n, 2) describe the move before any reset.
@@ -438,7 +468,7 @@ class VecAssemblyXYEnv(VectorEnv):
         self._batch = _EpisodeBatchXY(self.num_envs, self.profile, reward_k_mm, reward_scale)
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
-        """Start every episode; returns ``(obs (n, 12) float32, {})``.
+        """Start every episode; returns ``(obs (n, 16) float32, {})``.
 
         ``seed`` re-seeds the generator; ``options={"offset_mm": (n, 2), "tilt": (n, 2)}`` starts
         episode i from the pose (offset_mm[i], tilt[i]); without options the poses are drawn.

@@ -2,8 +2,9 @@
 
 The pose is the scan's offset ``o`` and tilt ``τ`` (pose.json ``offset_mm``, ``tilt``); the moves are
 the XY env's (:mod:`planner.env_xy`). Candidates come in stages, each only when the ones before
-found no path that is safe and as low as the actuator allows — a peak within half a diagonal step of
-:func:`planner.contact.vector_floor_mm` (so within one diagonal step of ``span·sin θ/2``):
+found no path that is safe and as low as the actuator guarantees — a peak within
+:func:`planner.contact.vector_floor_mm`, ``span·sin θ/2`` plus half a diagonal step (the grid point
+nearest the best centre is never farther):
 
 1. ``"greedy"``: the trained network alone (:func:`planner.rollout.greedy_rollout_xy`) — the
    planner itself, not a proposal generator;
@@ -12,7 +13,8 @@ found no path that is safe and as low as the actuator allows — a peak within h
    (:func:`planner.rollout.beam_candidates_xy`), as :func:`planner.planning.plan` does for the paper model;
 3. ``"oracle"``: the exact lowest-peak path (:func:`planner.oracle_xy.oracle_xy`), the last safety net.
 
-Every candidate is judged by :func:`planner.check_xy.check_path_xy` — never by the policy — and
+Each candidate comes with its twin whose approach is made direct (:func:`planner.straighten.straightened`:
+the same contact stage, so the same verdict, with no more moves or travel). Every candidate is judged by :func:`planner.check_xy.check_path_xy` — never by the policy — and
 ranked by P(damage) (over strength and the scan's covariance), then the peak, the moves, the lateral
 travel, the candidate index.
 """
@@ -32,16 +34,17 @@ from metrology.pose_file import POSE_COVARIANCE_LAYOUT
 from metrology.profile import LENGTH_TOLERANCE_MM, DeviceProfile, load_profile
 from planner.check import NO_SAFE_PATH_FOUND, NoSafePathError, PathCheck
 from planner.check_xy import check_path_xy, pose_errors_xy, sigma_d_b_mm_xy
-from planner.contact import half_diagonal_step_mm, vector_floor_mm, vector_infeasibility
+from planner.contact import vector_floor_mm, vector_infeasibility
 from planner.damage import DamageModel
 from planner.document import path_document_xy
-from planner.env_xy import ENV_ID_XY, XY_AXIAL_ACTION
+from planner.env_xy import ENV_ID_XY, XY_ACTIONS, XY_AXIAL_ACTION
 from planner.oracle_xy import oracle_xy
 from planner.path_xy import PlannedPathXY, lateral_moves_xy, rollout_xy
 from planner.planning import (DEFAULT_BEAM_WIDTH, _check_search_options, _safest, exploration_schedule,
                               uncertainty_record, verdict_reason)
 from planner.policy_file import Policy, load_policy, require_trained_for
 from planner.rollout import beam_candidates_xy, greedy_rollout_xy, rollout_batch_xy
+from planner.straighten import straightened
 
 __all__ = ["PlanResultXY", "plan_xy", "VECTOR_WEIGHTS", "vector_weights_path", "SOURCES"]
 
@@ -171,9 +174,9 @@ def _search(policy: Policy, offset: np.ndarray, tilt: np.ndarray, profile: Devic
 
     Stage 1's greedy path is candidate 0; each later stage adds its candidates to those already
     judged and the safest of all is taken, so a later stage wins only when it does better. A stage
-    ends the search when its best is safe with its peak within half a diagonal step of the floor.
+    ends the search when its best is safe with its peak within the floor ``vector_floor_mm``.
     """
-    good_enough_mm = float(vector_floor_mm(float(np.hypot(*tilt)), profile)) + half_diagonal_step_mm(profile)
+    good_enough_mm = float(vector_floor_mm(float(np.hypot(*tilt)), profile))
 
     def done(found) -> bool:
         verdict = found[2]
@@ -184,11 +187,12 @@ def _search(policy: Policy, offset: np.ndarray, tilt: np.ndarray, profile: Devic
     seen: set[tuple[int, ...]] = set()
 
     def add(actions, source: str, planner: str) -> None:
-        actions = tuple(int(a) for a in actions)
-        if actions not in seen:
-            seen.add(actions)
-            candidates.append((len(sources), rollout_xy(actions, offset, tilt, profile, planner=planner)))
-            sources.append(source)
+        """A candidate and its twin with the approach made direct (the same contact stage)."""
+        for sequence in (tuple(int(a) for a in actions), straightened(actions, profile, XY_ACTIONS)):
+            if sequence not in seen:
+                seen.add(sequence)
+                candidates.append((len(sources), rollout_xy(sequence, offset, tilt, profile, planner=planner)))
+                sources.append(source)
 
     verdicts: dict[int, PathCheck] = {}  # each candidate is judged once, however many stages rank it
 

@@ -56,8 +56,11 @@ ENV_CONTACT_MODEL = env_spec(ENV_ID).contact_model
 #: one a policy trained at the paper's rule has seen).
 ENV_PROFILE_KEYS = ("lever_mm", "insertion_mm", "contact_start", "capture_range_mm", "d_bmax_mm",
                     "lateral_step_mm", "axial_step_mm")
-#: Further keys that change the environment of a vector-model policy (where the O-rings touch).
-VECTOR_ENV_PROFILE_KEYS = ("contact_planes_mm",)
+#: Further keys that change the environment of a vector-model policy: where the O-rings touch, and
+#: the numbers of its damage limit (:func:`planner.env_xy.damage_limit_mm`: d_bmax and the
+#: ``max_p_damage`` stress on the profile's stress line).
+VECTOR_ENV_PROFILE_KEYS = ("contact_planes_mm", "max_p_damage", "stress_at_zero_mpa", "stress_at_dbmax_mpa",
+                           "strength_mean_mpa", "strength_std_mpa")
 #: Pickled PyTorch files (the first weights format): never unpickled, refused with the conversion command.
 PICKLED_SUFFIXES = (".pt", ".pth")
 #: How a torch.save file starts: a zip archive (torch ≥ 1.6) or a bare pickle (protocol 2–5).
@@ -183,10 +186,11 @@ def load_policy(path=None, *, profile: DeviceProfile | None = None, contact_mode
                          f"{metadata['sha256'][:12]}…: the file is corrupted")
     spec = env_spec(env_id)
     layout, actions = spec.layout_json()
-    if metadata["observation_layout"] != layout or metadata["actions"] != actions:
-        raise InputError(f"{name}: trained for observation layout {metadata['observation_layout']} and "
-                         f"actions {metadata['actions']}, but {spec.env_id} has {layout} and {actions}: "
-                         f"retrain with `oring train`")
+    for what, trained, expected in (("observation layout", metadata["observation_layout"], layout),
+                                    ("actions", metadata["actions"], actions)):
+        if trained != expected:
+            raise InputError(f"{name}: trained for another {what} than {spec.env_id}'s "
+                             f"({_first_difference(trained, expected)}): retrain with `oring train`")
     if metadata["contact_model"] != spec.contact_model:
         raise InputError(f"{name}: trained under the {metadata['contact_model']!r} contact model, but {spec.env_id} "
                          f"judges by {spec.contact_model!r}: the file is inconsistent; retrain with `oring train`")
@@ -218,6 +222,14 @@ def require_trained_for(policy: Policy, profile: DeviceProfile, contact_model: s
         now = ", ".join(f"{k}={in_use[k]!r}" for k in differing)
         raise InputError(f"policy {policy.name} was trained for profile {was} ≠ {now}: "
                          f"retrain with `oring train --profile …`")
+
+
+def _first_difference(trained: list, expected: list) -> str:
+    """Where two layouts part, in a few words: the first differing entry, or the lengths."""
+    for i, (a, b) in enumerate(zip(trained, expected)):
+        if a != b:
+            return f"entry {i} is {a!r}, not {b!r}"
+    return f"{len(trained)} entries, not {len(expected)}"
 
 
 def tensors_sha256(arrays: dict) -> str:

@@ -30,7 +30,7 @@ def test_check_env_passes_and_registration():
     env = gymnasium.make("oring/AssemblyXY-v0")
     check_env(env.unwrapped)
     assert isinstance(env.unwrapped, AssemblyXYEnv)
-    assert env.action_space.n == 17 and env.observation_space.shape == (len(XY_OBSERVATION_LAYOUT),) == (12,)
+    assert env.action_space.n == 17 and env.observation_space.shape == (len(XY_OBSERVATION_LAYOUT),) == (16,)
 
 
 def test_the_17_moves():

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from metrology.profile import load_profile
-from planner.env_xy import XY_ACTIONS, XY_FRAME, observation_xy, step_rule_xy
+from planner.env_xy import XY_ACTIONS, XY_FRAME, XY_OBSERVATION_LAYOUT, observation_xy, step_rule_xy
 from planner.frame import D4_MATRICES, FramedQNetwork, ObservationFrame
 
 PROFILE = load_profile(None)
@@ -72,7 +72,7 @@ def test_action_maps_are_inverse_permutations():
 def test_a_framed_net_is_exactly_invariant():
     """Whatever the inner net, Q(s, a) = Q(M·s, M·a) for every D4 element (away from octant edges)."""
     rng = np.random.default_rng(3)
-    weights = rng.normal(size=(12, len(XY_ACTIONS))).astype(np.float32)
+    weights = rng.normal(size=(len(XY_OBSERVATION_LAYOUT), len(XY_ACTIONS))).astype(np.float32)
     net = FramedQNetwork(lambda obs: np.tanh(obs @ weights), XY_FRAME)
     offset, tilt, lateral, depth = _random_states(rng, 40)
     obs = observation_xy(offset, tilt, lateral, depth, PROFILE)

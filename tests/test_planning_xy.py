@@ -208,3 +208,27 @@ def test_oring_plan_asks_for_a_rescan_when_the_scans_covariance_blocks_every_pat
     assert "no safe path: σ(d_b) 0.029 mm is too uncertain to call any path safe: rescan" in proc.stderr
     summary = json.loads((tmp_path / "path.json").read_text())["summary"]
     assert summary["within_d_bmax"] and not summary["safe"] and summary["p_damage_strength_only"] < 0.01
+
+
+def test_straightening_an_xy_path_keeps_its_contact_stage_and_removes_the_wander():
+    from planner.straighten import straightened
+
+    profile = load_profile()
+    index = {move: i for i, move in enumerate(XY_ACTIONS)}
+    # Approach: out (+1, +1) 3 times, back (−1, 0) 6 times, a lateral-only (0, −1), then axial moves;
+    # in contact one correction (0, +1). Net approach correction (−3, +2); 20 axial moves to engage.
+    wandering = ([index[(1, 1, 1)]] * 3 + [index[(-1, 0, 1)]] * 6 + [index[(0, -1, 0)]] + [index[(0, 0, 1)]] * 11
+                 + [index[(0, 1, 1)]] + [XY_AXIAL_ACTION] * 19)
+    offset, tilt = np.array([0.03, -0.02]), np.array([0.0002, 0.0001])
+    direct = straightened(wandering, profile, XY_ACTIONS)
+    before, after = rollout_xy(wandering, offset, tilt, profile), rollout_xy(direct, offset, tilt, profile)
+    engaged = lambda path: [(tuple(s.correction_mm), s.depth_mm, tuple(s.contact_d_b_mm))
+                            for s in path.states if s.stage != "approach"]
+    assert engaged(after) == engaged(before)  # the same contact stage, so the same verdict
+    assert check_path_xy(after, profile).max_contact_d_b_mm == check_path_xy(before, profile).max_contact_d_b_mm
+    travel = lambda actions: sum(abs(XY_ACTIONS[a][0]) + abs(XY_ACTIONS[a][1]) for a in actions)
+    assert travel(wandering) == 3 * 2 + 6 + 1 + 1 and travel(direct) == 3 + 2 + 1
+    assert len(direct) == len(wandering) - 1  # the lateral-only move is gone
+    # the approach heads straight for (−3, +2) steps: x never positive, y never negative
+    approach = np.array([s.correction_mm for s in after.states if s.stage == "approach"])
+    assert approach[:, 0].max() <= 1e-12 and approach[:, 1].min() >= -1e-12
