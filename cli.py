@@ -487,18 +487,26 @@ def train(algo, output, total_env_steps, log_csv, plot_path, dueling, device, en
 @click.option("--curves", multiple=True, type=PATH, help="Training log CSVs to plot (repeatable).")
 @click.option("--pose", "measurement_pose", type=PATH, default=None,
               help="pose.json whose covariance is the measurement noise (default: samples/pose.json).")
+@click.option("--vector-policy", "vector_policy_path", type=PATH, default=None,
+              help="Vector-model policy weights, .safetensors (default: shipped; none shipped: those sections skipped).")
+@click.option("--n-vector", type=click.IntRange(1, 1_000_000), default=300, show_default=True,
+              help="Poses of the paper-vs-vector Monte Carlo (each one vector plan).")
 @profile_option
 @seed_option
-def evaluate(policy_path, out_dir, n_random, curves, measurement_pose, profile_path, seed) -> None:
-    """Evaluate a policy: success rate, the paper's Tables 2–3, path length vs the oracle, robustness."""
+def evaluate(policy_path, out_dir, n_random, curves, measurement_pose, vector_policy_path, n_vector, profile_path,
+             seed) -> None:
+    """Evaluate a policy: success rate, the paper's Tables 2–3, path length vs the oracle, robustness, paper vs vector."""
     from planner.evaluate import evaluate as run_evaluation
+    from planner.evaluate_xy import load_vector_policy
     from planner.policy_file import load_policy
 
     check_output_folder(out_dir, "--out")
     profile = _load_profile(profile_path)
-    policy = load_policy(policy_path, profile=profile)
+    # The paper sections plan with the paper model whatever the profile's contact_model (plan() is that model's).
+    policy = load_policy(policy_path, profile=profile, contact_model="paper")
+    vector_policy = load_vector_policy(vector_policy_path, profile) if vector_policy_path is not None else None
     report = run_evaluation(policy, profile, n_random=n_random, seed=seed, out_dir=out_dir, curve_logs=list(curves),
-                            measurement_pose=measurement_pose)
+                            measurement_pose=measurement_pose, vector_policy=vector_policy, n_vector=n_vector)
     click.echo(str(report))
 
 

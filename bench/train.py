@@ -1,15 +1,20 @@
 """Benchmark: our dueling double-DQN trainer vs Stable-Baselines3's DQN, same env, same budget.
 
-Both train from scratch on ``oring/Assembly-v0`` (ours on its vectorised twin, SB3 on a
-``DummyVecEnv`` of ``gymnasium.make("oring/Assembly-v0")``) for the same number of environment
-steps, one after the other in this one run, then both greedy policies are scored on the same
-seeded 10,000 feasible poses by the environment's own verdict (seated without damage).
+Both train from scratch on one environment — ``--env paper``: ``oring/Assembly-v0``, ``--env xy``:
+``oring/AssemblyXY-v0`` (ours on its vectorised twin, SB3 on a ``DummyVecEnv`` of
+``gymnasium.make(env_id)``) — for the same number of environment steps, one after the other in this
+one run, then both greedy policies are scored on the same seeded feasible poses (10,000 by default:
+paper env ``d_a`` and ``θ`` uniform, XY env :func:`planner.env_xy.feasible_poses_xy`) by the
+environment's own verdict (seated without damage), and on the share within one step of the floor
+(paper: ``d·sin θ`` + one lateral step; XY: ``d·sin θ/2`` + one diagonal step).
 
-    .venv/bin/python bench/train.py [--steps N] [--poses 10000] [--seed 0] \
+    .venv/bin/python bench/train.py [--env paper|xy] [--steps N] [--poses 10000] [--seed 0] [--sb3-n-step 1] \
         [--save-weights planner/weights/ddqn_default.safetensors --log-csv planner/weights/ddqn_default_log.csv]
 
-``--save-weights``/``--log-csv`` keep our run (the default ``TrainConfig``, i.e. exactly what
-``oring train`` does) as the shipped policy, so one run gives both the weights and the comparison.
+Our run is the environment's default recipe (:func:`planner.dqn.default_config`, i.e. exactly what
+``oring train --env ...`` does); ``--save-weights``/``--log-csv`` keep it as the shipped policy, so
+one run gives both the weights and the comparison. SB3 gets 1-step targets unless ``--sb3-n-step``
+(ours are n-step, ``TrainConfig.n_step``).
 
 Prints a table (algo, wall s, success rate, median peak contact d_b) and the wall-time and
 success ratios on stdout; progress goes to stderr.
@@ -28,14 +33,14 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 
-def _sb3_dqn(profile, config, seed: int):
-    """Train SB3's DQN with hyper-parameters matched to ours where SB3 has them."""
+def _sb3_dqn(profile, config, seed: int, env_id: str, n_steps: int):
+    """Train SB3's DQN on ``env_id`` with hyper-parameters matched to ours where SB3 has them."""
     import gymnasium
     import torch
     from stable_baselines3 import DQN
     from stable_baselines3.common.vec_env import DummyVecEnv
 
-    import planner.env  # noqa: F401  (registers oring/Assembly-v0)
+    import planner.env  # noqa: F401  (registers both environments)
 
     class StallIsFailure(gymnasium.Wrapper):
         """Our trainer's rule for the peer too: hitting the step limit is a failed assembly (−stall_penalty)."""
@@ -47,7 +52,7 @@ def _sb3_dqn(profile, config, seed: int):
             return obs, reward, terminated, truncated, info
 
     def make():
-        return StallIsFailure(gymnasium.make("oring/Assembly-v0", profile=profile, max_steps=config.episode_max_steps))
+        return StallIsFailure(gymnasium.make(env_id, profile=profile, max_steps=config.episode_max_steps))
 
     vec = DummyVecEnv([make for _ in range(config.n_envs)])
     vec.seed(seed)
@@ -57,7 +62,7 @@ def _sb3_dqn(profile, config, seed: int):
                 target_update_interval=config.target_update_interval * config.n_envs,
                 exploration_fraction=config.epsilon_decay_fraction,
                 exploration_initial_eps=config.epsilon_start, exploration_final_eps=config.epsilon_end,
-                max_grad_norm=config.max_grad_norm,
+                max_grad_norm=config.max_grad_norm, n_steps=n_steps,
                 policy_kwargs={"net_arch": list(config.hidden_sizes)}, seed=seed, device="cpu", verbose=0)
     start = time.perf_counter()
     model.learn(total_timesteps=config.total_env_steps)
@@ -66,54 +71,86 @@ def _sb3_dqn(profile, config, seed: int):
     return model.q_net.eval(), wall
 
 
+def _paper_scorer(profile, poses: int, seed: int):
+    """``score(net) -> (safe, near-floor, median peak)`` on seeded poses of the paper env's feasible set."""
+    from planner.env import tilt_term_mm
+    from planner.rollout import rollout_batch
+
+    rng = np.random.default_rng([seed, 10_000])
+    d_a = rng.uniform(0.0, profile.capture_range_mm, poses)
+    theta = rng.uniform(0.0, profile.max_feasible_tilt_deg, poses)
+    floor = tilt_term_mm(theta, profile)
+
+    def score(net):
+        batch = rollout_batch(net, profile, d_a, theta)
+        near = batch.safe & (batch.peak_contact_d_b_mm <= floor + profile.lateral_step_mm + 1e-9)
+        return batch.safe.mean(), near.mean(), np.nanmedian(batch.peak_contact_d_b_mm)
+
+    return score
+
+
+def _xy_scorer(profile, poses: int, seed: int):
+    """The same on seeded poses of the vector model's feasible set (the XY env's random starts)."""
+    from planner.contact import contact_span_mm
+    from planner.env_xy import feasible_poses_xy
+    from planner.rollout import greedy_rollout_xy
+
+    offset, tilt = feasible_poses_xy(np.random.default_rng([seed, 10_000]), poses, profile)
+    floor = contact_span_mm(profile) * np.hypot(tilt[:, 0], tilt[:, 1]) / 2.0
+
+    def score(net):
+        batch = greedy_rollout_xy(net, profile, offset, tilt)
+        near = batch.safe & (batch.peak_contact_d_b_mm <= floor + np.sqrt(2.0) * profile.lateral_step_mm + 1e-9)
+        return batch.safe.mean(), near.mean(), np.nanmedian(batch.peak_contact_d_b_mm)
+
+    return score
+
+
+#: ``--env`` → (Gymnasium id, scorer factory, the floor's words in the table).
+ENVS = {"paper": ("oring/Assembly-v0", _paper_scorer, "floor d·sin θ + 1 step"),
+        "xy": ("oring/AssemblyXY-v0", _xy_scorer, "floor d·sin θ/2 + 1 diagonal step")}
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--env", choices=tuple(ENVS), default="paper", help="environment both train in")
     parser.add_argument("--steps", type=int, default=None, help="env steps for each trainer (default: ours)")
     parser.add_argument("--poses", type=int, default=10_000)
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--sb3-n-step", type=int, default=1, help="SB3's n-step targets (default 1)")
     parser.add_argument("--save-weights", default=None, help="write our trained policy here")
     parser.add_argument("--log-csv", default=None, help="write our training log here")
     args = parser.parse_args(argv)
 
     import torch
 
-    from planner.dqn import TrainConfig, train
-    from planner.env import tilt_term_mm
-    from planner.rollout import rollout_batch
+    from planner.dqn import default_config, train
     from metrology.profile import load_profile
 
     torch.set_num_threads(1)
     profile = load_profile()
-    config = TrainConfig(seed=args.seed)
+    env_id, scorer, floor_words = ENVS[args.env]
+    config = default_config(env_id, seed=args.seed)
     if args.steps is not None:
         config = dataclasses.replace(config, total_env_steps=args.steps)
-
-    rng = np.random.default_rng([args.seed, 10_000])
-    d_a = rng.uniform(0.0, profile.capture_range_mm, args.poses)
-    theta = rng.uniform(0.0, profile.max_feasible_tilt_deg, args.poses)
-    floor = tilt_term_mm(theta, profile)
-
-    def score(name, net, wall):
-        batch = rollout_batch(net, profile, d_a, theta)
-        near = batch.safe & (batch.peak_contact_d_b_mm <= floor + profile.lateral_step_mm + 1e-9)
-        return (name, wall, batch.safe.mean(), near.mean(), np.nanmedian(batch.peak_contact_d_b_mm))
+    score = scorer(profile, args.poses, args.seed)
 
     rows = []
-    print(f"[bench] ours: {config.total_env_steps} env steps", file=sys.stderr)
-    ours = train(config, profile, log_csv=args.log_csv)
+    print(f"[bench] ours on {env_id}: {config.total_env_steps} env steps", file=sys.stderr)
+    ours = train(config, profile, log_csv=args.log_csv, env_id=env_id)
     if args.save_weights:
         from planner.policy_file import save_policy
 
         save_policy(ours, args.save_weights, profile=profile)
-    rows.append(score("ours ddqn (dueling)", ours.online, ours.wall_s))
+    rows.append(("ours ddqn (dueling)", ours.wall_s, *score(ours.online)))
 
-    print(f"[bench] sb3 DQN: {config.total_env_steps} env steps", file=sys.stderr)
-    sb3_net, sb3_wall = _sb3_dqn(profile, config, args.seed)
-    rows.append(score("sb3 DQN", sb3_net, sb3_wall))
+    print(f"[bench] sb3 DQN on {env_id}: {config.total_env_steps} env steps", file=sys.stderr)
+    sb3_net, sb3_wall = _sb3_dqn(profile, config, args.seed, env_id, args.sb3_n_step)
+    rows.append((f"sb3 DQN ({args.sb3_n_step}-step)", sb3_wall, *score(sb3_net)))
 
-    print(f"greedy policies on {args.poses} seeded poses over the whole feasible set, "
+    print(f"{env_id}: greedy policies on {args.poses} seeded poses over the whole feasible set, "
           f"{config.total_env_steps} env steps each")
-    print(f"| algo | wall s | success | success & peak ≤ floor + 1 step | median peak d_b mm |")
+    print(f"| algo | wall s | success | success & peak ≤ {floor_words} | median peak d_b mm |")
     print(f"|---|---:|---:|---:|---:|")
     for name, wall, success, near, peak in rows:
         print(f"| {name} | {wall:.1f} | {success:.4f} | {near:.4f} | {peak:.4f} |")

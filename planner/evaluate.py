@@ -13,7 +13,9 @@
   P(damage); and P(damage) against σ(d_b) for Table 1's pose 1 (where a rescan pays);
 * path length against the exact oracle;
 * the same under actuator and measurement noise (the environment's options);
-* training curves (DQN vs DDQN, paper Fig. 17) from log CSVs, when given.
+* training curves (DQN vs DDQN, paper Fig. 17) from log CSVs, when given;
+* the paper's contact model beside the vector one (:mod:`planner.evaluate_xy`): Table 2's columns
+  and Table 3's Monte Carlo under both, and both models' feasible region.
 
 Progress goes to stderr; nothing is printed on stdout.
 """
@@ -34,6 +36,7 @@ from planner.baselines import DirectPlanner, OraclePlanner, plan_path
 from planner.check import check_path
 from planner.damage import DamageModel
 from planner.env import tilt_term_mm
+from planner.evaluate_xy import VECTOR_POSES, load_vector_policy, vector_sections
 from planner.path import StartPose, rollout
 from planner.planning import plan
 from planner.plot import plot_histogram, plot_p_damage_vs_sigma, plot_path, plot_training
@@ -291,7 +294,8 @@ def _sigma_figure(policy, profile, pose1, uncertainty, out: Path, seed: int) -> 
 
 
 def evaluate(policy: Policy, profile: DeviceProfile, *, n_random: int = 10_000, seed: int = 0, out_dir="evaluation",
-             curve_logs: Sequence = (), table1_csv=None, measurement_pose=None) -> Path:
+             curve_logs: Sequence = (), table1_csv=None, measurement_pose=None, vector_policy: Policy | None = None,
+             n_vector: int = VECTOR_POSES) -> Path:
     """Evaluate a policy and write ``report.md`` and PNGs into ``out_dir``.
 
     Parameters
@@ -319,8 +323,9 @@ def evaluate(policy: Policy, profile: DeviceProfile, *, n_random: int = 10_000, 
     pathlib.Path
         The written ``report.md``.
     """
-    if isinstance(n_random, bool) or not isinstance(n_random, (int, np.integer)) or n_random < 1:
-        raise InputError(f"n_random: must be a positive integer, got {n_random!r}")
+    for name, value in (("n_random", n_random), ("n_vector", n_vector)):
+        if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
+            raise InputError(f"{name}: must be a positive integer, got {value!r}")
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     rng = np.random.default_rng(seed)  # one stream, drawn from section by section in this order
@@ -329,7 +334,8 @@ def evaluate(policy: Policy, profile: DeviceProfile, *, n_random: int = 10_000, 
              f"Seed {seed}. Every path below is verified by `check_path`; d_b in mm.", ""]
     sets, section = _random_pose_sets(policy, profile, n_random, rng)
     lines += section
-    lines += _table2(policy, profile, table1_csv, seed, out)
+    table2_lines, paper_table2 = _table2(policy, profile, table1_csv, seed, out)
+    lines += table2_lines
     measured = sets[("Table 1 ranges", "plan()")]
     lines += _table3(profile, measured, rng, out)
     lines += _measurement_noise_sections(policy, profile, measured, rng, table1_csv, measurement_pose, seed, out)
@@ -337,6 +343,7 @@ def evaluate(policy: Policy, profile: DeviceProfile, *, n_random: int = 10_000, 
     lines += _noise_robustness(policy, profile, measured, n_random)
     if curve_logs:
         lines += _training_curves(curve_logs, out)
+    lines += _side_by_side(profile, vector_policy, paper_table2, measured, n_vector, seed, out)
     report = out / "report.md"
     atomic_write_text(report, "\n".join(lines))
     _log(f"wrote {report}")
@@ -372,15 +379,30 @@ def _random_pose_sets(policy, profile, n_random: int, rng: np.random.Generator):
     return sets, lines
 
 
-def _table2(policy, profile, table1_csv, seed: int, out: Path) -> list[str]:
-    """Table 2: the Table 1 poses planned, beside the paper's peaks; the first one's path figure."""
+def _side_by_side(profile, vector_policy, paper_table2, measured, n_vector: int, seed: int, out: Path) -> list[str]:
+    """The paper model beside the vector one (:func:`planner.evaluate_xy.vector_sections`); skipped, with a
+    note, when no vector policy was given and none ships."""
+    if vector_policy is None:
+        try:
+            vector_policy = load_vector_policy(profile=profile)
+        except InputError as err:
+            _log(f"paper vs vector sections skipped: {err}")
+            return ["## Paper vs vector contact model — skipped", "", f"No vector-model policy: {err}", ""]
+    return vector_sections(profile, vector_policy, paper_table2, measured, n_vector=n_vector, seed=seed, out=out)
+
+
+def _table2(policy, profile, table1_csv, seed: int, out: Path) -> tuple[list[str], list]:
+    """Table 2: the Table 1 poses planned, beside the paper's peaks; the first one's path figure.
+
+    Returns the report lines and ``[(number, d_a_mm, theta_deg, PlanResult)]`` of every pose."""
     _log("Table 2: the Table 1 poses")
     lines = ["## Table 2 — maximum deviation of the planned paths (Table 1 poses)", "",
              "| No. | d_a (mm) | θ (°) | floor d·sin θ | planned peak d_b | paper | direct peak d_b | "
              "moves | safe |", "|---|---|---|---|---|---|---|---|---|"]
-    first_path = None
+    first_path, planned = None, []
     for number, d_a, theta in table1_poses(table1_csv):
         result = plan(d_a, theta, profile=profile, policy=policy, seed=seed)
+        planned.append((number, d_a, theta, result))
         if first_path is None:
             first_path = (number, result)
         summary, direct = result.document["summary"], result.document["direct"]
@@ -394,7 +416,7 @@ def _table2(policy, profile, table1_csv, seed: int, out: Path) -> list[str]:
         plot_path(result.path, profile, out / "path_table1_pose1.png",
                   title=f"Table 1 pose {number}: d_a {result.path.d_a_mm:g} mm, θ {result.path.theta_deg:g}°",
                   direct=result.direct)
-    return lines + ["", "![path](path_table1_pose1.png)", ""]
+    return lines + ["", "![path](path_table1_pose1.png)", ""], planned
 
 
 def _table3(profile, measured: PoseSetResult, rng: np.random.Generator, out: Path) -> list[str]:
