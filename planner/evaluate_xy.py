@@ -32,7 +32,7 @@ from metrology.profile import LENGTH_TOLERANCE_MM, DeviceProfile
 from planner.contact import contact_deviations_mm, contact_span_mm
 from planner.damage import DamageModel
 from planner.env_xy import ENV_ID_XY
-from planner.feasible import feasible_region
+from planner.feasible import FeasibleRegion, feasible_region
 from planner.oracle_xy import oracle_xy
 from planner.plot_compare import plot_feasible_region
 from planner.policy_file import Policy, load_policy
@@ -174,7 +174,7 @@ def _number(value) -> float:
 
 
 def vector_sections(profile: DeviceProfile, vector_policy: Policy, paper_table2, measured, *, n_vector: int,
-                    seed: int, out: Path) -> list[str]:
+                    seed: int, out: Path, region: FeasibleRegion | None = None) -> list[str]:
     """The report's side-by-side sections (module docstring).
 
     Parameters
@@ -193,11 +193,17 @@ def vector_sections(profile: DeviceProfile, vector_policy: Policy, paper_table2,
         Seeds the directions, the strength draws and ``plan_xy``'s candidates.
     out : Path
         Folder of the figure.
+    region : FeasibleRegion, optional
+        The feasible region to report; default :func:`planner.feasible.feasible_region` at
+        :data:`REGION_OFFSETS` offsets.
     """
     rng = np.random.default_rng([seed, DIRECTION_STREAM])
+    if region is None:
+        _log("feasible region of both models (exact oracle per direction)")
+        region = feasible_region(profile, n_offsets=REGION_OFFSETS)
     return (_table2_both(profile, vector_policy, paper_table2, rng, seed)
             + _table3_both(profile, vector_policy, measured, n_vector, rng, seed)
-            + _feasible_region_section(profile, out))
+            + _feasible_region_section(region, profile, out))
 
 
 def _table2_both(profile, vector_policy, paper_table2, rng, seed: int) -> list[str]:
@@ -273,10 +279,8 @@ def _safe_at(peak_mm: np.ndarray, p_damage: np.ndarray, profile: DeviceProfile) 
     return np.isfinite(peak_mm) & (peak_mm <= profile.d_bmax_mm + LENGTH_TOLERANCE_MM) & (p_damage <= profile.max_p_damage)
 
 
-def _feasible_region_section(profile, out: Path) -> list[str]:
+def _feasible_region_section(region: FeasibleRegion, profile, out: Path) -> list[str]:
     """Largest safe tilt against d_a for both models: a table and the figure."""
-    _log("feasible region of both models (oracle bisection)")
-    region = feasible_region(profile, n_offsets=REGION_OFFSETS)
     name = "feasible_region.png"
     plot_feasible_region(region, out / name)
     directions = ", ".join(f"({a:g}°, {b:g}°)" for a, b in region.directions_deg)
@@ -291,7 +295,6 @@ def _feasible_region_section(profile, out: Path) -> list[str]:
              "| d_a (mm) | paper θ_max (°) | vector θ_max, oracle (°) | vector θ_max, analytic (°) | ratio oracle/paper |",
              "|---|---|---|---|---|"]
     for x, paper, vector in zip(region.d_a_mm, region.paper_deg, region.vector_oracle_deg):
-        lines.append(f"| {x:.3f} | {paper:.4f} | {vector:.4f} | {region.vector_analytic_deg:.4f} | "
-                     f"{vector / paper:.2f} |" if paper > 0 else
-                     f"| {x:.3f} | {paper:.4f} | {vector:.4f} | {region.vector_analytic_deg:.4f} | — |")
+        ratio = f"{vector / paper:.2f}" if paper > 0 else "—"
+        lines.append(f"| {x:.3f} | {paper:.4f} | {vector:.4f} | {region.vector_analytic_deg:.4f} | {ratio} |")
     return lines + ["", f"![feasible region]({name})", ""]
