@@ -95,7 +95,9 @@ def main(argv=None) -> int:
     near = feasible.safe & (feasible.peak_mm <= floor_mm(tilt, profile) + diagonal_mm + 1e-9)
 
     _log("greedy network alone")
+    start = time.perf_counter()
     greedy = greedy_rollout_xy(policy.net, profile, offset, tilt)
+    greedy_s = time.perf_counter() - start
     greedy_safe = greedy.safe & (np.asarray(damage.p_damage(np.nan_to_num(greedy.peak_contact_d_b_mm)))
                                  <= profile.max_p_damage)
 
@@ -114,14 +116,15 @@ def main(argv=None) -> int:
     print(f"plan_xy with {policy.name} (sha256 {policy.sha256[:12]}…), seed {args.seed}; peer: the exact oracle "
           f"(planner.oracle_xy.oracle_xy). Safe = seated, within d_bmax, P(damage) ≤ {profile.max_p_damage:g}.")
     print()
-    print("| planner | poses | safe | median peak − d·sinθ/2 (mm) | max peak − d·sinθ/2 (mm) | median moves | ms/pose |")
+    print("| planner | poses | safe | median peak − d·sinθ/2 (mm) | max peak − d·sinθ/2 (mm) | median moves | "
+          "ms/pose (greedy: batched) |")
     print("|---|---:|---:|---:|---:|---:|---:|")
     for name, count, safe, peak, moves, seconds in (
             ("plan_xy, Table 1 magnitudes", len(offset_t1), table1.safe, table1.peak_mm - floor_mm(tilt_t1, profile),
              table1.n_moves, table1_s),
             ("plan_xy, feasible set", args.n, feasible.safe, feasible.peak_mm - floor, feasible.n_moves, feasible_s),
             ("greedy network alone, feasible set", args.n, greedy_safe, greedy.peak_contact_d_b_mm - floor,
-             greedy.n_moves, float("nan")),
+             greedy.n_moves, greedy_s),
             (f"plan_xy, first {n_oracle} of the feasible set", n_oracle, feasible.safe[:n_oracle],
              (feasible.peak_mm - floor)[:n_oracle], plan_moves, feasible_s * n_oracle / args.n),
             (f"oracle (peer), first {n_oracle}", n_oracle, oracle_safe, oracle_peak - floor[:n_oracle], oracle_moves,
