@@ -137,3 +137,26 @@ def test_feasible_region_rows_are_the_region(sections):
     for row, d_a, paper, vector in zip(rows, region.d_a_mm, region.paper_deg, region.vector_oracle_deg):
         assert row[:4] == [f"{d_a:.3f}", f"{paper:.4f}", f"{vector:.4f}", f"{region.vector_analytic_deg:.4f}"]
         assert float(row[4]) == pytest.approx(vector / paper, abs=0.006)
+
+
+def test_without_a_vector_policy_the_sections_are_skipped_with_a_note(monkeypatch, tmp_path):
+    import planner.evaluate as evaluate_module
+    from metrology.files import InputError
+
+    def missing(**_):
+        raise InputError("planner/weights/ddqn_vector.safetensors: no vector-model policy ships in this install")
+
+    monkeypatch.setattr(evaluate_module, "load_vector_policy", missing)
+    lines = evaluate_module._side_by_side(load_profile(), None, [], None, 3, 0, tmp_path)
+    assert lines[0] == "## Paper vs vector contact model — skipped"
+    assert "no vector-model policy ships" in lines[2]
+
+
+def test_evaluate_refuses_bad_vector_options_before_any_work(capsys, tmp_path):
+    from test_cli import one_line, run_here
+
+    code, out, err = run_here(capsys, "evaluate", "--out", tmp_path / "ev", "--n-vector", "0")
+    assert code == 2 and out == "" and "'--n-vector'" in one_line(err)
+    code, out, err = run_here(capsys, "evaluate", "--out", tmp_path / "ev", "--vector-policy", tmp_path / "none.safetensors")
+    assert code == 3 and out == "" and "none.safetensors" in one_line(err)
+    assert not (tmp_path / "ev" / "report.md").exists()
