@@ -147,8 +147,8 @@ def main(argv=None) -> int:
         print(f"| {name} | {shown} | {goal} | {'PASS' if passed else 'FAIL'} |")
     print()
     print(f"ratios: median moves plan_xy/oracle {moves_ratio:.3f}; time per pose plan_xy/oracle "
-          f"{(feasible_s / args.n) / (oracle_s / n_oracle):.2f}; greedy env-rule safe (d_bmax only) "
-          f"{np.mean(greedy.safe):.4%}")
+          f"{(feasible_s / args.n) / (oracle_s / n_oracle):.2f}; greedy safe by the env's own verdict "
+          f"(seated, no damage event) {np.mean(greedy.safe):.4%}")
     for label, plans in (("Table 1 magnitudes", table1), ("feasible set", feasible)):
         counts = {name: plans.source.count(name) for name in ("greedy", "sampled", "beam", "oracle")}
         others = len(plans.source) - sum(counts.values())

@@ -34,6 +34,7 @@ from planner.damage import DamageModel
 from planner.env_xy import ENV_ID_XY
 from planner.feasible import FeasibleRegion, feasible_region
 from planner.oracle_xy import oracle_xy
+from planner.planning_xy import plan_xy, vector_weights_path
 from planner.plot_compare import plot_feasible_region
 from planner.policy_file import Policy, load_policy
 from planner.verdict import true_peak_d_b_mm
@@ -64,8 +65,6 @@ def load_vector_policy(path=None, profile: DeviceProfile | None = None) -> Polic
         As :func:`planner.policy_file.load_policy`; the shipped file missing is one too.
     """
     if path is None:
-        from planner.planning_xy import vector_weights_path  # the vector planner's own file name
-
         path = vector_weights_path()
         if not path.is_file():
             raise InputError(f"planner/weights/{path.name}: no vector-model policy ships in this install")
@@ -150,8 +149,6 @@ def plan_vector_poses(offset_mm, tilt, profile: DeviceProfile, policy: Policy, *
 
     ``progress(done, n)``, when given, is called after every :data:`PROGRESS_EVERY` poses.
     """
-    from planner.planning_xy import plan_xy  # the vector planner; imported where used
-
     offset_mm, tilt = np.asarray(offset_mm, dtype=float), np.asarray(tilt, dtype=float)
     rows = []
     for i, (o, t) in enumerate(zip(offset_mm, tilt)):

@@ -19,6 +19,7 @@ from planner.evaluate_xy import (DIRECTION_STREAM, load_vector_policy, random_di
 from planner.feasible import feasible_region
 from planner.oracle_xy import oracle_xy
 from planner.planning import plan
+from planner.planning_xy import plan_xy
 from planner.policy_file import load_policy
 from planner.table1 import table1_poses
 from planner.verdict import true_peak_d_b_mm
@@ -44,7 +45,6 @@ def test_the_paper_worst_case_is_the_vector_model_with_the_tilt_against_the_offs
 
 @pytest.fixture(scope="module")
 def sections(tmp_path_factory):
-    pytest.importorskip("planner.planning_xy")
     profile = load_profile()
     paper_policy = load_policy(profile=profile, contact_model="paper")
     vector_policy = load_vector_policy(profile=profile)
@@ -85,8 +85,6 @@ def test_sections_are_there_and_deterministic(sections):
 
 
 def test_table2_numbers_are_those_of_plan_plan_xy_and_the_oracle(sections):
-    from planner.planning_xy import plan_xy
-
     profile, table2 = sections["profile"], sections["table2"]
     rows = _table_after(sections["lines"], "## Table 2 under both")
     assert len(rows) == len(table2)
@@ -105,8 +103,6 @@ def test_table2_numbers_are_those_of_plan_plan_xy_and_the_oracle(sections):
 
 
 def test_table3_vector_rows_follow_plan_xy(sections):
-    from planner.planning_xy import plan_xy
-
     profile, measured = sections["profile"], sections["measured"]
     rows = _table_after(sections["lines"], "## Table 3 under both")
     assert [(r[0], r[1]) for r in rows] == [

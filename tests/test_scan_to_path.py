@@ -27,8 +27,7 @@ from metrology.measure import measure_pair
 from metrology.profile import load_profile
 from planner.check import infeasibility
 from planner.contact import contact_deviations_mm, half_diagonal_step_mm, largest_safe_d_b_mm
-
-planning_xy = pytest.importorskip("planner.planning_xy")
+from planner.planning_xy import plan_xy
 
 #: The pose: Table 1's largest offset range, a tilt the paper model refuses.
 SPEC = gen.ScanSpec(points_per_part=20_000, d_a_mm=0.12, theta_deg=0.15)
@@ -43,7 +42,7 @@ def _scan_to_path(folder: str):
     pair = gen.make_pair(SPEC, SEED)
     inner, outer = gen.write_pair(pair, folder, stem="scan_to_path")
     pose = measure_pair(str(inner), str(outer), units=SPEC.units, profile=profile, seed=0).pose
-    result = planning_xy.plan_xy(pose.offset_mm, pose.tilt, profile=profile, covariance=pose.covariance, seed=0)
+    result = plan_xy(pose.offset_mm, pose.tilt, profile=profile, covariance=pose.covariance, seed=0)
     engaged = [step for step in result.document["steps"] if step["stage"] != "approach"]
     correction = np.array([step["correction_mm"] for step in engaged], dtype=float)
     true_e = contact_deviations_mm(np.asarray(pair.truth.offset_mm), np.asarray(pair.truth.tilt), correction,
