@@ -41,12 +41,18 @@ def _sb3_dqn(profile, config, seed: int, env_id: str, n_steps: int):
     from stable_baselines3.common.vec_env import DummyVecEnv
 
     import planner.env  # noqa: F401  (registers both environments)
+    from planner.env_spec import env_spec
+
+    spec = env_spec(env_id)
 
     class StallIsFailure(gymnasium.Wrapper):
-        """Our trainer's rule for the peer too: hitting the step limit is a failed assembly (−stall_penalty)."""
+        """Our trainer's rules for the peer too: hitting the step limit is a failed assembly
+        (−stall_penalty), and a move without an axial step costs ``idle_move_penalty``."""
 
         def step(self, action):
             obs, reward, terminated, truncated, info = self.env.step(action)
+            if spec.actions[int(action)][-1] == 0:
+                reward -= config.idle_move_penalty
             if truncated and not terminated and config.stall_penalty > 0:
                 reward, terminated, truncated = -config.stall_penalty, True, False
             return obs, reward, terminated, truncated, info
@@ -142,7 +148,7 @@ def main(argv=None) -> int:
         from planner.policy_file import save_policy
 
         save_policy(ours, args.save_weights, profile=profile)
-    rows.append(("ours ddqn (dueling)", ours.wall_s, *score(ours.online)))
+    rows.append(("ours ddqn (dueling)", ours.wall_s, *score(ours.q_function)))
 
     print(f"[bench] sb3 DQN on {env_id}: {config.total_env_steps} env steps", file=sys.stderr)
     sb3_net, sb3_wall = _sb3_dqn(profile, config, args.seed, env_id, args.sb3_n_step)

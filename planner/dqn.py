@@ -219,7 +219,13 @@ class TrainConfig:
 
 
 #: Per environment, what its shipped policy's recipe changes in :class:`TrainConfig`'s defaults.
-_RECIPES: dict[str, dict[str, Any]] = {ENV_ID: {}, ENV_ID_XY: {}}
+#: The XY recipe (docs/policy.md): episodes capped at 70 moves (40 seat a pose), ε annealed over the
+#: first 15 %, the greedy score on 2,048 poses, and the idle-move charge that ends sideways stalls.
+_RECIPES: dict[str, dict[str, Any]] = {
+    ENV_ID: {},
+    ENV_ID_XY: {"episode_max_steps": 70, "epsilon_decay_fraction": 0.15, "eval_poses": 2048,
+                "total_env_steps": 800_000, "idle_move_penalty": 0.05},
+}
 
 
 def default_config(env_id: str = ENV_ID, **changes) -> TrainConfig:
