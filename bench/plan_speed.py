@@ -7,11 +7,13 @@ weights are loaded under 5 ms.
     .venv/bin/python bench/plan_speed.py [--repeats 5] [--greedy-repeats 200] [--baseline-tree DIR]
 
 Rows: the interpreter alone (``python -c pass``, what every command pays), ``import torch``,
-``oring plan --d-a-mm 0.09 --theta-deg 0.05 -o /dev/null`` (subprocesses, best of ``--repeats``;
+``oring plan --d-a-mm 0.09 --theta-deg 0.05 -o /dev/null`` and ``oring plan --from-scan
+samples/pose.json -o /dev/null`` (the vector model) (subprocesses, best of ``--repeats``;
 the CLI is run as ``python -c "import cli; cli.main()"``, what the ``oring`` script does, from this
 checkout), then in-process after one load of the shipped weights: one greedy path
 (:func:`planner.rollout.greedy_rollout`, best of ``--greedy-repeats``) and one whole ``plan()``
-(32 candidates + the beam + the checker). ``--baseline-tree`` adds the same ``oring plan`` run
+(32 candidates + the beam + the checker), and the same two for the vector model on the sample scan
+(``greedy_rollout_xy``, ``plan_xy``). ``--baseline-tree`` adds the same ``oring plan`` run
 from another checkout (e.g. one that still plans with torch), in the same run. Prints a markdown
 table and the two target ratios on stdout.
 """
@@ -29,6 +31,9 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 PLAN_ARGS = ["plan", "--d-a-mm", "0.09", "--theta-deg", "0.05", "-o", os.devnull]
+#: The scan's pose (planned with the vector model: contact_model "auto").
+SCAN_POSE = ROOT / "samples" / "pose.json"
+SCAN_PLAN_ARGS = ["plan", "--from-scan", str(SCAN_POSE), "-o", os.devnull]
 
 
 def best_subprocess_s(argv: list[str], repeats: int, tree: Path = ROOT) -> float:
@@ -64,7 +69,9 @@ def main(argv=None) -> int:
             ('`python -c "import torch"`', best_subprocess_s([python, "-c", "import torch"], args.repeats),
              "subprocess"),
             ("`oring plan --d-a-mm 0.09 --theta-deg 0.05 -o /dev/null`",
-             best_subprocess_s([python, "-c", "import cli; cli.main()", *PLAN_ARGS], args.repeats), "subprocess")]
+             best_subprocess_s([python, "-c", "import cli; cli.main()", *PLAN_ARGS], args.repeats), "subprocess"),
+            ("`oring plan --from-scan samples/pose.json -o /dev/null` (vector model)",
+             best_subprocess_s([python, "-c", "import cli; cli.main()", *SCAN_PLAN_ARGS], args.repeats), "subprocess")]
     if args.baseline_tree is not None:
         rows.append((f"the same `oring plan` from {args.baseline_tree}",
                      best_subprocess_s([python, "-c", "import cli; cli.main()", *PLAN_ARGS], args.repeats,
@@ -81,6 +88,23 @@ def main(argv=None) -> int:
     whole = best_call_s(lambda: plan(0.09, 0.05, profile=profile, policy=policy), args.repeats)
     rows += [("one greedy path (`greedy_rollout`, 1 pose), after load", greedy, "in-process"),
              ("one `plan()` (32 candidates + beam + checker), after load", whole, "in-process")]
+
+    import json
+
+    import numpy as np
+
+    from planner.env_xy import ENV_ID_XY
+    from planner.planning_xy import plan_xy, vector_weights_path
+    from planner.rollout import greedy_rollout_xy
+
+    scan = json.loads(SCAN_POSE.read_text())
+    offset, tilt = np.array([scan["offset_mm"]]), np.array([scan["tilt"]])
+    vector = load_policy(vector_weights_path(), profile=profile, contact_model="vector", env_id=ENV_ID_XY)
+    greedy_xy = best_call_s(lambda: greedy_rollout_xy(vector.net, profile, offset, tilt), args.greedy_repeats)
+    whole_xy = best_call_s(lambda: plan_xy(offset[0], tilt[0], profile=profile, policy=vector,
+                                           covariance=scan["covariance"]), args.repeats)
+    rows += [("one greedy path (`greedy_rollout_xy`, the sample scan), after load", greedy_xy, "in-process"),
+             ("one `plan_xy()` (the sample scan, its covariance), after load", whole_xy, "in-process")]
     assert "torch" not in sys.modules, "planning imported torch"
 
     print(f"best of {args.repeats} (subprocesses, plan()) / {args.greedy_repeats} (greedy path); "
@@ -89,9 +113,11 @@ def main(argv=None) -> int:
     print("|---|---|---:|")
     for what, seconds, how in rows:
         print(f"| {what} | {how} | {1000 * seconds:.1f} |")
-    ratio = rows[2][1] / rows[1][1]
-    print(f"ratio oring plan / import torch: {ratio:.2f} (target < 0.5: {'met' if ratio < 0.5 else 'NOT met'})")
-    print(f"one greedy path: {1000 * greedy:.2f} ms (target < 5 ms: {'met' if greedy < 0.005 else 'NOT met'})")
+    for label, index in (("oring plan", 2), ("oring plan --from-scan (vector)", 3)):
+        ratio = rows[index][1] / rows[1][1]
+        print(f"ratio {label} / import torch: {ratio:.2f} (target < 0.5: {'met' if ratio < 0.5 else 'NOT met'})")
+    for label, seconds in (("one greedy path (paper)", greedy), ("one greedy path (vector)", greedy_xy)):
+        print(f"{label}: {1000 * seconds:.2f} ms (target < 5 ms: {'met' if seconds < 0.005 else 'NOT met'})")
     return 0
 
 

@@ -39,6 +39,7 @@ from planner.damage import DamageModel  # noqa: E402
 from planner.env_xy import feasible_poses_xy  # noqa: E402
 from planner.evaluate_xy import load_vector_policy, plan_vector_poses, random_directions  # noqa: E402
 from planner.oracle_xy import oracle_xy  # noqa: E402
+from planner.planning_xy import SOURCES  # noqa: E402
 from planner.rollout import greedy_rollout_xy  # noqa: E402
 from planner.table1 import table1_poses  # noqa: E402
 
@@ -150,7 +151,7 @@ def main(argv=None) -> int:
           f"{(feasible_s / args.n) / (oracle_s / n_oracle):.2f}; greedy safe by the env's own verdict "
           f"(seated, no damage event) {np.mean(greedy.safe):.4%}")
     for label, plans in (("Table 1 magnitudes", table1), ("feasible set", feasible)):
-        counts = {name: plans.source.count(name) for name in ("greedy", "sampled", "beam", "oracle")}
+        counts = {name: plans.source.count(name) for name in SOURCES}
         others = len(plans.source) - sum(counts.values())
         print(f"winning candidate, {label}: " + ", ".join(f"{k} {v}" for k, v in counts.items())
               + (f", other {others}" if others else ""))

@@ -8,10 +8,13 @@ nearest the best centre is never farther):
 
 1. ``"greedy"``: the trained network alone (:func:`planner.rollout.greedy_rollout_xy`) — the
    planner itself, not a proposal generator;
-2. ``"sampled"`` and ``"beam"``: seeded ε-greedy and Boltzmann rollouts around it
+2. ``"oracle"``: the exact lowest-peak path on the env's whole grid at the measured pose
+   (:func:`planner.oracle_xy.oracle_xy`, tens of ms): the safety net under the network;
+3. ``"sampled"`` and ``"beam"``: seeded ε-greedy and Boltzmann rollouts around the greedy path
    (:func:`planner.planning.exploration_schedule`) and the seated paths of a Q-guided beam
-   (:func:`planner.rollout.beam_candidates_xy`), as :func:`planner.planning.plan` does for the paper model;
-3. ``"oracle"``: the exact lowest-peak path (:func:`planner.oracle_xy.oracle_xy`), the last safety net.
+   (:func:`planner.rollout.beam_candidates_xy`), as :func:`planner.planning.plan` does for the paper
+   model — tried only when even the oracle's path is not safe: it minimises the peak at the measured
+   pose, not P(damage) over the scan's covariance, so another path may carry less.
 
 Each candidate comes with its twin whose approach is made direct (:func:`planner.straighten.straightened`:
 the same contact stage, so the same verdict, with no more moves or travel). Every candidate is judged by :func:`planner.check_xy.check_path_xy` — never by the policy — and
@@ -51,7 +54,7 @@ __all__ = ["PlanResultXY", "plan_xy", "VECTOR_WEIGHTS", "vector_weights_path", "
 #: The shipped vector-model weights, inside the package (``planner/weights/``).
 VECTOR_WEIGHTS = "ddqn_vector.safetensors"
 #: Where a plan's path came from, in the order they are tried.
-SOURCES = ("greedy", "sampled", "beam", "oracle")
+SOURCES = ("greedy", "oracle", "sampled", "beam")
 
 
 @dataclass(frozen=True)
@@ -209,6 +212,14 @@ def _search(policy: Policy, offset: np.ndarray, tilt: np.ndarray, profile: Devic
     found = best()
     if done(found):
         return found
+    try:
+        add(oracle_xy(offset, tilt, profile).actions, "oracle", "oracle")
+    except NoSafePathError as err:  # every path leaves the range or the safe deviation: the others may still rank
+        if err.reason != NO_SAFE_PATH_FOUND:
+            raise
+    found = best()
+    if found[2].safe:
+        return found
     epsilon, temperature = exploration_schedule(n_candidates)
     batch = rollout_batch_xy(policy.net, profile, np.repeat(offset[None], n_candidates, axis=0),
                              np.repeat(tilt[None], n_candidates, axis=0), epsilon=epsilon, temperature=temperature,
@@ -218,14 +229,6 @@ def _search(policy: Policy, offset: np.ndarray, tilt: np.ndarray, profile: Devic
     if beam_width > 0:
         for actions in beam_candidates_xy(policy.net, profile, offset, tilt, beam_width):
             add(actions, "beam", policy.name)
-    found = best()
-    if done(found):
-        return found
-    try:
-        add(oracle_xy(offset, tilt, profile).actions, "oracle", "oracle")
-    except NoSafePathError as err:  # every path leaves the range or d_bmax: the candidates' verdict stands
-        if err.reason != NO_SAFE_PATH_FOUND:
-            raise
     return best()
 
 
