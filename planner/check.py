@@ -206,6 +206,29 @@ def check_path(path: PlannedPath, profile: DeviceProfile, *, damage: DamageModel
         if depth[i] < -MATCH_TOLERANCE_MM or depth[i] > profile.insertion_mm + MATCH_TOLERANCE_MM:
             errors.append(f"state {i}: depth {depth[i]:.6f} mm outside 0..{profile.insertion_mm} mm")
 
+    if draws is None:
+        draws = (PoseUncertainty.none() if uncertainty is None else uncertainty).errors()
+    return verdict_of(errors, d_b, stage, profile, damage,
+                      lambda engaged: path_p_damage(lateral[engaged], tilt, profile.lever_mm, damage, draws))
+
+
+def verdict_of(errors: list[str], d_b: np.ndarray, stage: np.ndarray, profile: DeviceProfile, damage: DamageModel,
+               estimate_for) -> PathCheck:
+    """The :class:`PathCheck` of a re-derived path (either contact model's checker ends here).
+
+    Parameters
+    ----------
+    errors : list of str
+        What the re-derivation found wrong (empty: the path is valid).
+    d_b : (n,) float, mm
+        The model's deviation of every state, start to end.
+    stage : (n,) int8
+        Stage codes.
+    profile : DeviceProfile
+    damage : DamageModel
+    estimate_for : callable, (n,) bool → DamageEstimate
+        P(damage) over strength and measurement uncertainty of the engaged states (the mask).
+    """
     engaged = stage >= CONTACT
     max_contact = float(d_b[engaged].max()) if engaged.any() else None
     reached = bool(stage[-1] == SEATED)
@@ -213,11 +236,9 @@ def check_path(path: PlannedPath, profile: DeviceProfile, *, damage: DamageModel
     within = valid and reached and (max_contact is None or max_contact <= profile.d_bmax_mm + LENGTH_TOLERANCE_MM)
     if len(errors) > MAX_LISTED_ERRORS:
         errors = errors[:MAX_LISTED_ERRORS] + [f"... and {len(errors) - MAX_LISTED_ERRORS} more errors"]
-    if draws is None:
-        draws = (PoseUncertainty.none() if uncertainty is None else uncertainty).errors()
-    estimate = path_p_damage(lateral[engaged], tilt, profile.lever_mm, damage, draws)
+    estimate = estimate_for(engaged)
     return PathCheck(valid=valid, errors=tuple(errors), reached=reached, within_d_bmax=within,
-                     safe=within and estimate.p_damage <= profile.max_p_damage, n_steps=len(states) - 1,
+                     safe=within and estimate.p_damage <= profile.max_p_damage, n_steps=len(d_b) - 1,
                      max_contact_d_b_mm=max_contact,
                      max_stress_mpa=None if max_contact is None else float(damage.stress_mpa(max_contact)),
                      p_damage=estimate.p_damage, p_damage_strength_only=damage.path_p_damage(d_b[engaged]),

@@ -23,10 +23,10 @@ from __future__ import annotations
 import numpy as np
 
 from metrology.profile import LENGTH_TOLERANCE_MM, DeviceProfile
-from planner.check import MATCH_TOLERANCE_MM, MAX_LISTED_ERRORS, PathCheck, axial_steps, lateral_steps
+from planner.check import MATCH_TOLERANCE_MM, PathCheck, axial_steps, lateral_steps, verdict_of
 from planner.contact import contact_deviations_mm
 from planner.damage import DamageModel
-from planner.env import CONTACT, SEATED, STAGES, depth_mm, stage_code
+from planner.env import SEATED, STAGES, depth_mm, stage_code
 from planner.env_xy import XY_ACTIONS
 from planner.path_xy import PlannedPathXY
 from planner.verdict import DamageEstimate, PoseUncertainty, estimate_of
@@ -128,21 +128,10 @@ def check_path_xy(path: PlannedPathXY, profile: DeviceProfile, *, damage: Damage
     for i, state in enumerate(states):
         errors.extend(_state_errors_xy(i, state, depth[i], stage[i], contact[i], path.offset_mm, correction[i], profile))
 
-    engaged = stage >= CONTACT
-    max_contact = float(d_b[engaged].max()) if engaged.any() else None
-    reached = bool(stage[-1] == SEATED)
-    valid = not errors
-    within = valid and reached and (max_contact is None or max_contact <= profile.d_bmax_mm + LENGTH_TOLERANCE_MM)
-    if len(errors) > MAX_LISTED_ERRORS:
-        errors = errors[:MAX_LISTED_ERRORS] + [f"... and {len(errors) - MAX_LISTED_ERRORS} more errors"]
     draws = pose_errors_xy(covariance) if draws is None else draws
-    estimate = path_p_damage_xy(path.offset_mm, path.tilt, correction[engaged], profile.contact_planes_mm, damage, draws)
-    return PathCheck(valid=valid, errors=tuple(errors), reached=reached, within_d_bmax=within,
-                     safe=within and estimate.p_damage <= profile.max_p_damage, n_steps=len(states) - 1,
-                     max_contact_d_b_mm=max_contact,
-                     max_stress_mpa=None if max_contact is None else float(damage.stress_mpa(max_contact)),
-                     p_damage=estimate.p_damage, p_damage_strength_only=damage.path_p_damage(d_b[engaged]),
-                     p_damage_stderr=estimate.stderr)
+    return verdict_of(errors, d_b, stage, profile, damage,
+                      lambda engaged: path_p_damage_xy(path.offset_mm, path.tilt, correction[engaged],
+                                                       profile.contact_planes_mm, damage, draws))
 
 
 def _start_errors(path: PlannedPathXY, correction: np.ndarray, depth: np.ndarray, profile: DeviceProfile) -> list[str]:
