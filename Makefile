@@ -29,6 +29,9 @@ bench: $(STAMP)
 	$(PY) bench/fit.py
 	$(PY) bench/baselines.py
 	$(PY) bench/train.py
+	$(PY) bench/train.py --env xy
+	$(PY) bench/plan_xy.py
+	$(PY) bench/plan_speed.py
 	$(PY) bench/coverage.py
 	$(PY) bench/fuzz.py
 
