@@ -138,7 +138,7 @@ class DeviceProfile:
         first_engaged = _ceil_count(self.z_contact_mm / self.axial_step_mm)
         return self.n_axial_moves - first_engaged
 
-    @property
+    @functools.cached_property  # asked at every step of the XY env; the profile is frozen
     def max_safe_d_b_mm(self) -> float:
         """Largest contact deviation a safe path may reach at zero measurement uncertainty (mm).
 

@@ -207,8 +207,12 @@ def step_rule_xy(offset_mm, tilt, lateral_index, depth_index, actions, profile: 
                         terminated=terminated, event=event)
 
 
-def observation_xy(offset_mm, tilt, lateral_index, depth_index, profile: DeviceProfile) -> np.ndarray:
+def observation_xy(offset_mm, tilt, lateral_index, depth_index, profile: DeviceProfile,
+                   states: StatesXY | None = None) -> np.ndarray:
     """Observations in :data:`XY_OBSERVATION_LAYOUT` order; shapes as :func:`states_xy`.
+
+    ``states``, when given, must be :func:`states_xy` of the same arguments (a caller that has them
+    saves recomputing them).
 
     Returns
     -------
@@ -216,18 +220,19 @@ def observation_xy(offset_mm, tilt, lateral_index, depth_index, profile: DeviceP
     """
     offset_mm = np.asarray(offset_mm, dtype=np.float64)
     tilt = np.asarray(tilt, dtype=np.float64)
-    states = states_xy(offset_mm, tilt, lateral_index, depth_index, profile)
+    states = states_xy(offset_mm, tilt, lateral_index, depth_index, profile) if states is None else states
     step = profile.lateral_step_mm
     half_tilt = contact_span_mm(profile) / 2.0 * tilt
     centre = offset_mm + centre_plane_mm(profile) * tilt + states.correction_mm
     moves_left = approach_moves_left(depth_index, profile)
     n_approach = max(profile.n_axial_moves - profile.n_contact_moves, 1)
-    fine = np.clip(centre / step, -FINE_RANGE_STEPS, FINE_RANGE_STEPS) / FINE_RANGE_STEPS
-    slack = np.clip(np.abs(centre).max(axis=1) / step - moves_left, -FINE_RANGE_STEPS, FINE_RANGE_STEPS)
+    # The "clip(v, ±4)/4" entries are v/4 here: the layout's bounds clip them (÷4 and ÷8 are exact).
+    fine = centre / step / FINE_RANGE_STEPS
+    slack = (np.abs(centre).max(axis=1) / step - moves_left) / FINE_RANGE_STEPS
     obs = np.column_stack([(offset_mm + states.correction_mm) / profile.capture_range_mm,
                            states.z_mm / profile.insertion_mm, half_tilt / profile.d_bmax_mm,
                            states.d_b_mm / profile.d_bmax_mm, centre / profile.capture_range_mm, fine,
-                           moves_left / n_approach, slack / FINE_RANGE_STEPS,
+                           moves_left / n_approach, slack,
                            _limit_features(half_tilt, centre, states.d_b_mm, profile)])
     return np.clip(obs, XY_OBSERVATION_LOW, XY_OBSERVATION_HIGH).astype(np.float32)
 
@@ -242,13 +247,11 @@ def _limit_features(half_tilt: np.ndarray, centre: np.ndarray, d_b_mm: np.ndarra
     # every entry is a function of the state alone, the same in every frame of the square symmetry.
     direction = np.where((length > 0)[:, None], half_tilt / np.maximum(length, 1e-300)[:, None],
                          centre / np.maximum(centre_length, 1e-300)[:, None])
-    along = np.einsum("ij,ij->i", centre, direction)
+    along = centre[:, 0] * direction[:, 0] + centre[:, 1] * direction[:, 1]
     across = np.abs(centre[:, 0] * direction[:, 1] - centre[:, 1] * direction[:, 0])
-    fine = FINE_RANGE_STEPS
-    return np.column_stack([np.clip((limit - length) / step, -fine, fine) / fine,
-                            np.clip(along / step, -fine, fine) / fine,
-                            np.clip(across / step, 0.0, 2 * fine) / (2 * fine),
-                            np.clip((limit - d_b_mm) / step, -fine, fine) / fine])
+    fine = FINE_RANGE_STEPS  # clipped by the layout's bounds, as in observation_xy
+    return np.column_stack([(limit - length) / step / fine, along / step / fine, across / step / (2 * fine),
+                            (limit - d_b_mm) / step / fine])
 
 
 def _pose_arrays(offset_mm, tilt, n: int) -> tuple[np.ndarray, np.ndarray]:
@@ -297,7 +300,7 @@ class _EpisodeBatchXY:
         self.profile = profile
         self.reward_k_mm = default_reward_k_mm(profile) if reward_k_mm is None else float(reward_k_mm)
         self.reward_scale = float(reward_scale)
-        self.max_tilt_deg = max_feasible_tilt_deg(profile)
+        self.max_tilt_deg: float | None = None
         self.offset_mm = np.zeros((n, 2))
         self.tilt = np.zeros((n, 2))
         self.lateral_index = np.zeros((n, 2), dtype=np.int64)
@@ -314,6 +317,8 @@ class _EpisodeBatchXY:
 
     def draw_poses(self, rng: np.random.Generator, m: int) -> tuple[np.ndarray, np.ndarray]:
         """m start poses over the vector model's feasible set (:func:`feasible_poses_xy`)."""
+        if self.max_tilt_deg is None:  # found by bisection: only once poses are drawn, not for given ones
+            self.max_tilt_deg = max_feasible_tilt_deg(self.profile)
         return feasible_poses_xy(rng, m, self.profile, self.max_tilt_deg)
 
     def advance(self, actions) -> TransitionXY:
@@ -324,8 +329,9 @@ class _EpisodeBatchXY:
         self.steps = self.steps + 1
         return move
 
-    def observation(self) -> np.ndarray:
-        return observation_xy(self.offset_mm, self.tilt, self.lateral_index, self.depth_index, self.profile)
+    def observation(self, states: StatesXY | None = None) -> np.ndarray:
+        """The episodes' observations (``states``: their :meth:`states`, when the caller has them)."""
+        return observation_xy(self.offset_mm, self.tilt, self.lateral_index, self.depth_index, self.profile, states)
 
     def states(self) -> StatesXY:
         return states_xy(self.offset_mm, self.tilt, self.lateral_index, self.depth_index, self.profile)
@@ -492,8 +498,8 @@ class VecAssemblyXYEnv(VectorEnv):
         move = self._batch.advance(actions)
         terminated = move.terminated
         truncated = ~terminated & (self._batch.steps >= self.max_steps)
-        final_obs = self._batch.observation()
         states = move.states
+        final_obs = self._batch.observation(states)
         info = {"final_obs": final_obs, "d_b_mm": states.d_b_mm, "contact_d_b_mm": states.contact_d_b_mm,
                 "correction_mm": states.correction_mm, "offset_norm_mm": states.offset_norm_mm, "z_mm": states.z_mm,
                 "stage": states.stage, "event": move.event, "seated": move.event == SEAT_REACHED,

@@ -70,6 +70,8 @@ class ObservationFrame:
         # (8, n_actions): the frame's index of assembly action a, and its inverse.
         object.__setattr__(self, "_to_frame", to_frame)
         object.__setattr__(self, "_from_frame", np.argsort(to_frame, axis=1))
+        object.__setattr__(self, "_x_columns", np.array([ix for ix, _ in self.vector_pairs], dtype=np.int64))
+        object.__setattr__(self, "_y_columns", np.array([iy for _, iy in self.vector_pairs], dtype=np.int64))
 
     def codes(self, obs: np.ndarray) -> np.ndarray:
         """(b,) int64 D4 codes bringing each observation's key vector into the octant ``0 ≤ v_y ≤ v_x``.
@@ -93,9 +95,10 @@ class ObservationFrame:
         """Observations (b, obs_dim) expressed in the frames ``codes`` (b,): each vector pair v → M·v."""
         obs = np.asarray(obs)
         framed = obs.copy()
-        matrices = D4_MATRICES[codes].astype(obs.dtype)  # (b, 2, 2)
-        for ix, iy in self.vector_pairs:
-            framed[:, [ix, iy]] = np.einsum("bij,bj->bi", matrices, obs[:, [ix, iy]])
+        m = D4_MATRICES[codes].astype(obs.dtype)  # (b, 2, 2)
+        xs, ys = obs[:, self._x_columns], obs[:, self._y_columns]  # (b, pairs): every pair at once
+        framed[:, self._x_columns] = m[:, 0, 0, None] * xs + m[:, 0, 1, None] * ys
+        framed[:, self._y_columns] = m[:, 1, 0, None] * xs + m[:, 1, 1, None] * ys
         return framed
 
     def actions_to_frame(self, actions: np.ndarray, codes: np.ndarray) -> np.ndarray:
