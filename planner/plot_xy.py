@@ -56,7 +56,12 @@ def plot_path_xy(path: PlannedPathXY, profile: DeviceProfile, out_png, *, direct
     fig, (ax_top, ax_dev) = plt.subplots(1, 2, figsize=(11, 4.8))
     floor_mm = contact_span_mm(profile) * float(np.hypot(*path.tilt)) / 2.0
     circle = np.linspace(0.0, 2.0 * np.pi, 361)
-    for radius, style, label in ((profile.d_bmax_mm, dict(color="tab:red", ls="--"), f"d_bmax {profile.d_bmax_mm:g} mm"),
+    # What a contact state may reach: d_bmax, and below it the max_p_damage stress's limit where that comes first.
+    limits = [(profile.d_bmax_mm, dict(color="tab:red", ls="--"), f"d_bmax {profile.d_bmax_mm:g} mm")]
+    if profile.max_safe_d_b_mm < profile.d_bmax_mm:
+        limits.append((profile.max_safe_d_b_mm, dict(color="tab:purple", ls="-."),
+                       f"safe limit {profile.max_safe_d_b_mm:.4f} mm (P(damage) {profile.max_p_damage:g})"))
+    for radius, style, label in (*limits,
                                  (floor_mm, dict(color="tab:green", ls=":"), f"floor span·sin θ/2 {floor_mm:.4f} mm")):
         ax_top.plot(radius * np.cos(circle), radius * np.sin(circle), lw=1, label=label, **style)
     ax_top.plot([0.0], [0.0], "+", color="black", ms=10, label="bore axis")
@@ -81,7 +86,8 @@ def plot_path_xy(path: PlannedPathXY, profile: DeviceProfile, out_png, *, direct
     depth = np.array([s.depth_mm for s in path.states])
     contact = np.array([s.contact_d_b_mm for s in path.states], dtype=float).reshape(len(depth), -1)
     ax_dev.axvspan(z_contact, profile.insertion_mm, color="tab:orange", alpha=0.12, label="contact stage")
-    ax_dev.axhline(profile.d_bmax_mm, color="tab:red", ls="--", lw=1, label=f"d_bmax {profile.d_bmax_mm:g} mm")
+    for level, style, label in limits:
+        ax_dev.axhline(level, lw=1, label=label, **style)
     ax_dev.axhline(floor_mm, color="tab:green", ls=":", lw=1, label="floor span·sin θ/2")
     if direct is not None:
         direct_depth = np.array([s.depth_mm for s in direct.states])
