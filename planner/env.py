@@ -264,7 +264,8 @@ def eq9_outcome(offset_norm_mm, d_b, stage, profile: DeviceProfile, k_mm: float,
     reward = np.where(out_of_range | damage, -reward_scale,
                       np.where(seated, reward_scale,
                                np.where(penalised, -(d_b / k_mm) * reward_scale, 0.0)))
-    event = np.select([out_of_range, damage, seated], [OUT_OF_RANGE, DAMAGE, SEAT_REACHED], NO_EVENT).astype(np.int8)
+    event = np.where(out_of_range, OUT_OF_RANGE,
+                     np.where(damage, DAMAGE, np.where(seated, SEAT_REACHED, NO_EVENT))).astype(np.int8)
     return reward, out_of_range | damage | seated, event
 
 

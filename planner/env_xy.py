@@ -227,13 +227,16 @@ def observation_xy(offset_mm, tilt, lateral_index, depth_index, profile: DeviceP
     moves_left = approach_moves_left(depth_index, profile)
     n_approach = max(profile.n_axial_moves - profile.n_contact_moves, 1)
     # The "clip(v, ±4)/4" entries are v/4 here: the layout's bounds clip them (÷4 and ÷8 are exact).
-    fine = centre / step / FINE_RANGE_STEPS
-    slack = (np.abs(centre).max(axis=1) / step - moves_left) / FINE_RANGE_STEPS
-    obs = np.column_stack([(offset_mm + states.correction_mm) / profile.capture_range_mm,
-                           states.z_mm / profile.insertion_mm, half_tilt / profile.d_bmax_mm,
-                           states.d_b_mm / profile.d_bmax_mm, centre / profile.capture_range_mm, fine,
-                           moves_left / n_approach, slack,
-                           _limit_features(half_tilt, centre, states.d_b_mm, profile)])
+    obs = np.empty((len(offset_mm), len(XY_OBSERVATION_LAYOUT)))
+    obs[:, 0:2] = (offset_mm + states.correction_mm) / profile.capture_range_mm
+    obs[:, 2] = states.z_mm / profile.insertion_mm
+    obs[:, 3:5] = half_tilt / profile.d_bmax_mm
+    obs[:, 5] = states.d_b_mm / profile.d_bmax_mm
+    obs[:, 6:8] = centre / profile.capture_range_mm
+    obs[:, 8:10] = centre / step / FINE_RANGE_STEPS
+    obs[:, 10] = moves_left / n_approach
+    obs[:, 11] = (np.abs(centre).max(axis=1) / step - moves_left) / FINE_RANGE_STEPS
+    obs[:, 12:16] = _limit_features(half_tilt, centre, states.d_b_mm, profile)
     return np.clip(obs, XY_OBSERVATION_LOW, XY_OBSERVATION_HIGH).astype(np.float32)
 
 

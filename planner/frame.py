@@ -70,6 +70,7 @@ class ObservationFrame:
         # (8, n_actions): the frame's index of assembly action a, and its inverse.
         object.__setattr__(self, "_to_frame", to_frame)
         object.__setattr__(self, "_from_frame", np.argsort(to_frame, axis=1))
+        object.__setattr__(self, "_key_columns", np.array(self.key_pairs, dtype=np.int64).ravel())
         object.__setattr__(self, "_x_columns", np.array([ix for ix, _ in self.vector_pairs], dtype=np.int64))
         object.__setattr__(self, "_y_columns", np.array([iy for _, iy in self.vector_pairs], dtype=np.int64))
 
@@ -80,16 +81,11 @@ class ObservationFrame:
         ----------
         obs : (b, obs_dim) float
         """
-        obs = np.asarray(obs)
-        codes = np.zeros(len(obs), dtype=np.int64)
-        undecided = np.ones(len(obs), dtype=bool)
-        for ix, iy in self.key_pairs:
-            x, y = obs[:, ix], obs[:, iy]
-            use = undecided & ((x != 0) | (y != 0))
-            swap = np.abs(y) > np.abs(x)
-            codes[use] = ((x < 0) + 2 * (y < 0) + 4 * swap)[use]
-            undecided &= ~use
-        return codes
+        keys = np.asarray(obs)[:, self._key_columns].reshape(len(obs), -1, 2)  # (b, pairs, 2)
+        # the first key vector that is not zero (none: the last, all zero, code 0)
+        first = np.argmax((keys != 0).any(axis=2), axis=1)
+        x, y = keys[np.arange(len(keys)), first].T
+        return (x < 0) + 2 * (y < 0) + 4 * (np.abs(y) > np.abs(x))
 
     def to_frame(self, obs: np.ndarray, codes: np.ndarray) -> np.ndarray:
         """Observations (b, obs_dim) expressed in the frames ``codes`` (b,): each vector pair v → M·v."""
