@@ -139,8 +139,9 @@ def greedy_rollout_xy(net, profile: DeviceProfile, offset_mm, tilt, *, device: s
 
     Parameters
     ----------
-    net : NumpyQNetwork or torch.nn.Module
-        ``(b, 12) float32 -> (b, 17)`` Q values.
+    net : NumpyQNetwork, FramedQNetwork or torch.nn.Module
+        ``(b, 16) float32 -> (b, 17)`` Q values of the env's own observations and actions (a loaded
+        policy's net, or :attr:`planner.dqn.TrainResult.q_function`).
     profile : DeviceProfile
     offset_mm : (n, 2) float, mm
         Start offsets ``o``.
@@ -163,8 +164,9 @@ def rollout_batch_xy(net, profile: DeviceProfile, offset_mm, tilt, *, epsilon=0.
 
     Parameters
     ----------
-    net : NumpyQNetwork or torch.nn.Module
-        ``(b, 12) float32 -> (b, 17)`` Q values.
+    net : NumpyQNetwork, FramedQNetwork or torch.nn.Module
+        ``(b, 16) float32 -> (b, 17)`` Q values of the env's own observations and actions (a loaded
+        policy's net, or :attr:`planner.dqn.TrainResult.q_function`).
     profile : DeviceProfile
     offset_mm : (n, 2) float, mm
     tilt : (n, 2) float
