@@ -46,8 +46,8 @@ def _sb3_dqn(profile, config, seed: int, env_id: str, n_steps: int):
     spec = env_spec(env_id)
 
     class StallIsFailure(gymnasium.Wrapper):
-        """Our trainer's rules for the peer too: hitting the step limit is a failed assembly
-        (−stall_penalty), and a move without an axial step costs ``idle_move_penalty``."""
+        """Our trainer's rules for the peer too (its env gets our recipe's Eq. 9 ``k``): hitting the step
+        limit is a failed assembly (−stall_penalty), and a move without an axial step costs ``idle_move_penalty``."""
 
         def step(self, action):
             obs, reward, terminated, truncated, info = self.env.step(action)
@@ -58,7 +58,8 @@ def _sb3_dqn(profile, config, seed: int, env_id: str, n_steps: int):
             return obs, reward, terminated, truncated, info
 
     def make():
-        return StallIsFailure(gymnasium.make(env_id, profile=profile, max_steps=config.episode_max_steps))
+        return StallIsFailure(gymnasium.make(env_id, profile=profile, max_steps=config.episode_max_steps,
+                                             reward_k_mm=config.reward_k_mm))
 
     vec = DummyVecEnv([make for _ in range(config.n_envs)])
     vec.seed(seed)

@@ -88,6 +88,9 @@ class TrainConfig:
         often fails) is then worth more a move later (``γ·V > V``): greedy policies learn to step
         sideways before contact instead of pressing in. A small charge above ``(1−γ)·|V|`` ends
         that; the moves a far offset needs cost far less than the damage they avoid. 0 = Eq. 9 alone.
+    reward_k_mm : float or None
+        Eq. 9's ``k`` (mm) of the training env; None = its default
+        (:func:`planner.env.default_reward_k_mm`, ``d_bmax · n_contact_moves``).
     total_env_steps : int
         Training budget, counted in single-environment transitions (``n_envs`` per vector step).
     learning_rate : float
@@ -146,6 +149,7 @@ class TrainConfig:
     episode_max_steps: int = 100
     stall_penalty: float = 1.0
     idle_move_penalty: float = 0.0
+    reward_k_mm: float | None = None
     total_env_steps: int = 400_000
     learning_rate: float = 1e-3
     learning_rate_end: float = 5e-5
@@ -220,11 +224,12 @@ class TrainConfig:
 
 #: Per environment, what its shipped policy's recipe changes in :class:`TrainConfig`'s defaults.
 #: The XY recipe (docs/policy.md): episodes capped at 70 moves (40 seat a pose), ε annealed over the
-#: first 15 %, the greedy score on 2,048 poses, and the idle-move charge that ends sideways stalls.
+#: first 15 %, the greedy score on 2,048 poses, the idle-move charge that ends sideways stalls, and
+#: Eq. 9's k at 1.4 mm (a lateral step carried through contact costs Z/7: the peak lands near the floor).
 _RECIPES: dict[str, dict[str, Any]] = {
     ENV_ID: {},
     ENV_ID_XY: {"episode_max_steps": 70, "epsilon_decay_fraction": 0.15, "eval_poses": 2048,
-                "total_env_steps": 800_000, "idle_move_penalty": 0.05},
+                "total_env_steps": 800_000, "idle_move_penalty": 0.05, "reward_k_mm": 1.4},
 }
 
 
@@ -300,7 +305,7 @@ def train(config: TrainConfig, profile: DeviceProfile,
         device = resolve_device(config.device)
         rng = np.random.default_rng(config.seed)
         torch.manual_seed(config.seed)
-        envs = spec.vec_env(n_envs=config.n_envs, profile=profile, seed=config.seed,
+        envs = spec.vec_env(n_envs=config.n_envs, profile=profile, seed=config.seed, reward_k_mm=config.reward_k_mm,
                             max_steps=config.episode_max_steps)
         obs, _ = envs.reset(seed=config.seed)
 
