@@ -22,6 +22,8 @@ from typing import Callable
 
 import numpy as np
 
+from planner.inference import NumpyQNetwork
+
 __all__ = ["ObservationFrame", "FramedQNetwork", "D4_MATRICES"]
 
 #: The eight signed permutation matrices of D4, indexed by ``code = flip_x + 2·flip_y + 4·swap``:
@@ -127,8 +129,36 @@ class FramedQNetwork:
         self.inner, self.frame = inner, frame
         self.obs_dim = getattr(inner, "obs_dim", None)
         self.n_actions = getattr(inner, "n_actions", len(frame.action_axial))
+        # A numpy net's eight frames folded into its weights: mapping the inputs by M is a signed
+        # permutation of the first layer's rows, reordering the actions one of the Q head's columns.
+        self._folded = _folded_networks(inner, frame) if isinstance(inner, NumpyQNetwork) else None
 
     def __call__(self, obs: np.ndarray) -> np.ndarray:
         obs = np.asarray(obs, dtype=np.float32)
         codes = self.frame.codes(obs)
-        return self.frame.q_from_frame(np.asarray(self.inner(self.frame.to_frame(obs, codes))), codes)
+        if self._folded is None:
+            return self.frame.q_from_frame(np.asarray(self.inner(self.frame.to_frame(obs, codes))), codes)
+        present = np.unique(codes)
+        if len(present) == 1:
+            return self._folded[int(present[0])](obs)
+        q = np.empty((len(obs), self.n_actions), dtype=np.float32)
+        for code in present:
+            rows = codes == code
+            q[rows] = self._folded[int(code)](obs[rows])
+        return q
+
+
+def _folded_networks(net: NumpyQNetwork, frame: ObservationFrame) -> tuple[NumpyQNetwork, ...]:
+    """For each D4 code, the network whose Q values of assembly-frame observations and actions are
+    ``net``'s of the framed ones (the same numbers: the folding only moves and negates weights)."""
+    identity = np.eye(net.obs_dim, dtype=np.float32)
+    folded = []
+    for code in range(len(D4_MATRICES)):
+        to_frame = frame.to_frame(identity, np.full(net.obs_dim, code))  # row i: the framed unit vector e_i
+        (weight_t, bias), *rest = net._body
+        body = ((np.ascontiguousarray(to_frame @ weight_t), bias), *rest)
+        order = frame._to_frame[code]
+        heads = {name: (np.ascontiguousarray(w[:, order]), b[order]) if name in ("advantage_head", "q_head") else (w, b)
+                 for name, (w, b) in net._heads.items()}
+        folded.append(NumpyQNetwork(body, heads, net.obs_dim, net.n_actions, net.hidden_sizes, net.dueling))
+    return tuple(folded)

@@ -88,3 +88,22 @@ def test_a_framed_net_is_exactly_invariant():
 def test_an_action_set_that_the_symmetry_does_not_keep_is_refused():
     with pytest.raises(ValueError, match="not an action"):
         ObservationFrame("broken", ((0, 1),), ((0, 1),), action_lateral=((1, 0), (0, 0)), action_axial=(0, 1))
+
+
+def test_a_numpy_net_folded_into_its_eight_frames_answers_as_the_framed_one():
+    """The folded weights (a signed permutation of the first layer's rows, the actions' order in the
+    Q head) give the framed net's Q values, for every frame and for batches that mix frames."""
+    from planner.inference import NumpyQNetwork, parameter_shapes
+
+    rng = np.random.default_rng(11)
+    shapes = parameter_shapes(len(XY_OBSERVATION_LAYOUT), len(XY_ACTIONS), (32, 16), True)
+    arrays = {name: rng.normal(size=shape).astype(np.float32) for name, shape in shapes.items()}
+    net = NumpyQNetwork.from_arrays(arrays, len(XY_OBSERVATION_LAYOUT), len(XY_ACTIONS), (32, 16), True)
+    folded = FramedQNetwork(net, XY_FRAME)
+    unfolded = FramedQNetwork(lambda obs: net(obs), XY_FRAME)  # a plain callable: mapped at every call
+    offset, tilt, lateral, depth = _random_states(rng, 400)
+    obs = observation_xy(offset, tilt, lateral, depth, PROFILE)
+    assert len(np.unique(XY_FRAME.codes(obs))) == 8  # every frame present in the one batch
+    np.testing.assert_allclose(folded(obs), unfolded(obs), rtol=0, atol=5e-5)  # float32 sums of ~10-sized terms in another order
+    np.testing.assert_array_equal(folded(obs).argmax(axis=1), unfolded(obs).argmax(axis=1))
+    np.testing.assert_allclose(folded(obs[:1]), unfolded(obs[:1]), rtol=0, atol=5e-5)
