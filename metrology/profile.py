@@ -117,18 +117,18 @@ class DeviceProfile:
         object.__setattr__(self, "contact_planes_mm", tuple(float(z) for z in planes))
         _check_values(self.to_dict(), source="DeviceProfile")
 
-    # -- derived quantities -------------------------------------------------------------
-    @property
+    # -- derived quantities (cached: the environments ask for them at every step) ----------
+    @functools.cached_property
     def z_contact_mm(self) -> float:
         """Depth at which the O-rings engage, ``contact_start · insertion_mm`` (mm)."""
         return self.contact_start * self.insertion_mm
 
-    @property
+    @functools.cached_property
     def n_axial_moves(self) -> int:
         """Axial moves from depth 0 to seated (the last one is clipped at ``insertion_mm``)."""
         return _ceil_count(self.insertion_mm / self.axial_step_mm)
 
-    @property
+    @functools.cached_property
     def n_contact_moves(self) -> int:
         """Axial moves that end engaged but not yet seated.
 
