@@ -86,16 +86,21 @@ def rollout_batch(net, profile: DeviceProfile, d_a_mm, theta_deg, *, epsilon=0.0
     """
     d_a = np.atleast_1d(np.asarray(d_a_mm, dtype=float))
     theta = np.atleast_1d(np.asarray(theta_deg, dtype=float))
-    n = d_a.shape[0]
+    epsilon, temperature, rng = _exploration(epsilon, temperature, d_a.shape[0], seed)
+    vec_env = VecAssemblyEnv(n_envs=d_a.shape[0], profile=profile, seed=0 if seed is None else seed,
+                             **(env_options or {}))
+    obs, _ = vec_env.reset(options={"d_a_mm": d_a, "theta_deg": theta})
+    return _roll_out(net, vec_env, obs, epsilon, temperature, rng, device)
+
+
+def _exploration(epsilon, temperature, n: int, seed: int | None):
+    """(n,) ε and temperatures, and the seeded generator of their draws (None when every rollout is greedy)."""
     epsilon = np.broadcast_to(np.asarray(epsilon, dtype=float), (n,))
     temperature = np.broadcast_to(np.asarray(temperature, dtype=float), (n,))
     sampled = bool(np.any(epsilon > 0) or np.any(temperature > 0))
     if sampled and seed is None:
         raise InputError("seed: required for sampled candidates (reproducibility)")
-    rng = np.random.default_rng(seed)
-    vec_env = VecAssemblyEnv(n_envs=n, profile=profile, seed=0 if seed is None else seed, **(env_options or {}))
-    obs, _ = vec_env.reset(options={"d_a_mm": d_a, "theta_deg": theta})
-    return _roll_out(net, vec_env, obs, epsilon, temperature, rng if sampled else None, device)
+    return epsilon, temperature, np.random.default_rng(seed) if sampled else None
 
 
 def _roll_out(net, vec_env, obs: np.ndarray, epsilon: np.ndarray, temperature: np.ndarray,
@@ -177,15 +182,10 @@ def rollout_batch_xy(net, profile: DeviceProfile, offset_mm, tilt, *, epsilon=0.
     device : str
     """
     offset_mm = np.atleast_2d(np.asarray(offset_mm, dtype=float))
-    n = offset_mm.shape[0]
-    epsilon = np.broadcast_to(np.asarray(epsilon, dtype=float), (n,))
-    temperature = np.broadcast_to(np.asarray(temperature, dtype=float), (n,))
-    sampled = bool(np.any(epsilon > 0) or np.any(temperature > 0))
-    if sampled and seed is None:
-        raise InputError("seed: required for sampled candidates (reproducibility)")
-    vec_env = VecAssemblyXYEnv(n_envs=n, profile=profile)
+    epsilon, temperature, rng = _exploration(epsilon, temperature, offset_mm.shape[0], seed)
+    vec_env = VecAssemblyXYEnv(n_envs=offset_mm.shape[0], profile=profile)
     obs, _ = vec_env.reset(options={"offset_mm": offset_mm, "tilt": tilt})
-    return _roll_out(net, vec_env, obs, epsilon, temperature, np.random.default_rng(seed) if sampled else None, device)
+    return _roll_out(net, vec_env, obs, epsilon, temperature, rng, device)
 
 
 def _q_values(net, obs: np.ndarray, device: str) -> np.ndarray:
