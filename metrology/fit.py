@@ -18,7 +18,7 @@ from .detect import ROLES, detect_cylinder, detection_sample
 from .noise import estimate_noise
 from .geometry import Cylinder, angles_around_axis, angular_coverage_deg, canonical_direction
 from .io import Cloud, InputError
-from .numbers import MM_DECIMALS, SIGMA_DECIMALS, UNIT_DECIMALS, rounded, rounded_list
+from .numbers import MM_DECIMALS, UNIT_DECIMALS, rounded, rounded_list, uncertainty
 from .quality import assess_fit
 from .refine import robust_sigma, trimmed_fit
 from .steps import find_coaxial_steps
@@ -473,8 +473,8 @@ def _report(result, work: _WorkCloud, candidate_index, convex, noise_mm) -> Cyli
 def to_dict(fit: CylinderFit) -> dict:
     """The pose.json per-part object (SPEC §3), also ``oring scan cylinder --json``.
 
-    Plain floats rounded to fixed decimals (6 for mm and degrees, 9 for unit vectors and standard
-    errors), keys in a fixed order, so the same fit always serialises to the same bytes.
+    Plain floats rounded to fixed decimals (6 for mm and degrees, 9 for unit vectors; standard errors
+    at 4 significant digits), keys in a fixed order, so the same fit always serialises to the same bytes.
     """
     return {
         "source": fit.source,
@@ -490,9 +490,9 @@ def to_dict(fit: CylinderFit) -> dict:
         "axial_range_mm": rounded_list(fit.axial_range_mm, MM_DECIMALS),
         "convex": fit.convex,
         "sigma": {
-            "angle_deg": rounded(fit.sigma_angle_deg, SIGMA_DECIMALS),
-            "position_mm": rounded(fit.sigma_position_mm, SIGMA_DECIMALS),
-            "radius_mm": rounded(fit.sigma_radius_mm, SIGMA_DECIMALS),
+            "angle_deg": uncertainty(fit.sigma_angle_deg),
+            "position_mm": uncertainty(fit.sigma_position_mm),
+            "radius_mm": uncertainty(fit.sigma_radius_mm),
         },
         "steps": [
             {
@@ -500,7 +500,7 @@ def to_dict(fit: CylinderFit) -> dict:
                 "axial_range_mm": rounded_list(step.axial_range_mm, MM_DECIMALS),
                 "inliers": int(step.inliers),
                 "rms_residual_mm": rounded(step.rms_residual_mm, MM_DECIMALS),
-                "sigma_radius_mm": rounded(step.sigma_radius_mm, SIGMA_DECIMALS),
+                "sigma_radius_mm": uncertainty(step.sigma_radius_mm),
             }
             for step in fit.steps
         ],

@@ -17,7 +17,7 @@ import numpy as np
 
 from .files import InputError, read_input
 from .fit import CylinderFit, to_dict
-from .numbers import DEG_DECIMALS, MM_DECIMALS, SIGMA_DECIMALS, UNIT_DECIMALS, rounded, rounded_list
+from .numbers import DEG_DECIMALS, MM_DECIMALS, UNIT_DECIMALS, rounded, rounded_list, uncertainty
 from .profile import tilt_term_mm
 from .io import UNITS_TO_MM
 from .pose import RelativePose, oriented_pair
@@ -52,7 +52,7 @@ def pose_document(
             "offset_mm": mm(pose.mating_plane.offset_mm),
             "point_mm": rounded_list(pose.mating_plane_point_mm, MM_DECIMALS),
             "normal": rounded_list(_oriented_normal(pose), UNIT_DECIMALS),
-            "sigma_axial_mm": rounded(pose.mating_plane.sigma_axial_mm, SIGMA_DECIMALS),
+            "sigma_axial_mm": uncertainty(pose.mating_plane.sigma_axial_mm),
             "points": int(pose.mating_plane.n_points),
         },
         "d_a_mm": mm(pose.d_a_mm),
@@ -63,11 +63,11 @@ def pose_document(
         "direction_deg": rounded(pose.direction_deg, 4),
         "tilt": rounded_list(pose.tilt, UNIT_DECIMALS),
         "sigma": {
-            "d_a_mm": mm(pose.sigma_d_a_mm),
-            "theta_deg": rounded(pose.sigma_theta_deg, DEG_DECIMALS),
-            "d_b_mm": mm(pose.sigma_d_b_mm),
+            "d_a_mm": uncertainty(pose.sigma_d_a_mm),
+            "theta_deg": uncertainty(pose.sigma_theta_deg),
+            "d_b_mm": uncertainty(pose.sigma_d_b_mm),
         },
-        "covariance": [[float(f"{value:.6e}") for value in row] for row in np.asarray(pose.covariance)],
+        "covariance": [[uncertainty(value) for value in row] for row in _symmetric(pose.covariance)],
         "assembly_frame": {
             "origin_mm": rounded_list(pose.mating_plane_point_mm, MM_DECIMALS),
             "x": rounded_list(pose.frame[0], UNIT_DECIMALS),
@@ -79,6 +79,12 @@ def pose_document(
     if settings is not None:
         doc["settings"] = settings
     return doc
+
+
+def _symmetric(matrix) -> np.ndarray:
+    """``matrix`` made exactly symmetric, so its mirrored entries round to the same digits."""
+    matrix = np.asarray(matrix, dtype=np.float64)
+    return 0.5 * (matrix + matrix.T)
 
 
 def _oriented_normal(pose: RelativePose) -> np.ndarray:
@@ -98,8 +104,9 @@ POSE_DATUMS = ("front_face", "bore_edge", "user")
 POSE_LENGTH_TOLERANCE_MM = 3e-6
 #: The same for dimensionless tilt components (written at 9 decimals) against ``sin θ``.
 POSE_SIN_TOLERANCE = 1e-6
-#: Relative slack of the covariance's symmetry and positive semi-definiteness (its rounding).
-POSE_COVARIANCE_TOLERANCE = 1e-6
+#: Relative slack of the covariance's symmetry and positive semi-definiteness: its rounding to
+#: :data:`metrology.numbers.SIGMA_DIGITS` significant digits.
+POSE_COVARIANCE_TOLERANCE = 1e-3
 #: Names of the covariance's rows and columns, in order.
 POSE_COVARIANCE_LAYOUT = ("offset_x_mm", "offset_y_mm", "tilt_x", "tilt_y")
 

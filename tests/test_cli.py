@@ -12,6 +12,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from documents import assert_same_document
+
 from conftest import REPO
 from pose_docs import pose_document, write_pose
 
@@ -141,27 +143,25 @@ def test_damage_command_hand_values():
     assert document["p_damage"] == pytest.approx(norm.cdf((3.84 - 4.6) / 0.32), abs=1e-6)
 
 
-def without_version(text: str) -> str:
-    """pose.json text with its one ``"oring_version"`` line normalised: the only bytes a version bump changes."""
-    normalised, count = re.subn(r'^  "oring_version": "[^"\n]*",$', '  "oring_version": "*",', text, flags=re.MULTILINE)
-    assert count == 1, "expected exactly one top-level oring_version line"
-    return normalised
-
-
 def test_committed_sample_pose_is_what_the_fit_gives_on_the_nominal_pair():
-    # `oring plan --from-scan samples/pose.json` must work out of the box, on a pose that is current:
-    # byte for byte but for the package version it was written with.
+    # `oring plan --from-scan samples/pose.json` must work out of the box, on a pose that is current: the
+    # same document field by field, each float to the precision it was printed with (the committed file
+    # may come from a machine whose BLAS rounds a last digit the other way).
     proc = run("scan", "fit", "samples/nominal/inner.ply", "samples/nominal/outer.ply", check_exit=0)
-    assert without_version(proc.stdout) == without_version((REPO / "samples" / "pose.json").read_text())
+    assert_same_document((REPO / "samples" / "pose.json").read_text(), proc.stdout)
     run("plan", "--from-scan", "samples/pose.json", check_exit=0)
 
 
-def test_the_version_normalisation_hides_the_version_and_nothing_else():
+def test_the_document_comparison_sees_a_changed_field_and_forgives_a_last_digit():
     text = (REPO / "samples" / "pose.json").read_text()
-    bumped = re.sub(r'"oring_version": "[^"]*"', '"oring_version": "99.0.0"', text)
-    assert bumped != text and without_version(bumped) == without_version(text)
-    changed = text.replace('"schema": "oring.pose/1"', '"schema": "oring.pose/2"')
-    assert without_version(changed) != without_version(text)
+    document = json.loads(text)
+    assert_same_document(text, text.replace(document["oring_version"], "99.0.0"))
+    last_digit = json.dumps(dict(document, d_a_mm=document["d_a_mm"] + 1e-6))
+    assert_same_document(text, last_digit)
+    for changed in (dict(document, d_a_mm=document["d_a_mm"] + 3e-6), dict(document, schema="oring.pose/2"),
+                    {**document, "sigma": {**document["sigma"], "d_a_mm": 2 * document["sigma"]["d_a_mm"]}}):
+        with pytest.raises(AssertionError, match="documents differ"):
+            assert_same_document(text, json.dumps(changed))
 
 
 def test_out_of_range_sample_has_no_safe_path(tmp_path):
