@@ -93,7 +93,7 @@ def main(argv=None) -> int:
 
     import numpy as np
 
-    from planner.env_xy import ENV_ID_XY
+    from planner.physics_xy import ENV_ID_XY
     from planner.planning_xy import plan_xy, vector_weights_path
     from planner.rollout import greedy_rollout_xy
 

@@ -5,7 +5,7 @@ for a scan's pose — with the shipped vector policy (or ``--policy``), in one r
 
 1. % safe on 1,000 poses with Table 1's magnitudes (each of its 20 poses 50 times) and random
    offset and tilt directions — target 100 %;
-2. % safe on ``--n`` (10,000) random feasible poses (:func:`planner.env_xy.feasible_poses_xy`) —
+2. % safe on ``--n`` (10,000) random feasible poses (:func:`planner.physics_xy.feasible_poses_xy`) —
    target ≥ 99.9 %;
 3. on those, the peak contact deviation within one diagonal step of ``d·sin θ/2`` — target ≥ 99.5 %;
 4. median moves ÷ the oracle's (:func:`planner.oracle_xy.oracle_xy`, the peer: the exact

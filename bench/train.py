@@ -4,7 +4,7 @@ Both train from scratch on one environment — ``--env paper``: ``oring/Assembly
 ``oring/AssemblyXY-v0`` (ours on its vectorised twin, SB3 on a ``DummyVecEnv`` of
 ``gymnasium.make(env_id)``) — for the same number of environment steps, one after the other in this
 one run, then both greedy policies are scored on the same seeded feasible poses (10,000 by default:
-paper env ``d_a`` and ``θ`` uniform, XY env :func:`planner.env_xy.feasible_poses_xy`) by the
+paper env ``d_a`` and ``θ`` uniform, XY env :func:`planner.physics_xy.feasible_poses_xy`) by the
 environment's own verdict (seated without damage), and on the share within one step of the floor
 (paper: ``d·sin θ`` + one lateral step; XY: ``d·sin θ/2`` + one diagonal step).
 
@@ -80,7 +80,7 @@ def _sb3_dqn(profile, config, seed: int, env_id: str, n_steps: int):
 
 def _paper_scorer(profile, poses: int, seed: int):
     """``score(net) -> (safe, near-floor, median peak)`` on seeded poses of the paper env's feasible set."""
-    from planner.env import tilt_term_mm
+    from planner.physics import tilt_term_mm
     from planner.rollout import rollout_batch
 
     rng = np.random.default_rng([seed, 10_000])
@@ -99,7 +99,7 @@ def _paper_scorer(profile, poses: int, seed: int):
 def _xy_scorer(profile, poses: int, seed: int):
     """The same on seeded poses of the vector model's feasible set (the XY env's random starts)."""
     from planner.contact import contact_span_mm
-    from planner.env_xy import feasible_poses_xy
+    from planner.physics_xy import feasible_poses_xy
     from planner.rollout import greedy_rollout_xy
 
     offset, tilt = feasible_poses_xy(np.random.default_rng([seed, 10_000]), poses, profile)

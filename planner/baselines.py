@@ -1,7 +1,7 @@
 """Baseline planners: the paper's direct assembly and an exact oracle.
 
 A planner is anything with a ``name`` and ``plan_actions(d_a_mm, theta_deg, profile)``
-returning action indices (into :data:`planner.env.ACTIONS`); :func:`plan_path` turns its
+returning action indices (into :data:`planner.physics.ACTIONS`); :func:`plan_path` turns its
 answer into a :class:`planner.path.PlannedPath` through the one :func:`planner.path.rollout`.
 The learned planner, :func:`planner.planning.plan`, rolls its candidates out the same way.
 """
@@ -14,7 +14,7 @@ import numpy as np
 
 from metrology.profile import LENGTH_TOLERANCE_MM, DeviceProfile
 from planner.check import NoSafePathError, require_feasible
-from planner.env import ACTIONS, AXIAL_ACTION, deviation_mm, tilt_term_mm
+from planner.physics import ACTIONS, AXIAL_ACTION, deviation_mm, tilt_term_mm
 from planner.path import PlannedPath, StartPose, rollout
 
 

@@ -20,7 +20,7 @@ import numpy as np
 
 from metrology.profile import LENGTH_TOLERANCE_MM, DeviceProfile
 from planner.damage import DamageModel
-from planner.env import ACTIONS, CONTACT, SEATED, STAGES, deviation_mm, depth_mm, stage_code, tilt_term_mm
+from planner.physics import ACTIONS, CONTACT, SEATED, STAGES, deviation_mm, depth_mm, stage_code, tilt_term_mm
 from planner.path import PlannedPath
 from planner.verdict import PoseUncertainty, path_p_damage
 

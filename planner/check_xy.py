@@ -26,8 +26,8 @@ from metrology.profile import LENGTH_TOLERANCE_MM, DeviceProfile
 from planner.check import MATCH_TOLERANCE_MM, PathCheck, axial_steps, lateral_steps, verdict_of
 from planner.contact import contact_deviations_mm
 from planner.damage import DamageModel
-from planner.env import SEATED, STAGES, depth_mm, stage_code
-from planner.env_xy import XY_ACTIONS
+from planner.physics import SEATED, STAGES, depth_mm, stage_code
+from planner.physics_xy import XY_ACTIONS
 from planner.path_xy import PlannedPathXY
 from planner.verdict import DamageEstimate, PoseUncertainty, estimate_of
 

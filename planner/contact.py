@@ -3,7 +3,7 @@
 Two models give the deviation ``d_b`` an engaged state is judged by:
 
 - ``"paper"``: Eq. 5's worst case ``|y| + d·sin θ`` in the deviation plane — it stays
-  :func:`planner.env.deviation_mm`, the function the paper env, the checker and the verdict use;
+  :func:`planner.physics.deviation_mm`, the function the paper env, the checker and the verdict use;
 - ``"vector"``: :func:`vector_deviation_mm`. The O-rings touch the bore in contact planes on the
   inner part, at the profile's ``contact_planes_mm`` ``z_k`` (default ``[0, −lever_mm]``). With the
   offset ``o`` and the tilt ``τ`` of pose.json (assembly frame, ``|τ| = sin θ``) and the lateral

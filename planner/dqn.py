@@ -39,9 +39,9 @@ import torch.nn.functional as F
 from metrology.files import InputError
 from metrology.profile import DeviceProfile
 from planner.contact import contact_span_mm
-from planner.env import ENV_ID, tilt_term_mm
+from planner.physics import ENV_ID, tilt_term_mm
 from planner.env_spec import EnvSpec, env_spec
-from planner.env_xy import ENV_ID_XY, feasible_poses_xy
+from planner.physics_xy import ENV_ID_XY, feasible_poses_xy
 from planner.frame import FramedQNetwork
 from planner.network import QNetwork
 from planner.replay import NStepAccumulator, ReplayBuffer
@@ -90,7 +90,7 @@ class TrainConfig:
         that; the moves a far offset needs cost far less than the damage they avoid. 0 = Eq. 9 alone.
     reward_k_mm : float or None
         Eq. 9's ``k`` (mm) of the training env; None = its default
-        (:func:`planner.env.default_reward_k_mm`, ``d_bmax · n_contact_moves``).
+        (:func:`planner.physics.default_reward_k_mm`, ``d_bmax · n_contact_moves``).
     total_env_steps : int
         Training budget, counted in single-environment transitions (``n_envs`` per vector step).
     learning_rate : float

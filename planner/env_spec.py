@@ -2,17 +2,18 @@
 
 One :class:`EnvSpec` per registered environment names its vectorised twin (what
 :func:`planner.dqn.train` steps), its observation layout and action table (what a weights file
-records and is checked against) and the contact model its reward judges by. No torch here: the
-weights reader uses it.
+records and is checked against) and the contact model its reward judges by. Neither torch nor
+Gymnasium here (the twin is imported when it is asked for): the weights reader and the planner use it.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from importlib import import_module
 
 from metrology.files import InputError
-from planner.env import ACTIONS, ENV_ID, OBSERVATION_LAYOUT, VecAssemblyEnv
-from planner.env_xy import ENV_ID_XY, XY_ACTIONS, XY_FRAME, XY_OBSERVATION_LAYOUT, VecAssemblyXYEnv
+from planner.physics import ACTIONS, ENV_ID, OBSERVATION_LAYOUT
+from planner.physics_xy import ENV_ID_XY, XY_ACTIONS, XY_FRAME, XY_OBSERVATION_LAYOUT
 from planner.frame import ObservationFrame
 
 __all__ = ["EnvSpec", "ENV_SPECS", "env_spec"]
@@ -26,8 +27,8 @@ class EnvSpec:
     ----------
     env_id : str
         Gymnasium id (``"oring/Assembly-v0"``, ``"oring/AssemblyXY-v0"``).
-    vec_env : type
-        Its vectorised twin, ``vec_env(n_envs=, profile=, seed=, max_steps=)``.
+    vec_env_name : str
+        Its vectorised twin as ``"module:Class"``; :attr:`vec_env` imports it.
     observation_layout : tuple of str
         Observation entries, in order.
     actions : tuple of tuple of int
@@ -40,11 +41,17 @@ class EnvSpec:
     """
 
     env_id: str
-    vec_env: type
+    vec_env_name: str
     observation_layout: tuple[str, ...]
     actions: tuple[tuple[int, ...], ...]
     contact_model: str
     frame: ObservationFrame | None = None
+
+    @property
+    def vec_env(self) -> type:
+        """The vectorised twin, ``vec_env(n_envs=, profile=, seed=, max_steps=)`` (imports Gymnasium)."""
+        module, name = self.vec_env_name.split(":")
+        return getattr(import_module(module), name)
 
     @property
     def obs_dim(self) -> int:
@@ -60,8 +67,8 @@ class EnvSpec:
 
 
 ENV_SPECS: dict[str, EnvSpec] = {
-    ENV_ID: EnvSpec(ENV_ID, VecAssemblyEnv, OBSERVATION_LAYOUT, ACTIONS, "paper"),
-    ENV_ID_XY: EnvSpec(ENV_ID_XY, VecAssemblyXYEnv, XY_OBSERVATION_LAYOUT, XY_ACTIONS, "vector", XY_FRAME),
+    ENV_ID: EnvSpec(ENV_ID, "planner.env:VecAssemblyEnv", OBSERVATION_LAYOUT, ACTIONS, "paper"),
+    ENV_ID_XY: EnvSpec(ENV_ID_XY, "planner.env_xy:VecAssemblyXYEnv", XY_OBSERVATION_LAYOUT, XY_ACTIONS, "vector", XY_FRAME),
 }
 
 

@@ -35,7 +35,7 @@ from metrology.profile import LENGTH_TOLERANCE_MM, DeviceProfile
 from planner.baselines import DirectPlanner, OraclePlanner, plan_path
 from planner.check import check_path
 from planner.damage import DamageModel
-from planner.env import tilt_term_mm
+from planner.physics import tilt_term_mm
 from planner.evaluate_xy import VECTOR_POSES, load_vector_policy, vector_sections
 from planner.path import StartPose, rollout
 from planner.planning import plan

@@ -31,7 +31,7 @@ from metrology.files import InputError
 from metrology.profile import LENGTH_TOLERANCE_MM, DeviceProfile
 from planner.contact import contact_deviations_mm, contact_span_mm
 from planner.damage import DamageModel
-from planner.env_xy import ENV_ID_XY
+from planner.physics_xy import ENV_ID_XY
 from planner.feasible import FeasibleRegion, feasible_region
 from planner.oracle_xy import oracle_xy
 from planner.planning_xy import plan_xy, vector_weights_path

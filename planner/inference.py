@@ -76,7 +76,7 @@ class NumpyQNetwork:
         Parameters
         ----------
         obs : (b, obs_dim) float32
-            Normalised observations (:func:`planner.env.observation_of`).
+            Normalised observations (:func:`planner.physics.observation_of`).
 
         Returns
         -------

@@ -1,15 +1,15 @@
 """The exact oracle of the XY env: the path with the lowest peak contact deviation, on the whole 3-D grid.
 
 The states of one pose are the grid (i_x, i_y, k) of net x, y moves and axial moves, with the XY
-env's own arithmetic (:func:`planner.env_xy.states_xy`). A path may visit the states the env does not
-end (:func:`planner.env.eq9_outcome`: ``|o + Δ|`` within the capture range, and ``d_b`` within the env's damage limit (:func:`planner.env_xy.damage_limit_mm`) while
+env's own arithmetic (:func:`planner.physics_xy.states_xy`). A path may visit the states the env does not
+end (:func:`planner.env.eq9_outcome`: ``|o + Δ|`` within the capture range, and ``d_b`` within the env's damage limit (:func:`planner.physics_xy.damage_limit_mm`) while
 engaged) and ends at the seat. Its cost is its peak: the largest ``d_b`` over its engaged states (approach states cost 0).
 :func:`oracle_xy` returns, lexicographically,
 
 1. a path with the lowest peak (minimax / bottleneck shortest path);
 2. among those, one with the fewest moves;
 3. among those, one with the least lateral travel (x and y steps counted apart: no zigzag);
-4. among those, the first in :data:`planner.env_xy.XY_ACTIONS` order at every state (deterministic).
+4. among those, the first in :data:`planner.physics_xy.XY_ACTIONS` order at every state (deterministic).
 
 Both passes run backward over the depth layers, each vectorised over the (i_x, i_y) plane: the
 axial moves bring the next layer's values in, the lateral-only moves are relaxed within the layer
@@ -30,8 +30,8 @@ import numpy as np
 
 from metrology.profile import LENGTH_TOLERANCE_MM, DeviceProfile
 from planner.check import NO_SAFE_PATH_FOUND, NoSafePathError
-from planner.env import CONTACT, NO_EVENT, SEAT_REACHED, eq9_outcome
-from planner.env_xy import XY_ACTIONS, damage_limit_mm, states_xy
+from planner.physics import CONTACT, NO_EVENT, SEAT_REACHED, eq9_outcome
+from planner.physics_xy import XY_ACTIONS, damage_limit_mm, states_xy
 
 #: The eight lateral-only moves and the nine lateral parts of the axial moves, as (dx, dy).
 _LATERAL_ONLY = tuple((dx, dy) for dx, dy, dz in XY_ACTIONS if dz == 0)
@@ -49,7 +49,7 @@ class OraclePathXY:
     Attributes
     ----------
     actions : tuple of int
-        Indices into :data:`planner.env_xy.XY_ACTIONS`, start to seat.
+        Indices into :data:`planner.physics_xy.XY_ACTIONS`, start to seat.
     lateral_index : (n + 1, 2) int
         Net x, y moves in each state (the start first).
     depth_index : (n + 1,) int

@@ -1,7 +1,7 @@
 """Planned paths: the states an action sequence visits, and the machine moves between them.
 
 :func:`rollout` is the one way a sequence of actions becomes states: it runs the env's own
-:func:`planner.env.step_rule` (without actuator error), so a path planned by the oracle, by
+:func:`planner.physics.step_rule` (without actuator error), so a path planned by the oracle, by
 the learned policy or by hand is described by the very floats the environment computes.
 """
 
@@ -16,7 +16,7 @@ import numpy as np
 from metrology.files import InputError
 from metrology.pose_file import check_pose_values
 from metrology.profile import DeviceProfile
-from planner.env import ACTIONS, STAGES, depth_mm, deviation_mm, lateral_mm, stage_code, step_rule, tilt_term_mm
+from planner.physics import ACTIONS, STAGES, depth_mm, deviation_mm, lateral_mm, stage_code, step_rule, tilt_term_mm
 
 
 @dataclass(frozen=True)
@@ -89,7 +89,7 @@ class PlannedPath:
     states : tuple of PathState
         ``len(actions) + 1`` states; ``states[0]`` is the start.
     actions : tuple of int
-        Indices into :data:`planner.env.ACTIONS`.
+        Indices into :data:`planner.physics.ACTIONS`.
     planner : str
         Who planned it (``"direct"``, ``"oracle"``, the policy's name).
     """
@@ -120,7 +120,7 @@ def rollout(actions: Sequence[int], pose: Any, profile: DeviceProfile, *, planne
     Parameters
     ----------
     actions : sequence of int
-        Indices into :data:`planner.env.ACTIONS`.
+        Indices into :data:`planner.physics.ACTIONS`.
     pose : StartPose, mapping or object with d_a_mm, theta_deg (and direction_deg)
     profile : DeviceProfile
     planner : str

@@ -1,7 +1,7 @@
 """Planned paths of the vector contact model: the states an XY action sequence visits, and its machine moves.
 
-:func:`rollout_xy` is the one way a sequence of :data:`planner.env_xy.XY_ACTIONS` becomes states:
-it runs the XY env's own :func:`planner.env_xy.step_rule_xy`, so a path from the network, the beam or
+:func:`rollout_xy` is the one way a sequence of :data:`planner.physics_xy.XY_ACTIONS` becomes states:
+it runs the XY env's own :func:`planner.physics_xy.step_rule_xy`, so a path from the network, the beam or
 the oracle is described by the very floats the environment computes (as :func:`planner.path.rollout`
 does for the paper model).
 """
@@ -15,8 +15,8 @@ import numpy as np
 
 from metrology.files import InputError
 from metrology.profile import DeviceProfile
-from planner.env import STAGES
-from planner.env_xy import XY_ACTIONS, states_xy, step_rule_xy
+from planner.physics import STAGES
+from planner.physics_xy import XY_ACTIONS, states_xy, step_rule_xy
 
 __all__ = ["PathStateXY", "PlannedPathXY", "rollout_xy", "machine_moves_xy", "lateral_moves_xy"]
 
@@ -59,7 +59,7 @@ class PlannedPathXY:
     states : tuple of PathStateXY
         ``len(actions) + 1`` states; ``states[0]`` is the start.
     actions : tuple of int
-        Indices into :data:`planner.env_xy.XY_ACTIONS`.
+        Indices into :data:`planner.physics_xy.XY_ACTIONS`.
     planner : str
         Who planned it (``"direct"``, ``"oracle"``, the policy's name).
     """
@@ -85,7 +85,7 @@ def rollout_xy(actions: Sequence[int], offset_mm, tilt, profile: DeviceProfile, 
     Parameters
     ----------
     actions : sequence of int
-        Indices into :data:`planner.env_xy.XY_ACTIONS`.
+        Indices into :data:`planner.physics_xy.XY_ACTIONS`.
     offset_mm : (2,) float, mm
     tilt : (2,) float
     profile : DeviceProfile

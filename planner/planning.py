@@ -22,7 +22,7 @@ from planner.baselines import DirectPlanner, plan_path
 from planner.check import NO_SAFE_PATH_FOUND, SCAN_TOO_UNCERTAIN, PathCheck, check_path, require_feasible
 from planner.damage import DamageModel
 from planner.document import path_document
-from planner.env import ACTIONS
+from planner.physics import ACTIONS
 from planner.path import PlannedPath, StartPose, rollout
 from planner.policy_file import Policy, load_policy, require_trained_for
 from planner.rollout import beam_candidates, rollout_batch

@@ -40,7 +40,7 @@ from planner.check_xy import check_path_xy, pose_errors_xy, sigma_d_b_mm_xy
 from planner.contact import vector_floor_mm, vector_infeasibility
 from planner.damage import DamageModel
 from planner.document import path_document_xy
-from planner.env_xy import ENV_ID_XY, XY_ACTIONS, XY_AXIAL_ACTION
+from planner.physics_xy import ENV_ID_XY, XY_ACTIONS, XY_AXIAL_ACTION
 from planner.oracle_xy import oracle_xy
 from planner.path_xy import PlannedPathXY, lateral_moves_xy, rollout_xy
 from planner.planning import (DEFAULT_BEAM_WIDTH, _check_search_options, _safest, exploration_schedule,

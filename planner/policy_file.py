@@ -34,7 +34,7 @@ from safetensors.numpy import load as load_tensors, save as save_tensors
 
 from metrology.files import InputError, atomic_write_bytes, read_input
 from metrology.profile import DeviceProfile
-from planner.env import ENV_ID
+from planner.physics import ENV_ID
 from planner.env_spec import EnvSpec, env_spec
 from planner.frame import FramedQNetwork
 from planner.inference import NumpyQNetwork
@@ -57,7 +57,7 @@ ENV_CONTACT_MODEL = env_spec(ENV_ID).contact_model
 ENV_PROFILE_KEYS = ("lever_mm", "insertion_mm", "contact_start", "capture_range_mm", "d_bmax_mm",
                     "lateral_step_mm", "axial_step_mm")
 #: Further keys that change the environment of a vector-model policy: where the O-rings touch, and
-#: the numbers of its damage limit (:func:`planner.env_xy.damage_limit_mm`: d_bmax and the
+#: the numbers of its damage limit (:func:`planner.physics_xy.damage_limit_mm`: d_bmax and the
 #: ``max_p_damage`` stress on the profile's stress line).
 VECTOR_ENV_PROFILE_KEYS = ("contact_planes_mm", "max_p_damage", "stress_at_zero_mpa", "stress_at_dbmax_mpa",
                            "strength_mean_mpa", "strength_std_mpa")

@@ -4,9 +4,10 @@ Both ask the network for Q values of many states at once: planning's network is 
 :class:`planner.inference.NumpyQNetwork` (numpy, what a loaded policy holds), while training
 scores its torch :class:`planner.network.QNetwork` (any torch module ``(b, obs_dim) float32 ->
 (b, n_actions)``) as it learns, without gradients; torch is imported only for such a module, so
-planning never imports it. Rollouts step :class:`planner.env.VecAssemblyEnv` (or, for a net
-trained in ``oring/AssemblyXY-v0``, :class:`planner.env_xy.VecAssemblyXYEnv`); the
-beam expands partial paths with :func:`planner.env.step_rule` directly. Neither judges a path:
+planning never imports it. Rollouts step :class:`planner.physics.BatchAssembly` (or, for a net
+trained in ``oring/AssemblyXY-v0``, :class:`planner.physics_xy.BatchAssemblyXY`) — the environments'
+own step code, without Gymnasium; the
+beam expands partial paths with :func:`planner.physics.step_rule` directly. Neither judges a path:
 :func:`planner.check.check_path` does.
 """
 
@@ -18,9 +19,9 @@ import numpy as np
 
 from metrology.files import InputError
 from metrology.profile import DeviceProfile
-from planner.env import (ACTIONS, CONTACT, DEFAULT_MAX_STEPS, NO_EVENT, SEAT_REACHED, VecAssemblyEnv, lateral_mm,
-                         observation_of, step_rule, tilt_term_mm)
-from planner.env_xy import XY_ACTIONS, VecAssemblyXYEnv, observation_xy, step_rule_xy
+from planner.physics import (ACTIONS, BatchAssembly, CONTACT, DEFAULT_MAX_STEPS, NO_EVENT, SEAT_REACHED, lateral_mm, observation_of,
+                             step_rule, tilt_term_mm)
+from planner.physics_xy import XY_ACTIONS, BatchAssemblyXY, observation_xy, step_rule_xy
 from planner.frame import FramedQNetwork
 from planner.inference import NumpyQNetwork
 
@@ -82,13 +83,13 @@ def rollout_batch(net, profile: DeviceProfile, d_a_mm, theta_deg, *, epsilon=0.0
     device : str
         torch device of ``net`` (a torch module only).
     env_options : dict or None
-        Extra keyword arguments for :class:`planner.env.VecAssemblyEnv` (e.g. noise).
+        Extra keyword arguments for :class:`planner.physics.BatchAssembly` (e.g. noise).
     """
     d_a = np.atleast_1d(np.asarray(d_a_mm, dtype=float))
     theta = np.atleast_1d(np.asarray(theta_deg, dtype=float))
     epsilon, temperature, rng = _exploration(epsilon, temperature, d_a.shape[0], seed)
-    vec_env = VecAssemblyEnv(n_envs=d_a.shape[0], profile=profile, seed=0 if seed is None else seed,
-                             **(env_options or {}))
+    vec_env = BatchAssembly(n_envs=d_a.shape[0], profile=profile, seed=0 if seed is None else seed,
+                            **(env_options or {}))
     obs, _ = vec_env.reset(options={"d_a_mm": d_a, "theta_deg": theta})
     return _roll_out(net, vec_env, obs, epsilon, temperature, rng, device)
 
@@ -158,7 +159,7 @@ def greedy_rollout_xy(net, profile: DeviceProfile, offset_mm, tilt, *, device: s
     Returns
     -------
     RolloutBatch
-        Actions index :data:`planner.env_xy.XY_ACTIONS`; the peak is the vector ``d_b``'s.
+        Actions index :data:`planner.physics_xy.XY_ACTIONS`; the peak is the vector ``d_b``'s.
     """
     return rollout_batch_xy(net, profile, offset_mm, tilt, device=device)
 
@@ -183,7 +184,7 @@ def rollout_batch_xy(net, profile: DeviceProfile, offset_mm, tilt, *, epsilon=0.
     """
     offset_mm = np.atleast_2d(np.asarray(offset_mm, dtype=float))
     epsilon, temperature, rng = _exploration(epsilon, temperature, offset_mm.shape[0], seed)
-    vec_env = VecAssemblyXYEnv(n_envs=offset_mm.shape[0], profile=profile)
+    vec_env = BatchAssemblyXY(n_envs=offset_mm.shape[0], profile=profile)
     obs, _ = vec_env.reset(options={"offset_mm": offset_mm, "tilt": tilt})
     return _roll_out(net, vec_env, obs, epsilon, temperature, rng, device)
 
@@ -263,7 +264,7 @@ def beam_candidates(net, profile: DeviceProfile, d_a_mm: float, theta_deg: float
 def beam_candidates_xy(net, profile: DeviceProfile, offset_mm, tilt, width: int, *,
                        device: str = "cpu") -> tuple[tuple[int, ...], ...]:
     """:func:`beam_candidates` in ``oring/AssemblyXY-v0``: seated paths (indices into
-    :data:`planner.env_xy.XY_ACTIONS`) of a Q-guided beam from the pose ``offset_mm`` (2,) mm, ``tilt`` (2,).
+    :data:`planner.physics_xy.XY_ACTIONS`) of a Q-guided beam from the pose ``offset_mm`` (2,) mm, ``tilt`` (2,).
 
     With 17 moves nearly every partial path seats at the last layer (hundreds of them): only the
     ``width`` with the lowest peak engaged ``d_b`` are returned (ties in completion order), the ones

@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 
 from metrology.profile import DeviceProfile
-from planner.env import ACTIONS
+from planner.physics import ACTIONS
 
 __all__ = ["straightened"]
 
@@ -32,8 +32,8 @@ def straightened(actions, profile: DeviceProfile, action_table=ACTIONS) -> tuple
         Indices into ``action_table``.
     profile : DeviceProfile
     action_table : tuple of tuple of int
-        Moves as (lateral steps..., axial steps): :data:`planner.env.ACTIONS` (one lateral axis,
-        the default) or :data:`planner.env_xy.XY_ACTIONS` (x, y).
+        Moves as (lateral steps..., axial steps): :data:`planner.physics.ACTIONS` (one lateral axis,
+        the default) or :data:`planner.physics_xy.XY_ACTIONS` (x, y).
 
     Returns
     -------

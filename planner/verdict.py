@@ -35,7 +35,7 @@ from functools import lru_cache
 import numpy as np
 
 from metrology.files import InputError
-from planner.env import deviation_mm
+from planner.physics import deviation_mm
 
 #: Draws of the measurement error (antithetic pairs): the estimate's standard error is then about
 #: 0.3 % of P(damage) at σ(d_b) = 2 µm and 2 % at 20 µm for Table 1's pose 1 (docs/verdict.md).

@@ -7,7 +7,8 @@ import pytest
 
 from planner.baselines import DirectPlanner, OraclePlanner, Planner, plan_path
 from planner.check import OFFSET_BEYOND_CAPTURE, TILT_AND_HALF_STEP_BEYOND_D_BMAX, NoSafePathError, check_path
-from planner.env import ACTIONS, AXIAL_ACTION, CONTACT, DAMAGE, OUT_OF_RANGE, SEAT_REACHED, step_rule, tilt_term_mm
+from planner.physics import (ACTIONS, AXIAL_ACTION, CONTACT, DAMAGE, OUT_OF_RANGE, SEAT_REACHED, step_rule,
+                             tilt_term_mm)
 from metrology.profile import DeviceProfile, load_profile
 from planner.table1 import table1_poses
 

@@ -10,7 +10,7 @@ from planner.check import (OFFSET_BEYOND_CAPTURE, TILT_AND_HALF_STEP_BEYOND_D_BM
                            TILT_BEYOND_MAX_P_DAMAGE, NoSafePathError, check_path, infeasibility_reason,
                            require_feasible)
 from planner.damage import DamageModel
-from planner.env import ACTIONS
+from planner.physics import ACTIONS
 from planner.document import moves_csv, path_document
 from planner.path import PathState, StartPose, rollout
 from metrology.profile import load_profile

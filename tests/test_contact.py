@@ -11,7 +11,7 @@ from planner.check import (OFFSET_BEYOND_CAPTURE, TILT_AND_HALF_STEP_BEYOND_D_BM
                            TILT_BEYOND_MAX_P_DAMAGE)
 from planner.contact import (centre_plane_mm, contact_deviations_mm, contact_span_mm, max_feasible_tilt_deg,
                              resolve_contact_model, vector_deviation_mm, vector_floor_mm, vector_infeasibility)
-from planner.env import deviation_mm
+from planner.physics import deviation_mm
 from tests.test_profile import SPEC_DEFAULTS
 
 PLANES = [0.0, -40.0]

@@ -9,8 +9,9 @@ import pytest
 from gymnasium.utils.env_checker import check_env
 
 from metrology.profile import load_profile
-from planner.env import (ACTIONS, ENV_ID, EVENTS, OBSERVATION_LAYOUT, STAGES, AssemblyEnv, VecAssemblyEnv,
-                         default_reward_k_mm, deviation_mm, stage_code, tilt_term_mm)
+from planner.env import AssemblyEnv, VecAssemblyEnv
+from planner.physics import (ACTIONS, ENV_ID, EVENTS, OBSERVATION_LAYOUT, STAGES, default_reward_k_mm, deviation_mm,
+                             stage_code, tilt_term_mm)
 
 AXIAL, LEFT, RIGHT, LEFT_AXIAL = ACTIONS.index((0, 1)), ACTIONS.index((-1, 0)), ACTIONS.index((1, 0)), ACTIONS.index((-1, 1))
 PROFILE = load_profile()

@@ -12,8 +12,8 @@ import planner.env  # noqa: F401  (registers the environments)
 from metrology.io import InputError
 from metrology.profile import DeviceProfile, load_profile
 from planner.contact import max_feasible_tilt_deg, vector_deviation_mm
-from planner.env_xy import (XY_ACTIONS, XY_AXIAL_ACTION, XY_OBSERVATION_LAYOUT, AssemblyXYEnv, VecAssemblyXYEnv,
-                            damage_limit_mm, step_rule_xy)
+from planner.env_xy import AssemblyXYEnv, VecAssemblyXYEnv
+from planner.physics_xy import XY_ACTIONS, XY_AXIAL_ACTION, XY_OBSERVATION_LAYOUT, damage_limit_mm, step_rule_xy
 from planner.oracle_xy import oracle_xy
 from tests.test_profile import SPEC_DEFAULTS
 

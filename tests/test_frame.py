@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from metrology.profile import load_profile
-from planner.env_xy import XY_ACTIONS, XY_FRAME, XY_OBSERVATION_LAYOUT, observation_xy, step_rule_xy
+from planner.physics_xy import XY_ACTIONS, XY_FRAME, XY_OBSERVATION_LAYOUT, observation_xy, step_rule_xy
 from planner.frame import D4_MATRICES, FramedQNetwork, ObservationFrame
 
 PROFILE = load_profile(None)

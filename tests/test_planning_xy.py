@@ -15,7 +15,7 @@ from metrology.files import InputError
 from metrology.profile import load_profile
 from planner.check import SCAN_TOO_UNCERTAIN, TILT_BEYOND_MAX_P_DAMAGE, NoSafePathError
 from planner.check_xy import check_path_xy
-from planner.env_xy import XY_ACTIONS, XY_AXIAL_ACTION
+from planner.physics_xy import XY_ACTIONS, XY_AXIAL_ACTION
 from planner.inference import NumpyQNetwork
 from planner.path_xy import PathStateXY, PlannedPathXY, rollout_xy
 from planner.planning_xy import SOURCES, plan_xy
@@ -143,7 +143,7 @@ class ConstantQ(NumpyQNetwork):
 def test_the_oracle_is_the_safety_net_when_the_network_is_useless():
     from planner.planning_xy import vector_weights_path
     from planner.policy_file import load_policy
-    from planner.env_xy import ENV_ID_XY
+    from planner.physics_xy import ENV_ID_XY
 
     shipped = load_policy(vector_weights_path(), profile=PROFILE, contact_model="vector", env_id=ENV_ID_XY)
     useless = Policy(net=ConstantQ(), metadata=shipped.metadata, name="constant", sha256="0" * 64)

@@ -18,7 +18,8 @@ from conftest import REPO
 from metrology.io import InputError
 from metrology.profile import load_profile
 from planner.check import NoSafePathError, check_path
-from planner.env import ACTIONS, OBSERVATION_LAYOUT, VecAssemblyEnv
+from planner.env import VecAssemblyEnv
+from planner.physics import ACTIONS, OBSERVATION_LAYOUT
 from planner.evaluate import table1_poses, verify_planned
 from planner.planning import plan
 from planner.policy_file import DEFAULT_WEIGHTS, HEADER_KEY, default_weights_path, load_policy

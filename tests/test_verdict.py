@@ -19,7 +19,7 @@ from planner.baselines import DirectPlanner, plan_path
 from planner.check import (SCAN_TOO_UNCERTAIN, TILT_AND_HALF_STEP_BEYOND_D_BMAX, TILT_BEYOND_MAX_P_DAMAGE,
                            check_path, infeasibility)
 from planner.damage import DamageModel
-from planner.env import ACTIONS, OBSERVATION_LAYOUT
+from planner.physics import ACTIONS, OBSERVATION_LAYOUT
 from planner.path import StartPose, rollout
 from planner.verdict import PoseUncertainty, path_p_damage
 from pose_docs import pose_document, write_pose
