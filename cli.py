@@ -4,13 +4,12 @@ Each command parses its options, checks every output it will write (``metrology.
 work, calls the API, renders every result in memory, then writes them: JSON to stdout (or ``-o
 FILE``), a human summary to stderr. It exits with SPEC §7's code: 0 done, 2 usage (an option's value
 included), 3 input unreadable or invalid (an output that cannot be written included), 4 no safe path,
-1 only for a bug. Heavy libraries (open3d, torch) are imported inside the commands, so ``oring
+1 only for a bug, 130 interrupted (Ctrl-C). Heavy libraries (open3d, torch) are imported inside the commands, so ``oring
 --help`` answers at once.
 """
 
 from __future__ import annotations
 
-import json
 import math
 import os
 import sys
@@ -18,10 +17,13 @@ import sys
 import click
 
 from metrology.numbers import MM_DECIMALS, rounded
-from metrology.files import (STDOUT, InputError, check_output, check_output_folder, package_version, plot_format,
-                             write_output)
+from planner.check import NoSafePathError
+from metrology.files import (STDOUT, InputError, check_output, check_output_folder, json_text, package_version,
+                             plot_format, refuse_output_onto_input, write_output)
 
 EXIT_OK, EXIT_UNEXPECTED, EXIT_USAGE, EXIT_INPUT, EXIT_NO_SAFE_PATH = 0, 1, 2, 3, 4
+#: Ctrl-C: the shell's convention, 128 + SIGINT.
+EXIT_INTERRUPTED = 130
 UNITS = click.Choice(["mm", "m", "in"])
 
 
@@ -70,13 +72,9 @@ def _log(message: str) -> None:
     click.echo(message, err=True)
 
 
-def _dump_json(document: dict) -> str:
-    return json.dumps(document, indent=2, sort_keys=False, allow_nan=False) + "\n"
-
-
 def _emit_json(document: dict, output: str | None) -> None:
     """Write a JSON document to ``output`` (:func:`_write`), or to stdout when None or ``-``."""
-    text = _dump_json(document)
+    text = json_text(document)
     if output is not None and output != STDOUT:
         _write(output, text)
     else:
@@ -90,17 +88,19 @@ def _write(target: str, data: bytes | str) -> None:
         _log(f"wrote {target}")
 
 
-def _check_outputs(*outputs: tuple[str, str | None]) -> None:
+def _check_outputs(*outputs: tuple[str, str | None], inputs: tuple[str, ...] = ()) -> None:
     """Refuse, before any work, each ``(option, target)`` that could not be written (exit 3).
 
     ``--plot`` targets must also name a figure format by their extension; None is no output. Two
-    outputs into one file (or both to stdout) would leave only the last, or a mix: refused too.
+    outputs into one file (or both to stdout) would leave only the last, or a mix: refused too, and
+    so is an output onto one of the command's ``inputs`` (a scan replaced by its own pose.json).
     """
     taken: dict[str, str] = {}
     for option, target in outputs:
         if target is None:
             continue
         check_output(target, option, plot=option == "--plot")
+        refuse_output_onto_input(target, option, inputs)
         if target != STDOUT and os.path.realpath(target).startswith("/dev/"):
             continue  # /dev/null may take several outputs
         key = target if target == STDOUT else os.path.realpath(target)
@@ -159,31 +159,14 @@ def scan_fit(inner, outer, output, units, lever_mm, inner_radius_mm, outer_radiu
              mating_plane_mm, viewpoint_mm, plot_path, profile_path, seed) -> None:
     """Fit both parts and write their relative pose (d_a, θ, d_b: the paper's Eqs. 4–5) as pose.json."""
     from metrology.measure import measure_pair
-    from metrology.pose_file import pose_document
 
-    _check_outputs(("-o", STDOUT if output is None else output), ("--plot", plot_path))
-    profile = _load_profile(profile_path)
-    settings = {
-        "units": units,
-        "lever_mm": lever_mm if lever_mm is not None else profile.lever_mm,
-        "inner_radius_mm": inner_radius_mm if inner_radius_mm is not None else profile.inner_radius_mm,
-        "outer_radius_mm": outer_radius_mm if outer_radius_mm is not None else profile.outer_radius_mm,
-        "radius_tolerance_mm": radius_tolerance_mm,
-        "mating_plane_offset_mm": mating_plane_mm,
-        "seed": seed,
-    }
+    _check_outputs(("-o", STDOUT if output is None else output), ("--plot", plot_path), inputs=(inner, outer))
     m = measure_pair(
-        inner, outer, units=units, inner_radius_mm=settings["inner_radius_mm"],
-        outer_radius_mm=settings["outer_radius_mm"], radius_tolerance_mm=radius_tolerance_mm,
-        lever_mm=settings["lever_mm"], mating_plane_offset_mm=mating_plane_mm, viewpoint_mm=viewpoint_mm, seed=seed,
-        progress=_log,
+        inner, outer, units=units, profile=_load_profile(profile_path), inner_radius_mm=inner_radius_mm,
+        outer_radius_mm=outer_radius_mm, radius_tolerance_mm=radius_tolerance_mm, lever_mm=lever_mm,
+        mating_plane_offset_mm=mating_plane_mm, viewpoint_mm=viewpoint_mm, seed=seed, progress=_log,
     )
-    file_units = {m.inner_cloud.file_units, m.outer_cloud.file_units}
-    settings["units"] = file_units.pop() if len(file_units) == 1 else {
-        "inner": m.inner_cloud.file_units, "outer": m.outer_cloud.file_units}
-    if viewpoint_mm is not None:
-        settings["viewpoint_mm"] = [float(value) for value in viewpoint_mm]
-    document = pose_document(m.pose, m.inner_fit, m.outer_fit, version=package_version(), settings=settings)
+    document = m.document
     figure = None
     if plot_path:  # rendered before anything is written: a failing plot leaves no half-done set
         from metrology.plot import plot_fit_residuals
@@ -196,30 +179,8 @@ def scan_fit(inner, outer, output, units, lever_mm, inner_radius_mm, outer_radiu
     _emit_json(document, output)
     if figure is not None:
         _write(plot_path, figure)
-    p = m.pose
-    for name, fit in (("inner", m.inner_fit), ("outer", m.outer_fit)):
-        _log(f"  {name}: r = {fit.cylinder.radius:.4f} ± {fit.sigma_radius_mm:.4f} mm, "
-             f"{int(fit.inlier_mask.sum())}/{fit.n_points} inliers, RMS {1000 * fit.rms_residual_mm:.1f} µm, "
-             f"arc {fit.arc_deg:.0f}°")
-    _log(f"  mating plane: {p.mating_plane.datum.replace('_', ' ')}"
-         + (f" ({p.mating_plane.reference.replace('_', ' ')} {p.mating_plane.offset_mm:+g} mm)"
-            if p.mating_plane.datum == "user" else "")
-         + f", axial σ {1000 * p.mating_plane.sigma_axial_mm:.1f} µm")
-    _log(f"  d_a = {p.d_a_mm:.4f} ± {p.sigma_d_a_mm:.4f} mm   θ = {p.theta_deg:.4f} ± {p.sigma_theta_deg:.4f}°   "
-         f"d_b = {p.d_b_mm:.4f} ± {p.sigma_d_b_mm:.4f} mm (lever {p.lever_mm:g} mm)")
-    for cloud in (m.inner_cloud, m.outer_cloud):
-        _log_cloud_notes(cloud)
-    for warning in p.warnings:
-        _log(f"warning: {warning}")
-
-
-def _log_cloud_notes(cloud) -> None:
-    """What the reader dropped or merged (SPEC §3 scanner realities), one stderr line a cloud."""
-    notes = [f"{count} {what}" for count, what in ((cloud.dropped_zero_rows, "rows at (0, 0, 0) dropped"),
-                                                  (cloud.collapsed_duplicates, "duplicate points merged"))
-             if count]
-    if notes:
-        _log(f"note: {cloud.source}: " + ", ".join(notes))
+    for line in m.summary():
+        _log(line)
 
 
 @scan.command("cylinder")
@@ -236,7 +197,7 @@ def _log_cloud_notes(cloud) -> None:
 def scan_cylinder(cloud, units, radius_mm, radius_tolerance_mm, role, as_json, plot_path, seed) -> None:
     """Fit one cylinder to one cloud."""
     from metrology.fit import fit_cylinder, to_dict
-    from metrology.io import read_cloud
+    from metrology.io import cloud_note, read_cloud
 
     _check_outputs(("the fit summary", STDOUT), ("--plot", plot_path))
     if radius_tolerance_mm is None:
@@ -262,7 +223,9 @@ def scan_cylinder(cloud, units, radius_mm, radius_tolerance_mm, role, as_json, p
         click.echo(summary)
     if figure is not None:
         _write(plot_path, figure)
-    _log_cloud_notes(points)
+    note = cloud_note(points)
+    if note:
+        _log(note)
     for warning in fit.warnings:
         _log(f"warning: {cloud}: {warning}")
 
@@ -316,45 +279,19 @@ POSE_OPTIONS = {"d_a_mm": "--d-a-mm", "theta_deg": "--theta-deg", "direction_deg
                 "sigma_d_a_mm": "--sigma-d-a-mm", "sigma_theta_deg": "--sigma-theta-deg"}
 
 
-def _pose_from_file(path: str, profile):
-    """``(contact model, pose numbers, uncertainty, provenance)`` from a pose.json (exit 3 on any bad field)."""
-    from metrology.pose_file import read_pose
-    from planner.contact import require_planned_model
-    from planner.verdict import uncertainty_of_pose
+def _read_pose_source(pose_path: str | None, typed: dict, profile):
+    """The pose to plan: a pose.json (``-``: read from stdin) or the typed options (their errors: exit 2)."""
+    from metrology.pose_file import PoseFieldError, parse_pose
+    from planner.measured_pose import MeasuredPose, measured_pose
 
-    record = read_pose(path)
-    model = require_planned_model(profile, record, where=path)
-    if abs(record.lever_mm - profile.lever_mm) > 1e-9:
-        _log(f"note: {path} used lever {record.lever_mm:g} mm; the profile's {profile.lever_mm:g} mm is used")
-    for warning in record.warnings:
-        _log(f"warning: {path}: {warning}")
-    uncertainty, note = uncertainty_of_pose(record)
-    if note:
-        _log(f"note: {path}: {note}")
-    provenance = {"source": record.source, "sha256": record.sha256,
-                  "sigma": {"d_a_mm": record.sigma_d_a_mm, "theta_deg": record.sigma_theta_deg,
-                            "d_b_mm": record.sigma_d_b_mm},
-                  "covariance": [list(row) for row in record.covariance],
-                  "quality_warnings": list(record.warnings)}
-    pose = {"d_a_mm": record.d_a_mm, "theta_deg": record.theta_deg, "direction_deg": record.direction_deg,
-            "offset_mm": record.offset_mm, "tilt": record.tilt}
-    return model, pose, uncertainty, provenance
-
-
-def _pose_from_flags(values: dict):
-    """``(pose numbers, uncertainty, provenance)`` from the typed options, range-checked (exit 2)."""
-    from metrology.pose_file import PoseFieldError, check_pose_values
-    from planner.verdict import PoseUncertainty
-
+    if pose_path == STDOUT:
+        return measured_pose(parse_pose(click.get_binary_stream("stdin").read(), "<stdin>"), profile)
+    if pose_path is not None:
+        return measured_pose(pose_path, profile)
     try:
-        clean = check_pose_values(values)
+        return MeasuredPose.from_magnitudes(**{key: value for key, value in typed.items() if value is not None})
     except PoseFieldError as err:
         raise click.BadParameter(err.problem, param_hint=f"'{POSE_OPTIONS[err.field]}'") from None
-    uncertainty = PoseUncertainty.from_sigmas(clean["sigma_d_a_mm"], clean["sigma_theta_deg"], clean["theta_deg"])
-    provenance = {"source": "command line",
-                  "sigma": {"d_a_mm": clean["sigma_d_a_mm"], "theta_deg": clean["sigma_theta_deg"]}}
-    pose = {key: clean[key] for key in ("d_a_mm", "theta_deg", "direction_deg")}
-    return pose, uncertainty, provenance
 
 
 @cli.command()
@@ -391,62 +328,31 @@ def plan(pose_path, d_a_mm, theta_deg, direction_deg, sigma_d_a_mm, sigma_theta_
     if pose_path is not None and any(value is not None for value in typed.values()):
         raise click.UsageError("--from-scan and the typed pose options (--d-a-mm, --theta-deg, --direction-deg, "
                                "--sigma-*) exclude each other")
-    _check_outputs(("-o", STDOUT if output is None else output), ("--csv", csv_path), ("--plot", plot_path))
+    _check_outputs(("-o", STDOUT if output is None else output), ("--csv", csv_path), ("--plot", plot_path),
+                   inputs=(pose_path, policy_path))
+    from planner.front import plan_pose
+
     profile = _load_profile(profile_path)
-    if pose_path is not None:
-        model, pose, uncertainty, provenance = _pose_from_file(pose_path, profile)
-    else:
-        from planner.contact import require_planned_model
-
-        defaults = {"direction_deg": 0.0, "sigma_d_a_mm": 0.0, "sigma_theta_deg": 0.0}
-        pose, uncertainty, provenance = _pose_from_flags({k: defaults[k] if v is None else v for k, v in typed.items()})
-        model = require_planned_model(profile, pose, where=profile_path or "profile")
-
-    from planner.document import moves_csv, verdict_lines
-
-    # Either planner refuses an impossible pose (exit 4) before it reads any weights.
-    result = _plan_with(model, pose, uncertainty, provenance, profile, policy=policy_path, n_candidates=candidates,
-                        beam_width=beam_width, seed=seed)
+    pose = _read_pose_source(pose_path, typed, profile)
+    for line in pose.notes:
+        _log(line)
+    # The planner refuses an impossible pose (exit 4) before it reads any weights.
+    result = plan_pose(pose, profile=profile, policy=policy_path, n_candidates=candidates, beam_width=beam_width,
+                       seed=seed)
     # Rendered before anything is written: a failing plot leaves no half-done set.
-    figure = _draw_plan(model, result, profile, plot_format(plot_path)) if plot_path else None
+    figure = result.figure(plot_format(plot_path)) if plot_path else None
     _emit_json(result.document, output)
     if csv_path and result.safe:  # a controller runs this file: no moves for a path that is not safe
-        _write(csv_path, moves_csv(result.path))
+        _write(csv_path, result.moves_csv())
     if figure is not None:
         _write(plot_path, figure)
-    for line in verdict_lines(result.document, profile):
+    for line in result.summary:
         _log(line)
     if not result.safe:
         if csv_path:
             _log(f"  {csv_path} not written: the path is not safe")
         _log(f"no safe path: {result.reason}")
         sys.exit(EXIT_NO_SAFE_PATH)
-
-
-def _plan_with(model: str, pose: dict, uncertainty, provenance: dict, profile, **search):
-    """``plan()`` (paper model: d_a, θ) or ``plan_xy()`` (vector model: the scan's offset and tilt vectors)."""
-    if model == "vector":
-        from planner.planning_xy import plan_xy
-
-        # The verdict draws its errors in pose.json's frame, from the uncertainty the file states at its largest.
-        covariance = uncertainty.assembly_covariance(pose["direction_deg"], pose["tilt"])
-        return plan_xy(pose["offset_mm"], pose["tilt"], profile=profile, covariance=covariance,
-                       covariance_source=uncertainty.source, pose_inputs=provenance, **search)
-    from planner.planning import plan as plan_pose
-
-    return plan_pose(pose["d_a_mm"], pose["theta_deg"], pose["direction_deg"], profile=profile,
-                     uncertainty=uncertainty, pose_inputs=provenance, **search)
-
-
-def _draw_plan(model: str, result, profile, fmt: str) -> bytes:
-    """The plan's figure: the deviation plane (paper model) or the mating-plane top view (vector model)."""
-    if model == "vector":
-        from planner.plot_xy import plot_path_xy
-
-        return plot_path_xy(result.path, profile, None, direct=result.direct, fmt=fmt)
-    from planner.plot import plot_path as draw_path
-
-    return draw_path(result.path, profile, None, direct=result.direct, fmt=fmt)
 
 
 # -------------------------------------------------------------------------------------- train, eval
@@ -522,13 +428,12 @@ def evaluate(policy_path, out_dir, n_random, curves, measurement_pose, vector_po
              seed) -> None:
     """Evaluate a policy: success rate, the paper's Tables 2–3, path length vs the oracle, robustness, paper vs vector."""
     from planner.evaluate import evaluate as run_evaluation
-    from planner.evaluate_xy import load_vector_policy
-    from planner.policy_file import load_policy
+    from planner.policy_file import load_model_policy, load_policy
 
     check_output_folder(out_dir, "--out")
     profile = _load_profile(profile_path)
     policy = load_policy(policy_path, profile=profile, contact_model="paper")  # the paper model's policy
-    vector_policy = load_vector_policy(vector_policy_path, profile) if vector_policy_path is not None else None
+    vector_policy = load_model_policy("vector", vector_policy_path, profile=profile) if vector_policy_path is not None else None
     report = run_evaluation(policy, profile, n_random=n_random, seed=seed, out_dir=out_dir, curve_logs=list(curves),
                             measurement_pose=measurement_pose, vector_policy=vector_policy, n_vector=n_vector)
     click.echo(str(report))
@@ -572,9 +477,9 @@ def main(argv: list[str] | None = None) -> None:
         cli.main(args=argv, prog_name="oring", standalone_mode=False)
     except click.exceptions.Exit as done:
         sys.exit(done.exit_code)
-    except click.exceptions.Abort:
-        _log("aborted")
-        sys.exit(EXIT_UNEXPECTED)
+    except (click.exceptions.Abort, KeyboardInterrupt):  # click turns Ctrl-C into Abort
+        _log("interrupted")
+        sys.exit(EXIT_INTERRUPTED)
     except _NO_ARGS_IS_HELP as err:  # `oring` or `oring scan` alone: the help, as click shows it
         err.show()
         sys.exit(EXIT_USAGE)
@@ -585,17 +490,13 @@ def main(argv: list[str] | None = None) -> None:
         hint = f" (see {context.command_path} --help)" if context is not None else ""
         _log(f"error: {where}{' '.join(err.format_message().split())}{hint}")
         sys.exit(EXIT_USAGE)
-    except KeyboardInterrupt:
-        _log("interrupted")
-        sys.exit(EXIT_UNEXPECTED)
+    except InputError as err:
+        _log(f"error: {err}")
+        sys.exit(EXIT_INPUT)
+    except NoSafePathError as err:
+        _log(f"no safe path: {err}")
+        sys.exit(EXIT_NO_SAFE_PATH)
     except Exception as err:  # noqa: BLE001 - the one place that turns errors into exit codes
-        no_safe = _no_safe_path_error()
-        if isinstance(err, InputError):
-            _log(f"error: {err}")
-            sys.exit(EXIT_INPUT)
-        if no_safe is not None and isinstance(err, no_safe):
-            _log(f"no safe path: {err}")
-            sys.exit(EXIT_NO_SAFE_PATH)
         if os.environ.get("ORING_DEBUG"):
             raise
         _log(f"unexpected error: {type(err).__name__}: {err} (set ORING_DEBUG=1 for a traceback)")
@@ -605,16 +506,6 @@ def main(argv: list[str] | None = None) -> None:
 
 #: click (≥ 8.2) raises this, with the help as its message, for a group called without a command.
 _NO_ARGS_IS_HELP = getattr(click.exceptions, "NoArgsIsHelpError", ())
-
-
-def _no_safe_path_error():
-    """The planner's NoSafePathError class; None if the planner cannot be imported (the error being
-    mapped may be that). Imported here, not at start-up: ``planner.check`` imports gymnasium."""
-    try:
-        from planner.check import NoSafePathError
-    except ImportError:
-        return None
-    return NoSafePathError
 
 
 if __name__ == "__main__":

@@ -29,7 +29,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from planner.baselines import DirectPlanner, OraclePlanner, plan_path  # noqa: E402
 from planner.check import check_path  # noqa: E402
-from planner.env import VecAssemblyEnv, tilt_term_mm  # noqa: E402
+from planner.env import VecAssemblyEnv  # noqa: E402
+from planner.physics import tilt_term_mm  # noqa: E402
 from metrology.profile import load_profile  # noqa: E402
 from planner.table1 import table1_poses  # noqa: E402
 

@@ -79,7 +79,7 @@ def main(argv=None) -> int:
 
     from metrology.profile import load_profile
     from planner.planning import plan
-    from planner.policy_file import load_policy
+    from planner.policy_file import load_model_policy, load_policy
     from planner.rollout import greedy_rollout
 
     profile = load_profile()
@@ -93,13 +93,12 @@ def main(argv=None) -> int:
 
     import numpy as np
 
-    from planner.physics_xy import ENV_ID_XY
-    from planner.planning_xy import plan_xy, vector_weights_path
+    from planner.planning_xy import plan_xy
     from planner.rollout import greedy_rollout_xy
 
     scan = json.loads(SCAN_POSE.read_text())
     offset, tilt = np.array([scan["offset_mm"]]), np.array([scan["tilt"]])
-    vector = load_policy(vector_weights_path(), profile=profile, contact_model="vector", env_id=ENV_ID_XY)
+    vector = load_model_policy("vector", profile=profile)
     greedy_xy = best_call_s(lambda: greedy_rollout_xy(vector.net, profile, offset, tilt), args.greedy_repeats)
     whole_xy = best_call_s(lambda: plan_xy(offset[0], tilt[0], profile=profile, policy=vector,
                                            covariance=scan["covariance"]), args.repeats)

@@ -36,10 +36,11 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from metrology.profile import load_profile  # noqa: E402
 from planner.contact import contact_span_mm  # noqa: E402
 from planner.damage import DamageModel  # noqa: E402
-from planner.env_xy import feasible_poses_xy  # noqa: E402
-from planner.evaluate_xy import load_vector_policy, plan_vector_poses, random_directions  # noqa: E402
+from planner.physics_xy import feasible_poses_xy  # noqa: E402
+from planner.evaluate_xy import plan_vector_poses, random_directions  # noqa: E402
 from planner.oracle_xy import oracle_xy  # noqa: E402
 from planner.planning_xy import SOURCES  # noqa: E402
+from planner.policy_file import load_model_policy  # noqa: E402
 from planner.rollout import greedy_rollout_xy  # noqa: E402
 from planner.table1 import table1_poses  # noqa: E402
 
@@ -74,7 +75,7 @@ def main(argv=None) -> int:
     if args.n < 1 or args.n_oracle < 1:
         parser.error("--n and --n-oracle must be positive")
     profile = load_profile(args.profile)
-    policy = load_vector_policy(args.policy, profile)
+    policy = load_model_policy("vector", args.policy, profile=profile)
     damage = DamageModel.from_profile(profile)
     diagonal_mm = math.sqrt(2.0) * profile.lateral_step_mm
 

@@ -23,6 +23,7 @@ the same bytes.
 from __future__ import annotations
 
 import io
+import json
 import os
 import re
 import stat
@@ -439,3 +440,19 @@ def package_version() -> str:
         return version("oring")
     except PackageNotFoundError:
         return "0.0.0+unknown"
+
+
+def refuse_output_onto_input(target: str, option: str, inputs) -> None:
+    """Refuse (InputError) an output ``target`` that is one of a command's ``inputs`` (the same file,
+    through any path or link): writing it would replace the very data the command reads."""
+    if target == STDOUT or not os.path.exists(target):
+        return
+    for source in inputs:
+        if source is not None and source != STDOUT and os.path.exists(source) and os.path.samefile(target, source):
+            raise InputError(f"{option} {target}: is an input of this command ({source}): refusing to overwrite it")
+
+
+def json_text(document) -> str:
+    """The one serialisation of every JSON document the program writes: indented, keys in their
+    insertion order, NaN and infinity refused, one trailing newline."""
+    return json.dumps(document, indent=2, sort_keys=False, allow_nan=False) + "\n"

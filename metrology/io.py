@@ -346,3 +346,9 @@ def _check_spread(points: np.ndarray, source: str) -> None:
         raise InputError(f"{source}: all points lie on a plane (degenerate cloud, no cylinder)")
 
 
+def cloud_note(cloud: Cloud) -> str | None:
+    """What the reader dropped or merged (SPEC §3 scanner realities), as one line; None when nothing."""
+    notes = [f"{count} {what}" for count, what in ((cloud.dropped_zero_rows, "rows at (0, 0, 0) dropped"),
+                                                  (cloud.collapsed_duplicates, "duplicate points merged"))
+             if count]
+    return f"note: {cloud.source}: " + ", ".join(notes) if notes else None

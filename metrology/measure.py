@@ -1,6 +1,7 @@
 """Measure a part pair end to end: read both scans, fit each cylinder in its role, compute the pose.
 
-This is the Python API behind ``oring scan fit``: files → clouds → cylinder fits → relative pose.
+This is the Python API behind ``oring scan fit``: files → clouds → cylinder fits → relative pose →
+pose.json's document (:attr:`PairMeasurement.document`, the very dict the command writes).
 """
 
 from __future__ import annotations
@@ -14,8 +15,10 @@ import numpy as np
 
 from .datum import locate_mating_plane
 from .fit import CylinderFit, fit_cylinder
-from .io import Cloud, InputError, read_cloud
+from .files import package_version
+from .io import Cloud, InputError, cloud_note, read_cloud
 from .pose import RelativePose, oriented_pair, relative_pose
+from .pose_file import pose_document
 from .profile import DeviceProfile, default_profile
 
 
@@ -29,13 +32,42 @@ PROGRESS_POINTS = 500_000
 
 @dataclass(frozen=True)
 class PairMeasurement:
-    """Both clouds, both fits and their relative pose (directions along the insertion direction)."""
+    """Both clouds, both fits, their relative pose (directions along the insertion direction) and pose.json.
+
+    Attributes
+    ----------
+    inner_cloud, outer_cloud : Cloud
+        The scans as read (mm).
+    inner_fit, outer_fit : CylinderFit
+        Each part's cylinder.
+    pose : RelativePose
+        ``d_a``, ``θ``, ``d_b`` and their covariance.
+    document : dict
+        pose.json (``oring.pose/1``): everything above as ``oring scan fit`` writes it, with the
+        settings it was measured with.
+    """
 
     inner_cloud: Cloud
     outer_cloud: Cloud
     inner_fit: CylinderFit
     outer_fit: CylinderFit
     pose: RelativePose
+    document: dict
+
+    def summary(self) -> tuple[str, ...]:
+        """The human summary ``oring scan fit`` prints on stderr: each fit, the datum, the pose, notes, warnings."""
+        lines = [f"  {name}: r = {fit.cylinder.radius:.4f} ± {fit.sigma_radius_mm:.4f} mm, "
+                 f"{int(fit.inlier_mask.sum())}/{fit.n_points} inliers, RMS {1000 * fit.rms_residual_mm:.1f} µm, "
+                 f"arc {fit.arc_deg:.0f}°" for name, fit in (("inner", self.inner_fit), ("outer", self.outer_fit))]
+        p, plane = self.pose, self.pose.mating_plane
+        shifted = (f" ({plane.reference.replace('_', ' ')} {plane.offset_mm:+g} mm)" if plane.datum == "user" else "")
+        lines.append(f"  mating plane: {plane.datum.replace('_', ' ')}{shifted}, "
+                     f"axial σ {1000 * plane.sigma_axial_mm:.1f} µm")
+        lines.append(f"  d_a = {p.d_a_mm:.4f} ± {p.sigma_d_a_mm:.4f} mm   θ = {p.theta_deg:.4f} ± "
+                     f"{p.sigma_theta_deg:.4f}°   d_b = {p.d_b_mm:.4f} ± {p.sigma_d_b_mm:.4f} mm (lever {p.lever_mm:g} mm)")
+        lines += [note for note in (cloud_note(self.inner_cloud), cloud_note(self.outer_cloud)) if note]
+        lines += [f"warning: {warning}" for warning in p.warnings]
+        return tuple(lines)
 
 
 def measure_pair(
@@ -126,7 +158,21 @@ def measure_pair(
         raise InputError(f"{outer_path}: a mating plane shifted by {mating_plane_offset_mm:g} mm lies beyond the "
                          f"bore, which is {bore_length_mm:.1f} mm long")
     pose = dataclasses.replace(pose, warnings=_pose_warnings(inner_fit, outer_fit, pose))
-    return PairMeasurement(inner_cloud, outer_cloud, inner_fit, outer_fit, pose)
+    settings = {"units": _units_setting(inner_cloud, outer_cloud), "lever_mm": lever_mm,
+                "inner_radius_mm": inner_radius_mm, "outer_radius_mm": outer_radius_mm,
+                "radius_tolerance_mm": radius_tolerance_mm, "mating_plane_offset_mm": mating_plane_offset_mm,
+                "seed": seed}
+    if viewpoint_mm is not None:
+        settings["viewpoint_mm"] = [float(value) for value in viewpoint_mm]
+    document = pose_document(pose, inner_fit, outer_fit, version=package_version(), settings=settings)
+    return PairMeasurement(inner_cloud, outer_cloud, inner_fit, outer_fit, pose, document)
+
+
+def _units_setting(inner_cloud: Cloud, outer_cloud: Cloud) -> str | dict[str, str]:
+    """The unit the scans were read in: one name when both agree, else each part's."""
+    if inner_cloud.file_units == outer_cloud.file_units:
+        return inner_cloud.file_units
+    return {"inner": inner_cloud.file_units, "outer": outer_cloud.file_units}
 
 
 def _require_alike_residuals(inner_fit: CylinderFit, outer_fit: CylinderFit) -> None:

@@ -15,7 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .files import InputError, read_input
+from .files import InputError, json_text, read_input
 from .fit import CylinderFit, to_dict
 from .numbers import DEG_DECIMALS, MM_DECIMALS, UNIT_DECIMALS, rounded, rounded_list, uncertainty
 from .profile import tilt_term_mm
@@ -225,13 +225,7 @@ class PoseRecord:
 
 
 def read_pose(path) -> PoseRecord:
-    """Read and validate a pose.json (``oring.pose/1``) for the planner.
-
-    Every field the planner uses is checked against its physical range (:func:`check_pose_values`)
-    and against the others: ``d_b = d_a + lever·sin θ``, ``|offset| = d_a``, ``|tilt| = sin θ``,
-    ``direction_deg`` = the offset's direction, the covariance symmetric and positive
-    semi-definite, the mating plane's normal a unit vector — each within the files' rounding.
-    ``units`` is honoured: lengths in m or in and angles in rad are converted to mm and degrees.
+    """Read and validate a pose.json (``oring.pose/1``) for the planner: :func:`pose_record` of its bytes.
 
     Parameters
     ----------
@@ -244,20 +238,52 @@ def read_pose(path) -> PoseRecord:
     Raises
     ------
     metrology.io.InputError
-        One line, ``"<file>: field '<field>': <problem>"`` (or ``"<file>: ..."``): unreadable, not
-        JSON, unknown schema or units, a field missing, mistyped, out of range or inconsistent, or
-        ``quality.credible`` false ("pose was not measured credibly").
+        As :func:`pose_record`, or the file unreadable.
     """
-    where = str(path)
-    raw = read_input(path, "pose.json")
+    return parse_pose(read_input(path, "pose.json"), str(path))
+
+
+def parse_pose(raw: bytes, where: str) -> PoseRecord:
+    """:func:`pose_record` of a pose.json's bytes (UTF-8, a byte-order mark allowed), named ``where``."""
     try:
-        document = json.loads(raw.decode("utf-8"))
+        document = json.loads(raw.decode("utf-8-sig"))
     except (ValueError, RecursionError) as err:  # bad UTF-8, bad JSON, a 5000-digit integer, deep nesting
         raise InputError(f"{where}: not valid JSON ({str(err)[:200]})") from None
+    return pose_record(document, where, sha256=hashlib.sha256(raw).hexdigest())
+
+
+def pose_record(document, where: str, *, sha256: str | None = None) -> PoseRecord:
+    """Validate a pose document (``oring.pose/1``, as :func:`pose_document` makes it) for the planner.
+
+    Every field the planner uses is checked against its physical range (:func:`check_pose_values`)
+    and against the others: ``d_b = d_a + lever·sin θ``, ``|offset| = d_a``, ``|tilt| = sin θ``,
+    ``direction_deg`` = the offset's direction, the covariance symmetric and positive
+    semi-definite, the mating plane's normal a unit vector — each within the files' rounding.
+    ``units`` is honoured: lengths in m or in and angles in rad are converted to mm and degrees.
+
+    Parameters
+    ----------
+    document : dict
+        The parsed JSON.
+    where : str
+        Its name in messages (the file).
+    sha256 : str, optional
+        Digest of the file's bytes; default that of :func:`metrology.files.json_text` of ``document``
+        (the bytes ``oring scan fit`` writes for it).
+
+    Raises
+    ------
+    metrology.io.InputError
+        One line, ``"<where>: field '<field>': <problem>"`` (or ``"<where>: ..."``): not a JSON object,
+        unknown schema or units, a field missing, mistyped, out of range or inconsistent, or
+        ``quality.credible`` false ("pose was not measured credibly").
+    """
     if not isinstance(document, dict):
         raise InputError(f"{where}: not a pose document (a JSON object is expected)")
     if document.get("schema") != POSE_SCHEMA:
         raise InputError(f"{where}: unknown schema {document.get('schema')!r} (expected {POSE_SCHEMA!r})")
+    if sha256 is None:
+        sha256 = hashlib.sha256(json_text(document).encode()).hexdigest()
     fields = _PoseFields(document, where)
     units = fields.table("units")
     length_unit, angle_unit = fields.text(units, "units.length"), fields.text(units, "units.angle")
@@ -307,7 +333,7 @@ def read_pose(path) -> PoseRecord:
                                     where=where)["sigma_axial_mm"]
     _check_pose_consistency(pose, offset, tilt, where, tolerance_mm=POSE_LENGTH_TOLERANCE_MM * mm)
     return PoseRecord(
-        source=where, sha256=hashlib.sha256(raw).hexdigest(), **pose,
+        source=where, sha256=sha256, **pose,
         offset_mm=(float(offset[0]), float(offset[1])), tilt=(float(tilt[0]), float(tilt[1])),
         covariance=tuple(tuple(float(v) for v in row) for row in covariance),
         mating_plane_datum=datum, mating_plane_point_mm=tuple(float(v) for v in point),

@@ -1,13 +1,18 @@
-"""Planner: the O-ring damage model, the assembly environment, baselines and the learned policy.
+"""Planner: the O-ring damage model, the assembly environments, the learned policy and the verdict.
 
-Public API::
+The front door is :func:`plan_pose`, what ``oring plan`` runs::
 
-    load_profile(path=None)                           -> DeviceProfile
-    plan(d_a_mm, theta_deg, direction_deg=0.0, ...)   -> PlanResult
-    check_path(path, profile)                         -> PathCheck
+    plan_pose(pose, profile=None, policy=None, n_candidates=32, beam_width=16, seed=0) -> Plan
 
-The names are resolved on first use (PEP 562), so ``import planner`` pulls in neither torch nor
-gymnasium: ``plan`` needs both, the profile and the checker need neither.
+``pose`` is a pose.json file, its document (``metrology.measure_pair(...).document``) or magnitudes
+typed by hand; the :class:`Plan` holds the path, the checker's verdict, the direct insertion,
+path.json's document, the lines to print and the figure. Also here: :func:`measured_pose` (a pose
+source read and checked, with its notes), :func:`check_path` (the paper model's checker),
+:class:`DamageModel`, :func:`load_profile`, :func:`load_policy`, :data:`CONTACT_MODELS` (each contact
+model's planner, checker, figure and weights).
+
+The names are resolved on first use (PEP 562), and neither planning nor checking imports torch or
+Gymnasium: torch is for ``oring train`` and ``oring evaluate``, Gymnasium for the environments.
 """
 
 from importlib import import_module
@@ -16,7 +21,10 @@ _EXPORTS = {
     "DeviceProfile": "metrology.profile", "load_profile": "metrology.profile",
     "DamageModel": "planner.damage",
     "check_path": "planner.check", "NoSafePathError": "planner.check",
-    "plan": "planner.planning", "PlanResult": "planner.planning", "load_policy": "planner.policy_file",
+    "Plan": "planner.front", "plan_pose": "planner.front",
+    "MeasuredPose": "planner.measured_pose", "measured_pose": "planner.measured_pose",
+    "CONTACT_MODELS": "planner.models",
+    "load_policy": "planner.policy_file",
 }
 __all__ = sorted(_EXPORTS)
 

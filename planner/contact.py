@@ -180,18 +180,3 @@ def resolve_contact_model(profile: DeviceProfile, pose: Any) -> str:
         raise InputError("pose: contact_model 'vector' needs the offset_mm and tilt vectors of a scan's pose.json; "
                          "for d_a and θ typed by hand use contact_model 'paper' or 'auto'")
     return model
-
-
-#: The contact models ``planner.plan`` has a trained policy for.
-PLANNED_MODELS = ("paper", "vector")
-
-
-def require_planned_model(profile: DeviceProfile, pose: Any, *, where: str = "profile") -> str:
-    """The resolved contact model for ``pose`` (:func:`resolve_contact_model`), or an InputError when
-    ``plan()`` cannot plan with it yet: a path planned with the paper model when the vector one was asked
-    for would be silently not what was asked."""
-    model = resolve_contact_model(profile, pose)
-    if model not in PLANNED_MODELS:
-        raise InputError(f"{where}: contact_model {profile.contact_model!r} resolves to {model!r} for this pose, "
-                         f"but no policy for the {model} model ships yet: set contact_model = \"paper\"")
-    return model

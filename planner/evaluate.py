@@ -36,11 +36,11 @@ from planner.baselines import DirectPlanner, OraclePlanner, plan_path
 from planner.check import check_path
 from planner.damage import DamageModel
 from planner.physics import tilt_term_mm
-from planner.evaluate_xy import VECTOR_POSES, load_vector_policy, vector_sections
+from planner.evaluate_xy import VECTOR_POSES, vector_sections
 from planner.path import StartPose, rollout
 from planner.planning import plan
 from planner.plot import plot_histogram, plot_p_damage_vs_sigma, plot_path, plot_training
-from planner.policy_file import Policy
+from planner.policy_file import Policy, load_model_policy
 from planner.rollout import greedy_rollout, rollout_batch
 from planner.table1 import table1_poses
 from planner.train_log import read_log_csv
@@ -384,7 +384,7 @@ def _side_by_side(profile, vector_policy, paper_table2, measured, n_vector: int,
     note, when no vector policy was given and none ships."""
     if vector_policy is None:
         try:
-            vector_policy = load_vector_policy(profile=profile)
+            vector_policy = load_model_policy("vector", profile=profile)
         except InputError as err:
             _log(f"paper vs vector sections skipped: {err}")
             return ["## Paper vs vector contact model — skipped", "", f"No vector-model policy: {err}", ""]

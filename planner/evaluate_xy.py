@@ -27,20 +27,18 @@ from typing import Callable
 
 import numpy as np
 
-from metrology.files import InputError
 from metrology.profile import LENGTH_TOLERANCE_MM, DeviceProfile
 from planner.contact import contact_deviations_mm, contact_span_mm
 from planner.damage import DamageModel
-from planner.physics_xy import ENV_ID_XY
 from planner.feasible import FeasibleRegion, feasible_region
 from planner.oracle_xy import oracle_xy
-from planner.planning_xy import plan_xy, vector_weights_path
+from planner.planning_xy import plan_xy
 from planner.plot_compare import plot_feasible_region
-from planner.policy_file import Policy, load_policy
+from planner.policy_file import Policy
 from planner.verdict import true_peak_d_b_mm
 
 __all__ = ["VECTOR_POSES", "DIRECTION_STREAM", "VectorPlans", "random_directions",
-           "plan_vector_poses", "vector_peak_along_offset_mm", "load_vector_policy", "vector_sections"]
+           "plan_vector_poses", "vector_peak_along_offset_mm", "vector_sections"]
 
 #: Poses of the side-by-side Monte Carlo (each one ``plan_xy`` call), by default.
 VECTOR_POSES = 300
@@ -54,21 +52,6 @@ REGION_OFFSETS = 9
 
 def _log(message: str) -> None:
     print(f"[evaluate] {message}", file=sys.stderr, flush=True)
-
-
-def load_vector_policy(path=None, profile: DeviceProfile | None = None) -> Policy:
-    """The vector-model policy (``oring/AssemblyXY-v0``) from ``path``, or the shipped one (None).
-
-    Raises
-    ------
-    InputError
-        As :func:`planner.policy_file.load_policy`; the shipped file missing is one too.
-    """
-    if path is None:
-        path = vector_weights_path()
-        if not path.is_file():
-            raise InputError(f"planner/weights/{path.name}: no vector-model policy ships in this install")
-    return load_policy(path, profile=profile, contact_model="vector", env_id=ENV_ID_XY)
 
 
 def random_directions(rng: np.random.Generator, n: int) -> tuple[np.ndarray, np.ndarray]:
@@ -178,7 +161,7 @@ def vector_sections(profile: DeviceProfile, vector_policy: Policy, paper_table2,
     ----------
     profile : DeviceProfile
     vector_policy : Policy
-        A vector-model policy (:func:`load_vector_policy`).
+        A vector-model policy (:func:`planner.policy_file.load_model_policy`).
     paper_table2 : sequence of (int, float, float, PlanResult)
         Table 1's poses (number, d_a mm, θ deg) and the paper ``plan()``'s result for each.
     measured : planner.evaluate.PoseSetResult

@@ -24,7 +24,7 @@ from planner.damage import DamageModel
 from planner.document import path_document
 from planner.physics import ACTIONS
 from planner.path import PlannedPath, StartPose, rollout
-from planner.policy_file import Policy, load_policy, require_trained_for
+from planner.policy_file import Policy, load_model_policy
 from planner.rollout import beam_candidates, rollout_batch
 from planner.straighten import straightened
 from planner.verdict import LOCAL_LAYOUT, MC_SAMPLES, MC_SEED, PoseUncertainty
@@ -130,10 +130,7 @@ def plan(d_a_mm: float, theta_deg: float, direction_deg: float = 0.0, *, profile
     damage = DamageModel.from_profile(profile)
     require_feasible(start.d_a_mm, start.theta_deg, profile, damage)
     # plan() is the paper model's planner whatever the profile's contact_model ("auto" resolves to it here).
-    if isinstance(policy, Policy):
-        require_trained_for(policy, profile, "paper")
-    else:
-        policy = load_policy(policy, profile=profile, contact_model="paper")
+    policy = load_model_policy("paper", policy, profile=profile)
     uncertainty = PoseUncertainty.none() if uncertainty is None else uncertainty
     draws = uncertainty.errors()
 

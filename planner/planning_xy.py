@@ -27,8 +27,6 @@ from __future__ import annotations
 import math
 import os
 from dataclasses import dataclass
-from importlib import resources
-from pathlib import Path
 
 import numpy as np
 
@@ -40,19 +38,17 @@ from planner.check_xy import check_path_xy, pose_errors_xy, sigma_d_b_mm_xy
 from planner.contact import vector_floor_mm, vector_infeasibility
 from planner.damage import DamageModel
 from planner.document import path_document_xy
-from planner.physics_xy import ENV_ID_XY, XY_ACTIONS, XY_AXIAL_ACTION
+from planner.physics_xy import XY_ACTIONS, XY_AXIAL_ACTION
 from planner.oracle_xy import oracle_xy
 from planner.path_xy import PlannedPathXY, lateral_moves_xy, rollout_xy
 from planner.planning import (DEFAULT_BEAM_WIDTH, _check_search_options, _safest, exploration_schedule,
                               uncertainty_record, verdict_reason)
-from planner.policy_file import Policy, load_policy, require_trained_for
+from planner.policy_file import Policy, load_model_policy
 from planner.rollout import beam_candidates_xy, greedy_rollout_xy, rollout_batch_xy
 from planner.straighten import straightened
 
-__all__ = ["PlanResultXY", "plan_xy", "VECTOR_WEIGHTS", "vector_weights_path", "SOURCES"]
+__all__ = ["PlanResultXY", "plan_xy", "SOURCES"]
 
-#: The shipped vector-model weights, inside the package (``planner/weights/``).
-VECTOR_WEIGHTS = "ddqn_vector.safetensors"
 #: Where a plan's path came from, in the order they are tried.
 SOURCES = ("greedy", "oracle", "sampled", "beam")
 
@@ -91,11 +87,6 @@ class PlanResultXY:
     source: str
 
 
-def vector_weights_path() -> Path:
-    """The shipped vector-model weights file, ``planner/weights/ddqn_vector.safetensors``."""
-    return Path(str(resources.files("planner") / "weights" / VECTOR_WEIGHTS))
-
-
 def plan_xy(offset_mm, tilt, *, profile: DeviceProfile | None = None, policy: Policy | str | os.PathLike | None = None,
             covariance=None, n_candidates: int = 32, beam_width: int = DEFAULT_BEAM_WIDTH, seed: int = 0,
             pose_inputs: dict | None = None, covariance_source: str | None = None) -> PlanResultXY:
@@ -110,8 +101,8 @@ def plan_xy(offset_mm, tilt, *, profile: DeviceProfile | None = None, policy: Po
     profile : DeviceProfile, optional
         Default: the shipped profile.
     policy : Policy, path-like or None
-        A loaded vector-model policy, or its weights file (None: the shipped
-        ``planner/weights/ddqn_vector.safetensors``); read only once the pose is feasible.
+        A loaded vector-model policy, or its weights file (None: the shipped one,
+        :func:`planner.policy_file.load_model_policy`); read only once the pose is feasible.
     covariance : (4, 4) float or None
         pose.json's ``covariance`` (offset x, y mm; tilt x, y); None: the pose is taken as exact.
     n_candidates : int
@@ -146,7 +137,7 @@ def plan_xy(offset_mm, tilt, *, profile: DeviceProfile | None = None, policy: Po
     found = vector_infeasibility(offset, tilt, profile, damage)
     if found is not None:
         raise NoSafePathError(*found)
-    policy = _vector_policy(policy, profile)
+    policy = load_model_policy("vector", policy, profile=profile)
     draws = pose_errors_xy(matrix)
 
     def judge(path: PlannedPathXY) -> PathCheck:
@@ -265,12 +256,3 @@ def _covariance_matrix(covariance) -> np.ndarray | None:
     if lowest < -1e-9 * scale:
         raise InputError(f"covariance: is not positive semi-definite (eigenvalue {lowest:.3g})")
     return 0.5 * (matrix + matrix.T)
-
-
-def _vector_policy(policy, profile: DeviceProfile) -> Policy:
-    """The vector-model policy to plan with: checked against the profile and the XY env."""
-    if isinstance(policy, Policy):
-        require_trained_for(policy, profile, "vector")
-        return policy
-    return load_policy(vector_weights_path() if policy is None else policy, profile=profile, contact_model="vector",
-                       env_id=ENV_ID_XY)

@@ -35,12 +35,13 @@ from safetensors.numpy import load as load_tensors, save as save_tensors
 from metrology.files import InputError, atomic_write_bytes, read_input
 from metrology.profile import DeviceProfile
 from planner.physics import ENV_ID
+from planner.physics_xy import ENV_ID_XY
 from planner.env_spec import EnvSpec, env_spec
 from planner.frame import FramedQNetwork
 from planner.inference import NumpyQNetwork
 
 __all__ = ["POLICY_FORMAT", "HEADER_KEY", "DEFAULT_WEIGHTS", "ENV_CONTACT_MODEL", "ENV_PROFILE_KEYS", "VECTOR_ENV_PROFILE_KEYS", "Policy",
-           "default_weights_path", "save_policy", "write_policy", "load_policy", "policy_from_training",
+           "default_weights_path", "SHIPPED_POLICIES", "shipped_weights_path", "load_model_policy", "save_policy", "write_policy", "load_policy", "policy_from_training",
            "require_trained_for", "require_safetensors_target", "tensors_sha256"]
 
 POLICY_FORMAT = "oring.policy/2"
@@ -99,8 +100,46 @@ class Policy:
 
 
 def default_weights_path() -> Path:
-    """The shipped weights file, ``planner/weights/ddqn_default.safetensors``."""
-    return Path(str(resources.files("planner") / "weights" / DEFAULT_WEIGHTS))
+    """The shipped paper-model weights file, ``planner/weights/ddqn_default.safetensors``."""
+    return shipped_weights_path("paper")
+
+
+#: The one registry of shipped weights: each contact model's file inside the package
+#: (``planner/weights/``) and the environment it was trained in.
+SHIPPED_POLICIES: dict[str, tuple[str, str]] = {"paper": (DEFAULT_WEIGHTS, ENV_ID),
+                                                "vector": ("ddqn_vector.safetensors", ENV_ID_XY)}
+
+
+def shipped_weights_path(model: str) -> Path:
+    """The shipped weights file of contact model ``model`` (a key of :data:`SHIPPED_POLICIES`)."""
+    return Path(str(resources.files("planner") / "weights" / SHIPPED_POLICIES[model][0]))
+
+
+def load_model_policy(model: str, policy=None, *, profile: DeviceProfile) -> Policy:
+    """The policy that plans under contact model ``model``, checked against ``profile``.
+
+    Parameters
+    ----------
+    model : str
+        ``"paper"`` or ``"vector"`` (:data:`SHIPPED_POLICIES`).
+    policy : Policy, path-like or None
+        A loaded policy (checked), a weights file (read and checked), or None: the shipped one.
+    profile : DeviceProfile
+
+    Raises
+    ------
+    InputError
+        As :func:`load_policy`; a shipped file missing from the install is one too.
+    """
+    if isinstance(policy, Policy):
+        require_trained_for(policy, profile, model)
+        return policy
+    file_name, env_id = SHIPPED_POLICIES[model]
+    if policy is None:
+        policy = shipped_weights_path(model)
+        if not policy.is_file():
+            raise InputError(f"planner/weights/{file_name}: no {model}-model policy ships in this install")
+    return load_policy(policy, profile=profile, contact_model=model, env_id=env_id)
 
 
 def save_policy(result, path, *, profile: DeviceProfile) -> str:

@@ -150,7 +150,7 @@ class PoseUncertainty:
 SIGMA_AGREEMENT = 1e-3
 
 
-def uncertainty_of_pose(record) -> tuple[PoseUncertainty, str | None]:
+def uncertainty_of_pose(record) -> tuple[PoseUncertainty, np.ndarray, str | None]:
     """The measurement uncertainty a pose.json states, never the smaller of two statements of it.
 
     The covariance carries the error's shape; where the file's own ``sigma.d_b_mm`` is larger
@@ -163,20 +163,25 @@ def uncertainty_of_pose(record) -> tuple[PoseUncertainty, str | None]:
 
     Returns
     -------
-    (PoseUncertainty, str or None)
-        The uncertainty, and a note saying what was scaled (None when the two agree).
+    (PoseUncertainty, (4, 4) float, str or None)
+        The uncertainty in the deviation plane's frame (the paper model's verdict), the same in
+        pose.json's assembly frame (the vector model's), and a note saying what was scaled (None
+        when the file's two statements agree).
     """
-    uncertainty = PoseUncertainty.from_pose_covariance(record.covariance, record.direction_deg, record.tilt)
+    covariance = np.asarray(record.covariance, dtype=np.float64)
+    uncertainty = PoseUncertainty.from_pose_covariance(covariance, record.direction_deg, record.tilt)
     from_covariance = uncertainty.sigma_d_b_mm(record.lever_mm)
     if record.sigma_d_b_mm <= from_covariance * (1.0 + SIGMA_AGREEMENT) + 1e-6:
-        return uncertainty, None
+        return uncertainty, covariance, None
     note = (f"sigma.d_b_mm {record.sigma_d_b_mm:g} mm exceeds its covariance's σ(d_b) {from_covariance:.6f} mm: "
             "the larger is used")
     if from_covariance > 0.0:
-        return PoseUncertainty(uncertainty.scaled_to(record.sigma_d_b_mm, record.lever_mm).covariance,
-                               "pose.json covariance, scaled to sigma.d_b_mm"), note
-    return PoseUncertainty.from_sigmas(record.sigma_d_a_mm, record.sigma_theta_deg, record.theta_deg,
-                                       source="pose.json sigma (its covariance is zero)"), note
+        factor = (record.sigma_d_b_mm / from_covariance) ** 2  # a scale commutes with the frame's rotation
+        return (PoseUncertainty(_as_tuple(np.asarray(uncertainty.covariance) * factor),
+                                "pose.json covariance, scaled to sigma.d_b_mm"), covariance * factor, note)
+    local = PoseUncertainty.from_sigmas(record.sigma_d_a_mm, record.sigma_theta_deg, record.theta_deg,
+                                        source="pose.json sigma (its covariance is zero)")
+    return local, local.assembly_covariance(record.direction_deg, record.tilt), note
 
 
 @dataclass(frozen=True)

@@ -101,10 +101,7 @@ def test_contact_planes_of_the_profile_are_used():
 
 
 def test_plan_uses_the_model_the_pose_resolves_to_and_refuses_vector_for_typed_magnitudes(tmp_path):
-    """"auto" is vector for a scan, paper for d_a/θ typed by hand; "vector" without the vectors is exit 3.
-
-    (Issue 11 changed this test: before a vector policy shipped, a scan under "auto" was refused.)
-    """
+    """"auto" is vector for a scan, paper for d_a/θ typed by hand; "vector" without the vectors is exit 3."""
     import dataclasses
     import json
     import subprocess
@@ -113,14 +110,14 @@ def test_plan_uses_the_model_the_pose_resolves_to_and_refuses_vector_for_typed_m
     from conftest import REPO
     from metrology.files import InputError
     from metrology.profile import load_profile
-    from planner.contact import require_planned_model
+    from planner.contact import resolve_contact_model
 
     auto = dataclasses.replace(load_profile(), contact_model="auto")
     scan = {"offset_mm": [0.05, 0.0], "tilt": [0.0, 0.001]}
-    assert require_planned_model(auto, scan, where="pose.json") == "vector"
-    assert require_planned_model(auto, {"d_a_mm": 0.05}) == "paper"  # magnitudes typed by hand
+    assert resolve_contact_model(auto, scan) == "vector"
+    assert resolve_contact_model(auto, {"d_a_mm": 0.05}) == "paper"  # magnitudes typed by hand
     with pytest.raises(InputError, match=r"^pose: contact_model 'vector' needs the offset_mm and tilt"):
-        require_planned_model(dataclasses.replace(auto, contact_model="vector"), {"d_a_mm": 0.05})
+        resolve_contact_model(dataclasses.replace(auto, contact_model="vector"), {"d_a_mm": 0.05})
     vector = tmp_path / "vector.toml"
     vector.write_text((REPO / "metrology" / "profiles" / "default.toml").read_text().replace(
         'contact_model = "auto"', 'contact_model = "vector"'))

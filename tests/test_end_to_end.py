@@ -37,7 +37,7 @@ def planned(tmp_path_factory) -> dict:
         np.testing.assert_allclose(pair.truth["outer"]["axis_direction"], [0.0, 0.0, 1.0], atol=1e-12)
         paths = write_pair(pair, tmp_path_factory.mktemp(f"direction_{phi:.0f}"))
         pose = metrology.measure_pair(str(paths.inner), str(paths.outer)).pose
-        result = planner.plan(pose.d_a_mm, pose.theta_deg, pose.direction_deg)
+        result = planner.plan_pose({"d_a_mm": pose.d_a_mm, "theta_deg": pose.theta_deg, "direction_deg": pose.direction_deg})
         assert result.safe, result.reason
         results[phi] = (pose, result.document)
     return results

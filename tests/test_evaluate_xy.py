@@ -14,13 +14,13 @@ import pytest
 
 from metrology.profile import load_profile
 from planner.evaluate import verify_planned
-from planner.evaluate_xy import (DIRECTION_STREAM, load_vector_policy, random_directions, vector_peak_along_offset_mm,
+from planner.evaluate_xy import (DIRECTION_STREAM, random_directions, vector_peak_along_offset_mm,
                                  vector_sections)
 from planner.feasible import feasible_region
 from planner.oracle_xy import oracle_xy
 from planner.planning import plan
 from planner.planning_xy import plan_xy
-from planner.policy_file import load_policy
+from planner.policy_file import load_model_policy, load_policy
 from planner.table1 import table1_poses
 from planner.verdict import true_peak_d_b_mm
 
@@ -47,7 +47,7 @@ def test_the_paper_worst_case_is_the_vector_model_with_the_tilt_against_the_offs
 def sections(tmp_path_factory):
     profile = load_profile()
     paper_policy = load_policy(profile=profile, contact_model="paper")
-    vector_policy = load_vector_policy(profile=profile)
+    vector_policy = load_model_policy("vector", profile=profile)
     table2 = [(number, d_a, theta, plan(d_a, theta, profile=profile, policy=paper_policy, seed=SEED))
               for number, d_a, theta in table1_poses()[:2]]
     rng = np.random.default_rng(1)
@@ -139,10 +139,10 @@ def test_without_a_vector_policy_the_sections_are_skipped_with_a_note(monkeypatc
     import planner.evaluate as evaluate_module
     from metrology.files import InputError
 
-    def missing(**_):
+    def missing(*_, **__):
         raise InputError("planner/weights/ddqn_vector.safetensors: no vector-model policy ships in this install")
 
-    monkeypatch.setattr(evaluate_module, "load_vector_policy", missing)
+    monkeypatch.setattr(evaluate_module, "load_model_policy", missing)
     lines = evaluate_module._side_by_side(load_profile(), None, [], None, 3, 0, tmp_path)
     assert lines[0] == "## Paper vs vector contact model — skipped"
     assert "no vector-model policy ships" in lines[2]

@@ -141,11 +141,9 @@ class ConstantQ(NumpyQNetwork):
 
 
 def test_the_oracle_is_the_safety_net_when_the_network_is_useless():
-    from planner.planning_xy import vector_weights_path
-    from planner.policy_file import load_policy
-    from planner.physics_xy import ENV_ID_XY
+    from planner.policy_file import load_model_policy
 
-    shipped = load_policy(vector_weights_path(), profile=PROFILE, contact_model="vector", env_id=ENV_ID_XY)
+    shipped = load_model_policy("vector", profile=PROFILE)
     useless = Policy(net=ConstantQ(), metadata=shipped.metadata, name="constant", sha256="0" * 64)
     # Greedy takes (−1, −1, +1) every move and leaves the capture range; nothing else is tried but the oracle.
     result = plan_xy((0.05, 0.02), TILT, profile=PROFILE, policy=useless, n_candidates=1, beam_width=0)

@@ -275,8 +275,8 @@ def test_an_understated_covariance_is_scaled_up_to_the_files_sigma(tmp_path):
     from planner.verdict import uncertainty_of_pose
 
     document = pose_document(sigma_offset_mm=0.001)
-    agreed, note = uncertainty_of_pose(read_pose(write_pose(tmp_path, document, "a.json")))
+    agreed, _, note = uncertainty_of_pose(read_pose(write_pose(tmp_path, document, "a.json")))
     assert note is None
     document["sigma"]["d_b_mm"] = 0.02
-    scaled, note = uncertainty_of_pose(read_pose(write_pose(tmp_path, document, "b.json")))
+    scaled, _, note = uncertainty_of_pose(read_pose(write_pose(tmp_path, document, "b.json")))
     assert "the larger is used" in note and scaled.sigma_d_b_mm(40.0) == pytest.approx(0.02)
