@@ -400,6 +400,16 @@ def render_figure(figure, fmt: str = "png") -> bytes:
     return buffer.getvalue()
 
 
+def pyplot():
+    """``matplotlib.pyplot`` on the Agg backend (no display needed), imported only when a figure is drawn."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
 def save_figure(figure, target=None, fmt: str | None = None) -> bytes:
     """Render ``figure``, close it, write it to ``target`` when given, and return its bytes.
 

@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .files import save_figure
+from .files import pyplot, save_figure
 from .geometry import angles_around_axis
 
 
@@ -37,11 +37,7 @@ def plot_fit_residuals(fits, pose=None, path="fit.png", *, max_points_drawn: int
     bytes
         The rendered figure.
     """
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
+    plt = pyplot()
     fits = list(fits)
     if not fits:
         raise ValueError("fits: nothing to plot")

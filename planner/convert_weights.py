@@ -47,14 +47,14 @@ def convert_pickled(source, target) -> str:
     state_dict = blob.get("state_dict") if isinstance(blob, dict) else None
     if not isinstance(metadata, dict) or metadata.get("format") != LEGACY_FORMAT or not isinstance(state_dict, dict):
         raise InputError(f"{source}: not an {LEGACY_FORMAT} weights file")
-    if _legacy_sha256(state_dict) != metadata.get("sha256"):
+    if legacy_sha256(state_dict) != metadata.get("sha256"):
         raise InputError(f"{source}: its tensors do not match its recorded sha256: the file is corrupted")
     arrays = {name: tensor.detach().cpu().numpy().copy() for name, tensor in state_dict.items()}
     carried = {k: v for k, v in metadata.items() if k not in ("format", "sha256")}
     return write_policy(arrays, {"contact_model": ENV_CONTACT_MODEL, **carried}, target)
 
 
-def _legacy_sha256(state_dict: dict) -> str:
+def legacy_sha256(state_dict: dict) -> str:
     """The first format's digest: names, torch dtypes, shapes and bytes, in name order."""
     digest = hashlib.sha256()
     for name in sorted(state_dict):

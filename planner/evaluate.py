@@ -265,7 +265,7 @@ def _fraction(damaged: np.ndarray, called: np.ndarray) -> str:
     return f"{damaged[called].mean():.4f}" if called.any() else "—"
 
 
-def _sigma_figure(policy, profile, pose1, uncertainty, out: Path, seed: int) -> list[str]:
+def sigma_figure(policy, profile, pose1, uncertainty, out: Path, seed: int) -> list[str]:
     """P(damage) of Table 1's pose 1, planned at each σ(d_b) of the scan's error shape; report lines."""
     number, d_a, theta = pose1
     _log(f"P(damage) against σ(d_b), Table 1 pose {number}")
@@ -343,7 +343,7 @@ def evaluate(policy: Policy, profile: DeviceProfile, *, n_random: int = 10_000, 
     lines += _noise_robustness(policy, profile, measured, n_random)
     if curve_logs:
         lines += _training_curves(curve_logs, out)
-    lines += _side_by_side(profile, vector_policy, paper_table2, measured, n_vector, seed, out)
+    lines += side_by_side(profile, vector_policy, paper_table2, measured, n_vector, seed, out)
     report = out / "report.md"
     atomic_write_text(report, "\n".join(lines))
     _log(f"wrote {report}")
@@ -379,7 +379,7 @@ def _random_pose_sets(policy, profile, n_random: int, rng: np.random.Generator):
     return sets, lines
 
 
-def _side_by_side(profile, vector_policy, paper_table2, measured, n_vector: int, seed: int, out: Path) -> list[str]:
+def side_by_side(profile, vector_policy, paper_table2, measured, n_vector: int, seed: int, out: Path) -> list[str]:
     """The paper model beside the vector one (:func:`planner.evaluate_xy.vector_sections`); skipped, with a
     note, when no vector policy was given and none ships."""
     if vector_policy is None:
@@ -455,7 +455,7 @@ def _measurement_noise_sections(policy, profile, measured: PoseSetResult, rng: n
         _log(f"measurement-noise Table 3 skipped: {err}")
         return ["## Table 3 under measurement noise — skipped", "", f"No valid sample pose: {err}", ""]
     return (_measurement_table3(profile, measured, uncertainty, rng)
-            + _sigma_figure(policy, profile, table1_poses(table1_csv)[0], uncertainty, out, seed))
+            + sigma_figure(policy, profile, table1_poses(table1_csv)[0], uncertainty, out, seed))
 
 
 def _oracle_lengths(policy, profile, feasible: PoseSetResult, seed: int) -> list[str]:

@@ -99,6 +99,10 @@ class ObservationFrame:
         framed[:, self._y_columns] = m[:, 1, 0, None] * xs + m[:, 1, 1, None] * ys
         return framed
 
+    def action_order(self, code: int) -> np.ndarray:
+        """(n_actions,) int: action ``a`` of the env's frame is action ``order[a]`` in frame ``code``."""
+        return self._to_frame[code]
+
     def actions_to_frame(self, actions: np.ndarray, codes: np.ndarray) -> np.ndarray:
         """(b,) assembly-frame action indices → the same moves' indices in the frames ``codes``."""
         return self._to_frame[codes, actions]
@@ -155,10 +159,10 @@ def _folded_networks(net: NumpyQNetwork, frame: ObservationFrame) -> tuple[Numpy
     folded = []
     for code in range(len(D4_MATRICES)):
         to_frame = frame.to_frame(identity, np.full(net.obs_dim, code))  # row i: the framed unit vector e_i
-        (weight_t, bias), *rest = net._body
+        (weight_t, bias), *rest = net.body
         body = ((np.ascontiguousarray(to_frame @ weight_t), bias), *rest)
-        order = frame._to_frame[code]
+        order = frame.action_order(code)
         heads = {name: (np.ascontiguousarray(w[:, order]), b[order]) if name in ("advantage_head", "q_head") else (w, b)
-                 for name, (w, b) in net._heads.items()}
+                 for name, (w, b) in net.heads.items()}
         folded.append(NumpyQNetwork(body, heads, net.obs_dim, net.n_actions, net.hidden_sizes, net.dueling))
     return tuple(folded)

@@ -33,6 +33,8 @@ class NumpyQNetwork:
     return units.
 
     Build it with :meth:`from_arrays`; its attributes mirror :class:`planner.network.QNetwork`'s.
+    ``body`` holds the hidden layers and ``heads`` the output heads (``"q_head"``, or
+    ``"value_head"`` and ``"advantage_head"``), each as ``(weight (in, out), bias (out,))`` float32.
     """
 
     def __init__(self, body: tuple[tuple[np.ndarray, np.ndarray], ...], heads: dict, obs_dim: int,
@@ -40,8 +42,8 @@ class NumpyQNetwork:
         self.obs_dim, self.n_actions = int(obs_dim), int(n_actions)
         self.hidden_sizes, self.dueling = tuple(int(h) for h in hidden_sizes), bool(dueling)
         # Weights kept transposed, (in, out), so each layer is one float32 matrix product.
-        self._body = body
-        self._heads = heads
+        self.body = body
+        self.heads = heads
 
     @classmethod
     def from_arrays(cls, arrays: dict, obs_dim: int, n_actions: int, hidden_sizes: tuple[int, ...],
@@ -83,12 +85,12 @@ class NumpyQNetwork:
         (b, n_actions) float32
         """
         features = np.asarray(obs, dtype=np.float32)
-        for weight_t, bias in self._body:
+        for weight_t, bias in self.body:
             features = np.maximum(features @ weight_t + bias, np.float32(0.0))
         if not self.dueling:
-            weight_t, bias = self._heads["q_head"]
+            weight_t, bias = self.heads["q_head"]
             return features @ weight_t + bias
-        (value_w, value_b), (advantage_w, advantage_b) = self._heads["value_head"], self._heads["advantage_head"]
+        (value_w, value_b), (advantage_w, advantage_b) = self.heads["value_head"], self.heads["advantage_head"]
         advantage = features @ advantage_w + advantage_b
         # Same order of operations as the torch network: (V + A) − mean A.
         return features @ value_w + value_b + advantage - advantage.mean(axis=1, keepdims=True)

@@ -361,6 +361,10 @@ class BatchAssemblyXY:
         self.rng = np.random.default_rng(seed)
         self._batch = EpisodeBatchXY(self.num_envs, self.profile, reward_k_mm, reward_scale)
 
+    def start_poses(self) -> tuple[np.ndarray, np.ndarray]:
+        """Copies of the episodes' start poses: offsets (n, 2) mm and tilts (n, 2)."""
+        return self._batch.offset_mm.copy(), self._batch.tilt.copy()
+
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         """Start every episode; returns ``(obs (n, 16) float32, {})``.
 

@@ -30,7 +30,8 @@ from planner.straighten import straightened
 from planner.verdict import LOCAL_LAYOUT, MC_SAMPLES, MC_SEED, PoseUncertainty
 
 __all__ = ["PlanResult", "plan", "exploration_schedule", "verdict_reason", "uncertainty_record", "DEFAULT_BEAM_WIDTH",
-           "CANDIDATE_EPSILON_RANGE", "CANDIDATE_TEMPERATURE_RANGE"]
+           "CANDIDATE_EPSILON_RANGE", "CANDIDATE_TEMPERATURE_RANGE",
+           "check_search_options", "safest_candidate"]
 
 #: Range of ε over the ε-greedy candidates (paper Eq. 10's behaviour policy): from close
 #: neighbours of the greedy path to broader explorations of it.
@@ -126,7 +127,7 @@ def plan(d_a_mm: float, theta_deg: float, direction_deg: float = 0.0, *, profile
     """
     profile = load_profile() if profile is None else profile
     start = StartPose(**check_pose_values({"d_a_mm": d_a_mm, "theta_deg": theta_deg, "direction_deg": direction_deg}))
-    _check_search_options(n_candidates=n_candidates, seed=seed, beam_width=beam_width)
+    check_search_options(n_candidates=n_candidates, seed=seed, beam_width=beam_width)
     damage = DamageModel.from_profile(profile)
     require_feasible(start.d_a_mm, start.theta_deg, profile, damage)
     # plan() is the paper model's planner whatever the profile's contact_model ("auto" resolves to it here).
@@ -138,7 +139,7 @@ def plan(d_a_mm: float, theta_deg: float, direction_deg: float = 0.0, *, profile
         return check_path(path, profile, damage=damage, uncertainty=uncertainty, draws=draws)
 
     candidates = _candidate_paths(policy, start, profile, int(n_candidates), int(seed), int(beam_width))
-    index, path, verdict, n_within = _safest(candidates, judge)
+    index, path, verdict, n_within = safest_candidate(candidates, judge)
     cause, reason = _verdict_reason(index, int(n_candidates), n_within, verdict, profile,
                                     uncertainty.sigma_d_b_mm(profile.lever_mm))
     direct = plan_path(DirectPlanner(), start, profile)
@@ -154,7 +155,7 @@ def plan(d_a_mm: float, theta_deg: float, direction_deg: float = 0.0, *, profile
                       reason=reason, cause=None if verdict.safe else cause)
 
 
-def _check_search_options(**values) -> None:
+def check_search_options(**values) -> None:
     """``n_candidates`` ≥ 1, ``seed`` ≥ 0, ``beam_width`` ≥ 0, each an integer (not a bool)."""
     lowest = {"n_candidates": 1, "seed": 0, "beam_width": 0}
     for name, value in values.items():
@@ -209,7 +210,7 @@ def _lateral_moves(path: PlannedPath) -> int:
     return sum(1 for action in path.actions if ACTIONS[action][0] != 0)
 
 
-def _safest(candidates: Iterator[tuple[int, PlannedPath]], judge, lateral_moves=_lateral_moves):
+def safest_candidate(candidates: Iterator[tuple[int, PlannedPath]], judge, lateral_moves=_lateral_moves):
     """``(index, path, check, n_within)`` of the best candidate within ``d_bmax`` (the greedy one, the
     first yielded, when none is); n_within counts the candidates within ``d_bmax``.
 

@@ -41,7 +41,7 @@ from planner.document import path_document_xy
 from planner.physics_xy import XY_ACTIONS, XY_AXIAL_ACTION
 from planner.oracle_xy import oracle_xy
 from planner.path_xy import PlannedPathXY, lateral_moves_xy, rollout_xy
-from planner.planning import (DEFAULT_BEAM_WIDTH, _check_search_options, _safest, exploration_schedule,
+from planner.planning import (DEFAULT_BEAM_WIDTH, check_search_options, exploration_schedule, safest_candidate,
                               uncertainty_record, verdict_reason)
 from planner.policy_file import Policy, load_model_policy
 from planner.rollout import beam_candidates_xy, greedy_rollout_xy, rollout_batch_xy
@@ -132,7 +132,7 @@ def plan_xy(offset_mm, tilt, *, profile: DeviceProfile | None = None, policy: Po
     profile = load_profile() if profile is None else profile
     offset, tilt = _pose_vectors(offset_mm, tilt)
     matrix = _covariance_matrix(covariance)
-    _check_search_options(n_candidates=n_candidates, seed=seed, beam_width=beam_width)
+    check_search_options(n_candidates=n_candidates, seed=seed, beam_width=beam_width)
     damage = DamageModel.from_profile(profile)
     found = vector_infeasibility(offset, tilt, profile, damage)
     if found is not None:
@@ -196,7 +196,7 @@ def _search(policy: Policy, offset: np.ndarray, tilt: np.ndarray, profile: Devic
         return verdicts[id(path)]
 
     def best():
-        index, path, verdict, n_within = _safest(iter(candidates), judged, lateral_moves_xy)
+        index, path, verdict, n_within = safest_candidate(iter(candidates), judged, lateral_moves_xy)
         return index, path, verdict, n_within, sources[index]
 
     add(greedy_rollout_xy(policy.net, profile, offset[None], tilt[None]).action_sequence(0), "greedy", policy.name)

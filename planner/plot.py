@@ -10,23 +10,9 @@ from typing import Mapping, Sequence
 
 import numpy as np
 
-from metrology.files import save_figure
+from metrology.files import pyplot, save_figure
 
 __all__ = ["plot_path", "plot_training", "plot_histogram", "plot_p_damage_vs_sigma"]
-
-
-def _pyplot():
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt
-
-
-#: ``_save(fig, out, fmt=None) -> bytes``: render in ``fmt`` (default: ``out``'s extension), close,
-#: write to ``out`` unless None. The one figure saver, shared with the metrology's plots.
-_save = save_figure
 
 
 def _path_arrays(path) -> dict[str, np.ndarray]:
@@ -67,7 +53,7 @@ def plot_path(path, profile, out_png, *, title: str | None = None, direct=None, 
     bytes
         The rendered figure.
     """
-    plt = _pyplot()
+    plt = pyplot()
     data = _path_arrays(path)
     z_contact = profile.contact_start * profile.insertion_mm
     fig, (ax_plane, ax_db) = plt.subplots(1, 2, figsize=(10, 4.2))
@@ -107,7 +93,7 @@ def plot_path(path, profile, out_png, *, title: str | None = None, direct=None, 
     if title:
         fig.suptitle(title)
     fig.tight_layout()
-    return _save(fig, out_png, fmt)
+    return save_figure(fig, out_png, fmt)
 
 
 def plot_training(logs: Mapping[str, Sequence], out_png, *, metric: str = "mean_return",
@@ -131,7 +117,7 @@ def plot_training(logs: Mapping[str, Sequence], out_png, *, metric: str = "mean_
     bytes
         The rendered figure.
     """
-    plt = _pyplot()
+    plt = pyplot()
     fig, (ax_metric, ax_success) = plt.subplots(1, 2, figsize=(10, 4))
     for name, rows in logs.items():
         wall = np.array([r.wall_s for r in rows])
@@ -148,7 +134,7 @@ def plot_training(logs: Mapping[str, Sequence], out_png, *, metric: str = "mean_
         axis.grid(alpha=0.3)
         axis.legend(fontsize=8)
     fig.tight_layout()
-    return _save(fig, out_png, fmt)
+    return save_figure(fig, out_png, fmt)
 
 
 def plot_histogram(values: Mapping[str, np.ndarray], out_png, *, xlabel: str,
@@ -171,7 +157,7 @@ def plot_histogram(values: Mapping[str, np.ndarray], out_png, *, xlabel: str,
     bytes
         The rendered figure.
     """
-    plt = _pyplot()
+    plt = pyplot()
     fig, axis = plt.subplots(figsize=(6, 4))
     finite = [np.asarray(v, dtype=float) for v in values.values()]
     low = min(float(np.min(v)) for v in finite)
@@ -185,7 +171,7 @@ def plot_histogram(values: Mapping[str, np.ndarray], out_png, *, xlabel: str,
     axis.set_ylabel("poses")
     axis.legend(fontsize=8)
     fig.tight_layout()
-    return _save(fig, out_png, fmt)
+    return save_figure(fig, out_png, fmt)
 
 
 def plot_p_damage_vs_sigma(sigma_d_b_mm, curves: Mapping[str, np.ndarray], out_png, *, max_p_damage: float,
@@ -207,7 +193,7 @@ def plot_p_damage_vs_sigma(sigma_d_b_mm, curves: Mapping[str, np.ndarray], out_p
         The metrology's own σ(d_b), marked as a vertical line.
     title : str, optional
     """
-    plt = _pyplot()
+    plt = pyplot()
     fig, ax = plt.subplots(figsize=(6.4, 4.2))
     sigma_um = 1000.0 * np.asarray(sigma_d_b_mm, dtype=float)
     for label, values in curves.items():
@@ -225,4 +211,4 @@ def plot_p_damage_vs_sigma(sigma_d_b_mm, curves: Mapping[str, np.ndarray], out_p
     if title:
         ax.set_title(title, fontsize=10)
     fig.tight_layout()
-    return _save(fig, out_png, fmt)
+    return save_figure(fig, out_png, fmt)

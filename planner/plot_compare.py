@@ -1,12 +1,12 @@
 """Figures that set the paper's contact model beside the vector one: the feasible region.
 
-matplotlib is imported inside the function, through :func:`planner.plot._pyplot`, so importing this
+matplotlib is imported inside the function, through :func:`metrology.files.pyplot`, so importing this
 module costs nothing for the command line.
 """
 
 from __future__ import annotations
 
-from planner.plot import _pyplot, _save
+from metrology.files import pyplot, save_figure
 
 __all__ = ["plot_feasible_region"]
 
@@ -27,7 +27,7 @@ def plot_feasible_region(region, out_png, *, title: str | None = None, fmt: str 
     bytes
         The rendered figure.
     """
-    plt = _pyplot()
+    plt = pyplot()
     fig, ax = plt.subplots(figsize=(6.4, 4.2))
     d_a = region.d_a_mm
     ax.fill_between(d_a, 0.0, region.paper_deg, color="tab:blue", alpha=0.18)
@@ -47,4 +47,4 @@ def plot_feasible_region(region, out_png, *, title: str | None = None, fmt: str 
     ax.legend(fontsize=7, loc="lower left")
     ax.set_title(title or f"Feasible region (L = {region.largest_safe_d_b_mm:.4f} mm, the safe peak)", fontsize=10)
     fig.tight_layout()
-    return _save(fig, out_png, fmt)
+    return save_figure(fig, out_png, fmt)

@@ -1,6 +1,6 @@
 """The figure of a vector-model path: the correction seen from above, and each contact plane's deviation.
 
-matplotlib is imported inside the function (:func:`planner.plot._pyplot`, Agg backend) so importing
+matplotlib is imported inside the function (:func:`metrology.files.pyplot`, Agg backend) so importing
 this module costs the command line nothing.
 """
 
@@ -11,7 +11,7 @@ import numpy as np
 from metrology.profile import DeviceProfile
 from planner.contact import contact_span_mm
 from planner.path_xy import PlannedPathXY
-from planner.plot import _pyplot, _save
+from metrology.files import pyplot, save_figure
 
 __all__ = ["plot_path_xy"]
 
@@ -52,7 +52,7 @@ def plot_path_xy(path: PlannedPathXY, profile: DeviceProfile, out_png, *, direct
     bytes
         The rendered figure.
     """
-    plt = _pyplot()
+    plt = pyplot()
     fig, (ax_top, ax_dev) = plt.subplots(1, 2, figsize=(11, 4.8))
     floor_mm = contact_span_mm(profile) * float(np.hypot(*path.tilt)) / 2.0
     circle = np.linspace(0.0, 2.0 * np.pi, 361)
@@ -105,4 +105,4 @@ def plot_path_xy(path: PlannedPathXY, profile: DeviceProfile, out_png, *, direct
     if title:
         fig.suptitle(title)
     fig.tight_layout()
-    return _save(fig, out_png, fmt)
+    return save_figure(fig, out_png, fmt)

@@ -71,7 +71,7 @@ def test_eq9_rewards_on_the_vector_deviation():
 def test_reset_draws_the_feasible_set_with_independent_directions():
     env = VecAssemblyXYEnv(4000, seed=5)
     env.reset()
-    offset, tilt = env._batch.offset_mm, env._batch.tilt
+    offset, tilt = env.start_poses()
     theta_deg = np.degrees(np.arcsin(np.hypot(*tilt.T)))
     assert np.hypot(*offset.T).max() <= 0.2 and np.hypot(*offset.T).max() > 0.19
     assert theta_deg.max() <= max_feasible_tilt_deg(PROFILE) and theta_deg.max() > 0.2
@@ -98,7 +98,7 @@ def test_vector_twin_matches_the_single_env_step_for_step():
     n, rng = 6, np.random.default_rng(2)
     vec = VecAssemblyXYEnv(n, seed=1)
     obs, _ = vec.reset()
-    offsets, tilts = vec._batch.offset_mm.copy(), vec._batch.tilt.copy()
+    offsets, tilts = vec.start_poses()
     singles = [AssemblyXYEnv() for _ in range(n)]
     for env, offset, tilt, row in zip(singles, offsets, tilts, obs):
         assert np.array_equal(env.reset(options={"offset_mm": offset, "tilt": tilt})[0], row)

@@ -143,7 +143,7 @@ def test_without_a_vector_policy_the_sections_are_skipped_with_a_note(monkeypatc
         raise InputError("planner/weights/ddqn_vector.safetensors: no vector-model policy ships in this install")
 
     monkeypatch.setattr(evaluate_module, "load_model_policy", missing)
-    lines = evaluate_module._side_by_side(load_profile(), None, [], None, 3, 0, tmp_path)
+    lines = evaluate_module.side_by_side(load_profile(), None, [], None, 3, 0, tmp_path)
     assert lines[0] == "## Paper vs vector contact model — skipped"
     assert "no vector-model policy ships" in lines[2]
 

@@ -232,12 +232,12 @@ def test_a_tampered_weights_file_is_refused(tmp_path):
 
 def test_a_pickled_pt_file_is_refused_with_a_conversion_hint(tmp_path):
     torch = pytest.importorskip("torch")
-    from planner.convert_weights import LEGACY_FORMAT, _legacy_sha256, main as convert
+    from planner.convert_weights import LEGACY_FORMAT, legacy_sha256, main as convert
 
     arrays, metadata = _shipped()
     state_dict = {k: torch.from_numpy(v.copy()) for k, v in arrays.items()}
     legacy = {k: v for k, v in metadata.items() if k != "contact_model"}
-    legacy.update(format=LEGACY_FORMAT, sha256=_legacy_sha256(state_dict))
+    legacy.update(format=LEGACY_FORMAT, sha256=legacy_sha256(state_dict))
     # The shipped tensors are the retired ddqn_default.pt's, not retrained: its recorded digest.
     assert legacy["sha256"] == "08756933359715f61370d3d0c146526c58550cac4cdc154596bf324cd4cafa10"
     old = tmp_path / "old.pt"

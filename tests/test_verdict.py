@@ -250,10 +250,10 @@ def test_tilt_message_says_the_half_step_blocks():
 
 # ------------------------------------------------------------------------------------------- evaluate
 def test_sigma_figure_shows_where_a_rescan_pays(policy, tmp_path):
-    from planner.evaluate import _sigma_figure
+    from planner.evaluate import sigma_figure
 
     uncertainty = PoseUncertainty.from_pose_covariance(pose_document()["covariance"], 30.0, [-1e-3, -4e-4])
-    lines = _sigma_figure(policy, PROFILE, (1, 0.149, 0.1), uncertainty, tmp_path, seed=0)
+    lines = sigma_figure(policy, PROFILE, (1, 0.149, 0.1), uncertainty, tmp_path, seed=0)
     assert (tmp_path / "p_damage_vs_sigma_table1_pose1.png").read_bytes()[:4] == b"\x89PNG"
     row = next(line for line in lines if line.startswith("| P(damage) planned"))
     values = [float(v) for v in row.strip("|").split("|")[1:]]
