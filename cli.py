@@ -17,7 +17,7 @@ import sys
 import click
 
 from metrology.numbers import MM_DECIMALS, rounded
-from planner.check import NoSafePathError
+from planner.checking.paper import NoSafePathError
 from metrology.files import (STDOUT, InputError, check_output, check_output_folder, json_text, package_version,
                              plot_format, refuse_output_onto_input, write_output)
 
@@ -282,7 +282,7 @@ POSE_OPTIONS = {"d_a_mm": "--d-a-mm", "theta_deg": "--theta-deg", "direction_deg
 def _read_pose_source(pose_path: str | None, typed: dict, profile):
     """The pose to plan: a pose.json (``-``: read from stdin) or the typed options (their errors: exit 2)."""
     from metrology.pose_file import PoseFieldError, parse_pose
-    from planner.measured_pose import MeasuredPose, measured_pose
+    from planner.planning.measured_pose import MeasuredPose, measured_pose
 
     if pose_path == STDOUT:
         return measured_pose(parse_pose(click.get_binary_stream("stdin").read(), "<stdin>"), profile)
@@ -330,7 +330,7 @@ def plan(pose_path, d_a_mm, theta_deg, direction_deg, sigma_d_a_mm, sigma_theta_
                                "--sigma-*) exclude each other")
     _check_outputs(("-o", STDOUT if output is None else output), ("--csv", csv_path), ("--plot", plot_path),
                    inputs=(pose_path, policy_path))
-    from planner.front import plan_pose
+    from planner.planning.front import plan_pose
 
     profile = _load_profile(profile_path)
     pose = _read_pose_source(pose_path, typed, profile)
@@ -356,7 +356,7 @@ def plan(pose_path, d_a_mm, theta_deg, direction_deg, sigma_d_a_mm, sigma_theta_
 
 
 # -------------------------------------------------------------------------------------- train, eval
-#: ``oring train --env`` names and the environments they train in (planner.env_spec's ids).
+#: ``oring train --env`` names and the environments they train in (planner.envs.spec's ids).
 TRAIN_ENVS = {"paper": "oring/Assembly-v0", "xy": "oring/AssemblyXY-v0"}
 
 
@@ -377,7 +377,7 @@ TRAIN_ENVS = {"paper": "oring/Assembly-v0", "xy": "oring/AssemblyXY-v0"}
 @seed_option
 def train(algo, output, total_env_steps, log_csv, plot_path, dueling, device, env_name, profile_path, seed) -> None:
     """Train a planner policy on an assembly environment (progress on stderr)."""
-    from planner.policy_file import require_safetensors_target
+    from planner.policy.policy_file import require_safetensors_target
 
     require_safetensors_target(output)  # a pickle's name (.pt) is refused before minutes of training
     if output != STDOUT:
@@ -388,10 +388,10 @@ def train(algo, output, total_env_steps, log_csv, plot_path, dueling, device, en
 
     import dataclasses
 
-    from planner.dqn import default_config, train as run_training
-    from planner.plot import plot_training
-    from planner.policy_file import save_policy
-    from planner.train_log import write_log_csv
+    from planner.policy.dqn import default_config, train as run_training
+    from planner.figures.plot import plot_training
+    from planner.policy.policy_file import save_policy
+    from planner.policy.train_log import write_log_csv
 
     profile = _load_profile(profile_path)
     config = default_config(TRAIN_ENVS[env_name], algo=algo, dueling=(algo == "ddqn") if dueling is None else dueling,
@@ -427,8 +427,8 @@ def train(algo, output, total_env_steps, log_csv, plot_path, dueling, device, en
 def evaluate(policy_path, out_dir, n_random, curves, measurement_pose, vector_policy_path, n_vector, profile_path,
              seed) -> None:
     """Evaluate a policy: success rate, the paper's Tables 2–3, path length vs the oracle, robustness, paper vs vector."""
-    from planner.evaluate import evaluate as run_evaluation
-    from planner.policy_file import load_model_policy, load_policy
+    from planner.evaluation.evaluate import evaluate as run_evaluation
+    from planner.policy.policy_file import load_model_policy, load_policy
 
     check_output_folder(out_dir, "--out")
     profile = _load_profile(profile_path)
@@ -447,7 +447,7 @@ def evaluate(policy_path, out_dir, n_random, curves, measurement_pose, vector_po
 @profile_option
 def damage(d_b_mm, table_path, variant, profile_path) -> None:
     """Contact stress and P(damage) for a deviation; or fit the stress line to a finite-element table."""
-    from planner.damage import DamageModel
+    from planner.model.damage import DamageModel
 
     if d_b_mm is None and table_path is None:
         raise click.UsageError("give --d-b-mm, --table, or both")

@@ -1,6 +1,6 @@
 """Planner baselines on the 20 measured poses of the paper's Table 1, and the env's speed.
 
-For each pose (d_a mm, θ deg) of Table 1 (:func:`planner.table1.table1_poses`, or ``--poses`` CSV):
+For each pose (d_a mm, θ deg) of Table 1 (:func:`planner.evaluation.table1.table1_poses`, or ``--poses`` CSV):
 
 - direct: the paper's direct assembly, axial moves only: its peak engaged d_b (mm), whether it is
   safe (d_b ≤ d_bmax in every contact state) and its P(damage) (normal strength model, SPEC §4);
@@ -8,7 +8,7 @@ For each pose (d_a mm, θ deg) of Table 1 (:func:`planner.table1.table1_poses`, 
 - floor: d·sin θ, the part of d_b no lateral correction can remove.
 
 Then the number of poses the direct assembly damages, and the throughput of
-:class:`planner.env.VecAssemblyEnv` (random actions, n = 1024 envs, auto-reset included).
+:class:`planner.envs.paper.VecAssemblyEnv` (random actions, n = 1024 envs, auto-reset included).
 
 Table (markdown) on stdout; progress on stderr. Usage::
 
@@ -27,12 +27,12 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from planner.baselines import DirectPlanner, OraclePlanner, plan_path  # noqa: E402
-from planner.check import check_path  # noqa: E402
-from planner.env import VecAssemblyEnv  # noqa: E402
-from planner.physics import tilt_term_mm  # noqa: E402
+from planner.planning.baselines import DirectPlanner, OraclePlanner, plan_path  # noqa: E402
+from planner.checking.paper import check_path  # noqa: E402
+from planner.envs.paper import VecAssemblyEnv  # noqa: E402
+from planner.model.paper import tilt_term_mm  # noqa: E402
 from metrology.profile import load_profile  # noqa: E402
-from planner.table1 import table1_poses  # noqa: E402
+from planner.evaluation.table1 import table1_poses  # noqa: E402
 
 def vec_throughput(profile, n_envs: int, n_steps: int, seed: int = 0) -> float:
     """Env steps per second of VecAssemblyEnv under uniformly random actions."""
@@ -46,7 +46,7 @@ def vec_throughput(profile, n_envs: int, n_steps: int, seed: int = 0) -> float:
 
 
 def main(argv: list[str] | None = None) -> int:
-    from planner.evaluate import PAPER_TABLE2_MM
+    from planner.evaluation.evaluate import PAPER_TABLE2_MM
 
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--poses", type=Path, default=None, help="poses CSV number,d_a_mm,theta_deg (default: Table 1)")

@@ -1,8 +1,8 @@
 """The XY env's exact oracle on Table 1's magnitudes with random directions: peaks, moves, time per pose.
 
-For each pose (d_a mm, θ deg) of Table 1 (:func:`planner.table1.table1_poses`) the offset and the tilt
+For each pose (d_a mm, θ deg) of Table 1 (:func:`planner.evaluation.table1.table1_poses`) the offset and the tilt
 get independent uniform directions (seeded); the table gives the direct insertion's peak vector d_b,
-the oracle's peak (:func:`planner.oracle_xy.oracle_xy`), the floor d·sin θ/2, the oracle's moves and its
+the oracle's peak (:func:`planner.planning.oracle.oracle_xy`), the floor d·sin θ/2, the oracle's moves and its
 wall time. Markdown on stdout. Usage::
 
     .venv/bin/python bench/oracle_xy.py [--seed 0] [--profile my.toml]
@@ -21,9 +21,9 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from metrology.profile import load_profile  # noqa: E402
-from planner.contact import contact_span_mm, vector_deviation_mm  # noqa: E402
-from planner.oracle_xy import oracle_xy  # noqa: E402
-from planner.table1 import table1_poses  # noqa: E402
+from planner.model.contact import contact_span_mm, vector_deviation_mm  # noqa: E402
+from planner.planning.oracle import oracle_xy  # noqa: E402
+from planner.evaluation.table1 import table1_poses  # noqa: E402
 
 
 def main() -> None:

@@ -11,7 +11,7 @@ Rows: the interpreter alone (``python -c pass``, what every command pays), ``imp
 samples/pose.json -o /dev/null`` (the vector model) (subprocesses, best of ``--repeats``;
 the CLI is run as ``python -c "import cli; cli.main()"``, what the ``oring`` script does, from this
 checkout), then in-process after one load of the shipped weights: one greedy path
-(:func:`planner.rollout.greedy_rollout`, best of ``--greedy-repeats``) and one whole ``plan()``
+(:func:`planner.policy.rollout.greedy_rollout`, best of ``--greedy-repeats``) and one whole ``plan()``
 (32 candidates + the beam + the checker), and the same two for the vector model on the sample scan
 (``greedy_rollout_xy``, ``plan_xy``). ``--baseline-tree`` adds the same ``oring plan`` run
 from another checkout (e.g. one that still plans with torch), in the same run. Prints a markdown
@@ -78,9 +78,9 @@ def main(argv=None) -> int:
                                        args.baseline_tree.resolve()), "subprocess"))
 
     from metrology.profile import load_profile
-    from planner.planning import plan
-    from planner.policy_file import load_model_policy, load_policy
-    from planner.rollout import greedy_rollout
+    from planner.planning.paper import plan
+    from planner.policy.policy_file import load_model_policy, load_policy
+    from planner.policy.rollout import greedy_rollout
 
     profile = load_profile()
     policy = load_policy(profile=profile, contact_model="paper")
@@ -93,8 +93,8 @@ def main(argv=None) -> int:
 
     import numpy as np
 
-    from planner.planning_xy import plan_xy
-    from planner.rollout import greedy_rollout_xy
+    from planner.planning.vector import plan_xy
+    from planner.policy.rollout import greedy_rollout_xy
 
     scan = json.loads(SCAN_POSE.read_text())
     offset, tilt = np.array([scan["offset_mm"]]), np.array([scan["tilt"]])

@@ -1,16 +1,16 @@
 """Benchmark: the vector planner ``plan_xy`` against issue 11's targets, its peer the exact oracle beside it.
 
-Everything goes through :func:`planner.planning_xy.plan_xy` — what ``oring plan --from-scan`` runs
+Everything goes through :func:`planner.planning.vector.plan_xy` — what ``oring plan --from-scan`` runs
 for a scan's pose — with the shipped vector policy (or ``--policy``), in one run:
 
 1. % safe on 1,000 poses with Table 1's magnitudes (each of its 20 poses 50 times) and random
    offset and tilt directions — target 100 %;
-2. % safe on ``--n`` (10,000) random feasible poses (:func:`planner.physics_xy.feasible_poses_xy`) —
+2. % safe on ``--n`` (10,000) random feasible poses (:func:`planner.model.vector.feasible_poses_xy`) —
    target ≥ 99.9 %;
 3. on those, the peak contact deviation within one diagonal step of ``d·sin θ/2`` — target ≥ 99.5 %;
-4. median moves ÷ the oracle's (:func:`planner.oracle_xy.oracle_xy`, the peer: the exact
+4. median moves ÷ the oracle's (:func:`planner.planning.oracle.oracle_xy`, the peer: the exact
    lowest-peak, then shortest path) on the first ``--n-oracle`` of them — target ≤ 1.05;
-5. the greedy network alone (:func:`planner.rollout.greedy_rollout_xy`, no candidates) % safe
+5. the greedy network alone (:func:`planner.policy.rollout.greedy_rollout_xy`, no candidates) % safe
    over the feasible poses — target ≥ 99.5 %;
 6. which of ``plan_xy``'s candidates won, how often.
 
@@ -34,15 +34,15 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from metrology.profile import load_profile  # noqa: E402
-from planner.contact import contact_span_mm  # noqa: E402
-from planner.damage import DamageModel  # noqa: E402
-from planner.physics_xy import feasible_poses_xy  # noqa: E402
-from planner.evaluate_xy import plan_vector_poses, random_directions  # noqa: E402
-from planner.oracle_xy import oracle_xy  # noqa: E402
-from planner.planning_xy import SOURCES  # noqa: E402
-from planner.policy_file import load_model_policy  # noqa: E402
-from planner.rollout import greedy_rollout_xy  # noqa: E402
-from planner.table1 import table1_poses  # noqa: E402
+from planner.model.contact import contact_span_mm  # noqa: E402
+from planner.model.damage import DamageModel  # noqa: E402
+from planner.model.vector import feasible_poses_xy  # noqa: E402
+from planner.evaluation.vector import plan_vector_poses, random_directions  # noqa: E402
+from planner.planning.oracle import oracle_xy  # noqa: E402
+from planner.planning.vector import SOURCES  # noqa: E402
+from planner.policy.policy_file import load_model_policy  # noqa: E402
+from planner.policy.rollout import greedy_rollout_xy  # noqa: E402
+from planner.evaluation.table1 import table1_poses  # noqa: E402
 
 #: Repeats of each Table 1 pose (with fresh directions): 20 × 50 = 1,000 poses.
 TABLE1_REPEATS = 50
@@ -116,7 +116,7 @@ def main(argv=None) -> int:
 
     floor = floor_mm(tilt, profile)
     print(f"plan_xy with {policy.name} (sha256 {policy.sha256[:12]}…), seed {args.seed}; peer: the exact oracle "
-          f"(planner.oracle_xy.oracle_xy). Safe = seated, within d_bmax, P(damage) ≤ {profile.max_p_damage:g}.")
+          f"(planner.planning.oracle.oracle_xy). Safe = seated, within d_bmax, P(damage) ≤ {profile.max_p_damage:g}.")
     print()
     print("| planner | poses | safe | median peak − d·sinθ/2 (mm) | max peak − d·sinθ/2 (mm) | median moves | "
           "ms/pose (greedy: batched) |")

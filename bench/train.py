@@ -4,14 +4,14 @@ Both train from scratch on one environment — ``--env paper``: ``oring/Assembly
 ``oring/AssemblyXY-v0`` (ours on its vectorised twin, SB3 on a ``DummyVecEnv`` of
 ``gymnasium.make(env_id)``) — for the same number of environment steps, one after the other in this
 one run, then both greedy policies are scored on the same seeded feasible poses (10,000 by default:
-paper env ``d_a`` and ``θ`` uniform, XY env :func:`planner.physics_xy.feasible_poses_xy`) by the
+paper env ``d_a`` and ``θ`` uniform, XY env :func:`planner.model.vector.feasible_poses_xy`) by the
 environment's own verdict (seated without damage), and on the share within one step of the floor
 (paper: ``d·sin θ`` + one lateral step; XY: ``d·sin θ/2`` + one diagonal step).
 
     .venv/bin/python bench/train.py [--env paper|xy] [--steps N] [--poses 10000] [--seed 0] [--sb3-n-step 1] \
         [--save-weights planner/weights/ddqn_default.safetensors --log-csv planner/weights/ddqn_default_log.csv]
 
-Our run is the environment's default recipe (:func:`planner.dqn.default_config`, i.e. exactly what
+Our run is the environment's default recipe (:func:`planner.policy.dqn.default_config`, i.e. exactly what
 ``oring train --env ...`` does); ``--save-weights``/``--log-csv`` keep it as the shipped policy, so
 one run gives both the weights and the comparison. SB3 gets 1-step targets unless ``--sb3-n-step``
 (ours are n-step, ``TrainConfig.n_step``).
@@ -40,8 +40,8 @@ def _sb3_dqn(profile, config, seed: int, env_id: str, n_steps: int):
     from stable_baselines3 import DQN
     from stable_baselines3.common.vec_env import DummyVecEnv
 
-    import planner.env  # noqa: F401  (registers both environments)
-    from planner.env_spec import env_spec
+    import planner.envs.paper  # noqa: F401  (registers both environments)
+    from planner.envs.spec import env_spec
 
     spec = env_spec(env_id)
 
@@ -80,8 +80,8 @@ def _sb3_dqn(profile, config, seed: int, env_id: str, n_steps: int):
 
 def _paper_scorer(profile, poses: int, seed: int):
     """``score(net) -> (safe, near-floor, median peak)`` on seeded poses of the paper env's feasible set."""
-    from planner.physics import tilt_term_mm
-    from planner.rollout import rollout_batch
+    from planner.model.paper import tilt_term_mm
+    from planner.policy.rollout import rollout_batch
 
     rng = np.random.default_rng([seed, 10_000])
     d_a = rng.uniform(0.0, profile.capture_range_mm, poses)
@@ -98,9 +98,9 @@ def _paper_scorer(profile, poses: int, seed: int):
 
 def _xy_scorer(profile, poses: int, seed: int):
     """The same on seeded poses of the vector model's feasible set (the XY env's random starts)."""
-    from planner.contact import contact_span_mm
-    from planner.physics_xy import feasible_poses_xy
-    from planner.rollout import greedy_rollout_xy
+    from planner.model.contact import contact_span_mm
+    from planner.model.vector import feasible_poses_xy
+    from planner.policy.rollout import greedy_rollout_xy
 
     offset, tilt = feasible_poses_xy(np.random.default_rng([seed, 10_000]), poses, profile)
     floor = contact_span_mm(profile) * np.hypot(tilt[:, 0], tilt[:, 1]) / 2.0
@@ -131,7 +131,7 @@ def main(argv=None) -> int:
 
     import torch
 
-    from planner.dqn import default_config, train
+    from planner.policy.dqn import default_config, train
     from metrology.profile import load_profile
 
     torch.set_num_threads(1)
@@ -146,7 +146,7 @@ def main(argv=None) -> int:
     print(f"[bench] ours on {env_id}: {config.total_env_steps} env steps", file=sys.stderr)
     ours = train(config, profile, log_csv=args.log_csv, env_id=env_id)
     if args.save_weights:
-        from planner.policy_file import save_policy
+        from planner.policy.policy_file import save_policy
 
         save_policy(ours, args.save_weights, profile=profile)
     rows.append(("ours ddqn (dueling)", ours.wall_s, *score(ours.q_function)))

@@ -53,6 +53,14 @@ class Cylinder:
         Unit axis direction (normalised on construction).
     radius : float, mm
         Radius, > 0.
+
+    Examples
+    --------
+    >>> c = Cylinder(point=[0.0, 0.0, 0.0], direction=[0.0, 0.0, 2.0], radius=40.0)
+    >>> c.direction.tolist()
+    [0.0, 0.0, 1.0]
+    >>> c.radial_residuals([[40.0, 0.0, 5.0], [0.0, -39.9, -3.0]]).round(6).tolist()
+    [0.0, -0.1]
     """
 
     point: np.ndarray

@@ -117,6 +117,16 @@ def measure_pair(
     ------
     InputError
         A file is unreadable or invalid, no cylinder is found, or the parts are given the wrong way round.
+
+    Examples
+    --------
+    The shipped nominal pair (run from the repository's root):
+
+    >>> m = measure_pair("samples/nominal/inner.ply", "samples/nominal/outer.ply")
+    >>> m.document["schema"], m.document["mating_plane"]["datum"]
+    ('oring.pose/1', 'front_face')
+    >>> round(m.pose.d_a_mm, 2), round(m.inner_fit.cylinder.radius, 1)
+    (0.09, 39.8)
     """
     profile = default_profile() if profile is None else profile
     inner_radius_mm = profile.inner_radius_mm if inner_radius_mm is None else inner_radius_mm

@@ -35,9 +35,8 @@ PROFILES_FOLDER = "profiles"
 #: Contact models a profile may name (SPEC §5): Eq. 5's worst case, the contact planes' vector
 #: model, or "auto" (vector for a pose that carries ``offset_mm`` and ``tilt``, else paper).
 CONTACT_MODELS = ("paper", "vector", "auto")
-#: Keys a user's TOML may leave out, with the value they then take (SPEC §6). The contact model
-#: defaults to "paper" (SPEC's default is "auto"): the planner's policy and path.json follow the
-#: paper's model until the vector model is wired into ``oring plan``.
+#: Keys a user's TOML may leave out, with the value they then take (SPEC §6): the contact model
+#: defaults to "auto", as in the shipped profile.
 OPTIONAL_DEFAULTS = {"max_p_damage": 0.01, "contact_model": "auto"}
 #: Keys that are not numbers.
 TEXT_KEYS = ("contact_model",)
@@ -87,7 +86,7 @@ class DeviceProfile:
         path may carry and still be called safe; 1 leaves ``d_bmax`` as the only limit (the paper).
     contact_model : str
         ``"paper"`` (Eq. 5's worst case in the deviation plane), ``"vector"`` (the contact planes'
-        deviations, :mod:`planner.contact`) or ``"auto"`` (vector for a scan's pose, else paper).
+        deviations, :mod:`planner.model.contact`) or ``"auto"`` (vector for a scan's pose, else paper).
     contact_planes_mm : tuple of float, mm
         Axial positions (assembly frame, at the start) of the O-rings' contact planes on the inner
         part, at least two distinct ones; ``None`` (the default) means ``(0, −lever_mm)``.

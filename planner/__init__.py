@@ -19,12 +19,12 @@ from importlib import import_module
 
 _EXPORTS = {
     "DeviceProfile": "metrology.profile", "load_profile": "metrology.profile",
-    "DamageModel": "planner.damage",
-    "check_path": "planner.check", "NoSafePathError": "planner.check",
-    "Plan": "planner.front", "plan_pose": "planner.front",
-    "MeasuredPose": "planner.measured_pose", "measured_pose": "planner.measured_pose",
-    "CONTACT_MODELS": "planner.models",
-    "load_policy": "planner.policy_file",
+    "DamageModel": "planner.model.damage",
+    "check_path": "planner.checking.paper", "NoSafePathError": "planner.checking.paper",
+    "Plan": "planner.planning.front", "plan_pose": "planner.planning.front",
+    "MeasuredPose": "planner.planning.measured_pose", "measured_pose": "planner.planning.measured_pose",
+    "CONTACT_MODELS": "planner.planning.models",
+    "load_policy": "planner.policy.policy_file",
 }
 __all__ = sorted(_EXPORTS)
 

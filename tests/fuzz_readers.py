@@ -213,14 +213,14 @@ def _check_profile(profile) -> None:
 
 
 def _check_damage_model(model) -> None:
-    from planner.damage import DamageModel
+    from planner.model.damage import DamageModel
 
     _require(isinstance(model, DamageModel), f"not a DamageModel but {type(model).__name__}")
     _require(_finite_numbers(dataclasses.asdict(model).values()), "a non-finite coefficient")
 
 
 def _check_policy(policy) -> None:
-    from planner.policy_file import Policy
+    from planner.policy.policy_file import Policy
 
     _require(isinstance(policy, Policy), f"not a Policy but {type(policy).__name__}")
     observation = np.zeros((1, len(policy.metadata["observation_layout"])), dtype=np.float32)
@@ -263,13 +263,13 @@ def _read_profile(path: str):
 
 
 def _read_fe_table(path: str):
-    from planner.damage import DamageModel
+    from planner.model.damage import DamageModel
 
     return DamageModel.from_fe_table(path)
 
 
 def _read_policy(path: str):
-    from planner.policy_file import load_policy
+    from planner.policy.policy_file import load_policy
 
     return load_policy(path)
 

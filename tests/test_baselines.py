@@ -5,12 +5,12 @@ import itertools
 import numpy as np
 import pytest
 
-from planner.baselines import DirectPlanner, OraclePlanner, Planner, plan_path
-from planner.check import OFFSET_BEYOND_CAPTURE, TILT_AND_HALF_STEP_BEYOND_D_BMAX, NoSafePathError, check_path
-from planner.physics import (ACTIONS, AXIAL_ACTION, CONTACT, DAMAGE, OUT_OF_RANGE, SEAT_REACHED, step_rule,
+from planner.planning.baselines import DirectPlanner, OraclePlanner, Planner, plan_path
+from planner.checking.paper import OFFSET_BEYOND_CAPTURE, TILT_AND_HALF_STEP_BEYOND_D_BMAX, NoSafePathError, check_path
+from planner.model.paper import (ACTIONS, AXIAL_ACTION, CONTACT, DAMAGE, OUT_OF_RANGE, SEAT_REACHED, step_rule,
                              tilt_term_mm)
 from metrology.profile import DeviceProfile, load_profile
-from planner.table1 import table1_poses
+from planner.evaluation.table1 import table1_poses
 
 PROFILE = load_profile()
 # Small enough to enumerate every action sequence: 4 axial moves, 2 of them in contact.

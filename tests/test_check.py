@@ -5,14 +5,14 @@ import json
 
 import pytest
 
-from planner.baselines import DirectPlanner, OraclePlanner, plan_path
-from planner.check import (OFFSET_BEYOND_CAPTURE, TILT_AND_HALF_STEP_BEYOND_D_BMAX, TILT_BEYOND_D_BMAX,
+from planner.planning.baselines import DirectPlanner, OraclePlanner, plan_path
+from planner.checking.paper import (OFFSET_BEYOND_CAPTURE, TILT_AND_HALF_STEP_BEYOND_D_BMAX, TILT_BEYOND_D_BMAX,
                            TILT_BEYOND_MAX_P_DAMAGE, NoSafePathError, check_path, infeasibility_reason,
                            require_feasible)
-from planner.damage import DamageModel
-from planner.physics import ACTIONS
-from planner.document import moves_csv, path_document
-from planner.path import PathState, StartPose, rollout
+from planner.model.damage import DamageModel
+from planner.model.paper import ACTIONS
+from planner.paths.document import moves_csv, path_document
+from planner.paths.paper import PathState, StartPose, rollout
 from metrology.profile import load_profile
 
 PROFILE = load_profile()

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import json
 import os
-import re
 import subprocess
 import sys
 from pathlib import Path
@@ -262,7 +261,7 @@ def test_train_refuses_a_pickled_pt_name_before_training(tmp_path, capsys):
 
 
 def test_train_writes_safetensors_that_plan_reads(tmp_path):
-    from planner.policy_file import load_policy
+    from planner.policy.policy_file import load_policy
 
     weights = tmp_path / "tiny.safetensors"
     trained = run("train", "-o", weights, "--steps", 64, "--seed", 3, check_exit=0)

@@ -1,4 +1,4 @@
-"""The vector contact model (planner.contact): e_k = |o + z_k·τ + Δ|, its floor, its feasible set."""
+"""The vector contact model (planner.model.contact): e_k = |o + z_k·τ + Δ|, its floor, its feasible set."""
 
 import math
 
@@ -7,11 +7,11 @@ import pytest
 
 from metrology.io import InputError
 from metrology.profile import DeviceProfile, load_profile
-from planner.check import (OFFSET_BEYOND_CAPTURE, TILT_AND_HALF_STEP_BEYOND_D_BMAX, TILT_BEYOND_D_BMAX,
+from planner.checking.paper import (OFFSET_BEYOND_CAPTURE, TILT_AND_HALF_STEP_BEYOND_D_BMAX, TILT_BEYOND_D_BMAX,
                            TILT_BEYOND_MAX_P_DAMAGE)
-from planner.contact import (centre_plane_mm, contact_deviations_mm, contact_span_mm, max_feasible_tilt_deg,
+from planner.model.contact import (centre_plane_mm, contact_deviations_mm, contact_span_mm, max_feasible_tilt_deg,
                              resolve_contact_model, vector_deviation_mm, vector_floor_mm, vector_infeasibility)
-from planner.physics import deviation_mm
+from planner.model.paper import deviation_mm
 from tests.test_profile import SPEC_DEFAULTS
 
 PLANES = [0.0, -40.0]
@@ -110,7 +110,7 @@ def test_plan_uses_the_model_the_pose_resolves_to_and_refuses_vector_for_typed_m
     from conftest import REPO
     from metrology.files import InputError
     from metrology.profile import load_profile
-    from planner.contact import resolve_contact_model
+    from planner.model.contact import resolve_contact_model
 
     auto = dataclasses.replace(load_profile(), contact_model="auto")
     scan = {"offset_mm": [0.05, 0.0], "tilt": [0.0, 0.001]}

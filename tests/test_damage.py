@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from metrology.io import InputError
-from planner.damage import DamageModel
+from planner.model.damage import DamageModel
 from metrology.profile import load_profile
 
 

@@ -16,7 +16,7 @@ import pytest
 from conftest import REPO
 from metrology.profile import SHIPPED_PROFILES, DeviceProfile, load_profile
 from metrology.simulate import make_scans
-from planner.table1 import TABLE1_CSV, table1_poses
+from planner.evaluation.table1 import TABLE1_CSV, table1_poses
 
 #: The paper's Table 1 (number, d_a mm, θ deg), typed from the paper's text, not copied from our CSV.
 PAPER_TABLE1 = (
@@ -58,7 +58,7 @@ def test_no_other_file_holds_table1():
         found = sum(1 for pattern in patterns if pattern.search(text))
         if found >= 5:
             holders[relative] = found
-    assert holders == {}, f"Table 1 is typed again in {holders}: read it with planner.table1.table1_poses"
+    assert holders == {}, f"Table 1 is typed again in {holders}: read it with planner.evaluation.table1.table1_poses"
     # The check can see a copy: the shipped CSV itself holds all 20 rows.
     shipped = (REPO / "planner" / "data" / TABLE1_CSV).read_text(encoding="utf-8")
     assert sum(1 for pattern in patterns if pattern.search(shipped)) == 20

@@ -11,11 +11,11 @@ torch = pytest.importorskip("torch")
 
 from metrology.io import InputError
 from metrology.profile import load_profile
-from planner.dqn import TrainConfig, greedy_scores, train
-from planner.replay import NStepAccumulator, ReplayBuffer
-from planner.physics import ACTIONS, OBSERVATION_LAYOUT
-from planner.network import QNetwork
-from planner.train_log import LogRow, read_log_csv, write_log_csv
+from planner.policy.dqn import TrainConfig, greedy_scores, train
+from planner.policy.replay import NStepAccumulator, ReplayBuffer
+from planner.model.paper import ACTIONS, OBSERVATION_LAYOUT
+from planner.policy.network import QNetwork
+from planner.policy.train_log import LogRow, read_log_csv, write_log_csv
 
 torch.set_num_threads(1)
 
@@ -138,8 +138,8 @@ def test_short_training_beats_an_untrained_net(profile):
 
 
 def test_xy_env_trains_with_its_own_sizes_and_its_file_is_read_only_for_it(profile, tmp_path):
-    from planner.physics_xy import ENV_ID_XY, XY_ACTIONS, XY_OBSERVATION_LAYOUT
-    from planner.policy_file import load_policy, save_policy
+    from planner.model.vector import ENV_ID_XY, XY_ACTIONS, XY_OBSERVATION_LAYOUT
+    from planner.policy.policy_file import load_policy, save_policy
 
     result = train(_tiny(), profile, progress=None, env_id=ENV_ID_XY)
     again = train(_tiny(), profile, progress=None, env_id=ENV_ID_XY)

@@ -9,8 +9,8 @@ import pytest
 from gymnasium.utils.env_checker import check_env
 
 from metrology.profile import load_profile
-from planner.env import AssemblyEnv, VecAssemblyEnv
-from planner.physics import (ACTIONS, ENV_ID, EVENTS, OBSERVATION_LAYOUT, STAGES, default_reward_k_mm, deviation_mm,
+from planner.envs.paper import AssemblyEnv, VecAssemblyEnv
+from planner.model.paper import (ACTIONS, ENV_ID, EVENTS, OBSERVATION_LAYOUT, STAGES, default_reward_k_mm, deviation_mm,
                              stage_code, tilt_term_mm)
 
 AXIAL, LEFT, RIGHT, LEFT_AXIAL = ACTIONS.index((0, 1)), ACTIONS.index((-1, 0)), ACTIONS.index((1, 0)), ACTIONS.index((-1, 1))
@@ -271,7 +271,7 @@ def test_with_the_trainers_stall_rule_seating_beats_stalling_at_the_tilt_limit()
     # Eq. 9 with k = d_bmax·n_contact_moves: a contact stage at d_bmax costs the whole seat reward Z,
     # so under discounting a stalled episode (truncated, return 0) can look better than seating a
     # pose at the tilt limit. The trainer counts a stall as a failed assembly (−stall_penalty).
-    from planner.dqn import TrainConfig
+    from planner.policy.dqn import TrainConfig
 
     config = TrainConfig()
     env, _, _ = start(0.0, PROFILE.max_feasible_tilt_deg)  # the seat's worst feasible value

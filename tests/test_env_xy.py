@@ -1,4 +1,4 @@
-"""oring/AssemblyXY-v0, its vector twin and the exact 3-D oracle (planner.env_xy, planner.oracle_xy)."""
+"""oring/AssemblyXY-v0, its vector twin and the exact 3-D oracle (planner.envs.vector, planner.planning.oracle)."""
 
 import math
 from collections import deque
@@ -8,13 +8,13 @@ import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
 
-import planner.env  # noqa: F401  (registers the environments)
+import planner.envs.paper  # noqa: F401  (registers the environments)
 from metrology.io import InputError
 from metrology.profile import DeviceProfile, load_profile
-from planner.contact import max_feasible_tilt_deg, vector_deviation_mm
-from planner.env_xy import AssemblyXYEnv, VecAssemblyXYEnv
-from planner.physics_xy import XY_ACTIONS, XY_AXIAL_ACTION, XY_OBSERVATION_LAYOUT, damage_limit_mm, step_rule_xy
-from planner.oracle_xy import oracle_xy
+from planner.model.contact import max_feasible_tilt_deg, vector_deviation_mm
+from planner.envs.vector import AssemblyXYEnv, VecAssemblyXYEnv
+from planner.model.vector import XY_ACTIONS, XY_AXIAL_ACTION, XY_OBSERVATION_LAYOUT, damage_limit_mm, step_rule_xy
+from planner.planning.oracle import oracle_xy
 from tests.test_profile import SPEC_DEFAULTS
 
 PROFILE = load_profile()

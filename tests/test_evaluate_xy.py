@@ -1,4 +1,4 @@
-"""``oring evaluate``'s paper-vs-vector sections (planner.evaluate_xy), on a handful of poses.
+"""``oring evaluate``'s paper-vs-vector sections (planner.evaluation.vector), on a handful of poses.
 
 The report's numbers are checked against the functions they claim to come from (``plan()``,
 ``plan_xy`` at the seeded directions, the exact oracle, the feasible region), and the paper
@@ -13,16 +13,16 @@ import numpy as np
 import pytest
 
 from metrology.profile import load_profile
-from planner.evaluate import verify_planned
-from planner.evaluate_xy import (DIRECTION_STREAM, random_directions, vector_peak_along_offset_mm,
+from planner.evaluation.evaluate import verify_planned
+from planner.evaluation.vector import (DIRECTION_STREAM, random_directions, vector_peak_along_offset_mm,
                                  vector_sections)
-from planner.feasible import feasible_region
-from planner.oracle_xy import oracle_xy
-from planner.planning import plan
-from planner.planning_xy import plan_xy
-from planner.policy_file import load_model_policy, load_policy
-from planner.table1 import table1_poses
-from planner.verdict import true_peak_d_b_mm
+from planner.evaluation.feasible import feasible_region
+from planner.planning.oracle import oracle_xy
+from planner.planning.paper import plan
+from planner.planning.vector import plan_xy
+from planner.policy.policy_file import load_model_policy, load_policy
+from planner.evaluation.table1 import table1_poses
+from planner.checking.verdict import true_peak_d_b_mm
 
 SEED = 3
 
@@ -136,7 +136,7 @@ def test_feasible_region_rows_are_the_region(sections):
 
 
 def test_without_a_vector_policy_the_sections_are_skipped_with_a_note(monkeypatch, tmp_path):
-    import planner.evaluate as evaluate_module
+    import planner.evaluation.evaluate as evaluate_module
     from metrology.files import InputError
 
     def missing(*_, **__):

@@ -1,4 +1,4 @@
-"""The feasible region of both contact models (planner.feasible) and its figure (planner.plot_compare).
+"""The feasible region of both contact models (planner.evaluation.feasible) and its figure (planner.figures.compare).
 
 The expectations are computed here by hand from the profile's numbers (SPEC §4–§6): the safe peak
 ``L`` from the stress line and the strength's normal quantile, then the paper floor
@@ -14,11 +14,11 @@ import numpy as np
 import pytest
 
 from metrology.profile import load_profile
-from planner.check import NoSafePathError
-from planner.damage import DamageModel
-from planner.feasible import feasible_region, oracle_largest_tilt_deg, paper_largest_tilt_deg
-from planner.oracle_xy import oracle_xy
-from planner.plot_compare import plot_feasible_region
+from planner.checking.paper import NoSafePathError
+from planner.model.damage import DamageModel
+from planner.evaluation.feasible import feasible_region, oracle_largest_tilt_deg, paper_largest_tilt_deg
+from planner.planning.oracle import oracle_xy
+from planner.figures.compare import plot_feasible_region
 
 DIRECTIONS = ((0.0, 0.0), (30.0, 255.0))
 

@@ -1,11 +1,12 @@
-"""The XY env's square symmetry (planner.frame): the env really has it, and the framed net uses it exactly."""
+"""The XY env's square symmetry (planner.model.symmetry): the env really has it, and the framed net uses it exactly."""
 
 import numpy as np
 import pytest
 
 from metrology.profile import load_profile
-from planner.physics_xy import XY_ACTIONS, XY_FRAME, XY_OBSERVATION_LAYOUT, observation_xy, step_rule_xy
-from planner.frame import D4_MATRICES, FramedQNetwork, ObservationFrame
+from planner.model.vector import XY_ACTIONS, XY_FRAME, XY_OBSERVATION_LAYOUT, observation_xy, step_rule_xy
+from planner.model.symmetry import D4_MATRICES, ObservationFrame
+from planner.policy.framed import FramedQNetwork
 
 PROFILE = load_profile(None)
 
@@ -93,7 +94,7 @@ def test_an_action_set_that_the_symmetry_does_not_keep_is_refused():
 def test_a_numpy_net_folded_into_its_eight_frames_answers_as_the_framed_one():
     """The folded weights (a signed permutation of the first layer's rows, the actions' order in the
     Q head) give the framed net's Q values, for every frame and for batches that mix frames."""
-    from planner.inference import NumpyQNetwork, parameter_shapes
+    from planner.policy.inference import NumpyQNetwork, parameter_shapes
 
     rng = np.random.default_rng(11)
     shapes = parameter_shapes(len(XY_OBSERVATION_LAYOUT), len(XY_ACTIONS), (32, 16), True)

@@ -211,7 +211,7 @@ def test_plot_writes_the_format_its_extension_names_same_bytes_each_time(tmp_pat
 
 
 def test_plot_pdf_writes_pdf(tmp_path):
-    from planner.plot import plot_histogram
+    from planner.figures.plot import plot_histogram
 
     target = tmp_path / "peaks.pdf"
     returned = plot_histogram({"direct": np.array([0.1, 0.2, 0.15])}, target, xlabel="d_b (mm)")

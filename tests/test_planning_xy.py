@@ -13,13 +13,13 @@ from scipy.stats import norm
 from conftest import REPO
 from metrology.files import InputError
 from metrology.profile import load_profile
-from planner.check import SCAN_TOO_UNCERTAIN, TILT_BEYOND_MAX_P_DAMAGE, NoSafePathError
-from planner.check_xy import check_path_xy
-from planner.physics_xy import XY_ACTIONS, XY_AXIAL_ACTION
-from planner.inference import NumpyQNetwork
-from planner.path_xy import PathStateXY, PlannedPathXY, rollout_xy
-from planner.planning_xy import SOURCES, plan_xy
-from planner.policy_file import Policy
+from planner.checking.paper import SCAN_TOO_UNCERTAIN, TILT_BEYOND_MAX_P_DAMAGE, NoSafePathError
+from planner.checking.vector import check_path_xy
+from planner.model.vector import XY_ACTIONS, XY_AXIAL_ACTION
+from planner.policy.inference import NumpyQNetwork
+from planner.paths.vector import PathStateXY, PlannedPathXY, rollout_xy
+from planner.planning.vector import SOURCES, plan_xy
+from planner.policy.policy_file import Policy
 from tests.pose_docs import pose_document, write_pose
 
 PROFILE = load_profile()
@@ -34,7 +34,7 @@ def run(*args):
 
 
 def ring_deviations_mm(offset, tilt, correction, planes):
-    """|o + z_k·τ + Δ| for each plane, in plain floats (independent of planner.contact)."""
+    """|o + z_k·τ + Δ| for each plane, in plain floats (independent of planner.model.contact)."""
     return [math.hypot(offset[0] + z * tilt[0] + correction[0], offset[1] + z * tilt[1] + correction[1])
             for z in planes]
 
@@ -141,7 +141,7 @@ class ConstantQ(NumpyQNetwork):
 
 
 def test_the_oracle_is_the_safety_net_when_the_network_is_useless():
-    from planner.policy_file import load_model_policy
+    from planner.policy.policy_file import load_model_policy
 
     shipped = load_model_policy("vector", profile=PROFILE)
     useless = Policy(net=ConstantQ(), metadata=shipped.metadata, name="constant", sha256="0" * 64)
@@ -209,7 +209,7 @@ def test_oring_plan_asks_for_a_rescan_when_the_scans_covariance_blocks_every_pat
 
 
 def test_straightening_an_xy_path_keeps_its_contact_stage_and_removes_the_wander():
-    from planner.straighten import straightened
+    from planner.paths.straighten import straightened
 
     profile = load_profile()
     index = {move: i for i, move in enumerate(XY_ACTIONS)}

@@ -17,13 +17,13 @@ from safetensors.numpy import load as load_tensors, save as save_tensors
 from conftest import REPO
 from metrology.io import InputError
 from metrology.profile import load_profile
-from planner.check import NoSafePathError, check_path
-from planner.env import VecAssemblyEnv
-from planner.physics import ACTIONS, OBSERVATION_LAYOUT
-from planner.evaluate import table1_poses, verify_planned
-from planner.planning import plan
-from planner.policy_file import DEFAULT_WEIGHTS, HEADER_KEY, default_weights_path, load_policy
-from planner.straighten import straightened
+from planner.checking.paper import NoSafePathError, check_path
+from planner.envs.paper import VecAssemblyEnv
+from planner.model.paper import ACTIONS, OBSERVATION_LAYOUT
+from planner.evaluation.evaluate import table1_poses, verify_planned
+from planner.planning.paper import plan
+from planner.policy.policy_file import DEFAULT_WEIGHTS, HEADER_KEY, default_weights_path, load_policy
+from planner.paths.straighten import straightened
 
 
 @pytest.fixture(scope="module")
@@ -61,8 +61,8 @@ def test_shipped_file_is_small_safetensors_with_its_metadata_in_the_header():
 
 def test_numpy_q_values_match_torch(policy, profile):
     torch = pytest.importorskip("torch")
-    from planner.inference import NumpyQNetwork
-    from planner.network import QNetwork
+    from planner.policy.inference import NumpyQNetwork
+    from planner.policy.network import QNetwork
 
     torch.manual_seed(3)
     rng = np.random.default_rng(3)
@@ -130,7 +130,7 @@ def test_plan_on_random_poses_is_safe_and_near_the_floor(policy, profile):
 
 
 def test_path_length_matches_the_oracle(policy, profile):
-    from planner.baselines import OraclePlanner
+    from planner.planning.baselines import OraclePlanner
 
     rng = np.random.default_rng(7)
     d_a, theta = rng.uniform(0.0, 0.15, 40), rng.uniform(0.0, 0.1, 40)
@@ -232,7 +232,7 @@ def test_a_tampered_weights_file_is_refused(tmp_path):
 
 def test_a_pickled_pt_file_is_refused_with_a_conversion_hint(tmp_path):
     torch = pytest.importorskip("torch")
-    from planner.convert_weights import LEGACY_FORMAT, legacy_sha256, main as convert
+    from planner.policy.convert_weights import LEGACY_FORMAT, legacy_sha256, main as convert
 
     arrays, metadata = _shipped()
     state_dict = {k: torch.from_numpy(v.copy()) for k, v in arrays.items()}
@@ -242,7 +242,7 @@ def test_a_pickled_pt_file_is_refused_with_a_conversion_hint(tmp_path):
     assert legacy["sha256"] == "08756933359715f61370d3d0c146526c58550cac4cdc154596bf324cd4cafa10"
     old = tmp_path / "old.pt"
     torch.save({"state_dict": state_dict, "metadata": legacy}, old)
-    hint = "a pickled PyTorch weights file, no longer read: convert it with `python -m planner.convert_weights"
+    hint = "a pickled PyTorch weights file, no longer read: convert it with `python -m planner.policy.convert_weights"
     with pytest.raises(InputError, match=re.escape(f"{old}: {hint} {old} {tmp_path / 'old.safetensors'}`") + "$"):
         load_policy(old)
     renamed = tmp_path / "renamed.safetensors"  # a pickle under the new name: never unpickled
@@ -259,7 +259,7 @@ def test_a_pickled_pt_file_is_refused_with_a_conversion_hint(tmp_path):
 
 
 def test_a_policy_for_another_contact_model_is_refused(policy, profile):
-    from planner.policy_file import require_trained_for
+    from planner.policy.policy_file import require_trained_for
 
     with pytest.raises(InputError, match=r"trained for the 'paper' contact model, not 'vector'"):
         require_trained_for(policy, profile, contact_model="vector")
@@ -279,7 +279,7 @@ def test_profile_mismatch_says_retrain(policy, profile):
 
 
 def test_straightening_keeps_the_contact_stage_and_removes_approach_wander(profile):
-    from planner.path import StartPose, rollout
+    from planner.paths.paper import StartPose, rollout
 
     index = {move: i for i, move in enumerate(ACTIONS)}
     out, back, push = index[(+1, 1)], index[(-1, 1)], index[(0, 1)]

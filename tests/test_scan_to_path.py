@@ -25,9 +25,9 @@ import pytest
 import independent_scans as gen
 from metrology.measure import measure_pair
 from metrology.profile import load_profile
-from planner.check import infeasibility
-from planner.contact import contact_deviations_mm, half_diagonal_step_mm, largest_safe_d_b_mm
-from planner.planning_xy import plan_xy
+from planner.checking.paper import infeasibility
+from planner.model.contact import contact_deviations_mm, half_diagonal_step_mm, largest_safe_d_b_mm
+from planner.planning.vector import plan_xy
 
 #: The pose: Table 1's largest offset range, a tilt the paper model refuses.
 SPEC = gen.ScanSpec(points_per_part=20_000, d_a_mm=0.12, theta_deg=0.15)

@@ -15,13 +15,13 @@ from scipy.stats import norm
 
 from conftest import REPO
 from metrology.profile import load_profile
-from planner.baselines import DirectPlanner, plan_path
-from planner.check import (SCAN_TOO_UNCERTAIN, TILT_AND_HALF_STEP_BEYOND_D_BMAX, TILT_BEYOND_MAX_P_DAMAGE,
+from planner.planning.baselines import DirectPlanner, plan_path
+from planner.checking.paper import (SCAN_TOO_UNCERTAIN, TILT_AND_HALF_STEP_BEYOND_D_BMAX, TILT_BEYOND_MAX_P_DAMAGE,
                            check_path, infeasibility)
-from planner.damage import DamageModel
-from planner.physics import ACTIONS, OBSERVATION_LAYOUT
-from planner.path import StartPose, rollout
-from planner.verdict import PoseUncertainty, path_p_damage
+from planner.model.damage import DamageModel
+from planner.model.paper import ACTIONS, OBSERVATION_LAYOUT
+from planner.paths.paper import StartPose, rollout
+from planner.checking.verdict import PoseUncertainty, path_p_damage
 from pose_docs import pose_document, write_pose
 
 PROFILE = load_profile()
@@ -121,13 +121,13 @@ def test_infeasibility_says_what_actually_blocks():
 
 @pytest.fixture(scope="module")
 def policy():
-    from planner.policy_file import load_policy
+    from planner.policy.policy_file import load_policy
 
     return load_policy(profile=PROFILE, contact_model="paper")
 
 
 def test_candidates_are_ranked_by_p_damage_first(policy, monkeypatch):
-    import planner.planning as policy_module
+    import planner.planning.paper as policy_module
 
     index = {move: i for i, move in enumerate(ACTIONS)}
     start = StartPose(0.005, 0.05)
@@ -146,7 +146,7 @@ def test_candidates_are_ranked_by_p_damage_first(policy, monkeypatch):
 
 
 def test_plan_names_the_scan_as_the_cause_when_sigma_blocks(policy):
-    from planner.planning import plan
+    from planner.planning.paper import plan
 
     result = plan(0.149, 0.1, profile=PROFILE, policy=policy, uncertainty=PoseUncertainty.from_sigmas(0.04, 0.0, 0.1))
     assert not result.safe and result.cause == SCAN_TOO_UNCERTAIN
@@ -158,7 +158,7 @@ def test_plan_names_the_scan_as_the_cause_when_sigma_blocks(policy):
 
 def test_the_api_refuses_a_wrapped_tilt_too(policy):
     from metrology.io import InputError
-    from planner.planning import plan
+    from planner.planning.paper import plan
 
     for theta in (359.9, 180.0, 90.0):
         with pytest.raises(InputError, match="^theta_deg: must lie in \\[0, 90\\)"):
@@ -168,14 +168,14 @@ def test_the_api_refuses_a_wrapped_tilt_too(policy):
 
 
 def test_shipped_policy_is_valid_for_the_new_profile_keys(policy):
-    from planner.policy_file import load_policy, policy_from_training
+    from planner.policy.policy_file import load_policy, policy_from_training
 
     assert load_policy(profile=load_profile("paper")).sha256 == policy.sha256
     assert load_policy(profile=dataclasses.replace(PROFILE, max_p_damage=0.2), contact_model="paper").sha256 == policy.sha256
 
     pytest.importorskip("torch")
-    from planner.dqn import TrainConfig
-    from planner.network import QNetwork
+    from planner.policy.dqn import TrainConfig
+    from planner.policy.network import QNetwork
 
     class Result:  # what policy_from_training reads of a TrainResult
         online, config, env_steps = QNetwork(len(OBSERVATION_LAYOUT), len(ACTIONS)), TrainConfig(), 1
@@ -250,7 +250,7 @@ def test_tilt_message_says_the_half_step_blocks():
 
 # ------------------------------------------------------------------------------------------- evaluate
 def test_sigma_figure_shows_where_a_rescan_pays(policy, tmp_path):
-    from planner.evaluate import sigma_figure
+    from planner.evaluation.evaluate import sigma_figure
 
     uncertainty = PoseUncertainty.from_pose_covariance(pose_document()["covariance"], 30.0, [-1e-3, -4e-4])
     lines = sigma_figure(policy, PROFILE, (1, 0.149, 0.1), uncertainty, tmp_path, seed=0)
@@ -272,7 +272,7 @@ def test_a_large_sigma_in_pose_json_is_not_ignored_for_a_zero_covariance(tmp_pat
 
 def test_an_understated_covariance_is_scaled_up_to_the_files_sigma(tmp_path):
     from metrology.pose_file import read_pose
-    from planner.verdict import uncertainty_of_pose
+    from planner.checking.verdict import uncertainty_of_pose
 
     document = pose_document(sigma_offset_mm=0.001)
     agreed, _, note = uncertainty_of_pose(read_pose(write_pose(tmp_path, document, "a.json")))

@@ -1,0 +1,193 @@
+"""The checker of vector-model paths: re-derived from the pose and the states' corrections alone, then judged.
+
+:func:`check_path_xy` is :func:`planner.checking.paper.check_path` for ``oring/AssemblyXY-v0``: it believes
+nothing a planner says — from the start offset ``o``, the tilt ``τ`` and each state's correction
+``Δ`` and depth it re-derives every move, stage and contact deviation ``e_k = |o + z_k·τ + Δ|``
+(:func:`planner.model.contact.contact_deviations_mm`), and a state's stated ``d_b`` or ``contact_d_b_mm``
+that disagrees is an error.
+
+The verdict (SPEC §4) is the paper model's, :class:`planner.checking.paper.PathCheck`: safe when valid,
+seated, every engaged state within ``d_bmax`` at the measured pose, and P(damage) ≤ ``max_p_damage``.
+**P(damage)** is over the O-ring strength and the pose's measurement covariance ``C`` (pose.json's
+4×4 of offset x, y and tilt x, y): the scan measured ``o, τ`` with errors ``(ε, η) ~ N(0, C)``; the
+planned corrections are applied open loop, so the parts really see ``e_k = |(o + ε) + z_k·(τ + η) + Δ|``
+and the ring fails with ``F(stress(peak))``, ``F`` the strength CDF and the peak over the engaged
+states and the planes. The mean over the errors is taken by the verdict's fixed-seed antithetic
+Monte Carlo (:mod:`planner.checking.verdict`: the same draws for every candidate), the strength exactly. The
+peak of a convex function over a path's states is reached at one of its distinct corrections, so a
+draw costs the same for a path that holds its correction through contact, however long.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from metrology.profile import LENGTH_TOLERANCE_MM, DeviceProfile
+from planner.checking.paper import MATCH_TOLERANCE_MM, PathCheck, axial_steps, lateral_steps, verdict_of
+from planner.model.contact import contact_deviations_mm
+from planner.model.damage import DamageModel
+from planner.model.paper import SEATED, STAGES, depth_mm, stage_code
+from planner.model.vector import XY_ACTIONS
+from planner.paths.vector import PlannedPathXY
+from planner.checking.verdict import DamageEstimate, PoseUncertainty, estimate_of
+
+__all__ = ["check_path_xy", "pose_errors_xy", "path_p_damage_xy", "sigma_d_b_mm_xy"]
+
+
+def pose_errors_xy(covariance=None) -> np.ndarray:
+    """Draws ``(n, 4)`` of the measurement error (offset x, y mm; tilt x, y) from the assembly-frame covariance.
+
+    The verdict's own draws (:meth:`planner.checking.verdict.PoseUncertainty.errors`: fixed seed, antithetic
+    halves, one zero row for an exact pose); the draw is frame-free, so it is taken in pose.json's frame.
+    """
+    if covariance is None:
+        return np.zeros((1, 4))
+    matrix = np.asarray(covariance, dtype=np.float64).reshape(4, 4)
+    return PoseUncertainty(tuple(tuple(float(v) for v in row) for row in matrix), "assembly frame").errors()
+
+
+def sigma_d_b_mm_xy(covariance, offset_mm, tilt, lever_mm: float) -> float:
+    """First-order σ (mm) of the measured ``d_a + lever·sin θ`` — pose.json's ``sigma.d_b_mm`` — from the
+    assembly-frame covariance: the one number the "rescan" sentence quotes for either model."""
+    if covariance is None:
+        return 0.0
+    direction_deg = float(np.degrees(np.arctan2(offset_mm[1], offset_mm[0])))
+    return PoseUncertainty.from_pose_covariance(covariance, direction_deg, tilt).sigma_d_b_mm(lever_mm)
+
+
+def path_p_damage_xy(offset_mm, tilt, engaged_correction_mm, planes_mm, damage: DamageModel,
+                     errors: np.ndarray) -> DamageEstimate:
+    """P(damage) of a vector path from its engaged states' corrections, over the measurement errors.
+
+    Parameters
+    ----------
+    offset_mm : (2,) float, mm
+        Measured offset ``o``.
+    tilt : (2,) float
+        Measured tilt ``τ``.
+    engaged_correction_mm : (q, 2) float, mm
+        Corrections ``Δ`` of the engaged states (repeats allowed).
+    planes_mm : (m,) float, mm
+        Contact planes ``z_k``.
+    damage : DamageModel
+    errors : (n, 4) float
+        From :func:`pose_errors_xy`.
+
+    Returns
+    -------
+    DamageEstimate
+    """
+    corrections = np.asarray(engaged_correction_mm, dtype=np.float64).reshape(-1, 2)
+    if corrections.shape[0] == 0:
+        return DamageEstimate(0.0, 0.0)
+    corrections = np.unique(corrections, axis=0)
+    true_offset = np.asarray(offset_mm, dtype=np.float64) + errors[:, None, 0:2]  # (n, 1, 2)
+    true_tilt = np.asarray(tilt, dtype=np.float64) + errors[:, None, 2:4]
+    peak = contact_deviations_mm(true_offset, true_tilt, corrections[None], planes_mm).max(axis=(1, 2))
+    return estimate_of(np.asarray(damage.p_damage(peak), dtype=np.float64))
+
+
+def check_path_xy(path: PlannedPathXY, profile: DeviceProfile, *, damage: DamageModel | None = None,
+                  covariance=None, draws: np.ndarray | None = None) -> PathCheck:
+    """Re-derive and judge a vector-model path from its pose and states alone.
+
+    Rules (any broken one makes the path invalid): the first state is the start (``Δ = 0``,
+    depth 0); each move is one actuator step — x and y changes each in {−1, 0, +1}·lateral_step,
+    depth change in {0, +1}·axial_step (the last clipped at insertion_mm), not all zero — and
+    matches its action; no move follows the seat; every state's stage is its depth's, its
+    ``contact_d_b_mm`` are ``|o + z_k·τ + Δ|`` at the profile's planes and its ``d_b`` their
+    maximum, and ``|o + Δ| ≤ capture_range``.
+
+    Parameters
+    ----------
+    path : PlannedPathXY
+    profile : DeviceProfile
+    damage : DamageModel, optional
+        Default ``DamageModel.from_profile(profile)``.
+    covariance : (4, 4) float, optional
+        pose.json's covariance (offset x, y mm; tilt x, y); default none (the pose taken as exact).
+    draws : (n, 4) float, optional
+        ``pose_errors_xy(covariance)``, when the caller checks many paths of one pose (drawn once).
+
+    Returns
+    -------
+    PathCheck
+    """
+    damage = DamageModel.from_profile(profile) if damage is None else damage
+    states = path.states
+    if not states:
+        return PathCheck(False, ("path has no states",), False, False, False, 0, None, None, 0.0, 0.0)
+    correction = np.array([s.correction_mm for s in states], dtype=np.float64).reshape(-1, 2)
+    depth = np.array([s.depth_mm for s in states], dtype=np.float64)
+    contact = contact_deviations_mm(path.offset_mm, path.tilt, correction, profile.contact_planes_mm)
+    d_b = contact.max(axis=1)
+    stage = stage_code(depth, profile)
+    errors = _start_errors(path, correction, depth, profile)
+    for i in range(1, len(states)):
+        errors.extend(_move_errors_xy(i, correction, depth, stage, path.actions, profile))
+    for i, state in enumerate(states):
+        errors.extend(_state_errors_xy(i, state, depth[i], stage[i], contact[i], path.offset_mm, correction[i], profile))
+
+    draws = pose_errors_xy(covariance) if draws is None else draws
+    return verdict_of(errors, d_b, stage, profile, damage,
+                      lambda engaged: path_p_damage_xy(path.offset_mm, path.tilt, correction[engaged],
+                                                       profile.contact_planes_mm, damage, draws))
+
+
+def _start_errors(path: PlannedPathXY, correction: np.ndarray, depth: np.ndarray, profile: DeviceProfile) -> list[str]:
+    """Broken rules of the path as a whole: finite values, the start state, one action per move."""
+    errors = []
+    if not (np.all(np.isfinite(correction)) and np.all(np.isfinite(depth))):
+        errors.append("states hold non-finite correction_mm or depth_mm")
+    if np.abs(correction[0]).max() > MATCH_TOLERANCE_MM or abs(depth[0] - float(depth_mm(0, profile))) > MATCH_TOLERANCE_MM:
+        errors.append(f"state 0: correction ({correction[0, 0]:.6f}, {correction[0, 1]:.6f}) mm at depth "
+                      f"{depth[0]:.6f} mm is not the start (0, 0) mm at 0 mm")
+    if len(path.actions) != len(path.states) - 1:
+        errors.append(f"path has {len(path.states)} states but {len(path.actions)} actions")
+    return errors
+
+
+def _move_errors_xy(i: int, correction: np.ndarray, depth: np.ndarray, stage: np.ndarray,
+                    actions: tuple[int, ...], profile: DeviceProfile) -> list[str]:
+    """Broken rules of move i (state i−1 → state i)."""
+    errors = []
+    if stage[i - 1] == SEATED:
+        errors.append(f"move {i}: the path goes on after the seat was reached")
+    change = correction[i] - correction[i - 1]
+    steps = tuple(lateral_steps(float(c), profile) for c in change)
+    for axis, step, value in zip("xy", steps, change):
+        if step is None:
+            errors.append(f"move {i}: {axis} change {value:+.6f} mm is not 0 or one step of "
+                          f"±{profile.lateral_step_mm} mm")
+    axial = axial_steps(depth[i - 1], depth[i], profile)
+    if axial is None:
+        errors.append(f"move {i}: depth change {depth[i] - depth[i - 1]:+.6f} mm is not 0 or one axial step "
+                      f"of {profile.axial_step_mm} mm")
+    made = (*steps, axial)
+    if made == (0, 0, 0):
+        errors.append(f"move {i}: the state does not change")
+    elif i - 1 < len(actions) and None not in made:
+        action = actions[i - 1]
+        if not (0 <= action < len(XY_ACTIONS)) or XY_ACTIONS[action] != made:
+            errors.append(f"move {i}: action {action!r} does not make the move {made}")
+    return errors
+
+
+def _state_errors_xy(i: int, state, depth: float, stage: int, contact: np.ndarray, offset_mm, correction: np.ndarray,
+                     profile: DeviceProfile) -> list[str]:
+    """Broken rules of state i: its stage, its stated deviations, the capture range, the depth range."""
+    errors = []
+    if state.stage != STAGES[int(stage)]:
+        errors.append(f"state {i}: stage {state.stage!r}, but depth {depth:.6f} mm is {STAGES[int(stage)]!r}")
+    stated = np.asarray(state.contact_d_b_mm, dtype=np.float64).reshape(-1)
+    if stated.shape != contact.shape or not np.all(np.abs(stated - contact) <= MATCH_TOLERANCE_MM):
+        errors.append(f"state {i}: contact_d_b_mm {stated.tolist()}, but |o + z_k·τ + Δ| = "
+                      f"{[round(float(v), 6) for v in contact]} mm")
+    if not abs(state.d_b_mm - float(contact.max())) <= MATCH_TOLERANCE_MM:
+        errors.append(f"state {i}: d_b {state.d_b_mm:.6f} mm, but max_k |o + z_k·τ + Δ| = {float(contact.max()):.6f} mm")
+    mating = float(np.hypot(*(np.asarray(offset_mm, dtype=np.float64) + correction)))
+    if mating > profile.capture_range_mm + LENGTH_TOLERANCE_MM:
+        errors.append(f"state {i}: |o + Δ| {mating:.6f} mm beyond the capture range {profile.capture_range_mm} mm")
+    if depth < -MATCH_TOLERANCE_MM or depth > profile.insertion_mm + MATCH_TOLERANCE_MM:
+        errors.append(f"state {i}: depth {depth:.6f} mm outside 0..{profile.insertion_mm} mm")
+    return errors

@@ -1,0 +1,3 @@
+"""Figures of the planner (matplotlib on Agg, imported only when a figure is drawn): the paths, the
+training curves, the feasible region.
+"""

@@ -1,0 +1,108 @@
+"""The figure of a vector-model path: the correction seen from above, and each contact plane's deviation.
+
+matplotlib is imported inside the function (:func:`metrology.files.pyplot`, Agg backend) so importing
+this module costs the command line nothing.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from metrology.profile import DeviceProfile
+from planner.model.contact import contact_span_mm
+from planner.paths.vector import PlannedPathXY
+from metrology.files import pyplot, save_figure
+
+__all__ = ["plot_path_xy"]
+
+
+def _ring_traces_mm(path: PlannedPathXY, profile: DeviceProfile) -> np.ndarray:
+    """(m, n + 1, 2) mm: where each contact plane's O-ring sits laterally, ``o + z_k·τ + Δ``, state by state."""
+    correction = np.array([s.correction_mm for s in path.states], dtype=float).reshape(-1, 2)
+    planes = np.asarray(profile.contact_planes_mm, dtype=float)
+    base = np.asarray(path.offset_mm, dtype=float) + planes[:, None] * np.asarray(path.tilt, dtype=float)  # (m, 2)
+    return base[:, None, :] + correction[None, :, :]
+
+
+def plot_path_xy(path: PlannedPathXY, profile: DeviceProfile, out_png, *, direct: PlannedPathXY | None = None,
+                 title: str | None = None, fmt: str | None = None) -> bytes:
+    """Plot a vector-model path: (a) top view of the mating plane, (b) each plane's deviation along the depth.
+
+    (a) The bore's axis at the origin, the ``d_bmax`` circle, the floor circle ``span·sin θ / 2``
+    (where the rings sit when the part is centred between its contact planes, the best any path
+    does), and each contact plane's ring position ``o + z_k·τ + Δ`` along the path from its start
+    (the scan's offset ``o`` marked at the mating plane) — the direct insertion's positions greyed.
+    (b) ``e_k = |o + z_k·τ + Δ|`` of each plane against the depth, with ``d_bmax``, the floor and the
+    contact stage; the direct insertion greyed beside it.
+
+    Parameters
+    ----------
+    path : PlannedPathXY
+    profile : DeviceProfile
+    out_png : path-like or None
+        Output figure; None: render only.
+    direct : PlannedPathXY, optional
+        The same pose inserted without correction.
+    title : str, optional
+    fmt : {"png", "pdf", "svg"}, optional
+        Figure format (default: the one ``out_png``'s extension names; PNG for None).
+
+    Returns
+    -------
+    bytes
+        The rendered figure.
+    """
+    plt = pyplot()
+    fig, (ax_top, ax_dev) = plt.subplots(1, 2, figsize=(11, 4.8))
+    floor_mm = contact_span_mm(profile) * float(np.hypot(*path.tilt)) / 2.0
+    circle = np.linspace(0.0, 2.0 * np.pi, 361)
+    # What a contact state may reach: d_bmax, and below it the max_p_damage stress's limit where that comes first.
+    limits = [(profile.d_bmax_mm, dict(color="tab:red", ls="--"), f"d_bmax {profile.d_bmax_mm:g} mm")]
+    if profile.max_safe_d_b_mm < profile.d_bmax_mm:
+        limits.append((profile.max_safe_d_b_mm, dict(color="tab:purple", ls="-."),
+                       f"safe limit {profile.max_safe_d_b_mm:.4f} mm (P(damage) {profile.max_p_damage:g})"))
+    for radius, style, label in (*limits,
+                                 (floor_mm, dict(color="tab:green", ls=":"), f"floor span·sin θ/2 {floor_mm:.4f} mm")):
+        ax_top.plot(radius * np.cos(circle), radius * np.sin(circle), lw=1, label=label, **style)
+    ax_top.plot([0.0], [0.0], "+", color="black", ms=10, label="bore axis")
+    colours = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    traces = _ring_traces_mm(path, profile)
+    direct_traces = _ring_traces_mm(direct, profile) if direct is not None else None
+    for k, z_k in enumerate(profile.contact_planes_mm):
+        colour = colours[k % len(colours)]
+        if direct_traces is not None:
+            ax_top.plot(direct_traces[k, :, 0], direct_traces[k, :, 1], "s", color="tab:gray", ms=5, alpha=0.6,
+                        label="direct (no correction)" if k == 0 else None)
+        ax_top.plot(traces[k, :, 0], traces[k, :, 1], ".-", color=colour, ms=3, label=f"ring at z = {z_k:g} mm")
+        ax_top.plot(traces[k, -1, 0], traces[k, -1, 1], "o", color=colour, ms=5)
+    ax_top.plot([path.offset_mm[0]], [path.offset_mm[1]], "*", color="black", ms=9, label="scan offset o")
+    ax_top.set_aspect("equal", adjustable="datalim")
+    ax_top.set_xlabel("assembly x (mm)")
+    ax_top.set_ylabel("assembly y (mm)")
+    ax_top.set_title("correction in the mating plane (top view)")
+    ax_top.legend(loc="upper left", fontsize=7)
+
+    z_contact = profile.contact_start * profile.insertion_mm
+    depth = np.array([s.depth_mm for s in path.states])
+    contact = np.array([s.contact_d_b_mm for s in path.states], dtype=float).reshape(len(depth), -1)
+    ax_dev.axvspan(z_contact, profile.insertion_mm, color="tab:orange", alpha=0.12, label="contact stage")
+    for level, style, label in limits:
+        ax_dev.axhline(level, lw=1, label=label, **style)
+    ax_dev.axhline(floor_mm, color="tab:green", ls=":", lw=1, label="floor span·sin θ/2")
+    if direct is not None:
+        direct_depth = np.array([s.depth_mm for s in direct.states])
+        direct_contact = np.array([s.contact_d_b_mm for s in direct.states], dtype=float).reshape(len(direct_depth), -1)
+        for k in range(direct_contact.shape[1]):
+            ax_dev.plot(direct_depth, direct_contact[:, k], "--", color="tab:gray", lw=1.2,
+                        label="direct (no correction)" if k == 0 else None)
+    for k, z_k in enumerate(profile.contact_planes_mm):
+        ax_dev.plot(depth, contact[:, k], ".-", color=colours[k % len(colours)], ms=3, label=f"e_k, z = {z_k:g} mm")
+    ax_dev.set_xlabel("insertion depth (mm)")
+    ax_dev.set_ylabel("contact deviation e_k (mm)")
+    ax_dev.set_ylim(bottom=0.0)
+    ax_dev.set_title("each contact plane's deviation")
+    ax_dev.legend(loc="upper right", fontsize=7)
+    if title:
+        fig.suptitle(title)
+    fig.tight_layout()
+    return save_figure(fig, out_png, fmt)

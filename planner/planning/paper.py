@@ -1,0 +1,280 @@
+"""``plan``: the learned planner's answer for one pose — candidates, the checker's verdict, the safest.
+
+Planning follows the paper (§5.1): the trained agent's output is not one fixed path, so the
+greedy path, a batch of seeded samples around it (Boltzmann over near-tied Q values, ε-greedy)
+and the seated paths of a Q-guided beam are rolled out (:mod:`planner.policy.rollout`), each also
+:func:`~planner.paths.straighten.straightened`; every candidate is judged by
+:func:`planner.checking.paper.check_path` — not by the policy — and the safest one is kept.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+from typing import Iterator
+
+import numpy as np
+
+from metrology.files import InputError
+from metrology.pose_file import check_pose_values
+from metrology.profile import DeviceProfile, load_profile
+from planner.planning.baselines import DirectPlanner, plan_path
+from planner.checking.paper import NO_SAFE_PATH_FOUND, SCAN_TOO_UNCERTAIN, PathCheck, check_path, require_feasible
+from planner.model.damage import DamageModel
+from planner.paths.document import path_document
+from planner.model.paper import ACTIONS
+from planner.paths.paper import PlannedPath, StartPose, rollout
+from planner.policy.policy_file import Policy, load_model_policy
+from planner.policy.rollout import beam_candidates, rollout_batch
+from planner.paths.straighten import straightened
+from planner.checking.verdict import LOCAL_LAYOUT, MC_SAMPLES, MC_SEED, PoseUncertainty
+
+__all__ = ["PlanResult", "plan", "exploration_schedule", "verdict_reason", "uncertainty_record", "DEFAULT_BEAM_WIDTH",
+           "CANDIDATE_EPSILON_RANGE", "CANDIDATE_TEMPERATURE_RANGE",
+           "check_search_options", "safest_candidate"]
+
+#: Range of ε over the ε-greedy candidates (paper Eq. 10's behaviour policy): from close
+#: neighbours of the greedy path to broader explorations of it.
+CANDIDATE_EPSILON_RANGE = (0.02, 0.2)
+#: Range (geometric) of Boltzmann temperatures, in return units, over the other candidates:
+#: the Q gap of "one lateral step less at contact" is ~1e-3 Z, below what a small net resolves
+#: reliably, so these candidates try the near-tied moves and the checker keeps the best.
+CANDIDATE_TEMPERATURE_RANGE = (3e-4, 1e-2)
+#: Partial paths kept by plan()'s Q-guided beam search.
+DEFAULT_BEAM_WIDTH = 16
+
+
+@dataclass(frozen=True)
+class PlanResult:
+    """The planner's answer for one pose.
+
+    Attributes
+    ----------
+    path : PlannedPath
+        The selected path (the safest verified candidate; the greedy one if none is safe).
+    check : PathCheck
+        :func:`planner.checking.paper.check_path`'s verdict on ``path`` — the one to trust.
+    direct : PlannedPath
+        The direct insertion of the same pose (:class:`planner.planning.baselines.DirectPlanner`), the
+        document's ``direct`` comparison.
+    document : dict
+        The ``oring.path/1`` document (with the direct-insertion comparison).
+    safe : bool
+        ``check.safe``: seated, every contact state at ``d_b ≤ d_bmax``, P(damage) ≤ max_p_damage.
+    reason : str
+        One sentence: why this path was chosen, or why none is safe.
+    cause : str or None
+        None when safe; else a :mod:`planner.checking.paper` cause (``SCAN_TOO_UNCERTAIN``, ``NO_SAFE_PATH_FOUND``).
+    """
+
+    path: PlannedPath
+    check: PathCheck
+    direct: PlannedPath
+    document: dict
+    safe: bool
+    reason: str
+    cause: str | None = None
+
+
+def plan(d_a_mm: float, theta_deg: float, direction_deg: float = 0.0, *, profile: DeviceProfile | None = None,
+         policy: Policy | str | os.PathLike | None = None, n_candidates: int = 32,
+         beam_width: int = DEFAULT_BEAM_WIDTH, seed: int = 0, uncertainty: PoseUncertainty | None = None,
+         pose_inputs: dict | None = None) -> PlanResult:
+    """Plan an O-ring-safe correction path for a measured pose (paper §5.1) and give the verdict (SPEC §4).
+
+    Parameters
+    ----------
+    d_a_mm : float, mm
+        Offset at the mating plane (Eq. 4), ≥ 0.
+    theta_deg : float, deg
+        Tilt between the axes, in [0, 90).
+    direction_deg : float, deg
+        Offset direction in the assembly frame (orients the machine moves).
+    profile : DeviceProfile, optional
+        Default: the shipped profile.
+    policy : Policy, path-like or None
+        A loaded policy, or a weights file to load (None: the shipped weights). Either way it
+        must have been trained for ``profile``; a file is read only once the pose is feasible.
+    n_candidates : int
+        Paths rolled out: the greedy one and ``n_candidates − 1`` seeded samples around it
+        (Boltzmann over near-tied Q values, and ε-greedy).
+    beam_width : int
+        Width of the Q-guided beam search whose seated paths join the candidates
+        (:func:`planner.policy.rollout.beam_candidates`); 0 turns it off.
+    seed : int
+        Seed of the samples: the same pose and seed give the same path, byte for byte.
+    uncertainty : PoseUncertainty, optional
+        The pose's measurement covariance (:mod:`planner.checking.verdict`); default none (exact pose).
+    pose_inputs : dict, optional
+        Extra provenance for path.json's ``pose`` (source file, sha256, the file's sigma, ...).
+
+    Returns
+    -------
+    PlanResult
+        Candidates that leave the range, exceed ``d_bmax`` in contact or do not seat are dropped;
+        of the rest the lowest P(damage) (over strength and measurement uncertainty) wins, then
+        the lowest peak engaged ``d_b``, the fewest moves, the fewest lateral moves, the lowest
+        candidate index (the greedy path first). It is safe when its P(damage) ≤ ``max_p_damage``.
+
+    Raises
+    ------
+    NoSafePathError
+        The pose is outside the feasible set (offset beyond capture, tilt floor beyond d_bmax or
+        beyond the ``max_p_damage`` stress): raised before any weights are read.
+    InputError
+        Invalid pose values (named by field), an unreadable weights file, or a policy trained for
+        another profile.
+    """
+    profile = load_profile() if profile is None else profile
+    start = StartPose(**check_pose_values({"d_a_mm": d_a_mm, "theta_deg": theta_deg, "direction_deg": direction_deg}))
+    check_search_options(n_candidates=n_candidates, seed=seed, beam_width=beam_width)
+    damage = DamageModel.from_profile(profile)
+    require_feasible(start.d_a_mm, start.theta_deg, profile, damage)
+    # plan() is the paper model's planner whatever the profile's contact_model ("auto" resolves to it here).
+    policy = load_model_policy("paper", policy, profile=profile)
+    uncertainty = PoseUncertainty.none() if uncertainty is None else uncertainty
+    draws = uncertainty.errors()
+
+    def judge(path: PlannedPath) -> PathCheck:
+        return check_path(path, profile, damage=damage, uncertainty=uncertainty, draws=draws)
+
+    candidates = _candidate_paths(policy, start, profile, int(n_candidates), int(seed), int(beam_width))
+    index, path, verdict, n_within = safest_candidate(candidates, judge)
+    cause, reason = _verdict_reason(index, int(n_candidates), n_within, verdict, profile,
+                                    uncertainty.sigma_d_b_mm(profile.lever_mm))
+    direct = plan_path(DirectPlanner(), start, profile)
+    policy_info = {"name": policy.name, "algorithm": policy.algorithm,
+                   "dueling": bool(policy.metadata["dueling"]), "sha256": policy.sha256,
+                   "n_candidates": int(n_candidates), "beam_width": int(beam_width), "seed": int(seed),
+                   "candidate": int(index)}
+    recorded = {**(pose_inputs or {}), "d_a_mm": start.d_a_mm, "theta_deg": start.theta_deg,
+                "direction_deg": start.direction_deg,
+                "measurement_uncertainty": _uncertainty_record(uncertainty, profile, verdict)}
+    document = path_document(path, verdict, damage, policy_info, judge(direct), profile, recorded)
+    return PlanResult(path=path, check=verdict, direct=direct, document=document, safe=bool(verdict.safe),
+                      reason=reason, cause=None if verdict.safe else cause)
+
+
+def check_search_options(**values) -> None:
+    """``n_candidates`` ≥ 1, ``seed`` ≥ 0, ``beam_width`` ≥ 0, each an integer (not a bool)."""
+    lowest = {"n_candidates": 1, "seed": 0, "beam_width": 0}
+    for name, value in values.items():
+        if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < lowest[name]:
+            kind = "a positive" if lowest[name] else "a non-negative"
+            raise InputError(f"{name}: must be {kind} integer, got {value!r}")
+
+
+def _candidate_paths(policy: Policy, start: StartPose, profile: DeviceProfile, n_candidates: int, seed: int,
+                     beam_width: int) -> Iterator[tuple[int, PlannedPath]]:
+    """Roll out the greedy path and ``n_candidates − 1`` sampled ones, then the beam's; yield (index, path).
+
+    Candidate 0 is greedy; of the other sampled ones, the odd ones are Boltzmann samples
+    (temperatures over :data:`CANDIDATE_TEMPERATURE_RANGE`), the even ones ε-greedy
+    (:data:`CANDIDATE_EPSILON_RANGE`); indices from ``n_candidates`` on are the seated paths of
+    :func:`planner.policy.rollout.beam_candidates` (none when ``beam_width`` is 0); then each of those
+    :func:`planner.paths.straighten.straightened`. Duplicate action sequences are yielded once.
+    """
+    epsilon, temperature = exploration_schedule(n_candidates)
+    batch = rollout_batch(policy.net, profile, np.full(n_candidates, start.d_a_mm),
+                          np.full(n_candidates, start.theta_deg), epsilon=epsilon, temperature=temperature,
+                          seed=seed)
+    sequences = [batch.action_sequence(candidate) for candidate in range(n_candidates)]
+    if beam_width > 0:
+        sequences += beam_candidates(policy.net, profile, start.d_a_mm, start.theta_deg, beam_width)
+    sequences += [straightened(actions, profile) for actions in sequences]
+    seen: set[tuple[int, ...]] = set()
+    for candidate, actions in enumerate(sequences):
+        if actions in seen:
+            continue
+        seen.add(actions)
+        yield candidate, rollout(actions, start, profile, planner=policy.name)
+
+
+def exploration_schedule(n_candidates: int) -> tuple[np.ndarray, np.ndarray]:
+    """``(epsilon, temperature)``, each (n_candidates,): candidate 0 greedy, the odd ones Boltzmann
+    (:data:`CANDIDATE_TEMPERATURE_RANGE`, geometric), the other even ones ε-greedy (:data:`CANDIDATE_EPSILON_RANGE`)."""
+    index = np.arange(n_candidates)
+    boltzmann = index % 2 == 1
+    epsilon_greedy = (index % 2 == 0) & (index > 0)
+    epsilon = np.zeros(n_candidates)
+    temperature = np.zeros(n_candidates)
+    if epsilon_greedy.any():
+        epsilon[epsilon_greedy] = np.linspace(*CANDIDATE_EPSILON_RANGE, num=int(epsilon_greedy.sum()))
+    if boltzmann.any():
+        temperature[boltzmann] = np.geomspace(*CANDIDATE_TEMPERATURE_RANGE, num=int(boltzmann.sum()))
+    return epsilon, temperature
+
+
+def _lateral_moves(path: PlannedPath) -> int:
+    """Moves of a paper-model path with a lateral part."""
+    return sum(1 for action in path.actions if ACTIONS[action][0] != 0)
+
+
+def safest_candidate(candidates: Iterator[tuple[int, PlannedPath]], judge, lateral_moves=_lateral_moves):
+    """``(index, path, check, n_within)`` of the best candidate within ``d_bmax`` (the greedy one, the
+    first yielded, when none is); n_within counts the candidates within ``d_bmax``.
+
+    Best: least likely to damage, then the lowest peak, the shortest, the least actuator travel
+    (``lateral_moves(path)``), the lowest index. Either model's paths and checks.
+    """
+    best, greedy, n_within = None, None, 0
+    for index, path in candidates:
+        verdict = judge(path)
+        if greedy is None:
+            greedy = (index, path, verdict)
+        if not verdict.within_d_bmax:
+            continue
+        n_within += 1
+        key = (verdict.p_damage, verdict.max_contact_d_b_mm, verdict.n_steps, lateral_moves(path), index)
+        if best is None or key < best[0]:
+            best = (key, index, path, verdict)
+    if best is None:
+        return (*greedy, 0)
+    return (*best[1:], n_within)
+
+
+def _verdict_reason(index: int, n_candidates: int, n_within: int, verdict: PathCheck, profile: DeviceProfile,
+                    sigma_d_b_mm: float) -> tuple[str | None, str]:
+    """``(cause or None, sentence)`` for the selected candidate."""
+    kind = "greedy" if index == 0 else ("sampled" if index < n_candidates else "beam or straightened")
+    return verdict_reason(f"candidate {index} ({kind})", n_within, verdict, profile, sigma_d_b_mm)
+
+
+def verdict_reason(label: str, n_within: int, verdict: PathCheck, profile: DeviceProfile,
+                   sigma_d_b_mm: float) -> tuple[str | None, str]:
+    """``(cause or None, sentence)`` for the selected candidate, named ``label`` (either model)."""
+    p, p_limit = verdict.p_damage, profile.max_p_damage
+    if n_within == 0:
+        return NO_SAFE_PATH_FOUND, (
+            f"none of the candidate paths stays within d_bmax {profile.d_bmax_mm:g} mm (greedy: "
+            + ("not seated" if not verdict.reached else f"peak contact d_b {verdict.max_contact_d_b_mm:.4f} mm")
+            + ")")
+    if verdict.safe:
+        return None, (f"{label}, safest of {n_within} within d_bmax: P(damage) {100 * p:.2f}% "
+                      f"≤ max_p_damage {100 * p_limit:g}%, peak contact d_b {verdict.max_contact_d_b_mm:.4f} mm "
+                      f"≤ d_bmax {profile.d_bmax_mm:g} mm in {verdict.n_steps} moves")
+    if verdict.p_damage_strength_only <= p_limit:
+        return SCAN_TOO_UNCERTAIN, (
+            f"σ(d_b) {sigma_d_b_mm:.3f} mm is too uncertain to call any path safe: rescan (the safest path "
+            f"carries P(damage) {100 * p:.2f}% > max_p_damage {100 * p_limit:g}% over the measurement "
+            f"uncertainty, {100 * verdict.p_damage_strength_only:.2f}% at the measured pose)")
+    return NO_SAFE_PATH_FOUND, (
+        f"no candidate path meets max_p_damage {100 * p_limit:g}%: the safest (peak contact d_b "
+        f"{verdict.max_contact_d_b_mm:.4f} mm) carries P(damage) {100 * p:.2f}%")
+
+
+def _uncertainty_record(uncertainty: PoseUncertainty, profile: DeviceProfile, verdict: PathCheck) -> dict:
+    """path.json's ``pose.measurement_uncertainty``: what the verdict integrated over, and how."""
+    return uncertainty_record(uncertainty.source, uncertainty.sigma_d_b_mm(profile.lever_mm), LOCAL_LAYOUT,
+                              uncertainty.covariance, verdict)
+
+
+def uncertainty_record(source: str, sigma_d_b_mm: float, layout, covariance, verdict: PathCheck) -> dict:
+    """path.json's ``pose.measurement_uncertainty`` (either model): the covariance (4, 4) in ``layout``'s
+    order that the verdict integrated over, and how."""
+    exact = not np.any(np.asarray(covariance, dtype=np.float64))
+    return {"source": source, "sigma_d_b_mm": sigma_d_b_mm,
+            "layout": list(layout), "covariance": [[float(v) for v in row] for row in covariance],
+            "integral": "none (exact pose)" if exact else "Monte Carlo",
+            "mc_samples": 0 if exact else MC_SAMPLES, "mc_seed": MC_SEED,
+            "p_damage_stderr": verdict.p_damage_stderr}

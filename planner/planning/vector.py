@@ -1,0 +1,258 @@
+"""``plan_xy``: the vector contact model's planner for one scanned pose — the network's path, a safety net, the verdict.
+
+The pose is the scan's offset ``o`` and tilt ``τ`` (pose.json ``offset_mm``, ``tilt``); the moves are
+the XY env's (:mod:`planner.envs.vector`). Candidates come in stages, each only when the ones before
+found no path that is safe and as low as the actuator guarantees — a peak within
+:func:`planner.model.contact.vector_floor_mm`, ``span·sin θ/2`` plus half a diagonal step (the grid point
+nearest the best centre is never farther):
+
+1. ``"greedy"``: the trained network alone (:func:`planner.policy.rollout.greedy_rollout_xy`) — the
+   planner itself, not a proposal generator;
+2. ``"oracle"``: the exact lowest-peak path on the env's whole grid at the measured pose
+   (:func:`planner.planning.oracle.oracle_xy`, tens of ms): the safety net under the network;
+3. ``"sampled"`` and ``"beam"``: seeded ε-greedy and Boltzmann rollouts around the greedy path
+   (:func:`planner.planning.paper.exploration_schedule`) and the seated paths of a Q-guided beam
+   (:func:`planner.policy.rollout.beam_candidates_xy`), as :func:`planner.planning.paper.plan` does for the paper
+   model — tried only when even the oracle's path is not safe: it minimises the peak at the measured
+   pose, not P(damage) over the scan's covariance, so another path may carry less.
+
+Each candidate comes with its twin whose approach is made direct (:func:`planner.paths.straighten.straightened`:
+the same contact stage, so the same verdict, with no more moves or travel). Every candidate is judged by :func:`planner.checking.vector.check_path_xy` — never by the policy — and
+ranked by P(damage) (over strength and the scan's covariance), then the peak, the moves, the lateral
+travel, the candidate index.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from dataclasses import dataclass
+
+import numpy as np
+
+from metrology.files import InputError
+from metrology.pose_file import POSE_COVARIANCE_LAYOUT
+from metrology.profile import LENGTH_TOLERANCE_MM, DeviceProfile, load_profile
+from planner.checking.paper import NO_SAFE_PATH_FOUND, NoSafePathError, PathCheck
+from planner.checking.vector import check_path_xy, pose_errors_xy, sigma_d_b_mm_xy
+from planner.model.contact import vector_floor_mm, vector_infeasibility
+from planner.model.damage import DamageModel
+from planner.paths.document import path_document_xy
+from planner.model.vector import XY_ACTIONS, XY_AXIAL_ACTION
+from planner.planning.oracle import oracle_xy
+from planner.paths.vector import PlannedPathXY, lateral_moves_xy, rollout_xy
+from planner.planning.paper import (DEFAULT_BEAM_WIDTH, check_search_options, exploration_schedule, safest_candidate,
+                              uncertainty_record, verdict_reason)
+from planner.policy.policy_file import Policy, load_model_policy
+from planner.policy.rollout import beam_candidates_xy, greedy_rollout_xy, rollout_batch_xy
+from planner.paths.straighten import straightened
+
+__all__ = ["PlanResultXY", "plan_xy", "SOURCES"]
+
+#: Where a plan's path came from, in the order they are tried.
+SOURCES = ("greedy", "oracle", "sampled", "beam")
+
+
+@dataclass(frozen=True)
+class PlanResultXY:
+    """The vector planner's answer for one pose: :class:`planner.planning.paper.PlanResult`'s fields and ``source``.
+
+    Attributes
+    ----------
+    path : PlannedPathXY
+        The selected path (the safest verified candidate; the greedy one if none is within d_bmax).
+    check : PathCheck
+        :func:`planner.checking.vector.check_path_xy`'s verdict on ``path``.
+    direct : PlannedPathXY
+        The same pose inserted with ``Δ = 0`` (the document's ``direct``).
+    document : dict
+        The ``oring.path/1`` document, ``"model": "vector"``.
+    safe : bool
+        ``check.safe``.
+    reason : str
+        One sentence: why this path was chosen, or why none is safe.
+    cause : str or None
+        None when safe; else :data:`planner.checking.paper.SCAN_TOO_UNCERTAIN` or :data:`planner.checking.paper.NO_SAFE_PATH_FOUND`.
+    source : str
+        One of :data:`SOURCES`: which stage gave the path.
+    """
+
+    path: PlannedPathXY
+    check: PathCheck
+    direct: PlannedPathXY
+    document: dict
+    safe: bool
+    reason: str
+    cause: str | None
+    source: str
+
+
+def plan_xy(offset_mm, tilt, *, profile: DeviceProfile | None = None, policy: Policy | str | os.PathLike | None = None,
+            covariance=None, n_candidates: int = 32, beam_width: int = DEFAULT_BEAM_WIDTH, seed: int = 0,
+            pose_inputs: dict | None = None, covariance_source: str | None = None) -> PlanResultXY:
+    """Plan an O-ring-safe path for a scanned pose under the vector contact model and give the verdict (SPEC §4, §5).
+
+    Parameters
+    ----------
+    offset_mm : (2,) float, mm
+        Offset ``o`` of the inner axis in the mating plane, assembly frame (pose.json ``offset_mm``).
+    tilt : (2,) float
+        Tilt ``τ``, ``|τ| = sin θ`` (pose.json ``tilt``).
+    profile : DeviceProfile, optional
+        Default: the shipped profile.
+    policy : Policy, path-like or None
+        A loaded vector-model policy, or its weights file (None: the shipped one,
+        :func:`planner.policy.policy_file.load_model_policy`); read only once the pose is feasible.
+    covariance : (4, 4) float or None
+        pose.json's ``covariance`` (offset x, y mm; tilt x, y); None: the pose is taken as exact.
+    n_candidates : int
+        Rolled-out candidates of stage 2 (the greedy one among them).
+    beam_width : int
+        Width of stage 2's Q-guided beam; 0 turns it off.
+    seed : int
+        Seed of the samples: the same pose and seed give the same path, byte for byte.
+    pose_inputs : dict, optional
+        Extra provenance for path.json's ``pose`` (source file, sha256, sigma, ...).
+    covariance_source : str, optional
+        What the covariance is, for path.json (default ``"covariance"``, or ``"none"``).
+
+    Returns
+    -------
+    PlanResultXY
+
+    Raises
+    ------
+    NoSafePathError
+        The pose is outside the vector model's feasible set (:func:`planner.model.contact.vector_infeasibility`):
+        raised before any weights are read.
+    InputError
+        Non-finite or malformed pose or covariance, bad search options, an unreadable weights
+        file, or a policy trained for another model or profile.
+    """
+    profile = load_profile() if profile is None else profile
+    offset, tilt = _pose_vectors(offset_mm, tilt)
+    matrix = _covariance_matrix(covariance)
+    check_search_options(n_candidates=n_candidates, seed=seed, beam_width=beam_width)
+    damage = DamageModel.from_profile(profile)
+    found = vector_infeasibility(offset, tilt, profile, damage)
+    if found is not None:
+        raise NoSafePathError(*found)
+    policy = load_model_policy("vector", policy, profile=profile)
+    draws = pose_errors_xy(matrix)
+
+    def judge(path: PlannedPathXY) -> PathCheck:
+        return check_path_xy(path, profile, damage=damage, covariance=matrix, draws=draws)
+
+    index, path, verdict, n_within, source = _search(policy, offset, tilt, profile, judge, int(n_candidates),
+                                                     int(beam_width), int(seed))
+    sigma_d_b = sigma_d_b_mm_xy(matrix, offset, tilt, profile.lever_mm)
+    cause, reason = verdict_reason(f"candidate {index} ({source})", n_within, verdict, profile, sigma_d_b)
+    direct = rollout_xy([XY_AXIAL_ACTION] * profile.n_axial_moves, offset, tilt, profile, planner="direct")
+    policy_info = {"name": policy.name, "algorithm": policy.algorithm, "dueling": bool(policy.metadata["dueling"]),
+                   "sha256": policy.sha256, "n_candidates": int(n_candidates), "beam_width": int(beam_width),
+                   "seed": int(seed), "candidate": int(index), "source": source}
+    exact = matrix is None or not np.any(matrix)
+    recorded = {**(pose_inputs or {}), "offset_mm": offset.tolist(), "tilt": tilt.tolist(),
+                "d_a_mm": float(np.hypot(*offset)), "theta_deg": math.degrees(math.asin(float(np.hypot(*tilt)))),
+                "measurement_uncertainty": uncertainty_record(
+                    covariance_source or ("none" if exact else "covariance"), sigma_d_b, POSE_COVARIANCE_LAYOUT,
+                    np.zeros((4, 4)) if matrix is None else matrix, verdict)}
+    document = path_document_xy(path, verdict, damage, policy_info, judge(direct), profile, recorded)
+    return PlanResultXY(path=path, check=verdict, direct=direct, document=document, safe=bool(verdict.safe),
+                        reason=reason, cause=None if verdict.safe else cause, source=source)
+
+
+def _search(policy: Policy, offset: np.ndarray, tilt: np.ndarray, profile: DeviceProfile, judge, n_candidates: int,
+            beam_width: int, seed: int) -> tuple[int, PlannedPathXY, PathCheck, int, str]:
+    """The stages of the module docstring: ``(index, path, check, n_within, source)`` of the winner.
+
+    Stage 1's greedy path is candidate 0; each later stage adds its candidates to those already
+    judged and the safest of all is taken, so a later stage wins only when it does better. A stage
+    ends the search when its best is safe with its peak within the floor ``vector_floor_mm``.
+    """
+    good_enough_mm = float(vector_floor_mm(float(np.hypot(*tilt)), profile))
+
+    def done(found) -> bool:
+        verdict = found[2]
+        return bool(verdict.safe) and verdict.max_contact_d_b_mm <= good_enough_mm + LENGTH_TOLERANCE_MM
+
+    candidates: list[tuple[int, PlannedPathXY]] = []
+    sources: list[str] = []
+    seen: set[tuple[int, ...]] = set()
+
+    def add(actions, source: str, planner: str) -> None:
+        """A candidate and its twin with the approach made direct (the same contact stage)."""
+        for sequence in (tuple(int(a) for a in actions), straightened(actions, profile, XY_ACTIONS)):
+            if sequence not in seen:
+                seen.add(sequence)
+                candidates.append((len(sources), rollout_xy(sequence, offset, tilt, profile, planner=planner)))
+                sources.append(source)
+
+    verdicts: dict[int, PathCheck] = {}  # each candidate is judged once, however many stages rank it
+
+    def judged(path: PlannedPathXY) -> PathCheck:
+        if id(path) not in verdicts:
+            verdicts[id(path)] = judge(path)
+        return verdicts[id(path)]
+
+    def best():
+        index, path, verdict, n_within = safest_candidate(iter(candidates), judged, lateral_moves_xy)
+        return index, path, verdict, n_within, sources[index]
+
+    add(greedy_rollout_xy(policy.net, profile, offset[None], tilt[None]).action_sequence(0), "greedy", policy.name)
+    found = best()
+    if done(found):
+        return found
+    try:
+        add(oracle_xy(offset, tilt, profile).actions, "oracle", "oracle")
+    except NoSafePathError as err:  # every path leaves the range or the safe deviation: the others may still rank
+        if err.reason != NO_SAFE_PATH_FOUND:
+            raise
+    found = best()
+    if found[2].safe:
+        return found
+    epsilon, temperature = exploration_schedule(n_candidates)
+    batch = rollout_batch_xy(policy.net, profile, np.repeat(offset[None], n_candidates, axis=0),
+                             np.repeat(tilt[None], n_candidates, axis=0), epsilon=epsilon, temperature=temperature,
+                             seed=seed)
+    for candidate in range(1, n_candidates):
+        add(batch.action_sequence(candidate), "sampled", policy.name)
+    if beam_width > 0:
+        for actions in beam_candidates_xy(policy.net, profile, offset, tilt, beam_width):
+            add(actions, "beam", policy.name)
+    return best()
+
+
+def _pose_vectors(offset_mm, tilt) -> tuple[np.ndarray, np.ndarray]:
+    """(2,) float offset (mm) and tilt, finite, ``|tilt| < 1``; an InputError names the field."""
+    out = []
+    for name, value in (("offset_mm", offset_mm), ("tilt", tilt)):
+        try:
+            array = np.asarray(value, dtype=np.float64).reshape(-1)
+        except (TypeError, ValueError):
+            raise InputError(f"{name}: expected two numbers (x, y), got {value!r}") from None
+        if array.shape != (2,) or not np.all(np.isfinite(array)):
+            raise InputError(f"{name}: expected two finite numbers (x, y), got {value!r}")
+        out.append(array)
+    if float(np.hypot(*out[1])) >= 1.0:
+        raise InputError(f"tilt: |tilt| = sin θ must be below 1, got {tilt!r}")
+    return out[0], out[1]
+
+
+def _covariance_matrix(covariance) -> np.ndarray | None:
+    """The (4, 4) covariance as floats, checked finite, symmetric and positive semi-definite (or None)."""
+    if covariance is None:
+        return None
+    try:
+        matrix = np.asarray(covariance, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise InputError("covariance: expected 4 rows of 4 numbers") from None
+    if matrix.shape != (4, 4) or not np.all(np.isfinite(matrix)):
+        raise InputError(f"covariance: expected 4 rows of 4 finite numbers ({', '.join(POSE_COVARIANCE_LAYOUT)})")
+    scale = max(float(np.abs(matrix).max()), 1e-300)
+    if np.abs(matrix - matrix.T).max() > 1e-9 * scale:
+        raise InputError("covariance: is not symmetric")
+    lowest = float(np.linalg.eigvalsh(0.5 * (matrix + matrix.T)).min())
+    if lowest < -1e-9 * scale:
+        raise InputError(f"covariance: is not positive semi-definite (eigenvalue {lowest:.3g})")
+    return 0.5 * (matrix + matrix.T)
