@@ -153,10 +153,13 @@ def scan() -> None:
                    "fit tell a spigot from a bore.")
 @click.option("--plot", "plot_path", type=PATH, default=None,
               help="Residual maps and axes (.png, .pdf or .svg).")
+@click.option("--method", type=click.Choice(["robust", "ls"]), default="robust", show_default=True,
+              help="Association: robust (RANSAC, window, trimming) or ls (ISO 10360-6 least squares of every "
+                   "finite point, from 6 points up).")
 @profile_option
 @seed_option
 def scan_fit(inner, outer, output, units, lever_mm, inner_radius_mm, outer_radius_mm, radius_tolerance_mm,
-             mating_plane_mm, viewpoint_mm, plot_path, profile_path, seed) -> None:
+             mating_plane_mm, viewpoint_mm, plot_path, method, profile_path, seed) -> None:
     """Fit both parts and write their relative pose (d_a, θ, d_b: the paper's Eqs. 4–5) as pose.json."""
     from metrology.measure import measure_pair
     from metrology.pose_file import pose_document
@@ -176,8 +179,10 @@ def scan_fit(inner, outer, output, units, lever_mm, inner_radius_mm, outer_radiu
         inner, outer, units=units, inner_radius_mm=settings["inner_radius_mm"],
         outer_radius_mm=settings["outer_radius_mm"], radius_tolerance_mm=radius_tolerance_mm,
         lever_mm=settings["lever_mm"], mating_plane_offset_mm=mating_plane_mm, viewpoint_mm=viewpoint_mm, seed=seed,
-        progress=_log,
+        progress=_log, method=method,
     )
+    if method != "robust":
+        settings["method"] = method
     file_units = {m.inner_cloud.file_units, m.outer_cloud.file_units}
     settings["units"] = file_units.pop() if len(file_units) == 1 else {
         "inner": m.inner_cloud.file_units, "outer": m.outer_cloud.file_units}
@@ -232,17 +237,32 @@ def _log_cloud_notes(cloud) -> None:
 @click.option("--role", type=click.Choice(["inner", "outer"]), default=None, help="Convex spigot or concave bore.")
 @click.option("--json", "as_json", is_flag=True, help="Print the fit as JSON (pose.json's inner/outer object).")
 @click.option("--plot", "plot_path", type=PATH, default=None, help="Residual map (.png, .pdf or .svg).")
+@click.option("--viewpoint", "viewpoint_mm", type=FINITE, nargs=3, default=None, metavar="X Y Z",
+              help="Scanner position (mm, scanner frame) for a cloud without normals or a viewpoint: lets the "
+                   "fit tell a spigot from a bore.")
+@click.option("--method", type=click.Choice(["robust", "ls"]), default="robust", show_default=True,
+              help="Association: robust (RANSAC, window, trimming) or ls (ISO 10360-6 least squares of every "
+                   "finite point, from 6 points up).")
 @seed_option
-def scan_cylinder(cloud, units, radius_mm, radius_tolerance_mm, role, as_json, plot_path, seed) -> None:
+def scan_cylinder(cloud, units, radius_mm, radius_tolerance_mm, role, as_json, plot_path, viewpoint_mm, method,
+                  seed) -> None:
     """Fit one cylinder to one cloud."""
+    import dataclasses
+
+    import numpy as np
+
     from metrology.fit import fit_cylinder, to_dict
-    from metrology.io import read_cloud
+    from metrology.io import MIN_POINTS, read_cloud
+    from metrology.least_squares import MIN_LS_POINTS
 
     _check_outputs(("the fit summary", STDOUT), ("--plot", plot_path))
     if radius_tolerance_mm is None:
         radius_tolerance_mm = max(1.0, 0.25 * radius_mm) if radius_mm else 1.0
-    points = read_cloud(cloud, units=units, seed=seed)
-    fit = fit_cylinder(points, nominal_radius_mm=radius_mm, role=role, radius_tolerance_mm=radius_tolerance_mm, seed=seed)
+    points = read_cloud(cloud, units=units, seed=seed, min_points=MIN_LS_POINTS if method == "ls" else MIN_POINTS)
+    if viewpoint_mm is not None:
+        points = dataclasses.replace(points, viewpoint=np.asarray(viewpoint_mm, dtype=np.float64))
+    fit = fit_cylinder(points, nominal_radius_mm=radius_mm, role=role, radius_tolerance_mm=radius_tolerance_mm, seed=seed,
+                       method=method)
     c = fit.cylinder
     summary = (f"{cloud}: radius {c.radius:.4f} ± {fit.sigma_radius_mm:.4f} mm, axis through "
                f"({c.point[0]:.3f}, {c.point[1]:.3f}, {c.point[2]:.3f}) mm along "

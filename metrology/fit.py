@@ -99,6 +99,9 @@ class CylinderFit:
     warnings : tuple of str
         The quality gate's reasons why the fit is weaker than its standard errors suggest
         (:func:`metrology.quality.assess_fit`).
+    method : {"robust", "ls"}
+        The association (SPEC §3): the robust pipeline, or the plain least squares of every finite point
+        (:func:`metrology.least_squares.fit_least_squares`).
     """
 
     cylinder: Cylinder
@@ -121,6 +124,7 @@ class CylinderFit:
     noise_sigma_mm: float = float("nan")
     inlier_axial_mm: np.ndarray | None = None
     warnings: tuple = ()
+    method: str = "robust"
 
     @property
     def n_inliers(self) -> int:
@@ -141,14 +145,22 @@ def _unpack(cloud_or_points):
 
 
 def fit_cylinder(cloud_or_points, *, nominal_radius_mm: float | None = None, radius_tolerance_mm: float = 1.0,
-                 **options) -> CylinderFit:
+                 method: str = "robust", **options) -> CylinderFit:
     """Fit the cylinder of one scanned part (SPEC §3), then pass it through the quality gate.
 
     Takes the parameters of :func:`fit_cylinder_unchecked`. A fit the gate finds not credible (residuals
     far above the cloud's noise, too few inliers, too short an arc or band, a radius out of its window, a
     cone or sphere) is refused with an :class:`InputError` naming the source and the reasons; a weak one
-    carries them in ``warnings``.
+    carries them in ``warnings``. ``method="ls"`` is the plain least-squares association of every finite
+    point instead (:func:`metrology.least_squares.fit_least_squares`: no detection, window, trimming or gate;
+    the other options are not used).
     """
+    if method == "ls":
+        from .least_squares import fit_least_squares
+
+        return fit_least_squares(cloud_or_points)
+    if method != "robust":
+        raise InputError(f"method: expected 'robust' or 'ls', got {method!r}")
     fit = fit_cylinder_unchecked(cloud_or_points, nominal_radius_mm=nominal_radius_mm,
                                  radius_tolerance_mm=radius_tolerance_mm, **options)
     quality = assess_fit(fit, _unpack(cloud_or_points)[0], nominal_radius_mm=nominal_radius_mm,
@@ -489,6 +501,7 @@ def to_dict(fit: CylinderFit) -> dict:
         "arc_deg": rounded(fit.arc_deg, MM_DECIMALS),
         "axial_range_mm": rounded_list(fit.axial_range_mm, MM_DECIMALS),
         "convex": fit.convex,
+        **({"method": fit.method} if fit.method != "robust" else {}),  # the default association goes unsaid
         "sigma": {
             "angle_deg": rounded(fit.sigma_angle_deg, SIGMA_DECIMALS),
             "position_mm": rounded(fit.sigma_position_mm, SIGMA_DECIMALS),

@@ -144,6 +144,7 @@ def read_cloud(
     *,
     mesh_points: int = 200_000,
     seed: int = 0,
+    min_points: int = MIN_POINTS,
 ) -> Cloud:
     """Read a point cloud or mesh file into a validated :class:`Cloud` in millimetres.
 
@@ -164,11 +165,14 @@ def read_cloud(
         Number of points sampled (uniformly by area) from a mesh.
     seed : int
         Seed of the mesh sampling; the same file and seed give the same points.
+    min_points : int
+        Fewest distinct finite points accepted: :data:`MIN_POINTS` for the robust fit; the plain
+        least-squares association (``--method ls``) works from 6.
 
     Returns
     -------
     Cloud
-        At least :data:`MIN_POINTS` distinct points, none at the origin, every coordinate within
+        At least ``min_points`` distinct points, none at the origin, every coordinate within
         :data:`MAX_COORDINATE_MM`, not all on a line or a plane.
 
     Raises
@@ -212,7 +216,7 @@ def read_cloud(
             f"(expected one of {known})"
         )
     file_units = _resolve_units(units, raw.declared_units, source)
-    return _finish_cloud(raw, source, hashlib.sha256(data).hexdigest(), file_units)
+    return _finish_cloud(raw, source, hashlib.sha256(data).hexdigest(), file_units, int(min_points))
 
 
 def _resolve_units(requested: str | None, declared: str | None, source: str) -> str:
@@ -227,7 +231,7 @@ def _resolve_units(requested: str | None, declared: str | None, source: str) -> 
     return requested
 
 
-def _finish_cloud(raw: RawCloud, source: str, sha256: str, file_units: str) -> Cloud:
+def _finish_cloud(raw: RawCloud, source: str, sha256: str, file_units: str, min_points: int = MIN_POINTS) -> Cloud:
     """Drop unusable, no-return and duplicate rows, scale to mm and reject degenerate clouds."""
     scale_to_mm = UNITS_TO_MM[file_units]
     points = np.asarray(raw.points, dtype=np.float64)
@@ -254,12 +258,12 @@ def _finish_cloud(raw: RawCloud, source: str, sha256: str, file_units: str) -> C
     if first is not None:
         points = points[first]
         normals = None if normals is None else normals[first]
-    if points.shape[0] < MIN_POINTS:
+    if points.shape[0] < min_points:
         dropped = [f"{n_zero} (0, 0, 0) rows"] * bool(n_zero) + \
                   [f"{n_duplicates} duplicates"] * bool(n_duplicates)
         detail = f" (after dropping {' and '.join(dropped)})" if dropped else ""
         raise InputError(
-            f"{source}: only {points.shape[0]} finite points{detail}; at least {MIN_POINTS} "
+            f"{source}: only {points.shape[0]} finite points{detail}; at least {min_points} "
             f"are needed for a fit"
         )
     _check_spread(points, source)

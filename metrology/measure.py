@@ -14,7 +14,8 @@ import numpy as np
 
 from .datum import locate_mating_plane
 from .fit import CylinderFit, fit_cylinder
-from .io import Cloud, InputError, read_cloud
+from .io import MIN_POINTS, Cloud, InputError, read_cloud
+from .least_squares import MIN_LS_POINTS
 from .pose import RelativePose, oriented_pair, relative_pose
 from .profile import DeviceProfile, default_profile
 
@@ -52,6 +53,7 @@ def measure_pair(
     viewpoint_mm=None,
     seed: int = 0,
     progress: Callable[[str], None] | None = None,
+    method: str = "robust",
 ) -> PairMeasurement:
     """Read, fit and relate an inner-part scan and an outer-part scan.
 
@@ -80,6 +82,9 @@ def measure_pair(
     progress : callable or None
         Called with a line before and after fitting a cloud of at least ``PROGRESS_POINTS`` points
         (the command line prints it on stderr).
+    method : {"robust", "ls"}
+        The association of each cylinder (SPEC §3): the robust pipeline, or the plain least squares of
+        every finite point (from 6 points up).
 
     Raises
     ------
@@ -90,8 +95,9 @@ def measure_pair(
     inner_radius_mm = profile.inner_radius_mm if inner_radius_mm is None else inner_radius_mm
     outer_radius_mm = profile.outer_radius_mm if outer_radius_mm is None else outer_radius_mm
     lever_mm = profile.lever_mm if lever_mm is None else lever_mm
-    inner_cloud = read_cloud(inner_path, units=units, seed=seed)
-    outer_cloud = read_cloud(outer_path, units=units, seed=seed)
+    min_points = MIN_LS_POINTS if method == "ls" else MIN_POINTS
+    inner_cloud = read_cloud(inner_path, units=units, seed=seed, min_points=min_points)
+    outer_cloud = read_cloud(outer_path, units=units, seed=seed, min_points=min_points)
     if viewpoint_mm is not None:
         inner_cloud = dataclasses.replace(inner_cloud, viewpoint=np.asarray(viewpoint_mm, dtype=np.float64))
         outer_cloud = dataclasses.replace(outer_cloud, viewpoint=np.asarray(viewpoint_mm, dtype=np.float64))
@@ -101,7 +107,7 @@ def measure_pair(
         if progress is not None and cloud.n_points >= PROGRESS_POINTS:
             progress(f"fitting {cloud.source} ({cloud.n_points:,} points, {role} part)…")
         fits.append(fit_cylinder(cloud, nominal_radius_mm=nominal_mm, role=role,
-                                 radius_tolerance_mm=radius_tolerance_mm, seed=seed))
+                                 radius_tolerance_mm=radius_tolerance_mm, seed=seed, method=method))
         if progress is not None and cloud.n_points >= PROGRESS_POINTS:
             progress(f"fitted {cloud.source} in {time.perf_counter() - started:.1f} s")
     inner_fit, outer_fit = fits
