@@ -1,7 +1,7 @@
 """Every way a point cloud enters the program: :func:`read_cloud` and the :class:`Cloud` it returns.
 
-:func:`read_cloud` reads PLY, PCD, XYZ, PTS, STL, OBJ (and E57 when the optional ``pye57`` package is
-installed) through the parsers of :mod:`metrology.formats`, one module a format, choosing by the
+:func:`read_cloud` reads PLY, PCD, XYZ, PTS, STL, OBJ and E57 (every scan with its pose and its sensor
+origin, through ``pye57``) through the parsers of :mod:`metrology.formats`, one module a format, choosing by the
 file's extension. It converts lengths to millimetres at load (in the unit asked for, else the one
 the file declares, else mm), and refuses anything a fit could not use: a missing, empty, truncated
 or lying file, malformed numbers, too few finite points, coordinates beyond any physical scan, or
@@ -55,7 +55,7 @@ DEGENERACY_RATIO = 1e-6
 
 _POINT_EXTENSIONS = (".ply", ".pcd", ".xyz", ".txt", ".csv", ".asc", ".pts")
 _MESH_EXTENSIONS = (".stl", ".obj")
-_OPTIONAL_EXTENSIONS = (".e57",)
+_SCAN_EXTENSIONS = (".e57",)
 
 
 @dataclass(frozen=True, eq=False)
@@ -69,7 +69,8 @@ class Cloud:
     normals : (n, 3) float64 or None
         Unit normals, one per point, as the file gives them (mesh samples: face normals).
     viewpoint : (3,) float64 or None, mm
-        Sensor position, from a PCD ``VIEWPOINT`` header or a PLY ``comment viewpoint X Y Z``.
+        Sensor position, from a PCD ``VIEWPOINT`` header, a PLY ``comment viewpoint X Y Z``, or the one
+        sensor origin of an E57 file's scans.
     source : str
         The path as given to :func:`read_cloud`.
     sha256 : str
@@ -85,6 +86,10 @@ class Cloud:
     collapsed_duplicates : int
         Rows dropped because an earlier row has exactly the same coordinates (the first is kept,
         with its normal).
+    viewpoints : (n, 3) float64 or None, mm
+        Each point's own sensor position, where the file says (E57: the sensor origin of the point's
+        scan). When they differ (merged scans) and the file has no normals, ``normals`` are estimated
+        and each is turned toward its own point's sensor: oriented evidence for convexity.
 
     Notes
     -----
@@ -102,6 +107,7 @@ class Cloud:
     dropped_nonfinite_rows: int = 0
     dropped_zero_rows: int = 0
     collapsed_duplicates: int = 0
+    viewpoints: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         points = _frozen_array(self.points, "points")
@@ -120,6 +126,11 @@ class Cloud:
             if viewpoint.shape != (3,):
                 raise InputError(f"viewpoint: expected shape (3,), got {viewpoint.shape}")
             object.__setattr__(self, "viewpoint", viewpoint)
+        if self.viewpoints is not None:
+            viewpoints = _frozen_array(self.viewpoints, "viewpoints")
+            if viewpoints.shape != points.shape:
+                raise InputError(f"viewpoints: expected shape {points.shape} like the points, got {viewpoints.shape}")
+            object.__setattr__(self, "viewpoints", viewpoints)
 
     @property
     def n_points(self) -> int:
@@ -210,7 +221,7 @@ def read_cloud(
     elif extension == ".e57":
         raw = read_e57(source)
     else:
-        known = ", ".join(_POINT_EXTENSIONS + _MESH_EXTENSIONS + _OPTIONAL_EXTENSIONS)
+        known = ", ".join(_POINT_EXTENSIONS + _MESH_EXTENSIONS + _SCAN_EXTENSIONS)
         raise InputError(
             f"{source}: unknown point-cloud format {extension or '(no extension)'!r} "
             f"(expected one of {known})"
@@ -249,15 +260,18 @@ def _finish_cloud(raw: RawCloud, source: str, sha256: str, file_units: str, min_
             f"no points"
         )
     keep &= ~at_origin
+    viewpoints = None if raw.viewpoints is None else np.asarray(raw.viewpoints, dtype=np.float64)
     if not keep.all():
         points = points[keep]
         normals = None if normals is None else normals[keep]
+        viewpoints = None if viewpoints is None else viewpoints[keep]
     check_magnitude(points, source, file_units, "coordinate")
     first = _first_occurrences(points)
     n_duplicates = 0 if first is None else points.shape[0] - first.size
     if first is not None:
         points = points[first]
         normals = None if normals is None else normals[first]
+        viewpoints = None if viewpoints is None else viewpoints[first]
     if points.shape[0] < min_points:
         dropped = [f"{n_zero} (0, 0, 0) rows"] * bool(n_zero) + \
                   [f"{n_duplicates} duplicates"] * bool(n_duplicates)
@@ -274,10 +288,15 @@ def _finish_cloud(raw: RawCloud, source: str, sha256: str, file_units: str, min_
             raise InputError(f"{source}: viewpoint must be three finite numbers")
         check_magnitude(viewpoint[None, :], source, file_units, "viewpoint coordinate")
         viewpoint = viewpoint * scale_to_mm
+    points = points * scale_to_mm if scale_to_mm != 1.0 else points
+    if viewpoints is not None:
+        viewpoints, viewpoint, normals = _sensor_evidence(points, viewpoints, scale_to_mm, normals, source,
+                                                          file_units)
     return Cloud(
-        points=points * scale_to_mm if scale_to_mm != 1.0 else points,
+        points=points,
         normals=normals,
         viewpoint=viewpoint,
+        viewpoints=viewpoints,
         source=source,
         sha256=sha256,
         file_units=file_units,
@@ -286,6 +305,28 @@ def _finish_cloud(raw: RawCloud, source: str, sha256: str, file_units: str, min_
         dropped_zero_rows=n_zero,
         collapsed_duplicates=n_duplicates,
     )
+
+
+def _sensor_evidence(points, viewpoints, scale_to_mm, normals, source, file_units):
+    """(viewpoints mm, the one viewpoint or None, normals) of a cloud whose points carry their own sensor.
+
+    points : (n, 3) mm; viewpoints : (n, 3) file units; normals : (n, 3) or None. One sensor position for
+    all points is the cloud's viewpoint; several (merged scans) without file normals give estimated
+    normals, each turned toward its own point's sensor (:func:`metrology.noise.estimate_normals`).
+    """
+    if not np.all(np.isfinite(viewpoints)):
+        raise InputError(f"{source}: sensor origins must be finite numbers")
+    check_magnitude(viewpoints, source, file_units, "sensor origin coordinate")
+    viewpoints = viewpoints * scale_to_mm
+    if np.all(viewpoints == viewpoints[0]):
+        return viewpoints, viewpoints[0].copy(), normals
+    if normals is None:
+        from .noise import estimate_normals
+
+        normals = estimate_normals(points)
+        facing_away = np.einsum("ij,ij->i", normals, viewpoints - points) < 0
+        normals[facing_away] *= -1.0
+    return viewpoints, None, normals
 
 
 def _usable_rows(points: np.ndarray, normals: np.ndarray | None) -> tuple[np.ndarray, np.ndarray | None]:

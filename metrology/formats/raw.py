@@ -33,12 +33,14 @@ class RawCloud:
     normals : (n, 3) float or None.
     viewpoint : (3,) float or None, file units.
     declared_units : {"mm", "m", "in"} or None, the unit the file declares.
+    viewpoints : (n, 3) float or None, file units: each point's own sensor position (merged scans).
     """
 
     points: np.ndarray
     normals: np.ndarray | None = None
     viewpoint: np.ndarray | None = None
     declared_units: str | None = None
+    viewpoints: np.ndarray | None = None
 
 
 def check_magnitude(values: np.ndarray, source: str, file_units: str | None, what: str) -> None:
