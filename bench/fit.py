@@ -1,4 +1,4 @@
-"""Metrology benchmark: our cylinder fit against CGAL, pyransac3d and scikit-spatial, measured against the CRB.
+"""Metrology benchmark: our cylinder fit against CGAL, pyransac3d, cylfit and scikit-spatial, measured against the CRB.
 
 Synthetic clouds with known truth (a 40 mm radius × 40 mm long cylinder, random axis and position per
 seed, Gaussian noise of 20 µm along the surface normal, full 360° or 120° arcs, 0 or 20 % outliers
@@ -15,6 +15,12 @@ nominal radius). For each method and configuration the table gives, over the see
 - median wall time per fit (s), peer set-up (e.g. CGAL's normal estimation) included.
 
 scikit-spatial runs only at ≤ 10k points and on the first seed (it takes 10–30 s per 10k-point fit).
+``ours`` is the robust association (``--method robust``), ``ours-ls`` the plain least squares of every
+point (``--method ls``: no trimming, so strays pull it, as they pull any Gaussian association).
+
+A second table runs every method on null-space reference data sets (tests/reference_data.py: the known
+cylinder is the exact least-squares solution; noise-free of strays, 30–360° arcs, radii 1–500 mm, 1e3–1e5 mm
+from the origin): the largest location, orientation and diameter errors over the sets, and the median time.
 
 Then the median "CGAL time / our time" per size and, when the pair API exists, the wall time of
 ``measure_pair`` (the ``oring scan fit`` pipeline: read both files, two fits, pose) on a 1M-point pair.
@@ -24,6 +30,7 @@ Results table (markdown) on stdout; progress on stderr. Usage::
     .venv/bin/python bench/fit.py                    # full: 10k, 100k, 1M points × 3 seeds (~10 min, 2 cores)
     .venv/bin/python bench/fit.py --quick            # 10k and 100k points, 1 seed, no pair timing
     .venv/bin/python bench/fit.py --sizes 10000 --seeds 5 --methods ours,cgal
+    .venv/bin/python bench/fit.py --sizes 10000 --seeds 1 --no-pair --reference-sets 5   # small, as in docs
 """
 
 from __future__ import annotations
@@ -122,8 +129,8 @@ def synthetic_cloud(n_points: int, *, arc_deg: float, outlier_fraction: float, s
     return SyntheticCloud(points, truth, surface, float(arc_deg), float(outlier_fraction), int(seed))
 
 
-def _ours():
-    """Our fit as a peer-shaped callable, or None while ``metrology.fit`` is missing."""
+def _ours(method: str = "robust"):
+    """Our fit (``method`` robust or ls) as a peer-shaped callable, or None while ``metrology.fit`` is missing."""
     try:
         from metrology.fit import fit_cylinder
     except ImportError as err:
@@ -132,11 +139,53 @@ def _ours():
 
     def fit(points, seed):
         try:
-            return fit_cylinder(points, seed=seed)  # the whole CylinderFit: its sigmas are scored too
+            return fit_cylinder(points, seed=seed, method=method)  # the whole CylinderFit: its sigmas are scored too
         except InputError:
             return None
 
     return fit
+
+
+REFERENCE_CATEGORIES = ("sparse rings", "partial arc", "dense")
+
+
+def reference_table(methods: dict, sets_per_category: int, seed: int) -> str:
+    """Markdown: each method on null-space reference sets, worst errors and median time per category.
+
+    A method that returns nothing (or an error) on a set counts as a miss; the error columns are the
+    largest over the sets it fitted. The peers get the raw points, as everywhere in this benchmark.
+    """
+    sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests"))
+    from reference_data import axis_errors, draw_set
+
+    rows = ["| reference sets | points | method | fitted | location (mm) | orientation (rad) | diameter (mm) "
+            "| time (s) |", "|---|---:|---|---:|---:|---:|---:|---:|"]
+    for offset, category in enumerate(REFERENCE_CATEGORIES):
+        rng = np.random.default_rng([seed, offset])
+        sets = [draw_set(rng, category) for _ in range(sets_per_category)]
+        sizes = [s.points.shape[0] for s in sets]
+        for name, fit in methods.items():
+            worst, seconds, fitted = np.zeros(3), [], 0
+            for reference in sets:
+                if name == "skspatial" and reference.points.shape[0] > SKSPATIAL_MAX_POINTS:
+                    continue
+                started = time.perf_counter()
+                try:
+                    result = fit(reference.points, seed)
+                except (ValueError, RuntimeError):  # a peer refusing a set
+                    result = None
+                seconds.append(time.perf_counter() - started)
+                if result is None:
+                    continue
+                cylinder = result.cylinder if hasattr(result, "cylinder") else result
+                fitted += 1
+                worst = np.maximum(worst, axis_errors(reference, cylinder.point, cylinder.direction, cylinder.radius))
+            if not seconds:
+                continue
+            cells = " | ".join(f"{value:.1e}" for value in worst) if fitted else "— | — | —"
+            rows.append(f"| {category} | {min(sizes):,}–{max(sizes):,} | {name} | {fitted}/{len(seconds)} | {cells} "
+                        f"| {statistics.median(seconds):.3g} |")
+    return "\n".join(rows)
 
 
 @dataclass(frozen=True)
@@ -311,7 +360,9 @@ def main(argv=None) -> int:
     parser.add_argument("--sizes", default=",".join(str(s) for s in DEFAULT_SIZES),
                         help="comma-separated cloud sizes (points)")
     parser.add_argument("--seeds", type=int, default=3, help="clouds per configuration")
-    parser.add_argument("--methods", default="ours," + ",".join(PEERS), help="comma-separated subset")
+    parser.add_argument("--methods", default="ours,ours-ls," + ",".join(PEERS), help="comma-separated subset")
+    parser.add_argument("--reference-sets", type=int, default=5,
+                        help="null-space reference sets per category for the second table (0: none)")
     parser.add_argument("--quick", action="store_true", help="10k and 100k points, 1 seed, no pair timing")
     parser.add_argument("--no-pair", action="store_true", help="skip the 1M-point pair timing")
     args = parser.parse_args(argv)
@@ -322,21 +373,27 @@ def main(argv=None) -> int:
         parser.error("--seeds must be ≥ 1 and every size ≥ 100")
     methods = {}
     for name in args.methods.split(","):
-        if name == "ours":
-            ours = _ours()
+        if name in ("ours", "ours-ls"):
+            ours = _ours("robust" if name == "ours" else "ls")
             if ours is not None:
                 methods[name] = ours
         elif name in PEERS:
             methods[name] = PEERS[name]
         else:
-            parser.error(f"--methods: unknown method {name!r} (choose from ours, {', '.join(PEERS)})")
+            parser.error(f"--methods: unknown method {name!r} (choose from ours, ours-ls, {', '.join(PEERS)})")
 
     # Warm up every method once on a small cloud: the first call pays one-off lazy imports (open3d,
     # scipy.spatial, CGAL's modules: ~1 s) that are no part of a steady-state fit's time.
     warm_up = synthetic_cloud(2000, arc_deg=360.0, outlier_fraction=0.0, seed=0)
-    for name, fit in methods.items():
-        if name != "skspatial":  # pure Python/SciPy, nothing lazy to load, and 1–3 s per call
-            fit(warm_up.points, warm_up.seed)
+    for name, fit in list(methods.items()):
+        try:
+            if name != "skspatial":  # pure Python/SciPy, nothing lazy to load, and 1–3 s per call
+                fit(warm_up.points, warm_up.seed)
+            else:
+                import skspatial  # noqa: F401
+        except ImportError as err:  # a peer not installed (pip install -e .[bench]): its rows are left out
+            print(f"{name}: not installed ({err}); skipped", file=sys.stderr)
+            del methods[name]
 
     trials: list[Trial] = []
     bounds = defaultdict(list)
@@ -364,6 +421,9 @@ def main(argv=None) -> int:
     if reported:
         print("\nOur fit's reported standard errors (CylinderFit.sigma_*) over the CRB (1 = honest):\n")
         print(reported)
+    if args.reference_sets > 0:
+        print(f"\nNull-space reference data ({args.reference_sets} sets per category; raw points to every method):\n")
+        print(reference_table(methods, args.reference_sets, seed=2026))
     ratios = time_ratios(trials)
     if ratios:
         print("\nMedian time ratio CGAL / ours: " + ", ".join(f"{s:,} points: {r:.2f}" for s, r in ratios.items()))

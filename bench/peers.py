@@ -23,6 +23,9 @@ Peers (settings chosen once, for a 40 mm cylinder with 20 µm noise, and kept fo
   "does NOT present good results"; its minimal sample (a circle through 3 points in their own plane)
   is not a cylinder model, so it is expected to miss. Seeded through Python's ``random``; the iteration
   count is capped so that iterations × points ≤ 2·10⁶ (its cost is O(n) per iteration).
+- ``cylfit``: ``cylfit.fit_cylinder(points, random_state=seed)`` (cylfit 0.1: MAGSAC/PROSAC RANSAC on
+  64-point samples, then Huber-reweighted Levenberg–Marquardt on at most 20,000 points), its defaults:
+  inlier threshold from a robust scale of its first model.
 - ``skspatial``: ``skspatial.objects.Cylinder.best_fit(points)`` (Eberly's least-squares fit, Powell
   minimization): no outlier handling, ~10 s for 10k points, so it runs under a wall-time limit
   (:data:`SKSPATIAL_TIMEOUT_S`) and the benchmark skips it beyond 10k points.
@@ -169,6 +172,19 @@ def fit_pyransac3d(points, seed: int) -> PeerResult | None:
     return _result(center, axis, radius)
 
 
+def fit_cylfit(points, seed: int) -> PeerResult | None:
+    """cylfit's robust cylinder fit with its default settings, seeded."""
+    import cylfit
+
+    points = _validated_points(points)
+    try:
+        with np.errstate(all="ignore"):
+            model = cylfit.fit_cylinder(points, random_state=seed)
+    except (ValueError, np.linalg.LinAlgError, FloatingPointError):
+        return None
+    return _result(model.axis_point, model.axis_direction, model.radius)
+
+
 class PeerTimeout(Exception):
     """A peer ran past its wall-time limit."""
 
@@ -211,5 +227,6 @@ def fit_skspatial(points, seed: int, *, timeout_s: float = SKSPATIAL_TIMEOUT_S) 
 PEERS: dict[str, Callable[[np.ndarray, int], PeerResult | None]] = {
     "cgal": fit_cgal,
     "pyransac3d": fit_pyransac3d,
+    "cylfit": fit_cylfit,
     "skspatial": fit_skspatial,
 }
