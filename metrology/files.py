@@ -33,6 +33,9 @@ from pathlib import Path
 __all__ = [
     "InputError",
     "read_input",
+    "UTF8_BOM",
+    "strip_bom",
+    "read_text_input",
     "STDOUT",
     "PLOT_FORMATS",
     "check_output",
@@ -113,6 +116,63 @@ def read_input(path: str | os.PathLike, what: str) -> bytes:
     if len(data) > MAX_INPUT_BYTES:
         raise InputError(f"{source}: larger than {MAX_INPUT_BYTES // 1024**3} GiB, not a {what}")
     return data
+
+
+#: The mark some editors (Windows Notepad, Excel's "CSV UTF-8") put before UTF-8 text: not content.
+UTF8_BOM = b"\xef\xbb\xbf"
+
+# Byte-order marks of UTF-16 and UTF-32 text (longest first: UTF-32-LE starts like UTF-16-LE).
+_WIDE_BOMS = ((b"\xff\xfe\x00\x00", "UTF-32"), (b"\x00\x00\xfe\xff", "UTF-32"),
+              (b"\xff\xfe", "UTF-16"), (b"\xfe\xff", "UTF-16"))
+
+
+def strip_bom(data: bytes, source: str | None = None) -> bytes:
+    """``data`` without a leading UTF-8 byte-order mark.
+
+    Every text reader calls this on the file's bytes before parsing, so a BOM never becomes part of
+    the first value (which would lose an XYZ file's first row or make a JSON document invalid).
+    :func:`read_input` itself keeps the bytes exact: the file's sha256 is taken over them.
+
+    Parameters
+    ----------
+    data : bytes
+        A text file's bytes.
+    source : str or None
+        The file's name; when given, UTF-16/UTF-32 text (its byte-order mark) is refused by name
+        instead of being parsed as bytes.
+
+    Raises
+    ------
+    InputError
+        ``source`` is given and the data starts with a UTF-16 or UTF-32 byte-order mark.
+    """
+    if data.startswith(UTF8_BOM):
+        return data[len(UTF8_BOM):]
+    if source is not None:
+        for mark, encoding in _WIDE_BOMS:
+            if data.startswith(mark):
+                raise InputError(f"{source}: {encoding} text (byte-order mark {mark.hex(' ')}): "
+                                 f"save it as UTF-8 or ASCII")
+    return data
+
+
+def read_text_input(path: str | os.PathLike, what: str) -> str:
+    """An input text file's content: :func:`read_input`, a UTF-8 BOM stripped, decoded as UTF-8.
+
+    Raises
+    ------
+    InputError
+        As :func:`read_input`; also UTF-16/32 text, or bytes that are not UTF-8, naming the file
+        and the byte offset.
+    """
+    source = os.fspath(path)
+    data = read_input(path, what)
+    text = strip_bom(data, source)
+    try:
+        return text.decode("utf-8")
+    except UnicodeDecodeError as err:
+        offset = err.start + len(data) - len(text)
+        raise InputError(f"{source}: not UTF-8 text ({err.reason} at byte {offset})") from None
 
 
 # ---------------------------------------------------------------------------------------------

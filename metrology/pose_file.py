@@ -15,7 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .files import InputError, read_input
+from .files import InputError, read_input, strip_bom
 from .fit import CylinderFit, to_dict
 from .numbers import DEG_DECIMALS, MM_DECIMALS, SIGMA_DECIMALS, UNIT_DECIMALS, rounded, rounded_list
 from .profile import tilt_term_mm
@@ -244,7 +244,7 @@ def read_pose(path) -> PoseRecord:
     where = str(path)
     raw = read_input(path, "pose.json")
     try:
-        document = json.loads(raw.decode("utf-8"))
+        document = json.loads(strip_bom(raw, where).decode("utf-8"))
     except (ValueError, RecursionError) as err:  # bad UTF-8, bad JSON, a 5000-digit integer, deep nesting
         raise InputError(f"{where}: not valid JSON ({str(err)[:200]})") from None
     if not isinstance(document, dict):

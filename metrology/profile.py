@@ -24,7 +24,7 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from metrology.files import InputError, read_input
+from metrology.files import InputError, read_input, strip_bom
 
 #: Name under which the shipped profile is reported in messages and documents.
 DEFAULT_PROFILE_NAME = "default.toml"
@@ -201,10 +201,12 @@ class DeviceProfile:
             elif not _is_number(value):
                 raise InputError(f"{source}: key '{key}': expected a number, got {type(value).__name__} {value!r}")
         values = {key: data.get(key) if key in TEXT_KEYS + LIST_KEYS else float(data[key]) for key in names}
+        # The scalar keys first: the default planes are derived from lever_mm, so a bad lever must be
+        # reported as lever_mm, not as the contact_planes_mm it would spoil.
+        _check_values(values, source)
         planes = values["contact_planes_mm"]
         values["contact_planes_mm"] = _default_planes(values["lever_mm"]) if planes is None else [float(z) for z in planes]
         _check_planes(values["contact_planes_mm"], source)
-        _check_values(values, source)
         return cls(**values)
 
 
@@ -233,7 +235,7 @@ def load_profile(path: str | Path | None = None) -> DeviceProfile:
         source = str(path)
         raw = read_input(path, "device profile (TOML)")
     try:
-        data = tomllib.loads(raw.decode("utf-8"))
+        data = tomllib.loads(strip_bom(raw, source).decode("utf-8"))
     except (ValueError, RecursionError) as err:  # bad UTF-8 or TOML, a 5000-digit integer, deep nesting
         raise InputError(f"{source}: not a valid TOML file: {str(err)[:200]}") from None
     return DeviceProfile.from_mapping(data, source)

@@ -61,6 +61,8 @@ ENV_PROFILE_KEYS = ("lever_mm", "insertion_mm", "contact_start", "capture_range_
 #: ``max_p_damage`` stress on the profile's stress line).
 VECTOR_ENV_PROFILE_KEYS = ("contact_planes_mm", "max_p_damage", "stress_at_zero_mpa", "stress_at_dbmax_mpa",
                            "strength_mean_mpa", "strength_std_mpa")
+#: The ``oring train --env`` value that trains a policy for each contact model (the retrain hint).
+_TRAIN_ENV_OPTION = {"paper": "paper", "vector": "xy"}
 #: Pickled PyTorch files (the first weights format): never unpickled, refused with the conversion command.
 PICKLED_SUFFIXES = (".pt", ".pth")
 #: How a torch.save file starts: a zip archive (torch ≥ 1.6) or a bare pickle (protocol 2–5).
@@ -190,10 +192,12 @@ def load_policy(path=None, *, profile: DeviceProfile | None = None, contact_mode
                                     ("actions", metadata["actions"], actions)):
         if trained != expected:
             raise InputError(f"{name}: trained for another {what} than {spec.env_id}'s "
-                             f"({_first_difference(trained, expected)}): retrain with `oring train`")
+                             f"({_first_difference(trained, expected)}): retrain with "
+                             f"`{_retrain_command(spec.contact_model)}`")
     if metadata["contact_model"] != spec.contact_model:
         raise InputError(f"{name}: trained under the {metadata['contact_model']!r} contact model, but {spec.env_id} "
-                         f"judges by {spec.contact_model!r}: the file is inconsistent; retrain with `oring train`")
+                         f"judges by {spec.contact_model!r}: the file is inconsistent; retrain with "
+                         f"`{_retrain_command(spec.contact_model)}`")
     try:
         net = _network(arrays, metadata, spec)
     except ValueError as err:
@@ -213,7 +217,7 @@ def require_trained_for(policy: Policy, profile: DeviceProfile, contact_model: s
         raise ValueError("contact_model 'auto' must be resolved for the pose before a policy is checked")
     if policy.metadata["contact_model"] != model:
         raise InputError(f"policy {policy.name} was trained for the {policy.metadata['contact_model']!r} contact "
-                         f"model, not {model!r}: use a {model!r} policy or retrain with `oring train`")
+                         f"model, not {model!r}: use a {model!r} policy or retrain with `{_retrain_command(model)}`")
     trained, in_use = policy.metadata["profile"], profile.to_dict()
     keys = ENV_PROFILE_KEYS + (VECTOR_ENV_PROFILE_KEYS if model == "vector" else ())
     differing = [k for k in keys if not _same_number(trained.get(k), in_use[k])]
@@ -221,7 +225,13 @@ def require_trained_for(policy: Policy, profile: DeviceProfile, contact_model: s
         was = ", ".join(f"{k}={trained.get(k)!r}" for k in differing)
         now = ", ".join(f"{k}={in_use[k]!r}" for k in differing)
         raise InputError(f"policy {policy.name} was trained for profile {was} ≠ {now}: "
-                         f"retrain with `oring train --profile …`")
+                         f"retrain with `{_retrain_command(model)} --profile …`")
+
+
+def _retrain_command(contact_model: str) -> str:
+    """The command that trains a policy for ``contact_model``, for the "retrain" messages."""
+    option = _TRAIN_ENV_OPTION.get(contact_model)
+    return f"oring train --env {option}" if option else "oring train"
 
 
 def _first_difference(trained: list, expected: list) -> str:

@@ -260,16 +260,25 @@ def test_a_pickled_pt_file_is_refused_with_a_conversion_hint(tmp_path):
 def test_a_policy_for_another_contact_model_is_refused(policy, profile):
     from planner.policy_file import require_trained_for
 
-    with pytest.raises(InputError, match=r"trained for the 'paper' contact model, not 'vector'"):
+    with pytest.raises(InputError, match=r"trained for the 'paper' contact model, not 'vector'.*`oring train --env xy`"):
         require_trained_for(policy, profile, contact_model="vector")
     other = dataclasses.replace(policy, metadata=dict(policy.metadata, contact_model="vector"))
     with pytest.raises(InputError, match=r"trained for the 'vector' contact model, not 'paper'"):
         plan(0.05, 0.02, profile=profile, policy=other)
 
 
+def test_a_policy_read_for_the_other_environment_names_the_env_to_retrain_in():
+    from planner.env_xy import ENV_ID_XY
+
+    # The shipped paper-model policy read where a vector one is needed: the layout differs.
+    with pytest.raises(InputError, match=r"trained for another observation layout than oring/AssemblyXY-v0's .*"
+                                         r"retrain with `oring train --env xy`$"):
+        load_policy(env_id=ENV_ID_XY)
+
+
 def test_profile_mismatch_says_retrain(policy, profile):
     other = dataclasses.replace(profile, lateral_step_mm=0.02)
-    with pytest.raises(InputError, match=r"trained for profile .*lateral_step_mm.*≠.*retrain with `oring train --profile"):
+    with pytest.raises(InputError, match=r"trained for profile .*lateral_step_mm.*≠.*retrain with `oring train --env paper --profile"):
         load_policy(profile=other, contact_model="paper")
     with pytest.raises(InputError, match="retrain"):
         plan(0.05, 0.02, profile=other, policy=policy)

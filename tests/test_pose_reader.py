@@ -187,7 +187,7 @@ def test_mating_plane_datum_and_normal_are_checked(tmp_path):
 
 @pytest.mark.parametrize("content, words", [(b"", "empty file"), (b"[1, 2]", "JSON object"),
                                             (b'{"schema": "oring.path/1"}', "unknown schema"),
-                                            (b"\xff\xfe", "not valid JSON")])
+                                            (b"\xff\xfe", "UTF-16 text"), (b"\xef\xbb\xbf\xff", "not valid JSON")])
 def test_unreadable_documents_are_refused(tmp_path, content, words):
     path = tmp_path / "pose.json"
     path.write_bytes(content)

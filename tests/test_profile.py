@@ -126,6 +126,10 @@ def test_user_profile_round_trips(tmp_path):
     ({"lateral_step_mm": 0.2, "d_bmax_mm": 0.1}, "lateral_step_mm", "no pose could be assembled"),
     ({"stress_at_dbmax_mpa": 1.0}, "stress_at_dbmax_mpa", "stress grows"),
     ({"strength_std_mpa": "nan"}, "strength_std_mpa", "finite"),
+    # The default contact planes are derived from the lever: a bad lever is named, not the planes.
+    ({"lever_mm": "nan", "contact_planes_mm": None}, "lever_mm", "finite"),
+    ({"lever_mm": "inf", "contact_planes_mm": None}, "lever_mm", "finite"),
+    ({"lever_mm": -40.0, "contact_planes_mm": None}, "lever_mm", "positive"),
     ({"max_p_damage": 0.0}, "max_p_damage", "(0, 1]"),
     ({"max_p_damage": 1.5}, "max_p_damage", "(0, 1]"),
     ({"max_p_damage": 1e-20}, "max_p_damage", "no pose could be assembled"),

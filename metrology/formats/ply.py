@@ -17,7 +17,7 @@ from typing import Iterable
 
 import numpy as np
 
-from ..files import InputError, atomic_write_bytes
+from ..files import InputError, atomic_write_bytes, strip_bom
 from .mesh import sample_mesh
 from .raw import UNITS_TO_MM, RawCloud, as_float64, header_count
 from .text import numbered_rows, parse_table
@@ -30,6 +30,9 @@ _PLY_TYPES = {
     "int": "i4", "int32": "i4", "uint": "u4", "uint32": "u4",
     "float": "f4", "float32": "f4", "double": "f8", "float64": "f8",
 }
+#: The vertex properties read as normals, first match wins: the common spelling, then PCL's.
+_NORMAL_PROPERTIES = (("nx", "ny", "nz"), ("normal_x", "normal_y", "normal_z"))
+
 _PLY_FORMATS = {"ascii": None, "binary_little_endian": "<", "binary_big_endian": ">"}
 
 #: Spellings of the length units a file may declare (PLY ``comment units ...``), by their key in
@@ -175,8 +178,11 @@ def read_ply(data: bytes, source: str, mesh_points: int, seed: int) -> RawCloud:
     Returns
     -------
     RawCloud
-        Points (and ``nx ny nz`` normals, the viewpoint, the declared units) in file units.
+        Points (and normals, the viewpoint, the declared units) in file units; normals are the
+        ``nx ny nz`` properties, else ``normal_x normal_y normal_z`` (as PCL writes them).
     """
+    # An editor's UTF-8 mark before an ASCII header; every offset below counts from after it.
+    data = strip_bom(data)
     header = _parse_ply_header(data, source)
     vertex = next((e for e in header.elements if e.name == "vertex"), None)
     if vertex is None:
@@ -196,9 +202,10 @@ def read_ply(data: bytes, source: str, mesh_points: int, seed: int) -> RawCloud:
     if faces is not None and len(faces) > 0:
         sampled = sample_mesh(points, faces, source, mesh_points, seed, header.viewpoint)
         return dataclasses.replace(sampled, declared_units=header.declared_units)
+    normal_names = next((triple for triple in _NORMAL_PROPERTIES if set(triple) <= names), None)
     normals = None
-    if {"nx", "ny", "nz"} <= names:
-        normals = as_float64(np.column_stack([vertices["nx"], vertices["ny"], vertices["nz"]]))
+    if normal_names is not None:
+        normals = as_float64(np.column_stack([vertices[name] for name in normal_names]))
     return RawCloud(points=points, normals=normals, viewpoint=header.viewpoint,
                      declared_units=header.declared_units)
 

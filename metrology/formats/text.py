@@ -1,15 +1,21 @@
 """Numeric text tables: XYZ/CSV/TXT/ASC and PTS files, and the row parser ASCII PLY and PCD share.
 
 Values are separated by spaces, tabs, commas or semicolons (a semicolon file's commas are decimal
-commas); ``#`` starts a comment; header lines at the top whose first value is not a number are
-skipped. Every malformed row is refused with its 1-based line number in the file.
+commas, and so are commas between digits inside space-separated values); ``#`` starts a comment;
+a UTF-8 byte-order mark is dropped; header lines at the top whose first value is not a number are
+skipped, the last one naming the columns (:mod:`.columns`). Every malformed row is refused with its
+1-based line number in the file.
 """
 
 from __future__ import annotations
 
+import re
+from dataclasses import dataclass
+
 import numpy as np
 
-from ..files import InputError
+from ..files import InputError, strip_bom
+from .columns import text_columns, unnamed_normals
 from .raw import RawCloud
 
 __all__ = ["numbered_rows", "parse_table", "read_xyz", "read_pts"]
@@ -30,30 +36,77 @@ def numbered_rows(
     return rows, numbers
 
 
-def _delimited_rows(data: bytes) -> tuple[list[bytes], list[int], int]:
+@dataclass(frozen=True)
+class _TextTable:
+    """A free-form text table cut into its parts.
+
+    rows : the data rows (values separated by whitespace only, decimal points only).
+    numbers : each row's 1-based line number in the file.
+    header : the header lines above the data (separators as in the file).
+    header_numbers : each header line's 1-based line number.
+    comma_separated : the file's values were separated by commas.
+    """
+
+    rows: list[bytes]
+    numbers: list[int]
+    header: list[bytes]
+    header_numbers: list[int]
+    comma_separated: bool
+
+
+# A comma between two digits inside one whitespace-separated token: "1,5" (but not "1.5,").
+_INNER_COMMA = re.compile(rb"\d,\d")
+# One number written with a decimal comma, or an integer: "-1,5", "2", "3,25e-3".
+_DECIMAL_COMMA_NUMBER = re.compile(rb"[-+]?\d+(,\d+)?([eE][-+]?\d+)?")
+_ANY_SEPARATOR = re.compile(rb"[\s,;]+")
+
+
+def _delimited_rows(data: bytes, source: str) -> _TextTable:
     """Rows of a free-form text table (XYZ, CSV, PTS) split on whitespace, with header lines cut.
 
-    Comma or semicolon separators become spaces. A semicolon-separated file is a European-locale
-    export whose commas are decimal commas (``1,5;2,5;3,5``), so there they become points; read as
-    separators they would silently turn three coordinates into six numbers. Lines at the top whose
-    first value is not a number (``x,y,z``, ``X Y Z``, ``//X Y Z``) are a header and skipped.
-
-    Returns
-    -------
-    rows, numbers, n_header
-        The data rows, their 1-based line numbers, and how many header lines were skipped.
+    A UTF-8 byte-order mark is dropped first. Lines at the top whose first value is not a number
+    (``x,y,z``, ``X Y Z``, ``//X Y Z``) are a header. Separators then become spaces, with the
+    decimal mark told apart from the separator (:func:`_decimal_points`).
     """
-    rows, numbers = numbered_rows(data, 1, comment=b"#")
+    rows, numbers = numbered_rows(strip_bom(data, source), 1, comment=b"#")
+    n_header = 0
+    while n_header < len(rows) and not _is_number(_first_value(rows[n_header])):
+        n_header += 1
+    header, header_numbers = rows[:n_header], numbers[:n_header]
+    rows, numbers = rows[n_header:], numbers[n_header:]
+    rows, comma_separated = _decimal_points(rows, numbers, source)
+    return _TextTable(rows, numbers, header, header_numbers, comma_separated)
+
+
+def _first_value(row: bytes) -> bytes:
+    return next((token for token in _ANY_SEPARATOR.split(row) if token), b"")
+
+
+def _decimal_points(rows: list[bytes], numbers: list[int], source: str) -> tuple[list[bytes], bool]:
+    """The rows with whitespace between values and points as decimal marks, and whether commas separated.
+
+    A semicolon-separated file is a European-locale export whose commas are decimal commas
+    (``1,5;2,5;3,5``). So is a whitespace-separated one whose values hold a comma between digits
+    (``1,5 2,5 3,5``); read as separators those commas would silently turn three coordinates into
+    six numbers. Otherwise commas separate values. A file that mixes the two marks is refused.
+    """
+    if not rows:
+        return rows, False
     joined = b"\n".join(rows)
     if b";" in joined:
-        joined = joined.replace(b",", b".").replace(b";", b" ")
-    else:
-        joined = joined.replace(b",", b" ")
-    rows = joined.split(b"\n") if rows else []
-    n_header = 0
-    while n_header < len(rows) and not _is_number((rows[n_header].split() or [b""])[0]):
-        n_header += 1
-    return rows[n_header:], numbers[n_header:], n_header
+        return joined.replace(b",", b".").replace(b";", b" ").split(b"\n"), False
+    if b"," not in joined:
+        return rows, False
+    for row, number in zip(rows[:2], numbers):
+        tokens = row.split()
+        if len(tokens) >= 2 and any(_INNER_COMMA.search(token) for token in tokens):
+            if b"." in joined or not all(_DECIMAL_COMMA_NUMBER.fullmatch(token) for token in tokens):
+                shown = row.strip().decode("latin-1")[:60]
+                raise InputError(f"{source}: line {number}: commas inside space-separated values "
+                                 f"({shown!r}) mixed with points or with separating commas: "
+                                 f"write one decimal mark throughout")
+            return joined.replace(b",", b".").split(b"\n"), False
+    return joined.replace(b",", b" ").split(b"\n"), True
 
 
 def _is_number(token: bytes) -> bool:
@@ -99,23 +152,35 @@ def parse_table(
 
 
 def read_xyz(data: bytes, source: str) -> RawCloud:
-    """XYZ text: ``x y z`` or ``x y z nx ny nz`` per line.
+    """XYZ text: ``x y z`` or ``x y z nx ny nz`` per line, or the columns a header line names.
 
     Spaces, tabs, commas or semicolons separate values; ``#`` starts a comment; header lines at the
-    top are skipped (see :func:`_delimited_rows`).
+    top are skipped (see :func:`_delimited_rows`), the last of them naming the columns when it
+    holds ``x``, ``y`` and ``z`` (:mod:`.columns`: ``nx,ny,nz,x,y,z``, ``x y z r g b``). Without
+    such names, the columns are ``x y z`` and, for six, ``nx ny nz`` or 0–255 colours, told apart by
+    their values.
     """
-    rows, numbers, n_header = _delimited_rows(data)
+    table = _delimited_rows(data, source)
+    rows, numbers = table.rows, table.numbers
     if not rows:
+        n_header = len(table.header)
         what = f"{n_header} header lines" if n_header else "only comments or blank lines"
         raise InputError(f"{source}: no data rows ({what}, no line starting with a number)")
     n_columns = len(rows[0].split())
-    if n_columns not in (3, 6):
+    columns = text_columns(table.header[-1:], table.header_numbers[-1:], n_columns, numbers[0], source)
+    if columns is None and n_columns not in (3, 6):
         raise InputError(
             f"{source}: line {numbers[0]}: expected 3 (x y z) or 6 (x y z nx ny nz) values, "
             f"found {n_columns}"
         )
-    table = parse_table(rows, numbers, n_columns, source)
-    return RawCloud(points=table[:, :3], normals=table[:, 3:6] if n_columns == 6 else None)
+    values = parse_table(rows, numbers, n_columns, source)
+    if columns is None:
+        normals = None
+        if n_columns == 6:
+            normals = unnamed_normals(values, numbers, source, comma_separated=table.comma_separated)
+        return RawCloud(points=values[:, :3], normals=normals)
+    normals = values[:, list(columns.normals)] if columns.normals is not None else None
+    return RawCloud(points=values[:, list(columns.points)], normals=normals)
 
 
 def read_pts(data: bytes, source: str) -> RawCloud:
@@ -123,7 +188,8 @@ def read_pts(data: bytes, source: str) -> RawCloud:
 
     Separators, comments and header lines as in XYZ (:func:`_delimited_rows`).
     """
-    rows, numbers, _ = _delimited_rows(data)
+    table = _delimited_rows(data, source)
+    rows, numbers = table.rows, table.numbers
     if not rows:
         raise InputError(f"{source}: no data rows (no line starting with a number)")
     declared = None
