@@ -12,6 +12,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from cli_runner import run_oring as run
 from documents import assert_same_document
 
 from conftest import REPO
@@ -20,7 +21,8 @@ from pose_docs import pose_document, write_pose
 ORING = [sys.executable, "-c", "import cli; cli.main()"]
 
 
-def run(*args, cwd=None, check_exit=None):
+def run_process(*args, cwd=None, check_exit=None):
+    """`oring ARGS` as its own process: for what the process boundary decides (exit status, imports)."""
     proc = subprocess.run(ORING + [str(a) for a in args], capture_output=True, text=True, cwd=cwd or REPO,
                           env={**os.environ, "PYTHONPATH": str(REPO)}, timeout=300)
     if check_exit is not None:
@@ -47,9 +49,10 @@ def test_help_imports_neither_torch_nor_open3d():
 
 
 def test_scan_fit_writes_pose_matching_truth_and_is_byte_identical(nominal_pair, tmp_path):
+    # One run in this process, one in a fresh one: the same bytes whatever the process's hash seed.
     out1, out2 = tmp_path / "a.json", tmp_path / "b.json"
-    for out in (out1, out2):
-        proc = run("scan", "fit", nominal_pair["inner"], nominal_pair["outer"], "-o", out, "--seed", 5, check_exit=0)
+    for out, oring in ((out1, run), (out2, run_process)):
+        proc = oring("scan", "fit", nominal_pair["inner"], nominal_pair["outer"], "-o", out, "--seed", 5, check_exit=0)
         assert proc.stdout == ""  # the document went to the file; the summary to stderr
         assert "d_a =" in proc.stderr
     assert out1.read_bytes() == out2.read_bytes()
@@ -109,7 +112,7 @@ def test_plan_rejects_bad_pose_with_exit_3(tmp_path, mutation, fragment):
 def test_plan_rejects_nan_pose_with_exit_3(tmp_path):
     path = write_pose(tmp_path, dict(pose_document(), d_a_mm=float("nan")))
     assert "NaN" in path.read_text()
-    proc = run("plan", "--from-scan", path, check_exit=3)
+    proc = run_process("plan", "--from-scan", path, check_exit=3)  # the process's exit status itself
     assert_one_clean_error_line(proc, "pose.json", "d_a_mm")
 
 
@@ -172,14 +175,10 @@ def test_out_of_range_sample_has_no_safe_path(tmp_path):
 
 
 # ------------------------------------------------------------------ outputs and exit codes (SPEC §7)
-def run_here(capsys, *args) -> tuple[int, str, str]:
-    """Run the CLI in this process (for refusals that come before any work): exit code, stdout, stderr."""
-    import cli
-
-    with pytest.raises(SystemExit) as done:
-        cli.main([str(a) for a in args])
-    captured = capsys.readouterr()
-    return done.value.code, captured.out, captured.err
+def run_here(*args) -> tuple[int, str, str]:
+    """Run the CLI in this process: exit code, stdout, stderr."""
+    result = run(*args)
+    return result.returncode, result.stdout, result.stderr
 
 
 def one_line(text: str) -> str:
@@ -211,8 +210,8 @@ def one_line(text: str) -> str:
     (("evaluate", "--n-random", "0"), "--n-random"),
     (("train", "-o", "p.safetensors", "--steps", "0"), "--steps"),
 ])
-def test_bad_option_value_exits_2_naming_the_option(capsys, args, option):
-    code, out, err = run_here(capsys, *args)
+def test_bad_option_value_exits_2_naming_the_option(args, option):
+    code, out, err = run_here(*args)
     assert code == 2 and out == ""
     assert f"'{option}'" in one_line(err)
 
@@ -231,30 +230,30 @@ def test_unreadable_input_exits_3(tmp_path, nominal_pair):
         assert_one_clean_error_line(proc, "secret.ply", "ermission denied")
 
 
-def test_missing_folder_is_refused_before_the_fit_names_the_target(tmp_path, nominal_pair, capsys):
+def test_missing_folder_is_refused_before_the_fit_names_the_target(tmp_path, nominal_pair):
     target = tmp_path / "nodir" / "pose.json"
-    code, out, err = run_here(capsys, "scan", "fit", nominal_pair["inner"], nominal_pair["outer"], "-o", target)
+    code, out, err = run_here("scan", "fit", nominal_pair["inner"], nominal_pair["outer"], "-o", target)
     line = one_line(err)  # no fit summary: refused before the fit
     assert code == 3 and out == ""
     assert str(target) in line and ".tmp" not in line
 
 
-def test_unknown_plot_extension_refused_before_work_and_nothing_written(tmp_path, nominal_pair, capsys):
+def test_unknown_plot_extension_refused_before_work_and_nothing_written(tmp_path, nominal_pair):
     pose = tmp_path / "pose.json"
-    code, _, err = run_here(capsys, "scan", "fit", nominal_pair["inner"], nominal_pair["outer"], "-o", pose,
+    code, _, err = run_here("scan", "fit", nominal_pair["inner"], nominal_pair["outer"], "-o", pose,
                             "--plot", tmp_path / "fit.jpg")
     assert code == 3 and "fit.jpg: unknown figure format" in one_line(err)
     assert os.listdir(tmp_path) == []
 
 
-def test_train_into_a_missing_folder_is_refused_before_training(tmp_path, capsys):
-    code, _, err = run_here(capsys, "train", "-o", tmp_path / "nodir" / "p.safetensors", "--steps", 10)
+def test_train_into_a_missing_folder_is_refused_before_training(tmp_path):
+    code, _, err = run_here("train", "-o", tmp_path / "nodir" / "p.safetensors", "--steps", 10)
     assert code == 3 and "nodir" in one_line(err)  # one line: no training progress was printed
 
 
-def test_train_refuses_a_pickled_pt_name_before_training(tmp_path, capsys):
+def test_train_refuses_a_pickled_pt_name_before_training(tmp_path):
     target = tmp_path / "p.pt"
-    code, out, err = run_here(capsys, "train", "-o", target, "--steps", 10)
+    code, out, err = run_here("train", "-o", target, "--steps", 10)
     line = one_line(err)  # one line: no training progress was printed
     assert code == 3 and out == "" and line.endswith(f"{target}: weights are written as safetensors, not a "
                                                      f"pickled .pt: name it {tmp_path / 'p.safetensors'}")
@@ -278,11 +277,11 @@ def test_train_writes_safetensors_that_plan_reads(tmp_path):
     assert document["policy"]["name"] == "tiny.safetensors" and document["policy"]["sha256"] == policy.sha256
 
 
-def test_read_only_output_is_refused_before_planning_and_kept(tmp_path, capsys):
+def test_read_only_output_is_refused_before_planning_and_kept(tmp_path):
     target = tmp_path / "path.json"
     target.write_text("signed off")
     target.chmod(0o444)
-    code, _, err = run_here(capsys, "plan", "--d-a-mm", 0.05, "--theta-deg", 0.05, "-o", target)
+    code, _, err = run_here("plan", "--d-a-mm", 0.05, "--theta-deg", 0.05, "-o", target)
     assert code == 3 and one_line(err).endswith("path.json: is read-only")
     assert target.read_text() == "signed off"
 
@@ -293,14 +292,14 @@ def test_dash_is_stdout(nominal_pair, tmp_path):
     assert os.listdir(tmp_path) == []  # no file named "-"
 
 
-def test_plot_svg_writes_svg(nominal_pair, tmp_path, capsys):
+def test_plot_svg_writes_svg(nominal_pair, tmp_path):
     figure = tmp_path / "fit.svg"
-    code, _, _ = run_here(capsys, "scan", "cylinder", nominal_pair["inner"], "--plot", figure)
+    code, _, _ = run_here("scan", "cylinder", nominal_pair["inner"], "--plot", figure)
     assert code == 0 and figure.read_bytes().startswith(b"<?xml") and b"<svg" in figure.read_bytes()
 
 
-def test_samples_make_in_inches_fits_back_to_the_truth(tmp_path, capsys):
-    code, _, err = run_here(capsys, "samples", "make", "-o", tmp_path, "--units", "in", "--points", 3000)
+def test_samples_make_in_inches_fits_back_to_the_truth(tmp_path):
+    code, _, err = run_here("samples", "make", "-o", tmp_path, "--units", "in", "--points", 3000)
     assert code == 0, err
     from metrology.io import read_cloud
 
@@ -308,31 +307,31 @@ def test_samples_make_in_inches_fits_back_to_the_truth(tmp_path, capsys):
     points_in = read_cloud(tmp_path / "outer.ply", units="in").points / 25.4  # back to the file's numbers
     assert truth["units"] == "in"
     assert np.abs(points_in).max() < 30.0  # a ~100 mm part in inches, not in mm
-    code, out, err = run_here(capsys, "scan", "fit", tmp_path / "inner.ply", tmp_path / "outer.ply", "--units", "in")
+    code, out, err = run_here("scan", "fit", tmp_path / "inner.ply", tmp_path / "outer.ply", "--units", "in")
     assert code == 0, err
     assert abs(json.loads(out)["d_a_mm"] - truth["d_a_mm"]) < 0.01
 
 
-def test_samples_make_partial_arc_with_fixture_plane(tmp_path, capsys):
-    code, _, err = run_here(capsys, "samples", "make", "-o", tmp_path, "--arc-deg", 120, "--fixture-plane",
+def test_samples_make_partial_arc_with_fixture_plane(tmp_path):
+    code, _, err = run_here("samples", "make", "-o", tmp_path, "--arc-deg", 120, "--fixture-plane",
                             "--points", 3000)
     assert code == 0, err
     truth = json.loads((tmp_path / "truth.json").read_text())
     assert truth["outer"]["label_counts"]["bore1"] > 0.1 * 3000  # the bore wall is seen despite the plate
-    code, out, err = run_here(capsys, "scan", "fit", tmp_path / "inner.ply", tmp_path / "outer.ply")
+    code, out, err = run_here("scan", "fit", tmp_path / "inner.ply", tmp_path / "outer.ply")
     assert code == 0, err
     assert abs(json.loads(out)["d_a_mm"] - truth["d_a_mm"]) < 0.01
 
 
-def test_two_outputs_into_one_file_are_refused(tmp_path, capsys):
+def test_two_outputs_into_one_file_are_refused(tmp_path):
     target = tmp_path / "path.json"
-    code, _, err = run_here(capsys, "plan", "--d-a-mm", 0.05, "--theta-deg", 0.05, "-o", target, "--csv", target)
+    code, _, err = run_here("plan", "--d-a-mm", 0.05, "--theta-deg", 0.05, "-o", target, "--csv", target)
     assert code == 3 and "--csv" in one_line(err) and "-o already writes there" in err
-    code, _, err = run_here(capsys, "plan", "--d-a-mm", 0.05, "--theta-deg", 0.05, "--plot", "-")
+    code, _, err = run_here("plan", "--d-a-mm", 0.05, "--theta-deg", 0.05, "--plot", "-")
     assert code == 3 and "--plot -" in one_line(err)  # path.json already goes to stdout
     assert os.listdir(tmp_path) == []
 
 
-def test_group_without_command_shows_the_help(capsys):
-    code, out, err = run_here(capsys, "scan")
+def test_group_without_command_shows_the_help():
+    code, out, err = run_here("scan")
     assert code == 2 and "Commands:" in out + err and "cylinder" in out + err
