@@ -2,14 +2,12 @@
 
 import json
 import math
-import os
-import subprocess
-import sys
 
 import numpy as np
 import pytest
 from scipy.stats import norm
 
+from cli_runner import run_oring as run
 from conftest import REPO
 from metrology.files import InputError
 from metrology.profile import load_profile
@@ -23,14 +21,10 @@ from planner.policy_file import Policy
 from tests.pose_docs import pose_document, write_pose
 
 PROFILE = load_profile()
-ORING = [sys.executable, "-c", "import cli; cli.main()"]
 #: A pose near the middle of the vector model's feasible set: |o| 0.12 mm, θ ≈ 0.12°.
 OFFSET, TILT = (0.1, -0.066), (0.0015, 0.0013)
 
 
-def run(*args):
-    return subprocess.run(ORING + [str(a) for a in args], capture_output=True, text=True, cwd=REPO,
-                          env={**os.environ, "PYTHONPATH": str(REPO)}, timeout=300)
 
 
 def ring_deviations_mm(offset, tilt, correction, planes):

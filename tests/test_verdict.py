@@ -5,15 +5,12 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
-import os
-import subprocess
-import sys
 
 import numpy as np
 import pytest
 from scipy.stats import norm
 
-from conftest import REPO
+from cli_runner import run_oring as run
 from metrology.profile import load_profile
 from planner.baselines import DirectPlanner, plan_path
 from planner.check import (SCAN_TOO_UNCERTAIN, TILT_AND_HALF_STEP_BEYOND_D_BMAX, TILT_BEYOND_MAX_P_DAMAGE,
@@ -27,12 +24,8 @@ from pose_docs import pose_document, write_pose
 PROFILE = load_profile()
 DAMAGE = DamageModel.from_profile(PROFILE)
 S0, S1, MU, SIGMA_S = 2.0, 23.0, 4.6, 0.32
-ORING = [sys.executable, "-c", "import cli; cli.main()"]
 
 
-def run(*args):
-    return subprocess.run(ORING + [str(a) for a in args], capture_output=True, text=True, cwd=REPO,
-                          env={**os.environ, "PYTHONPATH": str(REPO)}, timeout=300)
 
 
 def gauss_expectation(function, sigma, n=40_001):
