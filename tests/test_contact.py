@@ -101,15 +101,11 @@ def test_contact_planes_of_the_profile_are_used():
 
 
 def test_plan_uses_the_model_the_pose_resolves_to_and_refuses_vector_for_typed_magnitudes(tmp_path):
-    """"auto" is vector for a scan, paper for d_a/θ typed by hand; "vector" without the vectors is exit 3.
-
-    (Issue 11 changed this test: before a vector policy shipped, a scan under "auto" was refused.)
-    """
+    """"auto" is vector for a scan, paper for d_a/θ typed by hand; "vector" without the vectors is exit 3."""
     import dataclasses
     import json
-    import subprocess
-    import sys
 
+    from cli_runner import run_oring
     from conftest import REPO
     from metrology.files import InputError
     from metrology.profile import load_profile
@@ -124,11 +120,8 @@ def test_plan_uses_the_model_the_pose_resolves_to_and_refuses_vector_for_typed_m
     vector = tmp_path / "vector.toml"
     vector.write_text((REPO / "metrology" / "profiles" / "default.toml").read_text().replace(
         'contact_model = "auto"', 'contact_model = "vector"'))
-    oring = [sys.executable, "-c", "import cli; cli.main()", "plan", "--profile", str(vector)]
-    typed = subprocess.run(oring + ["--d-a-mm", "0.05", "--theta-deg", "0.05"], text=True, capture_output=True,
-                           cwd=REPO, timeout=120)
+    typed = run_oring("plan", "--profile", vector, "--d-a-mm", "0.05", "--theta-deg", "0.05")
     assert typed.returncode == 3 and typed.stdout == ""
     assert "needs the offset_mm and tilt" in typed.stderr and "Traceback" not in typed.stderr
-    scanned = subprocess.run(oring + ["--from-scan", str(REPO / "samples" / "pose.json")], text=True,
-                             capture_output=True, cwd=REPO, timeout=120)
+    scanned = run_oring("plan", "--profile", vector, "--from-scan", REPO / "samples" / "pose.json")
     assert scanned.returncode == 0 and json.loads(scanned.stdout)["model"] == "vector"

@@ -7,12 +7,11 @@ import fnmatch
 import json
 import os
 import re
-import subprocess
-import sys
 import tomllib
 
 import pytest
 
+from cli_runner import run_oring
 from conftest import REPO
 from metrology.profile import SHIPPED_PROFILES, DeviceProfile, load_profile
 from metrology.simulate import make_scans
@@ -121,8 +120,7 @@ def test_synthetic_scans_default_to_the_shipped_device():
 
 
 def _oring(*args):
-    return subprocess.run([sys.executable, "-c", "import cli; cli.main()", *map(str, args)], capture_output=True,
-                          text=True, cwd=REPO, env={**os.environ, "PYTHONPATH": str(REPO)}, timeout=300)
+    return run_oring(*args)
 
 
 def test_a_users_profile_sets_the_radii_and_lever_of_samples_make_and_scan_fit(tmp_path):

@@ -1,4 +1,4 @@
-"""Property-based fuzz of every reader (issue 9, "Proof"): random bytes and mutated valid files
+"""Property-based fuzz of every reader: random bytes and mutated valid files
 give a valid result or one clean InputError naming the file — never another exception.
 
 The strategies, the property and the readers live in ``fuzz_readers.py`` (shared with
@@ -7,15 +7,11 @@ The strategies, the property and the readers live in ``fuzz_readers.py`` (shared
 
 from __future__ import annotations
 
-import os
-import subprocess
-import sys
-
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from conftest import REPO
+from cli_runner import run_oring
 from fuzz_readers import READERS, Reader, file_contents, mutated, outcome, seed_bytes, seed_is_accepted
 
 #: Examples per reader in the suite (scaled by each reader's weight): a few hundred in all.
@@ -94,9 +90,7 @@ def test_cli_scan_cylinder_on_mutated_files_exits_0_or_3_with_one_clean_line(tmp
     def clean_exit(data: bytes) -> None:
         path = tmp_path / f"scan{len(seen)}.ply"
         path.write_bytes(data)
-        proc = subprocess.run([sys.executable, "-c", "import cli; cli.main()", "scan", "cylinder", str(path)],
-                              capture_output=True, text=True, cwd=REPO, timeout=120,
-                              env={**os.environ, "PYTHONPATH": str(REPO)})
+        proc = run_oring("scan", "cylinder", path)
         seen.append(proc.returncode)
         assert "Traceback" not in proc.stderr + proc.stdout
         assert proc.returncode in (0, 3), (proc.returncode, proc.stderr[-500:])
