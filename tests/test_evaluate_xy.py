@@ -148,11 +148,11 @@ def test_without_a_vector_policy_the_sections_are_skipped_with_a_note(monkeypatc
     assert "no vector-model policy ships" in lines[2]
 
 
-def test_evaluate_refuses_bad_vector_options_before_any_work(capsys, tmp_path):
+def test_evaluate_refuses_bad_vector_options_before_any_work(tmp_path):
     from test_cli import one_line, run_here
 
-    code, out, err = run_here(capsys, "evaluate", "--out", tmp_path / "ev", "--n-vector", "0")
+    code, out, err = run_here("evaluate", "--out", tmp_path / "ev", "--n-vector", "0")
     assert code == 2 and out == "" and "'--n-vector'" in one_line(err)
-    code, out, err = run_here(capsys, "evaluate", "--out", tmp_path / "ev", "--vector-policy", tmp_path / "none.safetensors")
+    code, out, err = run_here("evaluate", "--out", tmp_path / "ev", "--vector-policy", tmp_path / "none.safetensors")
     assert code == 3 and out == "" and "none.safetensors" in one_line(err)
     assert not (tmp_path / "ev" / "report.md").exists()

@@ -269,7 +269,7 @@ def test_a_policy_for_another_contact_model_is_refused(policy, profile):
 
 
 def test_a_policy_read_for_the_other_environment_names_the_env_to_retrain_in():
-    from planner.env_xy import ENV_ID_XY
+    from planner.physics_xy import ENV_ID_XY
 
     # The shipped paper-model policy read where a vector one is needed: the layout differs.
     with pytest.raises(InputError, match=r"trained for another observation layout than oring/AssemblyXY-v0's .*"
