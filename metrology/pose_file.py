@@ -15,7 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .files import InputError, json_text, read_input
+from .files import InputError, json_text, read_input, strip_bom
 from .fit import CylinderFit, to_dict
 from .numbers import DEG_DECIMALS, MM_DECIMALS, UNIT_DECIMALS, rounded, rounded_list, uncertainty
 from .profile import tilt_term_mm
@@ -246,7 +246,7 @@ def read_pose(path) -> PoseRecord:
 def parse_pose(raw: bytes, where: str) -> PoseRecord:
     """:func:`pose_record` of a pose.json's bytes (UTF-8, a byte-order mark allowed), named ``where``."""
     try:
-        document = json.loads(raw.decode("utf-8-sig"))
+        document = json.loads(strip_bom(raw, where).decode("utf-8"))
     except (ValueError, RecursionError) as err:  # bad UTF-8, bad JSON, a 5000-digit integer, deep nesting
         raise InputError(f"{where}: not valid JSON ({str(err)[:200]})") from None
     return pose_record(document, where, sha256=hashlib.sha256(raw).hexdigest())
