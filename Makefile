@@ -15,6 +15,7 @@ demo: $(STAMP)
 	mkdir -p out
 	.venv/bin/oring scan fit samples/nominal/inner.ply samples/nominal/outer.ply -o out/pose.json --plot out/fit.png
 	.venv/bin/oring plan --from-scan out/pose.json -o out/path.json --csv out/moves.csv --plot out/path.png
+	.venv/bin/oring assemble samples/nominal/inner.ply samples/nominal/outer.ply -o out --profile samples/tolerances.toml --serial DEMO-0001 --inner-id SPIGOT-01 --outer-id BORE-01
 
 test: $(STAMP)
 	$(PY) -m pytest -q

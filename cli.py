@@ -565,6 +565,76 @@ def damage(d_b_mm, table_path, variant, profile_path) -> None:
     _emit_json(document, None)
 
 
+# ----------------------------------------------------------------------------------------- assemble
+class Timestamp(click.ParamType):
+    """An ISO 8601 date and time (no offset: UTC); a bad one is exit 2 naming the option."""
+
+    name = "ISO8601"
+
+    def convert(self, value, param, ctx) -> str:
+        from planner.record.document import utc_timestamp
+
+        try:
+            return utc_timestamp(value)
+        except ValueError as err:
+            self.fail(str(err), param, ctx)
+
+
+@cli.command()
+@click.argument("inner", type=PATH)
+@click.argument("outer", type=PATH)
+@click.option("-o", "--output", "out_dir", type=PATH, required=True,
+              help="Folder of the record: pose.json, path.json, moves.csv (SAFE only), record.json, record.html.")
+@click.option("--serial", default=None, help="Serial number of the assembly.")
+@click.option("--inner-id", default=None, help="Identifier of the inner part.")
+@click.option("--outer-id", default=None, help="Identifier of the outer part.")
+@click.option("--operator", default=None, help="Who scanned and assembles.")
+@click.option("--station", default=None, help="Assembly station.")
+@click.option("--scanner", default=None, help="Scanner used.")
+@click.option("--timestamp", type=Timestamp(), default=None,
+              help="Time of the record, ISO 8601 (default: now, UTC); the same inputs and timestamp give the same record.json.")
+@click.option("--units", type=UNITS, default=None,
+              help="Length unit of both scans (default: each file's declared unit, else mm).")
+@click.option("--lever-mm", type=POSITIVE, default=None, help="Lever d of Eq. 5 (default: the profile's lever_mm).")
+@click.option("--inner-radius-mm", type=POSITIVE, default=None, help="Nominal spigot radius (default: the profile's).")
+@click.option("--outer-radius-mm", type=POSITIVE, default=None, help="Nominal bore radius (default: the profile's).")
+@click.option("--radius-tolerance-mm", type=POSITIVE, default=1.0, show_default=True, help="Half-width of the radius window.")
+@click.option("--mating-plane-mm", type=FINITE, default=0.0, show_default=True,
+              help="Axial shift of the mating plane from the datum (the front face, else the bore's front edge).")
+@click.option("--viewpoint", "viewpoint_mm", type=FINITE, nargs=3, default=None, metavar="X Y Z",
+              help="Scanner position (mm, scanner frame) for clouds without normals or a viewpoint.")
+@click.option("--policy", "policy_path", type=PATH, default=None,
+              help="Policy weights, .safetensors (default: the shipped one of the pose's contact model).")
+@click.option("--candidates", type=click.IntRange(1, 4096), default=32, show_default=True,
+              help="Greedy plus sampled candidate paths.")
+@click.option("--beam-width", type=click.IntRange(0, 1024), default=16, show_default=True,
+              help="Width of the Q-guided beam search (0: off).")
+@profile_option
+@seed_option
+def assemble(inner, outer, out_dir, serial, inner_id, outer_id, operator, station, scanner, timestamp, units,
+             lever_mm, inner_radius_mm, outer_radius_mm, radius_tolerance_mm, mating_plane_mm, viewpoint_mm,
+             policy_path, candidates, beam_width, profile_path, seed) -> None:
+    """Scan fit, plan and the assembly record in one step (exit 0 SAFE, 4 NO-GO, 3 REFUSED; the record is
+    written in each case)."""
+    from planner.record import Identification, PlanOptions, ScanOptions, assemble as run_assembly
+
+    result = run_assembly(
+        inner, outer, out_dir,
+        identification=Identification(serial=serial, inner_id=inner_id, outer_id=outer_id, operator=operator,
+                                      station=station, scanner=scanner, timestamp=timestamp),
+        scan=ScanOptions(units=units, lever_mm=lever_mm, inner_radius_mm=inner_radius_mm,
+                         outer_radius_mm=outer_radius_mm, radius_tolerance_mm=radius_tolerance_mm,
+                         mating_plane_mm=mating_plane_mm,
+                         viewpoint_mm=None if viewpoint_mm is None else tuple(viewpoint_mm), seed=seed),
+        plan_options=PlanOptions(policy=policy_path, n_candidates=candidates, beam_width=beam_width, seed=seed),
+        profile=profile_path, progress=_log)
+    for line in (*result.notes, *result.reasons):
+        _log(line)
+    _log("wrote " + ", ".join(result.written))
+    _log(f"{result.outcome}: record in {os.path.join(out_dir, 'record.html')}")
+    sys.exit(result.exit_code)
+
+
 # ------------------------------------------------------------------------------------------- main
 def main(argv: list[str] | None = None) -> None:
     """Console entry point: run the CLI and map failures to SPEC §7's exit codes, one line on stderr."""

@@ -45,9 +45,72 @@ TEXT_KEYS = ("contact_model",)
 #: the mating plane and the lever ``d`` behind it), so it follows the lever rather than repeat it.
 LIST_KEYS = ("contact_planes_mm",)
 
+#: The optional ``[tolerances]`` table (SPEC §6): diameters as [lower, upper] deviations (mm) from
+#: 2 × the nominal radius; zone widths (mm) for the geometric tolerances.
+DIAMETER_TOLERANCE_KEYS = ("inner_diameter_mm", "outer_diameter_mm")
+ZONE_TOLERANCE_KEYS = ("cylindricity_mm", "coaxiality_mm", "face_perpendicularity_mm")
+#: The profile field that holds :class:`PartTolerances`; it is not one of the device's numbers, so
+#: :meth:`DeviceProfile.to_dict` leaves it out.
+TOLERANCES_KEY = "tolerances"
+
 #: Two lengths closer than this are the same length (mm). It absorbs floating-point
 #: round-off in sums of actuator steps, far below any machine's resolution.
 LENGTH_TOLERANCE_MM = 1e-9
+
+
+@dataclass(frozen=True)
+class PartTolerances:
+    """The parts' tolerances an assembly record decides against (the profile's ``[tolerances]``).
+
+    Attributes
+    ----------
+    inner_diameter_mm, outer_diameter_mm : (2,) float or None, mm
+        Lower and upper deviation of the first step's diameter from ``2 × inner/outer_radius_mm``.
+    cylindricity_mm, coaxiality_mm, face_perpendicularity_mm : float or None, mm
+        Width of each tolerance zone (coaxiality: the zone's diameter around datum A).
+    None is "no tolerance given".
+    """
+
+    inner_diameter_mm: tuple[float, float] | None = None
+    outer_diameter_mm: tuple[float, float] | None = None
+    cylindricity_mm: float | None = None
+    coaxiality_mm: float | None = None
+    face_perpendicularity_mm: float | None = None
+
+    def to_dict(self) -> dict:
+        """``{key: value}`` of the tolerances given (lists for the diameters), JSON-ready."""
+        return {field.name: list(value) if isinstance(value, tuple) else value
+                for field in dataclasses.fields(self) for value in (getattr(self, field.name),) if value is not None}
+
+    @classmethod
+    def from_mapping(cls, data: Any, source: str = "profile") -> "PartTolerances":
+        """Validated tolerances from the TOML table; errors read ``"<source>: key 'tolerances.<key>': ..."``."""
+        def fail(key: str, message: str) -> None:
+            raise InputError(f"{source}: key '{TOLERANCES_KEY}.{key}': {message}")
+
+        if not isinstance(data, Mapping):
+            raise InputError(f"{source}: key '{TOLERANCES_KEY}': expected a table, got {type(data).__name__} {data!r}")
+        known = DIAMETER_TOLERANCE_KEYS + ZONE_TOLERANCE_KEYS
+        values: dict[str, Any] = {}
+        for key, value in data.items():
+            if key not in known:
+                fail(key, f"unknown key (expected one of {', '.join(known)})")
+            if key in DIAMETER_TOLERANCE_KEYS:
+                if not (isinstance(value, (list, tuple)) and len(value) == 2 and all(map(_is_number, value))):
+                    fail(key, f"expected [lower, upper] deviations in mm, got {value!r}")
+                lower, upper = float(value[0]), float(value[1])
+                if not (math.isfinite(lower) and math.isfinite(upper)):
+                    fail(key, f"must be finite, got {list(value)!r}")
+                if lower >= upper:
+                    fail(key, f"the lower deviation must be below the upper one, got {list(value)!r}")
+                values[key] = (lower, upper)
+            else:
+                if not _is_number(value):
+                    fail(key, f"expected a number (a zone width in mm), got {type(value).__name__} {value!r}")
+                if not (math.isfinite(value) and value > 0.0):
+                    fail(key, f"must be a positive, finite zone width, got {value}")
+                values[key] = float(value)
+        return cls(**values)
 
 
 @dataclass(frozen=True)
@@ -91,6 +154,8 @@ class DeviceProfile:
     contact_planes_mm : tuple of float, mm
         Axial positions (assembly frame, at the start) of the O-rings' contact planes on the inner
         part, at least two distinct ones; ``None`` (the default) means ``(0, −lever_mm)``.
+    tolerances : PartTolerances or None
+        The optional ``[tolerances]`` table: what an assembly record decides the parts against.
     """
 
     inner_radius_mm: float
@@ -109,6 +174,7 @@ class DeviceProfile:
     max_p_damage: float = OPTIONAL_DEFAULTS["max_p_damage"]
     contact_model: str = OPTIONAL_DEFAULTS["contact_model"]
     contact_planes_mm: tuple[float, ...] | None = None
+    tolerances: PartTolerances | None = None
 
     def __post_init__(self) -> None:
         planes = _default_planes(self.lever_mm) if self.contact_planes_mm is None else self.contact_planes_mm
@@ -161,9 +227,14 @@ class DeviceProfile:
         return tilt_term_mm(theta_deg, self.lever_mm)
 
     def to_dict(self) -> dict[str, float | str | list[float]]:
-        """The profile as ``{key: value}`` in SPEC §6 order (TOML keys, JSON-ready; lists for list keys)."""
+        """The device's numbers as ``{key: value}`` in SPEC §6 order (TOML keys, JSON-ready; lists for list keys).
+
+        The ``[tolerances]`` table is not among them (a policy is trained for the device, not for the
+        parts' tolerances): it is ``tolerances.to_dict()``.
+        """
         return {field.name: list(value) if field.name in LIST_KEYS else value
-                for field in dataclasses.fields(self) for value in (getattr(self, field.name),)}
+                for field in dataclasses.fields(self) if field.name != TOLERANCES_KEY
+                for value in (getattr(self, field.name),)}
 
     @classmethod
     def from_mapping(cls, data: Mapping[str, Any], source: str = "profile") -> "DeviceProfile":
@@ -183,10 +254,15 @@ class DeviceProfile:
         InputError
             ``"<source>: key '<key>': ..."`` for a missing, unknown, mistyped or invalid key.
         """
-        names = [field.name for field in dataclasses.fields(cls)]
+        names = [field.name for field in dataclasses.fields(cls) if field.name != TOLERANCES_KEY]
+        tolerances = None
+        if TOLERANCES_KEY in data:
+            tolerances = PartTolerances.from_mapping(data[TOLERANCES_KEY], source)
+            data = {key: value for key, value in data.items() if key != TOLERANCES_KEY}
         for key in data:
             if key not in names:
-                raise InputError(f"{source}: key '{key}': unknown key (expected one of {', '.join(names)})")
+                raise InputError(f"{source}: key '{key}': unknown key (expected one of "
+                                  f"{', '.join(names + [TOLERANCES_KEY])})")
         data = {**OPTIONAL_DEFAULTS, **data}
         for key in names:
             if key not in data and key not in LIST_KEYS:
@@ -205,7 +281,7 @@ class DeviceProfile:
         values["contact_planes_mm"] = _default_planes(values["lever_mm"]) if planes is None else [float(z) for z in planes]
         _check_planes(values["contact_planes_mm"], source)
         _check_values(values, source)
-        return cls(**values)
+        return cls(**values, tolerances=tolerances)
 
 
 def load_profile(path: str | Path | None = None) -> DeviceProfile:

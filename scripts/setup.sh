@@ -14,6 +14,18 @@ if ! ldconfig -p 2>/dev/null | grep -q 'libusb-1.0.so.0'; then
   fi
 fi
 
+# The record page's browser tests drive Debian's chromium through playwright (which cannot download a
+# browser here); without it those tests skip, saying so.
+if ! command -v chromium >/dev/null 2>&1; then
+  if [ "$(id -u)" = 0 ]; then
+    echo "setup: installing chromium (apt-get) for the record page's browser tests" >&2
+    apt-get install -y -q chromium >&2 || { apt-get update -q >&2 && apt-get install -y -q chromium >&2; } \
+      || echo "setup: chromium could not be installed; the browser tests will skip" >&2
+  else
+    echo "setup: the record page's browser tests need chromium: run 'sudo apt-get install chromium'" >&2
+  fi
+fi
+
 [ -x .venv/bin/python ] || python3 -m venv .venv
 .venv/bin/python -m pip install -q --upgrade pip >&2
 # The CPU build of torch first (it lies on disk here); a bare 'torch' would pull a multi-GB CUDA build.

@@ -1,0 +1,199 @@
+"""The record's characteristics: what was measured, with its expanded uncertainty, against which tolerance.
+
+Each characteristic is a dict in a fixed key order — ``name, symbol, feature, datum, nominal_mm,
+tolerance_mm, measured_mm, U_mm, k, decision, method`` (``_deg`` in place of ``_mm`` for the tilt θ) —
+built from pose.json's document (and path.json's, for the planned path's peak). ``tolerance_mm`` is
+``[lower, upper]``, the deviations from ``nominal_mm`` the tolerance allows (None on a side without a
+limit), or None where the profile gives no tolerance. ``U`` is the expanded uncertainty at ``k = 2``;
+:func:`decide` is ISO 14253-1's rule. How each U is propagated is said in ``method`` and docs/record.md.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from metrology.numbers import DEG_DECIMALS, MM_DECIMALS, rounded
+from metrology.profile import DeviceProfile
+
+#: Coverage factor of every stated U (≈ 95 % for a normal distribution).
+COVERAGE_K = 2
+CONFORMS, DOES_NOT_CONFORM, UNDECIDED, NO_TOLERANCE = "conforms", "does not conform", "undecided", "no tolerance"
+DECISIONS = (CONFORMS, DOES_NOT_CONFORM, UNDECIDED, NO_TOLERANCE)
+#: Draws of the seeded Monte Carlo that propagates the 4×4 pose covariance into coaxiality (and the face's
+#: normal into perpendicularity): the same pose gives the same U, and 20,000 draws put the U's own
+#: sampling error near 0.5 %.
+MONTE_CARLO_DRAWS = 20_000
+MONTE_CARLO_SEED = 18
+
+
+@dataclass(frozen=True)
+class FaceMeasurement:
+    """The bore's front face as the record measures it (a plane fitted to the face points).
+
+    Attributes
+    ----------
+    tilt : (2,) float
+        Components of the face normal's deviation from datum A (the bore axis), rad (small angles).
+    tilt_covariance : (2, 2) float
+        Covariance of ``tilt`` (the plane fit's and the axis direction's), rad².
+    diameter_mm : float, mm
+        Outer diameter of the face points around datum A.
+    n_points : int
+    """
+
+    tilt: np.ndarray
+    tilt_covariance: np.ndarray
+    diameter_mm: float
+    n_points: int
+
+
+def decide(measured: float, expanded_u: float, lower: float | None, upper: float | None) -> str:
+    """ISO 14253-1: conforms only when ``measured ± U`` lies inside [lower, upper] (absolute limits),
+    does not conform when it lies outside by more than U, undecided otherwise; no limits: no tolerance."""
+    if lower is None and upper is None:
+        return NO_TOLERANCE
+    if (lower is not None and measured + expanded_u < lower) or (upper is not None and measured - expanded_u > upper):
+        return DOES_NOT_CONFORM
+    if (lower is None or measured - expanded_u >= lower) and (upper is None or measured + expanded_u <= upper):
+        return CONFORMS
+    return UNDECIDED
+
+
+def characteristic(name: str, symbol: str, feature: str, datum: str | None, nominal: float | None,
+                   tolerance: tuple[float | None, float | None] | None, measured: float, expanded_u: float,
+                   method: str, *, unit: str = "mm") -> dict:
+    """One characteristic dict (keys in the record's order); ``tolerance`` is (lower, upper) deviations."""
+    decimals = DEG_DECIMALS if unit == "deg" else MM_DECIMALS
+    base = 0.0 if nominal is None else nominal
+    lower = None if tolerance is None or tolerance[0] is None else base + tolerance[0]
+    upper = None if tolerance is None or tolerance[1] is None else base + tolerance[1]
+    value = lambda x: None if x is None else rounded(x, decimals)
+    measured_r, u_r = rounded(measured, decimals), rounded(expanded_u, decimals)
+    return {
+        "name": name, "symbol": symbol, "feature": feature, "datum": datum,
+        f"nominal_{unit}": value(nominal),
+        f"tolerance_{unit}": None if tolerance is None else [value(tolerance[0]), value(tolerance[1])],
+        f"measured_{unit}": measured_r, f"U_{unit}": u_r, "k": COVERAGE_K,
+        "decision": decide(measured_r, u_r, lower, upper), "method": method,
+    }
+
+
+def diameters(part: dict, role: str, nominal_radius_mm: float, tolerance) -> list[dict]:
+    """Each step's LS diameter; the first step is the nominal one the profile (and its tolerance) names."""
+    rows = []
+    for index, step in enumerate(part["steps"]):
+        first = index == 0
+        rows.append(characteristic(
+            f"{role} step {index + 1} diameter", "⌀", f"{role} part, step {index + 1}", None,
+            2.0 * nominal_radius_mm if first else None, tolerance if first else None,
+            2.0 * step["radius_mm"], COVERAGE_K * 2.0 * step["sigma_radius_mm"],
+            "least-squares (Gaussian) diameter of the step's inliers; U = 2 · 2σ(r), σ(r) from the fit's covariance"))
+    return rows
+
+
+def cylindricity(part: dict, role: str, tolerance_mm: float | None, noise_mm: float) -> dict:
+    """Each part's cylindricity: the minimum-zone value where pose.json carries it, else the LS peak-to-valley.
+
+    The peak-to-valley of noisy inliers exceeds the surface's own by about the noise's peak-to-valley,
+    ``2σ·√(2 ln n)``; that is the U stated (a Type B bound, conservative), unless the document gives a σ.
+    """
+    n = max(int(part.get("inliers", 2)), 2)
+    noise_pv_mm = 2.0 * noise_mm * math.sqrt(2.0 * math.log(n))
+    if part.get("cylindricity_mm") is not None:
+        measured = float(part["cylindricity_mm"])
+        sigma = (part.get("sigma") or {}).get("cylindricity_mm")
+        u = COVERAGE_K * float(sigma) if sigma is not None else noise_pv_mm
+        method = (f"minimum zone (ISO 12180), {part.get('cylindricity_method', 'as pose.json states it')}; "
+                  + ("U = 2σ from pose.json" if sigma is not None else "U: the noise's peak-to-valley 2σ√(2 ln n)"))
+    else:
+        measured = float(part["form_error_mm"])
+        u = noise_pv_mm
+        method = ("LS peak-to-valley of the inliers (form_error_mm), each to its own step: not yet the minimum "
+                  "zone; U: the noise's peak-to-valley 2σ√(2 ln n) it may carry")
+    return characteristic(f"{role} cylindricity", "⌭", f"{role} part, fitted steps", None, None,
+                          None if tolerance_mm is None else (None, tolerance_mm), measured, u, method)
+
+
+def coaxiality(pose: dict, profile: DeviceProfile, tolerance_mm: float | None) -> dict:
+    """Coaxiality of the inner axis to datum A over the contact planes' span (ISO 1101).
+
+    The diameter of the zone around the bore axis that holds the inner axis between the outermost
+    contact planes: ``2 · max_z |o + z·τ|`` (a convex function of z: its maximum is at an end). U is
+    ``2 ×`` the standard deviation of that value over seeded draws of (o, τ) from the 4×4 covariance.
+    """
+    planes = np.array([min(profile.contact_planes_mm), max(profile.contact_planes_mm)])
+    offset, tilt = np.asarray(pose["offset_mm"], float), np.asarray(pose["tilt"], float)
+
+    def zone(o: np.ndarray, t: np.ndarray) -> np.ndarray:
+        ends = o[..., None, :] + planes[:, None] * t[..., None, :]
+        return 2.0 * np.linalg.norm(ends, axis=-1).max(axis=-1)
+
+    draws = _draws(np.concatenate([offset, tilt]), np.asarray(pose["covariance"], float))
+    measured = float(zone(offset, tilt))
+    u = COVERAGE_K * float(np.std(zone(draws[:, :2], draws[:, 2:])))
+    return characteristic(
+        "coaxiality of the inner axis to A", "◎", f"inner axis over z = {planes[0]:g} … {planes[1]:g} mm "
+        "(the contact planes)", "A (bore axis)", None, None if tolerance_mm is None else (None, tolerance_mm),
+        measured, u, f"2·max|o + z·τ| over the span (ISO 1101 zone diameter); U = 2 SD over {MONTE_CARLO_DRAWS:,} "
+        f"seeded draws from the pose's 4×4 covariance")
+
+
+def perpendicularity(face: FaceMeasurement, tolerance_mm: float | None) -> dict:
+    """Perpendicularity of the front face to datum A: the face plane's extent along A, ``⌀_face · tan φ``.
+
+    U is ``2 ×`` the standard deviation of that value over seeded draws of the face tilt (plane fit and
+    axis direction). The face's flatness is not in it (the plane fit's residuals are the scanner's noise).
+    """
+    def width(tilt: np.ndarray) -> np.ndarray:
+        return face.diameter_mm * np.tan(np.linalg.norm(tilt, axis=-1))
+
+    draws = _draws(face.tilt, face.tilt_covariance)
+    measured = float(width(face.tilt[None, :])[0])
+    u = COVERAGE_K * float(np.std(width(draws)))
+    return characteristic("perpendicularity of the front face to A", "⊥", f"outer part, front face (⌀ "
+                          f"{face.diameter_mm:.1f} mm, {face.n_points} points)", "A (bore axis)", None,
+                          None if tolerance_mm is None else (None, tolerance_mm), measured, u,
+                          "⌀_face · tan φ, φ the fitted face plane's tilt to A (flatness not included); "
+                          f"U = 2 SD over {MONTE_CARLO_DRAWS:,} seeded draws of the plane and axis tilt")
+
+
+def pose_characteristics(pose: dict, profile: DeviceProfile, max_tilt_deg: float, model: str) -> list[dict]:
+    """d_a, θ and Eq. 5's d_b against the planner's limits; U = 2σ, σ from the pose's covariance."""
+    sigma = pose["sigma"]
+    limit = "capture_range_mm"
+    return [
+        characteristic("offset d_a at the mating plane", "d_a", "inner axis at the mating plane", "A, mating plane",
+                       None, (None, profile.capture_range_mm), pose["d_a_mm"], COVERAGE_K * sigma["d_a_mm"],
+                       f"Eq. 4; limit: the profile's {limit}; U = 2σ(d_a) (first-order propagation of the fits' "
+                       "covariances, in pose.json)"),
+        characteristic("tilt θ between the axes", "θ", "inner axis", "A", None, (None, max_tilt_deg),
+                       pose["theta_deg"], COVERAGE_K * sigma["theta_deg"],
+                       f"limit: the largest tilt with a safe path under the {model} contact model; U = 2σ(θ)",
+                       unit="deg"),
+        characteristic("deviation d_b before correction", "d_b", "O-ring contact, uncorrected (Eq. 5)", "A", None,
+                       (None, profile.d_bmax_mm), pose["d_b_mm"], COVERAGE_K * sigma["d_b_mm"],
+                       "Eq. 5 worst case d_a + d·sin θ if inserted without correction; limit d_bmax_mm; "
+                       "U = 2σ(d_b)"),
+    ]
+
+
+def planned_peak(path: dict, pose: dict, profile: DeviceProfile) -> dict | None:
+    """The planned path's peak contact deviation against d_bmax (None where no path has a contact step)."""
+    peak = path["summary"].get("max_contact_d_b_mm")
+    if peak is None:
+        return None
+    return characteristic("peak contact deviation, planned path", "d_b", "O-ring contact, planned path", "A", None,
+                          (None, profile.d_bmax_mm), peak, COVERAGE_K * pose["sigma"]["d_b_mm"],
+                          "the largest d_b of the path's contact steps; the moves are exact actuator steps, so "
+                          "U = 2σ(d_b) of the pose")
+
+
+def _draws(mean: np.ndarray, covariance: np.ndarray) -> np.ndarray:
+    """Seeded normal draws (MONTE_CARLO_DRAWS, len(mean)) around ``mean`` (a PSD covariance, clipped)."""
+    values, vectors = np.linalg.eigh(0.5 * (covariance + covariance.T))
+    factor = vectors * np.sqrt(np.clip(values, 0.0, None))
+    normal = np.random.default_rng(MONTE_CARLO_SEED).standard_normal((MONTE_CARLO_DRAWS, mean.size))
+    return mean + normal @ factor.T

@@ -1,0 +1,117 @@
+"""Writing a record's files into its folder together: every file staged first, then all renamed.
+
+A record is several files (pose.json, path.json, moves.csv, record.json, record.html). Each is written
+to a temporary name in the folder and fsync'ed; only when all of them are on disk are they renamed over
+the old ones (record.json and record.html last), and files of an earlier record that this one does not
+have (a moves.csv beside a NO-GO) are removed first — so a failure while writing leaves the earlier
+record whole, and a reader never finds moves of another assembly beside this one's verdict.
+"""
+
+from __future__ import annotations
+
+import os
+import tempfile
+
+from metrology.files import InputError, check_output, check_output_folder
+
+#: Every file a record may hold, in the order they are renamed into place (the record itself last).
+RECORD_FILES = ("pose.json", "path.json", "moves.csv", "record.json", "record.html")
+
+
+def check_record_folder(out_dir: str) -> None:
+    """Refuse, before any work, a folder the record could not be written into (exit 3, naming it).
+
+    The folder is created (with its parents) if missing, and a file is written into it and removed.
+    """
+    check_output_folder(out_dir, "-o")
+    try:  # made now, and tried with a file: a folder the record cannot go into is found before any work
+        os.makedirs(out_dir, exist_ok=True)
+        _discard([_stage(out_dir, "probe", b"", 0o600)])
+    except OSError as err:
+        raise InputError(f"-o {out_dir}: cannot write into the folder ({err.strerror or err})") from None
+    for name in RECORD_FILES:
+        target = os.path.join(out_dir, name)
+        if os.path.lexists(target):
+            if os.path.islink(target) or not os.path.isfile(target):
+                raise InputError(f"-o {target}: is not a regular file (a record replaces its files)")
+            check_output(target, "-o")
+
+
+def write_record_files(out_dir: str, files: dict[str, bytes]) -> list[str]:
+    """Write ``{name: bytes}`` into ``out_dir`` (created if missing) as one record; return the paths written.
+
+    Raises
+    ------
+    InputError
+        A file could not be staged (nothing of the earlier record has been touched then).
+    """
+    unknown = set(files) - set(RECORD_FILES)
+    if unknown:
+        raise ValueError(f"files: not record files: {sorted(unknown)}")
+    try:
+        os.makedirs(out_dir, exist_ok=True)
+    except OSError as err:
+        raise InputError(f"-o {out_dir}: cannot create the folder ({err.strerror or err})") from None
+    mode = 0o666 & ~_umask()
+    staged: dict[str, str] = {}
+    try:
+        for name in RECORD_FILES:
+            if name in files:
+                staged[name] = _stage(out_dir, name, files[name], mode)
+    except OSError as err:
+        _discard(staged.values())
+        raise InputError(f"{os.path.join(out_dir, name)}: cannot write ({err.strerror or err})") from None
+    for name in RECORD_FILES:  # an earlier record's file this one lacks goes first
+        stale = os.path.join(out_dir, name)
+        if name not in files and os.path.lexists(stale):
+            os.unlink(stale)
+    written = []
+    for name in RECORD_FILES:
+        if name in staged:
+            target = os.path.join(out_dir, name)
+            os.replace(staged[name], target)
+            written.append(target)
+    _fsync_folder(out_dir)
+    return written
+
+
+def _stage(folder: str, name: str, data: bytes, mode: int) -> str:
+    descriptor, temp_name = tempfile.mkstemp(prefix=f".{name}.", suffix=".tmp", dir=folder)
+    try:
+        with os.fdopen(descriptor, "wb") as handle:
+            handle.write(data)
+            handle.flush()
+            os.fsync(handle.fileno())
+        os.chmod(temp_name, mode)  # mkstemp creates 0600 files
+    except BaseException:
+        _discard([temp_name])
+        raise
+    return temp_name
+
+
+def _discard(names) -> None:
+    for name in names:
+        try:
+            os.unlink(name)
+        except FileNotFoundError:
+            pass
+
+
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
+def _fsync_folder(folder: str) -> None:
+    # The renames themselves made durable; not every platform opens a folder, hence best effort.
+    try:
+        descriptor = os.open(folder, os.O_RDONLY)
+    except OSError:
+        return
+    try:
+        os.fsync(descriptor)
+    except OSError:
+        pass
+    finally:
+        os.close(descriptor)

@@ -1,0 +1,63 @@
+"""record.html: the record as one self-contained page, rendered with jinja2 from record.json's document.
+
+Every number the page states is drawn from the document through :func:`field`, which marks it with the
+document path it came from (``data-field="characteristics.3.measured_mm"``, and ``data-scale`` where it
+is shown in other units, e.g. a probability in %), so a test — or a reader's tool — can check the page
+against the JSON. Figures are inline SVG; the CSS is inline; there is no script and no external file.
+"""
+
+from __future__ import annotations
+
+from markupsafe import Markup, escape
+
+from planner.record.characteristics import CONFORMS, DOES_NOT_CONFORM, NO_TOLERANCE, UNDECIDED
+
+TEMPLATE = "record.html.j2"
+#: CSS class of each decision (colour and word together: the word alone must carry it in grey print).
+DECISION_CLASSES = {CONFORMS: "ok", DOES_NOT_CONFORM: "bad", UNDECIDED: "undecided", NO_TOLERANCE: "none"}
+OUTCOME_CLASSES = {"SAFE": "safe", "NO-GO": "nogo", "REFUSED": "refused"}
+#: Symbols the page's fonts may lack, drawn the way drawings write them in plain text (cylindricity).
+SYMBOLS_SHOWN = {"⌭": "/○/"}
+
+
+def lookup(document: dict, dotted: str):
+    """The value at a dotted path of a document (list indices as numbers): ``"pose.sigma.d_a_mm"``."""
+    value = document
+    for key in dotted.split("."):
+        value = value[int(key)] if isinstance(value, list) else value[key]
+    return value
+
+
+def render_page(record: dict, *, residual_maps: list[tuple[str, str]], pose_figure: str | None,
+                path_figure: str | None) -> str:
+    """The record page's HTML.
+
+    Parameters
+    ----------
+    record : dict
+        record.json's document.
+    residual_maps : list of (str, str)
+        (caption, SVG markup) of each part's residual map.
+    pose_figure, path_figure : str or None
+        SVG markup of the pose and of the planned path (None where that step was not reached).
+    """
+    import jinja2
+
+    environment = jinja2.Environment(loader=jinja2.PackageLoader("planner.record", "templates"),
+                                     autoescape=True, undefined=jinja2.StrictUndefined, trim_blocks=True,
+                                     lstrip_blocks=True)
+
+    def field(dotted: str, decimals: int, scale: float = 1.0, unit: str = "") -> Markup:
+        value = lookup(record, dotted)
+        if value is None:
+            return Markup('<span class="null" data-field="{}">—</span>').format(dotted)
+        text = f"{float(value) * scale:.{decimals}f}"
+        scale_attr = Markup(' data-scale="{}"').format(f"{scale:g}") if scale != 1.0 else ""
+        return Markup('<span class="num" data-field="{}"{}>{}</span>{}').format(
+            dotted, scale_attr, text, Markup("&#8239;") + escape(unit) if unit else "")
+
+    template = environment.get_template(TEMPLATE)
+    return template.render(record=record, field=field, residual_maps=residual_maps, pose_figure=pose_figure,
+                           path_figure=path_figure, decision_classes=DECISION_CLASSES,
+                           outcome_class=OUTCOME_CLASSES[record["outcome"]["result"]],
+                           symbols=SYMBOLS_SHOWN, svg=lambda markup: Markup(markup))
