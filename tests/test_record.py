@@ -1,0 +1,234 @@
+"""`oring assemble` and its record (SPEC §9), as the QA engineer filing it relies on it: what is in
+record.json, against the files it names, the simulator's truth and ISO 14253-1; all three outcomes."""
+
+from __future__ import annotations
+
+import datetime as dt
+import hashlib
+import json
+import math
+import platform
+import subprocess
+from pathlib import Path
+
+import pytest
+
+from conftest import REPO
+from record_runs import (IDENTIFICATION, assemble, nogo_run, oring, refused_run, safe_run,  # noqa: F401
+                         tilted_pair)
+
+TOP_KEYS = ["schema", "identification", "inputs", "software", "outcome", "characteristics", "pose", "path",
+            "warnings", "commands"]
+CHARACTERISTIC_KEYS = ["name", "symbol", "feature", "datum", "nominal_mm", "tolerance_mm", "measured_mm", "U_mm",
+                       "k", "decision", "method"]
+
+
+def sha256(path) -> str:
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+
+
+def by_name(record: dict, fragment: str) -> dict:
+    found = [c for c in record["characteristics"] if fragment in c["name"]]
+    assert len(found) == 1, [c["name"] for c in record["characteristics"]]
+    return found[0]
+
+
+def test_safe_record_on_the_sample_pair(safe_run):
+    assert safe_run.returncode == 0, safe_run.stderr[-2000:]
+    names = sorted(p.name for p in safe_run.folder.iterdir())
+    assert names == ["moves.csv", "path.json", "pose.json", "record.html", "record.json"]
+    record = safe_run.record
+    assert list(record) == TOP_KEYS and record["schema"] == "oring.record/1"
+    assert record["outcome"] == {"result": "SAFE", "exit_code": 0, "reasons": record["outcome"]["reasons"]}
+    assert any("-> SAFE" in line for line in record["outcome"]["reasons"])
+    assert all(line in safe_run.stderr for line in record["outcome"]["reasons"])  # the same lines as stderr
+    assert (safe_run.folder / "record.html").stat().st_size < 3 * 1024**2
+
+
+def test_identification_is_as_given_with_the_time_in_utc(safe_run):
+    options = dict(zip(IDENTIFICATION[::2], IDENTIFICATION[1::2]))
+    ident = safe_run.record["identification"]
+    assert ident == {"serial": options["--serial"], "inner_id": options["--inner-id"],
+                     "outer_id": options["--outer-id"], "operator": options["--operator"],
+                     "station": options["--station"], "scanner": options["--scanner"],
+                     "timestamp": "2026-12-17T08:30:00Z"}
+
+
+def test_inputs_and_software_name_what_produced_the_record(safe_run):
+    record = safe_run.record
+    for role, path in (("inner", safe_run.inner), ("outer", safe_run.outer)):
+        entry = record["inputs"][role]
+        assert entry["sha256"] == sha256(path) and entry["size_bytes"] == path.stat().st_size
+        assert entry["points"] == 20000 and entry["units"] == "mm"
+    assert record["inputs"]["profile"]["sha256"] == sha256(REPO / "samples/tolerances.toml")
+    software = record["software"]
+    head = subprocess.run(["git", "-C", str(REPO), "rev-parse", "HEAD"], capture_output=True, text=True)
+    assert software["git_commit"] == (head.stdout.strip() if head.returncode == 0 else None)
+    assert software["python"] == platform.python_version()
+    assert set(software["libraries"]) >= {"numpy", "scipy", "open3d", "matplotlib", "jinja2"}
+    assert software["policy"] == {"name": "ddqn_vector.safetensors",
+                                  "sha256": sha256(REPO / "planner/weights/ddqn_vector.safetensors")}
+
+
+def test_pose_and_path_headlines_are_those_of_the_files_beside_the_record(safe_run):
+    record, folder = safe_run.record, safe_run.folder
+    pose, path = json.loads((folder / "pose.json").read_text()), json.loads((folder / "path.json").read_text())
+    assert record["pose"]["sha256"] == sha256(folder / "pose.json")
+    assert record["path"]["sha256"] == sha256(folder / "path.json")
+    assert (record["pose"]["d_a_mm"], record["pose"]["theta_deg"], record["pose"]["d_b_mm"]) == \
+        (pose["d_a_mm"], pose["theta_deg"], pose["d_b_mm"])
+    assert record["path"]["p_damage"] == path["summary"]["p_damage"]
+    assert record["path"]["p_damage_direct"] == path["direct"]["p_damage"]
+    assert record["path"]["max_contact_d_b_mm"] == path["summary"]["max_contact_d_b_mm"]
+    assert record["path"]["moves"] == len(path["steps"]) - 1 == path["summary"]["n_steps"]
+
+
+def test_the_moves_are_those_oring_plan_writes_for_the_same_pose(safe_run, tmp_path):
+    proc = oring("plan", "--from-scan", safe_run.folder / "pose.json", "-o", tmp_path / "path.json",
+                 "--csv", tmp_path / "moves.csv")
+    assert proc.returncode == 0, proc.stderr
+    assert (tmp_path / "moves.csv").read_bytes() == (safe_run.folder / "moves.csv").read_bytes()
+
+
+def test_characteristics_carry_u_and_lie_within_it_of_the_truth(safe_run):
+    record = safe_run.record
+    truth = json.loads((REPO / "samples/nominal/truth.json").read_text())
+    for c in record["characteristics"]:
+        keys = CHARACTERISTIC_KEYS if "measured_mm" in c else [k.replace("_mm", "_deg") for k in CHARACTERISTIC_KEYS]
+        assert list(c) == keys, c["name"]
+        assert c["k"] == 2 and c["U_mm" if "U_mm" in c else "U_deg"] >= 0.0
+    # 3σ = 1.5 U: the measurement's own coverage claim, against the simulator's truth.
+    def within(c, true_value, unit="mm"):
+        assert abs(c[f"measured_{unit}"] - true_value) <= 1.5 * c[f"U_{unit}"] + 1e-6, (c["name"], true_value)
+
+    within(by_name(record, "inner step 1 diameter"), 2 * truth["inner"]["radius_mm"])
+    within(by_name(record, "inner step 2 diameter"), 2 * truth["inner"]["step2_radius_mm"])
+    geometry = truth["geometry"]
+    within(by_name(record, "outer step 1 diameter"), 2 * geometry["outer_radius_mm"])
+    within(by_name(record, "outer step 2 diameter"), 2 * (geometry["outer_radius_mm"] - geometry["step_drop_mm"]))
+    within(by_name(record, "offset d_a"), truth["d_a_mm"])
+    within(by_name(record, "tilt θ"), truth["theta_deg"], "deg")
+    within(by_name(record, "perpendicularity"), 0.0)  # the simulated face is square to the bore
+    frame = truth["frame"]
+    tilt = [sum(a * b for a, b in zip(truth["inner"]["axis_direction"], frame[row])) for row in (0, 1)]
+    ends = [math.hypot(truth["offset_mm"][0] + z * tilt[0], truth["offset_mm"][1] + z * tilt[1])
+            for z in (0.0, -truth["lever_mm"])]
+    within(by_name(record, "coaxiality"), 2 * max(ends))
+
+
+def test_decisions_follow_iso_14253_on_the_sample_tolerances(safe_run):
+    expected = {"inner step 1 diameter": "conforms", "inner step 2 diameter": "no tolerance",
+                "coaxiality": "conforms", "deviation d_b before correction": "does not conform",
+                "peak contact deviation": "conforms"}
+    for fragment, decision in expected.items():
+        assert by_name(safe_run.record, fragment)["decision"] == decision, fragment
+    for c in safe_run.record["characteristics"]:
+        unit = "mm" if "measured_mm" in c else "deg"
+        m, u, tolerance = c[f"measured_{unit}"], c[f"U_{unit}"], c[f"tolerance_{unit}"]
+        if tolerance is None:
+            assert c["decision"] == "no tolerance"
+            continue
+        base = c[f"nominal_{unit}"] or 0.0
+        low = -math.inf if tolerance[0] is None else base + tolerance[0]
+        high = base + tolerance[1]
+        inside, outside = low <= m - u and m + u <= high, m + u < low or m - u > high
+        assert c["decision"] == ("conforms" if inside else "does not conform" if outside else "undecided"), c
+
+
+def test_decide_at_the_edges_of_the_zone():
+    from planner.record.characteristics import decide
+
+    assert decide(0.9, 0.1, None, 1.0) == "conforms"  # m + U on the limit: still inside
+    assert decide(0.95, 0.1, None, 1.0) == "undecided"
+    assert decide(1.05, 0.1, None, 1.0) == "undecided"
+    assert decide(1.11, 0.1, None, 1.0) == "does not conform"
+    assert decide(79.59, 0.005, 79.58, 79.62) == "conforms"
+    assert decide(79.583, 0.005, 79.58, 79.62) == "undecided"
+    assert decide(79.574, 0.005, 79.58, 79.62) == "does not conform"
+    assert decide(5.0, 0.1, None, None) == "no tolerance"
+
+
+def test_nogo_record_names_the_tilt(nogo_run):
+    assert nogo_run.returncode == 4, nogo_run.stderr[-2000:]
+    names = sorted(p.name for p in nogo_run.folder.iterdir())
+    assert names == ["pose.json", "record.html", "record.json"]  # the earlier moves.csv is gone
+    outcome = nogo_run.record["outcome"]
+    assert outcome["result"] == "NO-GO" and outcome["exit_code"] == 4
+    assert "tilt" in outcome["reasons"][-1] and "exceeds d_bmax" in outcome["reasons"][-1]
+    assert outcome["reasons"][-1] in nogo_run.stderr
+    assert nogo_run.record["path"] is None
+    assert by_name(nogo_run.record, "tilt θ")["decision"] == "does not conform"
+
+
+def test_refused_record_names_the_file_and_the_refusal(refused_run):
+    assert refused_run.returncode == 3, refused_run.stderr[-2000:]
+    assert "Traceback" not in refused_run.stderr
+    assert sorted(p.name for p in refused_run.folder.iterdir()) == ["record.html", "record.json"]
+    record = refused_run.record
+    assert record["outcome"]["result"] == "REFUSED" and record["outcome"]["exit_code"] == 3
+    reason = record["outcome"]["reasons"][-1]
+    assert "sphere.xyz" in reason and "not a cylinder" in reason
+    assert record["characteristics"] == [] and record["pose"] is None and record["path"] is None
+    assert record["inputs"]["inner"]["sha256"] == sha256(refused_run.inner)
+    assert record["inputs"]["inner"]["points"] == 3000
+
+
+def test_a_folder_that_cannot_be_written_is_refused_before_any_work(tmp_path):
+    blocker = tmp_path / "a_file"
+    blocker.write_text("not a folder")
+    proc = oring("assemble", REPO / "samples/nominal/inner.ply", REPO / "samples/nominal/outer.ply",
+                 "-o", blocker / "record")
+    assert proc.returncode == 3 and "Traceback" not in proc.stderr
+    lines = [line for line in proc.stderr.splitlines() if line.strip()]
+    assert len(lines) == 1 and str(blocker) in lines[0], proc.stderr
+    assert "inliers" not in proc.stderr  # no fit ran
+
+
+def test_record_bytes_repeat_with_a_timestamp_and_the_time_is_now_without(tilted_pair, tmp_path):
+    from planner.record import Identification, assemble as assemble_in_process
+    from planner.record.document import utc_timestamp
+
+    folder, stamped = tmp_path / "record", Identification(serial="S1", timestamp="2026-12-17T08:00:00Z")
+    first = assemble_in_process(*map(str, tilted_pair), str(folder), identification=stamped)
+    record_bytes, page_bytes = (folder / "record.json").read_bytes(), (folder / "record.html").read_bytes()
+    again = assemble_in_process(*map(str, tilted_pair), str(folder), identification=stamped)
+    assert first.exit_code == again.exit_code == 4 and first.record == again.record
+    assert (folder / "record.json").read_bytes() == record_bytes
+    assert (folder / "record.html").read_bytes() == page_bytes
+    before = dt.datetime.now(dt.timezone.utc).replace(microsecond=0)
+    stamp = dt.datetime.fromisoformat(utc_timestamp(None).replace("Z", "+00:00"))
+    assert before <= stamp <= dt.datetime.now(dt.timezone.utc)
+    assert utc_timestamp("2026-12-17 09:30") == "2026-12-17T09:30:00Z"  # no offset: UTC
+    with pytest.raises(ValueError, match="ISO 8601"):
+        utc_timestamp("17/12/2026")
+
+
+def test_a_bad_timestamp_is_a_usage_error(tmp_path):
+    proc = oring("assemble", "a.ply", "b.ply", "-o", tmp_path, "--timestamp", "yesterday")
+    assert proc.returncode == 2 and "--timestamp" in proc.stderr
+    assert not (tmp_path / "record.json").exists()
+
+
+def test_profile_tolerances_are_read_and_checked(tmp_path):
+    from metrology.files import InputError
+    from metrology.profile import load_profile
+
+    shipped = (REPO / "metrology/profiles/default.toml").read_text()
+    assert load_profile().tolerances is None
+    assert load_profile(REPO / "samples/tolerances.toml").to_dict() == load_profile().to_dict()
+
+    def profile_with(table: str):
+        path = tmp_path / "profile.toml"
+        path.write_text(shipped + "\n[tolerances]\n" + table + "\n")
+        return load_profile(path)
+
+    given = profile_with("inner_diameter_mm = [-0.03, 0]\ncoaxiality_mm = 0.1")
+    assert given.tolerances.inner_diameter_mm == (-0.03, 0.0) and given.tolerances.coaxiality_mm == 0.1
+    assert given.tolerances.cylindricity_mm is None
+    for table, key in (("inner_diameter_mm = [0.02, -0.02]", "inner_diameter_mm"),
+                       ("outer_diameter_mm = 0.02", "outer_diameter_mm"),
+                       ("cylindricity_mm = -0.01", "cylindricity_mm"),
+                       ("coaxiality_mm = nan", "coaxiality_mm"),
+                       ("flatness_mm = 0.01", "flatness_mm")):
+        with pytest.raises(InputError, match=f"key 'tolerances.{key}'"):
+            profile_with(table)
