@@ -101,13 +101,13 @@ def test_characteristics_carry_u_and_lie_within_it_of_the_truth(safe_run):
     def within(c, true_value, unit="mm"):
         assert abs(c[f"measured_{unit}"] - true_value) <= 1.5 * c[f"U_{unit}"] + 1e-6, (c["name"], true_value)
 
-    within(by_name(record, "inner step 1 diameter"), 2 * truth["inner"]["radius_mm"])
-    within(by_name(record, "inner step 2 diameter"), 2 * truth["inner"]["step2_radius_mm"])
+    within(by_name(record, "inner part step 1 diameter"), 2 * truth["inner"]["radius_mm"])
+    within(by_name(record, "inner part step 2 diameter"), 2 * truth["inner"]["step2_radius_mm"])
     geometry = truth["geometry"]
-    within(by_name(record, "outer step 1 diameter"), 2 * geometry["outer_radius_mm"])
-    within(by_name(record, "outer step 2 diameter"), 2 * (geometry["outer_radius_mm"] - geometry["step_drop_mm"]))
-    within(by_name(record, "offset d_a"), truth["d_a_mm"])
-    within(by_name(record, "tilt θ"), truth["theta_deg"], "deg")
+    within(by_name(record, "outer part step 1 diameter"), 2 * geometry["outer_radius_mm"])
+    within(by_name(record, "outer part step 2 diameter"), 2 * (geometry["outer_radius_mm"] - geometry["step_drop_mm"]))
+    within(by_name(record, "offset at the mating plane"), truth["d_a_mm"])
+    within(by_name(record, "tilt between"), truth["theta_deg"], "deg")
     within(by_name(record, "perpendicularity"), 0.0)  # the simulated face is square to the bore
     frame = truth["frame"]
     tilt = [sum(a * b for a, b in zip(truth["inner"]["axis_direction"], frame[row])) for row in (0, 1)]
@@ -117,8 +117,8 @@ def test_characteristics_carry_u_and_lie_within_it_of_the_truth(safe_run):
 
 
 def test_decisions_follow_iso_14253_on_the_sample_tolerances(safe_run):
-    expected = {"inner step 1 diameter": "conforms", "inner step 2 diameter": "no tolerance",
-                "coaxiality": "conforms", "deviation d_b before correction": "does not conform",
+    expected = {"inner part step 1 diameter": "conforms", "inner part step 2 diameter": "no tolerance",
+                "coaxiality": "conforms", "deviation before correction": "does not conform",
                 "peak contact deviation": "conforms"}
     for fragment, decision in expected.items():
         assert by_name(safe_run.record, fragment)["decision"] == decision, fragment
@@ -157,7 +157,7 @@ def test_nogo_record_names_the_tilt(nogo_run):
     assert "tilt" in outcome["reasons"][-1] and "exceeds d_bmax" in outcome["reasons"][-1]
     assert outcome["reasons"][-1] in nogo_run.stderr
     assert nogo_run.record["path"] is None
-    assert by_name(nogo_run.record, "tilt θ")["decision"] == "does not conform"
+    assert by_name(nogo_run.record, "tilt between")["decision"] == "does not conform"
 
 
 def test_refused_record_names_the_file_and_the_refusal(refused_run):

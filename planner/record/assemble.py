@@ -223,8 +223,8 @@ def _figures(run: _Run) -> tuple[list[tuple[str, str]], str | None, str | None]:
         at_mm = float(sum((p - c) * d for p, c, d in zip(plane_point, fit.cylinder.point, fit.cylinder.direction)))
         low, high = (float(v) for v in fit.axial_range_mm)
         shown = at_mm if low - 0.25 * (high - low) <= at_mm <= high + 0.25 * (high - low) else None
-        title = (f"{role}: {os.path.basename(fit.source)}, r {fit.cylinder.radius:.4f} mm, "
-                 f"RMS {1000 * fit.rms_residual_mm:.1f} µm, {fit.n_inliers} inliers")
+        title = (f"{role}: {os.path.basename(fit.source)}, RMS {1000 * fit.rms_residual_mm:.1f} µm, "
+                 f"{fit.n_inliers} inliers")
         label = f"mating plane ({pose['mating_plane']['datum'].replace('_', ' ')})"
         caption = (f"{role} part: residual of each inlier to its own step; × points trimmed near the surface"
                    + ("; the part's axis is datum A" if role == "outer" else "")

@@ -87,7 +87,7 @@ def diameters(part: dict, role: str, nominal_radius_mm: float, tolerance) -> lis
     for index, step in enumerate(part["steps"]):
         first = index == 0
         rows.append(characteristic(
-            f"{role} step {index + 1} diameter", "⌀", f"{role} part, step {index + 1}", None,
+            f"{role} part step {index + 1} diameter", "⌀", f"{role} part, step {index + 1}", None,
             2.0 * nominal_radius_mm if first else None, tolerance if first else None,
             2.0 * step["radius_mm"], COVERAGE_K * 2.0 * step["sigma_radius_mm"],
             "least-squares (Gaussian) diameter of the step's inliers; U = 2 · 2σ(r), σ(r) from the fit's covariance"))
@@ -113,7 +113,7 @@ def cylindricity(part: dict, role: str, tolerance_mm: float | None, noise_mm: fl
         u = noise_pv_mm
         method = ("LS peak-to-valley of the inliers (form_error_mm), each to its own step: not yet the minimum "
                   "zone; U: the noise's peak-to-valley 2σ√(2 ln n) it may carry")
-    return characteristic(f"{role} cylindricity", "⌭", f"{role} part, fitted steps", None, None,
+    return characteristic(f"{role} part cylindricity", "⌭", f"{role} part, fitted steps", None, None,
                           None if tolerance_mm is None else (None, tolerance_mm), measured, u, method)
 
 
@@ -165,15 +165,15 @@ def pose_characteristics(pose: dict, profile: DeviceProfile, max_tilt_deg: float
     sigma = pose["sigma"]
     limit = "capture_range_mm"
     return [
-        characteristic("offset d_a at the mating plane", "d_a", "inner axis at the mating plane", "A, mating plane",
+        characteristic("offset at the mating plane", "d_a", "inner axis at the mating plane", "A, mating plane",
                        None, (None, profile.capture_range_mm), pose["d_a_mm"], COVERAGE_K * sigma["d_a_mm"],
                        f"Eq. 4; limit: the profile's {limit}; U = 2σ(d_a) (first-order propagation of the fits' "
                        "covariances, in pose.json)"),
-        characteristic("tilt θ between the axes", "θ", "inner axis", "A", None, (None, max_tilt_deg),
+        characteristic("tilt between the axes", "θ", "inner axis", "A", None, (None, max_tilt_deg),
                        pose["theta_deg"], COVERAGE_K * sigma["theta_deg"],
                        f"limit: the largest tilt with a safe path under the {model} contact model; U = 2σ(θ)",
                        unit="deg"),
-        characteristic("deviation d_b before correction", "d_b", "O-ring contact, uncorrected (Eq. 5)", "A", None,
+        characteristic("deviation before correction (Eq. 5)", "d_b", "O-ring contact, uncorrected (Eq. 5)", "A", None,
                        (None, profile.d_bmax_mm), pose["d_b_mm"], COVERAGE_K * sigma["d_b_mm"],
                        "Eq. 5 worst case d_a + d·sin θ if inserted without correction; limit d_bmax_mm; "
                        "U = 2σ(d_b)"),

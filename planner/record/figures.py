@@ -99,16 +99,16 @@ def residual_map_svg(title: str, fit, points, *, datum_mm: float | None, datum_l
                          fit.cylinder.axial_coordinates(inliers[shown]), c=residuals_um[shown], s=1.2,
                          cmap="RdBu_r", vmin=-3 * rms_um, vmax=3 * rms_um, rasterized=True)
     bar = figure.colorbar(image, ax=axis, extend="both", pad=0.02)
-    bar.set_label(f"residual (µm), ±3 RMS = ±{3 * rms_um:.0f} µm")
+    bar.set_label("residual (µm)")
     if datum_mm is not None:
         axis.axhline(datum_mm, color="k", linestyle="--", linewidth=0.9)
-        axis.annotate(datum_label, (4.0, datum_mm), fontsize=7, va="bottom",
+        axis.annotate(datum_label, (4.0, datum_mm), xytext=(0, -2), textcoords="offset points", fontsize=7, va="top",
                       bbox={"boxstyle": "square,pad=0.1", "facecolor": "white", "edgecolor": "none", "alpha": 0.8})
     axis.set_xlim(0, 360)
     axis.set_xticks([0, 90, 180, 270, 360])
     axis.set_xlabel("angle around the axis (deg)")
     axis.set_ylabel("axial position (mm)")
-    axis.set_title(title, fontsize=8)
+    axis.set_title(f"{title}\ncolour: ±3 RMS = ±{3 * rms_um:.0f} µm", fontsize=7.5)
     if trimmed_shown.size:
         axis.legend(loc="lower right", fontsize=6, markerscale=1.5, framealpha=0.85)
     figure.tight_layout()
