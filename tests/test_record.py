@@ -232,3 +232,11 @@ def test_profile_tolerances_are_read_and_checked(tmp_path):
                        ("flatness_mm = 0.01", "flatness_mm")):
         with pytest.raises(InputError, match=f"key 'tolerances.{key}'"):
             profile_with(table)
+
+
+def test_a_record_never_overwrites_its_own_input(tmp_path):
+    pose = tmp_path / "pose.json"
+    pose.write_text("{}")
+    proc = oring("assemble", pose, REPO / "samples/nominal/outer.ply", "-o", tmp_path)
+    assert proc.returncode == 3 and "would overwrite the input" in proc.stderr
+    assert pose.read_text() == "{}" and not (tmp_path / "record.json").exists()

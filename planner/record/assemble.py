@@ -88,7 +88,7 @@ def assemble(inner_path: str, outer_path: str, out_dir: str, *, identification: 
     """
     identification = identification or Identification()
     scan, plan_options = scan or ScanOptions(), plan_options or PlanOptions()
-    check_record_folder(out_dir)
+    check_record_folder(out_dir, inputs=(inner_path, outer_path, profile, plan_options.policy))
     try:
         identification = dataclasses.replace(identification, timestamp=utc_timestamp(identification.timestamp))
     except ValueError as err:
@@ -127,7 +127,6 @@ def _run_steps(run: _Run, inner_path, outer_path, out_dir, scan, plan_options, p
 def _record_files(run: _Run, outcome, reasons, inner_path, outer_path, out_dir, identification, scan,
                   plan_options, profile) -> tuple[dict[str, bytes], dict]:
     """``({file name: bytes}, record document)`` of everything the run reached."""
-    from planner.document import moves_csv
     from planner.record.page import render_page
 
     files: dict[str, bytes] = {}
@@ -138,7 +137,7 @@ def _record_files(run: _Run, outcome, reasons, inner_path, outer_path, out_dir, 
     if path_doc is not None:
         files["path.json"] = dump_json(path_doc).encode("utf-8")
     if outcome == SAFE:
-        files["moves.csv"] = moves_csv(run.planned.result.path).encode("utf-8")
+        files["moves.csv"] = run.planned.moves_csv.encode("utf-8")
     digest = lambda name: hashlib.sha256(files[name]).hexdigest() if name in files else None
     model = run.model or _default_model(run.profile)
     words = _option_words(identification, scan, plan_options, profile)

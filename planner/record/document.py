@@ -126,13 +126,9 @@ def policy_file(policy: str | None, model: str) -> str:
     """The weights file a plan uses: the user's, else the shipped one of the contact model."""
     if policy is not None:
         return str(policy)
-    if model == "vector":
-        from planner.planning_xy import vector_weights_path
+    from planner.policy_file import shipped_weights_path
 
-        return str(vector_weights_path())
-    from planner.policy_file import default_weights_path
-
-    return str(default_weights_path())
+    return str(shipped_weights_path(model))
 
 
 def pose_summary(pose: dict | None, sha256: str | None) -> dict | None:

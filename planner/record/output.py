@@ -18,11 +18,18 @@ from metrology.files import InputError, check_output, check_output_folder
 RECORD_FILES = ("pose.json", "path.json", "moves.csv", "record.json", "record.html")
 
 
-def check_record_folder(out_dir: str) -> None:
+def check_record_folder(out_dir: str, inputs=()) -> None:
     """Refuse, before any work, a folder the record could not be written into (exit 3, naming it).
 
-    The folder is created (with its parents) if missing, and a file is written into it and removed.
+    The folder is created (with its parents) if missing, and a file is written into it and removed. A
+    record file that is one of the ``inputs`` (a scan, the profile) would be overwritten by its own result:
+    refused too.
     """
+    inputs = {os.path.realpath(path): path for path in inputs if path}
+    for name in RECORD_FILES:
+        target = os.path.join(out_dir, name)
+        if os.path.realpath(target) in inputs:
+            raise InputError(f"-o {out_dir}: the record's {name} would overwrite the input {inputs[os.path.realpath(target)]}")
     check_output_folder(out_dir, "-o")
     try:  # made now, and tried with a file: a folder the record cannot go into is found before any work
         os.makedirs(out_dir, exist_ok=True)
