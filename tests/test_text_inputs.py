@@ -99,7 +99,7 @@ def test_a_bom_before_a_profile_reads_the_same_profile(tmp_path):
 def test_a_bom_before_the_fe_table_is_read_or_refused_by_name(tmp_path):
     # The FE table's reader decodes read_input's bytes itself; what matters to a user is that a
     # BOM there is never read as a different table.
-    from planner.damage import DamageModel
+    from planner.model.damage import DamageModel
 
     rows = "d_b_mm,stress_mpa\n0.0,2.0\n0.05,3.1\n0.1,4.3\n"
     plain = DamageModel.from_fe_table(write(tmp_path, "plain.csv", rows))

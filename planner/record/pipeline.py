@@ -1,0 +1,96 @@
+"""The record's one call into the rest of oring: scan fit (metrology) and plan (planner), in memory.
+
+:func:`measure` and :func:`plan` run the same steps as ``oring scan fit`` and ``oring plan --from-scan``
+and return their documents; they raise what those commands exit on (``InputError``: exit 3,
+``NoSafePathError``: exit 4), which :func:`planner.record.assemble` turns into the record's outcome.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+
+from metrology.profile import DeviceProfile
+
+
+@dataclass(frozen=True)
+class ScanOptions:
+    """``oring scan fit``'s options (None: the profile's value). Lengths in mm."""
+
+    units: str | None = None
+    lever_mm: float | None = None
+    inner_radius_mm: float | None = None
+    outer_radius_mm: float | None = None
+    radius_tolerance_mm: float = 1.0
+    mating_plane_mm: float = 0.0
+    viewpoint_mm: tuple[float, float, float] | None = None
+    seed: int = 0
+
+
+@dataclass(frozen=True)
+class PlanOptions:
+    """``oring plan``'s search options; ``policy`` None is the shipped policy of the pose's contact model."""
+
+    policy: str | None = None
+    n_candidates: int = 32
+    beam_width: int = 16
+    seed: int = 0
+
+
+@dataclass(frozen=True)
+class Measured:
+    """What the scan fit gave: the clouds and fits (PairMeasurement) and pose.json's document."""
+
+    measurement: object
+    document: dict
+    notes: tuple[str, ...] = ()
+
+
+@dataclass(frozen=True)
+class Planned:
+    """What the plan gave: path.json's document, the verdict, its stderr lines, the moves and the figure's SVG."""
+
+    document: dict
+    model: str
+    safe: bool
+    reason: str | None
+    lines: tuple[str, ...]
+    moves_csv: str | None
+    figure_svg: bytes
+
+
+def dump_json(document: dict) -> str:
+    """A document as the commands write it: indented, keys in their order, no NaN, one final newline."""
+    return json.dumps(document, indent=2, sort_keys=False, allow_nan=False) + "\n"
+
+
+def measure(inner_path: str, outer_path: str, options: ScanOptions, profile: DeviceProfile,
+            progress=None) -> Measured:
+    """Fit both scans: :func:`metrology.measure_pair` (``oring scan fit``), pose.json's document with it."""
+    from metrology.measure import measure_pair
+
+    m = measure_pair(inner_path, outer_path, units=options.units, profile=profile,
+                     inner_radius_mm=options.inner_radius_mm, outer_radius_mm=options.outer_radius_mm,
+                     radius_tolerance_mm=options.radius_tolerance_mm, lever_mm=options.lever_mm,
+                     mating_plane_offset_mm=options.mating_plane_mm, viewpoint_mm=options.viewpoint_mm,
+                     seed=options.seed, progress=progress)
+    return Measured(measurement=m, document=m.document, notes=tuple(m.summary()))
+
+
+def plan(pose_text: str, pose_name: str, options: PlanOptions, profile: DeviceProfile) -> Planned:
+    """Plan pose.json's text with :func:`planner.plan_pose` (``oring plan --from-scan``), its figure as SVG.
+
+    ``pose_name`` is the name the pose goes by in path.json's provenance (where it is written), so
+    path.json is the one ``oring plan --from-scan DIR/pose.json`` writes.
+    """
+    from metrology.pose_file import parse_pose
+    from planner.planning.front import plan_pose
+    from planner.record.figures import svg_text_rc
+
+    result = plan_pose(parse_pose(pose_text.encode("utf-8"), pose_name), profile=profile, policy=options.policy,
+                       n_candidates=options.n_candidates, beam_width=options.beam_width, seed=options.seed)
+    with svg_text_rc():
+        figure = result.figure("svg")
+    return Planned(document=result.document, model=result.model, safe=bool(result.safe),
+                   reason=None if result.safe else result.reason, lines=tuple(result.notes) + tuple(result.summary),
+                   moves_csv=result.moves_csv(), figure_svg=figure)
