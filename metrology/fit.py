@@ -13,7 +13,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .cylindricity import FILTER as CYLINDRICITY_FILTER
+from .cylindricity import METHOD as CYLINDRICITY_METHOD
+from .cylindricity import filtered_cylindricity
 from .datum import BRIDGED_GAP_TO_RADIUS, dense_axial_run
+from .form import FormTerms, form_terms, solve_with_form, surface_coordinates
 from .detect import ROLES, detect_cylinder, detection_sample
 from .noise import estimate_noise
 from .geometry import Cylinder, angles_around_axis, angular_coverage_deg, canonical_direction
@@ -25,8 +29,12 @@ from .steps import find_coaxial_steps
 
 MIN_POINTS = 50  # fewer points than this cannot give a trustworthy 5-parameter fit
 _BAND_THRESHOLDS = 4.0  # refinement looks at points within this many detection thresholds
+#: ... and at least this share of the radius: the band must hold a part's form (the gate accepts up to
+#: 0.5 % of the radius, metrology.quality.FORM_TO_RADIUS_REFUSE) and RANSAC's start error beside it.
+_FORM_BAND_TO_RADIUS = 0.006
 _NOISE_TO_THRESHOLD = 4.0  # automatic inlier threshold = this many local noise σ (keeps 99.99 % of a Gaussian)
 _THRESHOLD_ROUNDS = 3  # most re-detections while the automatic threshold settles
+_RECENTRE_ROUNDS = 2  # most times the refinement band is centred again on the refined cylinder
 _SEED_FIT_POINTS = 60000  # the fit that only seeds the search for coaxial steps runs on about this many
 #: Detection works on a seeded random selection of at most this many points (normals, noise, RANSAC, the
 #: search for steps); refinement always uses every point. Fewer lose a stepped part's short coaxial steps.
@@ -99,6 +107,15 @@ class CylinderFit:
     warnings : tuple of str
         The quality gate's reasons why the fit is weaker than its standard errors suggest
         (:func:`metrology.quality.assess_fit`).
+    cylindricity_mm : float, mm
+        Minimum-zone cylindricity of the nominal step's filtered surface (:mod:`metrology.cylindricity`).
+    form : metrology.form.FormTerms or None
+        The dominant terms of the nominal step's form (taper, barrel, harmonic amplitudes).
+    deformed_rms_mm : float, mm
+        RMS of the nominal step's residuals about its form field: the noise the form leaves.
+    form_fitted_jointly : bool
+        Whether the form's terms were significant and fitted jointly with the axis (their confounding
+        with the axis, on a partial arc, is then in the covariance).
     """
 
     cylinder: Cylinder
@@ -121,6 +138,10 @@ class CylinderFit:
     noise_sigma_mm: float = float("nan")
     inlier_axial_mm: np.ndarray | None = None
     warnings: tuple = ()
+    cylindricity_mm: float = float("nan")
+    form: FormTerms | None = None
+    deformed_rms_mm: float = float("nan")
+    form_fitted_jointly: bool = False
 
     @property
     def n_inliers(self) -> int:
@@ -318,22 +339,26 @@ def _refine(work: _WorkCloud, sample, start: Cylinder, convex, threshold_mm, cos
             k_sigma, fit_steps):
     """(TrimmedFit, candidate indices into ``work.points``): trimmed least squares near the detected
     cylinder, jointly with the coaxial steps found beside it when ``fit_steps``."""
-    band = _BAND_THRESHOLDS * threshold_mm
-    near = np.flatnonzero(np.abs(start.radial_residuals(work.points)) < band)
-    if work.normals is not None:
-        # With a normal for every point, edge points of chamfers and shoulders (within k·σ of the radius
-        # but tilted) are dropped before trimming: at a partial arc's end they would tilt the axis.
-        near = near[_normals_radial(work.points[near], work.normals[near], start, cos_tolerance)]
-    if near.size < MIN_POINTS:
-        raise InputError(f"{work.source}: only {near.size} points near the detected cylinder, need {MIN_POINTS}")
-    if not fit_steps:
-        return trimmed_fit(work.points[near], start, initial_threshold_mm=threshold_mm, k_sigma=k_sigma), near
-    # This fit only seeds the search for steps (on the detection sample), so an evenly strided share of
-    # the band gives its axis well enough; every point is fitted once, at the end.
+    band = _band_mm(threshold_mm, start.radius)
+    near = _points_near(work, start, band, cos_tolerance)
+    # This fit seeds the search for steps (on the detection sample) and the final fit, so an evenly
+    # strided share of the band gives its axis well enough; every point is fitted once, at the end.
     stride = max(1, near.size // _SEED_FIT_POINTS)
     seed_fit = trimmed_fit(work.points[near[::stride]], start, initial_threshold_mm=threshold_mm, k_sigma=k_sigma)
-    joint = _fit_with_steps(work.points, work.normals, sample, seed_fit, convex, threshold_mm,
-                            angle_tolerance_deg, k_sigma)
+    for _ in range(_RECENTRE_ROUNDS):
+        # RANSAC's cylinder through a lobed part can sit a good part of the band off the surface's
+        # least-squares one; the band is then centred again on the refined cylinder, so it holds every crest.
+        refined = seed_fit.solution.cylinder()
+        sampled = work.points[near[::stride]]
+        if np.max(np.abs(refined.radial_residuals(sampled) - start.radial_residuals(sampled))) < 0.25 * band:
+            break
+        start = refined
+        near = _points_near(work, start, band, cos_tolerance)
+        stride = max(1, near.size // _SEED_FIT_POINTS)
+        seed_fit = trimmed_fit(work.points[near[::stride]], start, initial_threshold_mm=k_sigma * seed_fit.sigma_robust,
+                               k_sigma=k_sigma)
+    joint = (_fit_with_steps(work.points, work.normals, sample, seed_fit, convex, threshold_mm,
+                             angle_tolerance_deg, k_sigma) if fit_steps else None)
     if joint is not None:
         return joint
     if stride == 1:
@@ -343,6 +368,24 @@ def _refine(work: _WorkCloud, sample, start: Cylinder, convex, threshold_mm, cos
     return trimmed_fit(work.points[near], seed_fit.solution.cylinder(),
                        initial_threshold_mm=k_sigma * seed_fit.sigma_robust, k_sigma=k_sigma,
                        warm_start_points=None), near
+
+
+def _points_near(work: _WorkCloud, cylinder: Cylinder, band_mm: float, cos_tolerance: float) -> np.ndarray:
+    """Indices into ``work.points`` of the points within ``band_mm`` of ``cylinder`` (radial normals only,
+    where the cloud has normals); InputError when fewer than ``MIN_POINTS``."""
+    near = np.flatnonzero(np.abs(cylinder.radial_residuals(work.points)) < band_mm)
+    if work.normals is not None:
+        # With a normal for every point, edge points of chamfers and shoulders (within k·σ of the radius
+        # but tilted) are dropped before trimming: at a partial arc's end they would tilt the axis.
+        near = near[_normals_radial(work.points[near], work.normals[near], cylinder, cos_tolerance)]
+    if near.size < MIN_POINTS:
+        raise InputError(f"{work.source}: only {near.size} points near the detected cylinder, need {MIN_POINTS}")
+    return near
+
+
+def _band_mm(threshold_mm: float, radius_mm: float) -> float:
+    """Half-width (mm) of the band around a detected cylinder whose points refinement considers."""
+    return max(_BAND_THRESHOLDS * threshold_mm, _FORM_BAND_TO_RADIUS * radius_mm)
 
 
 def _normals_radial(points, normals, cylinder: Cylinder, cos_tolerance: float) -> np.ndarray:
@@ -386,11 +429,14 @@ def _fit_with_steps(points, normals, sample, main, convex, threshold_mm, angle_t
         cos_angle_tolerance=cos_tolerance, min_support=max(30, int(0.03 * sample_inliers)),
         min_length_mm=max(20.0 * threshold_mm, 0.05 * main_length),
     )
+    # Radii within the refinement band of the nominal one are its own form (an oval's crests and troughs
+    # read as two radii), modelled by its form field, not coaxial steps.
+    steps = tuple(step for step in steps if abs(step.radius_mm - axis.radius) > _band_mm(threshold_mm, axis.radius))
     if not steps:
         return None  # the common case: no pass over every point needed
     axial = axis.axial_coordinates(points)
     distance = axis.radial_distances(points)
-    band = _BAND_THRESHOLDS * threshold_mm
+    band = _band_mm(threshold_mm, axis.radius)
     margin = 0.05 * main_length
     # A step must be real: enough inliers and a residual spread like the nominal step's. One that is not
     # (an O-ring crown long enough to pass as a step) is dropped and the others are fitted again.
@@ -424,9 +470,13 @@ def _fit_with_steps(points, normals, sample, main, convex, threshold_mm, angle_t
 
 def _report(result, work: _WorkCloud, candidate_index, convex, noise_mm) -> CylinderFit:
     """Assemble the CylinderFit of a trimmed (joint) fit on ``work.points[candidate_index]``."""
-    solution = result.solution
-    cylinder = solution.cylinder(0)
     points, centre = work.points, work.centre
+    inlier_points = points[candidate_index[result.inlier_index]]
+    formed = solve_with_form(inlier_points, result.step_of, result.solution)
+    solution = formed.solution
+    cylinder = solution.cylinder(0)
+    nominal = result.step_of == 0
+    cylindricity = filtered_cylindricity(formed.field, surface_coordinates(inlier_points[nominal], solution))
     inlier_points_index = work.kept[candidate_index[result.inlier_index]]
     mask = np.zeros(work.n_points, dtype=bool)
     mask[inlier_points_index] = True
@@ -452,7 +502,7 @@ def _report(result, work: _WorkCloud, candidate_index, convex, noise_mm) -> Cyli
         residuals=residuals,
         rms_residual_mm=float(math.sqrt(np.mean(residuals**2))),
         form_error_mm=float(residuals.max() - residuals.min()),
-        arc_deg=angular_coverage_deg(angles_around_axis(points[candidate_index[result.inlier_index]], cylinder)),
+        arc_deg=angular_coverage_deg(angles_around_axis(inlier_points, cylinder)),
         axial_range_mm=np.array(dense_axial_run(axial, bridge_gap_mm=bridge_mm)[:2]),
         basis=solution.basis,
         axis_covariance=covariance[:4, :4].copy(),
@@ -465,6 +515,10 @@ def _report(result, work: _WorkCloud, candidate_index, convex, noise_mm) -> Cyli
         convex=convex,
         noise_sigma_mm=float(noise_mm),
         inlier_axial_mm=axial,
+        cylindricity_mm=cylindricity,
+        form=form_terms(formed.field),
+        deformed_rms_mm=float(math.sqrt(np.mean(formed.deformed_residuals[nominal] ** 2))),
+        form_fitted_jointly=formed.joint,
     )
 
 
@@ -486,6 +540,8 @@ def to_dict(fit: CylinderFit) -> dict:
         "radius_mm": rounded(fit.cylinder.radius, MM_DECIMALS),
         "rms_residual_mm": rounded(fit.rms_residual_mm, MM_DECIMALS),
         "form_error_mm": rounded(fit.form_error_mm, MM_DECIMALS),
+        "cylindricity_mm": rounded(fit.cylindricity_mm, MM_DECIMALS) if math.isfinite(fit.cylindricity_mm) else None,
+        "form": _form_dict(fit),
         "arc_deg": rounded(fit.arc_deg, MM_DECIMALS),
         "axial_range_mm": rounded_list(fit.axial_range_mm, MM_DECIMALS),
         "convex": fit.convex,
@@ -504,4 +560,20 @@ def to_dict(fit: CylinderFit) -> dict:
             }
             for step in fit.steps
         ],
+    }
+
+
+def _form_dict(fit: CylinderFit) -> dict:
+    """The pose.json ``form`` object of a part: its dominant form terms, how they and the cylindricity
+    were obtained."""
+    form = fit.form if fit.form is not None else form_terms(None)
+    return {
+        "taper_mm_per_mm": rounded(form.taper_mm_per_mm, SIGMA_DECIMALS),
+        "barrel_mm": rounded(form.barrel_mm, MM_DECIMALS),
+        "harmonic_amplitudes_mm": {str(int(k)): rounded(a, MM_DECIMALS)
+                                   for k, a in zip(form.harmonic_orders, form.harmonic_amplitudes_mm)},
+        "method": form.method,
+        "fitted_jointly": bool(fit.form_fitted_jointly),
+        "cylindricity_method": CYLINDRICITY_METHOD,
+        "filter": CYLINDRICITY_FILTER,
     }

@@ -76,7 +76,7 @@ class NoiseEstimate:
     spacing_mm: float
 
 
-def _chi_square_quantile(probability: float, dof: int) -> float:
+def chi_square_quantile(probability: float, dof: int) -> float:
     """Quantile of the χ² distribution with ``dof`` degrees of freedom (pure Python, ~1e-12 relative).
 
     Wilson–Hilferty's normal approximation, then Newton steps on the regularised lower incomplete gamma
@@ -152,7 +152,7 @@ def _noise_sigma(smallest_scatter, neighbours: int) -> float:
     """
     dof = neighbours - 3
     sigma = np.sqrt(np.maximum(smallest_scatter, 0.0) / dof)
-    gaussian_quantile = math.sqrt(_chi_square_quantile(_NOISE_QUANTILE, dof) / dof)
+    gaussian_quantile = math.sqrt(chi_square_quantile(_NOISE_QUANTILE, dof) / dof)
     return float(np.quantile(sigma, _NOISE_QUANTILE) / gaussian_quantile)
 
 

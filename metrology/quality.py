@@ -14,7 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .refine import fit_radius_profile
+from .radius_profile import fit_radius_profile
 
 #: Residual RMS over the cloud's own (local, neighbourhood) noise beyond which the points do not lie on
 #: the fitted cylinder. Real sensors' noise is spatially correlated, so a true cylinder's RMS exceeds the
@@ -24,6 +24,14 @@ RMS_TO_NOISE_REFUSE = 5.5
 RMS_TO_NOISE_WARN = 2.5
 #: Residual RMS over the radius beyond which no part is round enough to be called a cylinder.
 RMS_TO_RADIUS_REFUSE = 0.05
+#: The gate's noise floor, as a share of the radius: the data's resolution, below which no noise is
+#: measured (a CAD mesh of 720 sections about a 40 mm radius is faceted by 0.38 µm, RMS 0.11 µm; its
+#: neighbourhoods are flat facets, whose measured noise is zero).
+NOISE_FLOOR_TO_RADIUS = 2.5e-6
+#: A form (cylindricity of the filtered surface, or a radius change along the axis) beyond this share of
+#: the radius (0.2 mm at 40 mm, the device's clearance) is no cylinder's form error: a cone, a sphere,
+#: clutter. Within it, taper, barrel, ovality and lobing are measured and reported (SPEC §3).
+FORM_TO_RADIUS_REFUSE = 0.005
 MIN_CREDIBLE_INLIERS = 100  # fewer inliers cannot pin 5 parameters against clutter
 WEAK_INLIERS = 500
 MIN_CREDIBLE_ARC_DEG = 60.0
@@ -95,6 +103,16 @@ def assess_fit(fit, points=None, *, nominal_radius_mm: float | None = None,
     radius = float(fit.cylinder.radius)
     rms = float(fit.steps[0].rms_residual_mm) if fit.steps else float(fit.rms_residual_mm)
     noise = float(fit.noise_sigma_mm)
+    if math.isfinite(noise):
+        noise = max(noise, NOISE_FLOOR_TO_RADIUS * radius)
+    form_limit = FORM_TO_RADIUS_REFUSE * radius
+    if radius_tolerance_mm is not None:
+        form_limit = min(form_limit, radius_tolerance_mm)
+    # A part's form (a smooth field within the form limit) is measured, not held against the fit: the
+    # residuals are judged about it. A "form" beyond the limit is no part's: the plain residuals count.
+    deformed = float(getattr(fit, "deformed_rms_mm", math.nan))
+    if math.isfinite(deformed) and float(getattr(fit, "cylindricity_mm", math.inf)) <= form_limit:
+        rms = min(rms, deformed)
     if math.isfinite(noise) and noise > 0:
         ratio = rms / noise
         clause = f"residual RMS {_um(rms)} is {ratio:.1f}× the scan's own noise {_um(noise)}"
@@ -138,9 +156,11 @@ def assess_fit(fit, points=None, *, nominal_radius_mm: float | None = None,
                          else "a sphere or barrel")
                       + f") fits {profile.cylinder_rms_mm / profile.rms_mm:.1f}× better than the cylinder")
             factor = profile.cylinder_rms_mm / profile.rms_mm
-            if factor > PROFILE_RMS_FACTOR_REFUSE:
+            # A change within the form limit is the part's taper or barrel: measured (the form terms),
+            # not refused.
+            if factor > PROFILE_RMS_FACTOR_REFUSE and profile.change_mm > form_limit:
                 refusals.append(clause + ": not a cylinder")
-            elif factor > PROFILE_RMS_FACTOR_WARN:
+            elif factor > PROFILE_RMS_FACTOR_WARN and profile.change_mm > form_limit:
                 warnings.append(clause)
     return FitQuality(credible=not refusals, refusals=tuple(refusals), warnings=tuple(warnings), trend_mm=trend)
 

@@ -15,6 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .form import FIELD_POINTS, SurfaceCoordinates, fit_form_field
 from .geometry import Cylinder, frame_coordinates, perpendicular_basis
 
 MAD_TO_SIGMA = 1.4826  # σ of a Gaussian = 1.4826 · median absolute deviation
@@ -38,7 +39,7 @@ class CoaxialSolution:
     covariance : (4 + K, 4 + K) float
         Of (shift along basis[0], basis[1] in mm; tilt toward basis[0], basis[1] in rad; radii in mm):
         the upper envelope of the white-noise ``s²(JᵀJ)⁻¹`` (``s² = RSS / (m − 4 − K)``) and the
-        block-robust sandwich covariance (:func:`_honest_covariance`).
+        block-robust sandwich covariance (:func:`honest_covariance`).
     residuals : (m,) float, mm
         Signed residual of each point to its step.
     axial : (m,) float, mm
@@ -70,8 +71,8 @@ class CoaxialSolution:
 
 
 @dataclass(frozen=True)
-class _Linearisation:
-    """The model linearised at one estimate (internal to :func:`fit_coaxial`).
+class Linearisation:
+    """The model linearised at one estimate (:func:`fit_coaxial`, :mod:`metrology.radius_profile`).
 
     ``point`` is the estimate's axis point slid to the axial middle of the points; ``residuals`` (m,) mm,
     ``jacobian`` (m, 4 + K), ``axial`` (m,) mm relative to ``point``, ``basis`` (2, 3).
@@ -89,7 +90,7 @@ class _Linearisation:
         return float(np.einsum("i,i->", self.residuals, self.residuals))
 
 
-def _linearise(points, step_of, point, direction, radii) -> _Linearisation:
+def linearise(points, step_of, point, direction, radii) -> Linearisation:
     """Linearise at an estimate, first sliding its point to the axial middle (mid-range) of ``points``.
 
     One pass over the points does both: sliding the point along the axis changes neither the residuals
@@ -120,10 +121,10 @@ def _linearise(points, step_of, point, direction, radii) -> _Linearisation:
     else:
         jacobian[:, N_AXIS_PARAMETERS:] = 0.0
         jacobian[np.arange(points.shape[0]), N_AXIS_PARAMETERS + step_of] = -1.0
-    return _Linearisation(point=point, residuals=residuals, jacobian=jacobian, axial=axial, basis=basis)
+    return Linearisation(point=point, residuals=residuals, jacobian=jacobian, axial=axial, basis=basis)
 
 
-def _apply(point, direction, radii, basis, delta):
+def apply_step(point, direction, radii, basis, delta):
     """Move the estimate by the local parameters ``delta`` (4 + K,)."""
     new_point = point + delta[0] * basis[0] + delta[1] * basis[1]
     new_direction = direction + delta[2] * basis[0] + delta[3] * basis[1]
@@ -192,7 +193,7 @@ def fit_coaxial(
     damping = 0.0
     iterations = 0
     converged = False
-    current = _linearise(points, step_of, initial.point, direction, radii)
+    current = linearise(points, step_of, initial.point, direction, radii)
     rss = current.rss
     dof = points.shape[0] - n_parameters
     for iterations in range(1, max_iterations + 1):
@@ -218,8 +219,8 @@ def fit_coaxial(
                 # pass over the points that would only confirm it is saved. (Only with a tolerance: a
                 # full-accuracy fit takes that last step, so its result does not depend on this shortcut.)
                 break
-            trial_point, trial_direction, trial_radii = _apply(current.point, direction, radii, current.basis, delta)
-            trial = _linearise(points, step_of, trial_point, trial_direction, trial_radii)
+            trial_point, trial_direction, trial_radii = apply_step(current.point, direction, radii, current.basis, delta)
+            trial = linearise(points, step_of, trial_point, trial_direction, trial_radii)
             trial_rss = trial.rss
             if trial_rss <= rss * (1 + 1e-12):
                 accepted = True
@@ -239,7 +240,7 @@ def fit_coaxial(
     point, residuals, jacobian, axial, basis = (current.point, current.residuals, current.jacobian,
                                                 current.axial, current.basis)
     # A fit to a tolerance (RANSAC polishing) only places the cylinder: its covariance goes unused.
-    covariance = (_honest_covariance(jacobian, residuals, axial, dof) if tolerance_mm == 0.0
+    covariance = (honest_covariance(jacobian, residuals, axial, dof) if tolerance_mm == 0.0
                   else _white_covariance(jacobian, residuals, dof))
     return CoaxialSolution(
         point=point, direction=direction, radii=radii, basis=basis, covariance=covariance,
@@ -259,7 +260,7 @@ def _white_covariance(jacobian, residuals, dof: int) -> np.ndarray:
         return np.full((jacobian.shape[1], jacobian.shape[1]), np.inf)
 
 
-def _honest_covariance(jacobian, residuals, axial, dof: int) -> np.ndarray:
+def honest_covariance(jacobian, residuals, axial, dof: int) -> np.ndarray:
     """Covariance (p, p) that covers correlated residuals as well as white noise.
 
     The white-noise covariance ``s²(JᵀJ)⁻¹`` assumes independent residuals; a real part's form error
@@ -333,9 +334,11 @@ class TrimmedFit:
     step_of : (m,) int
         Step of each inlier.
     sigma_robust : float, mm
-        MAD σ of the final inlier residuals.
+        MAD σ of the final inlier residuals about their form field (the noise; the form is not in it).
     rounds : int
         Trimming rounds until the inlier set was stable.
+    fields : tuple of (metrology.form.FormField or None)
+        Each step's form field at the last selection (None: too few points for one).
     """
 
     solution: CoaxialSolution
@@ -343,19 +346,52 @@ class TrimmedFit:
     step_of: np.ndarray
     sigma_robust: float
     rounds: int
+    fields: tuple = ()
 
 
 def _residuals_to_steps(points, point, direction, radii):
-    """Residual of each point to its nearest step (m,) and that step's index (m,)."""
+    """Residual of each point to its nearest step (m,), that step's index (m,) and where the point lies
+    on the surface (:class:`metrology.form.SurfaceCoordinates`)."""
     basis = perpendicular_basis(direction)
     coordinates = frame_coordinates(points, point, np.stack([direction, basis[0], basis[1]]))
     axial = coordinates[:, 0]
     distance = np.sqrt(coordinates[:, 1] ** 2 + coordinates[:, 2] ** 2)
+    inverse = np.divide(1.0, distance, out=np.zeros_like(distance), where=distance > 0)
+    where = SurfaceCoordinates(coordinates[:, 1] * inverse, coordinates[:, 2] * inverse, axial)
     if radii.shape[0] == 1:
-        return distance - radii[0], np.zeros(points.shape[0], dtype=np.int64), axial
+        return distance - radii[0], np.zeros(points.shape[0], dtype=np.int64), where
     all_residuals = distance[:, None] - radii[None, :]
     step_of = np.argmin(np.abs(all_residuals), axis=1)
-    return all_residuals[np.arange(points.shape[0]), step_of], step_of, axial
+    return all_residuals[np.arange(points.shape[0]), step_of], step_of, where
+
+
+#: A fitted "form" whose own peak-to-valley over its points exceeds this share of the radius (twice what
+#: the quality gate accepts as a part's form) is the clutter of a wide band, not form: trimming then
+#: goes on the cylinder's residuals alone, as for an ideal part.
+FIELD_LIMIT_TO_RADIUS = 0.01
+
+
+def _form_fields(residuals, step_of, where: SurfaceCoordinates, fitted, radii):
+    """The form field of each step (tuple, None where too few points or no credible form) fitted to the
+    ``fitted`` (mask) points, and every point's residual about its step's field (m,) mm: what is trimmed on."""
+    n_steps = radii.shape[0]
+    fields, deformed = [], residuals.copy()
+    # A fixed evenly strided share of the points (whatever the selection): the field then changes only
+    # as much as the selection does, and the trimming settles instead of trading boundary points.
+    share = np.zeros(residuals.size, dtype=bool)
+    share[:: max(1, residuals.size // FIELD_POINTS)] = True
+    for k in range(n_steps):
+        on_step = step_of == k
+        chosen = np.flatnonzero(on_step & fitted & share)
+        field = fit_form_field(residuals[chosen], where.take(chosen)) if chosen.size else None
+        if field is not None and np.ptp(field.evaluate(where.take(chosen), cylinder_terms=False)) \
+                > FIELD_LIMIT_TO_RADIUS * radii[k]:
+            field = None
+        fields.append(field)
+        if field is not None:
+            index = np.flatnonzero(on_step)
+            deformed[index] -= field.evaluate(where.take(index))
+    return tuple(fields), deformed
 
 
 def trimmed_fit(
@@ -371,7 +407,12 @@ def trimmed_fit(
     warm_start_points: int | None = 60000,
     round_iterations: int = 3,
 ) -> TrimmedFit:
-    """Fit with iterative trimming: inliers are the points with ``|residual| < k·σ_robust``.
+    """Fit with iterative trimming: inliers are the points within ``k·σ_robust`` of their step's form field.
+
+    The residuals are first rid of the part's smooth form (:func:`metrology.form.fit_form_field`, a robust
+    fit of harmonics around the axis and a quadratic along it): what is far from that field is stray and
+    trimmed, while an oval or lobed part's crests stay inliers, so the cylinder fitted to the inliers is
+    the least-squares association of the real surface (its symmetric axis, its mean radius).
 
     Parameters
     ----------
@@ -418,12 +459,18 @@ def trimmed_fit(
     # Axial windows are defined once, in the initial frame; the axis barely moves during trimming.
     window_axial = None if windows is None else initial.axial_coordinates(points)
 
-    def select(point, direction, radii, threshold_per_step):
-        residuals, step_of, _ = _residuals_to_steps(points, point, direction, radii)
-        keep = np.abs(residuals) < threshold_per_step[step_of]
+    def select(point, direction, radii, thresholds, fitted):
+        """The new inlier mask and steps; ``thresholds`` None: k·σ of the ``fitted`` points about the field."""
+        residuals, step_of, where = _residuals_to_steps(points, point, direction, radii)
+        fields, deformed = _form_fields(residuals, step_of, where, fitted, radii)
+        if thresholds is None:
+            thresholds = np.array([
+                k_sigma * robust_sigma(deformed[fitted & (step_of == k)]) if np.any(fitted & (step_of == k))
+                else 0.0 for k in range(radii.shape[0])])
+        keep = np.abs(deformed) < thresholds[step_of]
         if windows is not None:
             keep &= (window_axial >= windows[step_of, 0]) & (window_axial <= windows[step_of, 1])
-        return keep, step_of
+        return keep, step_of, fields
 
     def solve(keep, step_all, point, direction, radii, iterations=round_iterations):
         if np.count_nonzero(keep) <= N_AXIS_PARAMETERS + radii.shape[0] + 1:
@@ -432,17 +479,17 @@ def trimmed_fit(
         return fit_coaxial(points[keep], Cylinder(point, direction, radii[0]), step_of=step_of,
                            initial_radii=radii, max_iterations=iterations), step_of
 
-    keep, step_all = select(point, direction, radii, np.full(radii.shape, initial_threshold_mm))
+    # The first field is fitted (robustly) to every point given: the crests of a lobed part lie beyond
+    # the detection threshold, and a field fitted only to the points within it could not reach them.
+    keep, step_all, fields = select(point, direction, radii, np.full(radii.shape, initial_threshold_mm),
+                                    np.ones(points.shape[0], dtype=bool))
     rounds = 0
     for rounds in range(1, max_rounds + 1):
         solution, step_of = solve(keep, step_all, point, direction, radii)
         point, direction, radii = solution.point, solution.direction, solution.radii
-        # σ per step: a step seen at a grazing angle may be noisier than the nominal one.
-        thresholds = np.array([
-            k_sigma * robust_sigma(solution.residuals[step_of == k]) if np.any(step_of == k) else 0.0
-            for k in range(radii.shape[0])
-        ])
-        new_keep, new_step_all = select(point, direction, radii, thresholds)
+        # σ per step (a step seen at a grazing angle may be noisier than the nominal one), of the
+        # residuals about the form field: the noise, not the form.
+        new_keep, new_step_all, fields = select(point, direction, radii, None, keep)
         changed = int(np.count_nonzero(new_keep != keep))
         keep, step_all = new_keep, new_step_all
         # Stable: no change, or a few boundary points (≤ 0.01 %) that cannot move the fit.
@@ -451,106 +498,9 @@ def trimmed_fit(
     if changed or not solution.converged:
         # The last selection differs from the fitted one: fit exactly the set that is reported, to convergence.
         solution, step_of = solve(keep, step_all, point, direction, radii, iterations=50)
-    sigma = robust_sigma(solution.residuals[step_of == 0])
+    field = fields[0] if fields else None
+    sigma = field.sigma_mm if field is not None else robust_sigma(solution.residuals[step_of == 0])
     return TrimmedFit(
         solution=solution, inlier_index=np.flatnonzero(keep), step_of=step_of,
-        sigma_robust=sigma, rounds=rounds,
+        sigma_robust=sigma, rounds=rounds, fields=fields,
     )
-
-
-@dataclass(frozen=True)
-class ProfileFit:
-    """A trimmed least-squares surface of revolution ``r(t) = r0 + k·t + q·t²`` about a free axis.
-
-    The cylinder with a radius that changes along the axis: ``q = 0`` is a cone, a sphere or a barrel
-    is curved. It is fitted next to a cylinder to test it.
-
-    Attributes
-    ----------
-    taper : float
-        ``k``, radius change per mm at the middle of the points (tan of a cone's half-angle).
-    curvature : float, 1/mm
-        ``q``.
-    significance : float
-        Largest ``|coefficient| / standard error`` of ``k`` and ``q``.
-    change_mm : float, mm
-        Largest change of ``k·t + q·t²`` across the inliers' axial span.
-    rms_mm : float, mm
-        RMS residual of the profile on its trimmed inliers.
-    cylinder_rms_mm : float, mm
-        RMS residual of the starting cylinder on its first inliers.
-    length_mm : float, mm
-        Axial span of the profile's inliers.
-    """
-
-    taper: float
-    curvature: float
-    significance: float
-    change_mm: float
-    rms_mm: float
-    cylinder_rms_mm: float
-    length_mm: float
-
-
-def fit_radius_profile(points, initial: Cylinder, *, threshold_mm: float, k_sigma: float = 3.0,
-                       rounds: int = 8) -> ProfileFit:
-    """Fit ``r(t) = r0 + k·t + q·t²`` to the points near a cylinder: does a changing radius explain them better?
-
-    Residual ``‖(p − c) × a‖ − (r0 + k·t + q·t²)`` with ``t`` the axial coordinate from the points' axial
-    middle; Gauss–Newton with trimming at ``k_sigma``·σ (MAD), started from the cylinder (``k = q = 0``)
-    and the points within ``threshold_mm`` of it.
-
-    Parameters
-    ----------
-    points : (n, 3) float, mm
-        Points in a band around ``initial`` (wide enough to hold a cone's ends).
-    initial : Cylinder
-    threshold_mm : float, mm
-        First inlier selection.
-    """
-    points = np.asarray(points, dtype=np.float64)
-    point, direction, radius = initial.point, initial.direction, float(initial.radius)
-    shape = np.zeros(2)  # k, q
-    keep = np.abs(initial.radial_residuals(points)) < threshold_mm
-    step_of = np.zeros(points.shape[0], dtype=np.int64)
-    cylinder_rms = float("nan")
-    standard = np.full(2, np.inf)
-    residuals, axial = np.zeros(0), np.zeros(1)
-    for _ in range(rounds):
-        if np.count_nonzero(keep) <= 16:
-            break
-        state = _linearise(points[keep], step_of[keep], point, direction, np.array([radius]))
-        t = state.axial
-        residuals = state.residuals - shape[0] * t - shape[1] * t * t
-        if not np.isfinite(cylinder_rms):
-            cylinder_rms = float(np.sqrt(np.mean(state.residuals ** 2)))
-        jacobian = np.column_stack([state.jacobian, -t, -t * t])
-        normal = jacobian.T @ jacobian
-        try:
-            delta = -np.linalg.solve(normal, jacobian.T @ residuals)
-            inverse = np.linalg.inv(normal)
-        except np.linalg.LinAlgError:
-            break
-        point, direction, radii = _apply(state.point, direction, np.array([radius]), state.basis, delta[:5])
-        radius, shape = float(radii[0]), shape + delta[5:]
-        profile_residuals, axial_all = _profile_residuals(points, point, direction, radius, shape)
-        keep = np.abs(profile_residuals) < k_sigma * robust_sigma(profile_residuals[keep])
-        residuals, axial = profile_residuals[keep], axial_all[keep]
-        variance = float(residuals @ residuals) / max(residuals.size - 7, 1)
-        standard = np.sqrt(np.maximum(np.diag(inverse)[5:] * variance, 1e-300))
-    rms = float(np.sqrt(np.mean(residuals ** 2))) if residuals.size else float("nan")
-    low, high = (float(axial.min()), float(axial.max())) if axial.size else (0.0, 0.0)
-    span = np.linspace(low, high, 101)
-    profile = shape[0] * span + shape[1] * span * span
-    return ProfileFit(taper=float(shape[0]), curvature=float(shape[1]),
-                      significance=float(np.max(np.abs(shape) / standard)), change_mm=float(np.ptp(profile)),
-                      rms_mm=rms, cylinder_rms_mm=cylinder_rms, length_mm=high - low)
-
-
-def _profile_residuals(points, point, direction, radius, shape):
-    """Residuals (n,) to ``r0 + k·t + q·t²`` and the axial coordinates (n,) from ``point``."""
-    basis = perpendicular_basis(direction)
-    coordinates = frame_coordinates(points, point, np.stack([direction, basis[0], basis[1]]))
-    axial = coordinates[:, 0]
-    distance = np.sqrt(coordinates[:, 1] ** 2 + coordinates[:, 2] ** 2)
-    return distance - (radius + shape[0] * axial + shape[1] * axial * axial), axial

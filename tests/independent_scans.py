@@ -35,6 +35,8 @@ from pathlib import Path
 
 import numpy as np
 
+from independent_form import Form
+
 LEVER_MM = 40.0
 INNER_RADII_MM = (39.8, 34.8)  # first step (SPEC §6 nominal), second step
 OUTER_RADII_MM = (40.0, 35.0)
@@ -83,6 +85,8 @@ class ScanSpec:
         The pose; None draws uniformly in [0, 0.15] mm and [0, 0.1]° (the paper's Table 1 ranges).
     gap_mm : float
         Axial gap from the inner part's leading face to the front face (before docking), mm.
+    inner_form, outer_form : Form
+        Form error of every cylindrical band of the inner / outer part (none by default).
     """
 
     points_per_part: int = 20_000
@@ -99,6 +103,8 @@ class ScanSpec:
     d_a_mm: float | None = None
     theta_deg: float | None = None
     gap_mm: float = 3.0
+    inner_form: Form = Form()
+    outer_form: Form = Form()
 
     def __post_init__(self) -> None:
         if self.frame not in ("far", "inside_outer", "inside_inner"):
@@ -321,8 +327,12 @@ def _view_centres_rad(spec: ScanSpec, rng: np.random.Generator) -> np.ndarray:
 
 
 def _sample_surfaces(surfaces: list, n: int, spec: ScanSpec, centres_rad: np.ndarray,
-                     rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
-    """``n`` noisy points area-uniform over the visible patches of ``surfaces`` (part-local, mm), labels."""
+                     rng: np.random.Generator, form: Form = Form()) -> tuple[np.ndarray, np.ndarray]:
+    """``n`` noisy points area-uniform over the visible patches of ``surfaces`` (part-local, mm), labels.
+
+    ``form`` deviates every cylindrical band (a frustum with ``r0 == r1``) radially; the sampling stays
+    that of the nominal band (a form of tens of µm changes the area by parts per million).
+    """
     arc = math.radians(spec.arc_deg)
     areas = np.array([s.area_per_radian() * arc for s in surfaces])
     points, labels = [], []
@@ -332,6 +342,8 @@ def _sample_surfaces(surfaces: list, n: int, spec: ScanSpec, centres_rad: np.nda
             r, z, normal_rz = surface.sample_rz(int(count), rng)
             phi = centre + (math.pi if surface.back else 0.0) + arc * (rng.random(count) - 0.5)
             cos, sin = np.cos(phi), np.sin(phi)
+            if isinstance(surface, _Frustum) and surface.r0 == surface.r1 and surface.z0 != surface.z1:
+                r = r + form.deviation_mm(phi, (z - 0.5 * (surface.z0 + surface.z1)) / (surface.z1 - surface.z0))
             noise = rng.normal(0.0, spec.noise_mm, count)
             radial = r + noise * normal_rz[:, 0]
             points.append(np.stack([radial * cos, radial * sin, z + noise * normal_rz[:, 1]], axis=1))
@@ -452,11 +464,12 @@ def _with_strays(points: np.ndarray, labels: np.ndarray, n_strays: int,
 
 
 def _scan(surfaces: list, clutter: list, to_world: np.ndarray, spec: ScanSpec,
-          rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+          rng: np.random.Generator, form: Form = Form()) -> tuple[np.ndarray, np.ndarray]:
     n_strays = int(round(spec.stray_fraction * spec.points_per_part))
     n_clutter = int(round(FIXTURE_RING_FRACTION * spec.points_per_part)) if clutter else 0
     centres = _view_centres_rad(spec, rng)
-    local, labels = _sample_surfaces(surfaces, spec.points_per_part - n_strays - n_clutter, spec, centres, rng)
+    local, labels = _sample_surfaces(surfaces, spec.points_per_part - n_strays - n_clutter, spec, centres, rng,
+                                     form)
     if clutter:
         ring, ring_labels = _sample_surfaces(clutter, n_clutter, spec, centres, rng)
         local, labels = np.concatenate([local, ring]), np.concatenate([labels, ring_labels])
@@ -475,8 +488,9 @@ def make_pair(spec: ScanSpec, seed: int) -> ScanPair:
     inner_to_outer, outer_to_world = _placements(spec, rng)
     inner_to_world = outer_to_world @ inner_to_outer
     clutter = _fixture_surfaces(spec.fixture) if spec.fixture else []
-    inner, inner_labels = _scan(_inner_surfaces(), [], inner_to_world, spec, rng)
-    outer, outer_labels = _scan(_outer_surfaces(spec.front_face), clutter, outer_to_world, spec, rng)
+    inner, inner_labels = _scan(_inner_surfaces(), [], inner_to_world, spec, rng, spec.inner_form)
+    outer, outer_labels = _scan(_outer_surfaces(spec.front_face), clutter, outer_to_world, spec, rng,
+                                spec.outer_form)
     return ScanPair(inner, outer, inner_labels, outer_labels, inner_to_world, outer_to_world,
                     _truth(spec, inner_to_world, outer_to_world), spec)
 
@@ -505,3 +519,4 @@ def write_pair(pair: ScanPair, folder: str | Path, stem: str = "pair") -> tuple[
     for path, points in zip(paths, (pair.inner_points_mm, pair.outer_points_mm)):
         _write_points(path, points * scale, pair.spec.file_format)
     return paths
+

@@ -1,0 +1,86 @@
+"""Form error measured, not trimmed (SPEC §3 "Form error"): oval, lobed, tapered and barrelled parts.
+
+The bands come from ``independent_form`` (no code shared with ``metrology``): one part, a 30 mm band of
+radius 39.8 mm, 2 µm noise, 2 % uniform strays, 1.5 m from the origin, the fit told its nominal radius.
+Truth: the symmetric axis and the mean radius (every form term has zero mean over a full band).
+
+* full band, 50 µm of ovality or lobing: axis and radius within 5 µm, every crest kept;
+* partial arcs, where form and offset cannot be told apart: the error lies within 3σ (σ the fit's own)
+  in at least 95 % of a seeded family;
+* taper and barrel: measured and reported (the form terms), not refused as a cone or a sphere;
+* ideal partial arcs: the form is not significant, so the cylinder keeps its own covariance.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from independent_form import Form, make_band
+from metrology.fit import fit_cylinder
+
+RADIUS_MM = 39.8
+
+
+def _errors(fit, band):
+    """(axis error components in the fit's basis (2,) mm, radius error mm)."""
+    offset = band.axis_point_mm - fit.cylinder.point
+    offset -= (offset @ fit.cylinder.direction) * fit.cylinder.direction
+    return fit.basis @ offset, fit.cylinder.radius - band.radius_mm
+
+
+def _fit(form, seed, **band_options):
+    band = make_band(form, seed, noise_mm=0.002, stray_fraction=0.02, **band_options)
+    return fit_cylinder(band.points_mm, nominal_radius_mm=RADIUS_MM), band
+
+
+@pytest.mark.parametrize("form", [Form(oval_mm=0.05), Form(lobe3_mm=0.05, phase_deg=40.0)])
+def test_full_band_with_50um_of_form_gives_the_symmetric_axis_and_mean_radius(form):
+    fit, band = _fit(form, seed=1, points=20_000)
+    axis_error, radius_error = _errors(fit, band)
+    assert np.linalg.norm(axis_error) < 0.005 and abs(radius_error) < 0.005
+    # The crests are kept: every surface point is an inlier (the strays are 2 % of the cloud).
+    assert fit.n_inliers >= 0.975 * band.points_mm.shape[0]
+    order = 2 if form.oval_mm else 3
+    amplitude = form.oval_mm or form.lobe3_mm
+    reported = dict(zip(fit.form.harmonic_orders, fit.form.harmonic_amplitudes_mm))
+    assert reported[order] == pytest.approx(amplitude, rel=0.05)
+    assert fit.form_error_mm >= 2 * amplitude
+
+
+def test_partial_arcs_with_form_are_within_3_sigma():
+    # A seeded family: ovality or three lobes of 20–50 µm, arcs of 120°–240°, random phase against the arc.
+    rng = np.random.default_rng(16)
+    outside, cases = 0, 12
+    for seed in range(cases):
+        amplitude, arc = rng.uniform(0.02, 0.05), rng.uniform(120.0, 240.0)
+        form = Form(oval_mm=amplitude) if seed % 2 else Form(lobe3_mm=amplitude)
+        fit, band = _fit(form, seed=100 + seed, points=8_000, arc_deg=arc)
+        axis_error, radius_error = _errors(fit, band)
+        sigma_axis = np.sqrt(np.diag(fit.axis_covariance)[:2])
+        outside += int(np.any(np.abs(axis_error) > 3 * sigma_axis) or abs(radius_error) > 3 * fit.sigma_radius_mm)
+    assert outside <= 0.05 * cases
+
+
+@pytest.mark.parametrize("form", [Form(taper_mm=0.03), Form(barrel_mm=0.02)])
+def test_taper_and_barrel_are_measured_not_refused(form):
+    fit, band = _fit(form, seed=2, points=12_000)
+    axis_error, radius_error = _errors(fit, band)
+    assert np.linalg.norm(axis_error) < 0.005 and abs(radius_error) < 0.005
+    # The band's axial span is the 30 mm the generator drew.
+    assert fit.form.taper_mm_per_mm * 30.0 == pytest.approx(form.taper_mm, abs=0.002)
+    assert fit.form.barrel_mm == pytest.approx(form.barrel_mm, abs=0.002)
+    assert fit.cylindricity_mm == pytest.approx(form.cylindricity_mm(), rel=0.1)
+
+
+def test_an_ideal_partial_arc_keeps_its_own_covariance():
+    fit, band = _fit(Form(), seed=3, points=8_000, arc_deg=150.0)
+    assert not fit.form_fitted_jointly
+    axis_error, radius_error = _errors(fit, band)
+    assert abs(radius_error) < 3 * fit.sigma_radius_mm
+
+
+def test_form_on_a_partial_arc_widens_sigma_to_cover_the_confounding():
+    ideal, _ = _fit(Form(), seed=4, points=8_000, arc_deg=200.0)
+    oval, band = _fit(Form(oval_mm=0.03), seed=4, points=8_000, arc_deg=200.0)
+    assert oval.form_fitted_jointly and oval.sigma_position_mm > 2 * ideal.sigma_position_mm
