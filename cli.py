@@ -228,7 +228,7 @@ def _log_cloud_notes(cloud) -> None:
               "unit, else mm).")
 @click.option("--radius-mm", type=POSITIVE, default=None, help="Nominal radius (default: the cylinder with most inliers).")
 @click.option("--radius-tolerance-mm", type=POSITIVE, default=None,
-              help="Half-width of the radius window (default: 1 mm, or 25% of the radius when larger).")
+              help="Half-width of the radius window (default: 1 mm, as for scan fit).")
 @click.option("--role", type=click.Choice(["inner", "outer"]), default=None, help="Convex spigot or concave bore.")
 @click.option("--json", "as_json", is_flag=True, help="Print the fit as JSON (pose.json's inner/outer object).")
 @click.option("--plot", "plot_path", type=PATH, default=None, help="Residual map (.png, .pdf or .svg).")
@@ -240,7 +240,7 @@ def scan_cylinder(cloud, units, radius_mm, radius_tolerance_mm, role, as_json, p
 
     _check_outputs(("the fit summary", STDOUT), ("--plot", plot_path))
     if radius_tolerance_mm is None:
-        radius_tolerance_mm = max(1.0, 0.25 * radius_mm) if radius_mm else 1.0
+        radius_tolerance_mm = 1.0  # the window of scan fit: a wider one admits a part's other steps
     points = read_cloud(cloud, units=units, seed=seed)
     fit = fit_cylinder(points, nominal_radius_mm=radius_mm, role=role, radius_tolerance_mm=radius_tolerance_mm, seed=seed)
     c = fit.cylinder

@@ -371,7 +371,7 @@ def test_pcd_binary_with_normals_and_padding_field(tmp_path):
     cloud = read_cloud(path)
     np.testing.assert_allclose(cloud.points, points.astype(np.float32))
     np.testing.assert_allclose(cloud.normals, normals, atol=1e-6)
-    np.testing.assert_array_equal(cloud.viewpoint, [0.0, 0.0, 0.0])
+    assert cloud.viewpoint is None  # PCL's default VIEWPOINT 0 0 0 1 0 0 0 is no evidence (SPEC §3)
 
 
 @pytest.mark.parametrize("literal_only", [True, False])
@@ -899,3 +899,18 @@ def test_a_fifo_is_read_like_a_file(tmp_path):
     cloud = read_cloud(fifo)
     writer.join()
     assert cloud.n_points == 200
+
+
+@pytest.mark.parametrize("viewpoint, expected", [("0 0 0 1 0 0 0", None), ("0 0 0 0 1 0 0", [0.0, 0.0, 0.0]),
+                                                 ("0 0 5 1 0 0 0", [0.0, 0.0, 5.0])])
+def test_pcd_default_viewpoint_is_no_viewpoint(tmp_path, viewpoint, expected):
+    """PCL's default pose says nothing about the sensor; any other pose's translation is the viewpoint."""
+    points, _ = cylinder_cloud(n=60)
+    path = tmp_path / "v.pcd"
+    path.write_bytes(pcd_header("x y z".split(), [4, 4, 4], "F F F".split(), len(points), "binary",
+                                viewpoint=viewpoint) + points.astype("<f4").tobytes())
+    cloud = read_cloud(path)
+    if expected is None:
+        assert cloud.viewpoint is None
+    else:
+        np.testing.assert_allclose(cloud.viewpoint, expected)

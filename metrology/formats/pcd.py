@@ -19,6 +19,8 @@ _PCD_TYPES = {("F", 4): "f4", ("F", 8): "f8", ("I", 1): "i1", ("I", 2): "i2", ("
               ("I", 8): "i8", ("U", 1): "u1", ("U", 2): "u2", ("U", 4): "u4", ("U", 8): "u8"}
 #: Largest PCD field COUNT accepted (PCL's widest descriptor, VFH, has 308 components).
 _MAX_FIELD_COUNT = 1 << 16
+#: The VIEWPOINT PCL writes by default (tx ty tz qw qx qy qz): read as "no viewpoint".
+_PCL_DEFAULT_VIEWPOINT = (0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0)
 _PCD_KEYWORDS = ("VERSION", "FIELDS", "SIZE", "TYPE", "COUNT", "WIDTH", "HEIGHT", "VIEWPOINT",
                  "POINTS", "DATA")
 
@@ -88,7 +90,10 @@ def read_pcd(data: bytes, source: str) -> RawCloud:
             pose = []
         if len(pose) != 7:
             raise InputError(f"{source}: PCD VIEWPOINT must be 7 numbers (tx ty tz qw qx qy qz)")
-        viewpoint = np.array(pose[:3])
+        # PCL writes this identity pose into every file it saves, whether or not a sensor stood at the
+        # origin (a part-frame cloud, a merged scan): it is no evidence of where the sensor was.
+        if pose != list(_PCL_DEFAULT_VIEWPOINT):
+            viewpoint = np.array(pose[:3])
 
     mode = (entries["DATA"] or [""])[0].lower()
     if mode == "ascii":
