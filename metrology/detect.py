@@ -326,6 +326,7 @@ def detect_cylinder(
     max_iterations: int = 20000,
     min_arc_deg: float = 60.0,
     remove_planes: bool = True,
+    explain_miss: bool = True,
 ) -> Detection:
     """Find the cylinder of ``role`` near ``nominal_radius_mm`` (or the one with most inliers).
 
@@ -349,6 +350,8 @@ def detect_cylinder(
         Source of every random choice (same seed → same detection).
     confidence : float
         Stop drawing pairs once a better candidate would have been found with this probability.
+    explain_miss : bool
+        On a miss, search once more at any radius to say what is there instead (False: a plain miss).
 
     Raises
     ------
@@ -396,6 +399,8 @@ def detect_cylinder(
     best_count = 0 if best_mask is None else int(np.count_nonzero(best_mask))
     arc = angular_coverage_deg(angles_around_axis(points[best_mask], best)) if best is not None else 0.0
     if best is None or best_count < max(20, 0.01 * n_sample) or arc < min_arc_deg:
+        if not explain_miss:
+            raise InputError(f"{source}: no cylinder found")
         raise _miss(sample, source, nominal_radius_mm, radius_tolerance_mm, threshold_mm, angle_tolerance_deg, rng,
                     confidence=confidence, min_iterations=min_iterations, max_iterations=max_iterations,
                     min_arc_deg=min_arc_deg)

@@ -21,6 +21,7 @@ from .io import Cloud, InputError
 from .numbers import MM_DECIMALS, SIGMA_DECIMALS, UNIT_DECIMALS, rounded, rounded_list
 from .quality import assess_fit
 from .refine import robust_sigma, trimmed_fit
+from .scene import require_one_part
 from .steps import find_coaxial_steps
 
 MIN_POINTS = 50  # fewer points than this cannot give a trustworthy 5-parameter fit
@@ -243,6 +244,11 @@ def fit_cylinder_unchecked(
                                           angle_tolerance_deg, k_sigma, fit_steps)
     except ValueError as error:
         raise InputError(f"{work.source}: least-squares refinement failed ({error})") from None
+    if nominal_radius_mm is not None:  # without a window, any other cylinder (a housing wall) is fair game
+        require_one_part(sample, result.solution.cylinder(0), result.solution.radii, source=work.source,
+                         origin_mm=work.centre, nominal_radius_mm=nominal_radius_mm,
+                         radius_tolerance_mm=radius_tolerance_mm, role=role if oriented else None,
+                         threshold_mm=inlier_threshold_mm, angle_tolerance_deg=angle_tolerance_deg, rng=rng)
     return _report(result, work, candidate_index, convex, noise.sigma_mm)
 
 

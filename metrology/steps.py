@@ -12,6 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .datum import BRIDGED_GAP_TO_RADIUS, dense_axial_run
 from .geometry import Cylinder
 
 
@@ -49,6 +50,11 @@ def find_coaxial_steps(
 ) -> tuple[StepCandidate, ...]:
     """Other coaxial cylindrical sections: sample points whose radial distance clusters at another radius.
 
+    A section is a step of the part only where a stepped part's geometry puts one (:func:`stepped_chain`):
+    axially next to the nominal step or to another step (a shoulder and its chamfers apart), all on one
+    side of the nominal step, each narrower than the one before it. A nearly coaxial surface of another
+    part — a bore seen in the inner scan, tens of mm ahead of the spigot — is not a step.
+
     Parameters
     ----------
     sample_points, sample_normals : (s, 3) float
@@ -84,15 +90,22 @@ def find_coaxial_steps(
     distance = np.linalg.norm(radial, axis=1)
     safe = np.where(distance > 0, distance, 1.0)
     normal_radial = np.einsum("ij,ij->i", sample_normals, radial) / safe
-    eligible = np.abs(normal_radial) > cos_angle_tolerance
+    radial_normal = np.abs(normal_radial) > cos_angle_tolerance
     if convex is not None:
-        eligible &= (normal_radial > 0) == convex
-    eligible &= (distance > radius_range[0] * main.radius) & (distance < radius_range[1] * main.radius)
+        radial_normal &= (normal_radial > 0) == convex
+    on_main = radial_normal & (np.abs(distance - main.radius) < threshold_mm)
+    if np.count_nonzero(on_main) < 2:
+        return ()
+    bridge_mm = BRIDGED_GAP_TO_RADIUS * main.radius
+    main_run = np.array(dense_axial_run(axial[on_main], bridge_gap_mm=bridge_mm)[:2])
+    eligible = radial_normal & (distance > radius_range[0] * main.radius) & (distance < radius_range[1] * main.radius)
     # Points of the main step (and a margin) are not another step.
     eligible &= np.abs(distance - main.radius) > 3.0 * threshold_mm
-    found: list[StepCandidate] = []
+    found: list[tuple[StepCandidate, np.ndarray]] = []
     bin_width = 2.0 * threshold_mm
-    while len(found) < max_steps and np.count_nonzero(eligible) >= min_support:
+    for _ in range(4 * max_steps):  # each round removes a cluster's points from ``eligible``
+        if np.count_nonzero(eligible) < min_support:
+            break
         values = distance[eligible]
         lowest = values.min()
         bins = np.floor((values - lowest) / bin_width).astype(np.int64)
@@ -102,19 +115,68 @@ def find_coaxial_steps(
         peak = int(np.argmax(smoothed))
         if smoothed[peak] < min_support:
             break
-        centre = lowest + (peak + 0.5) * bin_width
-        near = eligible & (np.abs(distance - centre) < 1.5 * bin_width)
-        radius = float(np.median(distance[near]))
+        radius = lowest + (peak + 0.5) * bin_width
+        for width in (1.5 * bin_width, threshold_mm, threshold_mm):  # settle on the denser of two close radii
+            radius = float(np.median(distance[eligible & (np.abs(distance - radius) < width)]))
         members = eligible & (np.abs(distance - radius) < threshold_mm)
-        eligible &= ~(np.abs(distance - radius) < 3.0 * threshold_mm)
+        run = np.array(dense_axial_run(axial[members], bridge_gap_mm=bridge_mm)[:2]) if np.any(members) else None
+        # The cluster's tails (±3 thresholds) go only where the cluster lies along the axis: another
+        # section a fraction of a mm away in radius but elsewhere on the axis is still to be found.
+        tails = np.abs(distance - radius) < 3.0 * threshold_mm
+        if run is not None:
+            tails &= (axial >= run[0] - bridge_mm) & (axial <= run[1] + bridge_mm)
+        eligible &= ~(tails | members)
         if np.count_nonzero(members) < min_support:
             continue
-        window = _longest_axial_run(axial[members], bin_mm=0.25 * min_length_mm)
+        # The step's window is the longest unbroken run inside the dense run the chain judges (bridged
+        # over grooves), so a cluster mixing two sections cannot be judged on one and fitted on the other.
+        in_run = members & (axial >= run[0]) & (axial <= run[1])
+        window = _longest_axial_run(axial[in_run], bin_mm=0.25 * min_length_mm)
         if window[1] - window[0] < min_length_mm:
             continue
-        on_window = members & (axial >= window[0]) & (axial <= window[1])
-        found.append(StepCandidate(radius, window, int(np.count_nonzero(on_window))))
-    return tuple(sorted(found, key=lambda step: -step.support))
+        on_window = in_run & (axial >= window[0]) & (axial <= window[1])
+        found.append((StepCandidate(radius, window, int(np.count_nonzero(on_window))), run))
+    chained = stepped_chain(main.radius, main_run, found, max_gap_mm=bridge_mm)
+    return tuple(sorted(chained, key=lambda step: -step.support))[:max_steps]
+
+
+def stepped_chain(main_radius_mm: float, main_run_mm, candidates, *, max_gap_mm: float) -> list[StepCandidate]:
+    """The candidates a stepped part can hold: a chain from the nominal step along one side of the axis.
+
+    Each link starts within ``max_gap_mm`` (a shoulder, its chamfers, a groove) of where the chain so
+    far ends, and is narrower than the section before it (a spigot or a bore narrows step by step away
+    from its nominal section). Of the two sides, the one whose chain holds more support is kept.
+
+    Parameters
+    ----------
+    main_radius_mm : float, mm
+    main_run_mm : (2,) float, mm
+        Axial ends of the nominal step's dense run (main axis coordinates).
+    candidates : list of (StepCandidate, (2,) float run in mm or None)
+    max_gap_mm : float, mm
+
+    Returns
+    -------
+    list of StepCandidate
+    """
+    best: list[StepCandidate] = []
+    for side in (1.0, -1.0):
+        chain, end, radius = [], side * (main_run_mm[1] if side > 0 else main_run_mm[0]), main_radius_mm
+        remaining = [(step, run) for step, run in candidates if run is not None]
+        while True:
+            # Along this side, positions grow with ``side * axial``.
+            links = [(step, run) for step, run in remaining if step.radius_mm < radius
+                     and side * (run[0] if side > 0 else run[1]) <= end + max_gap_mm
+                     and side * (run[1] if side > 0 else run[0]) > end]
+            if not links:
+                break
+            step, run = min(links, key=lambda link: side * (link[1][0] if side > 0 else link[1][1]))
+            chain.append(step)
+            end, radius = side * (run[1] if side > 0 else run[0]), step.radius_mm
+            remaining = [link for link in remaining if link[0] is not step]
+        if sum(step.support for step in chain) > sum(step.support for step in best):
+            best = chain
+    return best
 
 
 def _longest_axial_run(axial, *, bin_mm: float) -> np.ndarray:
