@@ -22,6 +22,7 @@ from .geometry import Cylinder, angles_around_axis, angular_coverage_deg
 from .noise import NoiseEstimate, normals_and_covariances, noise_from_covariances
 from .files import InputError
 from .refine import fit_coaxial
+from .unit_mixups import units_hint
 
 ROLES = {"inner": True, "outer": False}  # role → required convexity (True: convex spigot)
 _BATCH = 256  # candidates scored together: (scoring points × batch) matrices stay a few MB
@@ -298,19 +299,6 @@ def _polish(cylinder, points, normals, threshold_mm, cos_angle_tolerance, convex
     return cylinder
 
 
-#: Unit mix-ups a found radius reveals: (scale of the found radius to the nominal, the --units to try).
-_UNIT_MIXUPS = ((1e-3, "m"), (1.0 / 25.4, "in"), (1e3, "mm"), (25.4, "mm"))
-
-
-def _units_hint(found_mm: float, nominal_mm: float) -> str:
-    """"; try --units m" when the found radius is the nominal one in another unit (within 5 %)."""
-    for scale, units in _UNIT_MIXUPS:
-        if abs(found_mm / (nominal_mm * scale) - 1.0) < 0.05:
-            return f"; is the file in {'metres' if units == 'm' else 'inches' if units == 'in' else 'mm'}? "\
-                   f"try --units {units}"
-    return ""
-
-
 def detect_cylinder(
     sample: OrientedSample,
     *,
@@ -503,7 +491,7 @@ def _miss(sample, source, nominal_radius_mm, radius_tolerance_mm, threshold_mm, 
             sample, source=source, nominal_radius_mm=None, radius_tolerance_mm=radius_tolerance_mm, role=None,
             threshold_mm=threshold_mm, angle_tolerance_deg=angle_tolerance_deg, rng=rng, remove_planes=False,
             **search)
-        best_found = f"best found: {anything.cylinder.radius:.4g} mm" + _units_hint(
+        best_found = f"best found: {anything.cylinder.radius:.4g} mm" + units_hint(
             anything.cylinder.radius, nominal_radius_mm)
     except InputError:
         best_found = "none found at any radius"

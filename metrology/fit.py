@@ -21,7 +21,9 @@ from .io import Cloud, InputError
 from .numbers import MM_DECIMALS, UNIT_DECIMALS, rounded, rounded_list, uncertainty
 from .quality import assess_fit
 from .refine import robust_sigma, trimmed_fit
+from .profile import default_profile
 from .scene import require_one_part
+from .unit_mixups import absurd_radius_warning, units_hint
 from .steps import find_coaxial_steps
 
 MIN_POINTS = 50  # fewer points than this cannot give a trustworthy 5-parameter fit
@@ -154,10 +156,21 @@ def fit_cylinder(cloud_or_points, *, nominal_radius_mm: float | None = None, rad
                                  radius_tolerance_mm=radius_tolerance_mm, **options)
     quality = assess_fit(fit, _unpack(cloud_or_points)[0], nominal_radius_mm=nominal_radius_mm,
                          radius_tolerance_mm=None if nominal_radius_mm is None else radius_tolerance_mm)
+    # The radius the cloud gives, set against the part's size: given, else the device profile's.
+    references = (nominal_radius_mm,) if nominal_radius_mm is not None else _profile_radii(options.get("role"))
     if not quality.credible:
+        hint = "".join(units_hint(fit.cylinder.radius, reference) for reference in references[:1])
         raise InputError(f"{fit.source}: not a credible cylinder (r {fit.cylinder.radius:.2f} mm): "
-                         + "; ".join(quality.refusals))
-    return dataclasses.replace(fit, warnings=quality.warnings)
+                         + "; ".join(quality.refusals) + hint)
+    absurd = None if nominal_radius_mm is not None else absurd_radius_warning(fit.cylinder.radius, references)
+    return dataclasses.replace(fit, warnings=quality.warnings + ((absurd,) if absurd else ()))
+
+
+def _profile_radii(role: str | None) -> tuple[float, ...]:
+    """Nominal radii (mm) of the shipped device profile's parts: of ``role``, or both."""
+    profile = default_profile()
+    radii = {"inner": profile.inner_radius_mm, "outer": profile.outer_radius_mm}
+    return (radii[role],) if role in radii else tuple(radii.values())
 
 
 def fit_cylinder_unchecked(
