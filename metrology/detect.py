@@ -21,15 +21,14 @@ import numpy as np
 from .geometry import Cylinder, angles_around_axis, angular_coverage_deg
 from .noise import NoiseEstimate, normals_and_covariances, noise_from_covariances
 from .files import InputError
+from .detect_axis import SEARCH_POINTS, search_axis
+from .planes import remove_dominant_planes
 from .refine import fit_coaxial
+from .scoring import scoring_dtype, thin_product
 from .unit_mixups import units_hint
 
 ROLES = {"inner": True, "outer": False}  # role → required convexity (True: convex spigot)
 _BATCH = 256  # candidates scored together: (scoring points × batch) matrices stay a few MB
-# Plane seeds (one oriented point each) per round of plane removal: a plane holding the dominance share
-# (20 %) of the sample gets about 26 of them, so missing it altogether has odds 0.8^128 ≈ 4e-13, and the
-# best of those 26 is as good a start for the PCA refit as the best of 51; half the seeds, half the cost.
-_PLANE_SEEDS = 128
 _SCREENING_POINTS = 1000  # points every candidate is first scored on (cheap; ranks the leaders)
 _SCORING_POINTS = 3000  # points the leaders are rescored on before polishing
 _LEADERS = 16  # candidates kept from the screening for rescoring
@@ -94,54 +93,6 @@ def detection_sample(points, normals, viewpoint, *, max_points: int, rng: np.ran
     return OrientedSample(points=points, normals=normals, noise=noise_from_covariances(normals, covariances))
 
 
-def remove_dominant_planes(
-    sample: OrientedSample, *, threshold_mm: float, cos_angle_tolerance: float, rng: np.random.Generator,
-    dominance: float = 0.2, max_planes: int = 3,
-) -> OrientedSample:
-    """Remove planes (fixture, table) holding more than ``dominance`` of the sample.
-
-    One oriented point defines a plane candidate; the best of a batch (distance and normal agreement) is
-    refitted by PCA on its inliers. Such planes only dilute the cylinder's inlier ratio, so removing
-    them saves RANSAC iterations; a cylinder keeps all but a tangent strip of its points.
-
-    Returns
-    -------
-    OrientedSample
-        The sample without the planes' inliers.
-    """
-    points, normals = sample.points, sample.normals
-    for _ in range(max_planes):
-        if points.shape[0] < 100:
-            break
-        scoring = rng.choice(points.shape[0], min(_SCREENING_POINTS, points.shape[0]), replace=False)
-        seeds = rng.choice(points.shape[0], min(_PLANE_SEEDS, points.shape[0]), replace=False)
-        plane_normals, plane_points = normals[seeds], points[seeds]
-        # Centred coordinates keep the distances' digits, so float32 passes do (see scoring_dtype).
-        centre = points[scoring].mean(axis=0)
-        dtype = scoring_dtype(threshold_mm, float(np.linalg.norm(np.ptp(points[scoring], axis=0))))
-        distance = thin_product(points[scoring] - centre, plane_normals, dtype)
-        distance -= np.einsum("ij,ij->i", plane_points - centre, plane_normals).astype(dtype)
-        agree = np.abs(thin_product(normals[scoring], plane_normals, dtype)) > dtype(cos_angle_tolerance)
-        counts = np.count_nonzero((np.abs(distance) < dtype(threshold_mm)) & agree, axis=0)
-        best = int(np.argmax(counts))
-        # No seed comes near dominance (the PCA refit below gains at most a few times the raw seed's
-        # count, never from a tenth): no dominant plane, so skip the full-sample refits.
-        if counts[best] < 0.25 * dominance * scoring.size:
-            break
-        normal, origin = plane_normals[best], plane_points[best]
-        for _ in range(2):  # PCA refit on the inliers, then reselect
-            inliers = (np.abs((points - origin) @ normal) < threshold_mm) & (np.abs(normals @ normal) > cos_angle_tolerance)
-            if np.count_nonzero(inliers) < 3:
-                break
-            origin = points[inliers].mean(axis=0)
-            normal = np.linalg.svd(points[inliers] - origin, full_matrices=False)[2][2]
-        inliers = (np.abs((points - origin) @ normal) < threshold_mm) & (np.abs(normals @ normal) > cos_angle_tolerance)
-        if np.count_nonzero(inliers) < dominance * points.shape[0]:
-            break
-        points, normals = points[~inliers], normals[~inliers]
-    return OrientedSample(points, normals)
-
-
 def pair_candidates(p1, n1, p2, n2, *, min_sin_angle: float = math.sin(math.radians(5.0))):
     """Cylinder candidates from pairs of oriented points.
 
@@ -179,34 +130,6 @@ def pair_candidates(p1, n1, p2, n2, *, min_sin_angle: float = math.sin(math.radi
     valid &= np.abs(np.abs(t) - np.abs(s)) <= 0.1 * np.maximum(radii, 1e-300)
     valid &= radii > 0
     return centres, directions, radii, valid
-
-
-_FLOAT32_THRESHOLD_SHARE = 1e-4  # score in float32 when the threshold is at least this share of the extent
-
-
-def scoring_dtype(threshold_mm: float, extent_mm: float):
-    """float32 when its rounding cannot matter for a distance test at ``threshold_mm``, else float64.
-
-    The scores compare squared distances from the axis (≲ (2·extent)², rounded to 6e-8 of that in
-    float32) with a band ``4·r·threshold`` wide: from a threshold of 1e-4 of the extent on, the rounding
-    moves the band's edges by a few per cent of the threshold at most, which only ever flips points
-    sitting right at the edge (scores are statistics; the final fits are all float64). Half the bytes
-    double the speed of the scoring passes, which are memory bound.
-    """
-    return np.float32 if threshold_mm >= _FLOAT32_THRESHOLD_SHARE * extent_mm else np.float64
-
-
-def thin_product(rows, columns, dtype=np.float64) -> np.ndarray:
-    """``rows @ columns.T`` for thin factors, (m, d) and (k, d) with d ≤ 5 → (m, k) in ``dtype``.
-
-    float64 goes through einsum, which does not thread: BLAS's double-precision product with so short an
-    inner dimension is slow, its threads waiting on each other. The float32 product (when
-    :func:`scoring_dtype` allows) has no such trouble and is the fastest (timings: docs/metrology.md,
-    "Speed notes").
-    """
-    if dtype == np.float64:
-        return np.einsum("ij,kj->ik", rows, columns)
-    return np.matmul(rows.astype(dtype), columns.astype(dtype).T)
 
 
 def score_candidates(points, normals, centres, directions, radii, *, threshold_mm: float, cos_angle_tolerance: float,
@@ -315,6 +238,7 @@ def detect_cylinder(
     min_arc_deg: float = 60.0,
     remove_planes: bool = True,
     explain_miss: bool = True,
+    search_axes: bool = True,
 ) -> Detection:
     """Find the cylinder of ``role`` near ``nominal_radius_mm`` (or the one with most inliers).
 
@@ -340,6 +264,10 @@ def detect_cylinder(
         Stop drawing pairs once a better candidate would have been found with this probability.
     explain_miss : bool
         On a miss, search once more at any radius to say what is there instead (False: a plain miss).
+    search_axes : bool
+        With a nominal radius, a miss of the oriented-pair search (poor normals: sparse, narrow, thin or
+        small) is followed by the axis-direction search (:func:`metrology.detect_axis.search_axis`) on the
+        whole sample.
 
     Raises
     ------
@@ -350,11 +278,17 @@ def detect_cylinder(
         raise ValueError(f"role: expected 'inner', 'outer' or None, got {role!r}")
     wanted_convex = None if role is None else ROLES[role]
     cos_tolerance = math.cos(math.radians(angle_tolerance_deg))
+    whole = sample
+    fallback = functools.partial(_axis_search_detection, whole, nominal_radius_mm, radius_tolerance_mm,
+                                 threshold_mm, rng) if search_axes and nominal_radius_mm is not None else None
     if remove_planes:
         sample = remove_dominant_planes(
             sample, threshold_mm=threshold_mm, cos_angle_tolerance=cos_tolerance, rng=rng)
     n_sample = sample.points.shape[0]
     if n_sample < 50:
+        found = None if fallback is None else fallback()
+        if found is not None:
+            return found
         raise InputError(f"{source}: only {n_sample} points left for cylinder detection (need at least 50)")
     # Centre the coordinates: the expanded distance formula of the scoring loses digits far from 0.
     origin = sample.points.mean(axis=0)
@@ -387,6 +321,9 @@ def detect_cylinder(
     best_count = 0 if best_mask is None else int(np.count_nonzero(best_mask))
     arc = angular_coverage_deg(angles_around_axis(points[best_mask], best)) if best is not None else 0.0
     if best is None or best_count < max(20, 0.01 * n_sample) or arc < min_arc_deg:
+        found = None if fallback is None else fallback()
+        if found is not None:
+            return found
         if not explain_miss:
             raise InputError(f"{source}: no cylinder found")
         raise _miss(sample, source, nominal_radius_mm, radius_tolerance_mm, threshold_mm, angle_tolerance_deg, rng,
@@ -397,6 +334,15 @@ def detect_cylinder(
     # Trust the vote only when it is lopsided; a split vote means the normals were not oriented.
     convex = True if votes_convex >= 0.8 * best_count else False if votes_concave >= 0.8 * best_count else None
     return Detection(cylinder=Cylinder(best.point + origin, best.direction, best.radius), convex=convex)
+
+
+def _axis_search_detection(sample, nominal_radius_mm, radius_tolerance_mm, threshold_mm, rng) -> Detection | None:
+    """Detection by the axis-direction search on ``sample``, or None when it finds nothing of weight."""
+    found = search_axis(sample.points, nominal_radius_mm=nominal_radius_mm, radius_tolerance_mm=radius_tolerance_mm,
+                        threshold_mm=threshold_mm, rng=rng)
+    if found is None or found.inliers < max(20, 0.01 * min(sample.points.shape[0], SEARCH_POINTS)):
+        return None
+    return Detection(cylinder=found.cylinder, convex=None)  # normals too poor to vote
 
 
 @dataclass(frozen=True)

@@ -136,7 +136,8 @@ def find_rival(sample: OrientedSample, axis: Cylinder, radii_mm, *, nominal_radi
         found = detect_cylinder(
             remaining, source="", nominal_radius_mm=nominal_radius_mm, radius_tolerance_mm=radius_tolerance_mm,
             role=role, threshold_mm=threshold_mm, angle_tolerance_deg=angle_tolerance_deg, rng=rng,
-            min_iterations=_RIVAL_PAIRS, max_iterations=_RIVAL_PAIRS, remove_planes=False, explain_miss=False)
+            min_iterations=_RIVAL_PAIRS, max_iterations=_RIVAL_PAIRS, remove_planes=False, explain_miss=False,
+            search_axes=False)
     except InputError:
         return None
     rival = found.cylinder
