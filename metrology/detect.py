@@ -279,11 +279,14 @@ def detect_cylinder(
     wanted_convex = None if role is None else ROLES[role]
     cos_tolerance = math.cos(math.radians(angle_tolerance_deg))
     whole = sample
-    fallback = functools.partial(_axis_search_detection, whole, nominal_radius_mm, radius_tolerance_mm,
-                                 threshold_mm, rng) if search_axes and nominal_radius_mm is not None else None
     if remove_planes:
         sample = remove_dominant_planes(
             sample, threshold_mm=threshold_mm, cos_angle_tolerance=cos_tolerance, rng=rng)
+    # The search looks past the planes first (a table scene), then at everything (a narrow strip of a
+    # thin part can pass for a plane and be removed with one).
+    fallback = functools.partial(_axis_search_detection, (sample, whole) if sample is not whole else (whole,),
+                                 nominal_radius_mm, radius_tolerance_mm, threshold_mm,
+                                 rng) if search_axes and nominal_radius_mm is not None else None
     n_sample = sample.points.shape[0]
     if n_sample < 50:
         found = None if fallback is None else fallback()
@@ -336,13 +339,17 @@ def detect_cylinder(
     return Detection(cylinder=Cylinder(best.point + origin, best.direction, best.radius), convex=convex)
 
 
-def _axis_search_detection(sample, nominal_radius_mm, radius_tolerance_mm, threshold_mm, rng) -> Detection | None:
-    """Detection by the axis-direction search on ``sample``, or None when it finds nothing of weight."""
-    found = search_axis(sample.points, nominal_radius_mm=nominal_radius_mm, radius_tolerance_mm=radius_tolerance_mm,
-                        threshold_mm=threshold_mm, rng=rng)
-    if found is None or found.inliers < max(20, 0.01 * min(sample.points.shape[0], SEARCH_POINTS)):
-        return None
-    return Detection(cylinder=found.cylinder, convex=None)  # normals too poor to vote
+def _axis_search_detection(samples, nominal_radius_mm, radius_tolerance_mm, threshold_mm, rng) -> Detection | None:
+    """Detection by the axis-direction search on the first of ``samples`` where it finds something of
+    weight, or None."""
+    for sample in samples:
+        if sample.points.shape[0] < 6:
+            continue
+        found = search_axis(sample.points, nominal_radius_mm=nominal_radius_mm,
+                            radius_tolerance_mm=radius_tolerance_mm, threshold_mm=threshold_mm, rng=rng)
+        if found is not None and found.inliers >= max(20, 0.01 * min(sample.points.shape[0], SEARCH_POINTS)):
+            return Detection(cylinder=found.cylinder, convex=None)  # normals too poor to vote
+    return None
 
 
 @dataclass(frozen=True)
