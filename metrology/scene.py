@@ -25,6 +25,7 @@ from .datum import BRIDGED_GAP_TO_RADIUS, dense_axial_run
 from .detect import OrientedSample, detect_cylinder
 from .files import InputError
 from .geometry import Cylinder
+from .refine import fit_coaxial
 
 #: A rival holds at least this share of the fitted section's support in the detection sample. Measured on
 #: the independent scenes (docs/metrology.md, "Scenes"): a bore seen in a spigot scan holds 25–35 % of the
@@ -140,7 +141,7 @@ def find_rival(sample: OrientedSample, axis: Cylinder, radii_mm, *, nominal_radi
             search_axes=False)
     except InputError:
         return None
-    rival = found.cylinder
+    rival = _polished(found.cylinder, remaining.points, threshold_mm)
     residuals = np.abs(rival.radial_residuals(remaining.points))
     support = int(np.count_nonzero(residuals < threshold_mm))
     if support < needed:
@@ -162,6 +163,20 @@ def find_rival(sample: OrientedSample, axis: Cylinder, radii_mm, *, nominal_radi
     if coaxial and _adjoins(axis, radii_mm[0], sample.points, on_rival, threshold_mm):
         return None  # the part's own surface at another radius: a taper, a barrel, a cone (the gate's to judge)
     return Rival(rival, support, part_support, separation)
+
+
+def _polished(cylinder: Cylinder, points, threshold_mm: float) -> Cylinder:
+    """Least squares on the points within ``threshold_mm`` of ``cylinder``, twice re-selected: detection
+    lands within a fraction of the threshold, and a rival's band spread is judged on its best fit."""
+    for _ in range(2):
+        near = np.abs(cylinder.radial_residuals(points)) < threshold_mm
+        if np.count_nonzero(near) <= RIVAL_MIN_POINTS:
+            break
+        try:
+            cylinder = fit_coaxial(points[near], cylinder, max_iterations=10).cylinder()
+        except ValueError:
+            break
+    return cylinder
 
 
 def _adjoins(axis: Cylinder, radius_mm: float, sample_points, rival_points, threshold_mm: float) -> bool:
