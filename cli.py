@@ -188,13 +188,17 @@ def scan_fit(inner, outer, output, units, lever_mm, inner_radius_mm, outer_radiu
 
 @scan.command("cylinder")
 @click.argument("cloud", type=PATH)
+@click.option("-o", "--output", type=PATH, default=None,
+              help="Write the fit's JSON here (-: stdout); the summary goes to stderr.")
 @click.option("--units", type=UNITS, default=None, help="Length unit of the scan (default: the file's declared "
               "unit, else mm).")
-@click.option("--radius-mm", type=POSITIVE, default=None, help="Nominal radius (default: the cylinder with most inliers).")
-@click.option("--radius-tolerance-mm", type=POSITIVE, default=None,
-              help="Half-width of the radius window (default: 1 mm, or 25% of the radius when larger).")
+@click.option("--radius-mm", type=POSITIVE, default=None,
+              help="Nominal radius (default: with --profile and --role, the profile's for that role; else the "
+                   "cylinder with most inliers).")
+@click.option("--radius-tolerance-mm", type=POSITIVE, default=1.0, show_default=True,
+              help="Half-width of the radius window (as for scan fit).")
 @click.option("--role", type=click.Choice(["inner", "outer"]), default=None, help="Convex spigot or concave bore.")
-@click.option("--json", "as_json", is_flag=True, help="Print the fit as JSON (pose.json's inner/outer object).")
+@click.option("--json", "as_json", is_flag=True, help="Print the fit as JSON on stdout (pose.json's inner/outer object).")
 @click.option("--plot", "plot_path", type=PATH, default=None, help="Residual map (.png, .pdf or .svg).")
 @click.option("--viewpoint", "viewpoint_mm", type=FINITE, nargs=3, default=None, metavar="X Y Z",
               help="Scanner position (mm, scanner frame) for a cloud without normals or a viewpoint: lets the "
@@ -202,50 +206,31 @@ def scan_fit(inner, outer, output, units, lever_mm, inner_radius_mm, outer_radiu
 @click.option("--method", type=click.Choice(["robust", "ls"]), default="robust", show_default=True,
               help="Association: robust (RANSAC, window, trimming) or ls (ISO 10360-6 least squares of every "
                    "finite point, from 6 points up).")
+@profile_option
 @seed_option
-def scan_cylinder(cloud, units, radius_mm, radius_tolerance_mm, role, as_json, plot_path, viewpoint_mm, method,
-                  seed) -> None:
-    """Fit one cylinder to one cloud."""
-    import dataclasses
+def scan_cylinder(cloud, output, units, radius_mm, radius_tolerance_mm, role, as_json, plot_path, viewpoint_mm,
+                  method, profile_path, seed) -> None:
+    """Fit one cylinder to one cloud (its JSON with --json or -o; the summary on stderr)."""
+    from metrology.measure import measure_cylinder
 
-    import numpy as np
-
-    from metrology.fit import fit_cylinder, to_dict
-    from metrology.io import MIN_POINTS, cloud_note, read_cloud
-    from metrology.least_squares import MIN_LS_POINTS
-
-    _check_outputs(("the fit summary", STDOUT), ("--plot", plot_path))
-    if radius_tolerance_mm is None:
-        radius_tolerance_mm = max(1.0, 0.25 * radius_mm) if radius_mm else 1.0
-    points = read_cloud(cloud, units=units, seed=seed, min_points=MIN_LS_POINTS if method == "ls" else MIN_POINTS)
-    if viewpoint_mm is not None:
-        points = dataclasses.replace(points, viewpoint=np.asarray(viewpoint_mm, dtype=np.float64))
-    fit = fit_cylinder(points, nominal_radius_mm=radius_mm, role=role, radius_tolerance_mm=radius_tolerance_mm, seed=seed,
-                       method=method)
-    c = fit.cylinder
-    summary = (f"{cloud}: radius {c.radius:.4f} ± {fit.sigma_radius_mm:.4f} mm, axis through "
-               f"({c.point[0]:.3f}, {c.point[1]:.3f}, {c.point[2]:.3f}) mm along "
-               f"({c.direction[0]:.5f}, {c.direction[1]:.5f}, {c.direction[2]:.5f}), "
-               f"{int(fit.inlier_mask.sum())}/{fit.n_points} inliers, RMS {1000 * fit.rms_residual_mm:.1f} µm, "
-               f"arc {fit.arc_deg:.0f}°, length {fit.axial_range_mm[1] - fit.axial_range_mm[0]:.2f} mm")
+    json_target = output if output is not None else (STDOUT if as_json else None)
+    _check_outputs(("-o", json_target), ("--plot", plot_path), inputs=(cloud,))
+    profile = _load_profile(profile_path) if profile_path is not None else None
+    m = measure_cylinder(cloud, units=units, profile=profile, radius_mm=radius_mm,
+                         radius_tolerance_mm=radius_tolerance_mm, role=role, viewpoint_mm=viewpoint_mm, method=method,
+                         seed=seed)
     figure = None
     if plot_path:
         from metrology.plot import plot_fit_residuals
 
-        figure = plot_fit_residuals([(os.path.basename(cloud), fit, points.points)], pose=None, path=None,
+        figure = plot_fit_residuals([(os.path.basename(cloud), m.fit, m.cloud.points)], pose=None, path=None,
                                     fmt=plot_format(plot_path))
-    if as_json:
-        _emit_json(to_dict(fit), None)
-        _log(summary)
-    else:
-        click.echo(summary)
+    if json_target is not None:
+        _emit_json(m.document, json_target)
     if figure is not None:
         _write(plot_path, figure)
-    note = cloud_note(points)
-    if note:
-        _log(note)
-    for warning in fit.warnings:
-        _log(f"warning: {cloud}: {warning}")
+    for line in m.summary():
+        _log(line)
 
 
 # ------------------------------------------------------------------------------------------ samples

@@ -14,7 +14,7 @@ from typing import Callable
 import numpy as np
 
 from .datum import locate_mating_plane
-from .fit import CylinderFit, fit_cylinder
+from .fit import CylinderFit, fit_cylinder, to_dict
 from .files import package_version
 from .io import MIN_POINTS, Cloud, InputError, cloud_note, read_cloud
 from .least_squares import MIN_LS_POINTS
@@ -191,6 +191,73 @@ def _units_setting(inner_cloud: Cloud, outer_cloud: Cloud) -> str | dict[str, st
     if inner_cloud.file_units == outer_cloud.file_units:
         return inner_cloud.file_units
     return {"inner": inner_cloud.file_units, "outer": outer_cloud.file_units}
+
+
+@dataclass(frozen=True)
+class CylinderMeasurement:
+    """One cloud and its cylinder: what ``oring scan cylinder`` reports.
+
+    Attributes
+    ----------
+    cloud : Cloud
+        The scan as read (mm).
+    fit : CylinderFit
+    document : dict
+        The fit as pose.json's ``inner``/``outer`` object (:func:`metrology.fit.to_dict`).
+    """
+
+    cloud: Cloud
+    fit: CylinderFit
+    document: dict
+
+    def summary(self) -> tuple[str, ...]:
+        """The human summary: the cylinder, what the reader dropped, the quality gate's warnings."""
+        fit, c = self.fit, self.fit.cylinder
+        lines = [f"{self.cloud.source}: radius {c.radius:.4f} ± {fit.sigma_radius_mm:.4f} mm, axis through "
+                 f"({c.point[0]:.3f}, {c.point[1]:.3f}, {c.point[2]:.3f}) mm along "
+                 f"({c.direction[0]:.5f}, {c.direction[1]:.5f}, {c.direction[2]:.5f}), "
+                 f"{int(fit.inlier_mask.sum())}/{fit.n_points} inliers, RMS {1000 * fit.rms_residual_mm:.1f} µm, "
+                 f"arc {fit.arc_deg:.0f}°, length {fit.axial_range_mm[1] - fit.axial_range_mm[0]:.2f} mm"]
+        note = cloud_note(self.cloud)
+        lines += [note] if note else []
+        lines += [f"warning: {self.cloud.source}: {warning}" for warning in fit.warnings]
+        return tuple(lines)
+
+
+def measure_cylinder(path: str, *, units: str | None = None, profile: DeviceProfile | None = None,
+                     radius_mm: float | None = None, radius_tolerance_mm: float = 1.0, role: str | None = None,
+                     viewpoint_mm=None, method: str = "robust", seed: int = 0) -> CylinderMeasurement:
+    """Read one scan and fit one cylinder to it: the Python API behind ``oring scan cylinder``.
+
+    Parameters
+    ----------
+    path : str
+        The scan.
+    units, viewpoint_mm, method, seed
+        As for :func:`measure_pair`.
+    profile : DeviceProfile or None
+        With ``role`` and no ``radius_mm``: the nominal radius is the profile's for that role.
+    radius_mm : float or None, mm
+        Nominal radius; None: the profile's for ``role`` (when a profile is given), else the cylinder
+        with most inliers.
+    radius_tolerance_mm : float, mm
+        Half-width of the radius window (the same as :func:`measure_pair`'s).
+    role : {"inner", "outer"} or None
+        Convex spigot or concave bore.
+
+    Raises
+    ------
+    InputError
+        The file is unreadable or invalid, or no credible cylinder is found.
+    """
+    if radius_mm is None and profile is not None and role is not None:
+        radius_mm = profile.inner_radius_mm if role == "inner" else profile.outer_radius_mm
+    cloud = read_cloud(path, units=units, seed=seed, min_points=MIN_LS_POINTS if method == "ls" else MIN_POINTS)
+    if viewpoint_mm is not None:
+        cloud = dataclasses.replace(cloud, viewpoint=np.asarray(viewpoint_mm, dtype=np.float64))
+    fit = fit_cylinder(cloud, nominal_radius_mm=radius_mm, role=role, radius_tolerance_mm=radius_tolerance_mm,
+                       seed=seed, method=method)
+    return CylinderMeasurement(cloud, fit, to_dict(fit))
 
 
 def _require_alike_residuals(inner_fit: CylinderFit, outer_fit: CylinderFit) -> None:
