@@ -13,7 +13,7 @@ so a part 1e5 mm from the origin fits as well as one at it. The final linearisat
 A set that does not determine a cylinder is refused (:class:`metrology.files.InputError`, one line naming
 the source): fewer than :data:`MIN_LS_POINTS` points, points that coincide, lie on a line or on a plane (a
 plane section is a circle, which leaves the axis tilt free, an ellipse, which two mirror-image cylinders
-fit equally, or straight lines), a radius that runs away (the points are flatter than any cylinder), or a
+fit equally, or straight lines), a radius that runs away past 1000 times the points' extent (flatter than any cylinder), or a
 rank-deficient Jacobian at the minimum.
 """
 
@@ -47,9 +47,12 @@ FINAL_STARTS = 3
 RANK_TOLERANCE = 1e-9
 #: Extent of the points below this share of their largest extent is flat (a line or a plane).
 FLATNESS = 1e-9
-#: A radius beyond this many times the points' extent is no cylinder the points determine (a plane's limit).
-RUNAWAY_RADIUS = 1e5
-_MAX_ITERATIONS = 500
+#: A radius beyond this many times the points' RMS extent is no cylinder the points determine (a plane's
+#: limit: the arc would span under 0.1°); a start that runs past it is abandoned there.
+RUNAWAY_RADIUS = 1e3
+#: Levenberg–Marquardt iterations of a start's screening polish, and of the final polish of the best few.
+SCREENING_ITERATIONS = 60
+MAX_ITERATIONS = 1000
 
 
 def fit_least_squares(cloud_or_points) -> CylinderFit:
@@ -116,13 +119,15 @@ def least_squares_cylinder(points, *, source: str = "points") -> Cylinder:
     minima = []
     for direction in _start_directions(screening):
         start = _circle_start(screening, direction)
-        polished = None if start is None else _levenberg_marquardt(screening, *start)
+        # A start crawling along a flat valley (toward a plane's infinite radius) is cut short here; the
+        # best few go on to full convergence below.
+        polished = None if start is None else _levenberg_marquardt(screening, *start,
+                                                                   max_iterations=SCREENING_ITERATIONS)
         if polished is not None:
             minima.append(polished)
     minima.sort(key=lambda minimum: minimum[3])
-    if screening.shape[0] < normalised.shape[0]:
-        minima = [_levenberg_marquardt(normalised, *minimum[:3]) for minimum in minima[:FINAL_STARTS]]
-        minima = sorted((minimum for minimum in minima if minimum is not None), key=lambda minimum: minimum[3])
+    minima = [_levenberg_marquardt(normalised, *minimum[:3]) for minimum in minima[:FINAL_STARTS]]
+    minima = sorted((minimum for minimum in minima if minimum is not None), key=lambda minimum: minimum[3])
     if not minima:
         raise InputError(f"{source}: the points do not determine a cylinder (no start converged)")
     best = minima[0]
@@ -176,8 +181,7 @@ def _start_directions(points: np.ndarray) -> list[np.ndarray]:
     directions whose projected circle fits the points best (geometric sum of squares on a strided share)."""
     screening = points[:: max(1, points.shape[0] // SCREENING_POINTS)]
     lattice = _fibonacci_hemisphere(START_DIRECTIONS)
-    scores = np.array([_circle_score(screening, direction) for direction in lattice])
-    order = np.argsort(scores, kind="stable")
+    order = np.argsort(_circle_scores(screening, lattice), kind="stable")
     principal = np.linalg.eigh(points.T @ points)[1].T
     chosen = list(principal)
     for index in order:
@@ -187,6 +191,32 @@ def _start_directions(points: np.ndarray) -> list[np.ndarray]:
         if all(abs(float(lattice[index] @ other)) < math.cos(math.radians(10.0)) for other in chosen[3:]):
             chosen.append(lattice[index])
     return chosen
+
+
+def _circle_scores(points: np.ndarray, directions: np.ndarray) -> np.ndarray:
+    """Geometric sum of squares (k,) of the Kåsa circle of ``points`` (m, 3) projected along each of
+    ``directions`` (k, 3), all at once (inf where the projected points fix no circle)."""
+    helper = np.where(np.abs(directions[:, :1]) < 0.9, [[1.0, 0.0, 0.0]], [[0.0, 1.0, 0.0]])
+    first = np.cross(directions, helper)
+    first /= np.linalg.norm(first, axis=1, keepdims=True)
+    second = np.cross(directions, first)
+    u, v = points @ first.T, points @ second.T  # (m, k)
+    target = u * u + v * v
+    count = float(points.shape[0])
+    normal = np.empty((directions.shape[0], 3, 3))
+    normal[:, 0, 0], normal[:, 0, 1], normal[:, 0, 2] = (u * u).sum(0), (u * v).sum(0), u.sum(0)
+    normal[:, 1, 1], normal[:, 1, 2], normal[:, 2, 2] = (v * v).sum(0), v.sum(0), count
+    normal[:, 1, 0], normal[:, 2, 0], normal[:, 2, 1] = normal[:, 0, 1], normal[:, 0, 2], normal[:, 1, 2]
+    right = np.stack([(u * target).sum(0), (v * target).sum(0), target.sum(0)], axis=1)
+    scores = np.full(directions.shape[0], np.inf)
+    solvable = np.abs(np.linalg.det(normal)) > 1e-12 * np.abs(normal).max(axis=(1, 2)) ** 3
+    solution = np.linalg.solve(normal[solvable], right[solvable][:, :, None])[:, :, 0]
+    centre_u, centre_v = 0.5 * solution[:, 0], 0.5 * solution[:, 1]
+    squared = solution[:, 2] + centre_u**2 + centre_v**2
+    radius = np.sqrt(np.maximum(squared, 0.0))
+    residuals = np.hypot(u[:, solvable] - centre_u, v[:, solvable] - centre_v) - radius
+    scores[solvable] = np.where(squared > 0, np.einsum("ij,ij->j", residuals, residuals), np.inf)
+    return scores
 
 
 def _kasa_circle(u: np.ndarray, v: np.ndarray):
@@ -201,18 +231,6 @@ def _kasa_circle(u: np.ndarray, v: np.ndarray):
     if not squared > 0:
         return None
     return centre_u, centre_v, math.sqrt(squared)
-
-
-def _circle_score(points: np.ndarray, direction: np.ndarray) -> float:
-    """Geometric sum of squares of the Kåsa circle of ``points`` projected along ``direction``."""
-    basis = perpendicular_basis(direction)
-    u, v = points @ basis[0], points @ basis[1]
-    circle = _kasa_circle(u, v)
-    if circle is None:
-        return math.inf
-    centre_u, centre_v, radius = circle
-    residuals = np.hypot(u - centre_u, v - centre_v) - radius
-    return float(residuals @ residuals)
 
 
 def _circle_start(points: np.ndarray, direction: np.ndarray):
@@ -248,7 +266,7 @@ def _linearise(points, point, direction, radius):
     return distance - radius, jacobian, basis, point
 
 
-def _levenberg_marquardt(points, point, direction, radius):
+def _levenberg_marquardt(points, point, direction, radius, *, max_iterations: int = MAX_ITERATIONS):
     """(point, direction, radius, RSS) at the least-squares minimum reached from the start, or None.
 
     Lengths are in the normalised units of the caller (the points' RMS distance from their centroid is 1):
@@ -257,7 +275,7 @@ def _levenberg_marquardt(points, point, direction, radius):
     residuals, jacobian, basis, point = _linearise(points, point, direction, radius)
     rss = float(residuals @ residuals)
     damping = 1e-3
-    for _ in range(_MAX_ITERATIONS):
+    for _ in range(max_iterations):
         normal = jacobian.T @ jacobian
         gradient = jacobian.T @ residuals
         diagonal = np.maximum(np.diag(normal), 1e-300)
