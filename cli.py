@@ -261,6 +261,8 @@ def scan_cylinder(cloud, units, radius_mm, radius_tolerance_mm, role, as_json, p
     points = read_cloud(cloud, units=units, seed=seed, min_points=MIN_LS_POINTS if method == "ls" else MIN_POINTS)
     if viewpoint_mm is not None:
         points = dataclasses.replace(points, viewpoint=np.asarray(viewpoint_mm, dtype=np.float64))
+    if method == "ls" and (radius_mm is not None or role is not None):
+        _log("note: --method ls associates every finite point: --radius-mm and --role are not used")
     fit = fit_cylinder(points, nominal_radius_mm=radius_mm, role=role, radius_tolerance_mm=radius_tolerance_mm, seed=seed,
                        method=method)
     c = fit.cylinder
