@@ -101,3 +101,23 @@ def test_random_reference_sets_reproduced_and_never_beaten(category):
         location, orientation, size = axis_errors(reference, fit.cylinder.point, fit.cylinder.direction,
                                                   fit.cylinder.radius)
         assert location < 1e-7 and orientation < 1e-8 and size < 1e-7, (location, orientation, size)
+
+
+def test_sparse_narrow_sets_never_fitted_worse_than_their_reference():
+    # The global minimum from its own start: on 6–40 points over 30–90° the known cylinder is at least a
+    # stationary point of the sum of squares, so the fit must reach its sum of squares or go below it (a
+    # few such sets have a lower minimum elsewhere: few points on a narrow arc fit other cylinders too).
+    from metrology.least_squares import fit_least_squares
+
+    rng = np.random.default_rng(11)
+    for index in range(8):
+        radius = float(np.exp(rng.uniform(0.0, np.log(500.0))))
+        options = dict(arc_deg=float(rng.uniform(30.0, 90.0)), radius_mm=radius,
+                       length_mm=radius * rng.uniform(0.3, 3.0), distance_mm=1e4, deviation_mm=min(0.02, 0.005 * radius))
+        reference = (ring_set(rng, rings=int(rng.integers(2, 5)), per_ring=int(rng.integers(3, 8)), **options)
+                     if index % 2 else scattered_set(rng, n_points=int(rng.integers(8, 40)), **options))
+        known = Cylinder(reference.axis_point_mm, reference.axis_direction, reference.radius_mm)
+        fit = fit_least_squares(reference.points)
+        known_rss = float(np.sum(known.radial_residuals(reference.points) ** 2))
+        fitted_rss = float(np.sum(fit.cylinder.radial_residuals(reference.points) ** 2))
+        assert fitted_rss <= known_rss * (1 + 1e-9), (index, fitted_rss, known_rss)
