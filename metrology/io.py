@@ -278,7 +278,8 @@ def _finish_cloud(raw: RawCloud, source: str, sha256: str, file_units: str, min_
         detail = f" (after dropping {' and '.join(dropped)})" if dropped else ""
         raise InputError(
             f"{source}: only {points.shape[0]} finite points{detail}; at least {min_points} "
-            f"are needed for a fit"
+            f"are needed for a fit" + (" (the least-squares association, --method ls, works from 6)"
+                                       if min_points > 6 and points.shape[0] >= 6 else "")
         )
     _check_spread(points, source)
     viewpoint = None
