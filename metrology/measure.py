@@ -209,6 +209,7 @@ class CylinderMeasurement:
     cloud: Cloud
     fit: CylinderFit
     document: dict
+    notes: tuple[str, ...] = ()
 
     def summary(self) -> tuple[str, ...]:
         """The human summary: the cylinder, what the reader dropped, the quality gate's warnings."""
@@ -220,6 +221,7 @@ class CylinderMeasurement:
                  f"arc {fit.arc_deg:.0f}°, length {fit.axial_range_mm[1] - fit.axial_range_mm[0]:.2f} mm"]
         note = cloud_note(self.cloud)
         lines += [note] if note else []
+        lines += list(self.notes)
         lines += [f"warning: {self.cloud.source}: {warning}" for warning in fit.warnings]
         return tuple(lines)
 
@@ -257,7 +259,10 @@ def measure_cylinder(path: str, *, units: str | None = None, profile: DeviceProf
         cloud = dataclasses.replace(cloud, viewpoint=np.asarray(viewpoint_mm, dtype=np.float64))
     fit = fit_cylinder(cloud, nominal_radius_mm=radius_mm, role=role, radius_tolerance_mm=radius_tolerance_mm,
                        seed=seed, method=method)
-    return CylinderMeasurement(cloud, fit, to_dict(fit))
+    notes = ()
+    if method == "ls" and (radius_mm is not None or role is not None):
+        notes = ("note: --method ls associates every finite point: --radius-mm and --role are not used",)
+    return CylinderMeasurement(cloud, fit, to_dict(fit), notes)
 
 
 def _require_alike_residuals(inner_fit: CylinderFit, outer_fit: CylinderFit) -> None:
