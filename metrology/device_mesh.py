@@ -23,13 +23,19 @@ from metrology.profile import DeviceProfile, default_profile
 FIXTURE_LABEL = "fixture"
 
 
+def _shipped(key: str) -> float:
+    """The shipped profile's ``[geometry]`` dimension ``key`` (mm)."""
+    return default_profile().geometry_mm()[key]
+
+
 @dataclass(frozen=True)
 class DeviceGeometry:
     """Every radius and length of the two parts, in mm.
 
-    The two first-step radii default to the shipped profile's; :meth:`from_profile`
-    takes them from any profile. The other dimensions default to a plausible
-    lateral-thrust device (bore Ø80, dual spigot, O-rings of 2.6 mm cross-section).
+    Every dimension comes from a device profile: the two first-step radii from its SPEC §6 keys, the
+    others from its ``[geometry]`` table (the shipped profile: bore Ø80, dual spigot, O-rings of
+    2.6 mm cross-section). The defaults are the shipped profile's; :meth:`from_profile` takes any
+    profile's. ``sections`` and ``oring_segments`` are the meshes' resolution, not the device's.
 
     Attributes
     ----------
@@ -69,27 +75,30 @@ class DeviceGeometry:
 
     inner_radius_mm: float = field(default_factory=lambda: default_profile().inner_radius_mm)
     outer_radius_mm: float = field(default_factory=lambda: default_profile().outer_radius_mm)
-    step_drop_mm: float = 5.0
-    bore_step1_depth_mm: float = 20.0
-    bore_depth_mm: float = 40.0
-    outer_wall_radius_mm: float = 50.0
-    outer_bottom_thickness_mm: float = 10.0
-    spigot2_length_mm: float = 20.0
-    spigot1_length_mm: float = 20.0
-    flange_radius_mm: float = 50.0
-    flange_length_mm: float = 10.0
-    chamfer_mm: float = 0.5
-    groove_width_mm: float = 3.6
-    oring_cross_section_mm: float = 2.6
-    oring_proud_mm: float = 0.3
+    step_drop_mm: float = field(default_factory=lambda: _shipped("step_drop_mm"))
+    bore_step1_depth_mm: float = field(default_factory=lambda: _shipped("bore_step1_depth_mm"))
+    bore_depth_mm: float = field(default_factory=lambda: _shipped("bore_depth_mm"))
+    outer_wall_radius_mm: float = field(default_factory=lambda: _shipped("outer_wall_radius_mm"))
+    outer_bottom_thickness_mm: float = field(default_factory=lambda: _shipped("outer_bottom_thickness_mm"))
+    spigot2_length_mm: float = field(default_factory=lambda: _shipped("spigot2_length_mm"))
+    spigot1_length_mm: float = field(default_factory=lambda: _shipped("spigot1_length_mm"))
+    flange_radius_mm: float = field(default_factory=lambda: _shipped("flange_radius_mm"))
+    flange_length_mm: float = field(default_factory=lambda: _shipped("flange_length_mm"))
+    chamfer_mm: float = field(default_factory=lambda: _shipped("chamfer_mm"))
+    groove_width_mm: float = field(default_factory=lambda: _shipped("groove_width_mm"))
+    oring_cross_section_mm: float = field(default_factory=lambda: _shipped("oring_cross_section_mm"))
+    oring_proud_mm: float = field(default_factory=lambda: _shipped("oring_proud_mm"))
     sections: int = 720
     oring_segments: int = 48
 
     @classmethod
     def from_profile(cls, profile: DeviceProfile | None = None, **overrides) -> "DeviceGeometry":
-        """Geometry with a profile's first-step radii (default: the shipped one); other fields as given."""
+        """Geometry of a profile (default: the shipped one): its first-step radii and its ``[geometry]``
+        table; ``overrides`` replace any field (mesh resolution included)."""
         profile = default_profile() if profile is None else profile
-        return cls(inner_radius_mm=profile.inner_radius_mm, outer_radius_mm=profile.outer_radius_mm, **overrides)
+        dimensions = {"inner_radius_mm": profile.inner_radius_mm, "outer_radius_mm": profile.outer_radius_mm,
+                      **profile.geometry_mm()}
+        return cls(**{**dimensions, **overrides})
 
     def __post_init__(self) -> None:
         for f in fields(self):

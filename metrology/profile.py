@@ -52,6 +52,16 @@ ZONE_TOLERANCE_KEYS = ("cylindricity_mm", "coaxiality_mm", "face_perpendicularit
 #: :meth:`DeviceProfile.to_dict` leaves it out.
 TOLERANCES_KEY = "tolerances"
 
+#: The optional ``[geometry]`` table: the parts' other dimensions (mm) beyond the first-step radii, what
+#: the synthetic scans' meshes are built from (:class:`metrology.device_mesh.DeviceGeometry`). A profile
+#: without it takes the shipped default's. Not among the device's planning numbers (:meth:`DeviceProfile.to_dict`).
+GEOMETRY_KEY = "geometry"
+GEOMETRY_KEYS = ("step_drop_mm", "bore_step1_depth_mm", "bore_depth_mm", "outer_wall_radius_mm",
+                 "outer_bottom_thickness_mm", "spigot2_length_mm", "spigot1_length_mm", "flange_radius_mm",
+                 "flange_length_mm", "chamfer_mm", "groove_width_mm", "oring_cross_section_mm", "oring_proud_mm")
+#: The profile fields that are tables, not planning numbers.
+TABLE_KEYS = (TOLERANCES_KEY, GEOMETRY_KEY)
+
 #: Two lengths closer than this are the same length (mm). It absorbs floating-point
 #: round-off in sums of actuator steps, far below any machine's resolution.
 LENGTH_TOLERANCE_MM = 1e-9
@@ -155,6 +165,9 @@ class DeviceProfile:
         part, at least two distinct ones; ``None`` (the default) means ``(0, −lever_mm)``.
     tolerances : PartTolerances or None
         The optional ``[tolerances]`` table: what an assembly record decides the parts against.
+    geometry : tuple of (str, float) or None
+        The ``[geometry]`` table as ``(key, mm)`` pairs in :data:`GEOMETRY_KEYS` order (None: the shipped
+        default's); :meth:`geometry_mm` reads it as a dict.
     """
 
     inner_radius_mm: float
@@ -174,6 +187,7 @@ class DeviceProfile:
     contact_model: str = OPTIONAL_DEFAULTS["contact_model"]
     contact_planes_mm: tuple[float, ...] | None = None
     tolerances: PartTolerances | None = None
+    geometry: tuple[tuple[str, float], ...] | None = None
 
     def __post_init__(self) -> None:
         planes = _default_planes(self.lever_mm) if self.contact_planes_mm is None else self.contact_planes_mm
@@ -221,6 +235,10 @@ class DeviceProfile:
         ratio = (self.max_safe_d_b_mm - self.lateral_step_mm / 2.0) / self.lever_mm
         return math.degrees(math.asin(max(min(ratio, 1.0), 0.0)))
 
+    def geometry_mm(self) -> dict[str, float]:
+        """The parts' other dimensions, ``{key: mm}`` (:data:`GEOMETRY_KEYS`): this profile's, else the shipped default's."""
+        return dict(self.geometry if self.geometry is not None else default_profile().geometry)
+
     def tilt_term_mm(self, theta_deg):
         """The tilt's share of the deviation with this profile's lever: :func:`tilt_term_mm` (mm)."""
         return tilt_term_mm(theta_deg, self.lever_mm)
@@ -232,7 +250,7 @@ class DeviceProfile:
         parts' tolerances): it is ``tolerances.to_dict()``.
         """
         return {field.name: list(value) if field.name in LIST_KEYS else value
-                for field in dataclasses.fields(self) if field.name != TOLERANCES_KEY
+                for field in dataclasses.fields(self) if field.name not in TABLE_KEYS
                 for value in (getattr(self, field.name),)}
 
     @classmethod
@@ -253,15 +271,16 @@ class DeviceProfile:
         InputError
             ``"<source>: key '<key>': ..."`` for a missing, unknown, mistyped or invalid key.
         """
-        names = [field.name for field in dataclasses.fields(cls) if field.name != TOLERANCES_KEY]
+        names = [field.name for field in dataclasses.fields(cls) if field.name not in TABLE_KEYS]
         tolerances = None
         if TOLERANCES_KEY in data:
             tolerances = PartTolerances.from_mapping(data[TOLERANCES_KEY], source)
-            data = {key: value for key, value in data.items() if key != TOLERANCES_KEY}
+        geometry = _geometry_table(data[GEOMETRY_KEY], source) if GEOMETRY_KEY in data else None
+        data = {key: value for key, value in data.items() if key not in TABLE_KEYS}
         for key in data:
             if key not in names:
                 raise InputError(f"{source}: key '{key}': unknown key (expected one of "
-                                  f"{', '.join(names + [TOLERANCES_KEY])})")
+                                  f"{', '.join(names + list(TABLE_KEYS))})")
         data = {**OPTIONAL_DEFAULTS, **data}
         for key in names:
             if key not in data and key not in LIST_KEYS:
@@ -282,7 +301,27 @@ class DeviceProfile:
         planes = values["contact_planes_mm"]
         values["contact_planes_mm"] = _default_planes(values["lever_mm"]) if planes is None else [float(z) for z in planes]
         _check_planes(values["contact_planes_mm"], source)
-        return cls(**values, tolerances=tolerances)
+        return cls(**values, tolerances=tolerances, geometry=geometry)
+
+
+def _geometry_table(data: Any, source: str) -> tuple[tuple[str, float], ...]:
+    """The ``[geometry]`` table as ``(key, mm)`` pairs in :data:`GEOMETRY_KEYS` order: every key, each a
+    positive finite number; errors read ``"<source>: key 'geometry.<key>': ..."``."""
+    if not isinstance(data, Mapping):
+        raise InputError(f"{source}: key '{GEOMETRY_KEY}': expected a table, got {type(data).__name__} {data!r}")
+    for key in data:
+        if key not in GEOMETRY_KEYS:
+            raise InputError(f"{source}: key '{GEOMETRY_KEY}.{key}': unknown key (expected one of "
+                             f"{', '.join(GEOMETRY_KEYS)})")
+    pairs = []
+    for key in GEOMETRY_KEYS:
+        value = data.get(key)
+        if key not in data:
+            raise InputError(f"{source}: key '{GEOMETRY_KEY}.{key}': missing")
+        if not _is_number(value) or not math.isfinite(float(value)) or float(value) <= 0.0:
+            raise InputError(f"{source}: key '{GEOMETRY_KEY}.{key}': expected a positive number (mm), got {value!r}")
+        pairs.append((key, float(value)))
+    return tuple(pairs)
 
 
 def load_profile(path: str | Path | None = None) -> DeviceProfile:

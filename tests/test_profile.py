@@ -5,6 +5,7 @@ import math
 import pytest
 
 from metrology.io import InputError
+from conftest import REPO
 from metrology.profile import DeviceProfile, load_profile, tilt_term_mm
 
 SPEC_DEFAULTS = {
@@ -183,3 +184,31 @@ def test_shipped_profiles_are_package_data_of_metrology():
         ["default.toml", "paper.toml"]
     # The name `--profile default` and the file under it are the same profile.
     assert load_profile("default") == load_profile(folder.joinpath("default.toml"))
+
+
+def test_the_geometry_table_is_the_one_home_of_the_parts_dimensions(tmp_path):
+    """Every dimension of the synthetic parts comes from the profile: the shipped [geometry] by default,
+    a user's table where given; a table with an unknown, missing or non-positive key is refused by name."""
+    import dataclasses
+
+    from metrology.device_mesh import DeviceGeometry
+    from metrology.profile import GEOMETRY_KEYS, load_profile
+
+    shipped = load_profile().geometry_mm()
+    assert list(shipped) == list(GEOMETRY_KEYS) and shipped["bore_depth_mm"] == 40.0  # default.toml
+    assert DeviceGeometry().bore_depth_mm == 40.0 and DeviceGeometry().oring_cross_section_mm == 2.6
+    text = (REPO / "metrology" / "profiles" / "default.toml").read_text()
+    deeper = tmp_path / "deeper.toml"
+    deeper.write_text(text.replace("bore_depth_mm = 40.0", "bore_depth_mm = 55.0"))
+    assert DeviceGeometry.from_profile(load_profile(deeper)).bore_depth_mm == 55.0
+    without = tmp_path / "without.toml"
+    without.write_text(text[:text.index("\n[geometry]\n")])
+    assert load_profile(without).geometry_mm() == shipped  # left out: the shipped dimensions
+    for old, new, key in (("chamfer_mm = 0.5", "chamfer_mm = 0.5\nwidth_mm = 1.0", "geometry.width_mm"),
+                          ("chamfer_mm = 0.5", "", "geometry.chamfer_mm"),
+                          ("chamfer_mm = 0.5", "chamfer_mm = -0.5", "geometry.chamfer_mm")):
+        bad = tmp_path / "bad.toml"
+        bad.write_text(text.replace(old, new))
+        with pytest.raises(InputError, match=f"bad.toml: key '{key}'"):
+            load_profile(bad)
+    assert {f.name for f in dataclasses.fields(DeviceGeometry)} >= set(GEOMETRY_KEYS)
