@@ -137,43 +137,12 @@ def measure_pair(
     inner_radius_mm = profile.inner_radius_mm if inner_radius_mm is None else inner_radius_mm
     outer_radius_mm = profile.outer_radius_mm if outer_radius_mm is None else outer_radius_mm
     lever_mm = profile.lever_mm if lever_mm is None else lever_mm
-    min_points = MIN_LS_POINTS if method == "ls" else MIN_POINTS
-    inner_cloud = read_cloud(inner_path, units=units, seed=seed, min_points=min_points)
-    outer_cloud = read_cloud(outer_path, units=units, seed=seed, min_points=min_points)
-    if viewpoint_mm is not None:
-        inner_cloud = dataclasses.replace(inner_cloud, viewpoint=np.asarray(viewpoint_mm, dtype=np.float64))
-        outer_cloud = dataclasses.replace(outer_cloud, viewpoint=np.asarray(viewpoint_mm, dtype=np.float64))
-    fits = []
-    for cloud, nominal_mm, role in ((inner_cloud, inner_radius_mm, "inner"), (outer_cloud, outer_radius_mm, "outer")):
-        started = time.perf_counter()
-        if progress is not None and cloud.n_points >= PROGRESS_POINTS:
-            progress(f"fitting {cloud.source} ({cloud.n_points:,} points, {role} part)…")
-        fits.append(fit_cylinder(cloud, nominal_radius_mm=nominal_mm, role=role,
-                                 radius_tolerance_mm=radius_tolerance_mm, seed=seed, method=method))
-        if progress is not None and cloud.n_points >= PROGRESS_POINTS:
-            progress(f"fitted {cloud.source} in {time.perf_counter() - started:.1f} s")
-    inner_fit, outer_fit = fits
-    _require_alike_residuals(inner_fit, outer_fit)
-    # A spigot wider than its bore cannot go in: the two files are almost surely swapped.
-    if inner_fit.cylinder.radius >= outer_fit.cylinder.radius:
-        raise InputError(
-            f"{inner_path}: fitted spigot radius {inner_fit.cylinder.radius:.3f} mm is not smaller than the "
-            f"bore radius {outer_fit.cylinder.radius:.3f} mm of {outer_path}: inner and outer swapped?"
-        )
-    try:
-        oriented_inner, oriented_outer = oriented_pair(inner_fit, outer_fit)
-        plane = locate_mating_plane(
-            outer_cloud.points, oriented_outer.cylinder, outer_fit.inlier_mask,
-            noise_mm=outer_fit.steps[0].rms_residual_mm, offset_mm=mating_plane_offset_mm,
-        )
-        pose = relative_pose(oriented_inner, oriented_outer, lever_mm=lever_mm, mating_plane=plane)
-    except ValueError as err:
-        raise InputError(f"{inner_path}: {err}") from None
-    bore_length_mm = float(np.ptp(outer_fit.axial_range_mm))
-    if abs(mating_plane_offset_mm) > bore_length_mm:
-        raise InputError(f"{outer_path}: a mating plane shifted by {mating_plane_offset_mm:g} mm lies beyond the "
-                         f"bore, which is {bore_length_mm:.1f} mm long")
-    pose = dataclasses.replace(pose, warnings=_pose_warnings(inner_fit, outer_fit, pose))
+    inner_cloud, outer_cloud = (_read_scan(path, units, viewpoint_mm, method, seed) for path in (inner_path, outer_path))
+    inner_fit, outer_fit = (_fit_part(cloud, nominal_mm, role, radius_tolerance_mm, method, seed, progress)
+                            for cloud, nominal_mm, role in ((inner_cloud, inner_radius_mm, "inner"),
+                                                            (outer_cloud, outer_radius_mm, "outer")))
+    _require_a_credible_pair(inner_fit, outer_fit)
+    pose = _pose_of_pair(inner_fit, outer_fit, outer_cloud, lever_mm, mating_plane_offset_mm)
     settings = {"units": _units_setting(inner_cloud, outer_cloud), "lever_mm": lever_mm,
                 "inner_radius_mm": inner_radius_mm, "outer_radius_mm": outer_radius_mm,
                 "radius_tolerance_mm": radius_tolerance_mm, "mating_plane_offset_mm": mating_plane_offset_mm,
@@ -184,6 +153,58 @@ def measure_pair(
         settings["viewpoint_mm"] = [float(value) for value in viewpoint_mm]
     document = pose_document(pose, inner_fit, outer_fit, version=package_version(), settings=settings)
     return PairMeasurement(inner_cloud, outer_cloud, inner_fit, outer_fit, pose, document)
+
+
+def _read_scan(path: str, units: str | None, viewpoint_mm, method: str, seed: int) -> Cloud:
+    """One scan as a cloud, with ``viewpoint_mm`` (when given) as its sensor position."""
+    cloud = read_cloud(path, units=units, seed=seed, min_points=MIN_LS_POINTS if method == "ls" else MIN_POINTS)
+    if viewpoint_mm is not None:
+        cloud = dataclasses.replace(cloud, viewpoint=np.asarray(viewpoint_mm, dtype=np.float64))
+    return cloud
+
+
+def _fit_part(cloud: Cloud, nominal_mm: float, role: str, radius_tolerance_mm: float, method: str, seed: int,
+              progress: Callable[[str], None] | None) -> CylinderFit:
+    """One part's cylinder in its role, with progress lines for a large cloud."""
+    started = time.perf_counter()
+    loud = progress is not None and cloud.n_points >= PROGRESS_POINTS
+    if loud:
+        progress(f"fitting {cloud.source} ({cloud.n_points:,} points, {role} part)…")
+    fit = fit_cylinder(cloud, nominal_radius_mm=nominal_mm, role=role, radius_tolerance_mm=radius_tolerance_mm,
+                       seed=seed, method=method)
+    if loud:
+        progress(f"fitted {cloud.source} in {time.perf_counter() - started:.1f} s")
+    return fit
+
+
+def _require_a_credible_pair(inner_fit: CylinderFit, outer_fit: CylinderFit) -> None:
+    """Refuse two fits that cannot be one spigot and its bore: residuals far apart, or radii the wrong way round."""
+    _require_alike_residuals(inner_fit, outer_fit)
+    # A spigot wider than its bore cannot go in: the two files are almost surely swapped.
+    if inner_fit.cylinder.radius >= outer_fit.cylinder.radius:
+        raise InputError(
+            f"{inner_fit.source}: fitted spigot radius {inner_fit.cylinder.radius:.3f} mm is not smaller than the "
+            f"bore radius {outer_fit.cylinder.radius:.3f} mm of {outer_fit.source}: inner and outer swapped?"
+        )
+
+
+def _pose_of_pair(inner_fit: CylinderFit, outer_fit: CylinderFit, outer_cloud: Cloud, lever_mm: float,
+                  mating_plane_offset_mm: float) -> RelativePose:
+    """The relative pose at the outer part's datum (shifted by ``mating_plane_offset_mm``), with its warnings."""
+    try:
+        oriented_inner, oriented_outer = oriented_pair(inner_fit, outer_fit)
+        plane = locate_mating_plane(
+            outer_cloud.points, oriented_outer.cylinder, outer_fit.inlier_mask,
+            noise_mm=outer_fit.steps[0].rms_residual_mm, offset_mm=mating_plane_offset_mm,
+        )
+        pose = relative_pose(oriented_inner, oriented_outer, lever_mm=lever_mm, mating_plane=plane)
+    except ValueError as err:
+        raise InputError(f"{inner_fit.source}: {err}") from None
+    bore_length_mm = float(np.ptp(outer_fit.axial_range_mm))
+    if abs(mating_plane_offset_mm) > bore_length_mm:
+        raise InputError(f"{outer_fit.source}: a mating plane shifted by {mating_plane_offset_mm:g} mm lies beyond "
+                         f"the bore, which is {bore_length_mm:.1f} mm long")
+    return dataclasses.replace(pose, warnings=_pose_warnings(inner_fit, outer_fit, pose))
 
 
 def _units_setting(inner_cloud: Cloud, outer_cloud: Cloud) -> str | dict[str, str]:
@@ -252,9 +273,7 @@ def measure_cylinder(path: str, *, units: str | None = None, profile: DeviceProf
     """
     if radius_mm is None and profile is not None and role is not None:
         radius_mm = profile.inner_radius_mm if role == "inner" else profile.outer_radius_mm
-    cloud = read_cloud(path, units=units, seed=seed, min_points=MIN_LS_POINTS if method == "ls" else MIN_POINTS)
-    if viewpoint_mm is not None:
-        cloud = dataclasses.replace(cloud, viewpoint=np.asarray(viewpoint_mm, dtype=np.float64))
+    cloud = _read_scan(path, units, viewpoint_mm, method, seed)
     fit = fit_cylinder(cloud, nominal_radius_mm=radius_mm, role=role, radius_tolerance_mm=radius_tolerance_mm,
                        seed=seed, method=method)
     return CylinderMeasurement(cloud, fit, to_dict(fit))

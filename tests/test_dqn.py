@@ -11,7 +11,8 @@ torch = pytest.importorskip("torch")
 
 from metrology.io import InputError
 from metrology.profile import load_profile
-from planner.policy.dqn import TrainConfig, greedy_scores, train
+from planner.policy.dqn import TrainConfig, train
+from planner.policy.scores import greedy_scores
 from planner.policy.replay import NStepAccumulator, ReplayBuffer
 from planner.model.paper import ACTIONS, OBSERVATION_LAYOUT
 from planner.policy.network import QNetwork

@@ -27,7 +27,6 @@ seed. On the CPU, with the same seed, two runs give the same weights bit for bit
 from __future__ import annotations
 
 import contextlib
-import math
 import time
 from dataclasses import asdict, dataclass, fields
 from typing import Any, Callable, Iterator
@@ -38,18 +37,16 @@ import torch.nn.functional as F
 
 from metrology.files import InputError
 from metrology.profile import DeviceProfile
-from planner.model.contact import contact_span_mm
-from planner.model.paper import ENV_ID, tilt_term_mm
 from planner.envs.spec import EnvSpec, env_spec
-from planner.model.vector import ENV_ID_XY, feasible_poses_xy
+from planner.model.paper import ENV_ID
+from planner.model.vector import ENV_ID_XY
 from planner.policy.framed import FramedQNetwork
 from planner.policy.network import QNetwork
 from planner.policy.replay import NStepAccumulator, ReplayBuffer
-from planner.policy.rollout import greedy_rollout, greedy_rollout_xy
+from planner.policy.scores import EVALUATIONS
 from planner.policy.train_log import LogRow, stderr_progress, write_log_csv
 
-__all__ = ["TrainConfig", "default_config", "TrainResult", "resolve_device", "train", "greedy_scores",
-           "greedy_scores_xy"]
+__all__ = ["TrainConfig", "default_config", "TrainResult", "resolve_device", "train"]
 
 ALGORITHMS = ("ddqn", "dqn")
 DEVICES = ("auto", "cpu", "cuda")
@@ -309,11 +306,7 @@ def train(config: TrainConfig, profile: DeviceProfile,
                             max_steps=config.episode_max_steps)
         obs, _ = envs.reset(seed=config.seed)
 
-        q_network = QNetwork(spec.obs_dim, spec.n_actions, config.hidden_sizes, config.dueling).to(device)
-        target_network = QNetwork(spec.obs_dim, spec.n_actions, config.hidden_sizes, config.dueling).to(device)
-        target_network.load_state_dict(q_network.state_dict())
-        target_network.eval()
-        optimizer = torch.optim.Adam(q_network.parameters(), lr=config.learning_rate)
+        q_network, target_network, optimizer = _networks(spec, config, device)
         buffer = ReplayBuffer(min(config.buffer_size, config.total_env_steps), spec.obs_dim)
         n_step = NStepAccumulator(config.n_envs, config.n_step, config.gamma, buffer)
         recorder = _Recorder(config, profile, device, progress, spec)
@@ -353,14 +346,29 @@ def train(config: TrainConfig, profile: DeviceProfile,
                 recorder.log_row(q_network, env_steps)
 
         wall_s = recorder.wall_s()
-        online = q_network.cpu()
-        if recorder.best_state is not None:
-            online.load_state_dict(recorder.best_state)
-        online.eval()
+        online = _best_online(q_network, recorder)
         if log_csv is not None:
             write_log_csv(recorder.log, log_csv)
         return TrainResult(online=online, config=config, log=tuple(recorder.log), env_steps=env_steps,
                            wall_s=wall_s, env_id=spec.env_id)
+
+
+def _networks(spec: EnvSpec, config: TrainConfig, device: str):
+    """``(online, target, optimizer)``: two nets of the config's shape (the target a copy, in eval mode), Adam."""
+    q_network = QNetwork(spec.obs_dim, spec.n_actions, config.hidden_sizes, config.dueling).to(device)
+    target_network = QNetwork(spec.obs_dim, spec.n_actions, config.hidden_sizes, config.dueling).to(device)
+    target_network.load_state_dict(q_network.state_dict())
+    target_network.eval()
+    return q_network, target_network, torch.optim.Adam(q_network.parameters(), lr=config.learning_rate)
+
+
+def _best_online(q_network, recorder) -> Any:
+    """The trained net on the CPU in eval mode: its best-scoring weights where ``keep_best`` kept them."""
+    online = q_network.cpu()
+    if recorder.best_state is not None:
+        online.load_state_dict(recorder.best_state)
+    online.eval()
+    return online
 
 
 def _in_frame(spec: EnvSpec, obs: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
@@ -480,7 +488,7 @@ class _Recorder:
     def __init__(self, config: TrainConfig, profile: DeviceProfile, device: str,
                  progress: Callable[[LogRow, int], None] | None, spec: EnvSpec) -> None:
         self.config, self.profile, self.device, self.progress, self.spec = config, profile, device, progress, spec
-        draw_poses, self.scores, self.rank = _EVALUATIONS[spec.env_id]
+        draw_poses, self.scores, self.rank = EVALUATIONS[spec.env_id]
         self.eval_poses = draw_poses(profile, config.eval_poses, config.seed)
         self.episode_returns = np.zeros(config.n_envs)
         self.returns: list[float] = []
@@ -530,64 +538,6 @@ class _Recorder:
 
 def _mean(values: list) -> float:
     return float(np.mean(values)) if values else float("nan")
-
-
-def _fixed_eval_poses(profile: DeviceProfile, n: int, seed: int) -> tuple[np.ndarray, np.ndarray]:
-    """Seeded uniform poses over the feasible set (d_a mm, θ deg), independent of training."""
-    rng = np.random.default_rng([seed, 0x0E7A1])
-    d_a = rng.uniform(0.0, profile.capture_range_mm, size=n)
-    theta = rng.uniform(0.0, profile.max_feasible_tilt_deg, size=n)
-    return d_a, theta
-
-
-def _fixed_eval_poses_xy(profile: DeviceProfile, n: int, seed: int) -> tuple[np.ndarray, np.ndarray]:
-    """Seeded XY env starts over the vector model's feasible set (offsets (n, 2) mm, tilts (n, 2)),
-    independent of training."""
-    return feasible_poses_xy(np.random.default_rng([seed, 0x0E7A1]), n, profile)
-
-
-def greedy_scores(net, profile: DeviceProfile, d_a_mm: np.ndarray, theta_deg: np.ndarray,
-                  device: str = "cpu") -> tuple[float, float]:
-    """(seated-safely fraction, seated-safely-within-one-step-of-the-floor fraction) of the
-    greedy policy of ``net`` (batched, no grad).
-
-    Parameters
-    ----------
-    net : QNetwork
-    profile : DeviceProfile
-    d_a_mm : (n,) float, mm
-    theta_deg : (n,) float, deg
-    """
-    outcome = greedy_rollout(net, profile, d_a_mm, theta_deg, device=device)
-    floor = tilt_term_mm(np.asarray(theta_deg, dtype=float), profile)
-    near = outcome.safe & (outcome.peak_contact_d_b_mm <= floor + profile.lateral_step_mm + 1e-9)
-    return float(np.mean(outcome.safe)), float(np.mean(near))
-
-
-def greedy_scores_xy(net, profile: DeviceProfile, offset_mm: np.ndarray, tilt: np.ndarray,
-                     device: str = "cpu") -> tuple[float, float]:
-    """(seated-safely fraction, seated-safely-within-one-diagonal-step-of-``span·sin θ/2`` fraction)
-    of the greedy policy of a net trained for ``oring/AssemblyXY-v0`` (batched, no grad).
-
-    Parameters
-    ----------
-    net : QNetwork or NumpyQNetwork
-    profile : DeviceProfile
-    offset_mm : (n, 2) float, mm
-    tilt : (n, 2) float
-    """
-    outcome = greedy_rollout_xy(net, profile, offset_mm, tilt, device=device)
-    sin_theta = np.hypot(tilt[:, 0], tilt[:, 1])
-    floor = contact_span_mm(profile) * sin_theta / 2.0
-    near = outcome.safe & (outcome.peak_contact_d_b_mm <= floor + math.sqrt(2.0) * profile.lateral_step_mm + 1e-9)
-    return float(np.mean(outcome.safe)), float(np.mean(near))
-
-
-#: Per environment: the fixed evaluation poses (profile, n, seed), the greedy scores on them, and
-#: how ``keep_best`` ranks a (safe, near-floor) pair. The paper policy is kept for its paths near
-#: the floor; the XY policy for its safe rate first, its target as the planner on its own (issue 11).
-_EVALUATIONS = {ENV_ID: (_fixed_eval_poses, greedy_scores, lambda safe, near: (near, safe)),
-                ENV_ID_XY: (_fixed_eval_poses_xy, greedy_scores_xy, lambda safe, near: (safe, near))}
 
 
 def resolve_device(device: str) -> str:
