@@ -285,26 +285,10 @@ def pose_record(document, where: str, *, sha256: str | None = None) -> PoseRecor
     if sha256 is None:
         sha256 = hashlib.sha256(json_text(document).encode()).hexdigest()
     fields = _PoseFields(document, where)
-    units = fields.table("units")
-    length_unit, angle_unit = fields.text(units, "units.length"), fields.text(units, "units.angle")
-    if length_unit not in UNITS_TO_MM:
-        raise _FieldError(where, "units.length", f"unknown unit {length_unit!r} (expected one of {', '.join(UNITS_TO_MM)})")
-    if angle_unit not in POSE_ANGLE_TO_DEG:
-        raise _FieldError(where, "units.angle", f"unknown unit {angle_unit!r} (expected one of {', '.join(POSE_ANGLE_TO_DEG)})")
-    mm, deg = UNITS_TO_MM[length_unit], POSE_ANGLE_TO_DEG[angle_unit]
+    mm, deg = _unit_factors(fields)
     for part in ("inner", "outer"):
         fields.table(part)
-
-    quality = fields.table("quality")
-    credible = quality.get("credible")
-    if not isinstance(credible, bool):
-        raise _FieldError(where, "quality.credible", f"expected true or false, got {_short(credible)}")
-    warnings = quality.get("warnings")
-    if not isinstance(warnings, list) or not all(isinstance(w, str) for w in warnings):
-        raise _FieldError(where, "quality.warnings", f"expected a list of strings, got {_short(warnings)}")
-    if not credible:
-        reasons = " ".join("; ".join(warnings).split())  # one line, whatever the warnings hold
-        raise InputError(f"{where}: pose was not measured credibly: {reasons or 'no reason given'}")
+    warnings = _credible_warnings(fields)
 
     sigma = fields.table("sigma")
     scalars = {"d_a_mm": fields.number(document, "d_a_mm") * mm, "theta_deg": fields.number(document, "theta_deg") * deg,
@@ -339,6 +323,34 @@ def pose_record(document, where: str, *, sha256: str | None = None) -> PoseRecor
         mating_plane_datum=datum, mating_plane_point_mm=tuple(float(v) for v in point),
         mating_plane_normal=tuple(float(v) for v in normal), mating_plane_sigma_axial_mm=sigma_axial,
         warnings=tuple(warnings))
+
+
+def _unit_factors(fields: "_PoseFields") -> tuple[float, float]:
+    """``(mm, deg)``: the factors of the document's declared length and angle units."""
+    units = fields.table("units")
+    length_unit, angle_unit = fields.text(units, "units.length"), fields.text(units, "units.angle")
+    if length_unit not in UNITS_TO_MM:
+        raise _FieldError(fields.where, "units.length",
+                          f"unknown unit {length_unit!r} (expected one of {', '.join(UNITS_TO_MM)})")
+    if angle_unit not in POSE_ANGLE_TO_DEG:
+        raise _FieldError(fields.where, "units.angle",
+                          f"unknown unit {angle_unit!r} (expected one of {', '.join(POSE_ANGLE_TO_DEG)})")
+    return UNITS_TO_MM[length_unit], POSE_ANGLE_TO_DEG[angle_unit]
+
+
+def _credible_warnings(fields: "_PoseFields") -> list[str]:
+    """``quality.warnings`` of a credible pose; a pose not measured credibly is refused with its reasons."""
+    quality = fields.table("quality")
+    credible = quality.get("credible")
+    if not isinstance(credible, bool):
+        raise _FieldError(fields.where, "quality.credible", f"expected true or false, got {_short(credible)}")
+    warnings = quality.get("warnings")
+    if not isinstance(warnings, list) or not all(isinstance(w, str) for w in warnings):
+        raise _FieldError(fields.where, "quality.warnings", f"expected a list of strings, got {_short(warnings)}")
+    if not credible:
+        reasons = " ".join("; ".join(warnings).split())  # one line, whatever the warnings hold
+        raise InputError(f"{fields.where}: pose was not measured credibly: {reasons or 'no reason given'}")
+    return warnings
 
 
 class _PoseFields:
