@@ -7,6 +7,7 @@ pose.json's document (:attr:`PairMeasurement.document`, the very dict the comman
 from __future__ import annotations
 
 import dataclasses
+import os
 import time
 from dataclasses import dataclass
 from typing import Callable
@@ -133,6 +134,7 @@ def measure_pair(
     >>> round(m.pose.d_a_mm, 2), round(m.inner_fit.cylinder.radius, 1)
     (0.09, 39.8)
     """
+    _require_two_files(inner_path, outer_path)
     profile = default_profile() if profile is None else profile
     inner_radius_mm = profile.inner_radius_mm if inner_radius_mm is None else inner_radius_mm
     outer_radius_mm = profile.outer_radius_mm if outer_radius_mm is None else outer_radius_mm
@@ -153,6 +155,16 @@ def measure_pair(
         settings["viewpoint_mm"] = [float(value) for value in viewpoint_mm]
     document = pose_document(pose, inner_fit, outer_fit, version=package_version(), settings=settings)
     return PairMeasurement(inner_cloud, outer_cloud, inner_fit, outer_fit, pose, document)
+
+
+def _require_two_files(inner_path: str, outer_path: str) -> None:
+    """Refuse one scan given as both parts (the same file, through any path or link): one part is no pair."""
+    try:
+        same = os.path.samefile(inner_path, outer_path)
+    except OSError:  # a file that is not there is the reader's to name
+        same = False
+    if same:
+        raise InputError(f"{outer_path}: the same scan as {inner_path}: give the inner part's scan, then the outer part's")
 
 
 def _read_scan(path: str, units: str | None, viewpoint_mm, method: str, seed: int) -> Cloud:

@@ -252,9 +252,6 @@ def test_ply_normal_x_y_z_as_pcl_writes_them_are_normals(tmp_path, fmt):
 # ------------------------------------------------------------------------------- the same file twice
 
 
-@pytest.mark.xfail(strict=True, raises=ValueError,
-                   reason="measure_pair keys the residual check by file name, so one file given as both "
-                          "parts collapses to one entry (ValueError, exit 1); the fix is in metrology/measure.py")
 def test_one_scan_given_as_both_parts_is_refused_by_name(tmp_path):
     from metrology.measure import measure_pair
 
