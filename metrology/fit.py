@@ -26,7 +26,7 @@ from .numbers import MM_DECIMALS, UNIT_DECIMALS, rounded, rounded_list, uncertai
 from .quality import assess_fit
 from .refine import robust_sigma, trimmed_fit
 from .profile import default_profile
-from .scene import require_one_part
+from .scene import OtherPartError, require_one_part
 from .unit_mixups import absurd_radius_warning, units_hint
 from .steps import find_coaxial_steps
 
@@ -185,16 +185,23 @@ def fit_cylinder(cloud_or_points, *, nominal_radius_mm: float | None = None, rad
         return fit_least_squares(cloud_or_points)
     if method != "robust":
         raise InputError(f"method: expected 'robust' or 'ls', got {method!r}")
-    fit = fit_cylinder_unchecked(cloud_or_points, nominal_radius_mm=nominal_radius_mm,
-                                 radius_tolerance_mm=radius_tolerance_mm, **options)
+    try:
+        fit, other_part = fit_cylinder_unchecked(cloud_or_points, nominal_radius_mm=nominal_radius_mm,
+                                                 radius_tolerance_mm=radius_tolerance_mm, **options), None
+    except OtherPartError as error:
+        fit, other_part = error.fit, error
     quality = assess_fit(fit, _unpack(cloud_or_points)[0], nominal_radius_mm=nominal_radius_mm,
                          radius_tolerance_mm=None if nominal_radius_mm is None else radius_tolerance_mm)
     # The radius the cloud gives, set against the part's size: given, else the device profile's.
     references = (nominal_radius_mm,) if nominal_radius_mm is not None else _profile_radii(options.get("role"))
     if not quality.credible:
         hint = "".join(units_hint(fit.cylinder.radius, reference) for reference in references[:1])
+        # Both words where both apply: a sphere's bands look like rival cylinders, two parts like a barrel.
+        also = f"; and {other_part.problem}" if other_part is not None else ""
         raise InputError(f"{fit.source}: not a credible cylinder (r {fit.cylinder.radius:.2f} mm): "
-                         + "; ".join(quality.refusals) + hint)
+                         + "; ".join(quality.refusals) + hint + also)
+    if other_part is not None:
+        raise InputError(str(other_part))
     absurd = None if nominal_radius_mm is not None else absurd_radius_warning(fit.cylinder.radius, references)
     return dataclasses.replace(fit, warnings=quality.warnings + ((absurd,) if absurd else ()))
 
@@ -290,12 +297,17 @@ def fit_cylinder_unchecked(
                                           angle_tolerance_deg, k_sigma, fit_steps)
     except ValueError as error:
         raise InputError(f"{work.source}: least-squares refinement failed ({error})") from None
+    fit = _report(result, work, candidate_index, convex, noise.sigma_mm)
     if nominal_radius_mm is not None:  # without a window, any other cylinder (a housing wall) is fair game
-        require_one_part(sample, result.solution.cylinder(0), result.solution.radii, source=work.source,
-                         origin_mm=work.centre, nominal_radius_mm=nominal_radius_mm,
-                         radius_tolerance_mm=radius_tolerance_mm, role=role if oriented else None,
-                         threshold_mm=inlier_threshold_mm, angle_tolerance_deg=angle_tolerance_deg, rng=rng)
-    return _report(result, work, candidate_index, convex, noise.sigma_mm)
+        try:
+            require_one_part(sample, result.solution.cylinder(0), result.solution.radii, source=work.source,
+                             origin_mm=work.centre, nominal_radius_mm=nominal_radius_mm,
+                             radius_tolerance_mm=radius_tolerance_mm, role=role if oriented else None,
+                             threshold_mm=inlier_threshold_mm, angle_tolerance_deg=angle_tolerance_deg, rng=rng)
+        except OtherPartError as other_part:
+            other_part.fit = fit  # for the quality gate's word on the same fit
+            raise
+    return fit
 
 
 @dataclass(frozen=True)

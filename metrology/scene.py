@@ -188,9 +188,21 @@ def _adjoins(axis: Cylinder, radius_mm: float, sample_points, rival_points, thre
     return low <= part_high + bridge_mm and high >= part_low - bridge_mm
 
 
+class OtherPartError(InputError):
+    """The cloud holds a second part: an :class:`InputError` (exit 3) whose ``problem`` is the message
+    without the file's name; ``fit`` is the fit refused, when the caller sets it (the quality gate may
+    also have its word on it)."""
+
+    def __init__(self, source: str, problem: str) -> None:
+        super().__init__(f"{source}: {problem}")
+        self.problem = problem
+        self.fit = None
+
+
 def require_one_part(sample: OrientedSample, axis: Cylinder, radii_mm, *, source: str, origin_mm,
                      **search) -> None:
-    """Refuse (InputError) a fit whose cloud holds a second cylinder of the part's size (:func:`find_rival`).
+    """Refuse (:class:`OtherPartError`) a fit whose cloud holds a second cylinder of the part's size
+    (:func:`find_rival`).
 
     ``origin_mm`` (3,) is added to the sample's coordinates in the message (the cloud's own frame);
     ``search`` takes :func:`find_rival`'s keywords.
@@ -201,8 +213,8 @@ def require_one_part(sample: OrientedSample, axis: Cylinder, radii_mm, *, source
     found, other = axis, rival.cylinder
     where = np.asarray(origin_mm, dtype=np.float64)
     other_point = other.point + where
-    raise InputError(
-        f"{source}: the cloud holds more than one part: besides the fitted cylinder (r {radii_mm[0]:.3f} mm, "
+    raise OtherPartError(source,
+        f"the cloud holds more than one part: besides the fitted cylinder (r {radii_mm[0]:.3f} mm, "
         f"axis through {_xyz(found.point + where)}) a second one, r {other.radius:.3f} mm, axis through "
         f"{_xyz(other_point)} ({rival.support} sample points against {rival.part_support}, "
         f"{rival.separation_mm:.2f} mm apart): crop the scan to one part")
