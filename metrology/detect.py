@@ -329,9 +329,12 @@ def detect_cylinder(
             return found
         if not explain_miss:
             raise InputError(f"{source}: no cylinder found")
-        raise _miss(sample, source, nominal_radius_mm, radius_tolerance_mm, threshold_mm, angle_tolerance_deg, rng,
-                    confidence=confidence, min_iterations=min_iterations, max_iterations=max_iterations,
-                    min_arc_deg=min_arc_deg)
+        outcome = _miss(sample, source, nominal_radius_mm, radius_tolerance_mm, threshold_mm, angle_tolerance_deg,
+                        rng, wanted_convex, confidence=confidence, min_iterations=min_iterations,
+                        max_iterations=max_iterations, min_arc_deg=min_arc_deg)
+        if isinstance(outcome, Detection):
+            return outcome
+        raise outcome
     votes_convex = int(np.count_nonzero(best_radial[best_mask] > 0))
     votes_concave = best_count - votes_convex
     # Trust the vote only when it is lopsided; a split vote means the normals were not oriented.
@@ -434,9 +437,11 @@ def _best_polished(leaders, points, normals, scoring, polishing, window, score, 
 
 
 def _miss(sample, source, nominal_radius_mm, radius_tolerance_mm, threshold_mm, angle_tolerance_deg, rng,
-          **search) -> InputError:
-    """The error for a search that found nothing in its window, saying what is there instead: the best
-    cylinder of any radius and convexity (and a --units hint when that is the nominal one in m or in)."""
+          wanted_convex=None, **search):
+    """After a search that found nothing in its window: the best cylinder of any radius and convexity, as
+    the Detection when it lies in the window after all (the wider search drew other pairs) with no
+    contrary convexity, else the error saying what is there instead (with a --units hint when that is the
+    nominal one in m or in)."""
     if nominal_radius_mm is None:
         return InputError(f"{source}: no cylinder found")
     try:
@@ -444,8 +449,14 @@ def _miss(sample, source, nominal_radius_mm, radius_tolerance_mm, threshold_mm, 
             sample, source=source, nominal_radius_mm=None, radius_tolerance_mm=radius_tolerance_mm, role=None,
             threshold_mm=threshold_mm, angle_tolerance_deg=angle_tolerance_deg, rng=rng, remove_planes=False,
             **search)
-        best_found = f"best found: {anything.cylinder.radius:.4g} mm" + units_hint(
-            anything.cylinder.radius, nominal_radius_mm)
     except InputError:
-        best_found = "none found at any radius"
-    return InputError(f"{source}: no cylinder near the nominal radius {nominal_radius_mm:g} mm ({best_found})")
+        # What the search saw, not a claim about the scene: in clutter a real cylinder can be missed.
+        return InputError(f"{source}: no cylinder near the nominal radius {nominal_radius_mm:g} mm (none found at "
+                          f"any radius among the {sample.points.shape[0]} sample points left beside the planes; in "
+                          "a cluttered scene, crop the cloud around the part)")
+    radius = anything.cylinder.radius
+    agrees = wanted_convex is None or anything.convex is None or anything.convex == wanted_convex
+    if abs(radius - nominal_radius_mm) <= radius_tolerance_mm and agrees:
+        return anything
+    return InputError(f"{source}: no cylinder near the nominal radius {nominal_radius_mm:g} mm (best found: "
+                      f"{radius:.4g} mm{units_hint(radius, nominal_radius_mm)})")
