@@ -149,3 +149,21 @@ def test_cli_scan_cylinder_refuses_a_second_part_in_one_line(tmp_path):
     _, outer = scenes.write_scene(scene, tmp_path)
     proc = run("scan", "cylinder", str(outer), "--radius-mm", "40", check_exit=3)
     assert_one_clean_error_line(proc, str(outer), "more than one part")
+
+
+@pytest.mark.parametrize("share", [0.02, 0.1, 0.3])
+def test_decoys_of_any_size_never_make_a_wrong_pose(share, tmp_path):
+    """From a speck (2 % of the scan: too small to be a rival, too small to win) to a decoy that wins the
+    detection: right or refused, whatever its size."""
+    scene = scenes.decoy(SPEC, 41, role="outer", share=share)
+    outcome, message = _judge(scene, tmp_path)
+    assert outcome == "right" or "more than one part" in message, message
+
+
+def test_fit_cylinder_refuses_a_bore_with_a_second_bore_beside_it():
+    scene = scenes.second_bore(SPEC, 12)
+    with pytest.raises(InputError, match=r"^points: the cloud holds more than one part: .* r 40\.0\d\d mm"):
+        fit_cylinder(scene.outer_points_mm, nominal_radius_mm=40.0, role="outer")
+    # The same bore without its neighbour fits: the refusal is the second bore's doing.
+    fit = fit_cylinder(scene.outer_points_mm[~scene.outer_foreign], nominal_radius_mm=40.0, role="outer")
+    assert abs(fit.cylinder.radius - 40.0) < 0.01
