@@ -289,8 +289,7 @@ def detect_cylinder(
                                  rng) if search_axes and nominal_radius_mm is not None else None
     n_sample = sample.points.shape[0]
     if n_sample < 50:
-        found = None if fallback is None else fallback()
-        if found is not None:
+        if (found := fallback() if fallback else None) is not None:
             return found
         raise InputError(f"{source}: only {n_sample} points left for cylinder detection (need at least 50)")
     # Centre the coordinates: the expanded distance formula of the scoring loses digits far from 0.
@@ -324,22 +323,26 @@ def detect_cylinder(
     best_count = 0 if best_mask is None else int(np.count_nonzero(best_mask))
     arc = angular_coverage_deg(angles_around_axis(points[best_mask], best)) if best is not None else 0.0
     if best is None or best_count < max(20, 0.01 * n_sample) or arc < min_arc_deg:
-        found = None if fallback is None else fallback()
-        if found is not None:
-            return found
-        if not explain_miss:
-            raise InputError(f"{source}: no cylinder found")
-        outcome = _miss(sample, source, nominal_radius_mm, radius_tolerance_mm, threshold_mm, angle_tolerance_deg,
-                        rng, wanted_convex, confidence=confidence, min_iterations=min_iterations,
-                        max_iterations=max_iterations, min_arc_deg=min_arc_deg)
-        if isinstance(outcome, Detection):
-            return outcome
-        raise outcome
+        return _after_miss(fallback, explain_miss and functools.partial(
+            _miss, sample, source, nominal_radius_mm, radius_tolerance_mm, threshold_mm, angle_tolerance_deg, rng,
+            wanted_convex, confidence=confidence, min_iterations=min_iterations, max_iterations=max_iterations,
+            min_arc_deg=min_arc_deg), source)
     votes_convex = int(np.count_nonzero(best_radial[best_mask] > 0))
     votes_concave = best_count - votes_convex
     # Trust the vote only when it is lopsided; a split vote means the normals were not oriented.
     convex = True if votes_convex >= 0.8 * best_count else False if votes_concave >= 0.8 * best_count else None
     return Detection(cylinder=Cylinder(best.point + origin, best.direction, best.radius), convex=convex)
+
+
+def _after_miss(fallback, miss, source) -> Detection:
+    """After the pair search missed: the axis search's detection (``fallback``, or None to skip it), else
+    ``miss()``'s Detection, else its error raised (``miss`` False: a plain "no cylinder found")."""
+    if (found := fallback() if fallback else None) is not None:
+        return found
+    outcome = miss() if miss else InputError(f"{source}: no cylinder found")
+    if isinstance(outcome, Detection):
+        return outcome
+    raise outcome
 
 
 def _axis_search_detection(samples, nominal_radius_mm, radius_tolerance_mm, threshold_mm, rng) -> Detection | None:

@@ -146,23 +146,32 @@ def find_rival(sample: OrientedSample, axis: Cylinder, radii_mm, *, nominal_radi
     support = int(np.count_nonzero(residuals < threshold_mm))
     if support < needed:
         return None
+    separation = _separation_from_part(rival, remaining.points[residuals < threshold_mm], residuals, sample.points,
+                                       axis, radii_mm[0], threshold_mm)
+    return None if separation is None else Rival(rival, support, part_support, separation)
+
+
+def _separation_from_part(rival: Cylinder, on_rival, rival_residuals, sample_points, axis: Cylinder,
+                          radius_mm: float, threshold_mm: float) -> float | None:
+    """Radius difference plus axis offset (mm) of a rival that is another surface than the part's, or None
+    where it is no surface (an even band) or the part's own (on it, or coaxial and adjoining it)."""
     # A surface puts its points near the middle of the band; a "cylinder" threaded through strays and
     # the edges of other surfaces fills the band evenly. Judged against the part's own surface, so a noisy
     # sensor's wider residuals count alike on both.
-    part_residuals = np.abs(axis.radial_distances(sample.points) - radii_mm[0])
-    if band_spread(residuals, threshold_mm) > max(_MAX_BAND_SPREAD, 2.0 * band_spread(part_residuals, threshold_mm)):
+    part_residuals = np.abs(axis.radial_distances(sample_points) - radius_mm)
+    if band_spread(rival_residuals, threshold_mm) > max(_MAX_BAND_SPREAD,
+                                                        2.0 * band_spread(part_residuals, threshold_mm)):
         return None
-    on_rival = remaining.points[residuals < threshold_mm]
     centre = rival.point + float(np.median(rival.axial_coordinates(on_rival))) * rival.direction
     offset_mm = float(axis.radial_distances(centre[None, :])[0])
-    separation = abs(rival.radius - radii_mm[0]) + offset_mm
+    separation = abs(rival.radius - radius_mm) + offset_mm
     if separation < _SEPARATION_THRESHOLDS * threshold_mm:
         return None
     tilt_deg = math.degrees(math.acos(min(1.0, abs(float(rival.direction @ axis.direction)))))
-    coaxial = offset_mm < _COAXIAL_OFFSET_TO_RADIUS * radii_mm[0] and tilt_deg < _COAXIAL_TILT_DEG
-    if coaxial and _adjoins(axis, radii_mm[0], sample.points, on_rival, threshold_mm):
+    coaxial = offset_mm < _COAXIAL_OFFSET_TO_RADIUS * radius_mm and tilt_deg < _COAXIAL_TILT_DEG
+    if coaxial and _adjoins(axis, radius_mm, sample_points, on_rival, threshold_mm):
         return None  # the part's own surface at another radius: a taper, a barrel, a cone (the gate's to judge)
-    return Rival(rival, support, part_support, separation)
+    return separation
 
 
 def _polished(cylinder: Cylinder, points, threshold_mm: float) -> Cylinder:

@@ -101,9 +101,22 @@ def find_coaxial_steps(
     eligible = radial_normal & (distance > radius_range[0] * main.radius) & (distance < radius_range[1] * main.radius)
     # Points of the main step (and a margin) are not another step.
     eligible &= np.abs(distance - main.radius) > 3.0 * threshold_mm
+    found = _radius_clusters(distance, axial, eligible, threshold_mm=threshold_mm, min_support=min_support,
+                             min_length_mm=min_length_mm, bridge_mm=bridge_mm, rounds=4 * max_steps)
+    chained = stepped_chain(main.radius, main_run, found, max_gap_mm=bridge_mm)
+    return tuple(sorted(chained, key=lambda step: -step.support))[:max_steps]
+
+
+def _radius_clusters(distance, axial, eligible, *, threshold_mm, min_support, min_length_mm, bridge_mm, rounds):
+    """Clusters of radial distance among the ``eligible`` sample points: (StepCandidate, bridged run) each.
+
+    ``distance``, ``axial`` (s,) mm are the points' radial and axial coordinates about the main axis;
+    a cluster is kept when it holds ``min_support`` points and an unbroken axial run ``min_length_mm`` long.
+    """
+    eligible = eligible.copy()
     found: list[tuple[StepCandidate, np.ndarray]] = []
     bin_width = 2.0 * threshold_mm
-    for _ in range(4 * max_steps):  # each round removes a cluster's points from ``eligible``
+    for _ in range(rounds):  # each round removes a cluster's points from ``eligible``
         if np.count_nonzero(eligible) < min_support:
             break
         values = distance[eligible]
@@ -136,8 +149,7 @@ def find_coaxial_steps(
             continue
         on_window = in_run & (axial >= window[0]) & (axial <= window[1])
         found.append((StepCandidate(radius, window, int(np.count_nonzero(on_window))), run))
-    chained = stepped_chain(main.radius, main_run, found, max_gap_mm=bridge_mm)
-    return tuple(sorted(chained, key=lambda step: -step.support))[:max_steps]
+    return found
 
 
 def stepped_chain(main_radius_mm: float, main_run_mm, candidates, *, max_gap_mm: float) -> list[StepCandidate]:
