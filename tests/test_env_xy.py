@@ -1,4 +1,4 @@
-"""oring/AssemblyXY-v0, its vector twin and the exact 3-D oracle (planner.env_xy, planner.oracle_xy)."""
+"""oring/AssemblyXY-v0, its vector twin and the exact 3-D oracle (planner.envs.vector, planner.planning.oracle)."""
 
 import math
 from collections import deque
@@ -8,13 +8,13 @@ import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
 
-import planner.env  # noqa: F401  (registers the environments)
+import planner.envs.paper  # noqa: F401  (registers the environments)
 from metrology.io import InputError
 from metrology.profile import DeviceProfile, load_profile
-from planner.contact import max_feasible_tilt_deg, vector_deviation_mm
-from planner.env_xy import AssemblyXYEnv, VecAssemblyXYEnv
-from planner.physics_xy import XY_ACTIONS, XY_AXIAL_ACTION, XY_OBSERVATION_LAYOUT, damage_limit_mm, step_rule_xy
-from planner.oracle_xy import oracle_xy
+from planner.model.contact import max_feasible_tilt_deg, vector_deviation_mm
+from planner.envs.vector import AssemblyXYEnv, VecAssemblyXYEnv
+from planner.model.vector import XY_ACTIONS, XY_AXIAL_ACTION, XY_OBSERVATION_LAYOUT, damage_limit_mm, step_rule_xy
+from planner.planning.oracle import oracle_xy
 from tests.test_profile import SPEC_DEFAULTS
 
 PROFILE = load_profile()
@@ -71,7 +71,7 @@ def test_eq9_rewards_on_the_vector_deviation():
 def test_reset_draws_the_feasible_set_with_independent_directions():
     env = VecAssemblyXYEnv(4000, seed=5)
     env.reset()
-    offset, tilt = env._batch.offset_mm, env._batch.tilt
+    offset, tilt = env.start_poses()
     theta_deg = np.degrees(np.arcsin(np.hypot(*tilt.T)))
     assert np.hypot(*offset.T).max() <= 0.2 and np.hypot(*offset.T).max() > 0.19
     assert theta_deg.max() <= max_feasible_tilt_deg(PROFILE) and theta_deg.max() > 0.2
@@ -98,7 +98,7 @@ def test_vector_twin_matches_the_single_env_step_for_step():
     n, rng = 6, np.random.default_rng(2)
     vec = VecAssemblyXYEnv(n, seed=1)
     obs, _ = vec.reset()
-    offsets, tilts = vec._batch.offset_mm.copy(), vec._batch.tilt.copy()
+    offsets, tilts = vec.start_poses()
     singles = [AssemblyXYEnv() for _ in range(n)]
     for env, offset, tilt, row in zip(singles, offsets, tilts, obs):
         assert np.array_equal(env.reset(options={"offset_mm": offset, "tilt": tilt})[0], row)
