@@ -8,6 +8,7 @@ was meant: an accepted pose within 3σ + 5 µm, or an ``InputError`` — never e
 
 from __future__ import annotations
 
+import functools
 import math
 
 import numpy as np
@@ -167,3 +168,32 @@ def test_fit_cylinder_refuses_a_bore_with_a_second_bore_beside_it():
     # The same bore without its neighbour fits: the refusal is the second bore's doing.
     fit = fit_cylinder(scene.outer_points_mm[~scene.outer_foreign], nominal_radius_mm=40.0, role="outer")
     assert abs(fit.cylinder.radius - 40.0) < 0.01
+
+
+@functools.lru_cache(maxsize=2)
+def _ray_cast_pair(seed):
+    from metrology.simulate import make_scans
+
+    return make_scans(d_a_mm=0.05, theta_deg=0.2, offset_direction_deg=30.0, gap_mm=5.0, noise_mm=0.02,
+                      points_per_part=20_000, seed=seed)
+
+
+@pytest.mark.parametrize("with_viewpoint", [False, True])
+@pytest.mark.parametrize("seed", [0, 2])
+def test_ray_cast_inner_scan_merged_with_the_outer_scan_is_right_or_refused(seed, with_viewpoint, tmp_path):
+    """The issue's case on the ray-cast device scans: the inner file also holds the whole outer scan (with the
+    scanner's viewpoint given, or none). θ came back 0.08° for a true 0.2° with exit 0."""
+    pair = _ray_cast_pair(seed)
+    both = np.concatenate([pair.inner_points, pair.outer_points])
+    inner = scenes.write_ply(tmp_path / "inner.ply", both, pair.inner_viewpoint if with_viewpoint else None)
+    outer = scenes.write_ply(tmp_path / "outer.ply", pair.outer_points,
+                             pair.outer_viewpoint if with_viewpoint else None)
+    try:
+        pose = measure_pair(str(inner), str(outer), seed=0).pose
+    except InputError as error:
+        assert "more than one part" in str(error)
+        return
+    truth = pair.truth
+    assert abs(pose.d_a_mm - truth["d_a_mm"]) <= 3 * pose.sigma_d_a_mm + SLACK_MM
+    assert abs(pose.theta_deg - truth["theta_deg"]) <= 3 * pose.sigma_theta_deg + SLACK_DEG
+    assert abs(pose.d_b_mm - truth["d_b_mm"]) <= 3 * pose.sigma_d_b_mm + SLACK_MM
