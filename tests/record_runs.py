@@ -20,6 +20,7 @@ from conftest import REPO
 
 ORING = [sys.executable, "-c", "import cli; cli.main()"]
 TIMESTAMP = "2026-12-17T09:30:00+01:00"  # not UTC on purpose: the record states 08:30:00Z
+NOGO_OPTIONS = ["--serial", "LTD-0043", "--timestamp", "2026-12-17T08:31:00Z"]
 IDENTIFICATION = ["--serial", "LTD-0042", "--inner-id", "SP-17", "--outer-id", "BO-03", "--operator", "A. Tester",
                   "--station", "cell 2", "--scanner", "LLT-2900 #5", "--timestamp", TIMESTAMP]
 
@@ -78,12 +79,12 @@ def nogo_run(tmp_path_factory, tilted_pair) -> AssemblyRun:
     folder = tmp_path_factory.mktemp("record_nogo")
     # An earlier, SAFE record's moves in the folder: a NO-GO record must not leave them beside it.
     (folder / "moves.csv").write_text("step,dx_mm,dy_mm,dz_mm\n1,0.010000,0.000000,1.000000\n")
-    return assemble(*tilted_pair, folder, "--serial", "LTD-0043", "--timestamp", "2026-12-17T08:31:00Z")
+    return assemble(*tilted_pair, folder, *NOGO_OPTIONS)
 
 
 @pytest.fixture(scope="session")
-def refused_run(tmp_path_factory) -> AssemblyRun:
+def refused_run(tmp_path_factory, tilted_pair) -> AssemblyRun:
     folder = tmp_path_factory.mktemp("record_refused")
     sphere = write_sphere(folder / "sphere.xyz")
-    return assemble(sphere, REPO / "samples/nominal/outer.ply", folder / "record", "--serial", "LTD-0044",
+    return assemble(sphere, tilted_pair[1], folder / "record", "--serial", "LTD-0044",
                     "--timestamp", "2026-12-17T08:32:00Z")

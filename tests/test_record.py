@@ -14,7 +14,7 @@ from pathlib import Path
 import pytest
 
 from conftest import REPO
-from record_runs import (IDENTIFICATION, assemble, nogo_run, oring, refused_run, safe_run,  # noqa: F401
+from record_runs import (IDENTIFICATION, NOGO_OPTIONS, nogo_run, oring, refused_run, safe_run,  # noqa: F401
                          tilted_pair)
 
 TOP_KEYS = ["schema", "identification", "inputs", "software", "outcome", "characteristics", "pose", "path",
@@ -170,7 +170,7 @@ def test_refused_record_names_the_file_and_the_refusal(refused_run):
     assert "sphere.xyz" in reason and "not a cylinder" in reason
     assert record["characteristics"] == [] and record["pose"] is None and record["path"] is None
     assert record["inputs"]["inner"]["sha256"] == sha256(refused_run.inner)
-    assert record["inputs"]["inner"]["points"] == 3000
+    assert record["inputs"]["inner"]["points"] == 3000 and record["inputs"]["outer"]["points"] == 4000
 
 
 def test_a_folder_that_cannot_be_written_is_refused_before_any_work(tmp_path):
@@ -184,17 +184,19 @@ def test_a_folder_that_cannot_be_written_is_refused_before_any_work(tmp_path):
     assert "inliers" not in proc.stderr  # no fit ran
 
 
-def test_record_bytes_repeat_with_a_timestamp_and_the_time_is_now_without(tilted_pair, tmp_path):
+def test_record_bytes_repeat_with_a_timestamp_and_the_time_is_now_without(nogo_run):
     from planner.record import Identification, assemble as assemble_in_process
     from planner.record.document import utc_timestamp
 
-    folder, stamped = tmp_path / "record", Identification(serial="S1", timestamp="2026-12-17T08:00:00Z")
-    first = assemble_in_process(*map(str, tilted_pair), str(folder), identification=stamped)
-    record_bytes, page_bytes = (folder / "record.json").read_bytes(), (folder / "record.html").read_bytes()
-    again = assemble_in_process(*map(str, tilted_pair), str(folder), identification=stamped)
-    assert first.exit_code == again.exit_code == 4 and first.record == again.record
-    assert (folder / "record.json").read_bytes() == record_bytes
-    assert (folder / "record.html").read_bytes() == page_bytes
+    # The Python front door, run again into the CLI run's folder with the same inputs, options and timestamp.
+    record_bytes, page_bytes = ((nogo_run.folder / name).read_bytes() for name in ("record.json", "record.html"))
+    options = dict(zip(NOGO_OPTIONS[::2], NOGO_OPTIONS[1::2]))
+    again = assemble_in_process(str(nogo_run.inner), str(nogo_run.outer), str(nogo_run.folder),
+                                identification=Identification(serial=options["--serial"],
+                                                              timestamp=options["--timestamp"]))
+    assert again.exit_code == 4 and again.record == nogo_run.record
+    assert (nogo_run.folder / "record.json").read_bytes() == record_bytes
+    assert (nogo_run.folder / "record.html").read_bytes() == page_bytes
     before = dt.datetime.now(dt.timezone.utc).replace(microsecond=0)
     stamp = dt.datetime.fromisoformat(utc_timestamp(None).replace("Z", "+00:00"))
     assert before <= stamp <= dt.datetime.now(dt.timezone.utc)

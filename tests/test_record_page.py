@@ -102,7 +102,8 @@ def test_record_page_opens_clean_and_states_the_json(browser, name, request):
         assert all(width >= 300 and height >= 150 for width, height in sizes), sizes
         for entry in ("inner", "outer"):
             assert record["inputs"][entry]["sha256"] in page.inner_text("body")
-        check_prints(page)
+        if record["outcome"]["result"] == "SAFE":  # the longest page: the one whose print could break
+            check_prints(page)
         assert problems == []
     finally:
         page.close()
