@@ -242,3 +242,19 @@ def test_a_record_never_overwrites_its_own_input(tmp_path):
     proc = oring("assemble", pose, REPO / "samples/nominal/outer.ply", "-o", tmp_path)
     assert proc.returncode == 3 and "would overwrite the input" in proc.stderr
     assert pose.read_text() == "{}" and not (tmp_path / "record.json").exists()
+
+
+def test_cylindricity_is_the_minimum_zone_where_the_pose_carries_it():
+    from planner.record.characteristics import cylindricity
+
+    part = {"inliers": 4000, "form_error_mm": 0.12, "cylindricity_mm": 0.031,
+            "form": {"harmonic_amplitudes_mm": {str(k): 0.0 for k in range(2, 7)}, "cylindricity_method": "MZCY",
+                     "filter": "harmonics 2-6"}}
+    zone = cylindricity(part, "inner", 0.05, noise_mm=0.02)
+    # K = 12 form terms: U = 2·√2·0.02·√(12/4000) = 0.0031 mm; conforms, 0.0341 ≤ 0.05.
+    assert zone["measured_mm"] == 0.031 and zone["U_mm"] == pytest.approx(0.0031, abs=1e-4)
+    assert zone["decision"] == "conforms" and "MZCY" in zone["method"] and "0.1200" in zone["method"]
+    peak_to_valley = cylindricity({**part, "cylindricity_mm": None}, "inner", 0.05, noise_mm=0.02)
+    # Without it: the LS peak-to-valley, whose U is the noise's own peak-to-valley 2σ√(2 ln n) = 0.163 mm.
+    assert peak_to_valley["measured_mm"] == 0.12 and peak_to_valley["U_mm"] == pytest.approx(0.163, abs=1e-3)
+    assert peak_to_valley["decision"] == "undecided" and "peak-to-valley" in peak_to_valley["method"]

@@ -27,6 +27,9 @@ DECISIONS = (CONFORMS, DOES_NOT_CONFORM, UNDECIDED, NO_TOLERANCE)
 #: sampling error near 0.5 %.
 MONTE_CARLO_DRAWS = 20_000
 MONTE_CARLO_SEED = 18
+#: Terms of the form field a minimum-zone cylindricity is taken on, where pose.json does not list them
+#: (harmonics 2–6 around the axis, two each, and a quadratic along it).
+MINIMUM_ZONE_FORM_TERMS = 12
 
 
 @dataclass(frozen=True)
@@ -97,22 +100,28 @@ def diameters(part: dict, role: str, nominal_radius_mm: float, tolerance) -> lis
 def cylindricity(part: dict, role: str, tolerance_mm: float | None, noise_mm: float) -> dict:
     """Each part's cylindricity: the minimum-zone value where pose.json carries it, else the LS peak-to-valley.
 
-    The peak-to-valley of noisy inliers exceeds the surface's own by about the noise's peak-to-valley,
-    ``2σ·√(2 ln n)``; that is the U stated (a Type B bound, conservative), unless the document gives a σ.
+    Minimum zone of the filtered surface (pose.json ``cylindricity_mm``; the noise is filtered out by a
+    fitted form field of K terms): U = 2√2·σ·√(K/n), twice the spread of a difference of two values of a
+    least-squares field of K terms fitted to n points of noise σ (form beyond the field is not in it).
+    The LS peak-to-valley of noisy inliers exceeds the surface's own by about the noise's peak-to-valley,
+    ``2σ·√(2 ln n)``: that is its U (a Type B bound, conservative).
     """
     n = max(int(part.get("inliers", 2)), 2)
-    noise_pv_mm = 2.0 * noise_mm * math.sqrt(2.0 * math.log(n))
+    peak_to_valley = float(part["form_error_mm"])
+    form = part.get("form") or {}
     if part.get("cylindricity_mm") is not None:
+        terms = 2 * len(form.get("harmonic_amplitudes_mm", {})) + 2 if form else MINIMUM_ZONE_FORM_TERMS
+        u = COVERAGE_K * math.sqrt(2.0) * noise_mm * math.sqrt(terms / n)
+        method = (f"{form.get('cylindricity_method', 'minimum zone (ISO 12180-1)')} of the filtered surface "
+                  f"({form.get('filter', 'the fitted form field')}); U = 2√2·σ·√(K/n), K = {terms} form terms, "
+                  f"n = {n} inliers (form beyond those terms not included); the LS peak-to-valley beside it: "
+                  f"{peak_to_valley:.4f} mm")
         measured = float(part["cylindricity_mm"])
-        sigma = (part.get("sigma") or {}).get("cylindricity_mm")
-        u = COVERAGE_K * float(sigma) if sigma is not None else noise_pv_mm
-        method = (f"minimum zone (ISO 12180), {part.get('cylindricity_method', 'as pose.json states it')}; "
-                  + ("U = 2σ from pose.json" if sigma is not None else "U: the noise's peak-to-valley 2σ√(2 ln n)"))
     else:
-        measured = float(part["form_error_mm"])
-        u = noise_pv_mm
+        u = 2.0 * noise_mm * math.sqrt(2.0 * math.log(n))
         method = ("LS peak-to-valley of the inliers (form_error_mm), each to its own step: not yet the minimum "
                   "zone; U: the noise's peak-to-valley 2σ√(2 ln n) it may carry")
+        measured = peak_to_valley
     return characteristic(f"{role} part cylindricity", "⌭", f"{role} part, fitted steps", None, None,
                           None if tolerance_mm is None else (None, tolerance_mm), measured, u, method)
 
