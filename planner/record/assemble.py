@@ -211,7 +211,7 @@ def _characteristics(run: _Run) -> list[dict]:
 
 def _figures(run: _Run) -> tuple[list[tuple[str, str]], str | None, str | None]:
     """(residual maps, pose figure, path figure) as SVG markup, each where the run reached it."""
-    from planner.record.figures import path_svg, pose_svg, residual_map_svg
+    from planner.record.figures import path_svg, pose_svg, residual_map_svg, scoped_ids
 
     if run.measured is None:
         return [], None, None
@@ -232,7 +232,8 @@ def _figures(run: _Run) -> tuple[list[tuple[str, str]], str | None, str | None]:
     profile = run.profile
     pose_figure = pose_svg(pose, profile.capture_range_mm, profile.d_bmax_mm, profile.contact_planes_mm)
     path_figure = path_svg(run.planned.figure_svg) if run.planned is not None else None
-    return maps, pose_figure, path_figure
+    maps = [(caption, scoped_ids(markup, f"map{index}-")) for index, (caption, markup) in enumerate(maps)]
+    return maps, scoped_ids(pose_figure, "pose-"), None if path_figure is None else scoped_ids(path_figure, "path-")
 
 
 def _option_words(identification: Identification, scan: ScanOptions, plan_options: PlanOptions, profile):

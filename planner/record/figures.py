@@ -53,6 +53,14 @@ def inline_svg(data: bytes | str) -> str:
     return text.strip()
 
 
+def scoped_ids(markup: str, prefix: str) -> str:
+    """The SVG with every ``id`` and its references prefixed: several figures on one page share no id
+    (matplotlib names each figure's elements ``figure_1``, ``axes_1``, … alike)."""
+    markup = re.sub(r'\bid="([^"]+)"', lambda m: f'id="{prefix}{m.group(1)}"', markup)
+    markup = re.sub(r"url\(#([^)]+)\)", lambda m: f"url(#{prefix}{m.group(1)})", markup)
+    return re.sub(r'href="#([^"]+)"', lambda m: f'href="#{prefix}{m.group(1)}"', markup)
+
+
 def _step_residuals(points: np.ndarray, fit) -> np.ndarray:
     """Signed residual (mm) of each point to the nearest fitted step's surface, (n,)."""
     radial = fit.cylinder.radial_distances(points)
