@@ -17,7 +17,7 @@ import sys
 import click
 
 from metrology.numbers import MM_DECIMALS, rounded
-from planner.check import NoSafePathError
+from planner.checking.paper import NoSafePathError
 from metrology.files import (STDOUT, InputError, check_output, check_output_folder, json_text, package_version,
                              plot_format, refuse_output_onto_input, write_output)
 
@@ -153,10 +153,13 @@ def scan() -> None:
                    "fit tell a spigot from a bore.")
 @click.option("--plot", "plot_path", type=PATH, default=None,
               help="Residual maps and axes (.png, .pdf or .svg).")
+@click.option("--method", type=click.Choice(["robust", "ls"]), default="robust", show_default=True,
+              help="Association: robust (RANSAC, window, trimming) or ls (ISO 10360-6 least squares of every "
+                   "finite point, from 6 points up).")
 @profile_option
 @seed_option
 def scan_fit(inner, outer, output, units, lever_mm, inner_radius_mm, outer_radius_mm, radius_tolerance_mm,
-             mating_plane_mm, viewpoint_mm, plot_path, profile_path, seed) -> None:
+             mating_plane_mm, viewpoint_mm, plot_path, method, profile_path, seed) -> None:
     """Fit both parts and write their relative pose (d_a, θ, d_b: the paper's Eqs. 4–5) as pose.json."""
     from metrology.measure import measure_pair
 
@@ -164,7 +167,7 @@ def scan_fit(inner, outer, output, units, lever_mm, inner_radius_mm, outer_radiu
     m = measure_pair(
         inner, outer, units=units, profile=_load_profile(profile_path), inner_radius_mm=inner_radius_mm,
         outer_radius_mm=outer_radius_mm, radius_tolerance_mm=radius_tolerance_mm, lever_mm=lever_mm,
-        mating_plane_offset_mm=mating_plane_mm, viewpoint_mm=viewpoint_mm, seed=seed, progress=_log,
+        mating_plane_offset_mm=mating_plane_mm, viewpoint_mm=viewpoint_mm, seed=seed, progress=_log, method=method,
     )
     document = m.document
     figure = None
@@ -185,49 +188,49 @@ def scan_fit(inner, outer, output, units, lever_mm, inner_radius_mm, outer_radiu
 
 @scan.command("cylinder")
 @click.argument("cloud", type=PATH)
+@click.option("-o", "--output", type=PATH, default=None,
+              help="Write the fit's JSON here (-: stdout); the summary goes to stderr.")
 @click.option("--units", type=UNITS, default=None, help="Length unit of the scan (default: the file's declared "
               "unit, else mm).")
-@click.option("--radius-mm", type=POSITIVE, default=None, help="Nominal radius (default: the cylinder with most inliers).")
-@click.option("--radius-tolerance-mm", type=POSITIVE, default=None,
-              help="Half-width of the radius window (default: 1 mm, or 25% of the radius when larger).")
+@click.option("--radius-mm", type=POSITIVE, default=None,
+              help="Nominal radius (default: with --profile and --role, the profile's for that role; else the "
+                   "cylinder with most inliers).")
+@click.option("--radius-tolerance-mm", type=POSITIVE, default=1.0, show_default=True,
+              help="Half-width of the radius window (as for scan fit).")
 @click.option("--role", type=click.Choice(["inner", "outer"]), default=None, help="Convex spigot or concave bore.")
-@click.option("--json", "as_json", is_flag=True, help="Print the fit as JSON (pose.json's inner/outer object).")
+@click.option("--json", "as_json", is_flag=True, help="Print the fit as JSON on stdout (pose.json's inner/outer object).")
 @click.option("--plot", "plot_path", type=PATH, default=None, help="Residual map (.png, .pdf or .svg).")
+@click.option("--viewpoint", "viewpoint_mm", type=FINITE, nargs=3, default=None, metavar="X Y Z",
+              help="Scanner position (mm, scanner frame) for a cloud without normals or a viewpoint: lets the "
+                   "fit tell a spigot from a bore.")
+@click.option("--method", type=click.Choice(["robust", "ls"]), default="robust", show_default=True,
+              help="Association: robust (RANSAC, window, trimming) or ls (ISO 10360-6 least squares of every "
+                   "finite point, from 6 points up).")
+@profile_option
 @seed_option
-def scan_cylinder(cloud, units, radius_mm, radius_tolerance_mm, role, as_json, plot_path, seed) -> None:
-    """Fit one cylinder to one cloud."""
-    from metrology.fit import fit_cylinder, to_dict
-    from metrology.io import cloud_note, read_cloud
+def scan_cylinder(cloud, output, units, radius_mm, radius_tolerance_mm, role, as_json, plot_path, viewpoint_mm,
+                  method, profile_path, seed) -> None:
+    """Fit one cylinder to one cloud (its JSON with --json or -o; the summary on stderr)."""
+    from metrology.measure import measure_cylinder
 
-    _check_outputs(("the fit summary", STDOUT), ("--plot", plot_path))
-    if radius_tolerance_mm is None:
-        radius_tolerance_mm = max(1.0, 0.25 * radius_mm) if radius_mm else 1.0
-    points = read_cloud(cloud, units=units, seed=seed)
-    fit = fit_cylinder(points, nominal_radius_mm=radius_mm, role=role, radius_tolerance_mm=radius_tolerance_mm, seed=seed)
-    c = fit.cylinder
-    summary = (f"{cloud}: radius {c.radius:.4f} ± {fit.sigma_radius_mm:.4f} mm, axis through "
-               f"({c.point[0]:.3f}, {c.point[1]:.3f}, {c.point[2]:.3f}) mm along "
-               f"({c.direction[0]:.5f}, {c.direction[1]:.5f}, {c.direction[2]:.5f}), "
-               f"{int(fit.inlier_mask.sum())}/{fit.n_points} inliers, RMS {1000 * fit.rms_residual_mm:.1f} µm, "
-               f"arc {fit.arc_deg:.0f}°, length {fit.axial_range_mm[1] - fit.axial_range_mm[0]:.2f} mm")
+    json_target = output if output is not None else (STDOUT if as_json else None)
+    _check_outputs(("-o", json_target), ("--plot", plot_path), inputs=(cloud,))
+    profile = _load_profile(profile_path) if profile_path is not None else None
+    m = measure_cylinder(cloud, units=units, profile=profile, radius_mm=radius_mm,
+                         radius_tolerance_mm=radius_tolerance_mm, role=role, viewpoint_mm=viewpoint_mm, method=method,
+                         seed=seed)
     figure = None
     if plot_path:
         from metrology.plot import plot_fit_residuals
 
-        figure = plot_fit_residuals([(os.path.basename(cloud), fit, points.points)], pose=None, path=None,
+        figure = plot_fit_residuals([(os.path.basename(cloud), m.fit, m.cloud.points)], pose=None, path=None,
                                     fmt=plot_format(plot_path))
-    if as_json:
-        _emit_json(to_dict(fit), None)
-        _log(summary)
-    else:
-        click.echo(summary)
+    if json_target is not None:
+        _emit_json(m.document, json_target)
     if figure is not None:
         _write(plot_path, figure)
-    note = cloud_note(points)
-    if note:
-        _log(note)
-    for warning in fit.warnings:
-        _log(f"warning: {cloud}: {warning}")
+    for line in m.summary():
+        _log(line)
 
 
 # ------------------------------------------------------------------------------------------ samples
@@ -282,7 +285,7 @@ POSE_OPTIONS = {"d_a_mm": "--d-a-mm", "theta_deg": "--theta-deg", "direction_deg
 def _read_pose_source(pose_path: str | None, typed: dict, profile):
     """The pose to plan: a pose.json (``-``: read from stdin) or the typed options (their errors: exit 2)."""
     from metrology.pose_file import PoseFieldError, parse_pose
-    from planner.measured_pose import MeasuredPose, measured_pose
+    from planner.planning.measured_pose import MeasuredPose, measured_pose
 
     if pose_path == STDOUT:
         return measured_pose(parse_pose(click.get_binary_stream("stdin").read(), "<stdin>"), profile)
@@ -330,7 +333,7 @@ def plan(pose_path, d_a_mm, theta_deg, direction_deg, sigma_d_a_mm, sigma_theta_
                                "--sigma-*) exclude each other")
     _check_outputs(("-o", STDOUT if output is None else output), ("--csv", csv_path), ("--plot", plot_path),
                    inputs=(pose_path, policy_path))
-    from planner.front import plan_pose
+    from planner.planning.front import plan_pose
 
     profile = _load_profile(profile_path)
     pose = _read_pose_source(pose_path, typed, profile)
@@ -356,7 +359,7 @@ def plan(pose_path, d_a_mm, theta_deg, direction_deg, sigma_d_a_mm, sigma_theta_
 
 
 # -------------------------------------------------------------------------------------- train, eval
-#: ``oring train --env`` names and the environments they train in (planner.env_spec's ids).
+#: ``oring train --env`` names and the environments they train in (planner.envs.spec's ids).
 TRAIN_ENVS = {"paper": "oring/Assembly-v0", "xy": "oring/AssemblyXY-v0"}
 
 
@@ -377,7 +380,7 @@ TRAIN_ENVS = {"paper": "oring/Assembly-v0", "xy": "oring/AssemblyXY-v0"}
 @seed_option
 def train(algo, output, total_env_steps, log_csv, plot_path, dueling, device, env_name, profile_path, seed) -> None:
     """Train a planner policy on an assembly environment (progress on stderr)."""
-    from planner.policy_file import require_safetensors_target
+    from planner.policy.policy_file import require_safetensors_target
 
     require_safetensors_target(output)  # a pickle's name (.pt) is refused before minutes of training
     if output != STDOUT:
@@ -388,10 +391,10 @@ def train(algo, output, total_env_steps, log_csv, plot_path, dueling, device, en
 
     import dataclasses
 
-    from planner.dqn import default_config, train as run_training
-    from planner.plot import plot_training
-    from planner.policy_file import save_policy
-    from planner.train_log import write_log_csv
+    from planner.policy.dqn import default_config, train as run_training
+    from planner.figures.plot import plot_training
+    from planner.policy.policy_file import save_policy
+    from planner.policy.train_log import write_log_csv
 
     profile = _load_profile(profile_path)
     config = default_config(TRAIN_ENVS[env_name], algo=algo, dueling=(algo == "ddqn") if dueling is None else dueling,
@@ -427,8 +430,8 @@ def train(algo, output, total_env_steps, log_csv, plot_path, dueling, device, en
 def evaluate(policy_path, out_dir, n_random, curves, measurement_pose, vector_policy_path, n_vector, profile_path,
              seed) -> None:
     """Evaluate a policy: success rate, the paper's Tables 2–3, path length vs the oracle, robustness, paper vs vector."""
-    from planner.evaluate import evaluate as run_evaluation
-    from planner.policy_file import load_model_policy, load_policy
+    from planner.evaluation.evaluate import evaluate as run_evaluation
+    from planner.policy.policy_file import load_model_policy, load_policy
 
     check_output_folder(out_dir, "--out")
     profile = _load_profile(profile_path)
@@ -447,7 +450,7 @@ def evaluate(policy_path, out_dir, n_random, curves, measurement_pose, vector_po
 @profile_option
 def damage(d_b_mm, table_path, variant, profile_path) -> None:
     """Contact stress and P(damage) for a deviation; or fit the stress line to a finite-element table."""
-    from planner.damage import DamageModel
+    from planner.model.damage import DamageModel
 
     if d_b_mm is None and table_path is None:
         raise click.UsageError("give --d-b-mm, --table, or both")

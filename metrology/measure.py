@@ -14,9 +14,10 @@ from typing import Callable
 import numpy as np
 
 from .datum import locate_mating_plane
-from .fit import CylinderFit, fit_cylinder
+from .fit import CylinderFit, fit_cylinder, to_dict
 from .files import package_version
-from .io import Cloud, InputError, cloud_note, read_cloud
+from .io import MIN_POINTS, Cloud, InputError, cloud_note, read_cloud
+from .least_squares import MIN_LS_POINTS
 from .pose import RelativePose, oriented_pair, relative_pose
 from .pose_file import pose_document
 from .profile import DeviceProfile, default_profile
@@ -84,6 +85,7 @@ def measure_pair(
     viewpoint_mm=None,
     seed: int = 0,
     progress: Callable[[str], None] | None = None,
+    method: str = "robust",
 ) -> PairMeasurement:
     """Read, fit and relate an inner-part scan and an outer-part scan.
 
@@ -112,18 +114,32 @@ def measure_pair(
     progress : callable or None
         Called with a line before and after fitting a cloud of at least ``PROGRESS_POINTS`` points
         (the command line prints it on stderr).
+    method : {"robust", "ls"}
+        The association of each cylinder (SPEC §3): the robust pipeline, or the plain least squares of
+        every finite point (from 6 points up).
 
     Raises
     ------
     InputError
         A file is unreadable or invalid, no cylinder is found, or the parts are given the wrong way round.
+
+    Examples
+    --------
+    The shipped nominal pair (run from the repository's root):
+
+    >>> m = measure_pair("samples/nominal/inner.ply", "samples/nominal/outer.ply")
+    >>> m.document["schema"], m.document["mating_plane"]["datum"]
+    ('oring.pose/1', 'front_face')
+    >>> round(m.pose.d_a_mm, 2), round(m.inner_fit.cylinder.radius, 1)
+    (0.09, 39.8)
     """
     profile = default_profile() if profile is None else profile
     inner_radius_mm = profile.inner_radius_mm if inner_radius_mm is None else inner_radius_mm
     outer_radius_mm = profile.outer_radius_mm if outer_radius_mm is None else outer_radius_mm
     lever_mm = profile.lever_mm if lever_mm is None else lever_mm
-    inner_cloud = read_cloud(inner_path, units=units, seed=seed)
-    outer_cloud = read_cloud(outer_path, units=units, seed=seed)
+    min_points = MIN_LS_POINTS if method == "ls" else MIN_POINTS
+    inner_cloud = read_cloud(inner_path, units=units, seed=seed, min_points=min_points)
+    outer_cloud = read_cloud(outer_path, units=units, seed=seed, min_points=min_points)
     if viewpoint_mm is not None:
         inner_cloud = dataclasses.replace(inner_cloud, viewpoint=np.asarray(viewpoint_mm, dtype=np.float64))
         outer_cloud = dataclasses.replace(outer_cloud, viewpoint=np.asarray(viewpoint_mm, dtype=np.float64))
@@ -133,7 +149,7 @@ def measure_pair(
         if progress is not None and cloud.n_points >= PROGRESS_POINTS:
             progress(f"fitting {cloud.source} ({cloud.n_points:,} points, {role} part)…")
         fits.append(fit_cylinder(cloud, nominal_radius_mm=nominal_mm, role=role,
-                                 radius_tolerance_mm=radius_tolerance_mm, seed=seed))
+                                 radius_tolerance_mm=radius_tolerance_mm, seed=seed, method=method))
         if progress is not None and cloud.n_points >= PROGRESS_POINTS:
             progress(f"fitted {cloud.source} in {time.perf_counter() - started:.1f} s")
     inner_fit, outer_fit = fits
@@ -162,6 +178,8 @@ def measure_pair(
                 "inner_radius_mm": inner_radius_mm, "outer_radius_mm": outer_radius_mm,
                 "radius_tolerance_mm": radius_tolerance_mm, "mating_plane_offset_mm": mating_plane_offset_mm,
                 "seed": seed}
+    if method != "robust":
+        settings["method"] = method
     if viewpoint_mm is not None:
         settings["viewpoint_mm"] = [float(value) for value in viewpoint_mm]
     document = pose_document(pose, inner_fit, outer_fit, version=package_version(), settings=settings)
@@ -173,6 +191,73 @@ def _units_setting(inner_cloud: Cloud, outer_cloud: Cloud) -> str | dict[str, st
     if inner_cloud.file_units == outer_cloud.file_units:
         return inner_cloud.file_units
     return {"inner": inner_cloud.file_units, "outer": outer_cloud.file_units}
+
+
+@dataclass(frozen=True)
+class CylinderMeasurement:
+    """One cloud and its cylinder: what ``oring scan cylinder`` reports.
+
+    Attributes
+    ----------
+    cloud : Cloud
+        The scan as read (mm).
+    fit : CylinderFit
+    document : dict
+        The fit as pose.json's ``inner``/``outer`` object (:func:`metrology.fit.to_dict`).
+    """
+
+    cloud: Cloud
+    fit: CylinderFit
+    document: dict
+
+    def summary(self) -> tuple[str, ...]:
+        """The human summary: the cylinder, what the reader dropped, the quality gate's warnings."""
+        fit, c = self.fit, self.fit.cylinder
+        lines = [f"{self.cloud.source}: radius {c.radius:.4f} ± {fit.sigma_radius_mm:.4f} mm, axis through "
+                 f"({c.point[0]:.3f}, {c.point[1]:.3f}, {c.point[2]:.3f}) mm along "
+                 f"({c.direction[0]:.5f}, {c.direction[1]:.5f}, {c.direction[2]:.5f}), "
+                 f"{int(fit.inlier_mask.sum())}/{fit.n_points} inliers, RMS {1000 * fit.rms_residual_mm:.1f} µm, "
+                 f"arc {fit.arc_deg:.0f}°, length {fit.axial_range_mm[1] - fit.axial_range_mm[0]:.2f} mm"]
+        note = cloud_note(self.cloud)
+        lines += [note] if note else []
+        lines += [f"warning: {self.cloud.source}: {warning}" for warning in fit.warnings]
+        return tuple(lines)
+
+
+def measure_cylinder(path: str, *, units: str | None = None, profile: DeviceProfile | None = None,
+                     radius_mm: float | None = None, radius_tolerance_mm: float = 1.0, role: str | None = None,
+                     viewpoint_mm=None, method: str = "robust", seed: int = 0) -> CylinderMeasurement:
+    """Read one scan and fit one cylinder to it: the Python API behind ``oring scan cylinder``.
+
+    Parameters
+    ----------
+    path : str
+        The scan.
+    units, viewpoint_mm, method, seed
+        As for :func:`measure_pair`.
+    profile : DeviceProfile or None
+        With ``role`` and no ``radius_mm``: the nominal radius is the profile's for that role.
+    radius_mm : float or None, mm
+        Nominal radius; None: the profile's for ``role`` (when a profile is given), else the cylinder
+        with most inliers.
+    radius_tolerance_mm : float, mm
+        Half-width of the radius window (the same as :func:`measure_pair`'s).
+    role : {"inner", "outer"} or None
+        Convex spigot or concave bore.
+
+    Raises
+    ------
+    InputError
+        The file is unreadable or invalid, or no credible cylinder is found.
+    """
+    if radius_mm is None and profile is not None and role is not None:
+        radius_mm = profile.inner_radius_mm if role == "inner" else profile.outer_radius_mm
+    cloud = read_cloud(path, units=units, seed=seed, min_points=MIN_LS_POINTS if method == "ls" else MIN_POINTS)
+    if viewpoint_mm is not None:
+        cloud = dataclasses.replace(cloud, viewpoint=np.asarray(viewpoint_mm, dtype=np.float64))
+    fit = fit_cylinder(cloud, nominal_radius_mm=radius_mm, role=role, radius_tolerance_mm=radius_tolerance_mm,
+                       seed=seed, method=method)
+    return CylinderMeasurement(cloud, fit, to_dict(fit))
 
 
 def _require_alike_residuals(inner_fit: CylinderFit, outer_fit: CylinderFit) -> None:

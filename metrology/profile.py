@@ -24,7 +24,7 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from metrology.files import InputError, read_input
+from metrology.files import InputError, read_input, strip_bom
 
 #: Name under which the shipped profile is reported in messages and documents.
 DEFAULT_PROFILE_NAME = "default.toml"
@@ -35,9 +35,8 @@ PROFILES_FOLDER = "profiles"
 #: Contact models a profile may name (SPEC §5): Eq. 5's worst case, the contact planes' vector
 #: model, or "auto" (vector for a pose that carries ``offset_mm`` and ``tilt``, else paper).
 CONTACT_MODELS = ("paper", "vector", "auto")
-#: Keys a user's TOML may leave out, with the value they then take (SPEC §6). The contact model
-#: defaults to "paper" (SPEC's default is "auto"): the planner's policy and path.json follow the
-#: paper's model until the vector model is wired into ``oring plan``.
+#: Keys a user's TOML may leave out, with the value they then take (SPEC §6): the contact model
+#: defaults to "auto", as in the shipped profile.
 OPTIONAL_DEFAULTS = {"max_p_damage": 0.01, "contact_model": "auto"}
 #: Keys that are not numbers.
 TEXT_KEYS = ("contact_model",)
@@ -150,7 +149,7 @@ class DeviceProfile:
         path may carry and still be called safe; 1 leaves ``d_bmax`` as the only limit (the paper).
     contact_model : str
         ``"paper"`` (Eq. 5's worst case in the deviation plane), ``"vector"`` (the contact planes'
-        deviations, :mod:`planner.contact`) or ``"auto"`` (vector for a scan's pose, else paper).
+        deviations, :mod:`planner.model.contact`) or ``"auto"`` (vector for a scan's pose, else paper).
     contact_planes_mm : tuple of float, mm
         Axial positions (assembly frame, at the start) of the O-rings' contact planes on the inner
         part, at least two distinct ones; ``None`` (the default) means ``(0, −lever_mm)``.
@@ -277,10 +276,12 @@ class DeviceProfile:
             elif not _is_number(value):
                 raise InputError(f"{source}: key '{key}': expected a number, got {type(value).__name__} {value!r}")
         values = {key: data.get(key) if key in TEXT_KEYS + LIST_KEYS else float(data[key]) for key in names}
+        # The scalar keys first: the default planes are derived from lever_mm, so a bad lever must be
+        # reported as lever_mm, not as the contact_planes_mm it would spoil.
+        _check_values(values, source)
         planes = values["contact_planes_mm"]
         values["contact_planes_mm"] = _default_planes(values["lever_mm"]) if planes is None else [float(z) for z in planes]
         _check_planes(values["contact_planes_mm"], source)
-        _check_values(values, source)
         return cls(**values, tolerances=tolerances)
 
 
@@ -309,7 +310,7 @@ def load_profile(path: str | Path | None = None) -> DeviceProfile:
         source = str(path)
         raw = read_input(path, "device profile (TOML)")
     try:
-        data = tomllib.loads(raw.decode("utf-8"))
+        data = tomllib.loads(strip_bom(raw, source).decode("utf-8"))
     except (ValueError, RecursionError) as err:  # bad UTF-8 or TOML, a 5000-digit integer, deep nesting
         raise InputError(f"{source}: not a valid TOML file: {str(err)[:200]}") from None
     return DeviceProfile.from_mapping(data, source)

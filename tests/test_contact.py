@@ -1,4 +1,4 @@
-"""The vector contact model (planner.contact): e_k = |o + z_k·τ + Δ|, its floor, its feasible set."""
+"""The vector contact model (planner.model.contact): e_k = |o + z_k·τ + Δ|, its floor, its feasible set."""
 
 import math
 
@@ -7,11 +7,11 @@ import pytest
 
 from metrology.io import InputError
 from metrology.profile import DeviceProfile, load_profile
-from planner.check import (OFFSET_BEYOND_CAPTURE, TILT_AND_HALF_STEP_BEYOND_D_BMAX, TILT_BEYOND_D_BMAX,
+from planner.checking.paper import (OFFSET_BEYOND_CAPTURE, TILT_AND_HALF_STEP_BEYOND_D_BMAX, TILT_BEYOND_D_BMAX,
                            TILT_BEYOND_MAX_P_DAMAGE)
-from planner.contact import (centre_plane_mm, contact_deviations_mm, contact_span_mm, max_feasible_tilt_deg,
+from planner.model.contact import (centre_plane_mm, contact_deviations_mm, contact_span_mm, max_feasible_tilt_deg,
                              resolve_contact_model, vector_deviation_mm, vector_floor_mm, vector_infeasibility)
-from planner.physics import deviation_mm
+from planner.model.paper import deviation_mm
 from tests.test_profile import SPEC_DEFAULTS
 
 PLANES = [0.0, -40.0]
@@ -104,13 +104,12 @@ def test_plan_uses_the_model_the_pose_resolves_to_and_refuses_vector_for_typed_m
     """"auto" is vector for a scan, paper for d_a/θ typed by hand; "vector" without the vectors is exit 3."""
     import dataclasses
     import json
-    import subprocess
-    import sys
 
+    from cli_runner import run_oring
     from conftest import REPO
     from metrology.files import InputError
     from metrology.profile import load_profile
-    from planner.contact import resolve_contact_model
+    from planner.model.contact import resolve_contact_model
 
     auto = dataclasses.replace(load_profile(), contact_model="auto")
     scan = {"offset_mm": [0.05, 0.0], "tilt": [0.0, 0.001]}
@@ -121,11 +120,8 @@ def test_plan_uses_the_model_the_pose_resolves_to_and_refuses_vector_for_typed_m
     vector = tmp_path / "vector.toml"
     vector.write_text((REPO / "metrology" / "profiles" / "default.toml").read_text().replace(
         'contact_model = "auto"', 'contact_model = "vector"'))
-    oring = [sys.executable, "-c", "import cli; cli.main()", "plan", "--profile", str(vector)]
-    typed = subprocess.run(oring + ["--d-a-mm", "0.05", "--theta-deg", "0.05"], text=True, capture_output=True,
-                           cwd=REPO, timeout=120)
+    typed = run_oring("plan", "--profile", vector, "--d-a-mm", "0.05", "--theta-deg", "0.05")
     assert typed.returncode == 3 and typed.stdout == ""
     assert "needs the offset_mm and tilt" in typed.stderr and "Traceback" not in typed.stderr
-    scanned = subprocess.run(oring + ["--from-scan", str(REPO / "samples" / "pose.json")], text=True,
-                             capture_output=True, cwd=REPO, timeout=120)
+    scanned = run_oring("plan", "--profile", vector, "--from-scan", REPO / "samples" / "pose.json")
     assert scanned.returncode == 0 and json.loads(scanned.stdout)["model"] == "vector"

@@ -1,4 +1,4 @@
-"""``oring evaluate``'s paper-vs-vector sections (planner.evaluate_xy), on a handful of poses.
+"""``oring evaluate``'s paper-vs-vector sections (planner.evaluation.vector), on a handful of poses.
 
 The report's numbers are checked against the functions they claim to come from (``plan()``,
 ``plan_xy`` at the seeded directions, the exact oracle, the feasible region), and the paper
@@ -13,16 +13,16 @@ import numpy as np
 import pytest
 
 from metrology.profile import load_profile
-from planner.evaluate import verify_planned
-from planner.evaluate_xy import (DIRECTION_STREAM, random_directions, vector_peak_along_offset_mm,
+from planner.evaluation.evaluate import verify_planned
+from planner.evaluation.vector import (DIRECTION_STREAM, random_directions, vector_peak_along_offset_mm,
                                  vector_sections)
-from planner.feasible import feasible_region
-from planner.oracle_xy import oracle_xy
-from planner.planning import plan
-from planner.planning_xy import plan_xy
-from planner.policy_file import load_model_policy, load_policy
-from planner.table1 import table1_poses
-from planner.verdict import true_peak_d_b_mm
+from planner.evaluation.feasible import feasible_region
+from planner.planning.oracle import oracle_xy
+from planner.planning.paper import plan
+from planner.planning.vector import plan_xy
+from planner.policy.policy_file import load_model_policy, load_policy
+from planner.evaluation.table1 import table1_poses
+from planner.checking.verdict import true_peak_d_b_mm
 
 SEED = 3
 
@@ -136,23 +136,23 @@ def test_feasible_region_rows_are_the_region(sections):
 
 
 def test_without_a_vector_policy_the_sections_are_skipped_with_a_note(monkeypatch, tmp_path):
-    import planner.evaluate as evaluate_module
+    import planner.evaluation.evaluate as evaluate_module
     from metrology.files import InputError
 
     def missing(*_, **__):
         raise InputError("planner/weights/ddqn_vector.safetensors: no vector-model policy ships in this install")
 
     monkeypatch.setattr(evaluate_module, "load_model_policy", missing)
-    lines = evaluate_module._side_by_side(load_profile(), None, [], None, 3, 0, tmp_path)
+    lines = evaluate_module.side_by_side(load_profile(), None, [], None, 3, 0, tmp_path)
     assert lines[0] == "## Paper vs vector contact model — skipped"
     assert "no vector-model policy ships" in lines[2]
 
 
-def test_evaluate_refuses_bad_vector_options_before_any_work(capsys, tmp_path):
+def test_evaluate_refuses_bad_vector_options_before_any_work(tmp_path):
     from test_cli import one_line, run_here
 
-    code, out, err = run_here(capsys, "evaluate", "--out", tmp_path / "ev", "--n-vector", "0")
+    code, out, err = run_here("evaluate", "--out", tmp_path / "ev", "--n-vector", "0")
     assert code == 2 and out == "" and "'--n-vector'" in one_line(err)
-    code, out, err = run_here(capsys, "evaluate", "--out", tmp_path / "ev", "--vector-policy", tmp_path / "none.safetensors")
+    code, out, err = run_here("evaluate", "--out", tmp_path / "ev", "--vector-policy", tmp_path / "none.safetensors")
     assert code == 3 and out == "" and "none.safetensors" in one_line(err)
     assert not (tmp_path / "ev" / "report.md").exists()

@@ -5,34 +5,27 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
-import os
-import subprocess
-import sys
 
 import numpy as np
 import pytest
 from scipy.stats import norm
 
-from conftest import REPO
+from cli_runner import run_oring as run
 from metrology.profile import load_profile
-from planner.baselines import DirectPlanner, plan_path
-from planner.check import (SCAN_TOO_UNCERTAIN, TILT_AND_HALF_STEP_BEYOND_D_BMAX, TILT_BEYOND_MAX_P_DAMAGE,
+from planner.planning.baselines import DirectPlanner, plan_path
+from planner.checking.paper import (SCAN_TOO_UNCERTAIN, TILT_AND_HALF_STEP_BEYOND_D_BMAX, TILT_BEYOND_MAX_P_DAMAGE,
                            check_path, infeasibility)
-from planner.damage import DamageModel
-from planner.physics import ACTIONS, OBSERVATION_LAYOUT
-from planner.path import StartPose, rollout
-from planner.verdict import PoseUncertainty, path_p_damage
+from planner.model.damage import DamageModel
+from planner.model.paper import ACTIONS, OBSERVATION_LAYOUT
+from planner.paths.paper import StartPose, rollout
+from planner.checking.verdict import PoseUncertainty, path_p_damage
 from pose_docs import pose_document, write_pose
 
 PROFILE = load_profile()
 DAMAGE = DamageModel.from_profile(PROFILE)
 S0, S1, MU, SIGMA_S = 2.0, 23.0, 4.6, 0.32
-ORING = [sys.executable, "-c", "import cli; cli.main()"]
 
 
-def run(*args):
-    return subprocess.run(ORING + [str(a) for a in args], capture_output=True, text=True, cwd=REPO,
-                          env={**os.environ, "PYTHONPATH": str(REPO)}, timeout=300)
 
 
 def gauss_expectation(function, sigma, n=40_001):
@@ -121,13 +114,13 @@ def test_infeasibility_says_what_actually_blocks():
 
 @pytest.fixture(scope="module")
 def policy():
-    from planner.policy_file import load_policy
+    from planner.policy.policy_file import load_policy
 
     return load_policy(profile=PROFILE, contact_model="paper")
 
 
 def test_candidates_are_ranked_by_p_damage_first(policy, monkeypatch):
-    import planner.planning as policy_module
+    import planner.planning.paper as policy_module
 
     index = {move: i for i, move in enumerate(ACTIONS)}
     start = StartPose(0.005, 0.05)
@@ -146,7 +139,7 @@ def test_candidates_are_ranked_by_p_damage_first(policy, monkeypatch):
 
 
 def test_plan_names_the_scan_as_the_cause_when_sigma_blocks(policy):
-    from planner.planning import plan
+    from planner.planning.paper import plan
 
     result = plan(0.149, 0.1, profile=PROFILE, policy=policy, uncertainty=PoseUncertainty.from_sigmas(0.04, 0.0, 0.1))
     assert not result.safe and result.cause == SCAN_TOO_UNCERTAIN
@@ -158,7 +151,7 @@ def test_plan_names_the_scan_as_the_cause_when_sigma_blocks(policy):
 
 def test_the_api_refuses_a_wrapped_tilt_too(policy):
     from metrology.io import InputError
-    from planner.planning import plan
+    from planner.planning.paper import plan
 
     for theta in (359.9, 180.0, 90.0):
         with pytest.raises(InputError, match="^theta_deg: must lie in \\[0, 90\\)"):
@@ -168,14 +161,14 @@ def test_the_api_refuses_a_wrapped_tilt_too(policy):
 
 
 def test_shipped_policy_is_valid_for_the_new_profile_keys(policy):
-    from planner.policy_file import load_policy, policy_from_training
+    from planner.policy.policy_file import load_policy, policy_from_training
 
     assert load_policy(profile=load_profile("paper")).sha256 == policy.sha256
     assert load_policy(profile=dataclasses.replace(PROFILE, max_p_damage=0.2), contact_model="paper").sha256 == policy.sha256
 
     pytest.importorskip("torch")
-    from planner.dqn import TrainConfig
-    from planner.network import QNetwork
+    from planner.policy.dqn import TrainConfig
+    from planner.policy.network import QNetwork
 
     class Result:  # what policy_from_training reads of a TrainResult
         online, config, env_steps = QNetwork(len(OBSERVATION_LAYOUT), len(ACTIONS)), TrainConfig(), 1
@@ -250,10 +243,10 @@ def test_tilt_message_says_the_half_step_blocks():
 
 # ------------------------------------------------------------------------------------------- evaluate
 def test_sigma_figure_shows_where_a_rescan_pays(policy, tmp_path):
-    from planner.evaluate import _sigma_figure
+    from planner.evaluation.evaluate import sigma_figure
 
     uncertainty = PoseUncertainty.from_pose_covariance(pose_document()["covariance"], 30.0, [-1e-3, -4e-4])
-    lines = _sigma_figure(policy, PROFILE, (1, 0.149, 0.1), uncertainty, tmp_path, seed=0)
+    lines = sigma_figure(policy, PROFILE, (1, 0.149, 0.1), uncertainty, tmp_path, seed=0)
     assert (tmp_path / "p_damage_vs_sigma_table1_pose1.png").read_bytes()[:4] == b"\x89PNG"
     row = next(line for line in lines if line.startswith("| P(damage) planned"))
     values = [float(v) for v in row.strip("|").split("|")[1:]]
@@ -272,7 +265,7 @@ def test_a_large_sigma_in_pose_json_is_not_ignored_for_a_zero_covariance(tmp_pat
 
 def test_an_understated_covariance_is_scaled_up_to_the_files_sigma(tmp_path):
     from metrology.pose_file import read_pose
-    from planner.verdict import uncertainty_of_pose
+    from planner.checking.verdict import uncertainty_of_pose
 
     document = pose_document(sigma_offset_mm=0.001)
     agreed, _, note = uncertainty_of_pose(read_pose(write_pose(tmp_path, document, "a.json")))

@@ -106,8 +106,8 @@ def assemble(inner_path: str, outer_path: str, out_dir: str, *, identification: 
 def _run_steps(run: _Run, inner_path, outer_path, out_dir, scan, plan_options, profile, progress):
     """Run profile → fit → plan as far as they go; ``(outcome, reasons)``."""
     from metrology.profile import load_profile
-    from planner.check import NoSafePathError
-    from planner.contact import resolve_contact_model
+    from planner.checking.paper import NoSafePathError
+    from planner.model.contact import resolve_contact_model
 
     try:
         run.profile = load_profile(profile)
@@ -183,7 +183,7 @@ def _inputs(run: _Run, inner_path, outer_path, scan: ScanOptions, profile) -> di
 def _characteristics(run: _Run) -> list[dict]:
     """Every characteristic the run's pose (and path) allow."""
     from metrology.profile import PartTolerances
-    from planner.contact import max_feasible_tilt_deg
+    from planner.model.contact import max_feasible_tilt_deg
     from planner.record.face import measure_face
 
     if run.measured is None:

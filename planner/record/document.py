@@ -126,7 +126,7 @@ def policy_file(policy: str | None, model: str) -> str:
     """The weights file a plan uses: the user's, else the shipped one of the contact model."""
     if policy is not None:
         return str(policy)
-    from planner.policy_file import shipped_weights_path
+    from planner.policy.policy_file import shipped_weights_path
 
     return str(shipped_weights_path(model))
 

@@ -84,7 +84,7 @@ def plan(pose_text: str, pose_name: str, options: PlanOptions, profile: DevicePr
     path.json is the one ``oring plan --from-scan DIR/pose.json`` writes.
     """
     from metrology.pose_file import parse_pose
-    from planner.front import plan_pose
+    from planner.planning.front import plan_pose
     from planner.record.figures import svg_text_rc
 
     result = plan_pose(parse_pose(pose_text.encode("utf-8"), pose_name), profile=profile, policy=options.policy,
