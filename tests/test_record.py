@@ -167,7 +167,8 @@ def test_refused_record_names_the_file_and_the_refusal(refused_run):
     record = refused_run.record
     assert record["outcome"]["result"] == "REFUSED" and record["outcome"]["exit_code"] == 3
     reason = record["outcome"]["reasons"][-1]
-    assert "sphere.xyz" in reason and "not a cylinder" in reason
+    # The metrology's own refusal, word for word as on stderr, naming the file.
+    assert reason.startswith(f"error: {refused_run.inner}: ") and reason in refused_run.stderr
     assert record["characteristics"] == [] and record["pose"] is None and record["path"] is None
     assert record["inputs"]["inner"]["sha256"] == sha256(refused_run.inner)
     assert record["inputs"]["inner"]["points"] == 3000 and record["inputs"]["outer"]["points"] == 4000
