@@ -109,6 +109,9 @@ def test_characteristics_carry_u_and_lie_within_it_of_the_truth(safe_run):
     within(by_name(record, "offset at the mating plane"), truth["d_a_mm"])
     within(by_name(record, "tilt between"), truth["theta_deg"], "deg")
     within(by_name(record, "perpendicularity"), 0.0)  # the simulated face is square to the bore
+    for role in ("inner", "outer"):  # perfect simulated cylinders: the zone holds 0 within its U
+        zone = by_name(record, f"{role} part cylindricity")
+        assert zone["measured_mm"] - zone["U_mm"] <= 0.0, zone
     frame = truth["frame"]
     tilt = [sum(a * b for a, b in zip(truth["inner"]["axis_direction"], frame[row])) for row in (0, 1)]
     ends = [math.hypot(truth["offset_mm"][0] + z * tilt[0], truth["offset_mm"][1] + z * tilt[1])
@@ -252,8 +255,8 @@ def test_cylindricity_is_the_minimum_zone_where_the_pose_carries_it():
             "form": {"harmonic_amplitudes_mm": {str(k): 0.0 for k in range(2, 7)}, "cylindricity_method": "MZCY",
                      "filter": "harmonics 2-6"}}
     zone = cylindricity(part, "inner", 0.05, noise_mm=0.02)
-    # K = 12 form terms: U = 2·√2·0.02·√(12/4000) = 0.0031 mm; conforms, 0.0341 ≤ 0.05.
-    assert zone["measured_mm"] == 0.031 and zone["U_mm"] == pytest.approx(0.0031, abs=1e-4)
+    # K = 12 form terms, σ_f = 0.02·√(12/4000): U = 2σ_f(√(2 ln 12) + √2) = 0.0080 mm; conforms, 0.039 ≤ 0.05.
+    assert zone["measured_mm"] == 0.031 and zone["U_mm"] == pytest.approx(0.0080, abs=1e-4)
     assert zone["decision"] == "conforms" and "MZCY" in zone["method"] and "0.1200" in zone["method"]
     peak_to_valley = cylindricity({**part, "cylindricity_mm": None}, "inner", 0.05, noise_mm=0.02)
     # Without it: the LS peak-to-valley, whose U is the noise's own peak-to-valley 2σ√(2 ln n) = 0.163 mm.

@@ -101,8 +101,10 @@ def cylindricity(part: dict, role: str, tolerance_mm: float | None, noise_mm: fl
     """Each part's cylindricity: the minimum-zone value where pose.json carries it, else the LS peak-to-valley.
 
     Minimum zone of the filtered surface (pose.json ``cylindricity_mm``; the noise is filtered out by a
-    fitted form field of K terms): U = 2√2·σ·√(K/n), twice the spread of a difference of two values of a
-    least-squares field of K terms fitted to n points of noise σ (form beyond the field is not in it).
+    fitted form field of K terms). The field fitted to n points of noise σ carries noise σ_f = σ√(K/n) at
+    each point: a perfect cylinder's filtered surface still spans about 2σ_f√(2 ln K) (the range of K
+    independent values), and the zone's own spread is about √2·σ_f; U = 2σ_f(√(2 ln K) + √2) covers both
+    (form beyond the field's terms is not in it).
     The LS peak-to-valley of noisy inliers exceeds the surface's own by about the noise's peak-to-valley,
     ``2σ·√(2 ln n)``: that is its U (a Type B bound, conservative).
     """
@@ -111,18 +113,21 @@ def cylindricity(part: dict, role: str, tolerance_mm: float | None, noise_mm: fl
     form = part.get("form") or {}
     if part.get("cylindricity_mm") is not None:
         terms = 2 * len(form.get("harmonic_amplitudes_mm", {})) + 2 if form else MINIMUM_ZONE_FORM_TERMS
-        u = COVERAGE_K * math.sqrt(2.0) * noise_mm * math.sqrt(terms / n)
+        field_sigma = noise_mm * math.sqrt(terms / n)
+        u = COVERAGE_K * field_sigma * (math.sqrt(2.0 * math.log(max(terms, 2))) + math.sqrt(2.0))
         method = (f"{form.get('cylindricity_method', 'minimum zone (ISO 12180-1)')} of the filtered surface "
-                  f"({form.get('filter', 'the fitted form field')}); U = 2√2·σ·√(K/n), K = {terms} form terms, "
+                  f"({form.get('filter', 'the fitted form field')}); U = 2σ_f(√(2 ln K) + √2), σ_f = σ√(K/n), K = {terms} form terms, "
                   f"n = {n} inliers (form beyond those terms not included); the LS peak-to-valley beside it: "
                   f"{peak_to_valley:.4f} mm")
         measured = float(part["cylindricity_mm"])
+        feature = f"{role} part, first step's filtered surface"
     else:
         u = 2.0 * noise_mm * math.sqrt(2.0 * math.log(n))
         method = ("LS peak-to-valley of the inliers (form_error_mm), each to its own step: not yet the minimum "
                   "zone; U: the noise's peak-to-valley 2σ√(2 ln n) it may carry")
         measured = peak_to_valley
-    return characteristic(f"{role} part cylindricity", "⌭", f"{role} part, fitted steps", None, None,
+        feature = f"{role} part, every fitted step's inliers"
+    return characteristic(f"{role} part cylindricity", "⌭", feature, None, None,
                           None if tolerance_mm is None else (None, tolerance_mm), measured, u, method)
 
 
