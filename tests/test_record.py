@@ -14,7 +14,7 @@ from pathlib import Path
 import pytest
 
 from conftest import REPO
-from record_runs import (IDENTIFICATION, assemble, nogo_run, oring, refused_run, safe_run,  # noqa: F401
+from record_runs import (IDENTIFICATION, NOGO_OPTIONS, nogo_run, oring, refused_run, safe_run,  # noqa: F401
                          tilted_pair)
 
 TOP_KEYS = ["schema", "identification", "inputs", "software", "outcome", "characteristics", "pose", "path",
@@ -109,6 +109,9 @@ def test_characteristics_carry_u_and_lie_within_it_of_the_truth(safe_run):
     within(by_name(record, "offset at the mating plane"), truth["d_a_mm"])
     within(by_name(record, "tilt between"), truth["theta_deg"], "deg")
     within(by_name(record, "perpendicularity"), 0.0)  # the simulated face is square to the bore
+    for role in ("inner", "outer"):  # perfect simulated cylinders: the zone holds 0 within its U
+        zone = by_name(record, f"{role} part cylindricity")
+        assert zone["measured_mm"] - zone["U_mm"] <= 0.0, zone
     frame = truth["frame"]
     tilt = [sum(a * b for a, b in zip(truth["inner"]["axis_direction"], frame[row])) for row in (0, 1)]
     ends = [math.hypot(truth["offset_mm"][0] + z * tilt[0], truth["offset_mm"][1] + z * tilt[1])
@@ -167,10 +170,11 @@ def test_refused_record_names_the_file_and_the_refusal(refused_run):
     record = refused_run.record
     assert record["outcome"]["result"] == "REFUSED" and record["outcome"]["exit_code"] == 3
     reason = record["outcome"]["reasons"][-1]
-    assert "sphere.xyz" in reason and "not a cylinder" in reason
+    # The metrology's own refusal, word for word as on stderr, naming the file.
+    assert reason.startswith(f"error: {refused_run.inner}: ") and reason in refused_run.stderr
     assert record["characteristics"] == [] and record["pose"] is None and record["path"] is None
     assert record["inputs"]["inner"]["sha256"] == sha256(refused_run.inner)
-    assert record["inputs"]["inner"]["points"] == 3000
+    assert record["inputs"]["inner"]["points"] == 3000 and record["inputs"]["outer"]["points"] == 4000
 
 
 def test_a_folder_that_cannot_be_written_is_refused_before_any_work(tmp_path):
@@ -184,17 +188,19 @@ def test_a_folder_that_cannot_be_written_is_refused_before_any_work(tmp_path):
     assert "inliers" not in proc.stderr  # no fit ran
 
 
-def test_record_bytes_repeat_with_a_timestamp_and_the_time_is_now_without(tilted_pair, tmp_path):
+def test_record_bytes_repeat_with_a_timestamp_and_the_time_is_now_without(nogo_run):
     from planner.record import Identification, assemble as assemble_in_process
     from planner.record.document import utc_timestamp
 
-    folder, stamped = tmp_path / "record", Identification(serial="S1", timestamp="2026-12-17T08:00:00Z")
-    first = assemble_in_process(*map(str, tilted_pair), str(folder), identification=stamped)
-    record_bytes, page_bytes = (folder / "record.json").read_bytes(), (folder / "record.html").read_bytes()
-    again = assemble_in_process(*map(str, tilted_pair), str(folder), identification=stamped)
-    assert first.exit_code == again.exit_code == 4 and first.record == again.record
-    assert (folder / "record.json").read_bytes() == record_bytes
-    assert (folder / "record.html").read_bytes() == page_bytes
+    # The Python front door, run again into the CLI run's folder with the same inputs, options and timestamp.
+    record_bytes, page_bytes = ((nogo_run.folder / name).read_bytes() for name in ("record.json", "record.html"))
+    options = dict(zip(NOGO_OPTIONS[::2], NOGO_OPTIONS[1::2]))
+    again = assemble_in_process(str(nogo_run.inner), str(nogo_run.outer), str(nogo_run.folder),
+                                identification=Identification(serial=options["--serial"],
+                                                              timestamp=options["--timestamp"]))
+    assert again.exit_code == 4 and again.record == nogo_run.record
+    assert (nogo_run.folder / "record.json").read_bytes() == record_bytes
+    assert (nogo_run.folder / "record.html").read_bytes() == page_bytes
     before = dt.datetime.now(dt.timezone.utc).replace(microsecond=0)
     stamp = dt.datetime.fromisoformat(utc_timestamp(None).replace("Z", "+00:00"))
     assert before <= stamp <= dt.datetime.now(dt.timezone.utc)
@@ -240,3 +246,19 @@ def test_a_record_never_overwrites_its_own_input(tmp_path):
     proc = oring("assemble", pose, REPO / "samples/nominal/outer.ply", "-o", tmp_path)
     assert proc.returncode == 3 and "would overwrite the input" in proc.stderr
     assert pose.read_text() == "{}" and not (tmp_path / "record.json").exists()
+
+
+def test_cylindricity_is_the_minimum_zone_where_the_pose_carries_it():
+    from planner.record.characteristics import cylindricity
+
+    part = {"inliers": 4000, "form_error_mm": 0.12, "cylindricity_mm": 0.031,
+            "form": {"harmonic_amplitudes_mm": {str(k): 0.0 for k in range(2, 7)}, "cylindricity_method": "MZCY",
+                     "filter": "harmonics 2-6"}}
+    zone = cylindricity(part, "inner", 0.05, noise_mm=0.02)
+    # K = 12 form terms, σ_f = 0.02·√(12/4000): U = 2σ_f(√(2 ln 12) + √2) = 0.0080 mm; conforms, 0.039 ≤ 0.05.
+    assert zone["measured_mm"] == 0.031 and zone["U_mm"] == pytest.approx(0.0080, abs=1e-4)
+    assert zone["decision"] == "conforms" and "MZCY" in zone["method"] and "0.1200" in zone["method"]
+    peak_to_valley = cylindricity({**part, "cylindricity_mm": None}, "inner", 0.05, noise_mm=0.02)
+    # Without it: the LS peak-to-valley, whose U is the noise's own peak-to-valley 2σ√(2 ln n) = 0.163 mm.
+    assert peak_to_valley["measured_mm"] == 0.12 and peak_to_valley["U_mm"] == pytest.approx(0.163, abs=1e-3)
+    assert peak_to_valley["decision"] == "undecided" and "peak-to-valley" in peak_to_valley["method"]
