@@ -16,11 +16,12 @@ demo: $(STAMP)
 	.venv/bin/oring scan fit samples/nominal/inner.ply samples/nominal/outer.ply -o out/pose.json --plot out/fit.png
 	.venv/bin/oring plan --from-scan out/pose.json -o out/path.json --csv out/moves.csv --plot out/path.png
 
-# Two pytest workers, a 2-core machine's worth (TEST_WORKERS=0: the whole suite in this one process).
+# Two pytest workers, a 2-core machine's worth, each test file on one (its module fixtures built once);
+# TEST_WORKERS=0 runs the whole suite in this one process.
 TEST_WORKERS ?= 2
 
 test: $(STAMP)
-	$(PY) -m pytest -q -n $(TEST_WORKERS) --dist worksteal
+	$(PY) -m pytest -q -n $(TEST_WORKERS) --dist loadfile
 
 # Mutants of the model (Eq. 4, 5, 9, the damage CDF, the checker's limits) that the suite must kill.
 mutation: $(STAMP)

@@ -102,8 +102,10 @@ def test_log_csv_round_trip(tmp_path):
 
 
 def _tiny(**changes) -> TrainConfig:
+    # One gradient step per batch of env steps (the recipe takes two): these runs check determinism,
+    # sizes and files, not learning.
     base = TrainConfig(total_env_steps=2_000, learning_starts=500, n_envs=4, log_interval=1_000,
-                       eval_poses=16, buffer_size=2_000, batch_size=32, seed=1)
+                       eval_poses=16, buffer_size=2_000, batch_size=32, gradient_steps=1, seed=1)
     return dataclasses.replace(base, **changes)
 
 
