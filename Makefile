@@ -17,8 +17,12 @@ demo: $(STAMP)
 	.venv/bin/oring plan --from-scan out/pose.json -o out/path.json --csv out/moves.csv --plot out/path.png
 	.venv/bin/oring assemble samples/nominal/inner.ply samples/nominal/outer.ply -o out --profile samples/tolerances.toml --serial DEMO-0001 --inner-id SPIGOT-01 --outer-id BORE-01
 
+# Two pytest workers, a 2-core machine's worth, each test file on one (its module fixtures built once);
+# TEST_WORKERS=0 runs the whole suite in this one process.
+TEST_WORKERS ?= 2
+
 test: $(STAMP)
-	$(PY) -m pytest -q
+	$(PY) -m pytest -q -n $(TEST_WORKERS) --dist loadfile
 
 # Mutants of the model (Eq. 4, 5, 9, the damage CDF, the checker's limits) that the suite must kill.
 mutation: $(STAMP)
