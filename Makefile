@@ -42,7 +42,7 @@ bench: $(STAMP)
 
 # Regenerate the committed samples (synthetic pairs with truth) and the nominal pair's pose.json.
 samples: $(STAMP)
-	$(PY) -c "from metrology.simulate import write_sample_set; write_sample_set('samples', seed=0)"
+	$(PY) -c "from metrology.synthetic.simulate import write_sample_set; write_sample_set('samples', seed=0)"
 	.venv/bin/oring scan fit samples/nominal/inner.ply samples/nominal/outer.ply -o samples/pose.json
 
 clean:

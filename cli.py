@@ -1,6 +1,6 @@
 """``oring``: the command line, a thin shell over the ``metrology`` and ``planner`` APIs.
 
-Each command parses its options, checks every output it will write (``metrology.files``) before any
+Each command parses its options, checks every output it will write (``metrology.foundation.files``) before any
 work, calls the API, renders every result in memory, then writes them: JSON to stdout (or ``-o
 FILE``), a human summary to stderr. It exits with SPEC §7's code: 0 done, 2 usage (an option's value
 included), 3 input unreadable or invalid (an output that cannot be written included), 4 no safe path,
@@ -16,9 +16,9 @@ import sys
 
 import click
 
-from metrology.numbers import MM_DECIMALS, rounded
+from metrology.foundation.numbers import MM_DECIMALS, rounded
 from planner.checking.paper import NoSafePathError
-from metrology.files import (STDOUT, InputError, check_output, check_output_folder, json_text, package_version,
+from metrology.foundation.files import (STDOUT, InputError, check_output, check_output_folder, json_text, package_version,
                              plot_format, refuse_output_onto_input, write_output)
 
 EXIT_OK, EXIT_UNEXPECTED, EXIT_USAGE, EXIT_INPUT, EXIT_NO_SAFE_PATH = 0, 1, 2, 3, 4
@@ -82,7 +82,7 @@ def _emit_json(document: dict, output: str | None) -> None:
 
 
 def _write(target: str, data: bytes | str) -> None:
-    """Write one finished output (SPEC §7's rules: :func:`metrology.files.write_output`)."""
+    """Write one finished output (SPEC §7's rules: :func:`metrology.foundation.files.write_output`)."""
     write_output(target, data)
     if target != STDOUT:
         _log(f"wrote {target}")
@@ -111,7 +111,7 @@ def _check_outputs(*outputs: tuple[str, str | None], inputs: tuple[str, ...] = (
 
 def _load_profile(path: str | None):
     """The device profile: a shipped one by name (``default``, ``paper``) or a user's TOML file."""
-    from metrology.profile import load_profile
+    from metrology.foundation.profile import load_profile
 
     return load_profile(path)
 
@@ -172,7 +172,7 @@ def scan_fit(inner, outer, output, units, lever_mm, inner_radius_mm, outer_radiu
     document = m.document
     figure = None
     if plot_path:  # rendered before anything is written: a failing plot leaves no half-done set
-        from metrology.plot import plot_fit_residuals
+        from metrology.fitting.plot import plot_fit_residuals
 
         figure = plot_fit_residuals(
             [("inner " + os.path.basename(inner), m.inner_fit, m.inner_cloud.points),
@@ -221,7 +221,7 @@ def scan_cylinder(cloud, output, units, radius_mm, radius_tolerance_mm, role, as
                          seed=seed)
     figure = None
     if plot_path:
-        from metrology.plot import plot_fit_residuals
+        from metrology.fitting.plot import plot_fit_residuals
 
         figure = plot_fit_residuals([(os.path.basename(cloud), m.fit, m.cloud.points)], pose=None, path=None,
                                     fmt=plot_format(plot_path))
@@ -258,7 +258,7 @@ def samples() -> None:
 def samples_make(folder, d_a_mm, theta_deg, direction_deg, tilt_direction_deg, gap_mm, noise_mm, arc_deg, outliers,
                  fixture_plane, points_per_part, units, profile_path, seed) -> None:
     """Write a synthetic scan pair with its truth (inner.ply, outer.ply, truth.json)."""
-    from metrology.simulate import DeviceGeometry, make_scans, write_pair
+    from metrology.synthetic.simulate import DeviceGeometry, make_scans, write_pair
 
     check_output_folder(folder, "-o")
     _check_outputs(*(("-o", os.path.join(folder, name)) for name in ("inner.ply", "outer.ply", "truth.json")
@@ -284,7 +284,7 @@ POSE_OPTIONS = {"d_a_mm": "--d-a-mm", "theta_deg": "--theta-deg", "direction_deg
 
 def _read_pose_source(pose_path: str | None, typed: dict, profile):
     """The pose to plan: a pose.json (``-``: read from stdin) or the typed options (their errors: exit 2)."""
-    from metrology.pose_file import PoseFieldError, parse_pose
+    from metrology.pose.pose_file import PoseFieldError, parse_pose
     from planner.planning.measured_pose import MeasuredPose, measured_pose
 
     if pose_path == STDOUT:

@@ -31,7 +31,7 @@ from planner.planning.baselines import DirectPlanner, OraclePlanner, plan_path  
 from planner.checking.paper import check_path  # noqa: E402
 from planner.envs.paper import VecAssemblyEnv  # noqa: E402
 from planner.model.paper import tilt_term_mm  # noqa: E402
-from metrology.profile import load_profile  # noqa: E402
+from metrology.foundation.profile import load_profile  # noqa: E402
 from planner.evaluation.table1 import table1_poses  # noqa: E402
 
 def vec_throughput(profile, n_envs: int, n_steps: int, seed: int = 0) -> float:

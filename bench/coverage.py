@@ -1,6 +1,6 @@
 """σ-coverage benchmark: does the pose's stated uncertainty cover its real error on independent scans?
 
-Seeded pairs from ``tests/independent_scans.py`` (a generator sharing no code with ``metrology/simulate.py``)
+Seeded pairs from ``tests/independent_scans.py`` (a generator sharing no code with ``metrology/synthetic/simulate.py``)
 are drawn round-robin over the matrix cells below, each pair with its own random pose (``d_a`` 0–0.15 mm,
 ``θ`` 0–0.1°, independent offset and tilt directions), world frame and visible azimuths. Every pair goes
 through ``metrology.measure_pair`` from files. Per cell the table gives:
@@ -40,7 +40,7 @@ sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "tests"))
 
 import independent_scans as gen  # noqa: E402
-from metrology.io import InputError  # noqa: E402
+from metrology.reading.io import InputError  # noqa: E402
 from metrology.measure import measure_pair  # noqa: E402
 
 SLACK_MM = 0.005

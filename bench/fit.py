@@ -8,7 +8,7 @@ nominal radius). For each method and configuration the table gives, over the see
 - found: fits returned within 1° / 1 mm / 1 mm of the truth (the rest are gross misses and are left
   out of the error columns, which would otherwise just measure the miss);
 - RMS axis-angle error (deg), RMS axis-position error at the axial middle (µm), RMS radius error (µm);
-- each as a ratio to the Cramér–Rao bound of that cloud's surface points (``metrology.crb``):
+- each as a ratio to the Cramér–Rao bound of that cloud's surface points (``metrology.fitting.crb``):
   ``sqrt(mean(err² / E_crb[err²]))`` with ``E_crb[angle²] = 2·σ_angle²`` (two tilt components),
   ``E_crb[position²] = 2·σ_position²``, ``E_crb[radius²] = σ_radius²`` — 1.0 means the fit attains the
   bound (with few seeds the ratio itself scatters by ~1/sqrt(2·seeds));
@@ -51,9 +51,9 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from bench.peers import PEERS  # noqa: E402
-from metrology.crb import cramer_rao_bound, local_parameters, sample_cylinder_surface  # noqa: E402
-from metrology.geometry import Cylinder  # noqa: E402
-from metrology.io import InputError  # noqa: E402
+from metrology.fitting.crb import cramer_rao_bound, local_parameters, sample_cylinder_surface  # noqa: E402
+from metrology.fitting.geometry import Cylinder  # noqa: E402
+from metrology.reading.io import InputError  # noqa: E402
 
 RADIUS_MM = 40.0
 LENGTH_MM = 40.0
@@ -130,11 +130,11 @@ def synthetic_cloud(n_points: int, *, arc_deg: float, outlier_fraction: float, s
 
 
 def _ours(method: str = "robust"):
-    """Our fit (``method`` robust or ls) as a peer-shaped callable, or None while ``metrology.fit`` is missing."""
+    """Our fit (``method`` robust or ls) as a peer-shaped callable, or None while ``metrology.fitting.fit`` is missing."""
     try:
-        from metrology.fit import fit_cylinder
+        from metrology.fitting.fit import fit_cylinder
     except ImportError as err:
-        print(f"ours: metrology.fit not available ({err}); skipped", file=sys.stderr)
+        print(f"ours: metrology.fitting.fit not available ({err}); skipped", file=sys.stderr)
         return None
 
     def fit(points, seed):
@@ -342,7 +342,7 @@ def time_pair(seed: int) -> float | None:
     """Wall time of ``measure_pair`` (read both files, two fits, pose) on a 1M-point synthetic pair, s."""
     try:
         from metrology.measure import measure_pair
-        from metrology.simulate import make_scans, write_pair
+        from metrology.synthetic.simulate import make_scans, write_pair
     except ImportError as err:
         print(f"pair: API not available ({err}); skipped", file=sys.stderr)
         return None

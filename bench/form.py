@@ -34,8 +34,8 @@ sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "tests"))
 
 from independent_form import Form, make_band  # noqa: E402
-from metrology.fit import fit_cylinder  # noqa: E402
-from metrology.io import InputError  # noqa: E402
+from metrology.fitting.fit import fit_cylinder  # noqa: E402
+from metrology.reading.io import InputError  # noqa: E402
 
 #: (name, form, visible arc in degrees): the table of the issue, plus an ideal band at each arc.
 CASES = [

@@ -20,7 +20,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from metrology.profile import load_profile  # noqa: E402
+from metrology.foundation.profile import load_profile  # noqa: E402
 from planner.model.contact import contact_span_mm, vector_deviation_mm  # noqa: E402
 from planner.planning.oracle import oracle_xy  # noqa: E402
 from planner.evaluation.table1 import table1_poses  # noqa: E402

@@ -13,7 +13,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from metrology.io import read_cloud  # noqa: E402
+from metrology.reading.io import read_cloud  # noqa: E402
 
 DEFAULT = ROOT.parent / "shared" / "data" / "mosd_learn43.pcd"
 

@@ -77,7 +77,7 @@ def main(argv=None) -> int:
                      best_subprocess_s([python, "-c", "import cli; cli.main()", *PLAN_ARGS], args.repeats,
                                        args.baseline_tree.resolve()), "subprocess"))
 
-    from metrology.profile import load_profile
+    from metrology.foundation.profile import load_profile
     from planner.planning.paper import plan
     from planner.policy.policy_file import load_model_policy, load_policy
     from planner.policy.rollout import greedy_rollout

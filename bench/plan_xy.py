@@ -33,7 +33,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from metrology.profile import load_profile  # noqa: E402
+from metrology.foundation.profile import load_profile  # noqa: E402
 from planner.model.contact import contact_span_mm  # noqa: E402
 from planner.model.damage import DamageModel  # noqa: E402
 from planner.model.vector import feasible_poses_xy  # noqa: E402

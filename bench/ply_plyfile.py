@@ -24,13 +24,13 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 sys.path[:0] = [str(ROOT), str(ROOT / "tests"), str(ROOT / "bench")]
 
-import metrology.io as cloud_io  # noqa: E402
+import metrology.reading.io as cloud_io  # noqa: E402
 from fuzz import fuzz_reader  # noqa: E402
 from fuzz_readers import READERS  # noqa: E402
-from metrology.files import InputError  # noqa: E402
-from metrology.formats import ply as our_ply  # noqa: E402
-from metrology.formats.mesh import sample_mesh  # noqa: E402
-from metrology.formats.raw import RawCloud, as_float64  # noqa: E402
+from metrology.foundation.files import InputError  # noqa: E402
+from metrology.reading.formats import ply as our_ply  # noqa: E402
+from metrology.reading.formats.mesh import sample_mesh  # noqa: E402
+from metrology.reading.formats.raw import RawCloud, as_float64  # noqa: E402
 
 
 def read_ply_with_plyfile(data: bytes, source: str, mesh_points: int, seed: int) -> RawCloud:

@@ -3,7 +3,7 @@
 Each category draws ``--sets`` reference sets (tests/reference_data.py: points pushed off a known cylinder
 along its normals by deviations orthogonal to the least-squares Jacobian, so the known cylinder is the exact
 least-squares solution; Forbes, NPL report DITC 140/89; ISO 10360-6:2001 Annex), fits each with
-:func:`metrology.least_squares.fit_least_squares` from its own start, and reports the largest location
+:func:`metrology.fitting.least_squares.fit_least_squares` from its own start, and reports the largest location
 (axis line at the reference axis point), orientation (axis angle) and size (diameter) errors, as the
 standard's performance values, with the median fit time. Printed as a markdown table.
 
@@ -24,7 +24,7 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "tests"))
 
-from metrology.least_squares import fit_least_squares  # noqa: E402
+from metrology.fitting.least_squares import fit_least_squares  # noqa: E402
 from reference_data import CATEGORIES, axis_errors, draw_set  # noqa: E402
 
 

@@ -36,8 +36,8 @@ sys.path.insert(0, str(ROOT / "tests"))
 
 import independent_scans as gen  # noqa: E402
 import independent_scenes as scenes  # noqa: E402
-from metrology.fit import fit_cylinder, fit_cylinder_unchecked  # noqa: E402
-from metrology.io import InputError  # noqa: E402
+from metrology.fitting.fit import fit_cylinder, fit_cylinder_unchecked  # noqa: E402
+from metrology.reading.io import InputError  # noqa: E402
 from metrology.measure import measure_pair  # noqa: E402
 
 SLACK_MM = 0.005

@@ -132,7 +132,7 @@ def main(argv=None) -> int:
     import torch
 
     from planner.policy.dqn import default_config, train
-    from metrology.profile import load_profile
+    from metrology.foundation.profile import load_profile
 
     torch.set_num_threads(1)
     profile = load_profile()

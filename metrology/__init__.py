@@ -1,21 +1,27 @@
 """Metrology: read laser scans, fit cylinders, and measure the relative pose of the two parts.
 
-Public API (imported lazily, so ``import metrology`` stays light)::
+The front door is :func:`measure_pair`, what ``oring scan fit`` runs (its ``.document`` is pose.json);
+:func:`measure_cylinder` is ``oring scan cylinder``'s. Beneath them, by concern: ``foundation`` (files,
+numbers, the device profile: the layer both packages stand on), ``reading`` (clouds from files),
+``fitting`` (one cylinder from one cloud), ``pose`` (the datum, the relative pose, pose.json) and
+``synthetic`` (scans with known truth). Public API (imported lazily, so ``import metrology`` stays light)::
 
+    measure_pair(inner_path, outer_path, ...)         -> PairMeasurement (clouds, fits, pose, document)
+    measure_cylinder(path, ...)                       -> CylinderMeasurement
     read_cloud(path, units=None)                      -> Cloud  (None: the file's declared unit, else mm)
     fit_cylinder(cloud, nominal_radius_mm=, role=)    -> CylinderFit
     relative_pose(inner_fit, outer_fit, lever_mm=)    -> RelativePose
-    measure_pair(inner_path, outer_path, ...)         -> PairMeasurement
 """
 
 from importlib import import_module
 
 _EXPORTS = {
-    "Cloud": "io", "InputError": "files", "read_cloud": "io", "write_ply": "io",
-    "Cylinder": "geometry",
-    "CylinderFit": "fit", "fit_cylinder": "fit",
-    "RelativePose": "pose", "relative_pose": "pose", "pose_document": "pose_file", "read_pose": "pose_file",
-    "PairMeasurement": "measure", "measure_pair": "measure",
+    "Cloud": "reading.io", "InputError": "foundation.files", "read_cloud": "reading.io", "write_ply": "reading.io",
+    "Cylinder": "fitting.geometry",
+    "CylinderFit": "fitting.fit", "fit_cylinder": "fitting.fit",
+    "RelativePose": "pose.relative", "relative_pose": "pose.relative", "pose_document": "pose.pose_file", "read_pose": "pose.pose_file",
+    "PairMeasurement": "measure", "measure_pair": "measure", "CylinderMeasurement": "measure",
+    "measure_cylinder": "measure",
 }
 __all__ = sorted(_EXPORTS)
 

@@ -14,14 +14,14 @@ from typing import Callable
 
 import numpy as np
 
-from .datum import locate_mating_plane
-from .fit import CylinderFit, fit_cylinder, to_dict
-from .files import package_version
-from .io import MIN_POINTS, Cloud, InputError, cloud_note, read_cloud
-from .least_squares import MIN_LS_POINTS
-from .pose import RelativePose, oriented_pair, relative_pose
-from .pose_file import pose_document
-from .profile import DeviceProfile, default_profile
+from metrology.pose.datum import locate_mating_plane
+from metrology.fitting.fit import CylinderFit, fit_cylinder, to_dict
+from metrology.foundation.files import package_version
+from metrology.reading.io import MIN_POINTS, Cloud, InputError, cloud_note, read_cloud
+from metrology.fitting.least_squares import MIN_LS_POINTS
+from metrology.pose.relative import RelativePose, oriented_pair, relative_pose
+from metrology.pose.pose_file import pose_document
+from metrology.foundation.profile import DeviceProfile, default_profile
 
 
 #: Largest ratio of the two parts' residual RMS (same scanner, same session) that is still two cylinder fits.
@@ -236,7 +236,7 @@ class CylinderMeasurement:
         The scan as read (mm).
     fit : CylinderFit
     document : dict
-        The fit as pose.json's ``inner``/``outer`` object (:func:`metrology.fit.to_dict`).
+        The fit as pose.json's ``inner``/``outer`` object (:func:`metrology.fitting.fit.to_dict`).
     """
 
     cloud: Cloud

@@ -18,7 +18,7 @@ Gymnasium: torch is for ``oring train`` and ``oring evaluate``, Gymnasium for th
 from importlib import import_module
 
 _EXPORTS = {
-    "DeviceProfile": "metrology.profile", "load_profile": "metrology.profile",
+    "DeviceProfile": "metrology.foundation.profile", "load_profile": "metrology.foundation.profile",
     "DamageModel": "planner.model.damage",
     "check_path": "planner.checking.paper", "NoSafePathError": "planner.checking.paper",
     "Plan": "planner.planning.front", "plan_pose": "planner.planning.front",

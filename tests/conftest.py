@@ -14,7 +14,7 @@ REPO = Path(__file__).resolve().parents[1]
 @pytest.fixture(scope="session")
 def nominal_pair(tmp_path_factory) -> dict:
     """A realistic pair (20 µm noise, random scanner pose), 30k points a part, written as PLY + truth."""
-    from metrology.simulate import make_scans, write_pair
+    from metrology.synthetic.simulate import make_scans, write_pair
 
     folder = tmp_path_factory.mktemp("nominal")
     pair = make_scans(d_a_mm=0.09, theta_deg=0.05, offset_direction_deg=40.0, noise_mm=0.02,

@@ -2,7 +2,7 @@
 
 One home for what ``tests/test_fuzz_readers.py`` (a few hundred examples in the suite) and
 ``bench/fuzz.py`` (a few thousand) both run. The property (SPEC §7, issue 9 "Proof"): whatever bytes a
-file holds, a reader either returns a valid result or raises :class:`metrology.io.InputError` whose
+file holds, a reader either returns a valid result or raises :class:`metrology.reading.io.InputError` whose
 message is one line starting with the path — never any other exception, never a NumPy
 ``RuntimeWarning`` (it would print on stderr beside the one error line).
 
@@ -28,12 +28,12 @@ from typing import Callable
 import numpy as np
 from hypothesis import strategies as st
 
-from metrology.io import MAX_COORDINATE_MM, MIN_POINTS, Cloud, InputError, read_cloud
+from metrology.reading.io import MAX_COORDINATE_MM, MIN_POINTS, Cloud, InputError, read_cloud
 
 REPO = Path(__file__).resolve().parents[1]
 
 #: The pose.json reader under test, as (module, function). Retarget the harness here.
-POSE_READER = ("metrology.pose_file", "read_pose")
+POSE_READER = ("metrology.pose.pose_file", "read_pose")
 
 #: Points sampled from each mesh: enough for a valid cloud, few enough to keep examples fast.
 FUZZ_MESH_POINTS = 2000
@@ -206,7 +206,7 @@ def _finite_numbers(values) -> bool:
 
 
 def _check_profile(profile) -> None:
-    from metrology.profile import DeviceProfile
+    from metrology.foundation.profile import DeviceProfile
 
     _require(isinstance(profile, DeviceProfile), f"not a DeviceProfile but {type(profile).__name__}")
     _require(_finite_numbers(profile.to_dict().values()), "a non-finite value")
@@ -257,7 +257,7 @@ def _read_cloud_python_lzf(path: str) -> Cloud:
 
 
 def _read_profile(path: str):
-    from metrology.profile import load_profile
+    from metrology.foundation.profile import load_profile
 
     return load_profile(path)
 

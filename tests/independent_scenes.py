@@ -1,6 +1,6 @@
 """Scenes: scans that hold more than one part, with known truth, from the independent generator.
 
-Built on :mod:`independent_scans` (its public ``make_pair``), never on ``metrology/simulate.py``: a scene is
+Built on :mod:`independent_scans` (its public ``make_pair``), never on ``metrology/synthetic/simulate.py``: a scene is
 a pair of that generator whose files also hold surfaces of *another* part, as a scanner looking at a
 fixture sees them. Each scene keeps the pair's truth (the pose of the parts that were meant), so a test
 can tell a right answer from a confident wrong one:

@@ -9,7 +9,7 @@ from planner.planning.baselines import DirectPlanner, OraclePlanner, Planner, pl
 from planner.checking.paper import OFFSET_BEYOND_CAPTURE, TILT_AND_HALF_STEP_BEYOND_D_BMAX, NoSafePathError, check_path
 from planner.model.paper import (ACTIONS, AXIAL_ACTION, CONTACT, DAMAGE, OUT_OF_RANGE, SEAT_REACHED, step_rule,
                              tilt_term_mm)
-from metrology.profile import DeviceProfile, load_profile
+from metrology.foundation.profile import DeviceProfile, load_profile
 from planner.evaluation.table1 import table1_poses
 
 PROFILE = load_profile()

@@ -13,7 +13,7 @@ from planner.model.damage import DamageModel
 from planner.model.paper import ACTIONS
 from planner.paths.document import moves_csv, path_document
 from planner.paths.paper import PathState, StartPose, rollout
-from metrology.profile import load_profile
+from metrology.foundation.profile import load_profile
 
 PROFILE = load_profile()
 PAPER = load_profile("paper")  # the same device, max_p_damage = 1: d_bmax alone decides "safe"

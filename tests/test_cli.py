@@ -300,7 +300,7 @@ def test_plot_svg_writes_svg(nominal_pair, tmp_path):
 def test_samples_make_in_inches_fits_back_to_the_truth(tmp_path):
     code, _, err = run_here("samples", "make", "-o", tmp_path, "--units", "in", "--points", 3000)
     assert code == 0, err
-    from metrology.io import read_cloud
+    from metrology.reading.io import read_cloud
 
     truth = json.loads((tmp_path / "truth.json").read_text())
     points_in = read_cloud(tmp_path / "outer.ply", units="in").points / 25.4  # back to the file's numbers

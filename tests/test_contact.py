@@ -5,8 +5,8 @@ import math
 import numpy as np
 import pytest
 
-from metrology.io import InputError
-from metrology.profile import DeviceProfile, load_profile
+from metrology.reading.io import InputError
+from metrology.foundation.profile import DeviceProfile, load_profile
 from planner.checking.paper import (OFFSET_BEYOND_CAPTURE, TILT_AND_HALF_STEP_BEYOND_D_BMAX, TILT_BEYOND_D_BMAX,
                            TILT_BEYOND_MAX_P_DAMAGE)
 from planner.model.contact import (centre_plane_mm, contact_deviations_mm, contact_span_mm, max_feasible_tilt_deg,
@@ -107,8 +107,8 @@ def test_plan_uses_the_model_the_pose_resolves_to_and_refuses_vector_for_typed_m
 
     from cli_runner import run_oring
     from conftest import REPO
-    from metrology.files import InputError
-    from metrology.profile import load_profile
+    from metrology.foundation.files import InputError
+    from metrology.foundation.profile import load_profile
     from planner.model.contact import resolve_contact_model
 
     auto = dataclasses.replace(load_profile(), contact_model="auto")

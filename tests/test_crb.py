@@ -7,15 +7,15 @@ import math
 import numpy as np
 import pytest
 
-from metrology.crb import (
+from metrology.fitting.crb import (
     closed_form_arc,
     closed_form_full_circle,
     cramer_rao_bound,
     local_parameters,
     sample_cylinder_surface,
 )
-from metrology.geometry import Cylinder, perpendicular_basis
-from metrology.io import InputError
+from metrology.fitting.geometry import Cylinder, perpendicular_basis
+from metrology.reading.io import InputError
 
 SIGMA_MM = 0.02
 LENGTH_MM = 40.0
@@ -136,7 +136,7 @@ def test_local_parameters_recover_a_known_perturbation():
 @pytest.fixture(scope="module")
 def seeded_fits():
     """``fit_cylinder`` (RANSAC + trimmed least squares) on 30 seeded noisy 120° clouds, with each cloud's bound."""
-    from metrology.fit import fit_cylinder
+    from metrology.fitting.fit import fit_cylinder
 
     fits = []
     for seed in range(30):

@@ -1,6 +1,6 @@
 """Minimum-zone cylindricity (SPEC §3 "Form error"): known shapes, and scipy's LP solver as the referee.
 
-The zone solver (``metrology.cylindricity.minimum_zone``, a smoothed minimax by Newton) is checked against
+The zone solver (``metrology.fitting.cylindricity.minimum_zone``, a smoothed minimax by Newton) is checked against
 shapes whose minimum zone is known in closed form (``r0 + a·cos kθ``: 2a; a taper: its radius change),
 whatever axis offset and tilt are added (the zone is free of them), and against
 ``scipy.optimize.linprog`` (HiGHS) on the same linearised zone: minimise t subject to
@@ -17,8 +17,8 @@ import pytest
 from scipy.optimize import linprog
 
 from independent_form import Form, make_band
-from metrology.cylindricity import axis_design, minimum_zone
-from metrology.fit import fit_cylinder, to_dict
+from metrology.fitting.cylindricity import axis_design, minimum_zone
+from metrology.fitting.fit import fit_cylinder, to_dict
 
 
 def _surface(rng, n, arc_deg=360.0, length_mm=30.0):

@@ -3,9 +3,9 @@
 import numpy as np
 import pytest
 
-from metrology.io import InputError
+from metrology.reading.io import InputError
 from planner.model.damage import DamageModel
-from metrology.profile import load_profile
+from metrology.foundation.profile import load_profile
 
 
 @pytest.fixture(scope="module")

@@ -15,9 +15,9 @@ import numpy as np
 import pytest
 
 from independent_scenes import plain_cylinder_points
-from metrology.detect_axis import hemisphere_directions, projected_circles, search_axis
-from metrology.fit import fit_cylinder, fit_cylinder_unchecked
-from metrology.io import InputError
+from metrology.fitting.detect_axis import hemisphere_directions, projected_circles, search_axis
+from metrology.fitting.fit import fit_cylinder, fit_cylinder_unchecked
+from metrology.reading.io import InputError
 
 # name: (radius mm, band length mm, arc deg, points, noise mm, 3-lobe form peak-to-valley mm)
 CASES = {

@@ -13,8 +13,8 @@ import pytest
 
 from cli_runner import run_oring
 from conftest import REPO
-from metrology.profile import SHIPPED_PROFILES, DeviceProfile, load_profile
-from metrology.simulate import make_scans
+from metrology.foundation.profile import SHIPPED_PROFILES, DeviceProfile, load_profile
+from metrology.synthetic.simulate import make_scans
 from planner.evaluation.table1 import TABLE1_CSV, table1_poses
 
 #: The paper's Table 1 (number, d_a mm, θ deg), typed from the paper's text, not copied from our CSV.
@@ -108,7 +108,7 @@ def test_no_module_retypes_the_profiles_radii_or_lever_as_a_default():
         with open(path, encoding="utf-8") as handle:
             tree = ast.parse(handle.read(), filename=relative)
         retyped += [f"{relative}:{line} {name}" for name, line in _numeric_defaults(tree) if name in METROLOGY_KEYS]
-    assert retyped == [], "device numbers re-typed (take them from metrology.profile): " + ", ".join(retyped)
+    assert retyped == [], "device numbers re-typed (take them from metrology.foundation.profile): " + ", ".join(retyped)
 
 
 def test_synthetic_scans_default_to_the_shipped_device():

@@ -10,7 +10,7 @@ import pytest
 from conftest import REPO
 
 #: Modules whose docstrings carry the public API's examples.
-MODULES = ("metrology.geometry", "metrology.fit", "metrology.measure", "planner.planning.front")
+MODULES = ("metrology.fitting.geometry", "metrology.fitting.fit", "metrology.measure", "planner.planning.front")
 
 
 @pytest.mark.parametrize("name", MODULES)
@@ -23,7 +23,7 @@ def test_docstring_examples(name, monkeypatch):
 
 def test_the_public_api_has_examples():
     finder = doctest.DocTestFinder()
-    for name, obj in (("metrology.geometry", "Cylinder"), ("metrology.measure", "measure_pair"),
+    for name, obj in (("metrology.fitting.geometry", "Cylinder"), ("metrology.measure", "measure_pair"),
                       ("planner.planning.front", "plan_pose")):
         tests = finder.find(getattr(importlib.import_module(name), obj))
         assert any(test.examples for test in tests), f"{name}.{obj} has no example"

@@ -9,8 +9,8 @@ import pytest
 
 torch = pytest.importorskip("torch")
 
-from metrology.io import InputError
-from metrology.profile import load_profile
+from metrology.reading.io import InputError
+from metrology.foundation.profile import load_profile
 from planner.policy.dqn import TrainConfig, train
 from planner.policy.scores import greedy_scores
 from planner.policy.replay import NStepAccumulator, ReplayBuffer

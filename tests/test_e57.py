@@ -15,9 +15,9 @@ import pytest
 from click.testing import CliRunner
 
 import cli
-from metrology.fit import fit_cylinder
-from metrology.formats.e57 import NORMALS_EXTENSION_URI, quaternion_matrix
-from metrology.io import InputError, read_cloud
+from metrology.fitting.fit import fit_cylinder
+from metrology.reading.formats.e57 import NORMALS_EXTENSION_URI, quaternion_matrix
+from metrology.reading.io import InputError, read_cloud
 
 pye57 = pytest.importorskip("pye57")
 

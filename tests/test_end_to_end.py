@@ -18,7 +18,7 @@ import pytest
 
 import metrology
 import planner
-from metrology.simulate import make_scans, write_pair
+from metrology.synthetic.simulate import make_scans, write_pair
 
 D_A_MM, THETA_DEG = 0.09, 0.05
 LATERAL_STEP_MM, AXIAL_STEP_MM, INSERTION_MM = 0.01, 1.0, 40.0  # SPEC §6 defaults

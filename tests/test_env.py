@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
 
-from metrology.profile import load_profile
+from metrology.foundation.profile import load_profile
 from planner.envs.paper import AssemblyEnv, VecAssemblyEnv
 from planner.model.paper import (ACTIONS, ENV_ID, EVENTS, OBSERVATION_LAYOUT, STAGES, default_reward_k_mm, deviation_mm,
                              stage_code, tilt_term_mm)
@@ -36,7 +36,7 @@ def test_passes_gymnasium_env_checker_and_is_registered():
 
 
 def test_importing_planner_does_not_import_gymnasium():
-    code = "import sys, planner, metrology.profile; print('gymnasium' in sys.modules)"
+    code = "import sys, planner, metrology.foundation.profile; print('gymnasium' in sys.modules)"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "False"
 

@@ -9,8 +9,8 @@ import pytest
 from gymnasium.utils.env_checker import check_env
 
 import planner.envs.paper  # noqa: F401  (registers the environments)
-from metrology.io import InputError
-from metrology.profile import DeviceProfile, load_profile
+from metrology.reading.io import InputError
+from metrology.foundation.profile import DeviceProfile, load_profile
 from planner.model.contact import max_feasible_tilt_deg, vector_deviation_mm
 from planner.envs.vector import AssemblyXYEnv, VecAssemblyXYEnv
 from planner.model.vector import XY_ACTIONS, XY_AXIAL_ACTION, XY_OBSERVATION_LAYOUT, damage_limit_mm, step_rule_xy

@@ -12,7 +12,7 @@ import math
 import numpy as np
 import pytest
 
-from metrology.profile import load_profile
+from metrology.foundation.profile import load_profile
 from planner.evaluation.evaluate import verify_planned
 from planner.evaluation.vector import (DIRECTION_STREAM, random_directions, vector_peak_along_offset_mm,
                                  vector_sections)
@@ -137,7 +137,7 @@ def test_feasible_region_rows_are_the_region(sections):
 
 def test_without_a_vector_policy_the_sections_are_skipped_with_a_note(monkeypatch, tmp_path):
     import planner.evaluation.evaluate as evaluate_module
-    from metrology.files import InputError
+    from metrology.foundation.files import InputError
 
     def missing(*_, **__):
         raise InputError("planner/weights/ddqn_vector.safetensors: no vector-model policy ships in this install")

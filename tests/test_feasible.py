@@ -13,7 +13,7 @@ from statistics import NormalDist
 import numpy as np
 import pytest
 
-from metrology.profile import load_profile
+from metrology.foundation.profile import load_profile
 from planner.checking.paper import NoSafePathError
 from planner.model.damage import DamageModel
 from planner.evaluation.feasible import feasible_region, oracle_largest_tilt_deg, paper_largest_tilt_deg

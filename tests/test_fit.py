@@ -1,4 +1,4 @@
-"""Cylinder fit (metrology.fit): accuracy, robustness, errors, determinism and honest standard errors.
+"""Cylinder fit (metrology.fitting.fit): accuracy, robustness, errors, determinism and honest standard errors.
 
 Every scene is generated here with known truth: points on a cylinder arc (radius, length, arc, noise),
 plus the things a real scan of the device holds — end faces, O-ring tori standing proud, a housing's
@@ -13,8 +13,8 @@ import math
 import numpy as np
 import pytest
 
-from metrology.fit import CylinderFit, fit_cylinder, to_dict
-from metrology.io import Cloud, InputError
+from metrology.fitting.fit import CylinderFit, fit_cylinder, to_dict
+from metrology.reading.io import Cloud, InputError
 
 NOISE_MM = 0.02  # 20 µm, a typical laser line scanner
 
@@ -324,7 +324,7 @@ def test_standard_errors_are_honest():
 
 def test_plot_writes_a_png(tmp_path):
     pytest.importorskip("matplotlib")
-    from metrology.plot import plot_fit_residuals
+    from metrology.fitting.plot import plot_fit_residuals
 
     rng = np.random.default_rng(14)
     inner = as_cloud([cylinder_patch(rng, 3000, radius=39.8, length=40, axis=AXIS, centre=CENTRE)])
@@ -344,7 +344,7 @@ def test_plot_writes_a_png(tmp_path):
 def test_large_cloud_fit_is_the_least_squares_solution_of_its_inliers():
     """The 1M-point path (warm start on a strided share, few Gauss–Newton steps per trimming round) must
     still end at the converged least-squares answer for the inliers it reports."""
-    from metrology.refine import fit_coaxial
+    from metrology.fitting.refine import fit_coaxial
 
     rng = np.random.default_rng(11)
     cloud = as_cloud([cylinder_patch(rng, 200_000, radius=40.0, length=40.0, axis=AXIS, centre=CENTRE),
@@ -362,8 +362,8 @@ def test_large_cloud_fit_is_the_least_squares_solution_of_its_inliers():
 
 
 def test_few_iterations_per_trimming_round_reach_the_same_fit():
-    from metrology.geometry import Cylinder
-    from metrology.refine import trimmed_fit
+    from metrology.fitting.geometry import Cylinder
+    from metrology.fitting.refine import trimmed_fit
 
     rng = np.random.default_rng(5)
     points = np.vstack([cylinder_patch(rng, 20_000, radius=40.0, length=40.0, axis=AXIS, centre=CENTRE,
@@ -382,7 +382,7 @@ def test_few_iterations_per_trimming_round_reach_the_same_fit():
 def testchi_square_quantile_matches_scipy():
     from scipy.stats import chi2
 
-    from metrology.noise import chi_square_quantile
+    from metrology.fitting.noise import chi_square_quantile
 
     for dof in (1, 3, 13, 40):
         for probability in (0.01, 0.1, 0.5, 0.95):
@@ -391,8 +391,8 @@ def testchi_square_quantile_matches_scipy():
 
 def _partial_arc_cloud(n_points, seed, arc_deg=120.0, noise_mm=0.02):
     """A clean 40 mm cylinder arc (truth, points) from the CRB module's surface sampler."""
-    from metrology.crb import sample_cylinder_surface
-    from metrology.geometry import Cylinder
+    from metrology.fitting.crb import sample_cylinder_surface
+    from metrology.fitting.geometry import Cylinder
 
     rng = np.random.default_rng(seed)
     truth = Cylinder(rng.uniform(-10, 10, 3), rng.normal(size=3), 40.0)
@@ -403,8 +403,8 @@ def _partial_arc_cloud(n_points, seed, arc_deg=120.0, noise_mm=0.02):
 
 def test_float32_scoring_counts_like_float64():
     """The float32 candidate scores (the speed path) agree with float64 to a point or two per candidate."""
-    from metrology.detect import pair_candidates, score_candidates, scoring_dtype
-    from metrology.noise import estimate_normals
+    from metrology.fitting.detect import pair_candidates, score_candidates, scoring_dtype
+    from metrology.fitting.noise import estimate_normals
 
     _, points = _partial_arc_cloud(4000, seed=3, arc_deg=200.0)
     points = points - points.mean(axis=0)
@@ -425,8 +425,8 @@ def test_float32_scoring_counts_like_float64():
 def test_trimming_costs_no_accuracy_on_a_clean_partial_arc():
     """On outlier-free 120° arcs the trimmed fit stays within 0.3 CRB σ of plain least squares on every
     point (the efficient estimate for that noise draw): its error is the draw's, not a trimming bias."""
-    from metrology.crb import cramer_rao_bound, local_parameters
-    from metrology.refine import fit_coaxial
+    from metrology.fitting.crb import cramer_rao_bound, local_parameters
+    from metrology.fitting.refine import fit_coaxial
 
     for seed in range(3):
         truth, points = _partial_arc_cloud(20000, seed=seed)

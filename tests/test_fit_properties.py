@@ -8,7 +8,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation
 
-from metrology.fit import fit_cylinder
+from metrology.fitting.fit import fit_cylinder
 from test_fit import as_cloud, cylinder_patch, stray
 
 PROPERTY_SETTINGS = settings(max_examples=4, deadline=None, derandomize=True,

@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 
 from independent_form import Form, make_band
-from metrology.fit import fit_cylinder
+from metrology.fitting.fit import fit_cylinder
 
 RADIUS_MM = 39.8
 

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from metrology.profile import load_profile
+from metrology.foundation.profile import load_profile
 from planner.model.vector import XY_ACTIONS, XY_FRAME, XY_OBSERVATION_LAYOUT, observation_xy, step_rule_xy
 from planner.model.symmetry import D4_MATRICES, ObservationFrame
 from planner.policy.framed import FramedQNetwork

@@ -1,6 +1,6 @@
 """The metrology on scans from an independent generator (issue 8, item 6; SPEC §3 "Honest uncertainty").
 
-``independent_scans`` shares no code with ``metrology/simulate.py``: area-uniform points on analytic
+``independent_scans`` shares no code with ``metrology/synthetic/simulate.py``: area-uniform points on analytic
 surfaces, no normals, no viewpoint, random world frames (far away, or the origin inside a part), strays,
 a fixture ring on the bore's axis extension, with and without a front face. First the generator itself is
 checked (points on their surfaces, truth consistent, deterministic); then the pipeline against its truth:
@@ -19,7 +19,7 @@ import numpy as np
 import pytest
 
 import independent_scans as gen
-from metrology.io import InputError, read_cloud
+from metrology.reading.io import InputError, read_cloud
 from metrology.measure import measure_pair
 
 TOL_MM = 0.005

@@ -1,4 +1,4 @@
-"""Tests of metrology.io: every input format, units, validation and atomic writes.
+"""Tests of metrology.reading.io: every input format, units, validation and atomic writes.
 
 Fixtures are written by hand into tmp_path (independently of the writer under test) so each
 parser is checked against coordinates we know.
@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from metrology.io import (
+from metrology.reading.io import (
     MIN_POINTS,
     Cloud,
     InputError,
@@ -665,7 +665,7 @@ def test_duplicates_count_negative_zero_as_zero_and_keep_near_duplicates(tmp_pat
 
 
 def test_zero_rows_and_duplicates_do_not_break_the_fit(tmp_path):
-    from metrology.fit import fit_cylinder
+    from metrology.fitting.fit import fit_cylinder
 
     rng = np.random.default_rng(5)
     points, _ = cylinder_cloud(n=3000, radius=39.8)
@@ -798,7 +798,7 @@ def test_cloud_reading_records_default_to_nothing_dropped():
 @pytest.mark.parametrize("literal_only", [True, False])
 def test_liblzf_and_the_python_decoder_agree(literal_only):
     pytest.importorskip("lzf")
-    from metrology.formats.pcd import _lzf_decompress, _lzf_decompress_python
+    from metrology.reading.formats.pcd import _lzf_decompress, _lzf_decompress_python
 
     rng = np.random.default_rng(2)
     data = np.round(rng.normal(0, 3, 3000)).astype("<f4").tobytes()
@@ -878,7 +878,7 @@ def test_fuzz_found_inputs_read_cleanly(tmp_path, name, data, fragment):
 
 def test_a_device_is_refused_not_read_forever():
     # /dev/zero would be read until memory runs out: every reader refuses devices up front.
-    from metrology.files import read_input
+    from metrology.foundation.files import read_input
 
     with pytest.raises(InputError, match=r"^/dev/zero: is a device or socket, not a point-cloud file$"):
         read_cloud("/dev/zero")

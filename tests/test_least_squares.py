@@ -10,9 +10,9 @@ import pytest
 from click.testing import CliRunner
 
 import cli
-from metrology.fit import fit_cylinder, to_dict
-from metrology.io import Cloud, InputError
-from metrology.least_squares import fit_least_squares
+from metrology.fitting.fit import fit_cylinder, to_dict
+from metrology.reading.io import Cloud, InputError
+from metrology.fitting.least_squares import fit_least_squares
 from reference_data import write_xyz
 
 

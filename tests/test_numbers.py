@@ -1,12 +1,12 @@
-"""Stable numbers in written documents: one rounding, one version stamp (metrology.numbers, metrology.files)."""
+"""Stable numbers in written documents: one rounding, one version stamp (metrology.foundation.numbers, metrology.foundation.files)."""
 
 import json
 import importlib.metadata
 
 import numpy as np
 
-from metrology.files import package_version
-from metrology.numbers import rounded, rounded_list, rounded_optional, significant
+from metrology.foundation.files import package_version
+from metrology.foundation.numbers import rounded, rounded_list, rounded_optional, significant
 
 
 def test_rounding_is_fixed_and_never_writes_minus_zero():

@@ -1,4 +1,4 @@
-"""SPEC §7's output rules, on metrology.files: checked before work, written whole, never clobbering."""
+"""SPEC §7's output rules, on metrology.foundation.files: checked before work, written whole, never clobbering."""
 
 from __future__ import annotations
 
@@ -12,14 +12,14 @@ import numpy as np
 import pytest
 
 from conftest import REPO
-from metrology.files import (
+from metrology.foundation.files import (
     check_output,
     check_output_folder,
     plot_format,
     save_figure,
     write_output,
 )
-from metrology.io import InputError
+from metrology.reading.io import InputError
 
 
 def unprivileged() -> list[str]:
@@ -110,7 +110,7 @@ def test_output_onto_character_device_is_written_not_replaced(tmp_path):
 
 def test_dev_stdout_is_written_into_not_replaced(tmp_path):
     log = tmp_path / "stdout.txt"
-    code = ("import sys; from metrology.files import check_output, write_output\n"
+    code = ("import sys; from metrology.foundation.files import check_output, write_output\n"
             "print('before', flush=True)\n"
             "check_output('/dev/stdout', '-o'); write_output('/dev/stdout', b'document\\n')\n")
     with open(log, "wb") as handle:
@@ -160,7 +160,7 @@ def test_non_writable_folder_is_refused(tmp_path):
     folder = tmp_path / "locked"
     folder.mkdir()
     folder.chmod(0o555)
-    code = (f"from metrology.files import check_output\n"
+    code = (f"from metrology.foundation.files import check_output\n"
             f"check_output({str(folder / 'pose.json')!r}, '-o')\n")
     try:
         proc = run_python(code, prefix=unprivileged())

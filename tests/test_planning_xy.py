@@ -9,8 +9,8 @@ from scipy.stats import norm
 
 from cli_runner import run_oring as run
 from conftest import REPO
-from metrology.files import InputError
-from metrology.profile import load_profile
+from metrology.foundation.files import InputError
+from metrology.foundation.profile import load_profile
 from planner.checking.paper import SCAN_TOO_UNCERTAIN, TILT_BEYOND_MAX_P_DAMAGE, NoSafePathError
 from planner.checking.vector import check_path_xy
 from planner.model.vector import XY_ACTIONS, XY_AXIAL_ACTION

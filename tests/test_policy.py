@@ -15,8 +15,8 @@ import pytest
 from safetensors.numpy import load as load_tensors, save as save_tensors
 
 from conftest import REPO
-from metrology.io import InputError
-from metrology.profile import load_profile
+from metrology.reading.io import InputError
+from metrology.foundation.profile import load_profile
 from planner.checking.paper import NoSafePathError, check_path
 from planner.envs.paper import VecAssemblyEnv
 from planner.model.paper import ACTIONS, OBSERVATION_LAYOUT

@@ -8,10 +8,10 @@ import math
 import numpy as np
 import pytest
 
-from metrology.fit import CylinderFit, Step
-from metrology.geometry import Cylinder, perpendicular_basis
-from metrology.pose import relative_pose
-from metrology.pose_file import pose_document
+from metrology.fitting.fit import CylinderFit, Step
+from metrology.fitting.geometry import Cylinder, perpendicular_basis
+from metrology.pose.relative import relative_pose
+from metrology.pose.pose_file import pose_document
 
 
 def make_fit(point, direction, radius, axial_range=(-10.0, 10.0), sigma_position=1e-3, sigma_tilt=1e-5):

@@ -1,4 +1,4 @@
-"""pose.json's reader (metrology.pose_file.read_pose): every field range-checked, units honoured (SPEC §3)."""
+"""pose.json's reader (metrology.pose.pose_file.read_pose): every field range-checked, units honoured (SPEC §3)."""
 
 from __future__ import annotations
 
@@ -8,8 +8,8 @@ import math
 import numpy as np
 import pytest
 
-from metrology.io import InputError
-from metrology.pose_file import check_pose_values, read_pose
+from metrology.reading.io import InputError
+from metrology.pose.pose_file import check_pose_values, read_pose
 from pose_docs import pose_document, write_pose
 
 

@@ -4,9 +4,9 @@ import math
 
 import pytest
 
-from metrology.io import InputError
+from metrology.reading.io import InputError
 from conftest import REPO
-from metrology.profile import DeviceProfile, load_profile, tilt_term_mm
+from metrology.foundation.profile import DeviceProfile, load_profile, tilt_term_mm
 
 SPEC_DEFAULTS = {
     "inner_radius_mm": 39.8, "outer_radius_mm": 40.0, "lever_mm": 40.0, "insertion_mm": 40.0,
@@ -191,8 +191,8 @@ def test_the_geometry_table_is_the_one_home_of_the_parts_dimensions(tmp_path):
     a user's table where given; a table with an unknown, missing or non-positive key is refused by name."""
     import dataclasses
 
-    from metrology.device_mesh import DeviceGeometry
-    from metrology.profile import GEOMETRY_KEYS, load_profile
+    from metrology.synthetic.device_mesh import DeviceGeometry
+    from metrology.foundation.profile import GEOMETRY_KEYS, load_profile
 
     shipped = load_profile().geometry_mm()
     assert list(shipped) == list(GEOMETRY_KEYS) and shipped["bore_depth_mm"] == 40.0  # default.toml

@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 
 from conftest import SHARED_DATA
-from metrology.fit import fit_cylinder
-from metrology.io import InputError, read_cloud
+from metrology.fitting.fit import fit_cylinder
+from metrology.reading.io import InputError, read_cloud
 
 NOISE_MM = 0.02
 
@@ -127,7 +127,7 @@ def test_a_pair_whose_one_fit_is_far_rougher_than_the_other_is_refused(tmp_path)
     mixed both steps and the O-rings (RMS 1.6 mm) while the bore fitted at 13 µm. Both parts come from the
     same scanner, so one fit 120× rougher than the other is refused, naming that file."""
     from metrology.measure import measure_pair
-    from metrology.simulate import make_scans, write_pair
+    from metrology.synthetic.simulate import make_scans, write_pair
 
     pair = make_scans(d_a_mm=0.09, theta_deg=0.05, offset_direction_deg=40.0, noise_mm=0.02,
                       points_per_part=2000, seed=2)

@@ -10,7 +10,7 @@ from click.testing import CliRunner
 import cli
 from conftest import REPO
 from documents import assert_same_document, differences
-from metrology.files import json_text
+from metrology.foundation.files import json_text
 
 
 def readme_example() -> str:

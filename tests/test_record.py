@@ -216,8 +216,8 @@ def test_a_bad_timestamp_is_a_usage_error(tmp_path):
 
 
 def test_profile_tolerances_are_read_and_checked(tmp_path):
-    from metrology.files import InputError
-    from metrology.profile import load_profile
+    from metrology.foundation.files import InputError
+    from metrology.foundation.profile import load_profile
 
     shipped = (REPO / "metrology/profiles/default.toml").read_text()
     assert load_profile().tolerances is None

@@ -14,7 +14,7 @@ import pytest
 from click.testing import CliRunner
 
 import cli
-from metrology.geometry import Cylinder
+from metrology.fitting.geometry import Cylinder
 from reference_data import axis_errors, draw_set, ring_set, scattered_set, write_xyz
 
 LENGTH_TOLERANCE_MM = 2e-6
@@ -87,7 +87,7 @@ def test_scan_fit_ls_reproduces_both_reference_cylinders(tmp_path):
 @pytest.mark.parametrize("category", ["sparse rings", "partial arc", "far"])
 def test_random_reference_sets_reproduced_and_never_beaten(category):
     # Drawn sets of every kind (random radii 1–500 mm, arcs, 1e3–1e5 mm out, random axes), in process.
-    from metrology.least_squares import fit_least_squares
+    from metrology.fitting.least_squares import fit_least_squares
 
     rng = np.random.default_rng(101)
     for _ in range(4):
@@ -107,7 +107,7 @@ def test_sparse_narrow_sets_never_fitted_worse_than_their_reference():
     # The global minimum from its own start: on 6–40 points over 30–90° the known cylinder is at least a
     # stationary point of the sum of squares, so the fit must reach its sum of squares or go below it (a
     # few such sets have a lower minimum elsewhere: few points on a narrow arc fit other cylinders too).
-    from metrology.least_squares import fit_least_squares
+    from metrology.fitting.least_squares import fit_least_squares
 
     rng = np.random.default_rng(11)
     for index in range(8):

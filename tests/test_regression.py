@@ -12,7 +12,7 @@ import pytest
 
 from conftest import SHARED_DATA
 from metrology.measure import measure_pair
-from metrology.simulate import make_scans, write_pair
+from metrology.synthetic.simulate import make_scans, write_pair
 
 CASES = [
     # noise mm, arc deg, stray fraction, units, fixture plane
@@ -48,8 +48,8 @@ def test_pose_recovered_within_tolerance(tmp_path, noise_mm, arc_deg, stray, uni
 def test_finds_the_mug_in_a_real_stereo_scan():
     """PCL's mug-on-a-table scan: told only 'radius about 40 mm, metres', the fit must find the mug's body
     among the table plane (which dominates) and the clutter: a ~4 cm cylinder standing on the table."""
-    from metrology.fit import fit_cylinder
-    from metrology.io import read_cloud
+    from metrology.fitting.fit import fit_cylinder
+    from metrology.reading.io import read_cloud
 
     cloud = read_cloud(str(SHARED_DATA / "table_scene_mug_stereo_textured.pcd"), units="m")
     fit = fit_cylinder(cloud, nominal_radius_mm=40.0, radius_tolerance_mm=10.0, seed=0)

@@ -24,7 +24,7 @@ import pytest
 
 import independent_scans as gen
 from metrology.measure import measure_pair
-from metrology.profile import load_profile
+from metrology.foundation.profile import load_profile
 from planner.checking.paper import infeasibility
 from planner.model.contact import contact_deviations_mm, half_diagonal_step_mm, largest_safe_d_b_mm
 from planner.planning.vector import plan_xy

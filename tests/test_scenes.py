@@ -1,7 +1,7 @@
 """One part per fit (SPEC §3): scans that hold another part are right within 3σ or refused, never wrong.
 
 The scenes come from ``independent_scenes`` (built on the independent generator, no code shared with
-``metrology/simulate.py``): an inner scan that also holds the outer part, a bore with a second bore
+``metrology/synthetic/simulate.py``): an inner scan that also holds the outer part, a bore with a second bore
 beside it, a decoy cylinder inside the radius window. Each is judged against the truth of the pair that
 was meant: an accepted pose within 3σ + 5 µm, or an ``InputError`` — never exit 0 on a wrong pose.
 """
@@ -16,11 +16,11 @@ import pytest
 
 import independent_scans as gen
 import independent_scenes as scenes
-from metrology.fit import fit_cylinder
-from metrology.geometry import Cylinder
-from metrology.io import InputError
+from metrology.fitting.fit import fit_cylinder
+from metrology.fitting.geometry import Cylinder
+from metrology.reading.io import InputError
 from metrology.measure import measure_pair
-from metrology.steps import StepCandidate, stepped_chain
+from metrology.fitting.steps import StepCandidate, stepped_chain
 
 SLACK_MM = 0.005  # the "+ 5 µm" of tests/test_independent.py
 SLACK_DEG = math.degrees(SLACK_MM / gen.LEVER_MM)
@@ -172,7 +172,7 @@ def test_fit_cylinder_refuses_a_bore_with_a_second_bore_beside_it():
 
 @functools.lru_cache(maxsize=2)
 def _ray_cast_pair(seed):
-    from metrology.simulate import make_scans
+    from metrology.synthetic.simulate import make_scans
 
     return make_scans(d_a_mm=0.05, theta_deg=0.2, offset_direction_deg=30.0, gap_mm=5.0, noise_mm=0.02,
                       points_per_part=20_000, seed=seed)

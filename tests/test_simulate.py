@@ -7,9 +7,9 @@ import math
 import numpy as np
 import pytest
 
-from metrology import device_mesh, scanner, simulate
-from metrology.profile import DeviceProfile, load_profile
-from metrology.io import InputError, read_cloud
+from metrology.synthetic import device_mesh, scanner, simulate
+from metrology.foundation.profile import DeviceProfile, load_profile
+from metrology.reading.io import InputError, read_cloud
 
 NOISE_MM = 0.02
 SMALL = 3000  # points per part: enough for statistics, fast to cast

@@ -13,10 +13,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from metrology.files import UTF8_BOM, InputError, read_text_input, strip_bom
-from metrology.io import read_cloud
-from metrology.pose_file import read_pose
-from metrology.profile import load_profile
+from metrology.foundation.files import UTF8_BOM, InputError, read_text_input, strip_bom
+from metrology.reading.io import read_cloud
+from metrology.pose.pose_file import read_pose
+from metrology.foundation.profile import load_profile
 from pose_docs import pose_document
 
 N_POINTS = 60
@@ -88,7 +88,7 @@ def test_a_bom_before_pose_json_reads_the_same_pose(tmp_path):
 
 
 def test_a_bom_before_a_profile_reads_the_same_profile(tmp_path):
-    from metrology.profile import PROFILES_FOLDER
+    from metrology.foundation.profile import PROFILES_FOLDER
     from importlib import resources
 
     shipped = resources.files("metrology").joinpath(PROFILES_FOLDER).joinpath("default.toml").read_bytes()

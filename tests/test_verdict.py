@@ -11,7 +11,7 @@ import pytest
 from scipy.stats import norm
 
 from cli_runner import run_oring as run
-from metrology.profile import load_profile
+from metrology.foundation.profile import load_profile
 from planner.planning.baselines import DirectPlanner, plan_path
 from planner.checking.paper import (SCAN_TOO_UNCERTAIN, TILT_AND_HALF_STEP_BEYOND_D_BMAX, TILT_BEYOND_MAX_P_DAMAGE,
                            check_path, infeasibility)
@@ -150,7 +150,7 @@ def test_plan_names_the_scan_as_the_cause_when_sigma_blocks(policy):
 
 
 def test_the_api_refuses_a_wrapped_tilt_too(policy):
-    from metrology.io import InputError
+    from metrology.reading.io import InputError
     from planner.planning.paper import plan
 
     for theta in (359.9, 180.0, 90.0):
@@ -264,7 +264,7 @@ def test_a_large_sigma_in_pose_json_is_not_ignored_for_a_zero_covariance(tmp_pat
 
 
 def test_an_understated_covariance_is_scaled_up_to_the_files_sigma(tmp_path):
-    from metrology.pose_file import read_pose
+    from metrology.pose.pose_file import read_pose
     from planner.checking.verdict import uncertainty_of_pose
 
     document = pose_document(sigma_offset_mm=0.001)

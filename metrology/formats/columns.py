@@ -16,7 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..files import InputError
+from metrology.foundation.files import InputError
 
 __all__ = ["TextColumns", "POINT_COLUMNS", "NORMAL_COLUMNS", "text_columns", "unnamed_normals"]
 

@@ -18,7 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from metrology.profile import LENGTH_TOLERANCE_MM, DeviceProfile
+from metrology.foundation.profile import LENGTH_TOLERANCE_MM, DeviceProfile
 from planner.model.damage import DamageModel
 from planner.model.paper import ACTIONS, CONTACT, SEATED, STAGES, deviation_mm, depth_mm, stage_code, tilt_term_mm
 from planner.paths.paper import PlannedPath

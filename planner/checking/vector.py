@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from metrology.profile import LENGTH_TOLERANCE_MM, DeviceProfile
+from metrology.foundation.profile import LENGTH_TOLERANCE_MM, DeviceProfile
 from planner.checking.paper import MATCH_TOLERANCE_MM, PathCheck, axial_steps, lateral_steps, verdict_of
 from planner.model.contact import contact_deviations_mm
 from planner.model.damage import DamageModel

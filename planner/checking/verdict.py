@@ -34,7 +34,7 @@ from functools import lru_cache
 
 import numpy as np
 
-from metrology.files import InputError
+from metrology.foundation.files import InputError
 from planner.model.paper import deviation_mm
 
 #: Draws of the measurement error (antithetic pairs): the estimate's standard error is then about
@@ -159,7 +159,7 @@ def uncertainty_of_pose(record) -> tuple[PoseUncertainty, np.ndarray, str | None
 
     Parameters
     ----------
-    record : metrology.pose_file.PoseRecord
+    record : metrology.pose.pose_file.PoseRecord
 
     Returns
     -------

@@ -16,8 +16,8 @@ from gymnasium import spaces
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
-from metrology.files import InputError
-from metrology.profile import DeviceProfile
+from metrology.foundation.files import InputError
+from metrology.foundation.profile import DeviceProfile
 from planner.model.paper import (ACTIONS, DEFAULT_MAX_STEPS, ENV_ID, EVENTS, OBSERVATION_HIGH, OBSERVATION_LOW, STAGES,
                               BatchAssembly, EpisodeBatch, Transition, check_env_options, check_start_pose, depth_mm,
                               deviation_mm, measurement_sigmas, resolve_profile, stage_code)

@@ -11,7 +11,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from importlib import import_module
 
-from metrology.files import InputError
+from metrology.foundation.files import InputError
 from planner.model.paper import ACTIONS, ENV_ID, OBSERVATION_LAYOUT
 from planner.model.vector import ENV_ID_XY, XY_ACTIONS, XY_FRAME, XY_OBSERVATION_LAYOUT
 from planner.model.symmetry import ObservationFrame

@@ -29,9 +29,9 @@ from typing import Sequence
 
 import numpy as np
 
-from metrology.files import InputError, atomic_write_text
-from metrology.pose_file import read_pose
-from metrology.profile import LENGTH_TOLERANCE_MM, DeviceProfile
+from metrology.foundation.files import InputError, atomic_write_text
+from metrology.pose.pose_file import read_pose
+from metrology.foundation.profile import LENGTH_TOLERANCE_MM, DeviceProfile
 from planner.planning.baselines import DirectPlanner, OraclePlanner, plan_path
 from planner.checking.paper import check_path
 from planner.model.damage import DamageModel
@@ -81,7 +81,7 @@ def measurement_uncertainty(path=None):
     Raises
     ------
     InputError
-        The file is missing or invalid (:func:`metrology.pose_file.read_pose`).
+        The file is missing or invalid (:func:`metrology.pose.pose_file.read_pose`).
     """
     record = read_pose(default_measurement_pose() if path is None else path)
     return PoseUncertainty.from_pose_covariance(record.covariance, record.direction_deg, record.tilt,

@@ -30,7 +30,7 @@ from typing import Callable, Sequence
 
 import numpy as np
 
-from metrology.profile import DeviceProfile
+from metrology.foundation.profile import DeviceProfile
 from planner.checking.paper import NoSafePathError, infeasibility
 from planner.model.contact import contact_span_mm, largest_safe_d_b_mm, max_feasible_tilt_deg
 from planner.model.damage import DamageModel

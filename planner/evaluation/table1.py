@@ -12,7 +12,7 @@ import io
 from importlib import resources
 from pathlib import Path
 
-from metrology.files import InputError, read_input
+from metrology.foundation.files import InputError, read_input
 
 #: The shipped table's file name (package data of ``planner``, in ``data/``).
 TABLE1_CSV = "table1_poses.csv"

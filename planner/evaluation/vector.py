@@ -27,7 +27,7 @@ from typing import Callable
 
 import numpy as np
 
-from metrology.profile import LENGTH_TOLERANCE_MM, DeviceProfile
+from metrology.foundation.profile import LENGTH_TOLERANCE_MM, DeviceProfile
 from planner.model.contact import contact_deviations_mm, contact_span_mm
 from planner.model.damage import DamageModel
 from planner.evaluation.feasible import FeasibleRegion, feasible_region

@@ -1,12 +1,12 @@
 """Figures that set the paper's contact model beside the vector one: the feasible region.
 
-matplotlib is imported inside the function, through :func:`metrology.files.pyplot`, so importing this
+matplotlib is imported inside the function, through :func:`metrology.foundation.files.pyplot`, so importing this
 module costs nothing for the command line.
 """
 
 from __future__ import annotations
 
-from metrology.files import pyplot, save_figure
+from metrology.foundation.files import pyplot, save_figure
 
 __all__ = ["plot_feasible_region"]
 

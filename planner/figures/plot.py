@@ -10,7 +10,7 @@ from typing import Mapping, Sequence
 
 import numpy as np
 
-from metrology.files import pyplot, save_figure
+from metrology.foundation.files import pyplot, save_figure
 
 __all__ = ["plot_path", "plot_training", "plot_histogram", "plot_p_damage_vs_sigma"]
 
@@ -40,7 +40,7 @@ def plot_path(path, profile, out_png, *, title: str | None = None, direct=None, 
     profile : DeviceProfile
         Gives the contact depth, the seat, ``d_bmax_mm`` and the capture range.
     out_png : path-like or None
-        Output figure (written by :func:`metrology.files.write_output`); None: render only.
+        Output figure (written by :func:`metrology.foundation.files.write_output`); None: render only.
     title : str, optional
         Figure title.
     direct : PlannedPath, optional

@@ -1,6 +1,6 @@
 """The figure of a vector-model path: the correction seen from above, and each contact plane's deviation.
 
-matplotlib is imported inside the function (:func:`metrology.files.pyplot`, Agg backend) so importing
+matplotlib is imported inside the function (:func:`metrology.foundation.files.pyplot`, Agg backend) so importing
 this module costs the command line nothing.
 """
 
@@ -8,10 +8,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from metrology.profile import DeviceProfile
+from metrology.foundation.profile import DeviceProfile
 from planner.model.contact import contact_span_mm
 from planner.paths.vector import PlannedPathXY
-from metrology.files import pyplot, save_figure
+from metrology.foundation.files import pyplot, save_figure
 
 __all__ = ["plot_path_xy"]
 

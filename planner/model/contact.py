@@ -34,8 +34,8 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from metrology.files import InputError
-from metrology.profile import LENGTH_TOLERANCE_MM, DeviceProfile
+from metrology.foundation.files import InputError
+from metrology.foundation.profile import LENGTH_TOLERANCE_MM, DeviceProfile
 from planner.checking.paper import (OFFSET_BEYOND_CAPTURE, TILT_AND_HALF_STEP_BEYOND_D_BMAX, TILT_BEYOND_D_BMAX,
                            TILT_BEYOND_MAX_P_DAMAGE)
 from planner.model.damage import DamageModel

@@ -30,8 +30,8 @@ from pathlib import Path
 
 import numpy as np
 
-from metrology.files import InputError, read_input
-from metrology.profile import DeviceProfile, load_profile
+from metrology.foundation.files import InputError, read_input
+from metrology.foundation.profile import DeviceProfile, load_profile
 
 # The standard normal CDF through math.erfc, so that `oring plan` does not import scipy (docs/planner.md).
 _erfc = np.frompyfunc(math.erfc, 1, 1)

@@ -21,8 +21,8 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from metrology.files import InputError
-from metrology.profile import LENGTH_TOLERANCE_MM, DeviceProfile, load_profile
+from metrology.foundation.files import InputError
+from metrology.foundation.profile import LENGTH_TOLERANCE_MM, DeviceProfile, load_profile
 
 ENV_ID = "oring/Assembly-v0"
 

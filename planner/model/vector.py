@@ -23,8 +23,8 @@ from typing import Any
 
 import numpy as np
 
-from metrology.files import InputError
-from metrology.profile import DeviceProfile
+from metrology.foundation.files import InputError
+from metrology.foundation.profile import DeviceProfile
 from planner.model.contact import centre_plane_mm, contact_deviations_mm, contact_span_mm, max_feasible_tilt_deg
 from planner.model.symmetry import ObservationFrame
 from planner.model.paper import (DEFAULT_MAX_STEPS, SEAT_REACHED, approach_moves_left, check_env_options, check_n_envs,

@@ -8,9 +8,9 @@ from __future__ import annotations
 
 from typing import Any, Mapping
 
-from metrology.files import package_version
-from metrology.numbers import DEG_DECIMALS, MM_DECIMALS, rounded, rounded_optional, significant
-from metrology.profile import DeviceProfile
+from metrology.foundation.files import package_version
+from metrology.foundation.numbers import DEG_DECIMALS, MM_DECIMALS, rounded, rounded_optional, significant
+from metrology.foundation.profile import DeviceProfile
 from planner.checking.paper import PathCheck
 from planner.model.damage import DamageModel
 from planner.paths.paper import PlannedPath, machine_moves_mm

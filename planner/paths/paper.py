@@ -13,9 +13,9 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
-from metrology.files import InputError
-from metrology.pose_file import check_pose_values
-from metrology.profile import DeviceProfile
+from metrology.foundation.files import InputError
+from metrology.pose.pose_file import check_pose_values
+from metrology.foundation.profile import DeviceProfile
 from planner.model.paper import ACTIONS, STAGES, depth_mm, deviation_mm, lateral_mm, stage_code, step_rule, tilt_term_mm
 
 
@@ -45,7 +45,7 @@ class StartPose:
     @classmethod
     def of(cls, pose: Any) -> "StartPose":
         """A StartPose from a StartPose, a mapping or any object with ``d_a_mm``, ``theta_deg``
-        (and optionally ``direction_deg``) — e.g. :class:`metrology.pose.RelativePose`."""
+        (and optionally ``direction_deg``) — e.g. :class:`metrology.pose.relative.RelativePose`."""
         if isinstance(pose, cls):
             return pose
         get = pose.get if isinstance(pose, Mapping) else (lambda name, default=None: getattr(pose, name, default))

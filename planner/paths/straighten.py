@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from metrology.profile import DeviceProfile
+from metrology.foundation.profile import DeviceProfile
 from planner.model.paper import ACTIONS
 
 __all__ = ["straightened"]

@@ -13,8 +13,8 @@ from typing import Sequence
 
 import numpy as np
 
-from metrology.files import InputError
-from metrology.profile import DeviceProfile
+from metrology.foundation.files import InputError
+from metrology.foundation.profile import DeviceProfile
 from planner.model.paper import STAGES
 from planner.model.vector import XY_ACTIONS, states_xy, step_rule_xy
 

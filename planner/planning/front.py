@@ -13,7 +13,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any
 
-from metrology.profile import DeviceProfile, load_profile
+from metrology.foundation.profile import DeviceProfile, load_profile
 from planner.checking.paper import PathCheck
 from planner.model.contact import resolve_contact_model
 from planner.paths.document import moves_csv, verdict_lines
@@ -106,7 +106,7 @@ def plan_pose(pose: Any, *, profile: DeviceProfile | None = None, policy=None, n
     ------
     planner.checking.paper.NoSafePathError
         The pose is outside its model's feasible set (offset beyond capture, tilt too large).
-    metrology.files.InputError
+    metrology.foundation.files.InputError
         An invalid pose, bad search options, an unreadable policy or one trained for another
         profile or model.
 

@@ -15,9 +15,9 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from metrology.files import InputError
-from metrology.pose_file import POSE_SCHEMA, PoseRecord, check_pose_values, pose_record, read_pose
-from metrology.profile import DeviceProfile
+from metrology.foundation.files import InputError
+from metrology.pose.pose_file import POSE_SCHEMA, PoseRecord, check_pose_values, pose_record, read_pose
+from metrology.foundation.profile import DeviceProfile
 from planner.checking.verdict import PoseUncertainty, uncertainty_of_pose
 
 __all__ = ["MeasuredPose", "measured_pose", "TYPED_POSE_FIELDS"]
@@ -80,7 +80,7 @@ class MeasuredPose:
 
     @classmethod
     def from_record(cls, record: PoseRecord, profile: DeviceProfile) -> "MeasuredPose":
-        """A scan's pose (:func:`metrology.pose_file.read_pose`), with the notes it calls for."""
+        """A scan's pose (:func:`metrology.pose.pose_file.read_pose`), with the notes it calls for."""
         notes = []
         if abs(record.lever_mm - profile.lever_mm) > 1e-9:
             notes.append(f"note: {record.source} used lever {record.lever_mm:g} mm; "
@@ -105,7 +105,7 @@ class MeasuredPose:
 
         Raises
         ------
-        metrology.pose_file.PoseFieldError
+        metrology.pose.pose_file.PoseFieldError
             A value out of its range; ``field`` names it (the command line names its option).
         """
         clean = check_pose_values({"d_a_mm": d_a_mm, "theta_deg": theta_deg, "direction_deg": direction_deg,

@@ -12,8 +12,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any, Callable
 
-from metrology.files import InputError
-from metrology.profile import DeviceProfile
+from metrology.foundation.files import InputError
+from metrology.foundation.profile import DeviceProfile
 from planner.checking.paper import check_path
 from planner.checking.vector import check_path_xy
 from planner.planning.measured_pose import MeasuredPose

@@ -28,7 +28,7 @@ from typing import Callable
 
 import numpy as np
 
-from metrology.profile import LENGTH_TOLERANCE_MM, DeviceProfile
+from metrology.foundation.profile import LENGTH_TOLERANCE_MM, DeviceProfile
 from planner.checking.paper import NO_SAFE_PATH_FOUND, NoSafePathError
 from planner.model.paper import CONTACT, NO_EVENT, SEAT_REACHED, eq9_outcome
 from planner.model.vector import XY_ACTIONS, damage_limit_mm, states_xy

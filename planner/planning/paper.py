@@ -15,9 +15,9 @@ from typing import Iterator
 
 import numpy as np
 
-from metrology.files import InputError
-from metrology.pose_file import check_pose_values
-from metrology.profile import DeviceProfile, load_profile
+from metrology.foundation.files import InputError
+from metrology.pose.pose_file import check_pose_values
+from metrology.foundation.profile import DeviceProfile, load_profile
 from planner.planning.baselines import DirectPlanner, plan_path
 from planner.checking.paper import NO_SAFE_PATH_FOUND, SCAN_TOO_UNCERTAIN, PathCheck, check_path, require_feasible
 from planner.model.damage import DamageModel

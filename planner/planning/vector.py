@@ -30,9 +30,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from metrology.files import InputError
-from metrology.pose_file import POSE_COVARIANCE_LAYOUT
-from metrology.profile import LENGTH_TOLERANCE_MM, DeviceProfile, load_profile
+from metrology.foundation.files import InputError
+from metrology.pose.pose_file import POSE_COVARIANCE_LAYOUT
+from metrology.foundation.profile import LENGTH_TOLERANCE_MM, DeviceProfile, load_profile
 from planner.checking.paper import NO_SAFE_PATH_FOUND, NoSafePathError, PathCheck
 from planner.checking.vector import check_path_xy, pose_errors_xy, sigma_d_b_mm_xy
 from planner.model.contact import vector_floor_mm, vector_infeasibility

@@ -14,7 +14,7 @@ import hashlib
 import io
 import sys
 
-from metrology.files import InputError, read_input
+from metrology.foundation.files import InputError, read_input
 from planner.policy.policy_file import ENV_CONTACT_MODEL, write_policy
 
 __all__ = ["LEGACY_FORMAT", "convert_pickled", "main"]

@@ -35,8 +35,8 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
-from metrology.files import InputError
-from metrology.profile import DeviceProfile
+from metrology.foundation.files import InputError
+from metrology.foundation.profile import DeviceProfile
 from planner.envs.spec import EnvSpec, env_spec
 from planner.model.paper import ENV_ID
 from planner.model.vector import ENV_ID_XY

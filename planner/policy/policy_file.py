@@ -32,8 +32,8 @@ from pathlib import Path
 import numpy as np
 from safetensors.numpy import load as load_tensors, save as save_tensors
 
-from metrology.files import InputError, atomic_write_bytes, read_input
-from metrology.profile import DeviceProfile
+from metrology.foundation.files import InputError, atomic_write_bytes, read_input
+from metrology.foundation.profile import DeviceProfile
 from planner.model.paper import ENV_ID
 from planner.model.vector import ENV_ID_XY
 from planner.envs.spec import EnvSpec, env_spec

@@ -17,8 +17,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from metrology.files import InputError
-from metrology.profile import DeviceProfile
+from metrology.foundation.files import InputError
+from metrology.foundation.profile import DeviceProfile
 from planner.model.paper import (ACTIONS, BatchAssembly, CONTACT, DEFAULT_MAX_STEPS, NO_EVENT, SEAT_REACHED, lateral_mm, observation_of,
                              step_rule, tilt_term_mm)
 from planner.model.vector import XY_ACTIONS, BatchAssemblyXY, observation_xy, step_rule_xy

@@ -10,7 +10,7 @@ import math
 
 import numpy as np
 
-from metrology.profile import DeviceProfile
+from metrology.foundation.profile import DeviceProfile
 from planner.model.contact import contact_span_mm
 from planner.model.paper import ENV_ID, tilt_term_mm
 from planner.model.vector import ENV_ID_XY, feasible_poses_xy

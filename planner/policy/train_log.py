@@ -10,7 +10,7 @@ import io
 import sys
 from dataclasses import asdict, dataclass, fields
 
-from metrology.files import InputError, atomic_write_text, read_input
+from metrology.foundation.files import InputError, atomic_write_text, read_input
 
 __all__ = ["LogRow", "LOG_COLUMNS", "write_log_csv", "read_log_csv", "stderr_progress"]
 

@@ -14,7 +14,7 @@ import math
 import os
 from dataclasses import dataclass
 
-from metrology.files import InputError
+from metrology.foundation.files import InputError
 from planner.record import characteristics as chars
 from planner.record.document import (NO_GO, REFUSED, SAFE, Identification, command_lines, identification_dict,
                                      input_dict, path_summary, policy_file, pose_summary, profile_dict,
@@ -105,7 +105,7 @@ def assemble(inner_path: str, outer_path: str, out_dir: str, *, identification: 
 
 def _run_steps(run: _Run, inner_path, outer_path, out_dir, scan, plan_options, profile, progress):
     """Run profile → fit → plan as far as they go; ``(outcome, reasons)``."""
-    from metrology.profile import load_profile
+    from metrology.foundation.profile import load_profile
     from planner.checking.paper import NoSafePathError
     from planner.model.contact import resolve_contact_model
 
@@ -169,7 +169,7 @@ def _inputs(run: _Run, inner_path, outer_path, scan: ScanOptions, profile) -> di
     if run.measured is not None:
         clouds = {"inner": run.measured.measurement.inner_cloud, "outer": run.measured.measurement.outer_cloud}
     else:  # refused: the points of whichever file can still be read
-        from metrology.io import read_cloud
+        from metrology.reading.io import read_cloud
 
         for role, path in (("inner", inner_path), ("outer", outer_path)):
             try:
@@ -182,7 +182,7 @@ def _inputs(run: _Run, inner_path, outer_path, scan: ScanOptions, profile) -> di
 
 def _characteristics(run: _Run) -> list[dict]:
     """Every characteristic the run's pose (and path) allow."""
-    from metrology.profile import PartTolerances
+    from metrology.foundation.profile import PartTolerances
     from planner.model.contact import max_feasible_tilt_deg
     from planner.record.face import measure_face
 

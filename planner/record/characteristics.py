@@ -15,8 +15,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from metrology.numbers import DEG_DECIMALS, MM_DECIMALS, rounded
-from metrology.profile import DeviceProfile
+from metrology.foundation.numbers import DEG_DECIMALS, MM_DECIMALS, rounded
+from metrology.foundation.profile import DeviceProfile
 
 #: Coverage factor of every stated U (≈ 95 % for a normal distribution).
 COVERAGE_K = 2

@@ -16,7 +16,7 @@ from dataclasses import dataclass
 from importlib import metadata, resources
 from pathlib import Path
 
-from metrology.files import package_version
+from metrology.foundation.files import package_version
 
 RECORD_SCHEMA = "oring.record/1"
 #: Libraries whose versions the record names (the ones the numbers depend on).
@@ -85,7 +85,7 @@ def input_dict(path: str, cloud, units: str | None) -> dict:
 
 def profile_dict(profile_name: str | None) -> dict:
     """The profile's name (shipped) or path (a user's file) and the sha256 of its bytes."""
-    from metrology.profile import PROFILES_FOLDER, SHIPPED_PROFILES
+    from metrology.foundation.profile import PROFILES_FOLDER, SHIPPED_PROFILES
 
     name = "default" if profile_name is None else str(profile_name)
     if name in SHIPPED_PROFILES:

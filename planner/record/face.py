@@ -1,6 +1,6 @@
 """The bore's front face, measured for the record's perpendicularity: a plane fitted to the face points.
 
-The mating plane (metrology.datum) says where the face is; here the points of the annulus around the
+The mating plane (metrology.pose.datum) says where the face is; here the points of the annulus around the
 bore mouth are taken again and fitted as a plane, so the face's tilt to datum A comes with its own
 covariance (the plane fit's and the bore axis direction's).
 """
@@ -11,7 +11,7 @@ import math
 
 import numpy as np
 
-from metrology.geometry import perpendicular_basis
+from metrology.fitting.geometry import perpendicular_basis
 from planner.record.characteristics import FaceMeasurement
 
 #: Half-width of the slab around the mating plane that holds the face points: this many of the

@@ -12,7 +12,7 @@ import re
 
 import numpy as np
 
-from metrology.geometry import angles_around_axis
+from metrology.fitting.geometry import angles_around_axis
 
 #: Most inlier and trimmed points drawn per residual map (seeded thinning; the fit used them all).
 MAX_INLIERS_DRAWN = 6000

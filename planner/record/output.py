@@ -12,7 +12,7 @@ from __future__ import annotations
 import os
 import tempfile
 
-from metrology.files import InputError, check_output, check_output_folder
+from metrology.foundation.files import InputError, check_output, check_output_folder
 
 #: Every file a record may hold, in the order they are renamed into place (the record itself last).
 RECORD_FILES = ("pose.json", "path.json", "moves.csv", "record.json", "record.html")

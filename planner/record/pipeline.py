@@ -10,7 +10,7 @@ from __future__ import annotations
 import json
 from dataclasses import dataclass
 
-from metrology.profile import DeviceProfile
+from metrology.foundation.profile import DeviceProfile
 
 
 @dataclass(frozen=True)
@@ -83,7 +83,7 @@ def plan(pose_text: str, pose_name: str, options: PlanOptions, profile: DevicePr
     ``pose_name`` is the name the pose goes by in path.json's provenance (where it is written), so
     path.json is the one ``oring plan --from-scan DIR/pose.json`` writes.
     """
-    from metrology.pose_file import parse_pose
+    from metrology.pose.pose_file import parse_pose
     from planner.planning.front import plan_pose
     from planner.record.figures import svg_text_rc
 

@@ -1,0 +1,131 @@
+"""Cylindricity: the minimum-zone (ISO 12180-1, MZCY) radial width of a part's filtered surface.
+
+The smallest radial separation of two coaxial cylinders enclosing the surface. Near a fitted cylinder
+the radial deviation of a surface point at angle θ and axial position t from a moved axis is, to first
+order, ``e − (x·cos θ + y·sin θ + t·(p·cos θ + q·sin θ)) − c``: the zone is the smallest
+``max − min`` of that over the four axis terms (x, y, p, q; the common radius c cancels). This is a
+Chebyshev (minimax) problem, convex and piecewise linear in four unknowns; it is solved here by its
+log-sum-exp smoothing, ``(1/β)·log Σ exp(β·z_i)`` for the max (and the same for −min), minimised by
+damped Newton while β grows until the smoothing's bias ``2·log(m)/β`` is below the tolerance, and the
+zone is then the exact ``max − min`` at the axis found (an upper bound of the minimum within that bias).
+
+The surface is the *filtered* one (SPEC §3): noise removed, here by evaluating the part's fitted form
+field (:mod:`metrology.fitting.form`: harmonics 2–6 around the axis, a quadratic along it) at the inliers. The
+cylindricity of the raw points would be mostly noise (≈ 8σ at 60k points).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+METHOD = "minimum zone (ISO 12180-1 MZCY), linearised about the least-squares axis"
+FILTER = "least-squares form field: harmonics 2-6 UPR around the axis, quadratic along it"
+_ZONE_POINTS = 20_000  # the filtered surface is smooth: an evenly strided share of this many samples it
+
+
+@dataclass(frozen=True)
+class MinimumZone:
+    """A minimum-zone solution.
+
+    Attributes
+    ----------
+    width_mm : float, mm
+        Radial width of the zone (the cylindricity).
+    axis_terms : (4,) float
+        The axis move (x mm, y mm, p, q) that gives it (see the module docstring).
+    """
+
+    width_mm: float
+    axis_terms: np.ndarray
+
+
+def axis_design(cos, sin, axial) -> np.ndarray:
+    """The four linearised axis columns (m, 4) at angles (cos, sin (m,)) and axial positions (m,) mm."""
+    return np.column_stack([cos, sin, axial * cos, axial * sin])
+
+
+def minimum_zone(deviations, design, *, tolerance_mm: float = 1e-7) -> MinimumZone:
+    """Minimum over ``y`` (4,) of ``max(d − G y) − min(d − G y)`` (``d`` (m,) mm, ``G`` (m, 4)).
+
+    Parameters
+    ----------
+    deviations : (m,) float, mm
+        Radial deviations of the surface from the fitted cylinder.
+    design : (m, 4) float
+        :func:`axis_design` at the same points.
+    tolerance_mm : float, mm
+        The smoothing's bias at the last β (the zone is within this of the minimum).
+    """
+    deviations = np.asarray(deviations, dtype=np.float64)
+    design = np.asarray(design, dtype=np.float64)
+    m = deviations.size
+    y = np.zeros(design.shape[1])
+    width = float(np.ptp(deviations)) if m else 0.0
+    if m < 2 or width == 0.0:
+        return MinimumZone(width, y)
+    # Columns scaled to unit RMS: Newton's system stays well conditioned whatever the units of t.
+    scale = np.sqrt(np.maximum(np.mean(design * design, axis=0), 1e-300))
+    columns = design / scale
+    beta = 4.0 * np.log(m) / width
+    beta_final = 2.0 * np.log(m) / tolerance_mm
+    while True:
+        y = _newton(deviations, columns, y, beta)
+        if beta >= beta_final:
+            break
+        beta = min(beta * 4.0, beta_final)
+    z = deviations - columns @ y
+    return MinimumZone(float(z.max() - z.min()), y / scale)
+
+
+def _smoothed(deviations, columns, y, beta):
+    """The smoothed zone, its gradient (4,) and Hessian (4, 4) at ``y``."""
+    z = deviations - columns @ y
+    value, gradient, hessian = 0.0, np.zeros(y.size), np.zeros((y.size, y.size))
+    for sign in (1.0, -1.0):
+        w = sign * beta * z
+        top = w.max()
+        e = np.exp(w - top)
+        total = e.sum()
+        p = e / total
+        value += (top + np.log(total)) / beta
+        mean = columns.T @ p  # d(value)/dy = −sign · Gᵀp
+        gradient -= sign * mean
+        hessian += beta * ((columns * p[:, None]).T @ columns - np.outer(mean, mean))
+    return value, gradient, hessian
+
+
+def _newton(deviations, columns, y, beta, iterations: int = 50):
+    """Damped Newton on the smoothed zone at one β (backtracking on the value)."""
+    value, gradient, hessian = _smoothed(deviations, columns, y, beta)
+    for _ in range(iterations):
+        try:
+            step = -np.linalg.solve(hessian + 1e-12 * np.trace(hessian) * np.eye(y.size), gradient)
+        except np.linalg.LinAlgError:
+            break
+        decrement = float(-gradient @ step)
+        if decrement < 1e-3 / beta:  # within a thousandth of the smoothing scale: done at this β
+            break
+        length = 1.0
+        while length > 1e-8:
+            trial = y + length * step
+            trial_value, trial_gradient, trial_hessian = _smoothed(deviations, columns, trial, beta)
+            if trial_value <= value - 0.25 * length * decrement:
+                break
+            length *= 0.5
+        else:
+            break
+        y, value, gradient, hessian = trial, trial_value, trial_gradient, trial_hessian
+    return y
+
+
+def filtered_cylindricity(field, where) -> float:
+    """Minimum-zone cylindricity (mm) of the filtered surface: ``field`` (:class:`metrology.fitting.form.FormField`)
+    evaluated at the inliers ``where`` (:class:`metrology.fitting.form.SurfaceCoordinates`)."""
+    if field is None or where.cos.size == 0:
+        return 0.0
+    if where.cos.size > 2 * _ZONE_POINTS:
+        where = where.take(np.arange(0, where.cos.size, where.cos.size // _ZONE_POINTS))
+    deviations = field.evaluate(where)
+    return minimum_zone(deviations, axis_design(where.cos, where.sin, where.axial)).width_mm

@@ -1,0 +1,623 @@
+"""Fit one cylinder to one scan: clean → detect (RANSAC on oriented points) → refine (trimmed least squares).
+
+Public API: :class:`Step`, :class:`CylinderFit`, :func:`fit_cylinder`, :func:`to_dict` (the pose.json
+``inner``/``outer`` object of SPEC §3). Heavy libraries are imported inside the functions that need them.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from metrology.fitting.cylindricity import FILTER as CYLINDRICITY_FILTER
+from metrology.fitting.cylindricity import METHOD as CYLINDRICITY_METHOD
+from metrology.fitting.cylindricity import filtered_cylindricity
+from metrology.pose.datum import BRIDGED_GAP_TO_RADIUS, dense_axial_run
+from metrology.fitting.form import FormTerms, form_terms, solve_with_form, surface_coordinates
+from metrology.fitting.detect import ROLES, detect_cylinder, detection_sample
+from metrology.fitting.noise import estimate_noise
+from metrology.fitting.geometry import Cylinder, angles_around_axis, angular_coverage_deg, canonical_direction
+from metrology.reading.io import Cloud, InputError
+from metrology.foundation.numbers import MM_DECIMALS, UNIT_DECIMALS, rounded, rounded_list, uncertainty
+from metrology.fitting.quality import assess_fit
+from metrology.fitting.refine import robust_sigma, trimmed_fit
+from metrology.foundation.profile import default_profile
+from metrology.fitting.scene import OtherPartError, require_one_part
+from metrology.fitting.unit_mixups import absurd_radius_warning, units_hint
+from metrology.fitting.steps import find_coaxial_steps
+
+MIN_POINTS = 50  # fewer points than this cannot give a trustworthy 5-parameter fit
+_BAND_THRESHOLDS = 4.0  # refinement looks at points within this many detection thresholds
+#: ... and at least this share of the radius: the band must hold a part's form (the gate accepts up to
+#: 0.5 % of the radius, metrology.fitting.quality.FORM_TO_RADIUS_REFUSE) and RANSAC's start error beside it.
+_FORM_BAND_TO_RADIUS = 0.006
+_NOISE_TO_THRESHOLD = 4.0  # automatic inlier threshold = this many local noise σ (keeps 99.99 % of a Gaussian)
+_THRESHOLD_ROUNDS = 3  # most re-detections while the automatic threshold settles
+_RECENTRE_ROUNDS = 2  # most times the refinement band is centred again on the refined cylinder
+_SEED_FIT_POINTS = 60000  # the fit that only seeds the search for coaxial steps runs on about this many
+#: Detection works on a seeded random selection of at most this many points (normals, noise, RANSAC, the
+#: search for steps); refinement always uses every point. Fewer lose a stepped part's short coaxial steps.
+MAX_DETECTION_POINTS = 30000
+
+
+@dataclass(frozen=True)
+class Step:
+    """One coaxial cylindrical section of a stepped part (shared axis, own radius).
+
+    Attributes
+    ----------
+    radius_mm : float, mm
+    axial_range_mm : (2,) float, mm
+        Ends of the dense run of its inliers, from ``cylinder.point`` along ``cylinder.direction``.
+    inliers : int
+    rms_residual_mm : float, mm
+    sigma_radius_mm : float, mm
+        Standard error of its radius.
+    """
+
+    radius_mm: float
+    axial_range_mm: np.ndarray
+    inliers: int
+    rms_residual_mm: float
+    sigma_radius_mm: float
+
+
+@dataclass(frozen=True, eq=False)
+class CylinderFit:
+    """The fitted cylinder of one scan, its inliers, quality figures and standard errors.
+
+    Attributes
+    ----------
+    cylinder : Cylinder
+        Axis point (at the axial middle of the inliers), unit direction, radius of the nominal step (mm).
+    n_points : int
+        Points of the cloud the fit was given.
+    inlier_mask : (n_points,) bool
+        Inliers of every step; False for dropped (non-finite) points.
+    residuals : (m,) float, mm
+        Signed residual of each inlier to its own step, in the order of ``inlier_mask``'s True entries.
+    rms_residual_mm, form_error_mm : float, mm
+        RMS and max − min of ``residuals``.
+    arc_deg : float, degrees
+        Angular coverage of the inliers around the axis (360 minus the largest gap).
+    axial_range_mm : (2,) float, mm
+        Ends of the dense, contiguous run of inliers along the axis, relative to ``cylinder.point``
+        (:func:`metrology.pose.datum.dense_axial_run`: stray inliers on the cylinder's extension are left out).
+    basis : (2, 3) float
+        Two unit vectors ⟂ the axis, the frame of ``axis_covariance``.
+    axis_covariance : (4, 4) float
+        Covariance of (shift of the point along basis[0], basis[1] in mm; tilt of the direction toward
+        basis[0], basis[1] in rad).
+    sigma_angle_deg, sigma_position_mm, sigma_radius_mm : float
+        sqrt of the mean of the two tilt variances (degrees), of the two shift variances (mm), and the
+        radius standard error (mm).
+    steps : tuple of Step
+        Coaxial sections fitted jointly, the nominal one first.
+    source, sha256 : str
+        Where the points came from.
+    convex : bool or None
+        True for a convex spigot, False for a concave bore, None when the normals could not tell (or
+        were not oriented: no file normals and no viewpoint).
+    noise_sigma_mm : float, mm
+        The cloud's own noise, measured on local neighbourhoods (not on the fit): what the residual RMS
+        is judged against.
+    inlier_axial_mm : (m,) float, mm
+        Axial coordinate of each inlier from ``cylinder.point``, in the order of ``residuals``.
+    warnings : tuple of str
+        The quality gate's reasons why the fit is weaker than its standard errors suggest
+        (:func:`metrology.fitting.quality.assess_fit`).
+    method : {"robust", "ls"}
+        The association (SPEC §3): the robust pipeline, or the plain least squares of every finite point
+        (:func:`metrology.fitting.least_squares.fit_least_squares`).
+    cylindricity_mm : float, mm
+        Minimum-zone cylindricity of the nominal step's filtered surface (:mod:`metrology.fitting.cylindricity`).
+    form : metrology.fitting.form.FormTerms or None
+        The dominant terms of the nominal step's form (taper, barrel, harmonic amplitudes).
+    deformed_rms_mm : float, mm
+        RMS of the nominal step's residuals about its form field: the noise the form leaves.
+    form_fitted_jointly : bool
+        Whether the form's terms were significant and fitted jointly with the axis (their confounding
+        with the axis, on a partial arc, is then in the covariance).
+    """
+
+    cylinder: Cylinder
+    n_points: int
+    inlier_mask: np.ndarray
+    residuals: np.ndarray
+    rms_residual_mm: float
+    form_error_mm: float
+    arc_deg: float
+    axial_range_mm: np.ndarray
+    basis: np.ndarray
+    axis_covariance: np.ndarray
+    sigma_angle_deg: float
+    sigma_position_mm: float
+    sigma_radius_mm: float
+    steps: tuple
+    source: str
+    sha256: str
+    convex: bool | None
+    noise_sigma_mm: float = float("nan")
+    inlier_axial_mm: np.ndarray | None = None
+    warnings: tuple = ()
+    method: str = "robust"
+    cylindricity_mm: float = float("nan")
+    form: FormTerms | None = None
+    deformed_rms_mm: float = float("nan")
+    form_fitted_jointly: bool = False
+
+    @property
+    def n_inliers(self) -> int:
+        """Number of inliers, m."""
+        return int(np.count_nonzero(self.inlier_mask))
+
+
+def _unpack(cloud_or_points):
+    """(points, normals | None, viewpoint | None, source, sha256) of a Cloud or an (n, 3) array."""
+    if isinstance(cloud_or_points, Cloud):
+        cloud = cloud_or_points
+        return (np.asarray(cloud.points, np.float64), None if cloud.normals is None else np.asarray(cloud.normals),
+                cloud.viewpoint, cloud.source, cloud.sha256)
+    points = np.asarray(cloud_or_points, dtype=np.float64)
+    if points.ndim != 2 or points.shape[1] != 3:
+        raise InputError(f"points: expected an (n, 3) array, got shape {points.shape}")
+    return points, None, None, "points", hashlib.sha256(np.ascontiguousarray(points).tobytes()).hexdigest()
+
+
+def fit_cylinder(cloud_or_points, *, nominal_radius_mm: float | None = None, radius_tolerance_mm: float = 1.0,
+                 method: str = "robust", **options) -> CylinderFit:
+    """Fit the cylinder of one scanned part (SPEC §3), then pass it through the quality gate.
+
+    Takes the parameters of :func:`fit_cylinder_unchecked`. A fit the gate finds not credible (residuals
+    far above the cloud's noise, too few inliers, too short an arc or band, a radius out of its window, a
+    cone or sphere) is refused with an :class:`InputError` naming the source and the reasons; a weak one
+    carries them in ``warnings``. ``method="ls"`` is the plain least-squares association of every finite
+    point instead (:func:`metrology.fitting.least_squares.fit_least_squares`: no detection, window, trimming or gate;
+    the other options are not used).
+    """
+    if method == "ls":
+        from metrology.fitting.least_squares import fit_least_squares
+
+        return fit_least_squares(cloud_or_points)
+    if method != "robust":
+        raise InputError(f"method: expected 'robust' or 'ls', got {method!r}")
+    try:
+        fit, other_part = fit_cylinder_unchecked(cloud_or_points, nominal_radius_mm=nominal_radius_mm,
+                                                 radius_tolerance_mm=radius_tolerance_mm, **options), None
+    except OtherPartError as error:
+        fit, other_part = error.fit, error
+    quality = assess_fit(fit, _unpack(cloud_or_points)[0], nominal_radius_mm=nominal_radius_mm,
+                         radius_tolerance_mm=None if nominal_radius_mm is None else radius_tolerance_mm)
+    # The radius the cloud gives, set against the part's size: given, else the device profile's.
+    references = (nominal_radius_mm,) if nominal_radius_mm is not None else _profile_radii(options.get("role"))
+    if not quality.credible:
+        hint = "".join(units_hint(fit.cylinder.radius, reference) for reference in references[:1])
+        # Both words where both apply: a sphere's bands look like rival cylinders, two parts like a barrel.
+        also = f"; and {other_part.problem}" if other_part is not None else ""
+        raise InputError(f"{fit.source}: not a credible cylinder (r {fit.cylinder.radius:.2f} mm): "
+                         + "; ".join(quality.refusals) + hint + also)
+    if other_part is not None:
+        raise InputError(str(other_part))
+    absurd = None if nominal_radius_mm is not None else absurd_radius_warning(fit.cylinder.radius, references)
+    return dataclasses.replace(fit, warnings=quality.warnings + ((absurd,) if absurd else ()))
+
+
+def _profile_radii(role: str | None) -> tuple[float, ...]:
+    """Nominal radii (mm) of the shipped device profile's parts: of ``role``, or both."""
+    profile = default_profile()
+    radii = {"inner": profile.inner_radius_mm, "outer": profile.outer_radius_mm}
+    return (radii[role],) if role in radii else tuple(radii.values())
+
+
+def fit_cylinder_unchecked(
+    cloud_or_points,
+    *,
+    nominal_radius_mm: float | None = None,
+    role: str | None = None,
+    radius_tolerance_mm: float = 1.0,
+    seed: int = 0,
+    inlier_threshold_mm: float | None = None,
+    angle_tolerance_deg: float = 20.0,
+    k_sigma: float = 3.0,
+    fit_steps: bool = True,
+    remove_planes: bool = True,
+) -> CylinderFit:
+    """Fit the cylinder of one scanned part (SPEC §3), without the quality gate.
+
+    Parameters
+    ----------
+    cloud_or_points : Cloud or (n, 3) float array, mm
+        The scan; a Cloud's normals and viewpoint are used when present.
+    nominal_radius_mm : float or None, mm
+        Expected radius of the nominal (first) step; None: the cylinder with most inliers.
+    role : {"inner", "outer"} or None
+        "inner": convex spigot, "outer": concave bore. With oriented normals (from the file, or a
+        viewpoint) only points of that convexity count and a contradiction is an error; without, the role
+        acts through the radius window alone.
+    radius_tolerance_mm : float, mm
+        Half-width of the radius window around the nominal.
+    seed : int
+        Seed of every random choice (same input + seed → identical result).
+    inlier_threshold_mm : float or None, mm
+        RANSAC inlier distance; also the starting trimming band (then k·σ takes over). None: measured on
+        the cloud, ``4 σ_local`` (:func:`metrology.fitting.noise.noise_from_covariances`, or
+        :func:`metrology.fitting.noise.estimate_noise` when the cloud has normals), so a 20 µm metrology scan and
+        a millimetre-noise stereo scan both work without tuning; an explicit value wins.
+    angle_tolerance_deg : float, degrees
+        RANSAC normal agreement.
+    k_sigma : float
+        Trimming at k·σ_robust.
+    fit_steps : bool
+        Look for other coaxial steps and fit them jointly with the nominal one.
+    remove_planes : bool
+        Remove dominant planes (fixture, table) before detection.
+
+    Returns
+    -------
+    CylinderFit
+
+    Raises
+    ------
+    InputError
+        One line starting with the source: too few points, no cylinder near the nominal radius, or the
+        role's convexity contradicted.
+    """
+    _check_options(role, nominal_radius_mm, radius_tolerance_mm=radius_tolerance_mm,
+                   inlier_threshold_mm=inlier_threshold_mm, k_sigma=k_sigma, angle_tolerance_deg=angle_tolerance_deg)
+    work = _working_cloud(cloud_or_points)
+    # Convexity needs oriented normals: normals from the file, or a viewpoint to turn estimated ones
+    # toward. Without either (merged views, a part frame with the origin inside the part) estimated
+    # normals face an arbitrary side, so no convexity vote is taken (SPEC §3).
+    oriented = work.normals is not None or work.viewpoint is not None
+    rng = np.random.default_rng(seed)
+    sample = detection_sample(work.points, work.normals, work.viewpoint, max_points=MAX_DETECTION_POINTS, rng=rng)
+    noise = sample.noise if sample.noise is not None else estimate_noise(sample.points, rng=rng)
+    cos_tolerance = math.cos(math.radians(angle_tolerance_deg))
+
+    def detect(threshold_mm):
+        return detect_cylinder(
+            sample, source=work.source, nominal_radius_mm=nominal_radius_mm, radius_tolerance_mm=radius_tolerance_mm,
+            role=role if oriented else None, threshold_mm=threshold_mm, angle_tolerance_deg=angle_tolerance_deg,
+            rng=rng, remove_planes=remove_planes,
+        )
+
+    if inlier_threshold_mm is None:
+        detection, inlier_threshold_mm = _detect_at_measured_threshold(detect, sample, noise, cos_tolerance)
+    else:
+        detection = detect(inlier_threshold_mm)
+    convex = detection.convex if oriented else None
+    start = Cylinder(detection.cylinder.point, canonical_direction(detection.cylinder.direction),
+                     detection.cylinder.radius)
+    try:
+        result, candidate_index = _refine(work, sample, start, convex, inlier_threshold_mm, cos_tolerance,
+                                          angle_tolerance_deg, k_sigma, fit_steps)
+    except ValueError as error:
+        raise InputError(f"{work.source}: least-squares refinement failed ({error})") from None
+    fit = _report(result, work, candidate_index, convex, noise.sigma_mm)
+    if nominal_radius_mm is not None:  # without a window, any other cylinder (a housing wall) is fair game
+        try:
+            require_one_part(sample, result.solution.cylinder(0), result.solution.radii, source=work.source,
+                             origin_mm=work.centre, nominal_radius_mm=nominal_radius_mm,
+                             radius_tolerance_mm=radius_tolerance_mm, role=role if oriented else None,
+                             threshold_mm=inlier_threshold_mm, angle_tolerance_deg=angle_tolerance_deg, rng=rng)
+        except OtherPartError as other_part:
+            other_part.fit = fit  # for the quality gate's word on the same fit
+            raise
+    return fit
+
+
+@dataclass(frozen=True)
+class _WorkCloud:
+    """The points a fit works on: finite, centred on ``centre`` (a part 1e6 mm from the origin would lose
+    digits in every product of the fit: neighbourhood covariances, expanded distances).
+
+    points : (w, 3) float, mm, relative to ``centre``; normals : (w, 3) or None; viewpoint : (3,) or None,
+    relative to ``centre``; kept : (w,) int, their indices in the given cloud of ``n_points``.
+    """
+
+    points: np.ndarray
+    normals: np.ndarray | None
+    viewpoint: np.ndarray | None
+    kept: np.ndarray
+    n_points: int
+    centre: np.ndarray
+    source: str
+    sha256: str
+
+
+def _check_options(role, nominal_radius_mm, **positive) -> None:
+    """InputError unless ``role`` is known and every option that must be a positive number is one."""
+    if role is not None and role not in ROLES:
+        raise InputError(f"role: expected 'inner', 'outer' or None, got {role!r}")
+    for name, value in positive.items():
+        if value is None and name == "inlier_threshold_mm":
+            continue
+        if not (isinstance(value, (int, float, np.integer, np.floating)) and np.isfinite(value) and value > 0):
+            raise InputError(f"{name}: expected a positive number, got {value!r}")
+    if nominal_radius_mm is not None and not (np.isfinite(nominal_radius_mm) and nominal_radius_mm > 0):
+        raise InputError(f"nominal_radius_mm: expected a positive radius, got {nominal_radius_mm!r}")
+
+
+def _working_cloud(cloud_or_points) -> _WorkCloud:
+    """The finite points (and normals) of the input, centred; InputError when fewer than ``MIN_POINTS``."""
+    points, normals, viewpoint, source, sha256 = _unpack(cloud_or_points)
+    finite = np.all(np.isfinite(points), axis=1)
+    if normals is not None:
+        finite &= np.all(np.isfinite(normals), axis=1)
+    kept = np.flatnonzero(finite)
+    if kept.size < MIN_POINTS:
+        raise InputError(f"{source}: only {kept.size} usable points, a cylinder fit needs {MIN_POINTS}")
+    centre = points[kept].mean(axis=0)
+    return _WorkCloud(
+        points=points[kept] - centre, normals=None if normals is None else normals[kept],
+        viewpoint=None if viewpoint is None else np.asarray(viewpoint, dtype=np.float64) - centre,
+        kept=kept, n_points=points.shape[0], centre=centre, source=source, sha256=sha256,
+    )
+
+
+def _detect_at_measured_threshold(detect, sample, noise, cos_tolerance):
+    """(Detection, threshold mm) with the inlier threshold measured on the cloud, not assumed.
+
+    Local noise is a good first guess on dense scans, but clutter in a sparse cloud inflates it (a stray
+    point in a neighbourhood); the spread of the detected cylinder's own residuals then tells the real
+    noise, and detection reruns at that scale until the two agree within 2×.
+    """
+    threshold_mm = _automatic_threshold(noise)
+    detection = detect(threshold_mm)
+    for _ in range(_THRESHOLD_ROUNDS):
+        measured = _NOISE_TO_THRESHOLD * _sample_residual_sigma(detection.cylinder, sample, threshold_mm,
+                                                                cos_tolerance)
+        if not measured < 0.5 * threshold_mm:
+            break
+        threshold_mm = measured
+        detection = detect(threshold_mm)
+    return detection, threshold_mm
+
+
+def _refine(work: _WorkCloud, sample, start: Cylinder, convex, threshold_mm, cos_tolerance, angle_tolerance_deg,
+            k_sigma, fit_steps):
+    """(TrimmedFit, candidate indices into ``work.points``): trimmed least squares near the detected
+    cylinder, jointly with the coaxial steps found beside it when ``fit_steps``."""
+    band = _band_mm(threshold_mm, start.radius)
+    near = _points_near(work, start, band, cos_tolerance)
+    # This fit seeds the search for steps (on the detection sample) and the final fit, so an evenly
+    # strided share of the band gives its axis well enough; every point is fitted once, at the end.
+    stride = max(1, near.size // _SEED_FIT_POINTS)
+    seed_fit = trimmed_fit(work.points[near[::stride]], start, initial_threshold_mm=threshold_mm, k_sigma=k_sigma)
+    for _ in range(_RECENTRE_ROUNDS):
+        # RANSAC's cylinder through a lobed part can sit a good part of the band off the surface's
+        # least-squares one; the band is then centred again on the refined cylinder, so it holds every crest.
+        refined = seed_fit.solution.cylinder()
+        sampled = work.points[near[::stride]]
+        if np.max(np.abs(refined.radial_residuals(sampled) - start.radial_residuals(sampled))) < 0.25 * band:
+            break
+        start = refined
+        near = _points_near(work, start, band, cos_tolerance)
+        stride = max(1, near.size // _SEED_FIT_POINTS)
+        seed_fit = trimmed_fit(work.points[near[::stride]], start, initial_threshold_mm=k_sigma * seed_fit.sigma_robust,
+                               k_sigma=k_sigma)
+    joint = (_fit_with_steps(work.points, work.normals, sample, seed_fit, convex, threshold_mm,
+                             angle_tolerance_deg, k_sigma) if fit_steps else None)
+    if joint is not None:
+        return joint
+    if stride == 1:
+        return seed_fit, near  # it already saw every point
+    # The seed fit is exactly the warm start trimmed_fit would compute (a strided share of the band,
+    # converged): start from it instead of computing it a second time.
+    return trimmed_fit(work.points[near], seed_fit.solution.cylinder(),
+                       initial_threshold_mm=k_sigma * seed_fit.sigma_robust, k_sigma=k_sigma,
+                       warm_start_points=None), near
+
+
+def _points_near(work: _WorkCloud, cylinder: Cylinder, band_mm: float, cos_tolerance: float) -> np.ndarray:
+    """Indices into ``work.points`` of the points within ``band_mm`` of ``cylinder`` (radial normals only,
+    where the cloud has normals); InputError when fewer than ``MIN_POINTS``."""
+    near = np.flatnonzero(np.abs(cylinder.radial_residuals(work.points)) < band_mm)
+    if work.normals is not None:
+        # With a normal for every point, edge points of chamfers and shoulders (within k·σ of the radius
+        # but tilted) are dropped before trimming: at a partial arc's end they would tilt the axis.
+        near = near[_normals_radial(work.points[near], work.normals[near], cylinder, cos_tolerance)]
+    if near.size < MIN_POINTS:
+        raise InputError(f"{work.source}: only {near.size} points near the detected cylinder, need {MIN_POINTS}")
+    return near
+
+
+def _band_mm(threshold_mm: float, radius_mm: float) -> float:
+    """Half-width (mm) of the band around a detected cylinder whose points refinement considers."""
+    return max(_BAND_THRESHOLDS * threshold_mm, _FORM_BAND_TO_RADIUS * radius_mm)
+
+
+def _normals_radial(points, normals, cylinder: Cylinder, cos_tolerance: float) -> np.ndarray:
+    """Mask (n,) of the points whose normal is radial to ``cylinder`` within the tolerance."""
+    offsets = points - cylinder.point
+    radial = offsets - (offsets @ cylinder.direction)[:, None] * cylinder.direction
+    distance = np.maximum(np.linalg.norm(radial, axis=1), 1e-300)
+    return np.abs(np.einsum("ij,ij->i", normals, radial)) > cos_tolerance * distance
+
+
+def _automatic_threshold(noise) -> float:
+    """RANSAC inlier distance from the cloud's own noise (a NoiseEstimate): ``_NOISE_TO_THRESHOLD · σ_local``, mm.
+
+    A noise-free cloud would give 0; the floor of 1 % of the point spacing keeps RANSAC's distance test
+    meaningful there.
+    """
+    return max(_NOISE_TO_THRESHOLD * noise.sigma_mm, 0.01 * noise.spacing_mm, 1e-9)
+
+
+def _sample_residual_sigma(cylinder: Cylinder, sample, threshold_mm: float, cos_tolerance: float) -> float:
+    """MAD σ (mm) of the residuals of the sample points within ``threshold_mm`` of ``cylinder`` whose normal is
+    radial: the noise of the detected surface itself, robust to the grooves and clutter inside the band."""
+    residuals = cylinder.radial_residuals(sample.points)
+    on_surface = (np.abs(residuals) < threshold_mm) & _normals_radial(sample.points, sample.normals, cylinder,
+                                                                      cos_tolerance)
+    if np.count_nonzero(on_surface) < MIN_POINTS:
+        return math.inf  # too few to judge: keep the threshold
+    return robust_sigma(residuals[on_surface])
+
+
+def _fit_with_steps(points, normals, sample, main, convex, threshold_mm, angle_tolerance_deg, k_sigma):
+    """Joint fit (TrimmedFit, candidate indices into ``points``) of the nominal step and the coaxial steps
+    found beside it, or None when there are none (or they do not hold up): the caller fits one step."""
+    axis = main.solution.cylinder()
+    main_axial = main.solution.axial
+    main_length = float(main_axial.max() - main_axial.min())
+    cos_tolerance = math.cos(math.radians(angle_tolerance_deg))
+    sample_inliers = np.count_nonzero(np.abs(axis.radial_residuals(sample.points)) < threshold_mm)
+    steps = find_coaxial_steps(
+        sample.points, sample.normals, axis, convex=convex, threshold_mm=threshold_mm,
+        cos_angle_tolerance=cos_tolerance, min_support=max(30, int(0.03 * sample_inliers)),
+        min_length_mm=max(20.0 * threshold_mm, 0.05 * main_length),
+    )
+    # Radii within the refinement band of the nominal one are its own form (an oval's crests and troughs
+    # read as two radii), modelled by its form field, not coaxial steps.
+    steps = tuple(step for step in steps if abs(step.radius_mm - axis.radius) > _band_mm(threshold_mm, axis.radius))
+    if not steps:
+        return None  # the common case: no pass over every point needed
+    axial = axis.axial_coordinates(points)
+    distance = axis.radial_distances(points)
+    band = _band_mm(threshold_mm, axis.radius)
+    margin = 0.05 * main_length
+    # A step must be real: enough inliers and a residual spread like the nominal step's. One that is not
+    # (an O-ring crown long enough to pass as a step) is dropped and the others are fitted again.
+    for _ in range(2):
+        if not steps:
+            return None
+        radii = np.array([axis.radius] + [step.radius_mm for step in steps])
+        windows = np.array([[-np.inf, np.inf]] + [[s.axial_window_mm[0] - margin, s.axial_window_mm[1] + margin]
+                                                   for s in steps])
+        close = np.abs(distance - radii[0]) < band
+        for k in range(1, radii.size):
+            close |= (np.abs(distance - radii[k]) < band) & (axial >= windows[k, 0]) & (axial <= windows[k, 1])
+        candidate_index = np.flatnonzero(close)
+        if normals is not None:
+            candidate_index = candidate_index[_normals_radial(points[candidate_index], normals[candidate_index],
+                                                              axis, cos_tolerance)]
+        try:
+            joint = trimmed_fit(points[candidate_index], axis, initial_threshold_mm=threshold_mm,
+                                initial_radii=radii, axial_windows=windows, k_sigma=k_sigma)
+        except ValueError:
+            return None
+        rms = [math.sqrt(np.mean(joint.solution.residuals[joint.step_of == k] ** 2)) if np.any(joint.step_of == k)
+               else math.inf for k in range(radii.size)]
+        counts = np.bincount(joint.step_of, minlength=radii.size)
+        real = [counts[k] >= 50 and rms[k] <= 2.0 * rms[0] for k in range(1, radii.size)]
+        if all(real):
+            return joint, candidate_index
+        steps = tuple(step for step, keep in zip(steps, real) if keep)
+    return None
+
+
+def _report(result, work: _WorkCloud, candidate_index, convex, noise_mm) -> CylinderFit:
+    """Assemble the CylinderFit of a trimmed (joint) fit on ``work.points[candidate_index]``."""
+    points, centre = work.points, work.centre
+    inlier_points = points[candidate_index[result.inlier_index]]
+    formed = solve_with_form(inlier_points, result.step_of, result.solution)
+    solution = formed.solution
+    cylinder = solution.cylinder(0)
+    nominal = result.step_of == 0
+    cylindricity = filtered_cylindricity(formed.field, surface_coordinates(inlier_points[nominal], solution))
+    inlier_points_index = work.kept[candidate_index[result.inlier_index]]
+    mask = np.zeros(work.n_points, dtype=bool)
+    mask[inlier_points_index] = True
+    # kept, candidate_index and inlier_index all ascend, so the residuals already follow the mask's order.
+    residuals = solution.residuals
+    axial = solution.axial
+    covariance = solution.covariance
+    bridge_mm = BRIDGED_GAP_TO_RADIUS * float(solution.radii[0])
+    steps = []
+    for k in range(solution.radii.size):
+        on_step = result.step_of == k
+        steps.append(Step(
+            radius_mm=float(solution.radii[k]),
+            axial_range_mm=np.array(dense_axial_run(axial[on_step], bridge_gap_mm=bridge_mm)[:2]),
+            inliers=int(np.count_nonzero(on_step)),
+            rms_residual_mm=float(math.sqrt(np.mean(solution.residuals[on_step] ** 2))),
+            sigma_radius_mm=float(math.sqrt(covariance[4 + k, 4 + k])),
+        ))
+    return CylinderFit(
+        cylinder=Cylinder(cylinder.point + centre, cylinder.direction, cylinder.radius),
+        n_points=int(work.n_points),
+        inlier_mask=mask,
+        residuals=residuals,
+        rms_residual_mm=float(math.sqrt(np.mean(residuals**2))),
+        form_error_mm=float(residuals.max() - residuals.min()),
+        arc_deg=angular_coverage_deg(angles_around_axis(inlier_points, cylinder)),
+        axial_range_mm=np.array(dense_axial_run(axial, bridge_gap_mm=bridge_mm)[:2]),
+        basis=solution.basis,
+        axis_covariance=covariance[:4, :4].copy(),
+        sigma_angle_deg=float(math.degrees(math.sqrt(0.5 * (covariance[2, 2] + covariance[3, 3])))),
+        sigma_position_mm=float(math.sqrt(0.5 * (covariance[0, 0] + covariance[1, 1]))),
+        sigma_radius_mm=steps[0].sigma_radius_mm,
+        steps=tuple(steps),
+        source=work.source,
+        sha256=work.sha256,
+        convex=convex,
+        noise_sigma_mm=float(noise_mm),
+        inlier_axial_mm=axial,
+        cylindricity_mm=cylindricity,
+        form=form_terms(formed.field),
+        deformed_rms_mm=float(math.sqrt(np.mean(formed.deformed_residuals[nominal] ** 2))),
+        form_fitted_jointly=formed.joint,
+    )
+
+
+
+
+def to_dict(fit: CylinderFit) -> dict:
+    """The pose.json per-part object (SPEC §3), also ``oring scan cylinder --json``.
+
+    Plain floats rounded to fixed decimals (6 for mm and degrees, 9 for unit vectors; standard errors
+    at 4 significant digits), keys in a fixed order, so the same fit always serialises to the same bytes.
+    """
+    return {
+        "source": fit.source,
+        "sha256": fit.sha256,
+        "points": int(fit.n_points),
+        "inliers": fit.n_inliers,
+        "axis_point_mm": rounded_list(fit.cylinder.point, MM_DECIMALS),
+        "axis_direction": rounded_list(fit.cylinder.direction, UNIT_DECIMALS),
+        "radius_mm": rounded(fit.cylinder.radius, MM_DECIMALS),
+        "rms_residual_mm": rounded(fit.rms_residual_mm, MM_DECIMALS),
+        "form_error_mm": rounded(fit.form_error_mm, MM_DECIMALS),
+        "cylindricity_mm": rounded(fit.cylindricity_mm, MM_DECIMALS) if math.isfinite(fit.cylindricity_mm) else None,
+        "form": _form_dict(fit),
+        "arc_deg": rounded(fit.arc_deg, MM_DECIMALS),
+        "axial_range_mm": rounded_list(fit.axial_range_mm, MM_DECIMALS),
+        "convex": fit.convex,
+        **({"method": fit.method} if fit.method != "robust" else {}),  # the default association goes unsaid
+        "sigma": {
+            "angle_deg": uncertainty(fit.sigma_angle_deg),
+            "position_mm": uncertainty(fit.sigma_position_mm),
+            "radius_mm": uncertainty(fit.sigma_radius_mm),
+        },
+        "steps": [
+            {
+                "radius_mm": rounded(step.radius_mm, MM_DECIMALS),
+                "axial_range_mm": rounded_list(step.axial_range_mm, MM_DECIMALS),
+                "inliers": int(step.inliers),
+                "rms_residual_mm": rounded(step.rms_residual_mm, MM_DECIMALS),
+                "sigma_radius_mm": uncertainty(step.sigma_radius_mm),
+            }
+            for step in fit.steps
+        ],
+    }
+
+
+def _form_dict(fit: CylinderFit) -> dict:
+    """The pose.json ``form`` object of a part: its dominant form terms, how they and the cylindricity
+    were obtained."""
+    form = fit.form if fit.form is not None else form_terms(None)
+    return {
+        "taper_mm_per_mm": rounded(form.taper_mm_per_mm, UNIT_DECIMALS),
+        "barrel_mm": rounded(form.barrel_mm, MM_DECIMALS),
+        "harmonic_amplitudes_mm": {str(int(k)): rounded(a, MM_DECIMALS)
+                                   for k, a in zip(form.harmonic_orders, form.harmonic_amplitudes_mm)},
+        "method": form.method,
+        "fitted_jointly": bool(fit.form_fitted_jointly),
+        "cylindricity_method": CYLINDRICITY_METHOD,
+        "filter": CYLINDRICITY_FILTER,
+    }

@@ -1,0 +1,360 @@
+"""A part's form error as a smooth field over its surface: harmonics around the axis, a profile along it.
+
+A machined thin-walled cylinder is oval, lobed, tapered or barrelled by tens of µm. Its residuals to the
+fitted cylinder are then not noise plus strays but a smooth field over the surface; trimming them at k·σ
+would take the lobes' crests for strays. Here the residual ``e(θ, s)`` of each point (θ its angle around
+the axis, ``s`` its axial position scaled to −1 … 1 over the points) is modelled as
+
+    e ≈ c0 + c1 cos θ + c2 sin θ + s·(c3 cos θ + c4 sin θ)          (the cylinder's own linearised terms)
+        + Σ_k (a_k cos kθ + b_k sin kθ),  k = 2 … 6                    (ovality, lobing)
+        + t1·s + t2·(s² − ⟨s²⟩)                                       (taper, barrel)
+
+fitted robustly (Tukey biweight, so strays, grooves and O-rings in the band carry no weight). What is far
+from the field is stray and trimmed; the field itself is form: kept, reported, and filtered (the field
+evaluated at the points is the "filtered surface" of the cylindricity). Plain numpy.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+#: Harmonic orders of the form field (k = 1 is the axis offset, k = 0 the radius: the cylinder's own).
+FORM_HARMONICS = (2, 3, 4, 5, 6)
+N_CYLINDER_COLUMNS = 5  # c0 … c4 above
+N_FORM_COLUMNS = 2 * len(FORM_HARMONICS) + 2
+_TUKEY_C = 4.685  # biweight constant: 95 % efficiency on Gaussian residuals
+FIELD_POINTS = 8_000  # the field is fitted on an evenly strided share of about this many points
+_MIN_POINTS_PER_COLUMN = 10  # fewer points per coefficient: no field for that step (it stays zero)
+
+
+@dataclass(frozen=True)
+class SurfaceCoordinates:
+    """Where each point lies on the cylinder's surface.
+
+    cos, sin : (m,) float — of the angle around the axis (in ``perpendicular_basis(direction)``);
+    axial : (m,) float, mm — along the axis from the axis point.
+    """
+
+    cos: np.ndarray
+    sin: np.ndarray
+    axial: np.ndarray
+
+    def take(self, index) -> "SurfaceCoordinates":
+        return SurfaceCoordinates(self.cos[index], self.sin[index], self.axial[index])
+
+
+@dataclass(frozen=True)
+class FormField:
+    """A fitted smooth field ``e(θ, s)`` (see the module docstring).
+
+    Attributes
+    ----------
+    coefficients : (5 + N_FORM_COLUMNS,) float, mm
+        Cylinder terms c0 … c4, then (a_k, b_k) for each of ``FORM_HARMONICS``, then t1, t2.
+    axial_middle_mm, axial_half_span_mm : float, mm
+        ``s = (axial − middle) / half_span``.
+    mean_s_squared : float
+        ``⟨s²⟩`` over the points the field was fitted on (centres the barrel column).
+    sigma_mm : float, mm
+        Robust σ of the residuals about the field (the noise once the form is removed).
+    covered_sectors : (_SECTORS,) bool or None
+        Angular sectors that held points of the fit. Elsewhere the field is not known (a partial arc's
+        harmonics extrapolate wildly) and evaluates to zero: points there are judged on the cylinder
+        alone. None: everywhere.
+    """
+
+    coefficients: np.ndarray
+    axial_middle_mm: float
+    axial_half_span_mm: float
+    mean_s_squared: float
+    sigma_mm: float
+    covered_sectors: np.ndarray | None = None
+
+    def scaled_axial(self, axial) -> np.ndarray:
+        """``s`` (m,), held at ±1 beyond the band (the profile is not extrapolated)."""
+        return np.clip((np.asarray(axial) - self.axial_middle_mm) / self.axial_half_span_mm, -1.0, 1.0)
+
+    def design(self, where: SurfaceCoordinates, *, cylinder_terms: bool = True) -> np.ndarray:
+        """The field's columns (m, p) at ``where`` (without the cylinder terms: (m, N_FORM_COLUMNS))."""
+        return field_design(where, self.scaled_axial(where.axial), self.mean_s_squared,
+                            cylinder_terms=cylinder_terms)
+
+    def evaluate(self, where: SurfaceCoordinates, *, cylinder_terms: bool = True) -> np.ndarray:
+        """The field (m,) mm at ``where``; ``cylinder_terms=False``: the form alone."""
+        coefficients = self.coefficients if cylinder_terms else self.coefficients[N_CYLINDER_COLUMNS:]
+        values = self.design(where, cylinder_terms=cylinder_terms) @ coefficients
+        if self.covered_sectors is not None and not self.covered_sectors.all():
+            values[~self.covered_sectors[angular_sector(where)]] = 0.0
+        return values
+
+
+_SECTORS = 72  # 5° sectors: where a field is known
+
+
+def angular_sector(where: SurfaceCoordinates) -> np.ndarray:
+    """The 5° sector (m,) int of each point's angle."""
+    angle = np.arctan2(where.sin, where.cos) + np.pi
+    return np.minimum((angle * (_SECTORS / (2 * np.pi))).astype(np.int64), _SECTORS - 1)
+
+
+def axial_scale(axial) -> tuple[float, float]:
+    """(middle, half span) mm of the band along the axis: from its 0.1 % and 99.9 % quantiles, so a few
+    strays on the cylinder's extension (inliers there, as far as the radius goes) do not stretch it."""
+    low, high = np.quantile(axial, [0.001, 0.999])
+    return 0.5 * float(low + high), max(0.5 * float(high - low), 1e-9)
+
+
+def field_design(where: SurfaceCoordinates, s, mean_s_squared: float, *, cylinder_terms: bool = True,
+                 harmonics=FORM_HARMONICS) -> np.ndarray:
+    """Columns (m, p) of the form field at ``where`` with scaled axial positions ``s`` (m,)."""
+    cos, sin = where.cos, where.sin
+    columns = [np.ones_like(cos), cos, sin, s * cos, s * sin] if cylinder_terms else []
+    # cos kθ + i sin kθ = (cos θ + i sin θ)^k, by repeated multiplication (no trigonometric calls).
+    power_cos, power_sin = cos.copy(), sin.copy()
+    order = 1
+    for k in harmonics:
+        while order < k:
+            power_cos, power_sin = power_cos * cos - power_sin * sin, power_cos * sin + power_sin * cos
+            order += 1
+        columns += [power_cos, power_sin]
+    columns += [s, s * s - mean_s_squared]
+    return np.column_stack(columns)
+
+
+def fit_form_field(residuals, where: SurfaceCoordinates, *, initial_sigma_mm: float | None = None,
+                   rounds: int = 4) -> FormField | None:
+    """Robust (Tukey biweight IRLS) fit of the form field to ``residuals`` (m,) mm at ``where``.
+
+    Starts from least squares on the points within ``3·initial_sigma_mm`` of zero (all points when None),
+    then re-weights at ``4.685·σ`` (σ from the MAD of the residuals about the field). Returns None when
+    there are too few points for the field (fewer than 10 per coefficient).
+    """
+    from metrology.fitting.refine import robust_sigma
+
+    residuals = np.asarray(residuals, dtype=np.float64)
+    n_columns = N_CYLINDER_COLUMNS + N_FORM_COLUMNS
+    if residuals.size < _MIN_POINTS_PER_COLUMN * n_columns:
+        return None
+    if residuals.size > 2 * FIELD_POINTS:
+        chosen = np.arange(0, residuals.size, residuals.size // FIELD_POINTS)
+        residuals, where = residuals[chosen], where.take(chosen)
+    middle, half = axial_scale(where.axial)
+    s = np.clip((where.axial - middle) / half, -1.0, 1.0)
+    mean_s_squared = float(np.mean(s * s))
+    design = field_design(where, s, mean_s_squared)
+    weights = (np.ones_like(residuals) if initial_sigma_mm is None
+               else (np.abs(residuals) < 3.0 * initial_sigma_mm).astype(np.float64))
+    coefficients = np.zeros(n_columns)
+    sigma = float("nan")
+    for _ in range(rounds):
+        if np.count_nonzero(weights) < _MIN_POINTS_PER_COLUMN * n_columns:
+            return None
+        coefficients = _weighted_least_squares(design, residuals, weights)
+        about = residuals - design @ coefficients
+        sigma = robust_sigma(about[weights > 0])
+        if not sigma > 0:
+            break
+        u = about / (_TUKEY_C * sigma)
+        weights = np.where(np.abs(u) < 1.0, (1.0 - u * u) ** 2, 0.0)
+    # A sector counts as seen when it holds a good share of a seen sector's typical weight (not a stray
+    # or two that happened to lie near the field).
+    sector_weights = np.bincount(angular_sector(where), weights=weights, minlength=_SECTORS)
+    covered = sector_weights > 0.2 * np.median(sector_weights[sector_weights > 0])
+    return FormField(coefficients=coefficients, axial_middle_mm=middle, axial_half_span_mm=half,
+                     mean_s_squared=mean_s_squared, sigma_mm=float(sigma), covered_sectors=covered)
+
+
+def _weighted_least_squares(design, values, weights) -> np.ndarray:
+    """argmin Σ w (v − D c)² by the normal equations, columns scaled to unit norm (D: (m, p), small p).
+
+    A 17-column SVD (lstsq) costs a threaded LAPACK call that stalls on a busy machine; the scaled normal
+    equations of a well-spread field are well conditioned, and a tiny ridge keeps a partial arc's nearly
+    dependent harmonics solvable (their split is then arbitrary, the field they sum to is not).
+    """
+    weighted = design * weights[:, None]
+    normal = np.einsum("ij,ik->jk", weighted, design)
+    scale = np.sqrt(np.maximum(np.diag(normal), 1e-300))
+    normal = normal / np.outer(scale, scale) + 1e-10 * np.eye(normal.shape[0])
+    right = np.einsum("ij,i->j", weighted, values) / scale
+    return np.linalg.solve(normal, right) / scale
+
+
+@dataclass(frozen=True)
+class FormTerms:
+    """The dominant terms of a part's form (SPEC §3 "Form error"), from its fitted form field.
+
+    Attributes
+    ----------
+    taper_mm_per_mm : float
+        Radius change per mm along the axis direction (the field's linear axial term).
+    barrel_mm : float, mm
+        Radius at the band's middle above its ends (negative: a waist).
+    harmonic_orders : tuple of int
+        k of each harmonic (2: ovality, 3: three-lobe, …).
+    harmonic_amplitudes_mm : tuple of float, mm
+        Amplitude ``sqrt(a_k² + b_k²)`` of each (its peak-to-valley alone is twice it).
+    method : str
+        How the terms were obtained.
+    """
+
+    taper_mm_per_mm: float
+    barrel_mm: float
+    harmonic_orders: tuple
+    harmonic_amplitudes_mm: tuple
+    method: str = "robust least-squares form field (Tukey biweight)"
+
+
+def form_terms(field: FormField | None) -> FormTerms:
+    """The :class:`FormTerms` of a field (all zero when there is none)."""
+    if field is None:
+        return FormTerms(0.0, 0.0, FORM_HARMONICS, tuple(0.0 for _ in FORM_HARMONICS))
+    form = field.coefficients[N_CYLINDER_COLUMNS:]
+    harmonics = form[:-2].reshape(-1, 2)
+    taper, barrel = form[-2], form[-1]
+    return FormTerms(
+        taper_mm_per_mm=float(taper / field.axial_half_span_mm),
+        barrel_mm=float(-barrel),  # t2·(s² − ⟨s²⟩): the middle (s = 0) minus the ends (s = ±1) is −t2
+        harmonic_orders=FORM_HARMONICS,
+        harmonic_amplitudes_mm=tuple(float(a) for a in np.hypot(harmonics[:, 0], harmonics[:, 1])),
+    )
+
+
+#: The form's coefficients fitted jointly with the axis are taken (and their confounding with the axis
+#: enters the covariance) when they are significant at this level (a Wald test on the block-robust
+#: covariance); otherwise the cylinder alone is the better estimate and its covariance the honest one.
+JOINT_FORM_SIGNIFICANCE = 1e-3
+#: The harmonics fitted jointly with the axis: the low ones, which a partial arc confounds with an axis
+#: offset (higher ones average out over it; fitting them too would leave a 120° arc's offset undetermined).
+JOINT_HARMONICS = (2, 3)
+N_JOINT_COLUMNS = 2 * len(JOINT_HARMONICS) + 2
+#: A joint step that moves the cylinder's surface by more than this share of the radius has left the
+#: linear regime (the arc cannot tell the form from the axis at all): the cylinder alone is kept.
+_JOINT_MOVE_TO_RADIUS = 0.01
+_JOINT_TEST_POINTS = 50_000  # the test runs on an evenly strided share beyond twice this many inliers
+
+
+@dataclass(frozen=True)
+class FormSolution:
+    """The cylinder with the part's form accounted for, and that form.
+
+    Attributes
+    ----------
+    solution : metrology.fitting.refine.CoaxialSolution
+        The cylinder: fitted jointly with the form's terms (``joint``) or alone; its ``residuals`` are
+        to the cylinder (form included), its ``covariance`` that of the model chosen.
+    field : FormField or None
+        The form field on the nominal step's inliers (None: too few of them).
+    deformed_residuals : (m,) float, mm
+        Each inlier's residual about the cylinder and its step's form field.
+    joint : bool
+        Whether the form's terms were significant and fitted jointly with the axis.
+    """
+
+    solution: object
+    field: FormField | None
+    deformed_residuals: np.ndarray
+    joint: bool
+
+
+def _joint_step(points, step_of, solution, iterations: int = 2):
+    """(CoaxialSolution, form coefficients (N_JOINT_COLUMNS,), their covariance, deformed residuals) of the
+    cylinder and the form's low terms of the nominal step fitted jointly (Gauss–Newton from ``solution``),
+    or None when the steps leave the linear regime."""
+    from metrology.fitting.refine import CoaxialSolution, apply_step, honest_covariance, linearise
+
+    state = linearise(points, step_of, solution.point, solution.direction, solution.radii)
+    nominal = step_of == 0
+    where = SurfaceCoordinates(-state.jacobian[nominal, 0], -state.jacobian[nominal, 1], state.axial[nominal])
+    middle, half = axial_scale(where.axial)
+    s = np.clip((where.axial - middle) / half, -1.0, 1.0)
+    form_design = np.zeros((points.shape[0], N_JOINT_COLUMNS))
+    form_design[nominal] = field_design(where, s, float(np.mean(s * s)), cylinder_terms=False,
+                                        harmonics=JOINT_HARMONICS)
+    n_cylinder = state.jacobian.shape[1]
+    coefficients = np.zeros(N_JOINT_COLUMNS)
+    direction, radii = solution.direction, solution.radii
+    for _ in range(iterations):
+        # The form columns stay those of the start: the axis moves by far less than a radian.
+        jacobian = np.column_stack([state.jacobian, -form_design])
+        residuals = state.residuals - form_design @ coefficients
+        scale = np.sqrt(np.maximum(np.einsum("ij,ij->j", jacobian, jacobian), 1e-300))
+        normal = np.einsum("ij,ik->jk", jacobian, jacobian) / np.outer(scale, scale)
+        delta = -np.linalg.solve(normal + 1e-12 * np.eye(normal.shape[0]), (jacobian.T @ residuals) / scale) / scale
+        point, direction, radii = apply_step(state.point, direction, radii, state.basis, delta[:n_cylinder])
+        coefficients = coefficients + delta[n_cylinder:]
+        if np.max(np.abs(state.jacobian @ delta[:n_cylinder])) > _JOINT_MOVE_TO_RADIUS * float(radii[0]):
+            return None
+        state = linearise(points, step_of, point, direction, radii)
+    deformed = state.residuals - form_design @ coefficients
+    dof = points.shape[0] - n_cylinder - N_JOINT_COLUMNS
+    covariance = honest_covariance(np.column_stack([state.jacobian, -form_design]), deformed, state.axial, dof)
+    joint = CoaxialSolution(point=state.point, direction=direction, radii=radii, basis=state.basis,
+                            covariance=covariance[:n_cylinder, :n_cylinder], residuals=state.residuals,
+                            axial=state.axial, iterations=solution.iterations + iterations,
+                            converged=solution.converged)
+    return joint, coefficients, covariance[n_cylinder:, n_cylinder:], deformed
+
+
+def _significant(coefficients, covariance) -> bool:
+    """Whether the form coefficients differ from zero beyond the ``JOINT_FORM_SIGNIFICANCE`` level."""
+    from metrology.fitting.noise import chi_square_quantile
+
+    try:
+        wald = float(coefficients @ np.linalg.solve(covariance, coefficients))
+    except np.linalg.LinAlgError:
+        return False
+    return bool(np.isfinite(wald) and wald > chi_square_quantile(1.0 - JOINT_FORM_SIGNIFICANCE, coefficients.size))
+
+
+def solve_with_form(points, step_of, solution) -> FormSolution:
+    """The cylinder of the trimmed inliers with the part's form accounted for.
+
+    On a full band the form's harmonics and profile are orthogonal to the axis and radius, so the
+    cylinder alone is already the least-squares association of the real surface. On a partial arc an
+    oval or lobed part's form and an axis offset cannot be told apart: the cylinder alone is then biased
+    by the form while its covariance (from the residuals) says nothing of it. Fitting the form's low
+    terms (:data:`JOINT_HARMONICS`, taper, barrel) jointly removes the bias and puts the confounding into
+    the covariance. They are taken when they are significant; on an ideal part they are not, and its
+    cylinder keeps its own (smaller) covariance.
+
+    Parameters
+    ----------
+    points : (m, 3) float, mm
+        The inliers (every step's).
+    step_of : (m,) int
+        Step of each inlier (0: the nominal step, the one whose form is modelled).
+    solution : metrology.fitting.refine.CoaxialSolution
+        The cylinder fitted to them alone.
+    """
+    points = np.asarray(points, dtype=np.float64)
+    chosen_solution, joint = solution, False
+    if np.count_nonzero(step_of == 0) >= _MIN_POINTS_PER_COLUMN * (N_CYLINDER_COLUMNS + N_JOINT_COLUMNS):
+        significant = True
+        if points.shape[0] > 2 * _JOINT_TEST_POINTS:
+            chosen = np.arange(0, points.shape[0], points.shape[0] // _JOINT_TEST_POINTS)
+            trial = _joint_step(points[chosen], step_of[chosen], solution)
+            significant = trial is not None and _significant(trial[1], trial[2])
+        if significant:
+            trial = _joint_step(points, step_of, solution)
+            if trial is not None and _significant(trial[1], trial[2]):
+                chosen_solution, joint = trial[0], True
+    # The form field of the cylinder chosen, fitted to its own residuals (its cylinder terms absorb
+    # whatever of the form a partial arc confounds with the axis; the minimum zone is free of them).
+    nominal = np.flatnonzero(step_of == 0)
+    where = surface_coordinates(points[nominal], chosen_solution)
+    field = fit_form_field(chosen_solution.residuals[nominal], where)
+    deformed = chosen_solution.residuals.copy()
+    if field is not None:
+        deformed[nominal] -= field.evaluate(where)
+    return FormSolution(chosen_solution, field, deformed, joint)
+
+
+def surface_coordinates(points, solution) -> SurfaceCoordinates:
+    """Where ``points`` lie on the surface of ``solution``'s axis (the frame of its basis)."""
+    from metrology.fitting.geometry import frame_coordinates
+
+    coordinates = frame_coordinates(points, solution.point, np.stack([solution.direction, *solution.basis]))
+    distance = np.maximum(np.hypot(coordinates[:, 1], coordinates[:, 2]), 1e-300)
+    return SurfaceCoordinates(coordinates[:, 1] / distance, coordinates[:, 2] / distance, coordinates[:, 0])

@@ -1,0 +1,217 @@
+"""The quality gate: is a fitted cylinder a credible measurement, and how weak is it? (SPEC §3)
+
+A least-squares fit always returns numbers; on a cloud that holds no cylinder of the asked radius, a
+cone, a sphere or a sparse cloud that RANSAC misread, they are confidently wrong. Each check below
+compares the fit with evidence the fit itself did not produce (the cloud's own noise, the radius window,
+the inliers' spread along and around the axis) and either refuses the fit (:class:`FitQuality` with
+``refusals``: exit 3 with the reason) or keeps it with ``warnings`` (pose.json ``quality.warnings``).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from metrology.fitting.radius_profile import fit_radius_profile
+
+#: Residual RMS over the cloud's own (local, neighbourhood) noise beyond which the points do not lie on
+#: the fitted cylinder. Real sensors' noise is spatially correlated, so a true cylinder's RMS exceeds the
+#: local noise: PCL's stereo mug fits at 4.9× (docs/metrology.md, real-data table), while cylinders
+#: "found" through the clutter of a Kinect table scene sit at 5.8–6.8×.
+RMS_TO_NOISE_REFUSE = 5.5
+RMS_TO_NOISE_WARN = 2.5
+#: Residual RMS over the radius beyond which no part is round enough to be called a cylinder.
+RMS_TO_RADIUS_REFUSE = 0.05
+#: The gate's noise floor, as a share of the radius: the data's resolution, below which no noise is
+#: measured (a CAD mesh of 720 sections about a 40 mm radius is faceted by 0.38 µm, RMS 0.11 µm; its
+#: neighbourhoods are flat facets, whose measured noise is zero).
+NOISE_FLOOR_TO_RADIUS = 2.5e-6
+#: A form (cylindricity of the filtered surface, or a radius change along the axis) beyond this share of
+#: the radius (0.2 mm at 40 mm, the device's clearance) is no cylinder's form error: a cone, a sphere,
+#: clutter. Within it, taper, barrel, ovality and lobing are measured and reported (SPEC §3).
+FORM_TO_RADIUS_REFUSE = 0.005
+MIN_CREDIBLE_INLIERS = 100  # fewer inliers cannot pin 5 parameters against clutter
+WEAK_INLIERS = 500
+MIN_CREDIBLE_ARC_DEG = 60.0
+WEAK_ARC_DEG = 120.0
+MIN_LENGTH_TO_RADIUS = 0.1  # a band shorter than this is a ring: its axis direction is not measured
+WEAK_LENGTH_TO_RADIUS = 0.3
+#: A surface of revolution whose radius changes along the axis (``r0 + k·t + q·t²``: a cone, a sphere,
+#: a barrel) fitted to the points near the cylinder that lowers the RMS by this factor, with a radius
+#: change of this many noise σ across its length, means the surface is not a cylinder. Measured
+#: (docs/metrology.md): cones of 0.3°–3° half-angle and a sphere at 20 µm noise give factors of 3 and
+#: more; PCL's stereo mug 1.0, the real tube scan 1.3 (kept, with a warning), our synthetic device 1.0–1.1.
+PROFILE_RMS_FACTOR_REFUSE = 2.0
+PROFILE_RMS_FACTOR_WARN = 1.2
+PROFILE_CHANGE_TO_NOISE = 5.0
+#: The profile is fitted only when the trimmed fit's RMS exceeds the noise by this factor (or its
+#: residuals trend): cones of 0.3°–3° and the sphere reach 3.1–5.6× (their trimmed residuals carry the
+#: taper), a clean cylinder about 1×.
+PROFILE_SCREEN_RMS_TO_NOISE = 1.5
+_PROFILE_BAND_TO_RADIUS = 0.02  # the cone is fitted to points within 2 % of the radius (or 10 σ) of the cylinder
+_PROFILE_POINTS = 5_000  # an evenly strided share of the band beyond this many: a ratio of RMS needs no more
+#: A quadratic trend of the residuals along the axis (a barrel, a bent part) of this many noise σ,
+#: significant at this many standard errors, is reported as a warning.
+TREND_TO_NOISE_WARN = 2.0
+TREND_SIGNIFICANCE = 6.0
+TREND_FLOOR_TO_RADIUS = 1e-4  # form errors below 1e-4 of the radius (4 µm at r 40) are no trend
+
+
+@dataclass(frozen=True)
+class FitQuality:
+    """The gate's verdict on one fit.
+
+    Attributes
+    ----------
+    credible : bool
+        No refusal.
+    refusals : tuple of str
+        Why the fit is not a credible cylinder (each a short clause).
+    warnings : tuple of str
+        Why it is weaker than its standard errors alone suggest.
+    trend_mm : float, mm
+        Largest change of the residuals' fitted (quadratic) axial trend across the inliers.
+    """
+
+    credible: bool
+    refusals: tuple[str, ...]
+    warnings: tuple[str, ...]
+    trend_mm: float
+
+
+def assess_fit(fit, points=None, *, nominal_radius_mm: float | None = None,
+               radius_tolerance_mm: float | None = None) -> FitQuality:
+    """Judge ``fit`` against the cloud's noise, its radius window and the shape of its inliers.
+
+    Parameters
+    ----------
+    fit : metrology.fitting.fit.CylinderFit
+        (fit.py runs this gate, so this module does not import it: no import circle.)
+    points : (n, 3) float or None, mm
+        The cloud the fit saw (the frame of ``fit.cylinder``), for the cone test; None skips it.
+    nominal_radius_mm, radius_tolerance_mm : float or None, mm
+        The radius window the fit was asked for; a fit that drifted out of it is refused.
+
+    Returns
+    -------
+    FitQuality
+    """
+    refusals: list[str] = []
+    warnings: list[str] = []
+    radius = float(fit.cylinder.radius)
+    rms = float(fit.steps[0].rms_residual_mm) if fit.steps else float(fit.rms_residual_mm)
+    noise = float(fit.noise_sigma_mm)
+    if math.isfinite(noise):
+        noise = max(noise, NOISE_FLOOR_TO_RADIUS * radius)
+    form_limit = FORM_TO_RADIUS_REFUSE * radius
+    if radius_tolerance_mm is not None:
+        form_limit = min(form_limit, radius_tolerance_mm)
+    # A part's form (a smooth field within the form limit) is measured, not held against the fit: the
+    # residuals are judged about it. A "form" beyond the limit is no part's: the plain residuals count.
+    deformed = float(getattr(fit, "deformed_rms_mm", math.nan))
+    if math.isfinite(deformed) and float(getattr(fit, "cylindricity_mm", math.inf)) <= form_limit:
+        rms = min(rms, deformed)
+    if math.isfinite(noise) and noise > 0:
+        ratio = rms / noise
+        clause = f"residual RMS {_um(rms)} is {ratio:.1f}× the scan's own noise {_um(noise)}"
+        if ratio > RMS_TO_NOISE_REFUSE:
+            refusals.append(clause + ": the points do not lie on one cylinder")
+        elif ratio > RMS_TO_NOISE_WARN:
+            warnings.append(clause)
+    if rms > RMS_TO_RADIUS_REFUSE * radius:
+        refusals.append(f"residual RMS {_um(rms)} is {100 * rms / radius:.1f} % of the radius {radius:.1f} mm")
+    if fit.n_inliers < MIN_CREDIBLE_INLIERS:
+        refusals.append(f"only {fit.n_inliers} inliers (at least {MIN_CREDIBLE_INLIERS} are needed)")
+    elif fit.n_inliers < WEAK_INLIERS:
+        warnings.append(f"only {fit.n_inliers} inliers")
+    if fit.arc_deg < MIN_CREDIBLE_ARC_DEG:
+        refusals.append(f"visible arc {fit.arc_deg:.0f}° (at least {MIN_CREDIBLE_ARC_DEG:.0f}° are needed)")
+    elif fit.arc_deg < WEAK_ARC_DEG:
+        warnings.append(f"visible arc only {fit.arc_deg:.0f}°")
+    length = float(fit.axial_range_mm[1] - fit.axial_range_mm[0])
+    if length < MIN_LENGTH_TO_RADIUS * radius:
+        refusals.append(f"inliers span only {length:.2f} mm along the axis (radius {radius:.1f} mm): "
+                        "a ring, whose axis direction is not measured")
+    elif length < WEAK_LENGTH_TO_RADIUS * radius:
+        warnings.append(f"inliers span only {length:.1f} mm along the axis")
+    if nominal_radius_mm is not None and radius_tolerance_mm is not None:
+        if abs(radius - nominal_radius_mm) > radius_tolerance_mm:
+            refusals.append(f"radius {radius:.3f} mm drifted out of its window {nominal_radius_mm:g} ± "
+                            f"{radius_tolerance_mm:g} mm")
+    sigma = noise if math.isfinite(noise) and noise > 0 else rms
+    trend, significance = _axial_trend(fit)
+    trending = significance > TREND_SIGNIFICANCE and trend > max(TREND_FLOOR_TO_RADIUS * radius,
+                                                                 TREND_TO_NOISE_WARN * sigma)
+    if trending:
+        warnings.append(f"the residuals trend by {_um(trend)} along the axis (taper or barrel form)")
+    # A cone or sphere leaves its mark on the trimmed fit: residuals well above the noise, or a trend.
+    # A fit with neither needs no second model (a clean part costs no extra pass).
+    if points is not None and (trending or rms > PROFILE_SCREEN_RMS_TO_NOISE * sigma):
+        profile = _profile_test(np.asarray(points, dtype=np.float64), fit, sigma)
+        if profile is not None:
+            clause = (f"a radius changing along the axis by {_um(profile.change_mm)} ("
+                      + ("a cone" if abs(profile.curvature * profile.length_mm**2) < 0.25 * profile.change_mm
+                         else "a sphere or barrel")
+                      + f") fits {profile.cylinder_rms_mm / profile.rms_mm:.1f}× better than the cylinder")
+            factor = profile.cylinder_rms_mm / profile.rms_mm
+            # A change within the form limit is the part's taper or barrel: measured (the form terms),
+            # not refused.
+            if factor > PROFILE_RMS_FACTOR_REFUSE and profile.change_mm > form_limit:
+                refusals.append(clause + ": not a cylinder")
+            elif factor > PROFILE_RMS_FACTOR_WARN and profile.change_mm > form_limit:
+                warnings.append(clause)
+    return FitQuality(credible=not refusals, refusals=tuple(refusals), warnings=tuple(warnings), trend_mm=trend)
+
+
+def _profile_test(points: np.ndarray, fit, sigma_mm: float):
+    """The ProfileFit of the points near the cylinder, or None when its radius change is not real (below
+    ``PROFILE_CHANGE_TO_NOISE`` σ, or under ``TREND_SIGNIFICANCE`` standard errors)."""
+    cylinder = fit.cylinder
+    band = np.flatnonzero(np.abs(cylinder.radial_residuals(points))
+                          < max(_PROFILE_BAND_TO_RADIUS * cylinder.radius, 10.0 * sigma_mm))
+    if band.size > _PROFILE_POINTS:
+        band = band[:: band.size // _PROFILE_POINTS]
+    if band.size < 50:
+        return None
+    profile = fit_radius_profile(points[band], cylinder, threshold_mm=3.0 * max(fit.rms_residual_mm, sigma_mm))
+    if not (math.isfinite(profile.rms_mm) and profile.rms_mm > 0 and profile.change_mm > PROFILE_CHANGE_TO_NOISE * sigma_mm
+            and profile.significance > TREND_SIGNIFICANCE):
+        return None
+    return profile
+
+
+def _axial_trend(fit) -> tuple[float, float]:
+    """(largest change mm, significance in standard errors) of a quadratic in the axial position fitted
+    to the nominal step's residuals.
+
+    A cylinder's residuals have no systematic dependence on the axial position (an axis tilt shows as a
+    pattern around the circumference, not as a change of radius), so a significant linear or quadratic
+    trend is a radius that changes along the axis.
+    """
+    if fit.inlier_axial_mm is None or fit.residuals.size < 10:
+        return 0.0, 0.0
+    residuals = np.asarray(fit.residuals, dtype=np.float64)
+    axial = np.asarray(fit.inlier_axial_mm, dtype=np.float64)
+    low, high = float(axial.min()), float(axial.max())
+    half = max(0.5 * (high - low), 1e-12)
+    t = (axial - 0.5 * (low + high)) / half
+    design = np.column_stack([np.ones_like(t), t, t * t - 1.0 / 3.0])
+    coefficients, *_ = np.linalg.lstsq(design, residuals, rcond=None)
+    fitted = design[:, 1:] @ coefficients[1:]
+    trend = float(fitted.max() - fitted.min())
+    spread = residuals - design @ coefficients
+    variance = float(spread @ spread) / max(residuals.size - 3, 1)
+    try:
+        covariance = variance * np.linalg.inv(design.T @ design)
+    except np.linalg.LinAlgError:
+        return trend, 0.0
+    standard = np.sqrt(np.maximum(np.diag(covariance)[1:], 1e-300))
+    significance = float(np.max(np.abs(coefficients[1:]) / standard))
+    return trend, significance
+
+
+def _um(length_mm: float) -> str:
+    """A length for a message: µm below 1 mm, else mm."""
+    return f"{1000 * length_mm:.1f} µm" if abs(length_mm) < 1.0 else f"{length_mm:.2f} mm"

@@ -1,0 +1,213 @@
+"""The mating plane: the physical datum where the offset ``d_a`` is measured (SPEC §2).
+
+The plane is perpendicular to the outer (bore) axis. Where it lies along that axis is taken from the
+part itself, in this order:
+
+1. ``front_face`` — the annular face around the bore mouth, fitted as a plane by trimmed least squares
+   in the axis frame; accepted only when its normal is within 1° of the bore axis;
+2. ``bore_edge`` — the front end of the dense, contiguous run of bore inliers along the axis. Never the
+   minimum of the inliers: stray points that happen to lie on the bore's cylinder extended past the bore
+   (a fixture ring, a clamp, uniform clutter) would drag that by tens of millimetres;
+3. either of them shifted by the user's ``--mating-plane-mm`` (reported as ``user``).
+
+Each comes with its axial standard error, which the pose propagates into ``d_a`` (a plane misplaced by
+``δ`` moves ``d_a`` by ``δ·|relative tilt|``).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from metrology.fitting.geometry import Cylinder, angular_coverage_deg, frame_coordinates, perpendicular_basis
+from metrology.fitting.refine import robust_sigma
+
+FACE_MAX_TILT_DEG = 1.0  # a plane tilted more than this from ⟂ the bore axis is not the front face
+_FACE_MIN_POINTS = 30
+_FACE_MIN_ARC_DEG = 30.0  # a face seen over less than this is a fragment (a stray cluster, a clamp)
+_EDGE_BINS = 40  # axial bins over the bore inliers when looking for their dense run
+_DENSE_SHARE = 0.15
+_MAX_BINS = 4000
+#: Gaps in a surface's inliers up to this share of its radius are bridged (an O-ring groove, 3.6 mm on a
+#: 39.8 mm spigot); a fixture ring or clutter on the cylinder's extension lies further off.
+BRIDGED_GAP_TO_RADIUS = 0.2  # a bin is dense when it holds this share of a typical full bin
+# A bore edge stands a chamfer's width behind the face it replaces, and where the chamfer ends is
+# known only to the bin resolution: its axial σ is at least this.
+_EDGE_MIN_SIGMA_MM = 0.5
+_TRIM_ROUNDS = 4
+
+
+@dataclass(frozen=True)
+class MatingPlane:
+    """Where the mating plane crosses the outer axis, and how well that is known.
+
+    Attributes
+    ----------
+    datum : {"front_face", "bore_edge", "user"}
+        What fixed it ("user": the physical datum ``reference`` shifted by ``offset_mm``).
+    reference : {"front_face", "bore_edge"}
+        The physical datum found on the part.
+    axial_mm : float, mm
+        Position along the outer axis (oriented along insertion) from the outer fit's axis point.
+    sigma_axial_mm : float, mm
+        Standard error of ``axial_mm``.
+    normal : (3,) float
+        The fitted face's unit normal (front face), else the axis direction.
+    offset_mm : float, mm
+        The user's axial shift (0 unless ``datum == "user"``).
+    n_points : int
+        Points that fixed it (face points, or bore inliers of the dense run).
+    """
+
+    datum: str
+    reference: str
+    axial_mm: float
+    sigma_axial_mm: float
+    normal: np.ndarray
+    offset_mm: float
+    n_points: int
+
+
+def locate_mating_plane(points, outer: Cylinder, bore_inlier_mask, *, noise_mm: float,
+                        offset_mm: float = 0.0) -> MatingPlane:
+    """Find the mating plane on a scan of the outer part.
+
+    Parameters
+    ----------
+    points : (n, 3) float, mm
+        The outer part's cloud (every point, not only the bore's inliers: the face is not on the bore).
+    outer : Cylinder
+        The fitted bore, its direction oriented along the insertion direction (the mouth faces −axis).
+    bore_inlier_mask : (n,) bool
+        The bore fit's inliers (of its nominal step).
+    noise_mm : float, mm
+        The scan's noise (1σ), which sets the face's slab width.
+    offset_mm : float, mm
+        The user's axial shift of the plane (``--mating-plane-mm``).
+
+    Returns
+    -------
+    MatingPlane
+    """
+    points = np.asarray(points, dtype=np.float64)
+    axis = np.asarray(outer.direction, dtype=np.float64)
+    basis = perpendicular_basis(axis)
+    coordinates = frame_coordinates(points, outer.point, np.stack([axis, basis[0], basis[1]]))
+    axial = coordinates[:, 0]
+    radial = np.hypot(coordinates[:, 1], coordinates[:, 2])
+    on_bore = np.asarray(bore_inlier_mask, bool) & (np.abs(radial - outer.radius) < max(4.0 * noise_mm, 1e-6))
+    if np.count_nonzero(on_bore) < _FACE_MIN_POINTS:
+        on_bore = np.asarray(bore_inlier_mask, bool)
+    edge_mm, _, edge_points, bin_mm = dense_axial_run(axial[on_bore],
+                                                      bridge_gap_mm=BRIDGED_GAP_TO_RADIUS * outer.radius)
+    face = _front_face(axial, radial, coordinates[:, 1:], outer, edge_mm, noise_mm, bin_mm)
+    if face is not None:
+        axial_mm, sigma_mm, gradient, n_points = face
+        normal = axis - gradient[0] * basis[0] - gradient[1] * basis[1]
+        reference, normal = "front_face", normal / np.linalg.norm(normal)
+    else:
+        axial_mm, reference, normal, n_points = edge_mm, "bore_edge", axis, edge_points
+        sigma_mm = max(_EDGE_MIN_SIGMA_MM, bin_mm / math.sqrt(12.0))
+    if not math.isfinite(offset_mm):
+        raise ValueError(f"mating plane offset must be finite, got {offset_mm}")
+    return MatingPlane(
+        datum="user" if offset_mm != 0.0 else reference, reference=reference, axial_mm=float(axial_mm + offset_mm),
+        sigma_axial_mm=float(sigma_mm), normal=normal, offset_mm=float(offset_mm), n_points=int(n_points),
+    )
+
+
+def bore_edge_plane(front_edge_mm: float, direction, *, offset_mm: float = 0.0, n_points: int = 0) -> MatingPlane:
+    """The fallback datum: the plane through a bore's front edge (``CylinderFit.axial_range_mm[0]`` of an
+    oriented fit, the front end of its dense run of inliers), for callers without the outer cloud."""
+    return MatingPlane(
+        datum="user" if offset_mm != 0.0 else "bore_edge", reference="bore_edge",
+        axial_mm=float(front_edge_mm + offset_mm), sigma_axial_mm=_EDGE_MIN_SIGMA_MM,
+        normal=np.asarray(direction, dtype=np.float64), offset_mm=float(offset_mm), n_points=int(n_points),
+    )
+
+
+def dense_axial_run(axial, *, bridge_gap_mm: float = 0.0) -> tuple[float, float, int, float]:
+    """(low mm, high mm, points in it, bin width mm): the dense, contiguous run of a surface's inliers.
+
+    The axial coordinates are binned (a 40th of their central 90 %, so a few far strays cannot coarsen
+    the bins); a bin is dense when it holds ``_DENSE_SHARE`` of a typical full bin (the median of the
+    fuller half of the bins inside the central 90 %); dense runs at most ``bridge_gap_mm`` apart are one
+    surface (an O-ring groove interrupts a spigot's inliers; clutter on the cylinder's extension lies
+    further off), and the longest run is the surface. Inside its end bins the ends are the 2 % / 98 %
+    quantiles of the points there, so one stray point in such a bin cannot move them.
+    """
+    axial = np.sort(np.asarray(axial, dtype=np.float64))
+    low, high = float(axial[0]), float(axial[-1])
+    central_low, central_high = np.quantile(axial, [0.05, 0.95])
+    bin_mm = max(float(central_high - central_low) / _EDGE_BINS, (high - low) / _MAX_BINS, 1e-9)
+    n_bins = int(min(_MAX_BINS, math.floor((high - low) / bin_mm) + 1))
+    counts = np.bincount(np.minimum(((axial - low) / bin_mm).astype(np.int64), n_bins - 1), minlength=n_bins)
+    central = counts[int((central_low - low) / bin_mm): int((central_high - low) / bin_mm) + 1]
+    fuller_half = np.sort(central)[central.size // 2:]
+    dense = counts >= max(2, _DENSE_SHARE * float(np.median(fuller_half)))
+    padded = np.concatenate([[False], dense, [False]])
+    edges = np.flatnonzero(np.diff(padded.astype(np.int8)))
+    starts, ends = edges[0::2], edges[1::2]  # run k covers bins starts[k] … ends[k] − 1
+    if starts.size == 0:
+        return low, high, int(axial.size), bin_mm
+    bridged = (starts[1:] - ends[:-1]) * bin_mm <= bridge_gap_mm
+    starts, ends = starts[np.concatenate([[True], ~bridged])], ends[np.concatenate([~bridged, [True]])]
+    longest = int(np.argmax(ends - starts))
+    run_low = low + starts[longest] * bin_mm
+    run_high = low + ends[longest] * bin_mm
+    in_run = axial[(axial >= run_low) & (axial <= run_high)]
+    first_bin = in_run[in_run < run_low + bin_mm]
+    last_bin = in_run[in_run > run_high - bin_mm]
+    front = float(np.quantile(first_bin, 0.02)) if first_bin.size else run_low
+    back = float(np.quantile(last_bin, 0.98)) if last_bin.size else run_high
+    return front, back, int(in_run.size), bin_mm
+
+
+def _front_face(axial, radial, transverse, outer: Cylinder, edge_mm: float, noise_mm: float, bin_mm: float):
+    """(axial mm at the axis, σ mm, gradient (2,), points) of the bore's front face, or None.
+
+    Candidates: points outside the bore (radius beyond the bore's plus a margin, up to 1.5× it) near its
+    front edge (up to a few mm ahead of it, for the chamfer). The face is the densest thin axial slab of
+    them; a plane ``t = t0 + g·(u, v)`` in the axis frame is fitted to it by trimmed least squares, so
+    ``t0`` is directly where the plane crosses the axis.
+    """
+    margin = max(4.0 * noise_mm, 0.002 * outer.radius)
+    reach = max(5.0, 0.1 * outer.radius, 2.0 * bin_mm)
+    candidate = ((radial > outer.radius + margin) & (radial < 1.5 * outer.radius)
+                 & (axial > edge_mm - reach) & (axial < edge_mm + bin_mm + margin))
+    if np.count_nonzero(candidate) < _FACE_MIN_POINTS:
+        return None
+    t, uv = axial[candidate], transverse[candidate]
+    slab = max(3.0 * noise_mm, 1e-6)
+    # The face tilts by less than 1°, so across its radial reach it spans at most this much axially.
+    spread = math.tan(math.radians(FACE_MAX_TILT_DEG)) * 1.5 * outer.radius
+    width = slab + spread
+    bins = np.floor((t - t.min()) / width).astype(np.int64)
+    counts = np.bincount(bins)
+    smoothed = counts + np.concatenate([counts[1:], [0]])
+    peak = int(np.argmax(smoothed))
+    keep = (t >= t.min() + peak * width) & (t < t.min() + (peak + 2) * width)
+    design = np.column_stack([np.ones(t.size), uv])
+    sigma = slab
+    for _ in range(_TRIM_ROUNDS):
+        if np.count_nonzero(keep) < _FACE_MIN_POINTS:
+            return None
+        coefficients, *_ = np.linalg.lstsq(design[keep], t[keep], rcond=None)
+        residuals = t - design @ coefficients
+        sigma = max(robust_sigma(residuals[keep]), 1e-9)
+        keep = np.abs(residuals) < 3.0 * sigma
+    n_face = int(np.count_nonzero(keep))
+    if n_face < _FACE_MIN_POINTS:
+        return None
+    gradient = coefficients[1:]
+    if math.degrees(math.atan(float(np.linalg.norm(gradient)))) > FACE_MAX_TILT_DEG:
+        return None
+    angles = np.mod(np.degrees(np.arctan2(uv[keep, 1], uv[keep, 0])), 360.0)
+    if angular_coverage_deg(angles) < _FACE_MIN_ARC_DEG:
+        return None
+    fit_design = design[keep]
+    rms = math.sqrt(float(np.mean(residuals[keep] ** 2)))
+    covariance = rms**2 * np.linalg.inv(fit_design.T @ fit_design)
+    return float(coefficients[0]), math.sqrt(float(covariance[0, 0])), gradient, n_face

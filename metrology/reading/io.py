@@ -1,0 +1,400 @@
+"""Every way a point cloud enters the program: :func:`read_cloud` and the :class:`Cloud` it returns.
+
+:func:`read_cloud` reads PLY, PCD, XYZ, PTS, STL, OBJ and E57 (every scan with its pose and its sensor
+origin, through ``pye57``) through the parsers of :mod:`metrology.reading.formats`, one module a format, choosing by the
+file's extension. It converts lengths to millimetres at load (in the unit asked for, else the one
+the file declares, else mm), and refuses anything a fit could not use: a missing, empty, truncated
+or lying file, malformed numbers, too few finite points, coordinates beyond any physical scan, or
+points that all lie on a line or a plane. Every refusal is an :class:`InputError` whose message is
+one line starting with the file name.
+
+Scanner realities are handled, not refused (SPEC §3): non-finite rows, rows at exactly (0, 0, 0)
+(the usual "no return" marker) and exact duplicate points are dropped and counted on the
+:class:`Cloud`; text tables may carry header lines and comma or semicolon separators.
+
+The error, the guarded read and the atomic writes live in :mod:`metrology.foundation.files`, the PLY writer
+beside its reader in :mod:`metrology.reading.formats.ply`; this module re-exports them for its callers.
+Heavy imports (trimesh, pye57) happen inside the parsers that need them, so importing this module
+stays cheap for ``oring --help``.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from metrology.foundation.files import InputError, atomic_write_bytes, atomic_write_text, read_input
+from metrology.reading.formats.e57 import read_e57
+from metrology.reading.formats.mesh import read_mesh
+from metrology.reading.formats.pcd import read_pcd
+from metrology.reading.formats.ply import read_ply, write_ply
+from metrology.reading.formats.raw import MAX_COORDINATE_MM, UNITS_TO_MM, RawCloud, check_magnitude
+from metrology.reading.formats.text import read_pts, read_xyz
+
+__all__ = [
+    "InputError",
+    "Cloud",
+    "UNITS_TO_MM",
+    "MIN_POINTS",
+    "MAX_COORDINATE_MM",
+    "atomic_write_bytes",
+    "atomic_write_text",
+    "read_cloud",
+    "write_ply",
+]
+
+#: Fewest finite points a cloud may have; below this no cylinder fit is meaningful.
+MIN_POINTS = 50
+
+#: A cloud whose smallest/largest singular value (of the centred points) is below this is flat.
+DEGENERACY_RATIO = 1e-6
+
+_POINT_EXTENSIONS = (".ply", ".pcd", ".xyz", ".txt", ".csv", ".asc", ".pts")
+_MESH_EXTENSIONS = (".stl", ".obj")
+_SCAN_EXTENSIONS = (".e57",)
+
+
+@dataclass(frozen=True, eq=False)
+class Cloud:
+    """A validated point cloud in millimetres.
+
+    Attributes
+    ----------
+    points : (n, 3) float64, mm
+        Finite points, n >= 1 (``read_cloud`` guarantees n >= 50 and a non-degenerate spread).
+    normals : (n, 3) float64 or None
+        Unit normals, one per point, as the file gives them (mesh samples: face normals).
+    viewpoint : (3,) float64 or None, mm
+        Sensor position, from a PCD ``VIEWPOINT`` header, a PLY ``comment viewpoint X Y Z``, or the one
+        sensor origin of an E57 file's scans.
+    source : str
+        The path as given to :func:`read_cloud`.
+    sha256 : str
+        Hex SHA-256 digest of the file's bytes.
+    file_units : {"mm", "m", "in"}
+        The unit the file's coordinates were read in (and scaled from).
+    declared_units : {"mm", "m", "in"} or None
+        The unit the file itself declares (PLY ``comment units``; E57: metres), None if it is silent.
+    dropped_nonfinite_rows : int
+        Rows dropped for a NaN or infinite coordinate, or a normal of zero or non-finite length.
+    dropped_zero_rows : int
+        Rows at exactly (0, 0, 0), the usual scanner "no return" marker, dropped.
+    collapsed_duplicates : int
+        Rows dropped because an earlier row has exactly the same coordinates (the first is kept,
+        with its normal).
+    viewpoints : (n, 3) float64 or None, mm
+        Each point's own sensor position, where the file says (E57: the sensor origin of the point's
+        scan). When they differ (merged scans) and the file has no normals, ``normals`` are estimated
+        and each is turned toward its own point's sensor: oriented evidence for convexity.
+
+    Notes
+    -----
+    The arrays are made read-only, so a Cloud can be shared without defensive copies.
+    Equality is identity (arrays have no single truth value).
+    """
+
+    points: np.ndarray
+    normals: np.ndarray | None
+    viewpoint: np.ndarray | None
+    source: str
+    sha256: str
+    file_units: str = "mm"
+    declared_units: str | None = None
+    dropped_nonfinite_rows: int = 0
+    dropped_zero_rows: int = 0
+    collapsed_duplicates: int = 0
+    viewpoints: np.ndarray | None = None
+
+    def __post_init__(self) -> None:
+        points = _frozen_array(self.points, "points")
+        if points.ndim != 2 or points.shape[1] != 3 or points.shape[0] == 0:
+            raise InputError(f"points: expected shape (n, 3) with n >= 1, got {points.shape}")
+        object.__setattr__(self, "points", points)
+        if self.normals is not None:
+            normals = _frozen_array(self.normals, "normals")
+            if normals.shape != points.shape:
+                raise InputError(
+                    f"normals: expected shape {points.shape} like the points, got {normals.shape}"
+                )
+            object.__setattr__(self, "normals", normals)
+        if self.viewpoint is not None:
+            viewpoint = _frozen_array(self.viewpoint, "viewpoint")
+            if viewpoint.shape != (3,):
+                raise InputError(f"viewpoint: expected shape (3,), got {viewpoint.shape}")
+            object.__setattr__(self, "viewpoint", viewpoint)
+        if self.viewpoints is not None:
+            viewpoints = _frozen_array(self.viewpoints, "viewpoints")
+            if viewpoints.shape != points.shape:
+                raise InputError(f"viewpoints: expected shape {points.shape} like the points, got {viewpoints.shape}")
+            object.__setattr__(self, "viewpoints", viewpoints)
+
+    @property
+    def n_points(self) -> int:
+        """Number of points, n."""
+        return int(self.points.shape[0])
+
+    def __len__(self) -> int:
+        return self.n_points
+
+
+def _frozen_array(values: object, field: str) -> np.ndarray:
+    array = np.array(values, dtype=np.float64, copy=True)
+    if not np.all(np.isfinite(array)):
+        raise InputError(f"{field}: contains NaN or infinite values")
+    array.setflags(write=False)
+    return array
+
+
+def read_cloud(
+    path: str | os.PathLike,
+    units: str | None = None,
+    *,
+    mesh_points: int = 200_000,
+    seed: int = 0,
+    min_points: int = MIN_POINTS,
+) -> Cloud:
+    """Read a point cloud or mesh file into a validated :class:`Cloud` in millimetres.
+
+    Scanner realities are handled, not refused: non-finite rows, rows at exactly (0, 0, 0) (the
+    usual "no return" marker) and exact duplicate points are dropped, and counted on the Cloud.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        A ``.ply`` (points, or a mesh if it has faces), ``.pcd``, ``.xyz``/``.txt``/``.csv``/
+        ``.asc``, ``.pts``, ``.stl``, ``.obj`` or ``.e57`` file.
+    units : {"mm", "m", "in"} or None
+        Length unit of the file's coordinates. None: the unit the file declares (PLY
+        ``comment units m``; E57 is metres by its standard), else mm. An explicit unit that
+        contradicts the file's declaration is refused. Points and viewpoint are scaled to mm;
+        normals are unit vectors and stay unchanged.
+    mesh_points : int
+        Number of points sampled (uniformly by area) from a mesh.
+    seed : int
+        Seed of the mesh sampling; the same file and seed give the same points.
+    min_points : int
+        Fewest distinct finite points accepted: :data:`MIN_POINTS` for the robust fit; the plain
+        least-squares association (``--method ls``) works from 6.
+
+    Returns
+    -------
+    Cloud
+        At least ``min_points`` distinct points, none at the origin, every coordinate within
+        :data:`MAX_COORDINATE_MM`, not all on a line or a plane.
+
+    Raises
+    ------
+    InputError
+        One line starting with ``str(path)``: missing file, a folder, empty file, unknown
+        extension, not a point cloud, truncated body, a header whose sizes disagree with the body,
+        malformed numbers, no finite points, fewer than ``MIN_POINTS``, collinear or coplanar
+        points, coordinates beyond ``MAX_COORDINATE_MM``, unknown or contradicting units.
+    """
+    source = os.fspath(path)
+    if not isinstance(source, str):
+        source = os.fsdecode(source)
+    if units is not None and units not in UNITS_TO_MM:
+        raise InputError(
+            f"{source}: unknown units {units!r} (expected one of {', '.join(UNITS_TO_MM)})"
+        )
+    if isinstance(mesh_points, bool) or not isinstance(mesh_points, (int, np.integer)) or mesh_points < 1:
+        raise InputError(f"{source}: mesh_points must be a positive integer, got {mesh_points!r}")
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+        raise InputError(f"{source}: seed must be a non-negative integer, got {seed!r}")
+
+    data = read_input(source, "point-cloud file")
+    extension = Path(source).suffix.lower()
+    if extension == ".ply":
+        raw = read_ply(data, source, mesh_points, int(seed))
+    elif extension == ".pcd":
+        raw = read_pcd(data, source)
+    elif extension in (".xyz", ".txt", ".csv", ".asc"):
+        raw = read_xyz(data, source)
+    elif extension == ".pts":
+        raw = read_pts(data, source)
+    elif extension in _MESH_EXTENSIONS:
+        raw = read_mesh(data, source, extension, mesh_points, int(seed))
+    elif extension == ".e57":
+        raw = read_e57(source)
+    else:
+        known = ", ".join(_POINT_EXTENSIONS + _MESH_EXTENSIONS + _SCAN_EXTENSIONS)
+        raise InputError(
+            f"{source}: unknown point-cloud format {extension or '(no extension)'!r} "
+            f"(expected one of {known})"
+        )
+    file_units = _resolve_units(units, raw.declared_units, source)
+    return _finish_cloud(raw, source, hashlib.sha256(data).hexdigest(), file_units, int(min_points))
+
+
+def _resolve_units(requested: str | None, declared: str | None, source: str) -> str:
+    """The unit to read the file in: the one asked for, else the file's own, else mm."""
+    if requested is None:
+        return declared or "mm"
+    if declared is not None and requested != declared:
+        raise InputError(
+            f"{source}: units {requested!r} were asked for but the file declares {declared!r}: "
+            f"leave the units out to use the file's, or fix the file"
+        )
+    return requested
+
+
+def _finish_cloud(raw: RawCloud, source: str, sha256: str, file_units: str, min_points: int = MIN_POINTS) -> Cloud:
+    """Drop unusable, no-return and duplicate rows, scale to mm and reject degenerate clouds."""
+    scale_to_mm = UNITS_TO_MM[file_units]
+    points = np.asarray(raw.points, dtype=np.float64)
+    n_rows = points.shape[0]
+    keep, normals = _usable_rows(points, raw.normals)
+    n_finite = int(np.count_nonzero(keep))
+    if n_finite == 0:
+        raise InputError(f"{source}: no finite points ({n_rows} rows, none finite)")
+    # Exactly (0, 0, 0) is what scanners write for a beam that saw nothing, never a measured point.
+    at_origin = keep & ~points.any(axis=1)
+    n_zero = int(np.count_nonzero(at_origin))
+    if n_zero == n_finite:
+        raise InputError(
+            f"{source}: all {n_zero} finite rows are (0, 0, 0), the scanner's no-return marker: "
+            f"no points"
+        )
+    keep &= ~at_origin
+    viewpoints = None if raw.viewpoints is None else np.asarray(raw.viewpoints, dtype=np.float64)
+    if not keep.all():
+        points = points[keep]
+        normals = None if normals is None else normals[keep]
+        viewpoints = None if viewpoints is None else viewpoints[keep]
+    check_magnitude(points, source, file_units, "coordinate")
+    first = _first_occurrences(points)
+    n_duplicates = 0 if first is None else points.shape[0] - first.size
+    if first is not None:
+        points = points[first]
+        normals = None if normals is None else normals[first]
+        viewpoints = None if viewpoints is None else viewpoints[first]
+    if points.shape[0] < min_points:
+        dropped = [f"{n_zero} (0, 0, 0) rows"] * bool(n_zero) + \
+                  [f"{n_duplicates} duplicates"] * bool(n_duplicates)
+        detail = f" (after dropping {' and '.join(dropped)})" if dropped else ""
+        raise InputError(
+            f"{source}: only {points.shape[0]} finite points{detail}; at least {min_points} "
+            f"are needed for a fit" + (" (the least-squares association, --method ls, works from 6)"
+                                       if min_points > 6 and points.shape[0] >= 6 else "")
+        )
+    _check_spread(points, source)
+    viewpoint = None
+    if raw.viewpoint is not None:
+        viewpoint = np.asarray(raw.viewpoint, dtype=np.float64)
+        if viewpoint.shape != (3,) or not np.all(np.isfinite(viewpoint)):
+            raise InputError(f"{source}: viewpoint must be three finite numbers")
+        check_magnitude(viewpoint[None, :], source, file_units, "viewpoint coordinate")
+        viewpoint = viewpoint * scale_to_mm
+    points = points * scale_to_mm if scale_to_mm != 1.0 else points
+    if viewpoints is not None:
+        viewpoints, viewpoint, normals = _sensor_evidence(points, viewpoints, scale_to_mm, normals, source,
+                                                          file_units)
+    return Cloud(
+        points=points,
+        normals=normals,
+        viewpoint=viewpoint,
+        viewpoints=viewpoints,
+        source=source,
+        sha256=sha256,
+        file_units=file_units,
+        declared_units=raw.declared_units,
+        dropped_nonfinite_rows=n_rows - n_finite,
+        dropped_zero_rows=n_zero,
+        collapsed_duplicates=n_duplicates,
+    )
+
+
+def _sensor_evidence(points, viewpoints, scale_to_mm, normals, source, file_units):
+    """(viewpoints mm, the one viewpoint or None, normals) of a cloud whose points carry their own sensor.
+
+    points : (n, 3) mm; viewpoints : (n, 3) file units; normals : (n, 3) or None. One sensor position for
+    all points is the cloud's viewpoint; several (merged scans) without file normals give estimated
+    normals, each turned toward its own point's sensor (:func:`metrology.fitting.noise.estimate_normals`).
+    """
+    if not np.all(np.isfinite(viewpoints)):
+        raise InputError(f"{source}: sensor origins must be finite numbers")
+    check_magnitude(viewpoints, source, file_units, "sensor origin coordinate")
+    viewpoints = viewpoints * scale_to_mm
+    if np.all(viewpoints == viewpoints[0]):
+        return viewpoints, viewpoints[0].copy(), normals
+    if normals is None:
+        from metrology.fitting.noise import estimate_normals
+
+        normals = estimate_normals(points)
+        facing_away = np.einsum("ij,ij->i", normals, viewpoints - points) < 0
+        normals[facing_away] *= -1.0
+    return viewpoints, None, normals
+
+
+def _usable_rows(points: np.ndarray, normals: np.ndarray | None) -> tuple[np.ndarray, np.ndarray | None]:
+    """Mask of rows with finite coordinates (and a usable normal), and the unit normals or None.
+
+    points : (n, 3) float; normals : (n, 3) float or None. Returns keep : (n,) bool.
+    """
+    keep = np.isfinite(points).all(axis=1)
+    if normals is None:
+        return keep, None
+    normals = np.asarray(normals, dtype=np.float64)
+    with np.errstate(over="ignore", invalid="ignore"):
+        lengths = np.linalg.norm(normals, axis=1)
+    usable = np.isfinite(lengths) & (lengths > 1e-12)
+    # A writer that has no normals often fills them with zeros: then there are none. Otherwise
+    # a point without a usable normal is dropped, because the detector needs oriented points.
+    if not np.any(usable & keep):
+        return keep, None
+    return keep & usable, normals / np.where(usable, lengths, 1.0)[:, None]
+
+
+def _first_occurrences(points: np.ndarray) -> np.ndarray | None:
+    """Indices (ascending) of the first row of each distinct point, or None if all are distinct.
+
+    points : (n, 3) float64, finite. Rows are equal when their coordinates are equal (0.0 == -0.0).
+    """
+    if points.shape[0] < 2:
+        return None
+    # Bit patterns as integers sort fast; adding 0.0 turns -0.0 into 0.0 so equal values match.
+    keys = np.ascontiguousarray(points + 0.0).view(np.uint64)
+    # Cheap screen first: if a hash of the rows has no repeats, no two rows are equal.
+    mixed = (keys[:, 0] * np.uint64(0x9E3779B97F4A7C15)) ^ (keys[:, 1] * np.uint64(0xC2B2AE3D27D4EB4F)) \
+        ^ (keys[:, 2] * np.uint64(0x165667B19E3779F9))
+    mixed.sort()
+    if not np.any(mixed[1:] == mixed[:-1]):
+        return None
+    order = np.lexsort((keys[:, 2], keys[:, 1], keys[:, 0]))  # stable: ties stay in file order
+    ordered = keys[order]
+    starts = np.ones(order.size, dtype=bool)
+    starts[1:] = np.any(ordered[1:] != ordered[:-1], axis=1)
+    if starts.all():
+        return None
+    return np.sort(order[starts])
+
+
+def _check_spread(points: np.ndarray, source: str) -> None:
+    """Raise if the points coincide, lie on a line or lie on a plane.
+
+    The singular values of the centred points, relative to the largest, measure the spread in each
+    principal direction independent of scale. They come from the 3x3 scatter matrix because a full
+    SVD of a million points would dominate the load time.
+    """
+    centred = points - points.mean(axis=0)
+    scatter = centred.T @ centred
+    singular = np.sqrt(np.clip(np.linalg.eigvalsh(scatter), 0.0, None))[::-1]  # descending
+    largest = singular[0]
+    if not largest > 0.0:
+        raise InputError(f"{source}: all {points.shape[0]} points coincide")
+    if singular[1] / largest < DEGENERACY_RATIO:
+        raise InputError(f"{source}: all points lie on a line (degenerate cloud, no cylinder)")
+    if singular[2] / largest < DEGENERACY_RATIO:
+        raise InputError(f"{source}: all points lie on a plane (degenerate cloud, no cylinder)")
+
+
+def cloud_note(cloud: Cloud) -> str | None:
+    """What the reader dropped or merged (SPEC §3 scanner realities), as one line; None when nothing."""
+    notes = [f"{count} {what}" for count, what in ((cloud.dropped_zero_rows, "rows at (0, 0, 0) dropped"),
+                                                  (cloud.collapsed_duplicates, "duplicate points merged"))
+             if count]
+    return f"note: {cloud.source}: " + ", ".join(notes) if notes else None

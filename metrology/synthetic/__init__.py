@@ -1,0 +1,3 @@
+"""Synthetic scans with known truth: the device's meshes, the laser scanner model, and the pairs the
+regression tests and samples are made of.
+"""
