@@ -1,4 +1,4 @@
-"""Fuzz every reader with a few thousand examples (issue 9, "Proof"); exit 1 on any crash.
+"""Fuzz every reader with a few thousand examples ; exit 1 on any crash.
 
 The same strategies and property as ``tests/test_fuzz_readers.py`` (both import
 ``tests/fuzz_readers.py``), with more examples. Prints one row a reader: examples, accepted,

@@ -1,6 +1,6 @@
 """Benchmark: ``oring plan`` end to end against ``python -c "import torch"``, and one greedy path.
 
-Issue 11's targets, measured side by side in one run on one machine: ``oring plan`` (inference in
+The plan's speed targets, measured side by side in one run on one machine: ``oring plan`` (inference in
 numpy, no torch) under half the wall time of importing torch, and one greedy path after the
 weights are loaded under 5 ms.
 

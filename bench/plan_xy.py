@@ -1,4 +1,4 @@
-"""Benchmark: the vector planner ``plan_xy`` against issue 11's targets, its peer the exact oracle beside it.
+"""Benchmark: the vector planner ``plan_xy`` against its targets, its peer the exact oracle beside it.
 
 Everything goes through :func:`planner.planning.vector.plan_xy` — what ``oring plan --from-scan`` runs
 for a scan's pose — with the shipped vector policy (or ``--policy``), in one run:

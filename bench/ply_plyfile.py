@@ -1,6 +1,6 @@
 """Our PLY parser against one built on plyfile, in the same run: read time and the reader fuzz.
 
-Issue 10 asks to prefer a well-kept library where it reads a format as robustly and keeps our
+The house prefers a well-kept library where it reads a format as robustly and keeps our
 one-line errors. This script puts plyfile behind ``read_cloud`` (an adapter that keeps our units and
 viewpoint comments and wraps plyfile's errors into one-line InputErrors), then measures, for each
 parser: the best of 5 ``read_cloud`` times of two 1M-point binary PLYs, and the outcomes of

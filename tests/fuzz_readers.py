@@ -1,7 +1,7 @@
 """Property-based fuzzing of every reader: the strategies, the property and the table of readers.
 
 One home for what ``tests/test_fuzz_readers.py`` (a few hundred examples in the suite) and
-``bench/fuzz.py`` (a few thousand) both run. The property (SPEC §7, issue 9 "Proof"): whatever bytes a
+``bench/fuzz.py`` (a few thousand) both run. The property (SPEC §7): whatever bytes a
 file holds, a reader either returns a valid result or raises :class:`metrology.reading.io.InputError` whose
 message is one line starting with the path — never any other exception, never a NumPy
 ``RuntimeWarning`` (it would print on stderr beside the one error line).

@@ -337,7 +337,7 @@ def test_plot_writes_a_png(tmp_path):
 
 
 # ------------------------------------------------------------------------------------------------
-# Speed shortcuts that must not cost accuracy (issue 2)
+# Speed shortcuts that must not cost accuracy
 # ------------------------------------------------------------------------------------------------
 
 

@@ -1,4 +1,4 @@
-"""The metrology on scans from an independent generator (issue 8, item 6; SPEC §3 "Honest uncertainty").
+"""The metrology on scans from an independent generator (SPEC §3 "Honest uncertainty").
 
 ``independent_scans`` shares no code with ``metrology/synthetic/simulate.py``: area-uniform points on analytic
 surfaces, no normals, no viewpoint, random world frames (far away, or the origin inside a part), strays,

@@ -50,7 +50,7 @@ def test_profile_paper_uses_d_bmax_only():
     paper, default = load_profile("paper"), load_profile("default")
     assert paper.max_p_damage == 1.0 and paper.contact_model == "paper"
     assert paper.max_safe_d_b_mm == paper.d_bmax_mm
-    # Everything else is the default device (whose contact model is "auto", issue 11).
+    # Everything else is the default device (whose contact model is "auto").
     assert default.contact_model == "auto"
     assert {k: v for k, v in paper.to_dict().items() if k not in ("max_p_damage", "contact_model")} == \
         {k: v for k, v in default.to_dict().items() if k not in ("max_p_damage", "contact_model")}

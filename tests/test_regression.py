@@ -1,4 +1,4 @@
-"""Metrology regression on synthetic scans with known truth (issues 2 and 3).
+"""Metrology regression on synthetic scans with known truth.
 
 The simulator casts rays at CAD-like meshes of both parts (grooves, O-rings, chamfers, faces, outer wall),
 with noise along the beam, incidence dropout and mixed pixels; the pipeline must recover the truth.

@@ -1,4 +1,4 @@
-"""Scan to path on the independent generator (issue 11): the vector plan, applied to the TRUE parts.
+"""Scan to path on the independent generator: the vector plan, applied to the TRUE parts.
 
 One inner/outer pair from ``independent_scans`` (no code shared with the metrology) with a known true
 offset and tilt — both vectors, independent directions — at θ = 0.15°: beyond the paper model's
@@ -65,7 +65,7 @@ def test_the_pose_is_one_only_the_vector_model_can_assemble(planned):
 
 
 def test_path_applied_to_the_true_parts_keeps_both_contacts_within_the_floor(planned):
-    """The issue's bound, each contact plane apart, on the true pose."""
+    """The vector floor's bound, each contact plane apart, on the true pose."""
     truth, pose, _, true_e = planned
     profile = load_profile()
     assert true_e.shape[0] > 0 and true_e.shape[1] == len(profile.contact_planes_mm)

@@ -1,4 +1,4 @@
-"""``oring evaluate``'s side-by-side sections: the paper's contact model beside the vector one (issue 11).
+"""``oring evaluate``'s side-by-side sections: the paper's contact model beside the vector one.
 
 :func:`vector_sections` adds to the report (:func:`planner.evaluation.evaluate.evaluate`):
 
