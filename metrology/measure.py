@@ -1,11 +1,13 @@
 """Measure a part pair end to end: read both scans, fit each cylinder in its role, compute the pose.
 
-This is the Python API behind ``oring scan fit``: files → clouds → cylinder fits → relative pose.
+This is the Python API behind ``oring scan fit``: files → clouds → cylinder fits → relative pose →
+pose.json's document (:attr:`PairMeasurement.document`, the very dict the command writes).
 """
 
 from __future__ import annotations
 
 import dataclasses
+import os
 import time
 from dataclasses import dataclass
 from typing import Callable
@@ -13,9 +15,12 @@ from typing import Callable
 import numpy as np
 
 from .datum import locate_mating_plane
-from .fit import CylinderFit, fit_cylinder
-from .io import Cloud, InputError, read_cloud
+from .fit import CylinderFit, fit_cylinder, to_dict
+from .files import package_version
+from .io import MIN_POINTS, Cloud, InputError, cloud_note, read_cloud
+from .least_squares import MIN_LS_POINTS
 from .pose import RelativePose, oriented_pair, relative_pose
+from .pose_file import pose_document
 from .profile import DeviceProfile, default_profile
 
 
@@ -29,13 +34,42 @@ PROGRESS_POINTS = 500_000
 
 @dataclass(frozen=True)
 class PairMeasurement:
-    """Both clouds, both fits and their relative pose (directions along the insertion direction)."""
+    """Both clouds, both fits, their relative pose (directions along the insertion direction) and pose.json.
+
+    Attributes
+    ----------
+    inner_cloud, outer_cloud : Cloud
+        The scans as read (mm).
+    inner_fit, outer_fit : CylinderFit
+        Each part's cylinder.
+    pose : RelativePose
+        ``d_a``, ``θ``, ``d_b`` and their covariance.
+    document : dict
+        pose.json (``oring.pose/1``): everything above as ``oring scan fit`` writes it, with the
+        settings it was measured with.
+    """
 
     inner_cloud: Cloud
     outer_cloud: Cloud
     inner_fit: CylinderFit
     outer_fit: CylinderFit
     pose: RelativePose
+    document: dict
+
+    def summary(self) -> tuple[str, ...]:
+        """The human summary ``oring scan fit`` prints on stderr: each fit, the datum, the pose, notes, warnings."""
+        lines = [f"  {name}: r = {fit.cylinder.radius:.4f} ± {fit.sigma_radius_mm:.4f} mm, "
+                 f"{int(fit.inlier_mask.sum())}/{fit.n_points} inliers, RMS {1000 * fit.rms_residual_mm:.1f} µm, "
+                 f"arc {fit.arc_deg:.0f}°" for name, fit in (("inner", self.inner_fit), ("outer", self.outer_fit))]
+        p, plane = self.pose, self.pose.mating_plane
+        shifted = (f" ({plane.reference.replace('_', ' ')} {plane.offset_mm:+g} mm)" if plane.datum == "user" else "")
+        lines.append(f"  mating plane: {plane.datum.replace('_', ' ')}{shifted}, "
+                     f"axial σ {1000 * plane.sigma_axial_mm:.1f} µm")
+        lines.append(f"  d_a = {p.d_a_mm:.4f} ± {p.sigma_d_a_mm:.4f} mm   θ = {p.theta_deg:.4f} ± "
+                     f"{p.sigma_theta_deg:.4f}°   d_b = {p.d_b_mm:.4f} ± {p.sigma_d_b_mm:.4f} mm (lever {p.lever_mm:g} mm)")
+        lines += [note for note in (cloud_note(self.inner_cloud), cloud_note(self.outer_cloud)) if note]
+        lines += [f"warning: {warning}" for warning in p.warnings]
+        return tuple(lines)
 
 
 def measure_pair(
@@ -52,6 +86,7 @@ def measure_pair(
     viewpoint_mm=None,
     seed: int = 0,
     progress: Callable[[str], None] | None = None,
+    method: str = "robust",
 ) -> PairMeasurement:
     """Read, fit and relate an inner-part scan and an outer-part scan.
 
@@ -80,38 +115,94 @@ def measure_pair(
     progress : callable or None
         Called with a line before and after fitting a cloud of at least ``PROGRESS_POINTS`` points
         (the command line prints it on stderr).
+    method : {"robust", "ls"}
+        The association of each cylinder (SPEC §3): the robust pipeline, or the plain least squares of
+        every finite point (from 6 points up).
 
     Raises
     ------
     InputError
         A file is unreadable or invalid, no cylinder is found, or the parts are given the wrong way round.
+
+    Examples
+    --------
+    The shipped nominal pair (run from the repository's root):
+
+    >>> m = measure_pair("samples/nominal/inner.ply", "samples/nominal/outer.ply")
+    >>> m.document["schema"], m.document["mating_plane"]["datum"]
+    ('oring.pose/1', 'front_face')
+    >>> round(m.pose.d_a_mm, 2), round(m.inner_fit.cylinder.radius, 1)
+    (0.09, 39.8)
     """
+    _require_two_files(inner_path, outer_path)
     profile = default_profile() if profile is None else profile
     inner_radius_mm = profile.inner_radius_mm if inner_radius_mm is None else inner_radius_mm
     outer_radius_mm = profile.outer_radius_mm if outer_radius_mm is None else outer_radius_mm
     lever_mm = profile.lever_mm if lever_mm is None else lever_mm
-    inner_cloud = read_cloud(inner_path, units=units, seed=seed)
-    outer_cloud = read_cloud(outer_path, units=units, seed=seed)
+    inner_cloud, outer_cloud = (_read_scan(path, units, viewpoint_mm, method, seed) for path in (inner_path, outer_path))
+    inner_fit, outer_fit = (_fit_part(cloud, nominal_mm, role, radius_tolerance_mm, method, seed, progress)
+                            for cloud, nominal_mm, role in ((inner_cloud, inner_radius_mm, "inner"),
+                                                            (outer_cloud, outer_radius_mm, "outer")))
+    _require_a_credible_pair(inner_fit, outer_fit)
+    pose = _pose_of_pair(inner_fit, outer_fit, outer_cloud, lever_mm, mating_plane_offset_mm)
+    settings = {"units": _units_setting(inner_cloud, outer_cloud), "lever_mm": lever_mm,
+                "inner_radius_mm": inner_radius_mm, "outer_radius_mm": outer_radius_mm,
+                "radius_tolerance_mm": radius_tolerance_mm, "mating_plane_offset_mm": mating_plane_offset_mm,
+                "seed": seed}
+    if method != "robust":
+        settings["method"] = method
     if viewpoint_mm is not None:
-        inner_cloud = dataclasses.replace(inner_cloud, viewpoint=np.asarray(viewpoint_mm, dtype=np.float64))
-        outer_cloud = dataclasses.replace(outer_cloud, viewpoint=np.asarray(viewpoint_mm, dtype=np.float64))
-    fits = []
-    for cloud, nominal_mm, role in ((inner_cloud, inner_radius_mm, "inner"), (outer_cloud, outer_radius_mm, "outer")):
-        started = time.perf_counter()
-        if progress is not None and cloud.n_points >= PROGRESS_POINTS:
-            progress(f"fitting {cloud.source} ({cloud.n_points:,} points, {role} part)…")
-        fits.append(fit_cylinder(cloud, nominal_radius_mm=nominal_mm, role=role,
-                                 radius_tolerance_mm=radius_tolerance_mm, seed=seed))
-        if progress is not None and cloud.n_points >= PROGRESS_POINTS:
-            progress(f"fitted {cloud.source} in {time.perf_counter() - started:.1f} s")
-    inner_fit, outer_fit = fits
+        settings["viewpoint_mm"] = [float(value) for value in viewpoint_mm]
+    document = pose_document(pose, inner_fit, outer_fit, version=package_version(), settings=settings)
+    return PairMeasurement(inner_cloud, outer_cloud, inner_fit, outer_fit, pose, document)
+
+
+def _require_two_files(inner_path: str, outer_path: str) -> None:
+    """Refuse one scan given as both parts (the same file, through any path or link): one part is no pair."""
+    try:
+        same = os.path.samefile(inner_path, outer_path)
+    except OSError:  # a file that is not there is the reader's to name
+        same = False
+    if same:
+        raise InputError(f"{outer_path}: the same scan as {inner_path}: give the inner part's scan, then the outer part's")
+
+
+def _read_scan(path: str, units: str | None, viewpoint_mm, method: str, seed: int) -> Cloud:
+    """One scan as a cloud, with ``viewpoint_mm`` (when given) as its sensor position."""
+    cloud = read_cloud(path, units=units, seed=seed, min_points=MIN_LS_POINTS if method == "ls" else MIN_POINTS)
+    if viewpoint_mm is not None:
+        cloud = dataclasses.replace(cloud, viewpoint=np.asarray(viewpoint_mm, dtype=np.float64))
+    return cloud
+
+
+def _fit_part(cloud: Cloud, nominal_mm: float, role: str, radius_tolerance_mm: float, method: str, seed: int,
+              progress: Callable[[str], None] | None) -> CylinderFit:
+    """One part's cylinder in its role, with progress lines for a large cloud."""
+    started = time.perf_counter()
+    loud = progress is not None and cloud.n_points >= PROGRESS_POINTS
+    if loud:
+        progress(f"fitting {cloud.source} ({cloud.n_points:,} points, {role} part)…")
+    fit = fit_cylinder(cloud, nominal_radius_mm=nominal_mm, role=role, radius_tolerance_mm=radius_tolerance_mm,
+                       seed=seed, method=method)
+    if loud:
+        progress(f"fitted {cloud.source} in {time.perf_counter() - started:.1f} s")
+    return fit
+
+
+def _require_a_credible_pair(inner_fit: CylinderFit, outer_fit: CylinderFit) -> None:
+    """Refuse two fits that cannot be one spigot and its bore: residuals far apart, or radii the wrong way round."""
     _require_alike_residuals(inner_fit, outer_fit)
     # A spigot wider than its bore cannot go in: the two files are almost surely swapped.
     if inner_fit.cylinder.radius >= outer_fit.cylinder.radius:
         raise InputError(
-            f"{inner_path}: fitted spigot radius {inner_fit.cylinder.radius:.3f} mm is not smaller than the "
-            f"bore radius {outer_fit.cylinder.radius:.3f} mm of {outer_path}: inner and outer swapped?"
+            f"{inner_fit.source}: fitted spigot radius {inner_fit.cylinder.radius:.3f} mm is not smaller than the "
+            f"bore radius {outer_fit.cylinder.radius:.3f} mm of {outer_fit.source}: inner and outer swapped?"
         )
+
+
+def _pose_of_pair(inner_fit: CylinderFit, outer_fit: CylinderFit, outer_cloud: Cloud, lever_mm: float,
+                  mating_plane_offset_mm: float) -> RelativePose:
+    """The relative pose at the outer part's datum (shifted by ``mating_plane_offset_mm``), with its warnings."""
     try:
         oriented_inner, oriented_outer = oriented_pair(inner_fit, outer_fit)
         plane = locate_mating_plane(
@@ -120,13 +211,89 @@ def measure_pair(
         )
         pose = relative_pose(oriented_inner, oriented_outer, lever_mm=lever_mm, mating_plane=plane)
     except ValueError as err:
-        raise InputError(f"{inner_path}: {err}") from None
+        raise InputError(f"{inner_fit.source}: {err}") from None
     bore_length_mm = float(np.ptp(outer_fit.axial_range_mm))
     if abs(mating_plane_offset_mm) > bore_length_mm:
-        raise InputError(f"{outer_path}: a mating plane shifted by {mating_plane_offset_mm:g} mm lies beyond the "
-                         f"bore, which is {bore_length_mm:.1f} mm long")
-    pose = dataclasses.replace(pose, warnings=_pose_warnings(inner_fit, outer_fit, pose))
-    return PairMeasurement(inner_cloud, outer_cloud, inner_fit, outer_fit, pose)
+        raise InputError(f"{outer_fit.source}: a mating plane shifted by {mating_plane_offset_mm:g} mm lies beyond "
+                         f"the bore, which is {bore_length_mm:.1f} mm long")
+    return dataclasses.replace(pose, warnings=_pose_warnings(inner_fit, outer_fit, pose))
+
+
+def _units_setting(inner_cloud: Cloud, outer_cloud: Cloud) -> str | dict[str, str]:
+    """The unit the scans were read in: one name when both agree, else each part's."""
+    if inner_cloud.file_units == outer_cloud.file_units:
+        return inner_cloud.file_units
+    return {"inner": inner_cloud.file_units, "outer": outer_cloud.file_units}
+
+
+@dataclass(frozen=True)
+class CylinderMeasurement:
+    """One cloud and its cylinder: what ``oring scan cylinder`` reports.
+
+    Attributes
+    ----------
+    cloud : Cloud
+        The scan as read (mm).
+    fit : CylinderFit
+    document : dict
+        The fit as pose.json's ``inner``/``outer`` object (:func:`metrology.fit.to_dict`).
+    """
+
+    cloud: Cloud
+    fit: CylinderFit
+    document: dict
+    notes: tuple[str, ...] = ()
+
+    def summary(self) -> tuple[str, ...]:
+        """The human summary: the cylinder, what the reader dropped, the quality gate's warnings."""
+        fit, c = self.fit, self.fit.cylinder
+        lines = [f"{self.cloud.source}: radius {c.radius:.4f} ± {fit.sigma_radius_mm:.4f} mm, axis through "
+                 f"({c.point[0]:.3f}, {c.point[1]:.3f}, {c.point[2]:.3f}) mm along "
+                 f"({c.direction[0]:.5f}, {c.direction[1]:.5f}, {c.direction[2]:.5f}), "
+                 f"{int(fit.inlier_mask.sum())}/{fit.n_points} inliers, RMS {1000 * fit.rms_residual_mm:.1f} µm, "
+                 f"arc {fit.arc_deg:.0f}°, length {fit.axial_range_mm[1] - fit.axial_range_mm[0]:.2f} mm"]
+        note = cloud_note(self.cloud)
+        lines += [note] if note else []
+        lines += list(self.notes)
+        lines += [f"warning: {self.cloud.source}: {warning}" for warning in fit.warnings]
+        return tuple(lines)
+
+
+def measure_cylinder(path: str, *, units: str | None = None, profile: DeviceProfile | None = None,
+                     radius_mm: float | None = None, radius_tolerance_mm: float = 1.0, role: str | None = None,
+                     viewpoint_mm=None, method: str = "robust", seed: int = 0) -> CylinderMeasurement:
+    """Read one scan and fit one cylinder to it: the Python API behind ``oring scan cylinder``.
+
+    Parameters
+    ----------
+    path : str
+        The scan.
+    units, viewpoint_mm, method, seed
+        As for :func:`measure_pair`.
+    profile : DeviceProfile or None
+        With ``role`` and no ``radius_mm``: the nominal radius is the profile's for that role.
+    radius_mm : float or None, mm
+        Nominal radius; None: the profile's for ``role`` (when a profile is given), else the cylinder
+        with most inliers.
+    radius_tolerance_mm : float, mm
+        Half-width of the radius window (the same as :func:`measure_pair`'s).
+    role : {"inner", "outer"} or None
+        Convex spigot or concave bore.
+
+    Raises
+    ------
+    InputError
+        The file is unreadable or invalid, or no credible cylinder is found.
+    """
+    if radius_mm is None and profile is not None and role is not None:
+        radius_mm = profile.inner_radius_mm if role == "inner" else profile.outer_radius_mm
+    cloud = _read_scan(path, units, viewpoint_mm, method, seed)
+    fit = fit_cylinder(cloud, nominal_radius_mm=radius_mm, role=role, radius_tolerance_mm=radius_tolerance_mm,
+                       seed=seed, method=method)
+    notes = ()
+    if method == "ls" and (radius_mm is not None or role is not None):
+        notes = ("note: --method ls associates every finite point: --radius-mm and --role are not used",)
+    return CylinderMeasurement(cloud, fit, to_dict(fit), notes)
 
 
 def _require_alike_residuals(inner_fit: CylinderFit, outer_fit: CylinderFit) -> None:

@@ -1,4 +1,4 @@
-"""The vector contact model (planner.contact): e_k = |o + z_k·τ + Δ|, its floor, its feasible set."""
+"""The vector contact model (planner.model.contact): e_k = |o + z_k·τ + Δ|, its floor, its feasible set."""
 
 import math
 
@@ -7,11 +7,11 @@ import pytest
 
 from metrology.io import InputError
 from metrology.profile import DeviceProfile, load_profile
-from planner.check import (OFFSET_BEYOND_CAPTURE, TILT_AND_HALF_STEP_BEYOND_D_BMAX, TILT_BEYOND_D_BMAX,
+from planner.checking.paper import (OFFSET_BEYOND_CAPTURE, TILT_AND_HALF_STEP_BEYOND_D_BMAX, TILT_BEYOND_D_BMAX,
                            TILT_BEYOND_MAX_P_DAMAGE)
-from planner.contact import (centre_plane_mm, contact_deviations_mm, contact_span_mm, max_feasible_tilt_deg,
+from planner.model.contact import (centre_plane_mm, contact_deviations_mm, contact_span_mm, max_feasible_tilt_deg,
                              resolve_contact_model, vector_deviation_mm, vector_floor_mm, vector_infeasibility)
-from planner.physics import deviation_mm
+from planner.model.paper import deviation_mm
 from tests.test_profile import SPEC_DEFAULTS
 
 PLANES = [0.0, -40.0]
@@ -109,14 +109,14 @@ def test_plan_uses_the_model_the_pose_resolves_to_and_refuses_vector_for_typed_m
     from conftest import REPO
     from metrology.files import InputError
     from metrology.profile import load_profile
-    from planner.contact import require_planned_model
+    from planner.model.contact import resolve_contact_model
 
     auto = dataclasses.replace(load_profile(), contact_model="auto")
     scan = {"offset_mm": [0.05, 0.0], "tilt": [0.0, 0.001]}
-    assert require_planned_model(auto, scan, where="pose.json") == "vector"
-    assert require_planned_model(auto, {"d_a_mm": 0.05}) == "paper"  # magnitudes typed by hand
+    assert resolve_contact_model(auto, scan) == "vector"
+    assert resolve_contact_model(auto, {"d_a_mm": 0.05}) == "paper"  # magnitudes typed by hand
     with pytest.raises(InputError, match=r"^pose: contact_model 'vector' needs the offset_mm and tilt"):
-        require_planned_model(dataclasses.replace(auto, contact_model="vector"), {"d_a_mm": 0.05})
+        resolve_contact_model(dataclasses.replace(auto, contact_model="vector"), {"d_a_mm": 0.05})
     vector = tmp_path / "vector.toml"
     vector.write_text((REPO / "metrology" / "profiles" / "default.toml").read_text().replace(
         'contact_model = "auto"', 'contact_model = "vector"'))

@@ -99,7 +99,7 @@ def test_a_bom_before_a_profile_reads_the_same_profile(tmp_path):
 def test_a_bom_before_the_fe_table_is_read_or_refused_by_name(tmp_path):
     # The FE table's reader decodes read_input's bytes itself; what matters to a user is that a
     # BOM there is never read as a different table.
-    from planner.damage import DamageModel
+    from planner.model.damage import DamageModel
 
     rows = "d_b_mm,stress_mpa\n0.0,2.0\n0.05,3.1\n0.1,4.3\n"
     plain = DamageModel.from_fe_table(write(tmp_path, "plain.csv", rows))
@@ -252,9 +252,6 @@ def test_ply_normal_x_y_z_as_pcl_writes_them_are_normals(tmp_path, fmt):
 # ------------------------------------------------------------------------------- the same file twice
 
 
-@pytest.mark.xfail(strict=True, raises=ValueError,
-                   reason="measure_pair keys the residual check by file name, so one file given as both "
-                          "parts collapses to one entry (ValueError, exit 1); the fix is in metrology/measure.py")
 def test_one_scan_given_as_both_parts_is_refused_by_name(tmp_path):
     from metrology.measure import measure_pair
 
