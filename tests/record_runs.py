@@ -7,18 +7,15 @@ sample pair, NO-GO on a pair tilted beyond the feasible limit, REFUSED on a sphe
 from __future__ import annotations
 
 import json
-import os
-import subprocess
-import sys
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 import pytest
 
+from cli_runner import OringResult, run_oring
 from conftest import REPO
 
-ORING = [sys.executable, "-c", "import cli; cli.main()"]
 TIMESTAMP = "2026-12-17T09:30:00+01:00"  # not UTC on purpose: the record states 08:30:00Z
 NOGO_OPTIONS = ["--serial", "LTD-0043", "--timestamp", "2026-12-17T08:31:00Z"]
 IDENTIFICATION = ["--serial", "LTD-0042", "--inner-id", "SP-17", "--outer-id", "BO-03", "--operator", "A. Tester",
@@ -37,9 +34,9 @@ class AssemblyRun:
     outer: Path
 
 
-def oring(*args, timeout: int = 300) -> subprocess.CompletedProcess:
-    return subprocess.run(ORING + [str(a) for a in args], capture_output=True, text=True, cwd=REPO,
-                          env={**os.environ, "PYTHONPATH": str(REPO)}, timeout=timeout)
+def oring(*args) -> OringResult:
+    """`oring ARGS` in the test process (:mod:`cli_runner`): exit status, stdout, stderr."""
+    return run_oring(*args)
 
 
 def assemble(inner, outer, folder, *extra) -> AssemblyRun:
