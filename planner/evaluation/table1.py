@@ -12,7 +12,7 @@ import io
 from importlib import resources
 from pathlib import Path
 
-from metrology.foundation.files import InputError, read_input
+from metrology.foundation.files import InputError, read_input, strip_bom
 
 #: The shipped table's file name (package data of ``planner``, in ``data/``).
 TABLE1_CSV = "table1_poses.csv"
@@ -39,7 +39,7 @@ def table1_poses(path: str | Path | None = None) -> tuple[tuple[int, float, floa
         source, raw = str(path), read_input(path, "Table 1 poses (CSV)")
     try:
         rows = [(int(r["number"]), float(r["d_a_mm"]), float(r["theta_deg"]))
-                for r in csv.DictReader(io.StringIO(raw.decode("utf-8"), newline=""))]
+                for r in csv.DictReader(io.StringIO(strip_bom(raw, source).decode("utf-8"), newline=""))]
     except (KeyError, ValueError, TypeError, csv.Error) as err:  # bad UTF-8 is a ValueError
         raise InputError(f"{source}: not a {','.join(COLUMNS)} table ({err})") from None
     if not rows:

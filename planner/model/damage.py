@@ -30,7 +30,7 @@ from pathlib import Path
 
 import numpy as np
 
-from metrology.foundation.files import InputError, read_input
+from metrology.foundation.files import InputError, read_text_input
 from metrology.foundation.profile import DeviceProfile, load_profile
 
 # The standard normal CDF through math.erfc, so that `oring plan` does not import scipy (docs/planner.md).
@@ -115,10 +115,7 @@ class DamageModel:
             ``"<file>: ..."`` for an unreadable file, a wrong header or a bad row.
         """
         source = str(csv_path)
-        try:
-            text = read_input(csv_path, "FE table (CSV)").decode("utf-8")
-        except UnicodeDecodeError as err:
-            raise InputError(f"{source}: not UTF-8 text ({err.reason} at byte {err.start})") from None
+        text = read_text_input(csv_path, "FE table (CSV)")
         d_b, stress = _parse_fe_table(text, source)
         if profile is None:
             profile = load_profile()

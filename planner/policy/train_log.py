@@ -10,7 +10,7 @@ import io
 import sys
 from dataclasses import asdict, dataclass, fields
 
-from metrology.foundation.files import InputError, atomic_write_text, read_input
+from metrology.foundation.files import InputError, atomic_write_text, read_input, strip_bom
 
 __all__ = ["LogRow", "LOG_COLUMNS", "write_log_csv", "read_log_csv", "stderr_progress"]
 
@@ -78,7 +78,7 @@ def write_log_csv(rows: tuple[LogRow, ...] | list[LogRow], path) -> None:
 
 def read_log_csv(path) -> tuple[LogRow, ...]:
     """Read a log written by :func:`write_log_csv`; a bad file → ``InputError`` naming it."""
-    text = read_input(path, "training log").decode("utf-8", errors="replace")
+    text = strip_bom(read_input(path, "training log"), str(path)).decode("utf-8", errors="replace")
     reader = csv.DictReader(io.StringIO(text, newline=""))
     missing = set(LOG_COLUMNS) - set(reader.fieldnames or ())
     if missing:

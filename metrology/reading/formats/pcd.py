@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from metrology.foundation.files import InputError
+from metrology.foundation.files import InputError, strip_bom
 from metrology.reading.formats.raw import RawCloud, as_float64, header_count
 from metrology.reading.formats.text import numbered_rows, parse_table
 
@@ -31,6 +31,7 @@ def read_pcd(data: bytes, source: str) -> RawCloud:
     Returns the first component of the ``x y z`` fields as points, of ``normal_x normal_y
     normal_z`` as normals if all three are present, and the VIEWPOINT translation, in file units.
     """
+    data = strip_bom(data, source)
     entries: dict[str, list[str]] = {}
     position = 0
     line_number = 0

@@ -15,7 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from metrology.foundation.files import InputError, strip_bom
-from metrology.formats.columns import text_columns, unnamed_normals
+from metrology.reading.formats.columns import text_columns, unnamed_normals
 from metrology.reading.formats.raw import RawCloud
 
 __all__ = ["numbered_rows", "parse_table", "read_xyz", "read_pts"]
