@@ -26,6 +26,8 @@ N_CYLINDER_COLUMNS = 5  # c0 … c4 above
 N_FORM_COLUMNS = 2 * len(FORM_HARMONICS) + 2
 _TUKEY_C = 4.685  # biweight constant: 95 % efficiency on Gaussian residuals
 FIELD_POINTS = 8_000  # the field is fitted on an evenly strided share of about this many points
+_RIDGE = 1e-3  # on the unit-scaled normal equations (see _weighted_least_squares)
+_TRIM_RIDGE = 1e-5  # the same for the trimming's field
 _MIN_POINTS_PER_COLUMN = 10  # fewer points per coefficient: no field for that step (it stays zero)
 
 
@@ -124,8 +126,11 @@ def field_design(where: SurfaceCoordinates, s, mean_s_squared: float, *, cylinde
 
 
 def fit_form_field(residuals, where: SurfaceCoordinates, *, initial_sigma_mm: float | None = None,
-                   rounds: int = 4) -> FormField | None:
+                   rounds: int = 4, cylinder_terms: bool = True) -> FormField | None:
     """Robust (Tukey biweight IRLS) fit of the form field to ``residuals`` (m,) mm at ``where``.
+
+    ``cylinder_terms=False`` holds the cylinder's own terms at zero: for the residuals of a converged
+    cylinder, which carry none of them, so that on a partial arc the harmonics do not trade with them.
 
     Starts from least squares on the points within ``3·initial_sigma_mm`` of zero (all points when None),
     then re-weights at ``4.685·σ`` (σ from the MAD of the residuals about the field). Returns None when
@@ -143,15 +148,17 @@ def fit_form_field(residuals, where: SurfaceCoordinates, *, initial_sigma_mm: fl
     middle, half = axial_scale(where.axial)
     s = np.clip((where.axial - middle) / half, -1.0, 1.0)
     mean_s_squared = float(np.mean(s * s))
-    design = field_design(where, s, mean_s_squared)
+    design = field_design(where, s, mean_s_squared, cylinder_terms=cylinder_terms)
     weights = (np.ones_like(residuals) if initial_sigma_mm is None
                else (np.abs(residuals) < 3.0 * initial_sigma_mm).astype(np.float64))
-    coefficients = np.zeros(n_columns)
+    coefficients = np.zeros(design.shape[1])
     sigma = float("nan")
     for _ in range(rounds):
         if np.count_nonzero(weights) < _MIN_POINTS_PER_COLUMN * n_columns:
             return None
-        coefficients = _weighted_least_squares(design, residuals, weights)
+        # The trimming's field (with the cylinder's terms) must follow the surface wherever it is seen:
+        # no shrinkage there. The reported one is the smallest that does (see _weighted_least_squares).
+        coefficients = _weighted_least_squares(design, residuals, weights, _TRIM_RIDGE if cylinder_terms else _RIDGE)
         about = residuals - design @ coefficients
         sigma = robust_sigma(about[weights > 0])
         if not sigma > 0:
@@ -162,21 +169,27 @@ def fit_form_field(residuals, where: SurfaceCoordinates, *, initial_sigma_mm: fl
     # or two that happened to lie near the field).
     sector_weights = np.bincount(angular_sector(where), weights=weights, minlength=_SECTORS)
     covered = sector_weights > 0.2 * np.median(sector_weights[sector_weights > 0])
+    # The sectors beside a seen one too: an arc's end cuts its last sector anywhere (5° of extrapolation
+    # is harmless; judging an end's crests on the cylinder alone would trim them).
+    covered = covered | np.roll(covered, 1) | np.roll(covered, -1)
+    if not cylinder_terms:
+        coefficients = np.concatenate([np.zeros(N_CYLINDER_COLUMNS), coefficients])
     return FormField(coefficients=coefficients, axial_middle_mm=middle, axial_half_span_mm=half,
                      mean_s_squared=mean_s_squared, sigma_mm=float(sigma), covered_sectors=covered)
 
 
-def _weighted_least_squares(design, values, weights) -> np.ndarray:
+def _weighted_least_squares(design, values, weights, ridge: float = _RIDGE) -> np.ndarray:
     """argmin Σ w (v − D c)² by the normal equations, columns scaled to unit norm (D: (m, p), small p).
 
     A 17-column SVD (lstsq) costs a threaded LAPACK call that stalls on a busy machine; the scaled normal
-    equations of a well-spread field are well conditioned, and a tiny ridge keeps a partial arc's nearly
-    dependent harmonics solvable (their split is then arbitrary, the field they sum to is not).
+    equations of a well-spread field are well conditioned. On a narrow arc the harmonics are nearly
+    dependent and their split is not determined by the points; the small ridge ``_RIDGE`` then picks the
+    smallest coefficients that give the field (a full band's coefficients move by about that share).
     """
     weighted = design * weights[:, None]
     normal = np.einsum("ij,ik->jk", weighted, design)
     scale = np.sqrt(np.maximum(np.diag(normal), 1e-300))
-    normal = normal / np.outer(scale, scale) + 1e-10 * np.eye(normal.shape[0])
+    normal = normal / np.outer(scale, scale) + ridge * np.eye(normal.shape[0])
     right = np.einsum("ij,i->j", weighted, values) / scale
     return np.linalg.solve(normal, right) / scale
 
@@ -258,7 +271,7 @@ class FormSolution:
     joint: bool
 
 
-def _joint_step(points, step_of, solution, iterations: int = 2):
+def _joint_step(points, step_of, solution, iterations: int = 5):
     """(CoaxialSolution, form coefficients (N_JOINT_COLUMNS,), their covariance, deformed residuals) of the
     cylinder and the form's low terms of the nominal step fitted jointly (Gauss–Newton from ``solution``),
     or None when the steps leave the linear regime."""
@@ -266,17 +279,33 @@ def _joint_step(points, step_of, solution, iterations: int = 2):
 
     state = linearise(points, step_of, solution.point, solution.direction, solution.radii)
     nominal = step_of == 0
-    where = SurfaceCoordinates(-state.jacobian[nominal, 0], -state.jacobian[nominal, 1], state.axial[nominal])
-    middle, half = axial_scale(where.axial)
-    s = np.clip((where.axial - middle) / half, -1.0, 1.0)
-    form_design = np.zeros((points.shape[0], N_JOINT_COLUMNS))
-    form_design[nominal] = field_design(where, s, float(np.mean(s * s)), cylinder_terms=False,
-                                        harmonics=JOINT_HARMONICS)
+    reference = state.basis[0]  # the angles' zero, held fixed while the axis moves
+    middle, half = axial_scale(state.axial[nominal])
+    mean_s_squared = None
+
+    def design_at(state):
+        # The form columns at the current axis: on a narrow arc the weak direction amplifies any model
+        # error (a form evaluated at the start's angles, off by the axis move) a thousandfold.
+        nonlocal mean_s_squared
+        u = reference - (reference @ direction) * direction
+        u /= np.linalg.norm(u)
+        v = np.cross(direction, u)
+        offsets = points[nominal] - state.point
+        along_u, along_v = offsets @ u, offsets @ v
+        distance = np.maximum(np.hypot(along_u, along_v), 1e-300)
+        s = np.clip((state.axial[nominal] - middle) / half, -1.0, 1.0)
+        if mean_s_squared is None:
+            mean_s_squared = float(np.mean(s * s))
+        design = np.zeros((points.shape[0], N_JOINT_COLUMNS))
+        design[nominal] = field_design(SurfaceCoordinates(along_u / distance, along_v / distance, state.axial[nominal]),
+                                       s, mean_s_squared, cylinder_terms=False, harmonics=JOINT_HARMONICS)
+        return design
+
     n_cylinder = state.jacobian.shape[1]
     coefficients = np.zeros(N_JOINT_COLUMNS)
     direction, radii = solution.direction, solution.radii
+    form_design = design_at(state)
     for _ in range(iterations):
-        # The form columns stay those of the start: the axis moves by far less than a radian.
         jacobian = np.column_stack([state.jacobian, -form_design])
         residuals = state.residuals - form_design @ coefficients
         scale = np.sqrt(np.maximum(np.einsum("ij,ij->j", jacobian, jacobian), 1e-300))
@@ -287,6 +316,7 @@ def _joint_step(points, step_of, solution, iterations: int = 2):
         if np.max(np.abs(state.jacobian @ delta[:n_cylinder])) > _JOINT_MOVE_TO_RADIUS * float(radii[0]):
             return None
         state = linearise(points, step_of, point, direction, radii)
+        form_design = design_at(state)
     deformed = state.residuals - form_design @ coefficients
     dof = points.shape[0] - n_cylinder - N_JOINT_COLUMNS
     covariance = honest_covariance(np.column_stack([state.jacobian, -form_design]), deformed, state.axial, dof)
@@ -340,11 +370,11 @@ def solve_with_form(points, step_of, solution) -> FormSolution:
             trial = _joint_step(points, step_of, solution)
             if trial is not None and _significant(trial[1], trial[2]):
                 chosen_solution, joint = trial[0], True
-    # The form field of the cylinder chosen, fitted to its own residuals (its cylinder terms absorb
-    # whatever of the form a partial arc confounds with the axis; the minimum zone is free of them).
+    # The form field of the cylinder chosen, fitted to its own residuals (which carry no cylinder terms:
+    # the field holds them at zero, so a partial arc's harmonics cannot trade with them).
     nominal = np.flatnonzero(step_of == 0)
     where = surface_coordinates(points[nominal], chosen_solution)
-    field = fit_form_field(chosen_solution.residuals[nominal], where)
+    field = fit_form_field(chosen_solution.residuals[nominal], where, cylinder_terms=False)
     deformed = chosen_solution.residuals.copy()
     if field is not None:
         deformed[nominal] -= field.evaluate(where)

@@ -84,3 +84,19 @@ def test_form_on_a_partial_arc_widens_sigma_to_cover_the_confounding():
     ideal, _ = _fit(Form(), seed=4, points=8_000, arc_deg=200.0)
     oval, band = _fit(Form(oval_mm=0.03), seed=4, points=8_000, arc_deg=200.0)
     assert oval.form_fitted_jointly and oval.sigma_position_mm > 2 * ideal.sigma_position_mm
+
+
+@pytest.mark.parametrize("arc_deg, seed", [(360.0, 31), (200.0, 32)])
+def test_a_pair_whose_bore_is_oval_gives_d_a_within_target_or_within_3_sigma(tmp_path, arc_deg, seed):
+    import independent_scans as gen
+    from metrology.measure import measure_pair
+
+    spec = gen.ScanSpec(points_per_part=20_000, arc_deg=arc_deg, noise_mm=0.005,
+                        outer_form=Form(oval_mm=0.03, phase_deg=25.0))
+    pair = gen.make_pair(spec, seed)
+    inner, outer = gen.write_pair(pair, tmp_path)
+    pose = measure_pair(str(inner), str(outer), seed=0).pose
+    error = abs(pose.d_a_mm - pair.truth.d_a_mm)
+    if arc_deg == 360.0:
+        assert error < 0.005
+    assert error <= 3 * pose.sigma_d_a_mm

@@ -3,6 +3,7 @@ are refused with a reason; a true cylinder passes; weak geometry is kept with wa
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -10,6 +11,7 @@ import pytest
 
 from conftest import SHARED_DATA
 from metrology.fit import fit_cylinder
+from metrology.quality import assess_fit
 from metrology.io import InputError, read_cloud
 
 NOISE_MM = 0.02
@@ -134,3 +136,25 @@ def test_a_pair_whose_one_fit_is_far_rougher_than_the_other_is_refused(tmp_path)
     paths = write_pair(pair, tmp_path)
     with pytest.raises(InputError, match=r"inner\.ply: not a credible cylinder"):
         measure_pair(str(paths.inner), str(paths.outer))
+
+
+def test_a_zero_noise_faceted_mesh_is_judged_against_the_datas_resolution_not_zero():
+    # A CAD mesh: points on the facets of a 720-sided prism (the device meshes' sections), no noise. The
+    # facets' sag (0.38 µm) leaves 0.11 µm of RMS. Where the neighbourhoods lie within one facet (a dense
+    # mesh) the measured noise is float round-off, ~1e-6 µm: against that, any mesh would be "not a
+    # cylinder". The gate's floor is the data's resolution (metrology.quality.NOISE_FLOOR_TO_RADIUS).
+    rng = np.random.default_rng(11)
+    sections, radius, n = 720, 39.8, 20000
+    facet = rng.integers(0, sections, n)
+    along = rng.random(n)
+    corners = 2 * math.pi * np.array([facet, facet + 1]) / sections
+    start = np.stack([np.cos(corners[0]), np.sin(corners[0])], axis=1) * radius
+    end = np.stack([np.cos(corners[1]), np.sin(corners[1])], axis=1) * radius
+    xy = start + along[:, None] * (end - start)
+    points = np.column_stack([xy, rng.uniform(0.0, 30.0, n)]) + [120.0, -40.0, 300.0]
+    fit = fit_cylinder(points, nominal_radius_mm=radius)
+    sag = radius * (1 - math.cos(math.pi / sections))
+    assert radius - sag - 1e-4 < fit.cylinder.radius < radius + 1e-4
+    within_facets = dataclasses.replace(fit, noise_sigma_mm=1e-9)
+    assert fit.rms_residual_mm > 100 * within_facets.noise_sigma_mm  # the old gate's refusal
+    assert assess_fit(within_facets, points, nominal_radius_mm=radius, radius_tolerance_mm=1.0).credible
