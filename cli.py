@@ -288,7 +288,7 @@ def _read_pose_source(pose_path: str | None, typed: dict, profile):
     from planner.planning.measured_pose import MeasuredPose, measured_pose
 
     if pose_path == STDOUT:
-        return measured_pose(parse_pose(click.get_binary_stream("stdin").read(), "<stdin>"), profile)
+        return measured_pose(parse_pose(sys.stdin.buffer.read(), "<stdin>"), profile)
     if pose_path is not None:
         return measured_pose(pose_path, profile)
     try:
