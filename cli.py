@@ -123,6 +123,45 @@ profile_option = click.option(
 seed_option = click.option("--seed", type=SEED, default=0, show_default=True, help="Random seed (same seed, same output).")
 
 
+def _options(*decorators):
+    """Several click options as one decorator (the options commands share are written once)."""
+    def apply(function):
+        for decorator in reversed(decorators):
+            function = decorator(function)
+        return function
+    return apply
+
+
+#: The scan fit's options, as ``oring scan fit`` and ``oring assemble`` take them.
+scan_options = _options(
+    click.option("--units", type=UNITS, default=None,
+                 help="Length unit of both scans (default: each file's declared unit, else mm)."),
+    click.option("--lever-mm", type=POSITIVE, default=None, help="Lever d of Eq. 5 (default: the profile's lever_mm)."),
+    click.option("--inner-radius-mm", type=POSITIVE, default=None, help="Nominal spigot radius (default: the profile's)."),
+    click.option("--outer-radius-mm", type=POSITIVE, default=None, help="Nominal bore radius (default: the profile's)."),
+    click.option("--radius-tolerance-mm", type=POSITIVE, default=1.0, show_default=True,
+                 help="Half-width of the radius window."),
+    click.option("--mating-plane-mm", type=FINITE, default=0.0, show_default=True,
+                 help="Axial shift of the mating plane from the datum (the front face, else the bore's front edge), "
+                      "along the insertion direction."),
+    click.option("--viewpoint", "viewpoint_mm", type=FINITE, nargs=3, default=None, metavar="X Y Z",
+                 help="Scanner position (mm, scanner frame) for clouds without normals or a viewpoint: lets the "
+                      "fit tell a spigot from a bore."),
+    click.option("--method", type=click.Choice(["robust", "ls"]), default="robust", show_default=True,
+                 help="Association: robust (RANSAC, window, trimming) or ls (ISO 10360-6 least squares of every "
+                      "finite point, from 6 points up)."),
+)
+#: The planner's search options, as ``oring plan`` and ``oring assemble`` take them.
+search_options = _options(
+    click.option("--policy", "policy_path", type=PATH, default=None,
+                 help="Policy weights, .safetensors (default: the shipped one of the pose's contact model)."),
+    click.option("--candidates", type=click.IntRange(1, 4096), default=32, show_default=True,
+                 help="Greedy plus sampled candidate paths."),
+    click.option("--beam-width", type=click.IntRange(0, 1024), default=16, show_default=True,
+                 help="Width of the Q-guided beam search (0: off)."),
+)
+
+
 @click.group(context_settings={"help_option_names": ["-h", "--help"]})
 @click.version_option(package_name="oring", prog_name="oring")
 def cli() -> None:
@@ -139,23 +178,9 @@ def scan() -> None:
 @click.argument("inner", type=PATH)
 @click.argument("outer", type=PATH)
 @click.option("-o", "--output", type=PATH, default=None, help="Write pose.json here (default, or -: stdout).")
-@click.option("--units", type=UNITS, default=None,
-              help="Length unit of both scans (default: each file's declared unit, else mm).")
-@click.option("--lever-mm", type=POSITIVE, default=None, help="Lever d of Eq. 5 (default: the profile's lever_mm).")
-@click.option("--inner-radius-mm", type=POSITIVE, default=None, help="Nominal spigot radius (default: the profile's).")
-@click.option("--outer-radius-mm", type=POSITIVE, default=None, help="Nominal bore radius (default: the profile's).")
-@click.option("--radius-tolerance-mm", type=POSITIVE, default=1.0, show_default=True, help="Half-width of the radius window.")
-@click.option("--mating-plane-mm", type=FINITE, default=0.0, show_default=True,
-              help="Axial shift of the mating plane from the datum (the front face, else the bore's front edge), "
-                   "along the insertion direction.")
-@click.option("--viewpoint", "viewpoint_mm", type=FINITE, nargs=3, default=None, metavar="X Y Z",
-              help="Scanner position (mm, scanner frame) for clouds without normals or a viewpoint: lets the "
-                   "fit tell a spigot from a bore.")
+@scan_options
 @click.option("--plot", "plot_path", type=PATH, default=None,
               help="Residual maps and axes (.png, .pdf or .svg).")
-@click.option("--method", type=click.Choice(["robust", "ls"]), default="robust", show_default=True,
-              help="Association: robust (RANSAC, window, trimming) or ls (ISO 10360-6 least squares of every "
-                   "finite point, from 6 points up).")
 @profile_option
 @seed_option
 def scan_fit(inner, outer, output, units, lever_mm, inner_radius_mm, outer_radius_mm, radius_tolerance_mm,
@@ -309,12 +334,7 @@ def _read_pose_source(pose_path: str | None, typed: dict, profile):
 @click.option("--plot", "plot_path", type=PATH, default=None,
               help="The path: the deviation plane (paper model) or the mating plane's top view and each contact "
                    "plane's deviation (vector model); .png, .pdf or .svg.")
-@click.option("--policy", "policy_path", type=PATH, default=None,
-              help="Policy weights, .safetensors (default: the shipped one of the pose's contact model).")
-@click.option("--candidates", type=click.IntRange(1, 4096), default=32, show_default=True,
-              help="Greedy plus sampled candidate paths.")
-@click.option("--beam-width", type=click.IntRange(0, 1024), default=16, show_default=True,
-              help="Width of the Q-guided beam search (0: off).")
+@search_options
 @profile_option
 @seed_option
 def plan(pose_path, d_a_mm, theta_deg, direction_deg, sigma_d_a_mm, sigma_theta_deg, output, csv_path, plot_path,
@@ -501,26 +521,12 @@ class Timestamp(click.ParamType):
 @click.option("--scanner", default=None, help="Scanner used.")
 @click.option("--timestamp", type=Timestamp(), default=None,
               help="Time of the record, ISO 8601 (default: now, UTC); the same inputs and timestamp give the same record.json.")
-@click.option("--units", type=UNITS, default=None,
-              help="Length unit of both scans (default: each file's declared unit, else mm).")
-@click.option("--lever-mm", type=POSITIVE, default=None, help="Lever d of Eq. 5 (default: the profile's lever_mm).")
-@click.option("--inner-radius-mm", type=POSITIVE, default=None, help="Nominal spigot radius (default: the profile's).")
-@click.option("--outer-radius-mm", type=POSITIVE, default=None, help="Nominal bore radius (default: the profile's).")
-@click.option("--radius-tolerance-mm", type=POSITIVE, default=1.0, show_default=True, help="Half-width of the radius window.")
-@click.option("--mating-plane-mm", type=FINITE, default=0.0, show_default=True,
-              help="Axial shift of the mating plane from the datum (the front face, else the bore's front edge).")
-@click.option("--viewpoint", "viewpoint_mm", type=FINITE, nargs=3, default=None, metavar="X Y Z",
-              help="Scanner position (mm, scanner frame) for clouds without normals or a viewpoint.")
-@click.option("--policy", "policy_path", type=PATH, default=None,
-              help="Policy weights, .safetensors (default: the shipped one of the pose's contact model).")
-@click.option("--candidates", type=click.IntRange(1, 4096), default=32, show_default=True,
-              help="Greedy plus sampled candidate paths.")
-@click.option("--beam-width", type=click.IntRange(0, 1024), default=16, show_default=True,
-              help="Width of the Q-guided beam search (0: off).")
+@scan_options
+@search_options
 @profile_option
 @seed_option
 def assemble(inner, outer, out_dir, serial, inner_id, outer_id, operator, station, scanner, timestamp, units,
-             lever_mm, inner_radius_mm, outer_radius_mm, radius_tolerance_mm, mating_plane_mm, viewpoint_mm,
+             lever_mm, inner_radius_mm, outer_radius_mm, radius_tolerance_mm, mating_plane_mm, viewpoint_mm, method,
              policy_path, candidates, beam_width, profile_path, seed) -> None:
     """Scan fit, plan and the assembly record in one step (exit 0 SAFE, 4 NO-GO, 3 REFUSED; the record is
     written in each case)."""
@@ -533,7 +539,8 @@ def assemble(inner, outer, out_dir, serial, inner_id, outer_id, operator, statio
         scan=ScanOptions(units=units, lever_mm=lever_mm, inner_radius_mm=inner_radius_mm,
                          outer_radius_mm=outer_radius_mm, radius_tolerance_mm=radius_tolerance_mm,
                          mating_plane_mm=mating_plane_mm,
-                         viewpoint_mm=None if viewpoint_mm is None else tuple(viewpoint_mm), seed=seed),
+                         viewpoint_mm=None if viewpoint_mm is None else tuple(viewpoint_mm), method=method,
+                         seed=seed),
         plan_options=PlanOptions(policy=policy_path, n_candidates=candidates, beam_width=beam_width, seed=seed),
         profile=profile_path, progress=_log)
     for line in (*result.notes, *result.reasons):

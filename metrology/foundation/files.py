@@ -380,7 +380,7 @@ def _replace_file(target: Path, data: bytes) -> None:
     try:
         mode = stat.S_IMODE(os.stat(target).st_mode)
     except FileNotFoundError:
-        mode = 0o666 & ~_current_umask()
+        mode = 0o666 & ~current_umask()
     descriptor, temp_name = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=folder)
     try:
         with os.fdopen(descriptor, "wb") as handle:
@@ -395,17 +395,19 @@ def _replace_file(target: Path, data: bytes) -> None:
         except FileNotFoundError:
             pass
         raise
-    _fsync_folder(folder)
+    fsync_folder(folder)
 
 
-def _current_umask() -> int:
+def current_umask() -> int:
+    """The process's umask (read without changing it): the mode a new file gets is ``0o666 & ~umask``."""
     mask = os.umask(0)
     os.umask(mask)
     return mask
 
 
-def _fsync_folder(folder: Path) -> None:
-    # Make the rename itself durable; not every platform lets a folder be opened, hence best-effort.
+def fsync_folder(folder) -> None:
+    """Make the renames into ``folder`` durable (best effort)."""
+    # Not every platform lets a folder be opened, hence best-effort.
     try:
         descriptor = os.open(folder, os.O_RDONLY)
     except OSError:

@@ -252,7 +252,7 @@ def _option_words(identification: Identification, scan: ScanOptions, plan_option
                         ("--outer-radius-mm", scan.outer_radius_mm, None),
                         ("--radius-tolerance-mm", scan.radius_tolerance_mm, 1.0),
                         ("--mating-plane-mm", scan.mating_plane_mm, 0.0), ("--viewpoint", scan.viewpoint_mm, None),
-                        *shared, ("--seed", scan.seed, 0)])
+                        ("--method", scan.method, "robust"), *shared, ("--seed", scan.seed, 0)])
     search = [("--policy", plan_options.policy, None), ("--candidates", plan_options.n_candidates, 32),
               ("--beam-width", plan_options.beam_width, 16)]
     plan_words = words([*search, *shared, ("--seed", plan_options.seed, 0)])

@@ -12,7 +12,7 @@ from __future__ import annotations
 import os
 import tempfile
 
-from metrology.foundation.files import InputError, check_output, check_output_folder
+from metrology.foundation.files import InputError, check_output, check_output_folder, current_umask, fsync_folder
 
 #: Every file a record may hold, in the order they are renamed into place (the record itself last).
 RECORD_FILES = ("pose.json", "path.json", "moves.csv", "record.json", "record.html")
@@ -59,7 +59,7 @@ def write_record_files(out_dir: str, files: dict[str, bytes]) -> list[str]:
         os.makedirs(out_dir, exist_ok=True)
     except OSError as err:
         raise InputError(f"-o {out_dir}: cannot create the folder ({err.strerror or err})") from None
-    mode = 0o666 & ~_umask()
+    mode = 0o666 & ~current_umask()
     staged: dict[str, str] = {}
     try:
         for name in RECORD_FILES:
@@ -78,7 +78,7 @@ def write_record_files(out_dir: str, files: dict[str, bytes]) -> list[str]:
             target = os.path.join(out_dir, name)
             os.replace(staged[name], target)
             written.append(target)
-    _fsync_folder(out_dir)
+    fsync_folder(out_dir)
     return written
 
 
@@ -102,23 +102,3 @@ def _discard(names) -> None:
             os.unlink(name)
         except FileNotFoundError:
             pass
-
-
-def _umask() -> int:
-    mask = os.umask(0)
-    os.umask(mask)
-    return mask
-
-
-def _fsync_folder(folder: str) -> None:
-    # The renames themselves made durable; not every platform opens a folder, hence best effort.
-    try:
-        descriptor = os.open(folder, os.O_RDONLY)
-    except OSError:
-        return
-    try:
-        os.fsync(descriptor)
-    except OSError:
-        pass
-    finally:
-        os.close(descriptor)

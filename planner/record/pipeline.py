@@ -24,6 +24,7 @@ class ScanOptions:
     radius_tolerance_mm: float = 1.0
     mating_plane_mm: float = 0.0
     viewpoint_mm: tuple[float, float, float] | None = None
+    method: str = "robust"
     seed: int = 0
 
 
@@ -73,7 +74,7 @@ def measure(inner_path: str, outer_path: str, options: ScanOptions, profile: Dev
                      inner_radius_mm=options.inner_radius_mm, outer_radius_mm=options.outer_radius_mm,
                      radius_tolerance_mm=options.radius_tolerance_mm, lever_mm=options.lever_mm,
                      mating_plane_offset_mm=options.mating_plane_mm, viewpoint_mm=options.viewpoint_mm,
-                     seed=options.seed, progress=progress)
+                     method=options.method, seed=options.seed, progress=progress)
     return Measured(measurement=m, document=m.document, notes=tuple(m.summary()))
 
 
