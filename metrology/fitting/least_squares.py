@@ -19,7 +19,6 @@ rank-deficient Jacobian at the minimum.
 
 from __future__ import annotations
 
-import hashlib
 import math
 
 import numpy as np
@@ -27,7 +26,7 @@ import numpy as np
 from metrology.foundation.files import InputError
 from metrology.fitting.fit import CylinderFit, Step
 from metrology.fitting.geometry import Cylinder, angles_around_axis, angular_coverage_deg, canonical_direction, perpendicular_basis
-from metrology.reading.io import Cloud
+from metrology.reading.io import cloud_arrays
 from metrology.fitting.refine import fit_coaxial
 
 __all__ = ["MIN_LS_POINTS", "fit_least_squares", "least_squares_cylinder"]
@@ -75,7 +74,7 @@ def fit_least_squares(cloud_or_points) -> CylinderFit:
     InputError
         Fewer than :data:`MIN_LS_POINTS` finite points, or points that do not determine a cylinder.
     """
-    points, normals, viewpoint, source, sha256 = _unpack(cloud_or_points)
+    points, normals, viewpoint, source, sha256 = cloud_arrays(cloud_or_points)
     finite = np.all(np.isfinite(points), axis=1)
     kept = np.flatnonzero(finite)
     centre = points[kept].mean(axis=0) if kept.size else np.zeros(3)
@@ -137,18 +136,6 @@ def least_squares_cylinder(points, *, source: str = "points") -> Cylinder:
                          f"away (the points are flatter than any cylinder)")
     _check_rank(normalised, point, direction, radius, source)
     return Cylinder(offset + scale * point, canonical_direction(direction), scale * radius)
-
-
-def _unpack(cloud_or_points):
-    """(points, normals | None, viewpoint | None, source, sha256) of a Cloud or an (n, 3) array."""
-    if isinstance(cloud_or_points, Cloud):
-        cloud = cloud_or_points
-        return (np.asarray(cloud.points, np.float64), None if cloud.normals is None else np.asarray(cloud.normals),
-                cloud.viewpoint, cloud.source, cloud.sha256)
-    points = np.asarray(cloud_or_points, dtype=np.float64)
-    if points.ndim != 2 or points.shape[1] != 3:
-        raise InputError(f"points: expected an (n, 3) array, got shape {points.shape}")
-    return points, None, None, "points", hashlib.sha256(np.ascontiguousarray(points).tobytes()).hexdigest()
 
 
 def _check_determinable(points: np.ndarray, source: str) -> None:

@@ -398,3 +398,16 @@ def cloud_note(cloud: Cloud) -> str | None:
                                                   (cloud.collapsed_duplicates, "duplicate points merged"))
              if count]
     return f"note: {cloud.source}: " + ", ".join(notes) if notes else None
+
+
+def cloud_arrays(cloud_or_points):
+    """``(points (n, 3), normals (n, 3) or None, viewpoint (3,) or None, source, sha256)`` of a :class:`Cloud`
+    or of a bare (n, 3) array of points (mm; named ``"points"``, its sha256 over the float64 bytes)."""
+    if isinstance(cloud_or_points, Cloud):
+        cloud = cloud_or_points
+        return (np.asarray(cloud.points, np.float64), None if cloud.normals is None else np.asarray(cloud.normals),
+                cloud.viewpoint, cloud.source, cloud.sha256)
+    points = np.asarray(cloud_or_points, dtype=np.float64)
+    if points.ndim != 2 or points.shape[1] != 3:
+        raise InputError(f"points: expected an (n, 3) array, got shape {points.shape}")
+    return points, None, None, "points", hashlib.sha256(np.ascontiguousarray(points).tobytes()).hexdigest()
