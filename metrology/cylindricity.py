@@ -22,7 +22,7 @@ import numpy as np
 
 METHOD = "minimum zone (ISO 12180-1 MZCY), linearised about the least-squares axis"
 FILTER = "least-squares form field: harmonics 2-6 UPR around the axis, quadratic along it"
-_ZONE_POINTS = 20_000  # the filtered surface is smooth: an evenly strided share of this many samples it
+_ZONE_POINTS = 1_000  # the filtered surface is smooth: an evenly strided share of this many samples it
 
 
 @dataclass(frozen=True)
@@ -46,7 +46,7 @@ def axis_design(cos, sin, axial) -> np.ndarray:
     return np.column_stack([cos, sin, axial * cos, axial * sin])
 
 
-def minimum_zone(deviations, design, *, tolerance_mm: float = 1e-7) -> MinimumZone:
+def minimum_zone(deviations, design, *, tolerance_mm: float | None = None) -> MinimumZone:
     """Minimum over ``y`` (4,) of ``max(d − G y) − min(d − G y)`` (``d`` (m,) mm, ``G`` (m, 4)).
 
     Parameters
@@ -55,8 +55,9 @@ def minimum_zone(deviations, design, *, tolerance_mm: float = 1e-7) -> MinimumZo
         Radial deviations of the surface from the fitted cylinder.
     design : (m, 4) float
         :func:`axis_design` at the same points.
-    tolerance_mm : float, mm
-        The smoothing's bias at the last β (the zone is within this of the minimum).
+    tolerance_mm : float or None, mm
+        The smoothing's bias at the last β (the zone is within this of the minimum); None: 1e-4 of the
+        deviations' range, at least 1 nm.
     """
     deviations = np.asarray(deviations, dtype=np.float64)
     design = np.asarray(design, dtype=np.float64)
@@ -68,13 +69,15 @@ def minimum_zone(deviations, design, *, tolerance_mm: float = 1e-7) -> MinimumZo
     # Columns scaled to unit RMS: Newton's system stays well conditioned whatever the units of t.
     scale = np.sqrt(np.maximum(np.mean(design * design, axis=0), 1e-300))
     columns = design / scale
+    if tolerance_mm is None:
+        tolerance_mm = max(1e-4 * width, 1e-6)
     beta = 4.0 * np.log(m) / width
     beta_final = 2.0 * np.log(m) / tolerance_mm
     while True:
         y = _newton(deviations, columns, y, beta)
         if beta >= beta_final:
             break
-        beta = min(beta * 4.0, beta_final)
+        beta = min(beta * 8.0, beta_final)
     z = deviations - columns @ y
     return MinimumZone(float(z.max() - z.min()), y / scale)
 
@@ -105,7 +108,7 @@ def _newton(deviations, columns, y, beta, iterations: int = 50):
         except np.linalg.LinAlgError:
             break
         decrement = float(-gradient @ step)
-        if decrement < 1e-3 / beta:  # within a thousandth of the smoothing scale: done at this β
+        if decrement < 1e-2 / beta:  # within a hundredth of the smoothing scale: done at this β
             break
         length = 1.0
         while length > 1e-8:
@@ -125,7 +128,7 @@ def filtered_cylindricity(field, where) -> float:
     evaluated at the inliers ``where`` (:class:`metrology.form.SurfaceCoordinates`)."""
     if field is None or where.cos.size == 0:
         return 0.0
-    if where.cos.size > 2 * _ZONE_POINTS:
+    if where.cos.size > _ZONE_POINTS:
         where = where.take(np.arange(0, where.cos.size, where.cos.size // _ZONE_POINTS))
     deviations = field.evaluate(where)
     return minimum_zone(deviations, axis_design(where.cos, where.sin, where.axial)).width_mm

@@ -17,7 +17,7 @@ from .cylindricity import FILTER as CYLINDRICITY_FILTER
 from .cylindricity import METHOD as CYLINDRICITY_METHOD
 from .cylindricity import filtered_cylindricity
 from .datum import BRIDGED_GAP_TO_RADIUS, dense_axial_run
-from .form import FormTerms, form_terms, solve_with_form, surface_coordinates
+from .form import FormTerms, form_terms, solve_with_form
 from .detect import ROLES, detect_cylinder, detection_sample
 from .noise import estimate_noise
 from .geometry import Cylinder, angles_around_axis, angular_coverage_deg, canonical_direction
@@ -476,7 +476,7 @@ def _report(result, work: _WorkCloud, candidate_index, convex, noise_mm) -> Cyli
     solution = formed.solution
     cylinder = solution.cylinder(0)
     nominal = result.step_of == 0
-    cylindricity = filtered_cylindricity(formed.field, surface_coordinates(inlier_points[nominal], solution))
+    cylindricity = filtered_cylindricity(formed.field, formed.sample)
     inlier_points_index = work.kept[candidate_index[result.inlier_index]]
     mask = np.zeros(work.n_points, dtype=bool)
     mask[inlier_points_index] = True
@@ -517,7 +517,7 @@ def _report(result, work: _WorkCloud, candidate_index, convex, noise_mm) -> Cyli
         inlier_axial_mm=axial,
         cylindricity_mm=cylindricity,
         form=form_terms(formed.field),
-        deformed_rms_mm=float(math.sqrt(np.mean(formed.deformed_residuals[nominal] ** 2))),
+        deformed_rms_mm=formed.deformed_rms_mm,
         form_fitted_jointly=formed.joint,
     )
 

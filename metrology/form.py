@@ -25,7 +25,7 @@ FORM_HARMONICS = (2, 3, 4, 5, 6)
 N_CYLINDER_COLUMNS = 5  # c0 … c4 above
 N_FORM_COLUMNS = 2 * len(FORM_HARMONICS) + 2
 _TUKEY_C = 4.685  # biweight constant: 95 % efficiency on Gaussian residuals
-FIELD_POINTS = 8_000  # the field is fitted on an evenly strided share of about this many points
+FIELD_POINTS = 3_000  # the field is fitted on an evenly strided share of about this many points
 _RIDGE = 1e-3  # on the unit-scaled normal equations (see _weighted_least_squares)
 _TRIM_RIDGE = 1e-5  # the same for the trimming's field
 _MIN_POINTS_PER_COLUMN = 10  # fewer points per coefficient: no field for that step (it stays zero)
@@ -126,7 +126,7 @@ def field_design(where: SurfaceCoordinates, s, mean_s_squared: float, *, cylinde
 
 
 def fit_form_field(residuals, where: SurfaceCoordinates, *, initial_sigma_mm: float | None = None,
-                   rounds: int = 4, cylinder_terms: bool = True) -> FormField | None:
+                   rounds: int = 3, cylinder_terms: bool = True) -> FormField | None:
     """Robust (Tukey biweight IRLS) fit of the form field to ``residuals`` (m,) mm at ``where``.
 
     ``cylinder_terms=False`` holds the cylinder's own terms at zero: for the residuals of a converged
@@ -187,7 +187,7 @@ def _weighted_least_squares(design, values, weights, ridge: float = _RIDGE) -> n
     smallest coefficients that give the field (a full band's coefficients move by about that share).
     """
     weighted = design * weights[:, None]
-    normal = np.einsum("ij,ik->jk", weighted, design)
+    normal = np.einsum("ij,ik->jk", weighted, design)  # not BLAS: a threaded call stalls on a busy machine
     scale = np.sqrt(np.maximum(np.diag(normal), 1e-300))
     normal = normal / np.outer(scale, scale) + ridge * np.eye(normal.shape[0])
     right = np.einsum("ij,i->j", weighted, values) / scale
@@ -245,7 +245,7 @@ N_JOINT_COLUMNS = 2 * len(JOINT_HARMONICS) + 2
 #: A joint step that moves the cylinder's surface by more than this share of the radius has left the
 #: linear regime (the arc cannot tell the form from the axis at all): the cylinder alone is kept.
 _JOINT_MOVE_TO_RADIUS = 0.01
-_JOINT_TEST_POINTS = 50_000  # the test runs on an evenly strided share beyond twice this many inliers
+_JOINT_TEST_POINTS = 8_000  # beyond this many inliers the test runs first on an evenly strided half of it
 
 
 @dataclass(frozen=True)
@@ -259,16 +259,20 @@ class FormSolution:
         to the cylinder (form included), its ``covariance`` that of the model chosen.
     field : FormField or None
         The form field on the nominal step's inliers (None: too few of them).
-    deformed_residuals : (m,) float, mm
-        Each inlier's residual about the cylinder and its step's form field.
+    deformed_rms_mm : float, mm
+        RMS of the nominal step's residuals about the form field (on ``sample``).
     joint : bool
         Whether the form's terms were significant and fitted jointly with the axis.
+    sample : SurfaceCoordinates
+        Where an evenly strided share of the nominal step's inliers lies on the cylinder (the field's
+        points; the filtered surface is evaluated there).
     """
 
     solution: object
     field: FormField | None
-    deformed_residuals: np.ndarray
+    deformed_rms_mm: float
     joint: bool
+    sample: SurfaceCoordinates
 
 
 def _joint_step(points, step_of, solution, iterations: int = 5):
@@ -313,9 +317,12 @@ def _joint_step(points, step_of, solution, iterations: int = 5):
         delta = -np.linalg.solve(normal + 1e-12 * np.eye(normal.shape[0]), (jacobian.T @ residuals) / scale) / scale
         point, direction, radii = apply_step(state.point, direction, radii, state.basis, delta[:n_cylinder])
         coefficients = coefficients + delta[n_cylinder:]
-        if np.max(np.abs(state.jacobian @ delta[:n_cylinder])) > _JOINT_MOVE_TO_RADIUS * float(radii[0]):
+        move = float(np.max(np.abs(state.jacobian @ delta[:n_cylinder])))
+        if move > _JOINT_MOVE_TO_RADIUS * float(radii[0]):
             return None
         state = linearise(points, step_of, point, direction, radii)
+        if move < 1e-9 * float(radii[0]):
+            break  # the last step moved no point by a measurable amount (the columns stand)
         form_design = design_at(state)
     deformed = state.residuals - form_design @ coefficients
     dof = points.shape[0] - n_cylinder - N_JOINT_COLUMNS
@@ -362,9 +369,11 @@ def solve_with_form(points, step_of, solution) -> FormSolution:
     chosen_solution, joint = solution, False
     if np.count_nonzero(step_of == 0) >= _MIN_POINTS_PER_COLUMN * (N_CYLINDER_COLUMNS + N_JOINT_COLUMNS):
         significant = True
-        if points.shape[0] > 2 * _JOINT_TEST_POINTS:
-            chosen = np.arange(0, points.shape[0], points.shape[0] // _JOINT_TEST_POINTS)
-            trial = _joint_step(points[chosen], step_of[chosen], solution)
+        if points.shape[0] > _JOINT_TEST_POINTS:
+            # The test first, on a share (one linear step from the converged cylinder is the joint
+            # solution to first order): an ideal part then costs no pass over every point.
+            chosen = np.arange(0, points.shape[0], max(1, points.shape[0] // (_JOINT_TEST_POINTS // 2)))
+            trial = _joint_step(points[chosen], step_of[chosen], solution, iterations=1)
             significant = trial is not None and _significant(trial[1], trial[2])
         if significant:
             trial = _joint_step(points, step_of, solution)
@@ -373,12 +382,13 @@ def solve_with_form(points, step_of, solution) -> FormSolution:
     # The form field of the cylinder chosen, fitted to its own residuals (which carry no cylinder terms:
     # the field holds them at zero, so a partial arc's harmonics cannot trade with them).
     nominal = np.flatnonzero(step_of == 0)
+    nominal = nominal[:: max(1, nominal.size // FIELD_POINTS)]
     where = surface_coordinates(points[nominal], chosen_solution)
-    field = fit_form_field(chosen_solution.residuals[nominal], where, cylinder_terms=False)
-    deformed = chosen_solution.residuals.copy()
-    if field is not None:
-        deformed[nominal] -= field.evaluate(where)
-    return FormSolution(chosen_solution, field, deformed, joint)
+    residuals = chosen_solution.residuals[nominal]
+    field = fit_form_field(residuals, where, cylinder_terms=False)
+    deformed = residuals - field.evaluate(where) if field is not None else residuals
+    return FormSolution(chosen_solution, field, float(np.sqrt(np.mean(deformed**2))) if deformed.size else 0.0,
+                        joint, where)
 
 
 def surface_coordinates(points, solution) -> SurfaceCoordinates:

@@ -371,27 +371,49 @@ def _residuals_to_steps(points, point, direction, radii):
 FIELD_LIMIT_TO_RADIUS = 0.01
 
 
-def _form_fields(residuals, step_of, where: SurfaceCoordinates, fitted, radii):
+def _form_fields(residuals, step_of, where: SurfaceCoordinates, fitted, radii) -> tuple:
     """The form field of each step (tuple, None where too few points or no credible form) fitted to the
-    ``fitted`` (mask) points, and every point's residual about its step's field (m,) mm: what is trimmed on."""
-    n_steps = radii.shape[0]
-    fields, deformed = [], residuals.copy()
+    ``fitted`` (mask) points."""
+    fields = []
     # A fixed evenly strided share of the points (whatever the selection): the field then changes only
     # as much as the selection does, and the trimming settles instead of trading boundary points.
     share = np.zeros(residuals.size, dtype=bool)
     share[:: max(1, residuals.size // FIELD_POINTS)] = True
-    for k in range(n_steps):
-        on_step = step_of == k
-        chosen = np.flatnonzero(on_step & fitted & share)
+    for k in range(radii.shape[0]):
+        chosen = np.flatnonzero((step_of == k) & fitted & share)
         field = fit_form_field(residuals[chosen], where.take(chosen)) if chosen.size else None
-        if field is not None and np.ptp(field.evaluate(where.take(chosen), cylinder_terms=False)) \
-                > FIELD_LIMIT_TO_RADIUS * radii[k]:
-            field = None
-        fields.append(field)
         if field is not None:
-            index = np.flatnonzero(on_step)
-            deformed[index] -= field.evaluate(where.take(index))
-    return tuple(fields), deformed
+            # Fields are fitted to the residuals of a solved cylinder, which carry none of its own terms:
+            # the whole field is the form seen (on a partial arc its form terms alone are not).
+            # Beyond the limit: clutter, not form. Not significant (a field fitted to pure noise explains
+            # Σ f² ≈ p·σ², p its coefficients): no form to keep, trimmed on the cylinder alone, exactly as
+            # an ideal part (a sparse scan's noise is not modelled away).
+            form = field.evaluate(where.take(chosen))
+            n_coefficients = field.coefficients.size
+            noise_share = field.sigma_mm**2 * (n_coefficients + 6.0 * np.sqrt(2.0 * n_coefficients))
+            if np.ptp(form) > FIELD_LIMIT_TO_RADIUS * radii[k] or float(form @ form) < noise_share:
+                field = None
+        fields.append(field)
+    return tuple(fields)
+
+
+def _within_field(residuals, step_of, where: SurfaceCoordinates, fields, thresholds) -> np.ndarray:
+    """Mask (m,) of the points within their step's threshold of its form field.
+
+    Every column of a field is at most 1 in size, so a field is nowhere larger than the sum of its
+    coefficients' sizes: only the points whose residual lies within that bound of the threshold need
+    the field evaluated (on an ideal part, a thin shell of them).
+    """
+    magnitude = np.abs(residuals)
+    keep = magnitude < thresholds[step_of]
+    for k, field in enumerate(fields):
+        if field is None:
+            continue
+        bound = float(np.sum(np.abs(field.coefficients)))
+        on_step = step_of == k
+        unsure = np.flatnonzero(on_step & (magnitude > thresholds[k] - bound) & (magnitude < thresholds[k] + bound))
+        keep[unsure] = np.abs(residuals[unsure] - field.evaluate(where.take(unsure))) < thresholds[k]
+    return keep
 
 
 def trimmed_fit(
@@ -459,15 +481,18 @@ def trimmed_fit(
     # Axial windows are defined once, in the initial frame; the axis barely moves during trimming.
     window_axial = None if windows is None else initial.axial_coordinates(points)
 
-    def select(point, direction, radii, thresholds, fitted):
-        """The new inlier mask and steps; ``thresholds`` None: k·σ of the ``fitted`` points about the field."""
+    def select(point, direction, radii, thresholds, fitted, use_fields=True, inliers=None):
+        """The new inlier mask and steps, with fields fitted to the ``fitted`` points; ``thresholds`` None:
+        k·σ about the field (without one, of the current ``inliers``' residuals)."""
         residuals, step_of, where = _residuals_to_steps(points, point, direction, radii)
-        fields, deformed = _form_fields(residuals, step_of, where, fitted, radii)
+        fields = (_form_fields(residuals, step_of, where, fitted, radii) if use_fields
+                  else (None,) * radii.shape[0])
         if thresholds is None:
             thresholds = np.array([
-                k_sigma * robust_sigma(deformed[fitted & (step_of == k)]) if np.any(fitted & (step_of == k))
+                k_sigma * fields[k].sigma_mm if fields[k] is not None
+                else k_sigma * robust_sigma(residuals[inliers & (step_of == k)]) if np.any(inliers & (step_of == k))
                 else 0.0 for k in range(radii.shape[0])])
-        keep = np.abs(deformed) < thresholds[step_of]
+        keep = _within_field(residuals, step_of, where, fields, thresholds)
         if windows is not None:
             keep &= (window_axial >= windows[step_of, 0]) & (window_axial <= windows[step_of, 1])
         return keep, step_of, fields
@@ -479,17 +504,21 @@ def trimmed_fit(
         return fit_coaxial(points[keep], Cylinder(point, direction, radii[0]), step_of=step_of,
                            initial_radii=radii, max_iterations=iterations), step_of
 
-    # The first field is fitted (robustly) to every point given: the crests of a lobed part lie beyond
-    # the detection threshold, and a field fitted only to the points within it could not reach them.
-    keep, step_all, fields = select(point, direction, radii, np.full(radii.shape, initial_threshold_mm),
-                                    np.ones(points.shape[0], dtype=bool))
+    keep, step_all, fields = select(point, direction, radii, np.full(radii.shape, initial_threshold_mm), None,
+                                    use_fields=False)
     rounds = 0
+    use_fields = True
     for rounds in range(1, max_rounds + 1):
         solution, step_of = solve(keep, step_all, point, direction, radii)
         point, direction, radii = solution.point, solution.direction, solution.radii
         # σ per step (a step seen at a grazing angle may be noisier than the nominal one), of the
-        # residuals about the form field: the noise, not the form.
-        new_keep, new_step_all, fields = select(point, direction, radii, None, keep)
+        # residuals about the form field: the noise, not the form. The first field is fitted (robustly)
+        # to every point given: the crests of a lobed part lie beyond the detection threshold that made
+        # the first selection, and a field fitted only to the points within it could not reach them.
+        fitted = np.ones(points.shape[0], dtype=bool) if rounds == 1 else keep
+        new_keep, new_step_all, fields = select(point, direction, radii, None, fitted, use_fields, keep)
+        if rounds == 1:
+            use_fields = any(field is not None for field in fields)  # none: an ideal part fits no more
         changed = int(np.count_nonzero(new_keep != keep))
         keep, step_all = new_keep, new_step_all
         # Stable: no change, or a few boundary points (≤ 0.01 %) that cannot move the fit.
