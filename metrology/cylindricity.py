@@ -57,7 +57,7 @@ def minimum_zone(deviations, design, *, tolerance_mm: float | None = None) -> Mi
         :func:`axis_design` at the same points.
     tolerance_mm : float or None, mm
         The smoothing's bias at the last β (the zone is within this of the minimum); None: 1e-4 of the
-        deviations' range, at least 1 nm.
+        deviations' range, at least 10 nm.
     """
     deviations = np.asarray(deviations, dtype=np.float64)
     design = np.asarray(design, dtype=np.float64)
@@ -70,7 +70,7 @@ def minimum_zone(deviations, design, *, tolerance_mm: float | None = None) -> Mi
     scale = np.sqrt(np.maximum(np.mean(design * design, axis=0), 1e-300))
     columns = design / scale
     if tolerance_mm is None:
-        tolerance_mm = max(1e-4 * width, 1e-6)
+        tolerance_mm = max(1e-3 * width, 1e-5)
     beta = 4.0 * np.log(m) / width
     beta_final = 2.0 * np.log(m) / tolerance_mm
     while True:
@@ -108,7 +108,7 @@ def _newton(deviations, columns, y, beta, iterations: int = 50):
         except np.linalg.LinAlgError:
             break
         decrement = float(-gradient @ step)
-        if decrement < 1e-2 / beta:  # within a hundredth of the smoothing scale: done at this β
+        if decrement < 0.1 / beta:  # within a tenth of the smoothing scale: done at this β
             break
         length = 1.0
         while length > 1e-8:

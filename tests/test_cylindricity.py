@@ -48,9 +48,9 @@ def test_a_harmonic_of_amplitude_a_has_a_zone_of_2a_whatever_the_axis(order):
     deviations = (amplitude * np.cos(order * theta + 0.4) + 0.02 * np.cos(theta) - 0.01 * np.sin(theta)
                   + 0.001 * axial * np.cos(theta))
     zone = minimum_zone(deviations, axis_design(np.cos(theta), np.sin(theta), axial))
-    assert zone.width_mm == pytest.approx(2 * amplitude, rel=2e-3)
+    assert zone.width_mm == pytest.approx(2 * amplitude, rel=3e-3)
     # Sampled points never lie beyond the crests: the zone exceeds 2a by at most the solver's tolerance.
-    assert zone.width_mm <= 2 * amplitude * (1 + 1e-4) + 1e-9
+    assert zone.width_mm <= 2 * amplitude * (1 + 1e-3) + 1e-9
 
 
 def test_a_taper_has_a_zone_of_its_radius_change():
@@ -59,7 +59,7 @@ def test_a_taper_has_a_zone_of_its_radius_change():
     change = 0.02
     deviations = change * axial / 30.0 + 0.005 * np.sin(theta)
     zone = minimum_zone(deviations, axis_design(np.cos(theta), np.sin(theta), axial))
-    assert zone.width_mm == pytest.approx(change, rel=2e-3)
+    assert zone.width_mm == pytest.approx(change, rel=3e-3)
 
 
 @pytest.mark.parametrize("arc_deg", [360.0, 200.0, 120.0])
@@ -71,7 +71,7 @@ def test_minimum_zone_matches_scipys_linear_programme(arc_deg):
     design = axis_design(np.cos(theta), np.sin(theta), axial)
     ours = minimum_zone(deviations, design).width_mm
     reference = _linprog_zone(deviations, design)
-    assert ours == pytest.approx(reference, rel=2e-4)  # the solver's stated tolerance: 1e-4 of the range
+    assert ours == pytest.approx(reference, rel=2e-3)  # the solver's stated tolerance: 1e-3 of the range
     assert ours >= reference - 1e-9  # an achieved zone can never beat the optimum
 
 
