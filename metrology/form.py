@@ -242,6 +242,10 @@ JOINT_FORM_SIGNIFICANCE = 1e-3
 #: offset (higher ones average out over it; fitting them too would leave a 120° arc's offset undetermined).
 JOINT_HARMONICS = (2, 3)
 N_JOINT_COLUMNS = 2 * len(JOINT_HARMONICS) + 2
+#: A part's form is at most this share of the radius (0.2 mm at 40 mm, the device's clearance): a "form"
+#: beyond it is something else (a chamfer or clutter at the band's ends, a cone, a sphere), which the
+#: joint fit does not take and the quality gate refuses (metrology.quality).
+FORM_LIMIT_TO_RADIUS = 0.005
 #: A joint step that moves the cylinder's surface by more than this share of the radius has left the
 #: linear regime (the arc cannot tell the form from the axis at all): the cylinder alone is kept.
 _JOINT_MOVE_TO_RADIUS = 0.01
@@ -278,7 +282,7 @@ class FormSolution:
 def _joint_step(points, step_of, solution, iterations: int = 5):
     """(CoaxialSolution, form coefficients (N_JOINT_COLUMNS,), their covariance, deformed residuals) of the
     cylinder and the form's low terms of the nominal step fitted jointly (Gauss–Newton from ``solution``),
-    or None when the steps leave the linear regime."""
+    or None when the steps leave the linear regime or the "form" found is beyond any part's."""
     from .refine import CoaxialSolution, apply_step, honest_covariance, linearise
 
     state = linearise(points, step_of, solution.point, solution.direction, solution.radii)
@@ -324,6 +328,9 @@ def _joint_step(points, step_of, solution, iterations: int = 5):
         if move < 1e-9 * float(radii[0]):
             break  # the last step moved no point by a measurable amount (the columns stand)
         form_design = design_at(state)
+    form = form_design[nominal] @ coefficients
+    if np.ptp(form) > FORM_LIMIT_TO_RADIUS * float(radii[0]):
+        return None
     deformed = state.residuals - form_design @ coefficients
     dof = points.shape[0] - n_cylinder - N_JOINT_COLUMNS
     covariance = honest_covariance(np.column_stack([state.jacobian, -form_design]), deformed, state.axial, dof)

@@ -14,6 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .form import FORM_LIMIT_TO_RADIUS
 from .radius_profile import fit_radius_profile
 
 #: Residual RMS over the cloud's own (local, neighbourhood) noise beyond which the points do not lie on
@@ -31,7 +32,7 @@ NOISE_FLOOR_TO_RADIUS = 2.5e-6
 #: A form (cylindricity of the filtered surface, or a radius change along the axis) beyond this share of
 #: the radius (0.2 mm at 40 mm, the device's clearance) is no cylinder's form error: a cone, a sphere,
 #: clutter. Within it, taper, barrel, ovality and lobing are measured and reported (SPEC §3).
-FORM_TO_RADIUS_REFUSE = 0.005
+FORM_TO_RADIUS_REFUSE = FORM_LIMIT_TO_RADIUS
 MIN_CREDIBLE_INLIERS = 100  # fewer inliers cannot pin 5 parameters against clutter
 WEAK_INLIERS = 500
 MIN_CREDIBLE_ARC_DEG = 60.0
