@@ -14,7 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from metrology.fitting.radius_profile import fit_radius_profile
+from metrology.fitting.radius_profile import RadiusStep, fit_radius_profile, fit_radius_step
 
 #: Residual RMS over the cloud's own (local, neighbourhood) noise beyond which the points do not lie on
 #: the fitted cylinder. Real sensors' noise is spatially correlated, so a true cylinder's RMS exceeds the
@@ -50,8 +50,18 @@ PROFILE_CHANGE_TO_NOISE = 5.0
 #: residuals trend): cones of 0.3°–3° and the sphere reach 3.1–5.6× (their trimmed residuals carry the
 #: taper), a clean cylinder about 1×.
 PROFILE_SCREEN_RMS_TO_NOISE = 1.5
+#: Two coaxial surfaces: a two-level step along the axis (best split) whose RMS is below the smooth
+#: quadratic's by this factor, with a height of ``PROFILE_CHANGE_TO_NOISE`` σ, is no taper or barrel of one
+#: part but a second surface at another radius ahead of the first (the bore seen ahead of the spigot).
+#: Measured (docs/metrology.md, "Two coaxial surfaces"): such scenes give 2.3–10; tapers, barrels, cones,
+#: the sphere, the real tube and Kinect frames 0.01–1.7.
+STEP_RMS_FACTOR_REFUSE = 1.8
+#: ... provided the two levels are flat: a shared slope changing the radius by more than this share of the
+#: step across the band is a cone (its ends cut by the band), not two cylinders.
+STEP_LINEAR_SHARE = 0.5
 _PROFILE_BAND_TO_RADIUS = 0.02  # the cone is fitted to points within 2 % of the radius (or 10 σ) of the cylinder
 _PROFILE_POINTS = 5_000  # an evenly strided share of the band beyond this many: a ratio of RMS needs no more
+_STEP_POINTS = 20_000  # the step test's bins' medians are as sharp as their points are many
 #: A quadratic trend of the residuals along the axis (a barrel, a bent part) of this many noise σ,
 #: significant at this many standard errors, is reported as a warning.
 TREND_TO_NOISE_WARN = 2.0
@@ -149,7 +159,11 @@ def assess_fit(fit, points=None, *, nominal_radius_mm: float | None = None,
     # A cone or sphere leaves its mark on the trimmed fit: residuals well above the noise, or a trend.
     # A fit with neither needs no second model (a clean part costs no extra pass).
     if points is not None and (trending or rms > PROFILE_SCREEN_RMS_TO_NOISE * sigma):
-        profile = _profile_test(np.asarray(points, dtype=np.float64), fit, sigma)
+        points = np.asarray(points, dtype=np.float64)
+        step = _step_test(points, fit, sigma)
+        profile = None if step is not None else _profile_test(points, fit, sigma)
+        if step is not None:
+            refusals.append(two_surfaces_clause(step))
         if profile is not None:
             clause = (f"a radius changing along the axis by {_um(profile.change_mm)} ("
                       + ("a cone" if abs(profile.curvature * profile.length_mm**2) < 0.25 * profile.change_mm
@@ -165,14 +179,46 @@ def assess_fit(fit, points=None, *, nominal_radius_mm: float | None = None,
     return FitQuality(credible=not refusals, refusals=tuple(refusals), warnings=tuple(warnings), trend_mm=trend)
 
 
+def two_surfaces_clause(step: RadiusStep) -> str:
+    """The refusal of a fit that spans two coaxial surfaces (a clause of the gate's message)."""
+    (low_a, high_a), (low_b, high_b) = step.runs_mm
+    return (f"the cloud holds more than one part: two coaxial surfaces, r {step.radii_mm[0]:.3f} mm over axial "
+            f"{low_a:.1f}…{high_a:.1f} mm and r {step.radii_mm[1]:.3f} mm over {low_b:.1f}…{high_b:.1f} mm "
+            f"(a step of {_um(step.height_mm)} that fits {step.factor:.1f}× better than a "
+            "taper or barrel): crop the scan to one part")
+
+
+def _profile_band(points: np.ndarray, fit, sigma_mm: float, max_points: int = _PROFILE_POINTS) -> np.ndarray:
+    """Indices of the points near the fitted cylinder (a cone's or a second surface's ends included),
+    evenly strided down to ``max_points``."""
+    cylinder = fit.cylinder
+    band = np.flatnonzero(np.abs(cylinder.radial_residuals(points))
+                          < max(_PROFILE_BAND_TO_RADIUS * cylinder.radius, 10.0 * sigma_mm))
+    if band.size > max_points:
+        band = band[:: band.size // max_points]
+    return band
+
+
+def _step_test(points: np.ndarray, fit, sigma_mm: float) -> RadiusStep | None:
+    """The RadiusStep of the points near the cylinder where it is two surfaces (a step of
+    ``PROFILE_CHANGE_TO_NOISE`` σ or more that fits ``STEP_RMS_FACTOR_REFUSE``× better than a quadratic),
+    else None."""
+    band = _profile_band(points, fit, sigma_mm, _STEP_POINTS)
+    step = fit_radius_step(points[band], fit.cylinder) if band.size >= 50 else None
+    if step is None or not math.isfinite(step.smooth_rms_mm):
+        return None
+    if step.height_mm < PROFILE_CHANGE_TO_NOISE * sigma_mm or step.factor < STEP_RMS_FACTOR_REFUSE:
+        return None
+    if step.linear_change_mm > STEP_LINEAR_SHARE * step.height_mm:
+        return None  # mostly slope: a cone leaving the band, the gate's profile test judges it
+    return step
+
+
 def _profile_test(points: np.ndarray, fit, sigma_mm: float):
     """The ProfileFit of the points near the cylinder, or None when its radius change is not real (below
     ``PROFILE_CHANGE_TO_NOISE`` σ, or under ``TREND_SIGNIFICANCE`` standard errors)."""
     cylinder = fit.cylinder
-    band = np.flatnonzero(np.abs(cylinder.radial_residuals(points))
-                          < max(_PROFILE_BAND_TO_RADIUS * cylinder.radius, 10.0 * sigma_mm))
-    if band.size > _PROFILE_POINTS:
-        band = band[:: band.size // _PROFILE_POINTS]
+    band = _profile_band(points, fit, sigma_mm)
     if band.size < 50:
         return None
     profile = fit_radius_profile(points[band], cylinder, threshold_mm=3.0 * max(fit.rms_residual_mm, sigma_mm))

@@ -111,3 +111,124 @@ def _profile_residuals(points, point, direction, radius, shape):
     axial = coordinates[:, 0]
     distance = np.sqrt(coordinates[:, 1] ** 2 + coordinates[:, 2] ** 2)
     return distance - (radius + shape[0] * axial + shape[1] * axial * axial), axial
+
+
+
+@dataclass(frozen=True)
+class RadiusStep:
+    """The radius profile along a fixed axis as two levels (an abrupt step) against a smooth quadratic.
+
+    Two coaxial surfaces at adjacent axial runs (a second part: the bore seen ahead of the spigot) put a
+    step in the profile that a quadratic (the part's taper or barrel) cannot follow; a taper or barrel is
+    followed by the quadratic and only staircased by the step. Both are fitted to the profile's medians in
+    axial bins of equal count, so the noise averages out and what is left is the shape.
+
+    Attributes
+    ----------
+    split_mm : float, mm
+        Axial coordinate of the step (from the axis's point).
+    radii_mm : (float, float), mm
+        Radius below and above the split (mean of the bins' medians).
+    runs_mm : ((float, float), (float, float)), mm
+        Axial span of each level's points (those within 3 σ of its radius).
+    counts : (int, int)
+        Points of each level.
+    rms_mm : float, mm
+        RMS of the bins' medians about the step model (the worst bin left out: one may straddle the step).
+    smooth_rms_mm : float, mm
+        The same about the quadratic ``r0 + k·t + q·t²``.
+    bin_sigma_mm : float, mm
+        Standard error of one bin's median from the noise (the floor either RMS can reach).
+    linear_change_mm : float, mm
+        Change of the step model's shared linear term across the bins' span (a cone read as a step is
+        mostly slope; two coaxial cylinders are flat on either side).
+    """
+
+    split_mm: float
+    radii_mm: tuple[float, float]
+    runs_mm: tuple[tuple[float, float], tuple[float, float]]
+    counts: tuple[int, int]
+    rms_mm: float
+    smooth_rms_mm: float
+    bin_sigma_mm: float
+    linear_change_mm: float
+
+    @property
+    def height_mm(self) -> float:
+        """Radius change across the step, mm (≥ 0)."""
+        return abs(self.radii_mm[1] - self.radii_mm[0])
+
+    @property
+    def factor(self) -> float:
+        """How many times better the step explains the profile than the quadratic (floored at the bins' noise)."""
+        return self.smooth_rms_mm / max(self.rms_mm, self.bin_sigma_mm, 1e-12)
+
+
+#: Axial bins of the step test, and the fewest points in one.
+_STEP_BINS = 40
+_STEP_BIN_POINTS = 25
+
+
+def fit_radius_step(points, axis: Cylinder, *, min_share: float = 0.1) -> RadiusStep | None:
+    """Fit the radius along ``axis`` as two levels split at the best axial position, and as a quadratic.
+
+    Parameters
+    ----------
+    points : (n, 3) float, mm
+        Points in a band around the fitted cylinder.
+    axis : Cylinder
+        The fitted axis (its radius unused): both models are judged about it.
+    min_share : float
+        Smallest share of the bins on either side of a split.
+
+    Returns
+    -------
+    RadiusStep or None
+        None with too few points for ten bins.
+    """
+    distance = axis.radial_distances(points)
+    axial = axis.axial_coordinates(points)
+    n_bins = min(_STEP_BINS, distance.size // _STEP_BIN_POINTS)
+    if n_bins < 10:
+        return None
+    order = np.argsort(axial, kind="stable")
+    bins = np.array_split(order, n_bins)
+    medians = np.array([np.median(distance[b]) for b in bins])
+    centres = np.array([np.mean(axial[b]) for b in bins])
+    spread = robust_sigma(np.concatenate([distance[b] - m for b, m in zip(bins, medians)]))
+    bin_sigma = 1.2533 * spread / np.sqrt(distance.size / n_bins)  # standard error of a median
+    first = max(1, int(round(min_share * n_bins)))
+    t = (centres - centres.mean()) / max(np.ptp(centres) / 2, 1e-12)
+    # Both models share a linear term: on a partial arc an axis tilt reads as a linear radius change.
+    fits = [_robust_fit(np.column_stack([np.arange(n_bins) < split, np.arange(n_bins) >= split, t]), medians)
+            for split in range(first, n_bins - first + 1)]
+    best = int(np.argmin([rms for rms, _ in fits]))
+    split, (step_rms, coefficients) = first + best, fits[best]
+    smooth = _robust_fit(np.column_stack([np.ones_like(t), t, t * t]), medians)[0]
+    levels = (float(coefficients[0]), float(coefficients[1]))
+    sides = (np.concatenate(bins[:split]), np.concatenate(bins[split:]))
+    on = [side[np.abs(distance[side] - level) < 3.0 * spread] for side, level in zip(sides, levels)]
+    runs = tuple((float(axial[i].min()), float(axial[i].max())) if i.size else (float("nan"),) * 2 for i in on)
+    return RadiusStep(split_mm=float(0.5 * (axial[bins[split - 1][-1]] + axial[bins[split][0]])), radii_mm=levels,
+                      runs_mm=runs, counts=(int(on[0].size), int(on[1].size)), rms_mm=step_rms,
+                      smooth_rms_mm=smooth, bin_sigma_mm=float(bin_sigma),
+                      linear_change_mm=2.0 * abs(float(coefficients[2])))
+
+
+#: Share of the bins a model is judged on: the rest (a part's own chamfers, grooves and edges, a bin
+#: straddling the step) are no evidence either way.
+_STEP_KEPT_BINS = 0.75
+
+
+def _robust_fit(design, values) -> tuple[float, np.ndarray]:
+    """(RMS, coefficients (p,)) of a least-squares fit of ``design`` (n, p) to the best-fitting
+    ``_STEP_KEPT_BINS`` of ``values`` (n,), refitted on them."""
+    design = np.asarray(design, dtype=np.float64)
+    kept = np.ones(values.size, dtype=bool)
+    for _ in range(2):
+        coefficients, *_ = np.linalg.lstsq(design[kept], values[kept], rcond=None)
+        residuals = np.abs(values - design @ coefficients)
+        kept = residuals <= np.quantile(residuals, _STEP_KEPT_BINS)
+    coefficients, *_ = np.linalg.lstsq(design[kept], values[kept], rcond=None)
+    residuals = (values - design @ coefficients)[kept]
+    return float(np.sqrt(np.mean(residuals ** 2))), coefficients

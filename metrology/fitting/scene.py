@@ -191,6 +191,8 @@ def _polished(cylinder: Cylinder, points, threshold_mm: float) -> Cylinder:
 def _adjoins(axis: Cylinder, radius_mm: float, sample_points, rival_points, threshold_mm: float) -> bool:
     """Whether a coaxial rival's dense axial run starts within a bridged gap of the fitted section's run."""
     on_part = np.abs(axis.radial_distances(sample_points) - radius_mm) < threshold_mm
+    if not on_part.any() or len(rival_points) == 0:
+        return False  # a fit between two surfaces holds neither: nothing of the part to adjoin
     bridge_mm = BRIDGED_GAP_TO_RADIUS * radius_mm
     part_low, part_high = dense_axial_run(axis.axial_coordinates(sample_points[on_part]), bridge_gap_mm=bridge_mm)[:2]
     low, high = dense_axial_run(axis.axial_coordinates(rival_points), bridge_gap_mm=bridge_mm)[:2]
