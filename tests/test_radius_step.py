@@ -22,7 +22,7 @@ AXIS = np.array([0.2, -0.3, 0.93]) / np.linalg.norm([0.2, -0.3, 0.93])
 CENTRE_MM = np.array([80.0, 25.0, 400.0])
 
 
-def _band(radius_at, seed, n=12_000, arc_deg=360.0):
+def band(radius_at, seed, n=12_000, arc_deg=360.0):
     """Points (n, 3) mm on r = radius_at(t), t uniform over the band, Gaussian radial noise."""
     rng = np.random.default_rng(seed)
     u = np.cross(AXIS, [1.0, 0.0, 0.0])
@@ -34,22 +34,22 @@ def _band(radius_at, seed, n=12_000, arc_deg=360.0):
     return CENTRE_MM + t[:, None] * AXIS + radius[:, None] * (np.cos(angle)[:, None] * u + np.sin(angle)[:, None] * v)
 
 
-def _two_surfaces(t):
+def two_surfaces(t):
     """The nominal surface over the band's upper half, a second one 0.2 mm larger over its lower half."""
     return np.where(t >= 0.0, RADIUS_MM, RADIUS_MM + 0.2)
 
 
-def _taper(t):
+def taper(t):
     return RADIUS_MM + 0.03 * t / LENGTH_MM  # 30 µm over the band
 
 
-def _barrel(t):
+def barrel(t):
     return RADIUS_MM + 0.02 * (1.0 - (2.0 * t / LENGTH_MM) ** 2)  # 20 µm higher in the middle
 
 
-@pytest.mark.parametrize("radius_at", [_taper, _barrel])
+@pytest.mark.parametrize("radius_at", [taper, barrel])
 def test_taper_and_barrel_are_smooth_form_not_a_step(radius_at):
-    points = _band(radius_at, seed=1)
+    points = band(radius_at, seed=1)
     step = fit_radius_step(points, Cylinder(CENTRE_MM, AXIS, RADIUS_MM))
     assert step.factor < 1.0  # the quadratic follows them at least as well as two levels
     fit = fit_cylinder(points, nominal_radius_mm=RADIUS_MM)  # measured, not refused
@@ -57,7 +57,7 @@ def test_taper_and_barrel_are_smooth_form_not_a_step(radius_at):
 
 
 def test_two_surfaces_at_adjacent_runs_are_a_step_with_both_radii():
-    points = _band(_two_surfaces, seed=2)
+    points = band(two_surfaces, seed=2)
     step = fit_radius_step(points, Cylinder(CENTRE_MM, AXIS, RADIUS_MM))
     assert step.factor > 5.0
     assert step.radii_mm == pytest.approx((RADIUS_MM + 0.2, RADIUS_MM), abs=0.005)
@@ -67,7 +67,7 @@ def test_two_surfaces_at_adjacent_runs_are_a_step_with_both_radii():
 @pytest.mark.parametrize("seed", [3, 4])
 @pytest.mark.parametrize("arc_deg", [360.0, 200.0])
 def test_two_coaxial_surfaces_are_refused_as_more_than_one_part_or_fitted_on_the_nominal_one(seed, arc_deg):
-    points = _band(_two_surfaces, seed=seed, arc_deg=arc_deg)
+    points = band(two_surfaces, seed=seed, arc_deg=arc_deg)
     try:
         fit = fit_cylinder(points, nominal_radius_mm=RADIUS_MM)
     except InputError as error:
@@ -82,7 +82,7 @@ def test_two_coaxial_surfaces_are_refused_as_more_than_one_part_or_fitted_on_the
 
 def test_a_cone_leaving_the_band_is_not_called_two_parts():
     slope = math.tan(math.radians(1.4))
-    points = _band(lambda t: RADIUS_MM + slope * t, seed=5, n=8_000)
+    points = band(lambda t: RADIUS_MM + slope * t, seed=5, n=8_000)
     with pytest.raises(InputError) as refused:
         fit_cylinder(points, nominal_radius_mm=RADIUS_MM)
     assert "more than one part" not in str(refused.value)

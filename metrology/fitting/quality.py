@@ -160,7 +160,7 @@ def assess_fit(fit, points=None, *, nominal_radius_mm: float | None = None,
     # A fit with neither needs no second model (a clean part costs no extra pass).
     if points is not None and (trending or rms > PROFILE_SCREEN_RMS_TO_NOISE * sigma):
         points = np.asarray(points, dtype=np.float64)
-        step = _step_test(points, fit, sigma)
+        step = two_surface_step(points, fit, sigma)
         profile = None if step is not None else _profile_test(points, fit, sigma)
         if step is not None:
             refusals.append(two_surfaces_clause(step))
@@ -199,12 +199,20 @@ def _profile_band(points: np.ndarray, fit, sigma_mm: float, max_points: int = _P
     return band
 
 
-def _step_test(points: np.ndarray, fit, sigma_mm: float) -> RadiusStep | None:
-    """The RadiusStep of the points near the cylinder where it is two surfaces (a step of
-    ``PROFILE_CHANGE_TO_NOISE`` σ or more that fits ``STEP_RMS_FACTOR_REFUSE``× better than a quadratic),
-    else None."""
+def radius_step(points: np.ndarray, fit, sigma_mm: float) -> RadiusStep | None:
+    """The two-level step model of the radius along ``fit``'s axis, on the gate's band around it (or None
+    with too few points).
+
+    points : (n, 3) float, mm (the frame of ``fit.cylinder``); sigma_mm : float, mm, the noise the gate uses.
+    """
     band = _profile_band(points, fit, sigma_mm, _STEP_POINTS)
-    step = fit_radius_step(points[band], fit.cylinder) if band.size >= 50 else None
+    return fit_radius_step(points[band], fit.cylinder) if band.size >= 50 else None
+
+
+def two_surface_step(points: np.ndarray, fit, sigma_mm: float) -> RadiusStep | None:
+    """The :func:`radius_step` where it is two coaxial surfaces (a step of ``PROFILE_CHANGE_TO_NOISE`` σ or
+    more, flat either side, fitting ``STEP_RMS_FACTOR_REFUSE``× better than a quadratic), else None."""
+    step = radius_step(points, fit, sigma_mm)
     if step is None or not math.isfinite(step.smooth_rms_mm):
         return None
     if step.height_mm < PROFILE_CHANGE_TO_NOISE * sigma_mm or step.factor < STEP_RMS_FACTOR_REFUSE:

@@ -1,0 +1,73 @@
+"""The quality gate's step test: two coaxial surfaces (a step) against a part's own taper or barrel.
+
+For each case, the fit's cylinder (unchecked) and the gate's band around it go through
+``metrology.fitting.radius_profile.fit_radius_step``; printed per case (markdown): the step's height, the
+factor by which two levels (plus a shared slope) fit the bins' medians better than a quadratic, the slope's
+share of the step, and whether the gate calls it two surfaces (factor ≥ ``STEP_RMS_FACTOR_REFUSE``, slope
+share ≤ ``STEP_LINEAR_SHARE``, height ≥ ``PROFILE_CHANGE_TO_NOISE`` σ). Small sizes (12k points a band, the
+ray-cast scans at 20k a part): about 20 s on a laptop core. Usage::
+
+    PYTHONPATH=$PWD .venv/bin/python bench/radius_step.py
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "tests"))
+
+import independent_scans as gen  # noqa: E402
+import independent_scenes as scenes  # noqa: E402
+from test_radius_step import RADIUS_MM, band, barrel, taper, two_surfaces  # noqa: E402
+from metrology.fitting import quality  # noqa: E402
+from metrology.fitting.fit import fit_cylinder_unchecked  # noqa: E402
+from metrology.fitting.scene import OtherPartError  # noqa: E402
+from metrology.reading.io import read_cloud  # noqa: E402
+from metrology.synthetic.simulate import make_scans  # noqa: E402
+
+
+def _row(name, cloud_or_points, role=None):
+    try:
+        fit = fit_cylinder_unchecked(cloud_or_points, nominal_radius_mm=RADIUS_MM, role=role)
+    except OtherPartError as other_part:  # the rival search's word; the gate still judges the same fit
+        fit = other_part.fit
+    points = cloud_or_points.points if hasattr(cloud_or_points, "points") else np.asarray(cloud_or_points)
+    sigma = max(float(fit.noise_sigma_mm), quality.NOISE_FLOOR_TO_RADIUS * fit.cylinder.radius)
+    step = quality.radius_step(points, fit, sigma)
+    two = quality.two_surface_step(points, fit, sigma) is not None
+    print(f"| {name} | {1000 * step.height_mm:.1f} | {step.factor:.2f} | "
+          f"{step.linear_change_mm / max(step.height_mm, 1e-12):.2f} | {'yes' if two else 'no'} |")
+
+
+def main() -> None:
+    print("| case | step height µm | factor (step over quadratic) | slope share | two surfaces |")
+    print("|---|---|---|---|---|")
+    _row("taper 30 µm over 30 mm, 5 µm noise", band(taper, 1))
+    _row("barrel 20 µm", band(barrel, 1))
+    for degrees in (0.7, 1.4):
+        slope = math.tan(math.radians(degrees))
+        _row(f"cone {degrees}°", band(lambda t, s=slope: RADIUS_MM + s * t, 5, n=8_000))
+    _row("two surfaces 0.2 mm apart, adjacent halves", band(two_surfaces, 2))
+    _row("the same on a 200° arc", band(two_surfaces, 4, arc_deg=200.0))
+    spec = gen.ScanSpec(points_per_part=10_000, theta_deg=0.2, frame="far", distance_mm=1500.0)
+    for seed in (11, 12):
+        scene = scenes.inner_with_outer(spec, seed)
+        _row(f"independent scene: outer part in the inner scan, seed {seed}", scene.inner_points_mm)
+    with tempfile.TemporaryDirectory() as folder:
+        for seed in (0, 2):
+            pair = make_scans(d_a_mm=0.05, theta_deg=0.2, offset_direction_deg=30.0, gap_mm=5.0, noise_mm=0.02,
+                              points_per_part=20_000, seed=seed)
+            both = np.concatenate([pair.inner_points, pair.outer_points])
+            path = scenes.write_ply(Path(folder) / f"inner{seed}.ply", both, pair.inner_viewpoint)
+            _row(f"ray-cast inner scan merged with the outer scan, seed {seed}", read_cloud(str(path)), "inner")
+
+
+if __name__ == "__main__":
+    main()
