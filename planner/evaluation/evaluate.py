@@ -67,7 +67,7 @@ SIGMA_D_B_GRID_MM = tuple(np.round(np.linspace(0.0, 0.04, 17), 6))
 
 def default_measurement_pose() -> Path:
     """The repository's ``samples/pose.json``: the metrology's own fit of the nominal pair."""
-    return Path(__file__).resolve().parents[1] / "samples" / "pose.json"
+    return Path(__file__).resolve().parents[2] / "samples" / "pose.json"
 
 
 def measurement_uncertainty(path=None):
