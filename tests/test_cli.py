@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from cli_runner import run_oring as run
-from documents import assert_same_document
+from documents import assert_same_document, load_printed
 
 from conftest import REPO
 from pose_docs import pose_document, write_pose
@@ -156,11 +156,11 @@ def test_committed_sample_pose_is_what_the_fit_gives_on_the_nominal_pair():
 
 def test_the_document_comparison_sees_a_changed_field_and_forgives_a_last_digit():
     text = (REPO / "samples" / "pose.json").read_text()
-    document = json.loads(text)
+    document, printed = json.loads(text), load_printed(text)
+    ulp = printed["d_a_mm"].ulp  # one unit of the last digit d_a was printed with
     assert_same_document(text, text.replace(document["oring_version"], "99.0.0"))
-    last_digit = json.dumps(dict(document, d_a_mm=document["d_a_mm"] + 1e-6))
-    assert_same_document(text, last_digit)
-    for changed in (dict(document, d_a_mm=document["d_a_mm"] + 3e-6), dict(document, schema="oring.pose/2"),
+    assert_same_document(text, json.dumps(dict(document, d_a_mm=document["d_a_mm"] + ulp)))
+    for changed in (dict(document, d_a_mm=document["d_a_mm"] + 3 * ulp), dict(document, schema="oring.pose/2"),
                     {**document, "sigma": {**document["sigma"], "d_a_mm": 2 * document["sigma"]["d_a_mm"]}}):
         with pytest.raises(AssertionError, match="documents differ"):
             assert_same_document(text, json.dumps(changed))
