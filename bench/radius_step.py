@@ -43,12 +43,13 @@ def _row(name, cloud_or_points, role=None):
     step = quality.radius_step(points, fit, sigma)
     two = quality.two_surface_step(points, fit, sigma) is not None
     print(f"| {name} | {1000 * step.height_mm:.1f} | {step.factor:.2f} | "
-          f"{step.linear_change_mm / max(step.height_mm, 1e-12):.2f} | {'yes' if two else 'no'} |")
+          f"{step.linear_change_mm / max(step.height_mm, 1e-12):.2f} | {min(step.shares):.2f} | "
+          f"{'yes' if two else 'no'} |")
 
 
 def main() -> None:
-    print("| case | step height µm | factor (step over quadratic) | slope share | two surfaces |")
-    print("|---|---|---|---|---|")
+    print("| case | step height µm | factor (step over quadratic) | slope share | surface share | two surfaces |")
+    print("|---|---|---|---|---|---|")
     _row("taper 30 µm over 30 mm, 5 µm noise", band(taper, 1))
     _row("barrel 20 µm", band(barrel, 1))
     for degrees in (0.7, 1.4):

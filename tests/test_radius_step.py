@@ -64,17 +64,19 @@ def test_two_surfaces_at_adjacent_runs_are_a_step_with_both_radii():
     assert abs(step.split_mm) < 1.5 and step.linear_change_mm < 0.02
 
 
-@pytest.mark.parametrize("seed", [3, 4])
+@pytest.mark.parametrize("seed, step_mm", [(3, 0.2), (4, 0.2), (7, 0.5)])
 @pytest.mark.parametrize("arc_deg", [360.0, 200.0])
-def test_two_coaxial_surfaces_are_refused_as_more_than_one_part_or_fitted_on_the_nominal_one(seed, arc_deg):
-    points = band(two_surfaces, seed=seed, arc_deg=arc_deg)
+def test_two_coaxial_surfaces_are_refused_as_more_than_one_part_or_fitted_on_the_nominal_one(seed, step_mm, arc_deg):
+    """At 0.2 mm the fit spans both surfaces; at 0.5 mm it keeps one (the other beyond its inliers), which
+    may be the one off the nominal: either way the band around it shows the step."""
+    points = band(lambda t: np.where(t >= 0.0, RADIUS_MM, RADIUS_MM + step_mm), seed=seed, arc_deg=arc_deg)
     try:
         fit = fit_cylinder(points, nominal_radius_mm=RADIUS_MM)
     except InputError as error:
         message = str(error)
         assert "\n" not in message and "more than one part" in message, message
         radii = sorted(float(r) for r in re.findall(r"r (\d+\.\d+) mm over", message))
-        assert radii == pytest.approx([RADIUS_MM, RADIUS_MM + 0.2], abs=0.02), message
+        assert radii == pytest.approx([RADIUS_MM, RADIUS_MM + step_mm], abs=0.02), message
         return
     # Accepted only as the nominal surface alone, within its stated uncertainty.
     assert abs(fit.cylinder.radius - RADIUS_MM) <= 3 * fit.sigma_radius_mm + 0.001

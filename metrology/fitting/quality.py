@@ -59,6 +59,9 @@ STEP_RMS_FACTOR_REFUSE = 1.8
 #: ... provided the two levels are flat: a shared slope changing the radius by more than this share of the
 #: step across the band is a cone (its ends cut by the band), not two cylinders.
 STEP_LINEAR_SHARE = 0.5
+#: ... and each level a surface: at least this share of its side's band points within 3 σ of it (the
+#: scenes' 0.66–0.88; strays filling the band beyond a bore's end put a few per cent there).
+STEP_SURFACE_SHARE = 0.5
 _PROFILE_BAND_TO_RADIUS = 0.02  # the cone is fitted to points within 2 % of the radius (or 10 σ) of the cylinder
 _PROFILE_POINTS = 5_000  # an evenly strided share of the band beyond this many: a ratio of RMS needs no more
 _STEP_POINTS = 20_000  # the step test's bins' medians are as sharp as their points are many
@@ -156,14 +159,15 @@ def assess_fit(fit, points=None, *, nominal_radius_mm: float | None = None,
                                                                  TREND_TO_NOISE_WARN * sigma)
     if trending:
         warnings.append(f"the residuals trend by {_um(trend)} along the axis (taper or barrel form)")
+    # A second coaxial surface beside the fitted one leaves no mark on a fit that kept only one of them
+    # (the other lies beyond its inlier band): the step test looks at the band around it every time.
+    step = None if points is None else two_surface_step(np.asarray(points, dtype=np.float64), fit, sigma)
+    if step is not None:
+        refusals.append(two_surfaces_clause(step))
     # A cone or sphere leaves its mark on the trimmed fit: residuals well above the noise, or a trend.
     # A fit with neither needs no second model (a clean part costs no extra pass).
-    if points is not None and (trending or rms > PROFILE_SCREEN_RMS_TO_NOISE * sigma):
-        points = np.asarray(points, dtype=np.float64)
-        step = two_surface_step(points, fit, sigma)
-        profile = None if step is not None else _profile_test(points, fit, sigma)
-        if step is not None:
-            refusals.append(two_surfaces_clause(step))
+    if step is None and points is not None and (trending or rms > PROFILE_SCREEN_RMS_TO_NOISE * sigma):
+        profile = _profile_test(np.asarray(points, dtype=np.float64), fit, sigma)
         if profile is not None:
             clause = (f"a radius changing along the axis by {_um(profile.change_mm)} ("
                       + ("a cone" if abs(profile.curvature * profile.length_mm**2) < 0.25 * profile.change_mm
@@ -211,7 +215,8 @@ def radius_step(points: np.ndarray, fit, sigma_mm: float) -> RadiusStep | None:
 
 def two_surface_step(points: np.ndarray, fit, sigma_mm: float) -> RadiusStep | None:
     """The :func:`radius_step` where it is two coaxial surfaces (a step of ``PROFILE_CHANGE_TO_NOISE`` σ or
-    more, flat either side, fitting ``STEP_RMS_FACTOR_REFUSE``× better than a quadratic), else None."""
+    more, flat either side, fitting ``STEP_RMS_FACTOR_REFUSE``× better than a quadratic, each side at least
+    ``MIN_LENGTH_TO_RADIUS`` radii long and ``STEP_SURFACE_SHARE`` on its level), else None."""
     step = radius_step(points, fit, sigma_mm)
     if step is None or not math.isfinite(step.smooth_rms_mm):
         return None
@@ -219,6 +224,10 @@ def two_surface_step(points: np.ndarray, fit, sigma_mm: float) -> RadiusStep | N
         return None
     if step.linear_change_mm > STEP_LINEAR_SHARE * step.height_mm:
         return None  # mostly slope: a cone leaving the band, the gate's profile test judges it
+    if min(high - low for low, high in step.runs_mm) < MIN_LENGTH_TO_RADIUS * float(fit.cylinder.radius):
+        return None  # a ring (a chamfer, a bore's mouth), not a surface of its own
+    if min(step.shares) < STEP_SURFACE_SHARE:
+        return None  # one side is strays spread through the band (beyond the part's end), no surface
     return step
 
 

@@ -130,9 +130,12 @@ class RadiusStep:
     radii_mm : (float, float), mm
         Radius below and above the split (mean of the bins' medians).
     runs_mm : ((float, float), (float, float)), mm
-        Axial span of each level's points (those within 3 σ of its radius).
+        Axial span of each side of the split (its points' 1st to 99th percentile).
     counts : (int, int)
-        Points of each level.
+        Points of each level (within 3 σ of its radius).
+    shares : (float, float)
+        Each level's points over its side's (a surface holds most of its side; strays spread through the
+        band put a few per cent near any level).
     rms_mm : float, mm
         RMS of the bins' medians about the step model (the worst bin left out: one may straddle the step).
     smooth_rms_mm : float, mm
@@ -148,6 +151,7 @@ class RadiusStep:
     radii_mm: tuple[float, float]
     runs_mm: tuple[tuple[float, float], tuple[float, float]]
     counts: tuple[int, int]
+    shares: tuple[float, float]
     rms_mm: float
     smooth_rms_mm: float
     bin_sigma_mm: float
@@ -208,9 +212,11 @@ def fit_radius_step(points, axis: Cylinder, *, min_share: float = 0.1) -> Radius
     levels = (float(coefficients[0]), float(coefficients[1]))
     sides = (np.concatenate(bins[:split]), np.concatenate(bins[split:]))
     on = [side[np.abs(distance[side] - level) < 3.0 * spread] for side, level in zip(sides, levels)]
-    runs = tuple((float(axial[i].min()), float(axial[i].max())) if i.size else (float("nan"),) * 2 for i in on)
+    # Each side's axial run: its points' 1st to 99th percentile (a few strays do not stretch it).
+    runs = tuple((float(np.percentile(axial[side], 1.0)), float(np.percentile(axial[side], 99.0))) for side in sides)
     return RadiusStep(split_mm=float(0.5 * (axial[bins[split - 1][-1]] + axial[bins[split][0]])), radii_mm=levels,
-                      runs_mm=runs, counts=(int(on[0].size), int(on[1].size)), rms_mm=step_rms,
+                      runs_mm=runs, counts=(int(on[0].size), int(on[1].size)),
+                      shares=(on[0].size / sides[0].size, on[1].size / sides[1].size), rms_mm=step_rms,
                       smooth_rms_mm=smooth, bin_sigma_mm=float(bin_sigma),
                       linear_change_mm=2.0 * abs(float(coefficients[2])))
 
