@@ -8,6 +8,7 @@ share ≤ ``STEP_LINEAR_SHARE``, height ≥ ``PROFILE_CHANGE_TO_NOISE`` σ). Sma
 ray-cast scans at 20k a part): about 20 s on a laptop core. Usage::
 
     PYTHONPATH=$PWD .venv/bin/python bench/radius_step.py
+    PYTHONPATH=$PWD .venv/bin/python bench/radius_step.py --speed   # its cost on a 60k-point fit
 """
 
 from __future__ import annotations
@@ -27,7 +28,7 @@ import independent_scans as gen  # noqa: E402
 import independent_scenes as scenes  # noqa: E402
 from test_radius_step import RADIUS_MM, band, barrel, taper, two_surfaces  # noqa: E402
 from metrology.fitting import quality  # noqa: E402
-from metrology.fitting.fit import fit_cylinder_unchecked  # noqa: E402
+from metrology.fitting.fit import fit_cylinder, fit_cylinder_unchecked  # noqa: E402
 from metrology.fitting.scene import OtherPartError  # noqa: E402
 from metrology.reading.io import read_cloud  # noqa: E402
 from metrology.synthetic.simulate import make_scans  # noqa: E402
@@ -47,7 +48,32 @@ def _row(name, cloud_or_points, role=None):
           f"{'yes' if two else 'no'} |")
 
 
+def speed() -> None:
+    """Best of 3 timings of a checked fit of a clean 60,000-point band, with and without the step test."""
+    import time
+
+    points = band(lambda t: np.full_like(t, RADIUS_MM), 9, n=60_000)
+    fit = fit_cylinder(points, nominal_radius_mm=RADIUS_MM)
+    original = quality.two_surface_step
+    for label, test in (("with the step test", original), ("without", lambda *args: None)):
+        quality.two_surface_step = test
+        times = []
+        for _ in range(3):
+            start = time.perf_counter()
+            fit_cylinder(points, nominal_radius_mm=RADIUS_MM)
+            times.append(time.perf_counter() - start)
+        print(f"checked fit, {label}: {1000 * min(times):.0f} ms")
+    quality.two_surface_step = original
+    start = time.perf_counter()
+    for _ in range(5):
+        quality.two_surface_step(points, fit, max(float(fit.noise_sigma_mm), 1e-4))
+    print(f"step test alone: {1000 * (time.perf_counter() - start) / 5:.1f} ms")
+
+
 def main() -> None:
+    if "--speed" in sys.argv:
+        speed()
+        return
     print("| case | step height µm | factor (step over quadratic) | slope share | surface share | two surfaces |")
     print("|---|---|---|---|---|---|")
     _row("taper 30 µm over 30 mm, 5 µm noise", band(taper, 1))

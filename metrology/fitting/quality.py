@@ -194,7 +194,7 @@ def two_surfaces_clause(step: RadiusStep) -> str:
 
 def _profile_band(points: np.ndarray, fit, sigma_mm: float, max_points: int = _PROFILE_POINTS) -> np.ndarray:
     """Indices of the points near the fitted cylinder (a cone's or a second surface's ends included),
-    evenly strided down to ``max_points``."""
+    evenly strided down to ``max_points``; ``sigma_mm`` 0 gives the band without its noise widening."""
     cylinder = fit.cylinder
     band = np.flatnonzero(np.abs(cylinder.radial_residuals(points))
                           < max(_PROFILE_BAND_TO_RADIUS * cylinder.radius, 10.0 * sigma_mm))
@@ -209,7 +209,8 @@ def radius_step(points: np.ndarray, fit, sigma_mm: float) -> RadiusStep | None:
 
     points : (n, 3) float, mm (the frame of ``fit.cylinder``); sigma_mm : float, mm, the noise the gate uses.
     """
-    band = _profile_band(points, fit, sigma_mm, _STEP_POINTS)
+    # Not widened with the noise: a noisy scan's 10 σ would reach the part's own coaxial steps.
+    band = _profile_band(points, fit, 0.0, _STEP_POINTS)
     return fit_radius_step(points[band], fit.cylinder) if band.size >= 50 else None
 
 
