@@ -60,6 +60,10 @@ STEP_RMS_FACTOR_REFUSE = 1.8
 #: ... provided the two levels are flat: a shared slope changing the radius by more than this share of the
 #: step across the band is a cone (its ends cut by the band), not two cylinders.
 STEP_LINEAR_SHARE = 0.5
+#: A step that fits this many times better than the quadratic is two surfaces whatever the slope beside it:
+#: on a partial arc, a fit bridging two surfaces tilts its axis, which reads as a slope (measured: factor 14
+#: on a 200° band of two surfaces 0.2 mm apart; cones leaving the band 0.7–2.1, `bench/radius_step.py`).
+STEP_UNMISTAKABLE_FACTOR = 5.0
 #: ... and each level a surface: at least this share of its side's band points within 3 σ of it (the
 #: scenes' 0.66–0.88; strays filling the band beyond a bore's end put a few per cent there).
 STEP_SURFACE_SHARE = 0.5
@@ -224,7 +228,7 @@ def two_surface_step(points: np.ndarray, fit, sigma_mm: float) -> RadiusStep | N
         return None
     if step.height_mm < PROFILE_CHANGE_TO_NOISE * sigma_mm or step.factor < STEP_RMS_FACTOR_REFUSE:
         return None
-    if step.linear_change_mm > STEP_LINEAR_SHARE * step.height_mm:
+    if step.linear_change_mm > STEP_LINEAR_SHARE * step.height_mm and step.factor < STEP_UNMISTAKABLE_FACTOR:
         return None  # mostly slope: a cone leaving the band, the gate's profile test judges it
     if min(high - low for low, high in step.runs_mm) < MIN_LENGTH_TO_RADIUS * float(fit.cylinder.radius):
         return None  # a ring (a chamfer, a bore's mouth), not a surface of its own
