@@ -13,11 +13,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .cylindricity import FILTER as CYLINDRICITY_FILTER
-from .cylindricity import METHOD as CYLINDRICITY_METHOD
 from .cylindricity import filtered_cylindricity
 from .datum import BRIDGED_GAP_TO_RADIUS, dense_axial_run
-from .form import FormTerms, form_terms, solve_with_form
+from .form import FormTerms, form_document, form_terms, solve_with_form
 from .detect import ROLES, detect_cylinder, detection_sample
 from .noise import estimate_noise
 from .geometry import Cylinder, angles_around_axis, angular_coverage_deg, canonical_direction
@@ -541,7 +539,7 @@ def to_dict(fit: CylinderFit) -> dict:
         "rms_residual_mm": rounded(fit.rms_residual_mm, MM_DECIMALS),
         "form_error_mm": rounded(fit.form_error_mm, MM_DECIMALS),
         "cylindricity_mm": rounded(fit.cylindricity_mm, MM_DECIMALS) if math.isfinite(fit.cylindricity_mm) else None,
-        "form": _form_dict(fit),
+        "form": form_document(fit.form if fit.form is not None else form_terms(None), fit.form_fitted_jointly),
         "arc_deg": rounded(fit.arc_deg, MM_DECIMALS),
         "axial_range_mm": rounded_list(fit.axial_range_mm, MM_DECIMALS),
         "convex": fit.convex,
@@ -560,20 +558,4 @@ def to_dict(fit: CylinderFit) -> dict:
             }
             for step in fit.steps
         ],
-    }
-
-
-def _form_dict(fit: CylinderFit) -> dict:
-    """The pose.json ``form`` object of a part: its dominant form terms, how they and the cylindricity
-    were obtained."""
-    form = fit.form if fit.form is not None else form_terms(None)
-    return {
-        "taper_mm_per_mm": rounded(form.taper_mm_per_mm, SIGMA_DECIMALS),
-        "barrel_mm": rounded(form.barrel_mm, MM_DECIMALS),
-        "harmonic_amplitudes_mm": {str(int(k)): rounded(a, MM_DECIMALS)
-                                   for k, a in zip(form.harmonic_orders, form.harmonic_amplitudes_mm)},
-        "method": form.method,
-        "fitted_jointly": bool(fit.form_fitted_jointly),
-        "cylindricity_method": CYLINDRICITY_METHOD,
-        "filter": CYLINDRICITY_FILTER,
     }

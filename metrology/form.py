@@ -234,6 +234,24 @@ def form_terms(field: FormField | None) -> FormTerms:
     )
 
 
+def form_document(terms: FormTerms, fitted_jointly: bool) -> dict:
+    """The pose.json ``form`` object of a part: its dominant form terms, and how they and the cylindricity
+    were obtained (plain floats at the fixed decimals of :mod:`metrology.numbers`)."""
+    from .cylindricity import FILTER, METHOD
+    from .numbers import MM_DECIMALS, SIGMA_DECIMALS, rounded
+
+    return {
+        "taper_mm_per_mm": rounded(terms.taper_mm_per_mm, SIGMA_DECIMALS),
+        "barrel_mm": rounded(terms.barrel_mm, MM_DECIMALS),
+        "harmonic_amplitudes_mm": {str(int(k)): rounded(a, MM_DECIMALS)
+                                   for k, a in zip(terms.harmonic_orders, terms.harmonic_amplitudes_mm)},
+        "method": terms.method,
+        "fitted_jointly": bool(fitted_jointly),
+        "cylindricity_method": METHOD,
+        "filter": FILTER,
+    }
+
+
 #: The form's coefficients fitted jointly with the axis are taken (and their confounding with the axis
 #: enters the covariance) when they are significant at this level (a Wald test on the block-robust
 #: covariance); otherwise the cylinder alone is the better estimate and its covariance the honest one.
