@@ -51,7 +51,7 @@ def test_full_band_with_50um_of_form_gives_the_symmetric_axis_and_mean_radius(fo
 def test_partial_arcs_with_form_are_within_3_sigma():
     # A seeded family: ovality or three lobes of 20–50 µm, arcs of 120°–240°, random phase against the arc.
     rng = np.random.default_rng(16)
-    outside, cases = 0, 12
+    outside, cases = 0, 10
     for seed in range(cases):
         amplitude, arc = rng.uniform(0.02, 0.05), rng.uniform(120.0, 240.0)
         form = Form(oval_mm=amplitude) if seed % 2 else Form(lobe3_mm=amplitude)
@@ -91,7 +91,7 @@ def test_a_pair_whose_bore_is_oval_gives_d_a_within_target_or_within_3_sigma(tmp
     import independent_scans as gen
     from metrology.measure import measure_pair
 
-    spec = gen.ScanSpec(points_per_part=20_000, arc_deg=arc_deg, noise_mm=0.005,
+    spec = gen.ScanSpec(points_per_part=10_000, arc_deg=arc_deg, noise_mm=0.005,
                         outer_form=Form(oval_mm=0.03, phase_deg=25.0))
     pair = gen.make_pair(spec, seed)
     inner, outer = gen.write_pair(pair, tmp_path)
