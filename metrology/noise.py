@@ -6,6 +6,7 @@ itself, so a 20 µm laser scan and a millimetre-noise stereo frame both work wit
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -76,6 +77,7 @@ class NoiseEstimate:
     spacing_mm: float
 
 
+@functools.lru_cache(maxsize=64)
 def chi_square_quantile(probability: float, dof: int) -> float:
     """Quantile of the χ² distribution with ``dof`` degrees of freedom (pure Python, ~1e-12 relative).
 
