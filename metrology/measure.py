@@ -15,7 +15,8 @@ from typing import Callable
 import numpy as np
 
 from metrology.pose.datum import locate_mating_plane
-from metrology.fitting.fit import CylinderFit, fit_cylinder, to_dict
+from metrology.fitting.fit import CylinderFit, fit_cylinder
+from metrology.pose.pose_file import fit_document
 from metrology.foundation.files import package_version
 from metrology.reading.io import MIN_POINTS, Cloud, InputError, cloud_note, read_cloud
 from metrology.fitting.least_squares import MIN_LS_POINTS
@@ -236,7 +237,7 @@ class CylinderMeasurement:
         The scan as read (mm).
     fit : CylinderFit
     document : dict
-        The fit as pose.json's ``inner``/``outer`` object (:func:`metrology.fitting.fit.to_dict`).
+        The fit as pose.json's ``inner``/``outer`` object (:func:`metrology.pose.pose_file.fit_document`).
     """
 
     cloud: Cloud
@@ -293,7 +294,7 @@ def measure_cylinder(path: str, *, units: str | None = None, profile: DeviceProf
     notes = ()
     if method == "ls" and (radius_mm is not None or role is not None):
         notes = ("note: --method ls associates every finite point: --radius-mm and --role are not used",)
-    return CylinderMeasurement(cloud, fit, to_dict(fit), notes)
+    return CylinderMeasurement(cloud, fit, fit_document(fit), notes)
 
 
 def _require_alike_residuals(inner_fit: CylinderFit, outer_fit: CylinderFit) -> None:

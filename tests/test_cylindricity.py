@@ -18,7 +18,8 @@ from scipy.optimize import linprog
 
 from independent_form import Form, make_band
 from metrology.fitting.cylindricity import axis_design, minimum_zone
-from metrology.fitting.fit import fit_cylinder, to_dict
+from metrology.fitting.fit import fit_cylinder
+from metrology.pose.pose_file import fit_document
 
 
 def _surface(rng, n, arc_deg=360.0, length_mm=30.0):
@@ -88,7 +89,7 @@ def test_fitted_cylindricity_is_the_forms_on_a_full_band(form, label):
     # The filtered surface: the noise (2 µm, whose raw zone would be ~16 µm) is not in it.
     assert fit.cylindricity_mm == pytest.approx(truth, rel=0.05, abs=0.001), label
     assert fit.form_error_mm > fit.cylindricity_mm  # the raw peak-to-valley keeps the noise
-    part = to_dict(fit)
+    part = fit_document(fit)
     assert part["cylindricity_mm"] == pytest.approx(fit.cylindricity_mm, abs=1e-6)
     assert "minimum zone" in part["form"]["cylindricity_method"] and part["form"]["filter"]
 

@@ -13,7 +13,8 @@ import math
 import numpy as np
 import pytest
 
-from metrology.fitting.fit import CylinderFit, fit_cylinder, to_dict
+from metrology.fitting.fit import CylinderFit, fit_cylinder
+from metrology.pose.pose_file import fit_document
 from metrology.reading.io import Cloud, InputError
 
 NOISE_MM = 0.02  # 20 µm, a typical laser line scanner
@@ -275,9 +276,9 @@ def test_same_seed_same_bytes_and_report_fields():
     rng = np.random.default_rng(12)
     cloud = as_cloud([cylinder_patch(rng, 8000, radius=39.8, length=40, axis=AXIS, centre=CENTRE, arc_deg=150),
                       stray(rng, 2000, CENTRE, 50.0)], source="inner.ply")
-    first = json.dumps(to_dict(fit_cylinder(cloud, nominal_radius_mm=39.8, role="inner", seed=3)),
+    first = json.dumps(fit_document(fit_cylinder(cloud, nominal_radius_mm=39.8, role="inner", seed=3)),
                        allow_nan=False)
-    second = json.dumps(to_dict(fit_cylinder(cloud, nominal_radius_mm=39.8, role="inner", seed=3)),
+    second = json.dumps(fit_document(fit_cylinder(cloud, nominal_radius_mm=39.8, role="inner", seed=3)),
                         allow_nan=False)
     assert first == second
     document = json.loads(first)

@@ -10,7 +10,8 @@ import pytest
 from click.testing import CliRunner
 
 import cli
-from metrology.fitting.fit import fit_cylinder, to_dict
+from metrology.fitting.fit import fit_cylinder
+from metrology.pose.pose_file import fit_document
 from metrology.reading.io import Cloud, InputError
 from metrology.fitting.least_squares import fit_least_squares
 from reference_data import write_xyz
@@ -76,8 +77,8 @@ def test_ls_agrees_with_robust_within_the_robust_sigma_on_clean_data():
     assert np.linalg.norm(gap) <= 3 * math.sqrt(2) * robust.sigma_position_mm
     # σ from the covariance: of the size the white noise predicts for 2,000 points of 10 µm.
     assert 0.1 * 0.01 / math.sqrt(2000) < plain.sigma_radius_mm < 10 * 0.01 / math.sqrt(2000)
-    document = to_dict(plain)
-    assert document["method"] == "ls" and "method" not in to_dict(robust)
+    document = fit_document(plain)
+    assert document["method"] == "ls" and "method" not in fit_document(robust)
 
 
 @pytest.mark.parametrize("inside,convex", [(False, True), (True, False)])

@@ -1,13 +1,12 @@
 """Fit one cylinder to one scan: clean → detect (RANSAC on oriented points) → refine (trimmed least squares).
 
-Public API: :class:`Step`, :class:`CylinderFit`, :func:`fit_cylinder`, :func:`to_dict` (the pose.json
-``inner``/``outer`` object of SPEC §3). Heavy libraries are imported inside the functions that need them.
+Public API: :class:`Step`, :class:`CylinderFit`, :func:`fit_cylinder` (a fit's pose.json ``inner``/``outer``
+object of SPEC §3 is :func:`metrology.pose.pose_file.fit_document`). Heavy libraries are imported inside the functions that need them.
 """
 
 from __future__ import annotations
 
 import dataclasses
-import hashlib
 import math
 from dataclasses import dataclass
 
@@ -15,12 +14,11 @@ import numpy as np
 
 from metrology.fitting.cylindricity import filtered_cylindricity
 from metrology.pose.datum import BRIDGED_GAP_TO_RADIUS, dense_axial_run
-from metrology.fitting.form import FormTerms, form_document, form_terms, solve_with_form
+from metrology.fitting.form import FormTerms, form_terms, solve_with_form
 from metrology.fitting.detect import ROLES, detect_cylinder, detection_sample
 from metrology.fitting.noise import estimate_noise
 from metrology.fitting.geometry import Cylinder, angles_around_axis, angular_coverage_deg, canonical_direction
-from metrology.reading.io import Cloud, InputError
-from metrology.foundation.numbers import MM_DECIMALS, UNIT_DECIMALS, rounded, rounded_list, uncertainty
+from metrology.reading.io import InputError, cloud_arrays
 from metrology.fitting.quality import assess_fit
 from metrology.fitting.refine import robust_sigma, trimmed_fit
 from metrology.foundation.profile import default_profile
@@ -154,18 +152,6 @@ class CylinderFit:
         return int(np.count_nonzero(self.inlier_mask))
 
 
-def _unpack(cloud_or_points):
-    """(points, normals | None, viewpoint | None, source, sha256) of a Cloud or an (n, 3) array."""
-    if isinstance(cloud_or_points, Cloud):
-        cloud = cloud_or_points
-        return (np.asarray(cloud.points, np.float64), None if cloud.normals is None else np.asarray(cloud.normals),
-                cloud.viewpoint, cloud.source, cloud.sha256)
-    points = np.asarray(cloud_or_points, dtype=np.float64)
-    if points.ndim != 2 or points.shape[1] != 3:
-        raise InputError(f"points: expected an (n, 3) array, got shape {points.shape}")
-    return points, None, None, "points", hashlib.sha256(np.ascontiguousarray(points).tobytes()).hexdigest()
-
-
 def fit_cylinder(cloud_or_points, *, nominal_radius_mm: float | None = None, radius_tolerance_mm: float = 1.0,
                  method: str = "robust", **options) -> CylinderFit:
     """Fit the cylinder of one scanned part (SPEC §3), then pass it through the quality gate.
@@ -188,7 +174,7 @@ def fit_cylinder(cloud_or_points, *, nominal_radius_mm: float | None = None, rad
                                                  radius_tolerance_mm=radius_tolerance_mm, **options), None
     except OtherPartError as error:
         fit, other_part = error.fit, error
-    quality = assess_fit(fit, _unpack(cloud_or_points)[0], nominal_radius_mm=nominal_radius_mm,
+    quality = assess_fit(fit, cloud_arrays(cloud_or_points)[0], nominal_radius_mm=nominal_radius_mm,
                          radius_tolerance_mm=None if nominal_radius_mm is None else radius_tolerance_mm)
     # The radius the cloud gives, set against the part's size: given, else the device profile's.
     references = (nominal_radius_mm,) if nominal_radius_mm is not None else _profile_radii(options.get("role"))
@@ -342,7 +328,7 @@ def _check_options(role, nominal_radius_mm, **positive) -> None:
 
 def _working_cloud(cloud_or_points) -> _WorkCloud:
     """The finite points (and normals) of the input, centred; InputError when fewer than ``MIN_POINTS``."""
-    points, normals, viewpoint, source, sha256 = _unpack(cloud_or_points)
+    points, normals, viewpoint, source, sha256 = cloud_arrays(cloud_or_points)
     finite = np.all(np.isfinite(points), axis=1)
     if normals is not None:
         finite &= np.all(np.isfinite(normals), axis=1)
@@ -560,45 +546,3 @@ def _report(result, work: _WorkCloud, candidate_index, convex, noise_mm) -> Cyli
         deformed_rms_mm=formed.deformed_rms_mm,
         form_fitted_jointly=formed.joint,
     )
-
-
-
-
-def to_dict(fit: CylinderFit) -> dict:
-    """The pose.json per-part object (SPEC §3), also ``oring scan cylinder --json``.
-
-    Plain floats rounded to fixed decimals (6 for mm and degrees, 9 for unit vectors; standard errors
-    at 4 significant digits), keys in a fixed order, so the same fit always serialises to the same bytes.
-    """
-    return {
-        "source": fit.source,
-        "sha256": fit.sha256,
-        "points": int(fit.n_points),
-        "inliers": fit.n_inliers,
-        "axis_point_mm": rounded_list(fit.cylinder.point, MM_DECIMALS),
-        "axis_direction": rounded_list(fit.cylinder.direction, UNIT_DECIMALS),
-        "radius_mm": rounded(fit.cylinder.radius, MM_DECIMALS),
-        "rms_residual_mm": rounded(fit.rms_residual_mm, MM_DECIMALS),
-        "form_error_mm": rounded(fit.form_error_mm, MM_DECIMALS),
-        "cylindricity_mm": rounded(fit.cylindricity_mm, MM_DECIMALS) if math.isfinite(fit.cylindricity_mm) else None,
-        "form": form_document(fit.form if fit.form is not None else form_terms(None), fit.form_fitted_jointly),
-        "arc_deg": rounded(fit.arc_deg, MM_DECIMALS),
-        "axial_range_mm": rounded_list(fit.axial_range_mm, MM_DECIMALS),
-        "convex": fit.convex,
-        **({"method": fit.method} if fit.method != "robust" else {}),  # the default association goes unsaid
-        "sigma": {
-            "angle_deg": uncertainty(fit.sigma_angle_deg),
-            "position_mm": uncertainty(fit.sigma_position_mm),
-            "radius_mm": uncertainty(fit.sigma_radius_mm),
-        },
-        "steps": [
-            {
-                "radius_mm": rounded(step.radius_mm, MM_DECIMALS),
-                "axial_range_mm": rounded_list(step.axial_range_mm, MM_DECIMALS),
-                "inliers": int(step.inliers),
-                "rms_residual_mm": rounded(step.rms_residual_mm, MM_DECIMALS),
-                "sigma_radius_mm": uncertainty(step.sigma_radius_mm),
-            }
-            for step in fit.steps
-        ],
-    }

@@ -16,7 +16,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from metrology.foundation.files import InputError, json_text, read_input, strip_bom
-from metrology.fitting.fit import CylinderFit, to_dict
+from metrology.fitting.fit import CylinderFit
+from metrology.fitting.form import form_document, form_terms
 from metrology.foundation.numbers import DEG_DECIMALS, MM_DECIMALS, UNIT_DECIMALS, rounded, rounded_list, uncertainty
 from metrology.foundation.profile import tilt_term_mm
 from metrology.reading.io import UNITS_TO_MM
@@ -43,8 +44,8 @@ def pose_document(
         "schema": POSE_SCHEMA,
         "oring_version": version,
         "units": {"length": "mm", "angle": "deg"},
-        "inner": to_dict(inner),
-        "outer": to_dict(outer),
+        "inner": fit_document(inner),
+        "outer": fit_document(outer),
         "mating_plane_point_mm": rounded_list(pose.mating_plane_point_mm, MM_DECIMALS),
         "mating_plane": {
             "datum": pose.mating_plane.datum,
@@ -79,6 +80,46 @@ def pose_document(
     if settings is not None:
         doc["settings"] = settings
     return doc
+
+
+def fit_document(fit: CylinderFit) -> dict:
+    """The pose.json per-part object (SPEC §3), also ``oring scan cylinder --json``.
+
+    Plain floats rounded to fixed decimals (6 for mm and degrees, 9 for unit vectors; standard errors
+    at 4 significant digits), keys in a fixed order, so the same fit always serialises to the same bytes.
+    """
+    return {
+        "source": fit.source,
+        "sha256": fit.sha256,
+        "points": int(fit.n_points),
+        "inliers": fit.n_inliers,
+        "axis_point_mm": rounded_list(fit.cylinder.point, MM_DECIMALS),
+        "axis_direction": rounded_list(fit.cylinder.direction, UNIT_DECIMALS),
+        "radius_mm": rounded(fit.cylinder.radius, MM_DECIMALS),
+        "rms_residual_mm": rounded(fit.rms_residual_mm, MM_DECIMALS),
+        "form_error_mm": rounded(fit.form_error_mm, MM_DECIMALS),
+        "cylindricity_mm": rounded(fit.cylindricity_mm, MM_DECIMALS) if math.isfinite(fit.cylindricity_mm) else None,
+        "form": form_document(fit.form if fit.form is not None else form_terms(None), fit.form_fitted_jointly),
+        "arc_deg": rounded(fit.arc_deg, MM_DECIMALS),
+        "axial_range_mm": rounded_list(fit.axial_range_mm, MM_DECIMALS),
+        "convex": fit.convex,
+        **({"method": fit.method} if fit.method != "robust" else {}),  # the default association goes unsaid
+        "sigma": {
+            "angle_deg": uncertainty(fit.sigma_angle_deg),
+            "position_mm": uncertainty(fit.sigma_position_mm),
+            "radius_mm": uncertainty(fit.sigma_radius_mm),
+        },
+        "steps": [
+            {
+                "radius_mm": rounded(step.radius_mm, MM_DECIMALS),
+                "axial_range_mm": rounded_list(step.axial_range_mm, MM_DECIMALS),
+                "inliers": int(step.inliers),
+                "rms_residual_mm": rounded(step.rms_residual_mm, MM_DECIMALS),
+                "sigma_radius_mm": uncertainty(step.sigma_radius_mm),
+            }
+            for step in fit.steps
+        ],
+    }
 
 
 def _symmetric(matrix) -> np.ndarray:
