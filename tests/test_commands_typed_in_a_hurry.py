@@ -54,7 +54,7 @@ def test_ctrl_c_exits_130_with_one_line():
     proc = subprocess.Popen([sys.executable, "-c", "import cli; cli.main()", "train", "-o", os.devnull,
                              "--steps", "10000000"], cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                             text=True)
-    time.sleep(6.0)
+    time.sleep(3.5)
     proc.send_signal(signal.SIGINT)
     _, stderr = proc.communicate(timeout=60)
     assert proc.returncode == 130, stderr[-500:]

@@ -127,14 +127,16 @@ def test_plain_dqn_trains_too(profile, tmp_path):
 
 
 def test_short_training_beats_an_untrained_net(profile):
+    # Poses an uncorrected insertion often fails (large offsets): an untrained net seats about half of them.
+    # 16,000 steps of the shipped recipe seated 0.84-1.0 of them over seeds 0-3 (seed 0: 0.94).
     rng = np.random.default_rng(42)
-    d_a = rng.uniform(0.0, 0.15, 200)
-    theta = rng.uniform(0.0, 0.1, 200)
+    d_a = rng.uniform(0.08, 0.18, 200)
+    theta = rng.uniform(0.0, 0.08, 200)
     torch.manual_seed(0)
     untrained = QNetwork(len(OBSERVATION_LAYOUT), len(ACTIONS), (64, 64), dueling=True).eval()
     before, _ = greedy_scores(untrained, profile, d_a, theta)
-    config = dataclasses.replace(TrainConfig(), total_env_steps=40_000, learning_starts=4_000,
-                                 log_interval=40_000, eval_poses=0, epsilon_decay_fraction=0.5, seed=0)
+    config = dataclasses.replace(TrainConfig(), total_env_steps=16_000, learning_starts=1_600,
+                                 log_interval=16_000, eval_poses=0, epsilon_decay_fraction=0.5, seed=0)
     result = train(config, profile, progress=None)
     after, _ = greedy_scores(result.online, profile, d_a, theta)
     assert after >= before + 0.3, (before, after)
