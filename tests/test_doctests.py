@@ -23,7 +23,7 @@ def test_docstring_examples(name, monkeypatch):
 
 def test_the_public_api_has_examples():
     finder = doctest.DocTestFinder()
-    for name, obj in (("metrology.fitting.geometry", "Cylinder"), ("metrology.measure", "measure_pair"),
-                      ("planner.planning.front", "plan_pose")):
+    for name, obj in (("metrology.fitting.geometry", "Cylinder"), ("metrology.fitting.fit", "fit_cylinder"),
+                      ("metrology.measure", "measure_pair"), ("planner.planning.front", "plan_pose")):
         tests = finder.find(getattr(importlib.import_module(name), obj))
         assert any(test.examples for test in tests), f"{name}.{obj} has no example"

@@ -162,6 +162,21 @@ def fit_cylinder(cloud_or_points, *, nominal_radius_mm: float | None = None, rad
     carries them in ``warnings``. ``method="ls"`` is the plain least-squares association of every finite
     point instead (:func:`metrology.fitting.least_squares.fit_least_squares`: no detection, window, trimming or gate;
     the other options are not used).
+
+    Examples
+    --------
+    A band of a 40 mm bore, 5 µm of noise, far from the origin:
+
+    >>> import numpy as np
+    >>> rng = np.random.default_rng(0)
+    >>> angle, z = rng.uniform(0, 2 * np.pi, 5000), rng.uniform(0, 30, 5000)
+    >>> r = 40.0 + rng.normal(0, 0.005, 5000)
+    >>> points = np.column_stack([r * np.cos(angle), r * np.sin(angle), z]) + [1500.0, 0.0, 0.0]
+    >>> fit = fit_cylinder(points, nominal_radius_mm=40.0)
+    >>> round(fit.cylinder.radius, 3), np.round(np.abs(fit.cylinder.direction), 3).tolist()
+    (40.0, [0.0, 0.0, 1.0])
+    >>> bool(fit.sigma_radius_mm < 0.001), fit.warnings
+    (True, ())
     """
     if method == "ls":
         from metrology.fitting.least_squares import fit_least_squares
