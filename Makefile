@@ -22,7 +22,7 @@ demo: $(STAMP)
 TEST_WORKERS ?= 2
 
 test: $(STAMP)
-	$(PY) -m pytest -q -n $(TEST_WORKERS) --dist loadfile
+	$(PY) -m pytest -q -n $(TEST_WORKERS) --dist worksteal
 
 # Mutants of the model (Eq. 4, 5, 9, the damage CDF, the checker's limits) that the suite must kill.
 mutation: $(STAMP)
