@@ -381,21 +381,39 @@ def _replace_file(target: Path, data: bytes) -> None:
         mode = stat.S_IMODE(os.stat(target).st_mode)
     except FileNotFoundError:
         mode = 0o666 & ~current_umask()
-    descriptor, temp_name = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=folder)
+    temp_name = stage_file(folder, target.name, data, mode)
+    try:
+        os.replace(temp_name, target)
+    except BaseException:
+        discard_files([temp_name])
+        raise
+    fsync_folder(folder)
+
+
+def stage_file(folder, name: str, data: bytes, mode: int) -> str:
+    """``data`` written and synced to a temporary file beside ``name`` in ``folder``, with ``mode``; its path.
+
+    The caller renames it into place (a finished file appears whole or not at all) or discards it."""
+    descriptor, temp_name = tempfile.mkstemp(prefix=f".{name}.", suffix=".tmp", dir=folder)
     try:
         with os.fdopen(descriptor, "wb") as handle:
             handle.write(data)
             handle.flush()
             os.fsync(handle.fileno())
         os.chmod(temp_name, mode)  # mkstemp creates 0600 files
-        os.replace(temp_name, target)
     except BaseException:
+        discard_files([temp_name])
+        raise
+    return temp_name
+
+
+def discard_files(names) -> None:
+    """Remove each of ``names`` that exists (temporary files left by a failed write)."""
+    for name in names:
         try:
-            os.unlink(temp_name)
+            os.unlink(name)
         except FileNotFoundError:
             pass
-        raise
-    fsync_folder(folder)
 
 
 def current_umask() -> int:

@@ -10,9 +10,8 @@ record whole, and a reader never finds moves of another assembly beside this one
 from __future__ import annotations
 
 import os
-import tempfile
 
-from metrology.foundation.files import InputError, check_output, check_output_folder, current_umask, fsync_folder
+from metrology.foundation.files import InputError, check_output, check_output_folder, current_umask, discard_files, fsync_folder, stage_file
 
 #: Every file a record may hold, in the order they are renamed into place (the record itself last).
 RECORD_FILES = ("pose.json", "path.json", "moves.csv", "record.json", "record.html")
@@ -33,7 +32,7 @@ def check_record_folder(out_dir: str, inputs=()) -> None:
     check_output_folder(out_dir, "-o")
     try:  # made now, and tried with a file: a folder the record cannot go into is found before any work
         os.makedirs(out_dir, exist_ok=True)
-        _discard([_stage(out_dir, "probe", b"", 0o600)])
+        discard_files([stage_file(out_dir, "probe", b"", 0o600)])
     except OSError as err:
         raise InputError(f"-o {out_dir}: cannot write into the folder ({err.strerror or err})") from None
     for name in RECORD_FILES:
@@ -64,9 +63,9 @@ def write_record_files(out_dir: str, files: dict[str, bytes]) -> list[str]:
     try:
         for name in RECORD_FILES:
             if name in files:
-                staged[name] = _stage(out_dir, name, files[name], mode)
+                staged[name] = stage_file(out_dir, name, files[name], mode)
     except OSError as err:
-        _discard(staged.values())
+        discard_files(staged.values())
         raise InputError(f"{os.path.join(out_dir, name)}: cannot write ({err.strerror or err})") from None
     for name in RECORD_FILES:  # an earlier record's file this one lacks goes first
         stale = os.path.join(out_dir, name)
@@ -80,25 +79,3 @@ def write_record_files(out_dir: str, files: dict[str, bytes]) -> list[str]:
             written.append(target)
     fsync_folder(out_dir)
     return written
-
-
-def _stage(folder: str, name: str, data: bytes, mode: int) -> str:
-    descriptor, temp_name = tempfile.mkstemp(prefix=f".{name}.", suffix=".tmp", dir=folder)
-    try:
-        with os.fdopen(descriptor, "wb") as handle:
-            handle.write(data)
-            handle.flush()
-            os.fsync(handle.fileno())
-        os.chmod(temp_name, mode)  # mkstemp creates 0600 files
-    except BaseException:
-        _discard([temp_name])
-        raise
-    return temp_name
-
-
-def _discard(names) -> None:
-    for name in names:
-        try:
-            os.unlink(name)
-        except FileNotFoundError:
-            pass
