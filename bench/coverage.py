@@ -15,12 +15,18 @@ through ``metrology.measure_pair`` from files. Per cell the table gives:
 - confident wrong: accepted pairs with ``|err| > 3σ + 5 µm`` on ``d_a`` or ``d_b`` (or the same 5 µm
   over the 40 mm lever on ``θ``).
 
-Target (SPEC §3, issue 8): coverage ≥ 95 % for each quantity, σ ≤ 3× the RMS error, no confident wrong.
+The generator's parts are ideal cylinders, and by default the bench declares them so (``form_prior_mm``
+0: σ from the points alone). With the shipped profile's allowance for form a partial arc cannot see
+(``--form-prior-mm 0.02``), σ on the partial-arc cells grows by design (``metrology.fitting.unseen_form``).
+
+Target (SPEC §3): coverage ≥ 95 % for each quantity, σ ≤ 3× the RMS error, no confident wrong.
 Markdown table on stdout, progress on stderr, a final line with the overall coverage. Usage::
 
     .venv/bin/python bench/coverage.py                # 200 pairs, 20k points a part
     .venv/bin/python bench/coverage.py --pairs 40     # a smaller sample
     .venv/bin/python bench/coverage.py --quick        # 10k points a part
+    .venv/bin/python bench/coverage.py --form-prior-mm 0.02   # with the shipped profile's allowance for
+                                                              # form a partial arc cannot see
 """
 
 from __future__ import annotations
@@ -41,6 +47,7 @@ sys.path.insert(0, str(ROOT / "tests"))
 
 import independent_scans as gen  # noqa: E402
 from metrology.reading.io import InputError  # noqa: E402
+from metrology.foundation.profile import default_profile  # noqa: E402
 from metrology.measure import measure_pair  # noqa: E402
 
 SLACK_MM = 0.005
@@ -84,12 +91,12 @@ class CellStats:
         return np.reshape(self.errors, (-1, 3)), np.reshape(self.sigmas, (-1, 3))
 
 
-def _measure(spec: gen.ScanSpec, seed: int, folder: str) -> tuple[np.ndarray, np.ndarray] | str:
+def _measure(spec: gen.ScanSpec, seed: int, folder: str, profile) -> tuple[np.ndarray, np.ndarray] | str:
     """(|err| (3,), σ (3,)) of one pair, or the refusal's message when the pipeline refuses it."""
     pair = gen.make_pair(spec, seed)
     inner, outer = gen.write_pair(pair, folder, stem=f"s{seed}")
     try:
-        pose = measure_pair(str(inner), str(outer), units=spec.units, seed=0).pose
+        pose = measure_pair(str(inner), str(outer), units=spec.units, seed=0, profile=profile).pose
     except InputError as err:
         return str(err).split(": ", 1)[-1]
     finally:
@@ -132,9 +139,10 @@ def _row(name: str, stats: CellStats) -> tuple[str, np.ndarray, np.ndarray]:
     return "| " + " | ".join(cells) + " |", errors, sigmas
 
 
-def run(n_pairs: int, points_per_part: int) -> None:
+def run(n_pairs: int, points_per_part: int, form_prior_mm: float = 0.0) -> None:
     names = list(CELLS)
     stats = {name: CellStats() for name in names}
+    profile = replace(default_profile(), form_prior_mm=form_prior_mm)
     start = time.perf_counter()
     with tempfile.TemporaryDirectory() as folder:
         for k in range(n_pairs):
@@ -143,7 +151,7 @@ def run(n_pairs: int, points_per_part: int) -> None:
             spec = variants[(k // len(names)) % len(variants)]
             if spec.points_per_part == S().points_per_part:  # cells that do not fix their own size
                 spec = replace(spec, points_per_part=points_per_part)
-            result = _measure(spec, seed=10_000 + k, folder=folder)
+            result = _measure(spec, seed=10_000 + k, folder=folder, profile=profile)
             stats[name].pairs += 1
             refused = isinstance(result, str)
             if refused:
@@ -154,7 +162,7 @@ def run(n_pairs: int, points_per_part: int) -> None:
                   f"({time.perf_counter() - start:.0f} s)", file=sys.stderr)
 
     print(f"σ coverage on independent scans: {n_pairs} pairs, {points_per_part} points a part "
-          f"(2k cell: 2000); coverage = share of accepted pairs with |err| ≤ 3σ. "
+          f"(2k cell: 2000), form_prior_mm {form_prior_mm:g}; coverage = share of accepted pairs with |err| ≤ 3σ. "
           f"Target: coverage ≥ {TARGET_COVERAGE:.0%}, σ / RMS error ≤ {TARGET_SIGMA_RATIO:g}, "
           f"confident wrong = 0.\n")
     print("| cell | pairs | refused | cov d_a | cov θ | cov d_b | σ/RMS d_a | σ/RMS θ | σ/RMS d_b "
@@ -180,10 +188,13 @@ def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--pairs", type=int, default=200, help="number of seeded pairs (default 200)")
     parser.add_argument("--quick", action="store_true", help="10k points a part instead of 20k")
+    parser.add_argument("--form-prior-mm", type=float, default=0.0,
+                        help="the profile's allowance for unseen form (default 0: the generator's parts are "
+                             "ideal, declared so; the shipped profile's is 0.02)")
     args = parser.parse_args(argv)
     if args.pairs < 1:
         parser.error("--pairs must be at least 1")
-    run(args.pairs, 10_000 if args.quick else 20_000)
+    run(args.pairs, 10_000 if args.quick else 20_000, args.form_prior_mm)
 
 
 if __name__ == "__main__":

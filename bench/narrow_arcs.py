@@ -1,12 +1,14 @@
 """Narrow and partial arcs with form: what the robust fit answers, against truth, and what the gate lets through.
 
 A band of ``--points`` points (20 µm noise) on an independent generator (``tests/independent_form.py``),
-over a partial arc, with or without 20 µm of ovality at a random phase, is fitted by the robust method.
-For each case the table gives, over the seeds: how many the quality gate refuses, and of those it accepts
-the largest errors in units of the fit's own σ (axis angle, axis position at the band's centre, radius)
-and how many lie beyond 3σ — a confident wrong answer, which must be none.
+over a partial arc, ideal or with 20 µm of ovality, three-lobing or taper at a random phase, is fitted by
+the robust method with the form allowance ``--form-prior-mm`` (the device profile's ``form_prior_mm``;
+0 declares ideal parts). For each case the table gives, over the seeds: how many the quality gate
+refuses; of those it accepts, the largest errors in units of the fit's own σ (axis angle, axis position at
+the band's centre, radius), how many lie beyond 3σ (a confident wrong answer, which must be none), the
+median position σ and the median position error (µm).
 
-    python bench/narrow_arcs.py [--seeds 12] [--points 3000]
+    python bench/narrow_arcs.py [--seeds 12] [--points 3000] [--form-prior-mm 0.02]
 """
 
 from __future__ import annotations
@@ -14,6 +16,7 @@ from __future__ import annotations
 import argparse
 import math
 import sys
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -25,9 +28,22 @@ from independent_form import Form, make_band  # noqa: E402
 from metrology.fitting.fit import fit_cylinder  # noqa: E402
 from metrology.foundation.files import InputError  # noqa: E402
 
-#: (radius mm, arc deg, band length mm, ovality mm)
-CASES = ((400.0, 30.0, 60.0, 0.0), (400.0, 30.0, 60.0, 0.02), (400.0, 45.0, 60.0, 0.02), (40.0, 45.0, 30.0, 0.02),
-         (40.0, 60.0, 30.0, 0.02), (40.0, 120.0, 30.0, 0.02))
+#: (radius mm, arc deg, band length mm, form)
+CASES = ((400.0, 30.0, 60.0, Form()), (400.0, 30.0, 60.0, Form(oval_mm=0.02)),
+         (40.0, 45.0, 30.0, Form(oval_mm=0.02)),
+         (40.0, 60.0, 30.0, Form()), (40.0, 60.0, 30.0, Form(oval_mm=0.02)),
+         (40.0, 120.0, 30.0, Form()), (40.0, 120.0, 30.0, Form(oval_mm=0.02)),
+         (40.0, 120.0, 30.0, Form(lobe3_mm=0.02)), (40.0, 120.0, 30.0, Form(taper_mm=0.02)),
+         (40.0, 180.0, 30.0, Form()), (40.0, 180.0, 30.0, Form(oval_mm=0.02)),
+         (40.0, 240.0, 30.0, Form()), (40.0, 240.0, 30.0, Form(oval_mm=0.02)),
+         (40.0, 360.0, 30.0, Form()), (40.0, 360.0, 30.0, Form(oval_mm=0.05)))
+
+
+def form_name(form: Form) -> str:
+    """"ideal", or its terms in µm."""
+    terms = [f"{name} {1000 * getattr(form, name + '_mm'):g}" for name in ("oval", "lobe3", "taper", "barrel")
+             if getattr(form, name + "_mm")]
+    return ", ".join(terms) or "ideal"
 
 
 def z_errors(fit, band) -> tuple[float, float, float]:
@@ -44,25 +60,31 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seeds", type=int, default=12)
     parser.add_argument("--points", type=int, default=3000)
+    parser.add_argument("--form-prior-mm", type=float, default=0.02)
     args = parser.parse_args()
-    print("| radius (mm) | arc (°) | ovality (µm) | refused | accepted: max error / σ (angle, position, radius) "
-          "| accepted beyond 3σ |")
-    print("|---|---|---|---|---|---|")
-    for radius_mm, arc_deg, length_mm, oval_mm in CASES:
-        z, refused = [], 0
+    print("| radius (mm) | arc (°) | form (µm) | refused | accepted: max error / σ (angle, position, radius) "
+          "| accepted beyond 3σ | median σ position (µm) | median error position (µm) |")
+    print("|---|---|---|---|---|---|---|---|")
+    for radius_mm, arc_deg, length_mm, shape in CASES:
+        z, sigma_um, error_um, refused = [], [], [], 0
         for seed in range(args.seeds):
-            form = Form(oval_mm=oval_mm, phase_deg=float(np.random.default_rng(seed).uniform(0.0, 180.0)))
+            form = replace(shape, phase_deg=float(np.random.default_rng(seed).uniform(0.0, 180.0)))
             band = make_band(form, seed, points=args.points, radius_mm=radius_mm, length_mm=length_mm,
                              arc_deg=arc_deg, noise_mm=0.02)
             try:
-                z.append(z_errors(fit_cylinder(band.points_mm, nominal_radius_mm=radius_mm), band))
+                fit = fit_cylinder(band.points_mm, nominal_radius_mm=radius_mm, form_prior_mm=args.form_prior_mm)
             except InputError:
                 refused += 1
+                continue
+            z.append(z_errors(fit, band))
+            sigma_um.append(1000 * fit.sigma_position_mm)
+            error_um.append(1000 * fit.sigma_position_mm * z[-1][1])
         z = np.array(z).reshape(-1, 3)
         worst = ", ".join(f"{v:.1f}" for v in z.max(axis=0)) if len(z) else "—"
         wrong = int(np.sum((z > 3.0).any(axis=1)))
-        print(f"| {radius_mm:g} | {arc_deg:g} | {1000 * oval_mm:g} | {refused}/{args.seeds} | {worst} | {wrong} |",
-              flush=True)
+        medians = " | ".join(f"{np.median(v):.3g}" if v else "—" for v in (sigma_um, error_um))
+        print(f"| {radius_mm:g} | {arc_deg:g} | {form_name(shape)} | {refused}/{args.seeds} | {worst} | {wrong} "
+              f"| {medians} |", flush=True)
 
 
 if __name__ == "__main__":

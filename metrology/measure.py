@@ -141,7 +141,8 @@ def measure_pair(
     outer_radius_mm = profile.outer_radius_mm if outer_radius_mm is None else outer_radius_mm
     lever_mm = profile.lever_mm if lever_mm is None else lever_mm
     inner_cloud, outer_cloud = (_read_scan(path, units, viewpoint_mm, method, seed) for path in (inner_path, outer_path))
-    inner_fit, outer_fit = (_fit_part(cloud, nominal_mm, role, radius_tolerance_mm, method, seed, progress)
+    inner_fit, outer_fit = (_fit_part(cloud, nominal_mm, role, radius_tolerance_mm, method, seed, progress,
+                                      profile.form_prior_mm)
                             for cloud, nominal_mm, role in ((inner_cloud, inner_radius_mm, "inner"),
                                                             (outer_cloud, outer_radius_mm, "outer")))
     _require_a_credible_pair(inner_fit, outer_fit)
@@ -149,7 +150,7 @@ def measure_pair(
     settings = {"units": _units_setting(inner_cloud, outer_cloud), "lever_mm": lever_mm,
                 "inner_radius_mm": inner_radius_mm, "outer_radius_mm": outer_radius_mm,
                 "radius_tolerance_mm": radius_tolerance_mm, "mating_plane_offset_mm": mating_plane_offset_mm,
-                "seed": seed}
+                "form_prior_mm": profile.form_prior_mm, "seed": seed}
     if method != "robust":
         settings["method"] = method
     if viewpoint_mm is not None:
@@ -177,14 +178,14 @@ def _read_scan(path: str, units: str | None, viewpoint_mm, method: str, seed: in
 
 
 def _fit_part(cloud: Cloud, nominal_mm: float, role: str, radius_tolerance_mm: float, method: str, seed: int,
-              progress: Callable[[str], None] | None) -> CylinderFit:
+              progress: Callable[[str], None] | None, form_prior_mm: float) -> CylinderFit:
     """One part's cylinder in its role, with progress lines for a large cloud."""
     started = time.perf_counter()
     loud = progress is not None and cloud.n_points >= PROGRESS_POINTS
     if loud:
         progress(f"fitting {cloud.source} ({cloud.n_points:,} points, {role} part)…")
     fit = fit_cylinder(cloud, nominal_radius_mm=nominal_mm, role=role, radius_tolerance_mm=radius_tolerance_mm,
-                       seed=seed, method=method)
+                       seed=seed, method=method, form_prior_mm=form_prior_mm)
     if loud:
         progress(f"fitted {cloud.source} in {time.perf_counter() - started:.1f} s")
     return fit
@@ -272,7 +273,8 @@ def measure_cylinder(path: str, *, units: str | None = None, profile: DeviceProf
     units, viewpoint_mm, method, seed
         As for :func:`measure_pair`.
     profile : DeviceProfile or None
-        With ``role`` and no ``radius_mm``: the nominal radius is the profile's for that role.
+        With ``role`` and no ``radius_mm``: the nominal radius is the profile's for that role; its
+        ``form_prior_mm`` is the unseen form σ allows for (None: the shipped profile's).
     radius_mm : float or None, mm
         Nominal radius; None: the profile's for ``role`` (when a profile is given), else the cylinder
         with most inliers.
@@ -290,7 +292,7 @@ def measure_cylinder(path: str, *, units: str | None = None, profile: DeviceProf
         radius_mm = profile.inner_radius_mm if role == "inner" else profile.outer_radius_mm
     cloud = _read_scan(path, units, viewpoint_mm, method, seed)
     fit = fit_cylinder(cloud, nominal_radius_mm=radius_mm, role=role, radius_tolerance_mm=radius_tolerance_mm,
-                       seed=seed, method=method)
+                       seed=seed, method=method, form_prior_mm=None if profile is None else profile.form_prior_mm)
     notes = ()
     if method == "ls" and (radius_mm is not None or role is not None):
         notes = ("note: --method ls associates every finite point: --radius-mm and --role are not used",)

@@ -9,6 +9,19 @@ import pytest
 
 SHARED_DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data"
 REPO = Path(__file__).resolve().parents[1]
+#: ``form_prior_mm`` that declares a part ideal: σ from the points alone (no allowance for form the scan
+#: cannot see). For tests of the fit's statistics on ideal generated parts; the shipped profile's allowance
+#: is tested on formed ones (tests/test_unseen_form.py).
+IDEAL_PARTS_MM = 0.0
+
+
+def ideal_parts_profile():
+    """The shipped device profile with ``form_prior_mm`` 0: the generated parts are ideal cylinders."""
+    import dataclasses
+
+    from metrology.foundation.profile import default_profile
+
+    return dataclasses.replace(default_profile(), form_prior_mm=IDEAL_PARTS_MM)
 
 
 @pytest.fixture(scope="session")

@@ -7,6 +7,7 @@ import math
 import numpy as np
 import pytest
 
+from conftest import IDEAL_PARTS_MM
 from metrology.fitting.crb import (
     closed_form_arc,
     closed_form_full_circle,
@@ -135,7 +136,8 @@ def test_local_parameters_recover_a_known_perturbation():
 
 @pytest.fixture(scope="module")
 def seeded_fits():
-    """``fit_cylinder`` (RANSAC + trimmed least squares) on 30 seeded noisy 120° clouds, with each cloud's bound."""
+    """``fit_cylinder`` (RANSAC + trimmed least squares) on 30 seeded noisy 120° clouds of an ideal cylinder,
+    declared ideal (the bound is the ideal model's), with each cloud's bound."""
     from metrology.fitting.fit import fit_cylinder
 
     fits = []
@@ -144,7 +146,7 @@ def seeded_fits():
             TRUTH, 1500, length_mm=LENGTH_MM, arc_deg=120.0, arc_middle_deg=7.0 * seed,
             noise_sigma_mm=SIGMA_MM, rng=np.random.default_rng(1000 + seed),
         )
-        fit = fit_cylinder(points, nominal_radius_mm=RADIUS_MM, seed=seed)
+        fit = fit_cylinder(points, nominal_radius_mm=RADIUS_MM, seed=seed, form_prior_mm=IDEAL_PARTS_MM)
         fits.append((fit, cramer_rao_bound(points, TRUTH, SIGMA_MM)))
     return fits
 

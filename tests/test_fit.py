@@ -13,6 +13,7 @@ import math
 import numpy as np
 import pytest
 
+from conftest import IDEAL_PARTS_MM
 from metrology.fitting.fit import CylinderFit, fit_cylinder
 from metrology.pose.pose_file import fit_document
 from metrology.reading.io import Cloud, InputError
@@ -303,14 +304,15 @@ def test_fit_fields_are_consistent():
 
 
 def test_standard_errors_are_honest():
-    """Over 30 seeded repeats the scatter of the axis tilt matches the reported sigma_angle_deg."""
+    """Over 30 seeded repeats of an ideal part, declared ideal, the scatter of the axis tilt and of the
+    radius matches the reported σ (the allowance for unseen form is tested in test_unseen_form.py)."""
     axis = np.array([0.0, 0.0, 1.0])
     tilts, sigmas, radius_errors, radius_sigmas = [], [], [], []
     for repeat in range(30):
         rng = np.random.default_rng(1000 + repeat)
         cloud = as_cloud([cylinder_patch(rng, 600, radius=39.8, length=20, axis=axis, centre=np.zeros(3),
                                          arc_deg=180, noise=0.05)])
-        fit = fit_cylinder(cloud, nominal_radius_mm=39.8, seed=repeat, fit_steps=False)
+        fit = fit_cylinder(cloud, nominal_radius_mm=39.8, seed=repeat, fit_steps=False, form_prior_mm=IDEAL_PARTS_MM)
         direction = fit.cylinder.direction * np.sign(fit.cylinder.direction[2])
         tilts.extend(direction[:2])  # both tilt components (the true axis is z)
         sigmas.append(fit.sigma_angle_deg)

@@ -30,7 +30,7 @@ def scene(seed: int, scale: float = 1.0):
 def fit_of(points, normals, scale=1.0, seed=0):
     cloud = as_cloud([(points, normals)])
     return fit_cylinder(cloud, nominal_radius_mm=39.8 * scale, radius_tolerance_mm=1.0 * scale,
-                        inlier_threshold_mm=0.1 * scale, role="inner", seed=seed)
+                        inlier_threshold_mm=0.1 * scale, role="inner", seed=seed, form_prior_mm=0.02 * scale)
 
 
 def distance_to_axis(point, fit):

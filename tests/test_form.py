@@ -16,6 +16,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from conftest import IDEAL_PARTS_MM
 from independent_form import Form, make_band
 from metrology.fitting.fit import fit_cylinder
 
@@ -29,9 +30,9 @@ def _errors(fit, band):
     return fit.basis @ offset, fit.cylinder.radius - band.radius_mm
 
 
-def _fit(form, seed, **band_options):
+def _fit(form, seed, form_prior_mm=None, **band_options):
     band = make_band(form, seed, noise_mm=0.002, stray_fraction=0.02, **band_options)
-    return fit_cylinder(band.points_mm, nominal_radius_mm=RADIUS_MM), band
+    return fit_cylinder(band.points_mm, nominal_radius_mm=RADIUS_MM, form_prior_mm=form_prior_mm), band
 
 
 @pytest.mark.parametrize("form", [Form(oval_mm=0.05), Form(lobe3_mm=0.05, phase_deg=40.0)])
@@ -81,8 +82,9 @@ def test_an_ideal_partial_arc_keeps_its_own_covariance():
 
 
 def test_form_on_a_partial_arc_widens_sigma_to_cover_the_confounding():
-    ideal, _ = _fit(Form(), seed=4, points=8_000, arc_deg=200.0)
-    oval, band = _fit(Form(oval_mm=0.03), seed=4, points=8_000, arc_deg=200.0)
+    # The joint fit's own widening, without the allowance for unseen form (declared ideal).
+    ideal, _ = _fit(Form(), seed=4, points=8_000, arc_deg=200.0, form_prior_mm=IDEAL_PARTS_MM)
+    oval, band = _fit(Form(oval_mm=0.03), seed=4, points=8_000, arc_deg=200.0, form_prior_mm=IDEAL_PARTS_MM)
     assert oval.form_fitted_jointly and oval.sigma_position_mm > 2 * ideal.sigma_position_mm
 
 

@@ -19,6 +19,7 @@ import numpy as np
 import pytest
 
 import independent_scans as gen
+from conftest import ideal_parts_profile
 from metrology.reading.io import InputError, read_cloud
 from metrology.measure import measure_pair
 
@@ -72,7 +73,9 @@ def _measured(cell: str, folder: str):
     pair = gen.make_pair(spec, seed)
     inner, outer = gen.write_pair(pair, folder, stem=cell)
     try:
-        return measure_pair(str(inner), str(outer), units=spec.units, seed=0).pose, pair.truth
+        # The generator's parts are ideal cylinders, declared so: σ from the points alone (the allowance
+        # for form a partial arc cannot see is tested on formed parts in test_unseen_form.py).
+        return measure_pair(str(inner), str(outer), units=spec.units, seed=0, profile=ideal_parts_profile()).pose, pair.truth
     except InputError as err:
         return err, pair.truth
 

@@ -10,6 +10,7 @@ import pytest
 from click.testing import CliRunner
 
 import cli
+from conftest import IDEAL_PARTS_MM
 from metrology.fitting.fit import fit_cylinder
 from metrology.pose.pose_file import fit_document
 from metrology.reading.io import Cloud, InputError
@@ -66,8 +67,9 @@ def test_ls_agrees_with_robust_within_the_robust_sigma_on_clean_data():
     rng = np.random.default_rng(4)
     points = _cylinder_points(rng, 2000, 39.8, 40.0, 0.01, arc_deg=200.0, origin=(250.0, -40.0, 900.0),
                               direction=(0.1, 0.2, 1.0))
-    robust = fit_cylinder(points, nominal_radius_mm=39.8, seed=1)
-    plain = fit_cylinder(points, method="ls")
+    # An ideal cylinder, declared ideal: both σ from the points alone.
+    robust = fit_cylinder(points, nominal_radius_mm=39.8, seed=1, form_prior_mm=IDEAL_PARTS_MM)
+    plain = fit_cylinder(points, method="ls", form_prior_mm=IDEAL_PARTS_MM)
     assert plain.method == "ls" and robust.method == "robust"
     assert abs(plain.cylinder.radius - robust.cylinder.radius) <= 3 * robust.sigma_radius_mm
     angle = math.degrees(math.acos(min(1.0, abs(float(plain.cylinder.direction @ robust.cylinder.direction)))))

@@ -15,6 +15,8 @@ SPEC_DEFAULTS = {
     "strength_mean_mpa": 4.6, "strength_std_mpa": 0.32, "max_p_damage": 0.01,
     # SPEC §6's default: the vector model for a scan's pose.json, the paper model for typed magnitudes.
     "contact_model": "auto", "contact_planes_mm": [0.0, -40.0],
+    # Beyond SPEC §6's table: the form a part may carry unseen, which a partial arc's σ allows for.
+    "form_prior_mm": 0.02,
 }
 
 

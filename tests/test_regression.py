@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from conftest import SHARED_DATA
+from conftest import SHARED_DATA, ideal_parts_profile
 from metrology.measure import measure_pair
 from metrology.synthetic.simulate import make_scans, write_pair
 
@@ -32,7 +32,8 @@ def test_pose_recovered_within_tolerance(tmp_path, noise_mm, arc_deg, stray, uni
                       points_per_part=25_000, seed=int(1000 * noise_mm + arc_deg + 100 * stray))
     paths = write_pair(pair, tmp_path)
     truth = pair.truth
-    m = measure_pair(str(paths.inner), str(paths.outer), units=units, seed=0)
+    # The simulator's parts are ideal, declared so (the allowance for unseen form: test_unseen_form.py).
+    m = measure_pair(str(paths.inner), str(paths.outer), units=units, seed=0, profile=ideal_parts_profile())
     scale = max(1.0, noise_mm / 0.02)
     assert abs(m.pose.d_a_mm - truth["d_a_mm"]) < 0.005 * scale
     assert abs(m.pose.d_b_mm - truth["d_b_mm"]) < 0.005 * scale

@@ -15,9 +15,10 @@ import numpy as np
 from metrology.fitting.cylindricity import filtered_cylindricity
 from metrology.pose.datum import BRIDGED_GAP_TO_RADIUS, dense_axial_run
 from metrology.fitting.form import FormTerms, form_terms, solve_with_form
+from metrology.fitting.unseen_form import unseen_form_covariance
 from metrology.fitting.detect import ROLES, detect_cylinder, detection_sample
 from metrology.fitting.noise import estimate_noise
-from metrology.fitting.geometry import Cylinder, angles_around_axis, angular_coverage_deg, canonical_direction
+from metrology.fitting.geometry import Cylinder, SigmaParts, angles_around_axis, angular_coverage_deg, canonical_direction
 from metrology.reading.io import InputError, cloud_arrays
 from metrology.fitting.quality import assess_fit
 from metrology.fitting.refine import robust_sigma, trimmed_fit
@@ -118,6 +119,11 @@ class CylinderFit:
     form_fitted_jointly : bool
         Whether the form's terms were significant and fitted jointly with the axis (their confounding
         with the axis, on a partial arc, is then in the covariance).
+    form_prior_mm : float, mm
+        The form a part may carry unseen that the covariance allows for (:mod:`metrology.fitting.unseen_form`).
+    unseen_form_sigma : metrology.fitting.geometry.SigmaParts or None
+        The share of the standard errors that allowance accounts for (already in ``axis_covariance`` and
+        the σ above: these are not added again).
     """
 
     cylinder: Cylinder
@@ -145,6 +151,8 @@ class CylinderFit:
     form: FormTerms | None = None
     deformed_rms_mm: float = float("nan")
     form_fitted_jointly: bool = False
+    form_prior_mm: float = 0.0
+    unseen_form_sigma: SigmaParts | None = None
 
     @property
     def n_inliers(self) -> int:
@@ -153,7 +161,7 @@ class CylinderFit:
 
 
 def fit_cylinder(cloud_or_points, *, nominal_radius_mm: float | None = None, radius_tolerance_mm: float = 1.0,
-                 method: str = "robust", **options) -> CylinderFit:
+                 method: str = "robust", form_prior_mm: float | None = None, **options) -> CylinderFit:
     """Fit the cylinder of one scanned part (SPEC §3), then pass it through the quality gate.
 
     Takes the parameters of :func:`fit_cylinder_unchecked`. A fit the gate finds not credible (residuals
@@ -181,12 +189,13 @@ def fit_cylinder(cloud_or_points, *, nominal_radius_mm: float | None = None, rad
     if method == "ls":
         from metrology.fitting.least_squares import fit_least_squares
 
-        return fit_least_squares(cloud_or_points)
+        return fit_least_squares(cloud_or_points, form_prior_mm=form_prior_mm)
     if method != "robust":
         raise InputError(f"method: expected 'robust' or 'ls', got {method!r}")
     try:
         fit, other_part = fit_cylinder_unchecked(cloud_or_points, nominal_radius_mm=nominal_radius_mm,
-                                                 radius_tolerance_mm=radius_tolerance_mm, **options), None
+                                                 radius_tolerance_mm=radius_tolerance_mm,
+                                                 form_prior_mm=form_prior_mm, **options), None
     except OtherPartError as error:
         fit, other_part = error.fit, error
     quality = assess_fit(fit, cloud_arrays(cloud_or_points)[0], nominal_radius_mm=nominal_radius_mm,
@@ -224,6 +233,7 @@ def fit_cylinder_unchecked(
     k_sigma: float = 3.0,
     fit_steps: bool = True,
     remove_planes: bool = True,
+    form_prior_mm: float | None = None,
 ) -> CylinderFit:
     """Fit the cylinder of one scanned part (SPEC §3), without the quality gate.
 
@@ -254,6 +264,10 @@ def fit_cylinder_unchecked(
         Look for other coaxial steps and fit them jointly with the nominal one.
     remove_planes : bool
         Remove dominant planes (fixture, table) before detection.
+    form_prior_mm : float or None, mm
+        Amplitude of form a part may carry where the scan cannot see it, the Type B term of a partial
+        arc's covariance (:mod:`metrology.fitting.unseen_form`); None: the shipped device profile's; 0:
+        an ideal part.
 
     Returns
     -------
@@ -296,7 +310,8 @@ def fit_cylinder_unchecked(
                                           angle_tolerance_deg, k_sigma, fit_steps)
     except ValueError as error:
         raise InputError(f"{work.source}: least-squares refinement failed ({error})") from None
-    fit = _report(result, work, candidate_index, convex, noise.sigma_mm)
+    fit = _report(result, work, candidate_index, convex, noise.sigma_mm,
+                  default_profile().form_prior_mm if form_prior_mm is None else form_prior_mm)
     if nominal_radius_mm is not None:  # without a window, any other cylinder (a housing wall) is fair game
         try:
             require_one_part(sample, result.solution.cylinder(0), result.solution.radii, source=work.source,
@@ -510,7 +525,7 @@ def _fit_with_steps(points, normals, sample, main, convex, threshold_mm, angle_t
     return None
 
 
-def _report(result, work: _WorkCloud, candidate_index, convex, noise_mm) -> CylinderFit:
+def _report(result, work: _WorkCloud, candidate_index, convex, noise_mm, form_prior_mm: float) -> CylinderFit:
     """Assemble the CylinderFit of a trimmed (joint) fit on ``work.points[candidate_index]``."""
     points, centre = work.points, work.centre
     inlier_points = points[candidate_index[result.inlier_index]]
@@ -524,7 +539,10 @@ def _report(result, work: _WorkCloud, candidate_index, convex, noise_mm) -> Cyli
     # kept, candidate_index and inlier_index all ascend, so the residuals already follow the mask's order.
     residuals = solution.residuals
     axial = solution.axial
-    covariance = solution.covariance
+    unseen = unseen_form_covariance(inlier_points, result.step_of, solution, form_prior_mm=form_prior_mm,
+                                    estimate=formed.low_terms_estimate, fitted_jointly=formed.joint)
+    covariance = solution.covariance + unseen
+    sigma = SigmaParts.of(covariance)
     bridge_mm = BRIDGED_GAP_TO_RADIUS * float(solution.radii[0])
     steps = []
     for k in range(solution.radii.size):
@@ -547,9 +565,9 @@ def _report(result, work: _WorkCloud, candidate_index, convex, noise_mm) -> Cyli
         axial_range_mm=np.array(dense_axial_run(axial, bridge_gap_mm=bridge_mm)[:2]),
         basis=solution.basis,
         axis_covariance=covariance[:4, :4].copy(),
-        sigma_angle_deg=float(math.degrees(math.sqrt(0.5 * (covariance[2, 2] + covariance[3, 3])))),
-        sigma_position_mm=float(math.sqrt(0.5 * (covariance[0, 0] + covariance[1, 1]))),
-        sigma_radius_mm=steps[0].sigma_radius_mm,
+        sigma_angle_deg=sigma.angle_deg,
+        sigma_position_mm=sigma.position_mm,
+        sigma_radius_mm=sigma.radius_mm,
         steps=tuple(steps),
         source=work.source,
         sha256=work.sha256,
@@ -560,4 +578,6 @@ def _report(result, work: _WorkCloud, candidate_index, convex, noise_mm) -> Cyli
         form=form_terms(formed.field),
         deformed_rms_mm=formed.deformed_rms_mm,
         form_fitted_jointly=formed.joint,
+        form_prior_mm=float(form_prior_mm),
+        unseen_form_sigma=SigmaParts.of(unseen),
     )

@@ -288,6 +288,10 @@ class FormSolution:
     sample : SurfaceCoordinates
         Where an evenly strided share of the nominal step's inliers lies on the cylinder (the field's
         points; the filtered surface is evaluated there).
+    low_terms_estimate : (c (N_JOINT_COLUMNS,), C (N_JOINT_COLUMNS, N_JOINT_COLUMNS)) or None
+        Where the joint fit was tried and its low terms were not significant: their estimate (mm) and
+        covariance, what the points say of the form they could not establish
+        (:func:`metrology.fitting.unseen_form.unseen_form_covariance`). None otherwise.
     """
 
     solution: object
@@ -295,6 +299,7 @@ class FormSolution:
     deformed_rms_mm: float
     joint: bool
     sample: SurfaceCoordinates
+    low_terms_estimate: tuple | None = None
 
 
 def _joint_step(points, step_of, solution, iterations: int = 5):
@@ -391,7 +396,7 @@ def solve_with_form(points, step_of, solution) -> FormSolution:
         The cylinder fitted to them alone.
     """
     points = np.asarray(points, dtype=np.float64)
-    chosen_solution, joint = solution, False
+    chosen_solution, joint, estimate = solution, False, None
     if np.count_nonzero(step_of == 0) >= _MIN_POINTS_PER_COLUMN * (N_CYLINDER_COLUMNS + N_JOINT_COLUMNS):
         significant = True
         if points.shape[0] > _JOINT_TEST_POINTS:
@@ -400,10 +405,15 @@ def solve_with_form(points, step_of, solution) -> FormSolution:
             chosen = np.arange(0, points.shape[0], max(1, points.shape[0] // (_JOINT_TEST_POINTS // 2)))
             trial = _joint_step(points[chosen], step_of[chosen], solution, iterations=1)
             significant = trial is not None and _significant(trial[1], trial[2])
+            if trial is not None and not significant:  # the share's covariance, scaled to every point
+                trial = (*trial[:2], trial[2] * (chosen.size / points.shape[0]), *trial[3:])
         if significant:
             trial = _joint_step(points, step_of, solution)
-            if trial is not None and _significant(trial[1], trial[2]):
-                chosen_solution, joint = trial[0], True
+            significant = trial is not None and _significant(trial[1], trial[2])
+        if significant:
+            chosen_solution, joint = trial[0], True
+        elif trial is not None:
+            estimate = (trial[1], trial[2])
     # The form field of the cylinder chosen, fitted to its own residuals (which carry no cylinder terms:
     # the field holds them at zero, so a partial arc's harmonics cannot trade with them).
     nominal = np.flatnonzero(step_of == 0)
@@ -413,7 +423,7 @@ def solve_with_form(points, step_of, solution) -> FormSolution:
     field = fit_form_field(residuals, where, cylinder_terms=False)
     deformed = residuals - field.evaluate(where) if field is not None else residuals
     return FormSolution(chosen_solution, field, float(np.sqrt(np.mean(deformed**2))) if deformed.size else 0.0,
-                        joint, where)
+                        joint, where, estimate)
 
 
 def surface_coordinates(points, solution) -> SurfaceCoordinates:

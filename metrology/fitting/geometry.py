@@ -7,6 +7,7 @@ says ``_deg``.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -153,3 +154,22 @@ def canonical_direction(direction) -> np.ndarray:
     """
     direction = _as_unit_vector(direction, "direction")
     return direction if direction[int(np.argmax(np.abs(direction)))] >= 0 else -direction
+
+
+@dataclass(frozen=True)
+class SigmaParts:
+    """Standard errors of a cylinder from a covariance of (shifts, tilts, radii) (see ``CylinderFit``).
+
+    angle_deg : float, degrees; position_mm : float, mm; radius_mm : float, mm (of the nominal step).
+    """
+
+    angle_deg: float
+    position_mm: float
+    radius_mm: float
+
+    @classmethod
+    def of(cls, covariance) -> "SigmaParts":
+        """sqrt of the mean of the two tilt variances, of the two shift variances, and the radius variance."""
+        return cls(angle_deg=float(math.degrees(math.sqrt(0.5 * (covariance[2, 2] + covariance[3, 3])))),
+                   position_mm=float(math.sqrt(0.5 * (covariance[0, 0] + covariance[1, 1]))),
+                   radius_mm=float(math.sqrt(covariance[4, 4])))

@@ -25,9 +25,12 @@ import numpy as np
 
 from metrology.foundation.files import InputError
 from metrology.fitting.fit import CylinderFit, Step
-from metrology.fitting.geometry import Cylinder, angles_around_axis, angular_coverage_deg, canonical_direction, perpendicular_basis
+from metrology.fitting.geometry import (Cylinder, SigmaParts, angles_around_axis, angular_coverage_deg, canonical_direction,
+                                        perpendicular_basis)
 from metrology.reading.io import cloud_arrays
 from metrology.fitting.refine import fit_coaxial
+from metrology.fitting.unseen_form import unseen_form_covariance
+from metrology.foundation.profile import default_profile
 
 __all__ = ["MIN_LS_POINTS", "fit_least_squares", "least_squares_cylinder"]
 
@@ -54,13 +57,16 @@ SCREENING_ITERATIONS = 60
 MAX_ITERATIONS = 1000
 
 
-def fit_least_squares(cloud_or_points) -> CylinderFit:
+def fit_least_squares(cloud_or_points, *, form_prior_mm: float | None = None) -> CylinderFit:
     """The ISO 10360-6 least-squares cylinder of every finite point, as a :class:`metrology.fitting.fit.CylinderFit`.
 
     Parameters
     ----------
     cloud_or_points : Cloud or (n, 3) float array, mm
         The points; a Cloud's normals (or viewpoint) only decide ``convex``, never the fit.
+    form_prior_mm : float or None, mm
+        Form a part may carry unseen, allowed for in the covariance (never in the fit):
+        :mod:`metrology.fitting.unseen_form`; None: the shipped device profile's; 0: an ideal part.
 
     Returns
     -------
@@ -89,7 +95,11 @@ def fit_least_squares(cloud_or_points) -> CylinderFit:
         raise InputError(f"{source}: the points do not determine a cylinder (singular covariance)")
     convex = _convexity(centred, None if normals is None else normals[kept],
                         None if viewpoint is None else np.asarray(viewpoint, np.float64) - centre, solution)
-    return _report(solution, centred, centre, kept, points.shape[0], source, sha256, convex)
+    prior = default_profile().form_prior_mm if form_prior_mm is None else float(form_prior_mm)
+    unseen = unseen_form_covariance(centred, np.zeros(kept.size, dtype=np.int64), solution, form_prior_mm=prior)
+    if not np.all(np.isfinite(unseen)):
+        unseen = np.zeros_like(unseen)  # too few points for the form's columns: the points' own covariance
+    return _report(solution, centred, centre, kept, points.shape[0], source, sha256, convex, prior, unseen)
 
 
 def least_squares_cylinder(points, *, source: str = "points") -> Cylinder:
@@ -334,11 +344,11 @@ def _convexity(points, normals, viewpoint, solution) -> bool | None:
     return None
 
 
-def _report(solution, centred, centre, kept, n_points, source, sha256, convex) -> CylinderFit:
+def _report(solution, centred, centre, kept, n_points, source, sha256, convex, form_prior_mm, unseen) -> CylinderFit:
     """The CylinderFit of a least-squares solution on ``centred`` (the ``kept`` points less ``centre``)."""
     cylinder = solution.cylinder(0)
     residuals = solution.residuals
-    covariance = solution.covariance
+    covariance = solution.covariance + unseen
     mask = np.zeros(n_points, dtype=bool)
     mask[kept] = True
     # Every point is part of the association (no strays by its definition), and a CMM's few rings have no
@@ -362,6 +372,8 @@ def _report(solution, centred, centre, kept, n_points, source, sha256, convex) -
         sigma_angle_deg=float(math.degrees(math.sqrt(0.5 * (covariance[2, 2] + covariance[3, 3])))),
         sigma_position_mm=float(math.sqrt(0.5 * (covariance[0, 0] + covariance[1, 1]))),
         sigma_radius_mm=sigma_radius,
+        form_prior_mm=form_prior_mm,
+        unseen_form_sigma=SigmaParts.of(unseen),
         steps=(step,),
         source=source,
         sha256=sha256,

@@ -37,7 +37,7 @@ PROFILES_FOLDER = "profiles"
 CONTACT_MODELS = ("paper", "vector", "auto")
 #: Keys a user's TOML may leave out, with the value they then take (SPEC §6): the contact model
 #: defaults to "auto", as in the shipped profile.
-OPTIONAL_DEFAULTS = {"max_p_damage": 0.01, "contact_model": "auto"}
+OPTIONAL_DEFAULTS = {"max_p_damage": 0.01, "contact_model": "auto", "form_prior_mm": 0.02}
 #: Keys that are not numbers.
 TEXT_KEYS = ("contact_model",)
 #: Keys that are lists of numbers; left out, ``contact_planes_mm`` is ``[0, −lever_mm]`` (SPEC §5:
@@ -163,6 +163,10 @@ class DeviceProfile:
     contact_planes_mm : tuple of float, mm
         Axial positions (assembly frame, at the start) of the O-rings' contact planes on the inner
         part, at least two distinct ones; ``None`` (the default) means ``(0, −lever_mm)``.
+    form_prior_mm : float, mm, ≥ 0
+        Amplitude of form (ovality, lobing, taper, barrel) a part may carry where a scan cannot see it:
+        the Type B input of a partial arc's σ (:mod:`metrology.fitting.unseen_form`). 0 declares ideal
+        parts (σ from the points alone).
     tolerances : PartTolerances or None
         The optional ``[tolerances]`` table: what an assembly record decides the parts against.
     geometry : tuple of (str, float) or None
@@ -186,6 +190,7 @@ class DeviceProfile:
     max_p_damage: float = OPTIONAL_DEFAULTS["max_p_damage"]
     contact_model: str = OPTIONAL_DEFAULTS["contact_model"]
     contact_planes_mm: tuple[float, ...] | None = None
+    form_prior_mm: float = OPTIONAL_DEFAULTS["form_prior_mm"]
     tolerances: PartTolerances | None = None
     geometry: tuple[tuple[str, float], ...] | None = None
 
@@ -435,7 +440,9 @@ def _check_values(values: Mapping[str, float], source: str) -> None:
             fail(key, f"must be finite, got {value}")
     if not 0.0 < values["max_p_damage"] <= 1.0:
         fail("max_p_damage", f"must lie in (0, 1], got {values['max_p_damage']}")
-    positive = [key for key in values if key.endswith(("_mm", "_mpa"))]
+    if values["form_prior_mm"] < 0.0:
+        fail("form_prior_mm", f"must not be negative (0 declares ideal parts), got {values['form_prior_mm']}")
+    positive = [key for key in values if key.endswith(("_mm", "_mpa")) and key != "form_prior_mm"]
     for key in positive:
         if values[key] <= 0.0:
             fail(key, f"must be positive, got {values[key]}")

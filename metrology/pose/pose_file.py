@@ -109,6 +109,13 @@ def fit_document(fit: CylinderFit) -> dict:
             "position_mm": uncertainty(fit.sigma_position_mm),
             "radius_mm": uncertainty(fit.sigma_radius_mm),
         },
+        # The share of sigma that allows for form the scan cannot tell from an offset (already in sigma).
+        "sigma_unseen_form": {
+            "form_prior_mm": rounded(fit.form_prior_mm, MM_DECIMALS),
+            **({"angle_deg": uncertainty(unseen.angle_deg), "position_mm": uncertainty(unseen.position_mm),
+                "radius_mm": uncertainty(unseen.radius_mm)}
+               if (unseen := fit.unseen_form_sigma) is not None else {}),
+        },
         "steps": [
             {
                 "radius_mm": rounded(step.radius_mm, MM_DECIMALS),
