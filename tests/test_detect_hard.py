@@ -2,9 +2,9 @@
 thin parts, 2 mm bores, sparse clouds without normals.
 
 Points come from ``independent_scenes.plain_cylinder_points`` (no code shared with the metrology). Each
-case is found by detection (the unchecked fit lands within 3σ of the truth), and the checked fit is right
-within 3σ or refused for a reason the data carries (an arc or an inlier count the quality gate will not
-certify) — never "no cylinder near the nominal radius" for a cylinder that is there.
+case is found by detection (the unchecked fit lands within 3σ of the truth), and the checked fit, its σ
+allowing for the form a narrow arc cannot see, is measured and right within 3σ — never "no cylinder near
+the nominal radius" for a cylinder that is there. Without a nominal radius the gate keeps its wider floor.
 """
 
 from __future__ import annotations
@@ -77,22 +77,24 @@ def test_detection_finds_the_cylinder_told_its_radius(name, seed):
     assert offset_error <= 3 * fit.sigma_position_mm + slack_mm, (offset_error, fit.sigma_position_mm)
 
 
+@pytest.mark.parametrize("seed", [7, 8])
 @pytest.mark.parametrize("name", list(CASES))
-def test_checked_fit_is_right_or_refused_for_the_real_reason(name):
+def test_checked_fit_is_measured_and_right_within_3_sigma(name, seed):
+    """Told the radius, the gate measures each of these (σ allowing for the form a narrow arc cannot see)."""
     radius, length, arc, n, noise, form = CASES[name]
-    points, centre, axis = _cloud(radius, length, arc, n, noise, form, 7)
-    try:
-        fit = fit_cylinder(points, nominal_radius_mm=radius)
-    except InputError as error:
-        message = str(error)
-        assert "no cylinder near" not in message and "none found" not in message, message
-        assert "not a credible cylinder" in message and ("arc" in message or "inliers" in message), message
-        return
+    points, centre, axis = _cloud(radius, length, arc, n, noise, form, seed)
+    fit = fit_cylinder(points, nominal_radius_mm=radius)
     radius_error, angle_error, offset_error = _errors(fit, centre, axis, radius)
-    slack_mm = _slack_mm(noise, form, arc)
-    assert radius_error <= 3 * fit.sigma_radius_mm + slack_mm
-    assert angle_error <= 3 * fit.sigma_angle_deg + math.degrees(slack_mm / length)
-    assert offset_error <= 3 * fit.sigma_position_mm + slack_mm
+    assert radius_error <= 3 * fit.sigma_radius_mm, (radius_error, fit.sigma_radius_mm)
+    assert angle_error <= 3 * fit.sigma_angle_deg, (angle_error, fit.sigma_angle_deg)
+    assert offset_error <= 3 * fit.sigma_position_mm, (offset_error, fit.sigma_position_mm)
+
+
+def test_without_a_nominal_radius_a_narrow_arc_is_not_measured():
+    points, _, _ = _cloud(400.0, 50.0, 30.0, 3000, 0.005, 0.0, 7)
+    with pytest.raises(InputError, match=r"^points: (no cylinder found|.*visible arc \d+° \(at least 60° are needed "
+                                         r"without a nominal radius)"):
+        fit_cylinder(points)
 
 
 def test_fewer_than_the_floor_is_a_clear_refusal():

@@ -37,6 +37,13 @@ MIN_CREDIBLE_INLIERS = 100  # fewer inliers cannot pin 5 parameters against clut
 WEAK_INLIERS = 500
 MIN_CREDIBLE_ARC_DEG = 60.0
 WEAK_ARC_DEG = 120.0
+#: Told the part's nominal radius, a fit is held to its radius window (and σ allows for the form a narrow
+#: arc cannot see: metrology.fitting.unseen_form), so sparser and narrower views are measured, their σ
+#: saying how little they pin down (bench/narrow_arcs.py: 30° of a 400 mm radius, 60-point clouds).
+MIN_CREDIBLE_INLIERS_TOLD_RADIUS = 30
+#: A warning says so when the allowance for unseen form is more than this many times the points' own σ.
+UNSEEN_FORM_DOMINATES = 2.0
+MIN_CREDIBLE_ARC_DEG_TOLD_RADIUS = 20.0
 MIN_LENGTH_TO_RADIUS = 0.1  # a band shorter than this is a ring: its axis direction is not measured
 WEAK_LENGTH_TO_RADIUS = 0.3
 #: A surface of revolution whose radius changes along the axis (``r0 + k·t + q·t²``: a cone, a sphere,
@@ -140,14 +147,25 @@ def assess_fit(fit, points=None, *, nominal_radius_mm: float | None = None,
             warnings.append(clause)
     if rms > RMS_TO_RADIUS_REFUSE * radius:
         refusals.append(f"residual RMS {_um(rms)} is {100 * rms / radius:.1f} % of the radius {radius:.1f} mm")
-    if fit.n_inliers < MIN_CREDIBLE_INLIERS:
-        refusals.append(f"only {fit.n_inliers} inliers (at least {MIN_CREDIBLE_INLIERS} are needed)")
+    told = nominal_radius_mm is not None
+    fewest = MIN_CREDIBLE_INLIERS_TOLD_RADIUS if told else MIN_CREDIBLE_INLIERS
+    narrowest = MIN_CREDIBLE_ARC_DEG_TOLD_RADIUS if told else MIN_CREDIBLE_ARC_DEG
+    untold = "" if told else f" without a nominal radius; {MIN_CREDIBLE_INLIERS_TOLD_RADIUS} with one"
+    if fit.n_inliers < fewest:
+        refusals.append(f"only {fit.n_inliers} inliers (at least {fewest} are needed{untold})")
     elif fit.n_inliers < WEAK_INLIERS:
         warnings.append(f"only {fit.n_inliers} inliers")
-    if fit.arc_deg < MIN_CREDIBLE_ARC_DEG:
-        refusals.append(f"visible arc {fit.arc_deg:.0f}° (at least {MIN_CREDIBLE_ARC_DEG:.0f}° are needed)")
+    if fit.arc_deg < narrowest:
+        untold = "" if told else f" without a nominal radius; {MIN_CREDIBLE_ARC_DEG_TOLD_RADIUS:.0f}° with one"
+        refusals.append(f"visible arc {fit.arc_deg:.0f}° (at least {narrowest:.0f}° are needed{untold})")
     elif fit.arc_deg < WEAK_ARC_DEG:
         warnings.append(f"visible arc only {fit.arc_deg:.0f}°")
+    unseen = getattr(fit, "unseen_form_sigma", None)
+    if unseen is not None and unseen.position_mm > UNSEEN_FORM_DOMINATES * math.sqrt(
+            max(fit.sigma_position_mm**2 - unseen.position_mm**2, 0.0)):
+        warnings.append(f"σ is mostly form the {fit.arc_deg:.0f}° arc cannot tell from an offset "
+                        f"(form_prior_mm {fit.form_prior_mm:g}): axis position ± {_um(fit.sigma_position_mm)}; "
+                        "a wider view would pin it")
     length = float(fit.axial_range_mm[1] - fit.axial_range_mm[0])
     if length < MIN_LENGTH_TO_RADIUS * radius:
         refusals.append(f"inliers span only {length:.2f} mm along the axis (radius {radius:.1f} mm): "
