@@ -91,6 +91,18 @@ def test_standing_can_in_a_real_kinect_frame_is_found():
     assert abs(fit.cylinder.radius - 57.0) < 3.0 and tilt_deg < 3.0
 
 
+def test_lying_can_in_a_real_kinect_frame_is_found():
+    """mosd learn43, object 2: a can lying on the table among other objects, radius ≈ 38 mm (data README:
+    radii ±3 mm). It is about 4 % of the frame; the search within each object apart finds it."""
+    cloud = _real("mosd_learn43.pcd")
+    fit = fit_cylinder(cloud, nominal_radius_mm=38.0, radius_tolerance_mm=3.0)
+    table_normal = np.array([0.0054, -0.8286, -0.5599])
+    across_deg = math.degrees(math.asin(min(1.0, abs(float(fit.cylinder.direction @ table_normal)))))
+    length = fit.axial_range_mm[1] - fit.axial_range_mm[0]
+    assert abs(fit.cylinder.radius - 38.0) < 3.0 and across_deg < 3.0  # lying: its axis along the table
+    assert length < 300.0 and fit.rms_residual_mm < 1.5  # a can, not the can and the table beside it
+
+
 @pytest.mark.parametrize("radius_mm", [49.0, 56.0, 100.0])
 def test_real_kinect_frame_without_a_credible_cylinder_there_is_refused(radius_mm):
     """mosd test37: the lying cans and a radius that is not in the scene give a clear refusal, never a

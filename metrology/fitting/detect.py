@@ -12,6 +12,8 @@ Normals and the cloud's own noise come from :mod:`metrology.fitting.noise` (open
 
 from __future__ import annotations
 
+import dataclasses
+
 import functools
 import math
 from dataclasses import dataclass
@@ -21,6 +23,7 @@ import numpy as np
 from metrology.fitting.geometry import Cylinder, angles_around_axis, angular_coverage_deg
 from metrology.fitting.noise import NoiseEstimate, normals_and_covariances, noise_from_covariances
 from metrology.foundation.files import InputError
+from metrology.fitting.clusters import euclidean_clusters
 from metrology.fitting.detect_axis import SEARCH_POINTS, search_axis
 from metrology.fitting.planes import remove_dominant_planes
 from metrology.fitting.refine import fit_coaxial
@@ -67,10 +70,14 @@ class Detection:
         Detected cylinder (accurate to a fraction of the threshold).
     convex : bool or None
         Majority convexity of its inliers (None when the normals cannot tell: a split vote).
+    region_mm : (2, 3) float or None, mm
+        Where the part was found when it was found within one object of a scene (the lower and upper
+        corners of that object's points): refinement keeps to it. None: anywhere.
     """
 
     cylinder: Cylinder
     convex: bool | None
+    region_mm: np.ndarray | None = None
 
 
 def detection_sample(points, normals, viewpoint, *, max_points: int, rng: np.random.Generator) -> OrientedSample:
@@ -239,6 +246,7 @@ def detect_cylinder(
     remove_planes: bool = True,
     explain_miss: bool = True,
     search_axes: bool = True,
+    search_clusters: bool = True,
 ) -> Detection:
     """Find the cylinder of ``role`` near ``nominal_radius_mm`` (or the one with most inliers).
 
@@ -268,6 +276,10 @@ def detect_cylinder(
         With a nominal radius, a miss of the oriented-pair search (poor normals: sparse, narrow, thin or
         small) is followed by the axis-direction search (:func:`metrology.fitting.detect_axis.search_axis`) on the
         whole sample.
+    search_clusters : bool
+        With a nominal radius, a miss of both searches on what the planes left is followed by a search
+        within each object apart from the others (:func:`metrology.fitting.clusters.euclidean_clusters`):
+        a part that is a few per cent of a table scene.
 
     Raises
     ------
@@ -284,9 +296,14 @@ def detect_cylinder(
             sample, threshold_mm=threshold_mm, cos_angle_tolerance=cos_tolerance, rng=rng)
     # The search looks past the planes first (a table scene), then at everything (a narrow strip of a
     # thin part can pass for a plane and be removed with one).
-    fallback = functools.partial(_axis_search_detection, (sample, whole) if sample is not whole else (whole,),
-                                 nominal_radius_mm, radius_tolerance_mm, threshold_mm,
-                                 rng) if search_axes and nominal_radius_mm is not None else None
+    fallback = None
+    if nominal_radius_mm is not None and (search_axes or search_clusters):
+        by_object = dict(source=source, nominal_radius_mm=nominal_radius_mm, radius_tolerance_mm=radius_tolerance_mm,
+                         role=role, threshold_mm=threshold_mm, angle_tolerance_deg=angle_tolerance_deg, rng=rng,
+                         min_arc_deg=min_arc_deg)
+        fallback = functools.partial(
+            _fallback_detection, (sample, whole) if sample is not whole else (whole,), search_axes,
+            sample if search_clusters and sample is not whole else None, by_object)
     n_sample = sample.points.shape[0]
     if n_sample < 50:
         if (found := fallback() if fallback else None) is not None:
@@ -343,6 +360,36 @@ def _after_miss(fallback, miss, source) -> Detection:
     if isinstance(outcome, Detection):
         return outcome
     raise outcome
+
+
+def _fallback_detection(samples, search_axes: bool, objects_sample, by_object: dict) -> Detection | None:
+    """After the pair search missed: the axis search on ``samples`` (when ``search_axes``), else the search
+    object by object in ``objects_sample`` (what the planes left; None skips it), else None."""
+    found = None
+    if search_axes:
+        found = _axis_search_detection(samples, by_object["nominal_radius_mm"], by_object["radius_tolerance_mm"],
+                                       by_object["threshold_mm"], by_object["rng"])
+    if found is None and objects_sample is not None:
+        found = _object_by_object_detection(objects_sample, by_object)
+    return found
+
+
+#: Objects searched one by one after a miss: at most this many, the largest first, of at least this many points.
+_MAX_OBJECTS = 12
+_MIN_OBJECT_POINTS = 50
+
+
+def _object_by_object_detection(sample: OrientedSample, by_object: dict) -> Detection | None:
+    """The first detection within one of ``sample``'s objects (Euclidean clusters, largest first), with
+    that object's region, or None."""
+    for index in euclidean_clusters(sample.points, min_points=_MIN_OBJECT_POINTS)[:_MAX_OBJECTS]:
+        one = OrientedSample(points=sample.points[index], normals=sample.normals[index])
+        try:
+            found = detect_cylinder(one, **by_object, remove_planes=False, explain_miss=False, search_clusters=False)
+        except InputError:
+            continue
+        return dataclasses.replace(found, region_mm=np.stack([one.points.min(axis=0), one.points.max(axis=0)]))
+    return None
 
 
 def _axis_search_detection(samples, nominal_radius_mm, radius_tolerance_mm, threshold_mm, rng) -> Detection | None:

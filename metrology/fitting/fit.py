@@ -303,6 +303,8 @@ def fit_cylinder_unchecked(
     else:
         detection = detect(inlier_threshold_mm)
     convex = detection.convex if oriented else None
+    if detection.region_mm is not None:
+        work = _within(work, detection.region_mm, _band_mm(inlier_threshold_mm, detection.cylinder.radius))
     start = Cylinder(detection.cylinder.point, canonical_direction(detection.cylinder.direction),
                      detection.cylinder.radius)
     try:
@@ -425,6 +427,14 @@ def _refine(work: _WorkCloud, sample, start: Cylinder, convex, threshold_mm, cos
     return trimmed_fit(work.points[near], seed_fit.solution.cylinder(),
                        initial_threshold_mm=k_sigma * seed_fit.sigma_robust, k_sigma=k_sigma,
                        warm_start_points=None), near
+
+
+def _within(work: _WorkCloud, region_mm, margin_mm: float) -> _WorkCloud:
+    """``work`` cut to the box ``region_mm`` (2, 3) grown by ``margin_mm``: the one object a part was found in."""
+    low, high = region_mm[0] - margin_mm, region_mm[1] + margin_mm
+    inside = np.all((work.points >= low) & (work.points <= high), axis=1)
+    return dataclasses.replace(work, points=work.points[inside], kept=work.kept[inside],
+                               normals=None if work.normals is None else work.normals[inside])
 
 
 def _points_near(work: _WorkCloud, cylinder: Cylinder, band_mm: float, cos_tolerance: float) -> np.ndarray:
