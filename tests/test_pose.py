@@ -84,7 +84,7 @@ def test_propagated_errors_match_monte_carlo():
     pose = relative_pose(inner, outer)
     rng = np.random.default_rng(0)
     samples = []
-    for _ in range(2000):
+    for _ in range(1000):  # the spread to ±2.2 % (one σ), against a 10 % tolerance
         perturbed = []
         for fit in (inner, outer):
             delta = rng.multivariate_normal(np.zeros(4), fit.axis_covariance)

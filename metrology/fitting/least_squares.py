@@ -97,8 +97,6 @@ def fit_least_squares(cloud_or_points, *, form_prior_mm: float | None = None) ->
                         None if viewpoint is None else np.asarray(viewpoint, np.float64) - centre, solution)
     prior = default_profile().form_prior_mm if form_prior_mm is None else float(form_prior_mm)
     unseen = unseen_form_covariance(centred, np.zeros(kept.size, dtype=np.int64), solution, form_prior_mm=prior)
-    if not np.all(np.isfinite(unseen)):
-        unseen = np.zeros_like(unseen)  # too few points for the form's columns: the points' own covariance
     return _report(solution, centred, centre, kept, points.shape[0], source, sha256, convex, prior, unseen)
 
 

@@ -139,8 +139,8 @@ def unseen_form_covariance(points, step_of, solution, *, form_prior_mm: float, e
     if not form_prior_mm > 0.0:
         return np.zeros((n_parameters, n_parameters))
     sensitivity = form_sensitivity(points, step_of, solution)
-    if sensitivity is None:
-        return np.full((n_parameters, n_parameters), np.inf)
+    if sensitivity is None:  # J singular: the cylinder's own covariance is unbounded already
+        return np.zeros((n_parameters, n_parameters))
     low = list(JOINT_COLUMNS)
     prior_variance = 0.5 * form_prior_mm**2
     terms = np.eye(N_UNSEEN_COLUMNS) * prior_variance
