@@ -197,18 +197,21 @@ def fit_radius_step(points, axis: Cylinder, *, min_share: float = 0.1) -> Radius
         return None
     order = np.argsort(axial, kind="stable")
     bins = np.array_split(order, n_bins)
-    medians = np.array([np.median(distance[b]) for b in bins])
-    centres = np.array([np.mean(axial[b]) for b in bins])
-    spread = robust_sigma(np.concatenate([distance[b] - m for b, m in zip(bins, medians)]))
+    medians, centres, offsets = _bin_medians_and_centres(distance[order], axial[order], n_bins)
+    spread = robust_sigma(offsets)
     bin_sigma = 1.2533 * spread / np.sqrt(distance.size / n_bins)  # standard error of a median
     first = max(1, int(round(min_share * n_bins)))
     t = (centres - centres.mean()) / max(np.ptp(centres) / 2, 1e-12)
     # Both models share a linear term: on a partial arc an axis tilt reads as a linear radius change.
-    fits = [_robust_fit(np.column_stack([np.arange(n_bins) < split, np.arange(n_bins) >= split, t]), medians)
-            for split in range(first, n_bins - first + 1)]
-    best = int(np.argmin([rms for rms, _ in fits]))
-    split, (step_rms, coefficients) = first + best, fits[best]
-    smooth = _robust_fit(np.column_stack([np.ones_like(t), t, t * t]), medians)[0]
+    # Every split's step model at once: the design of split s is [bin < s, bin ≥ s, t].
+    splits = np.arange(first, n_bins - first + 1)
+    below = np.arange(n_bins)[None, :] < splits[:, None]
+    step_designs = np.stack([below, ~below, np.broadcast_to(t, below.shape)], axis=-1).astype(np.float64)
+    step_rms, step_coefficients = _robust_fits(step_designs, medians)
+    best = int(np.argmin(step_rms))
+    split, coefficients = int(splits[best]), step_coefficients[best]
+    step_rms = float(step_rms[best])
+    smooth = float(_robust_fits(np.column_stack([np.ones_like(t), t, t * t])[None], medians)[0][0])
     levels = (float(coefficients[0]), float(coefficients[1]))
     sides = (np.concatenate(bins[:split]), np.concatenate(bins[split:]))
     on = [side[np.abs(distance[side] - level) < 3.0 * spread] for side, level in zip(sides, levels)]
@@ -226,15 +229,56 @@ def fit_radius_step(points, axis: Cylinder, *, min_share: float = 0.1) -> Radius
 _STEP_KEPT_BINS = 0.75
 
 
-def _robust_fit(design, values) -> tuple[float, np.ndarray]:
-    """(RMS, coefficients (p,)) of a least-squares fit of ``design`` (n, p) to the best-fitting
-    ``_STEP_KEPT_BINS`` of ``values`` (n,), refitted on them."""
-    design = np.asarray(design, dtype=np.float64)
-    kept = np.ones(values.size, dtype=bool)
+def _bin_medians_and_centres(sorted_distance, sorted_axial, n_bins: int):
+    """Median distance (n_bins,), mean axial position (n_bins,) of each of ``np.array_split``'s bins of the
+    points sorted along the axis, and each point's distance less its bin's median (in that order).
+
+    ``array_split`` makes the first ``size % n_bins`` bins one point longer than the rest: each block of
+    equal bins is one reshaped array, so the medians take two calls, not one per bin.
+    """
+    size = sorted_distance.size
+    short, longer = divmod(size, n_bins)
+    edge = longer * (short + 1)
+    medians, centres = [], []
+    for start, stop, length in ((0, edge, short + 1), (edge, size, short)):
+        if stop > start:
+            medians.append(np.median(sorted_distance[start:stop].reshape(-1, length), axis=1))
+            centres.append(np.mean(sorted_axial[start:stop].reshape(-1, length), axis=1))
+    medians, centres = np.concatenate(medians), np.concatenate(centres)
+    lengths = np.where(np.arange(n_bins) < longer, short + 1, short)
+    return medians, centres, sorted_distance - np.repeat(medians, lengths)
+
+
+def _robust_fits(designs, values) -> tuple[np.ndarray, np.ndarray]:
+    """(RMS (s,), coefficients (s, p)) of least-squares fits of each design (s, n, p) to the best-fitting
+    ``_STEP_KEPT_BINS`` of ``values`` (n,), refitted on them: twice trimmed, then fitted once more.
+
+    All designs at once, by QR of the designs with their dropped rows zeroed (a zero row leaves a
+    least-squares solution unchanged); a design left rank-deficient by its kept rows is solved alone by
+    ``lstsq`` (its minimum-norm solution).
+    """
+    designs = np.asarray(designs, dtype=np.float64)
+    kept = np.ones(designs.shape[:2], dtype=bool)
     for _ in range(2):
-        coefficients, *_ = np.linalg.lstsq(design[kept], values[kept], rcond=None)
-        residuals = np.abs(values - design @ coefficients)
-        kept = residuals <= np.quantile(residuals, _STEP_KEPT_BINS)
-    coefficients, *_ = np.linalg.lstsq(design[kept], values[kept], rcond=None)
-    residuals = (values - design @ coefficients)[kept]
-    return float(np.sqrt(np.mean(residuals ** 2))), coefficients
+        coefficients = _kept_least_squares(designs, values, kept)
+        residuals = np.abs(values - np.einsum("snp,sp->sn", designs, coefficients))
+        kept = residuals <= np.quantile(residuals, _STEP_KEPT_BINS, axis=1)[:, None]
+    coefficients = _kept_least_squares(designs, values, kept)
+    residuals = values - np.einsum("snp,sp->sn", designs, coefficients)
+    rms = np.sqrt(np.sum(np.where(kept, residuals ** 2, 0.0), axis=1) / np.count_nonzero(kept, axis=1))
+    return rms, coefficients
+
+
+def _kept_least_squares(designs, values, kept) -> np.ndarray:
+    """Least-squares coefficients (s, p) of each design (s, n, p) on its ``kept`` (s, n) rows of ``values``."""
+    masked = designs * kept[:, :, None]
+    q, r = np.linalg.qr(masked)
+    diagonal = np.abs(np.diagonal(r, axis1=1, axis2=2))
+    full_rank = diagonal.min(axis=1) > 1e-10 * np.maximum(diagonal.max(axis=1), 1e-300)
+    coefficients = np.empty(designs.shape[::2])
+    right = np.einsum("snp,sn->sp", q, values * kept)
+    if np.any(full_rank):
+        coefficients[full_rank] = np.linalg.solve(r[full_rank], right[full_rank][:, :, None])[:, :, 0]
+    for index in np.flatnonzero(~full_rank):
+        coefficients[index] = np.linalg.lstsq(designs[index][kept[index]], values[kept[index]], rcond=None)[0]
+    return coefficients
