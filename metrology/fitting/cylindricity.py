@@ -23,6 +23,7 @@ import numpy as np
 METHOD = "minimum zone (ISO 12180-1 MZCY), linearised about the least-squares axis"
 FILTER = "least-squares form field: harmonics 2-6 UPR around the axis, quadratic along it"
 _ZONE_POINTS = 1_000  # the filtered surface is smooth: an evenly strided share of this many samples it
+_SMALLEST_EXPONENT = -708.0  # e^x is subnormal below it
 
 
 @dataclass(frozen=True)
@@ -82,26 +83,38 @@ def minimum_zone(deviations, design, *, tolerance_mm: float | None = None) -> Mi
     return MinimumZone(float(z.max() - z.min()), y / scale)
 
 
-def _smoothed(deviations, columns, y, beta):
-    """The smoothed zone, its gradient (4,) and Hessian (4, 4) at ``y``."""
-    z = deviations - columns @ y
-    value, gradient, hessian = 0.0, np.zeros(y.size), np.zeros((y.size, y.size))
-    for sign in (1.0, -1.0):
-        w = sign * beta * z
-        top = w.max()
-        e = np.exp(w - top)
-        total = e.sum()
-        p = e / total
-        value += (top + np.log(total)) / beta
-        mean = columns.T @ p  # d(value)/dy = −sign · Gᵀp
-        gradient -= sign * mean
-        hessian += beta * ((columns * p[:, None]).T @ columns - np.outer(mean, mean))
-    return value, gradient, hessian
+def _smoothed_value(deviations, columns, y, beta):
+    """The smoothed zone at ``y``, and the softmax weights (2, m) of the max (row 0) and the −min (row 1)
+    that its gradient and Hessian take (:func:`_smoothed_derivatives`): a rejected trial step needs only
+    the value."""
+    weights = np.empty((2, deviations.size))
+    np.multiply(deviations - columns @ y, beta, out=weights[0])
+    np.negative(weights[0], out=weights[1])
+    top = weights.max(axis=1)
+    weights -= top[:, None]  # in place: this runs some sixty times a zone, on every sample
+    # Below e^−708 a weight is subnormal, nothing beside the largest (1), and its exp takes the slow
+    # path: at the last β nearly every sample is there. Those weights are set to zero instead.
+    normal = weights > _SMALLEST_EXPONENT
+    np.exp(weights, out=weights, where=normal)
+    weights[~normal] = 0.0
+    total = weights.sum(axis=1)
+    weights /= total[:, None]
+    return float(np.sum(top + np.log(total))) / beta, weights
+
+
+def _smoothed_derivatives(columns, weights, beta):
+    """Gradient (4,) and Hessian (4, 4) of the smoothed zone from its softmax weights (2, m)."""
+    means = weights @ columns  # d(value)/dy = −Gᵀp₊ + Gᵀp₋
+    gradient = means[1] - means[0]
+    spread = (columns * (weights[0] + weights[1])[:, None]).T @ columns
+    hessian = beta * (spread - np.outer(means[0], means[0]) - np.outer(means[1], means[1]))
+    return gradient, hessian
 
 
 def _newton(deviations, columns, y, beta, iterations: int = 50):
     """Damped Newton on the smoothed zone at one β (backtracking on the value)."""
-    value, gradient, hessian = _smoothed(deviations, columns, y, beta)
+    value, weights = _smoothed_value(deviations, columns, y, beta)
+    gradient, hessian = _smoothed_derivatives(columns, weights, beta)
     for _ in range(iterations):
         try:
             step = -np.linalg.solve(hessian + 1e-12 * np.trace(hessian) * np.eye(y.size), gradient)
@@ -113,13 +126,14 @@ def _newton(deviations, columns, y, beta, iterations: int = 50):
         length = 1.0
         while length > 1e-8:
             trial = y + length * step
-            trial_value, trial_gradient, trial_hessian = _smoothed(deviations, columns, trial, beta)
+            trial_value, trial_weights = _smoothed_value(deviations, columns, trial, beta)
             if trial_value <= value - 0.25 * length * decrement:
                 break
             length *= 0.5
         else:
             break
-        y, value, gradient, hessian = trial, trial_value, trial_gradient, trial_hessian
+        y, value = trial, trial_value
+        gradient, hessian = _smoothed_derivatives(columns, trial_weights, beta)
     return y
 
 
