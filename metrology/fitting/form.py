@@ -110,19 +110,33 @@ def axial_scale(axial) -> tuple[float, float]:
 
 def field_design(where: SurfaceCoordinates, s, mean_s_squared: float, *, cylinder_terms: bool = True,
                  harmonics=FORM_HARMONICS) -> np.ndarray:
-    """Columns (m, p) of the form field at ``where`` with scaled axial positions ``s`` (m,)."""
+    """Columns (m, p) of the form field at ``where`` with scaled axial positions ``s`` (m,).
+
+    Column-major: each column is written in one contiguous pass, and the normal equations' products
+    over the points (``einsum`` over the rows) run twice as fast on contiguous columns.
+    """
     cos, sin = where.cos, where.sin
-    columns = [np.ones_like(cos), cos, sin, s * cos, s * sin] if cylinder_terms else []
+    n_columns = (N_CYLINDER_COLUMNS if cylinder_terms else 0) + 2 * len(harmonics) + 2
+    design = np.empty((cos.size, n_columns), order="F")
+    column = 0
+    if cylinder_terms:
+        design[:, 0] = 1.0
+        design[:, 1], design[:, 2] = cos, sin
+        np.multiply(s, cos, out=design[:, 3])
+        np.multiply(s, sin, out=design[:, 4])
+        column = N_CYLINDER_COLUMNS
     # cos kθ + i sin kθ = (cos θ + i sin θ)^k, by repeated multiplication (no trigonometric calls).
-    power_cos, power_sin = cos.copy(), sin.copy()
+    power_cos, power_sin = cos, sin
     order = 1
     for k in harmonics:
         while order < k:
             power_cos, power_sin = power_cos * cos - power_sin * sin, power_cos * sin + power_sin * cos
             order += 1
-        columns += [power_cos, power_sin]
-    columns += [s, s * s - mean_s_squared]
-    return np.column_stack(columns)
+        design[:, column], design[:, column + 1] = power_cos, power_sin
+        column += 2
+    design[:, column] = s
+    np.subtract(s * s, mean_s_squared, out=design[:, column + 1])
+    return design
 
 
 def fit_form_field(residuals, where: SurfaceCoordinates, *, initial_sigma_mm: float | None = None,
