@@ -99,16 +99,24 @@ def form_sensitivity(points, step_of, solution) -> FormSensitivity | None:
     """
     points = np.asarray(points, dtype=np.float64)
     step_of = np.asarray(step_of)
-    chosen = np.arange(0, points.shape[0], max(1, points.shape[0] // _SENSITIVITY_POINTS))
-    state = linearise(points[chosen], step_of[chosen], solution.point, solution.direction, solution.radii)
-    nominal = step_of[chosen] == 0
-    jacobian = np.ascontiguousarray(state.jacobian)
+    stride = max(1, points.shape[0] // _SENSITIVITY_POINTS)
+    if stride > 1:
+        points, step_of = points[::stride], step_of[::stride]
+    state = linearise(points, step_of, solution.point, solution.direction, solution.radii)
+    jacobian = state.jacobian  # column-major: its products over the points below run on contiguous columns
     # The Jacobian's shift columns are −(the radial direction)·basis: each point's angle, for free.
-    where = SurfaceCoordinates(-jacobian[nominal, 0], -jacobian[nominal, 1], state.axial[nominal])
+    nominal = step_of == 0
+    every = bool(nominal.all())  # one step (the common case): no masked copies
+    where = (SurfaceCoordinates(-jacobian[:, 0], -jacobian[:, 1], state.axial) if every
+             else SurfaceCoordinates(-jacobian[nominal, 0], -jacobian[nominal, 1], state.axial[nominal]))
     middle, half = axial_scale(where.axial)
     s = np.clip((where.axial - middle) / half, -1.0, 1.0)
-    form = np.zeros((chosen.size, N_UNSEEN_COLUMNS))
-    form[nominal] = field_design(where, s, float(np.mean(s * s)), cylinder_terms=False)
+    nominal_form = field_design(where, s, float(np.mean(s * s)), cylinder_terms=False)
+    if every:
+        form = nominal_form
+    else:
+        form = np.zeros((points.shape[0], N_UNSEEN_COLUMNS), order="F")
+        form[nominal] = nominal_form
     try:
         bread = np.linalg.inv(np.einsum("ij,ik->jk", jacobian, jacobian))
     except np.linalg.LinAlgError:
