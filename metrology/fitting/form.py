@@ -324,6 +324,8 @@ def _joint_step(points, step_of, solution, iterations: int = 5):
 
     state = linearise(points, step_of, solution.point, solution.direction, solution.radii)
     nominal = step_of == 0
+    if nominal.all():
+        nominal = slice(None)  # one step (the common case): every point, without masked copies
     reference = state.basis[0]  # the angles' zero, held fixed while the axis moves
     middle, half = axial_scale(state.axial[nominal])
     mean_s_squared = None
@@ -341,9 +343,12 @@ def _joint_step(points, step_of, solution, iterations: int = 5):
         s = np.clip((state.axial[nominal] - middle) / half, -1.0, 1.0)
         if mean_s_squared is None:
             mean_s_squared = float(np.mean(s * s))
-        design = np.zeros((points.shape[0], N_JOINT_COLUMNS))
-        design[nominal] = field_design(SurfaceCoordinates(along_u / distance, along_v / distance, state.axial[nominal]),
-                                       s, mean_s_squared, cylinder_terms=False, harmonics=JOINT_HARMONICS)
+        nominal_design = field_design(SurfaceCoordinates(along_u / distance, along_v / distance, state.axial[nominal]),
+                                      s, mean_s_squared, cylinder_terms=False, harmonics=JOINT_HARMONICS)
+        if isinstance(nominal, slice):
+            return nominal_design
+        design = np.zeros((points.shape[0], N_JOINT_COLUMNS), order="F")
+        design[nominal] = nominal_design
         return design
 
     n_cylinder = state.jacobian.shape[1]
@@ -351,7 +356,7 @@ def _joint_step(points, step_of, solution, iterations: int = 5):
     direction, radii = solution.direction, solution.radii
     form_design = design_at(state)
     for _ in range(iterations):
-        jacobian = np.column_stack([state.jacobian, -form_design])
+        jacobian = _joint_jacobian(state.jacobian, form_design)
         residuals = state.residuals - form_design @ coefficients
         scale = np.sqrt(np.maximum(np.einsum("ij,ij->j", jacobian, jacobian), 1e-300))
         normal = np.einsum("ij,ik->jk", jacobian, jacobian) / np.outer(scale, scale)
@@ -370,12 +375,21 @@ def _joint_step(points, step_of, solution, iterations: int = 5):
         return None
     deformed = state.residuals - form_design @ coefficients
     dof = points.shape[0] - n_cylinder - N_JOINT_COLUMNS
-    covariance = honest_covariance(np.column_stack([state.jacobian, -form_design]), deformed, state.axial, dof)
+    covariance = honest_covariance(_joint_jacobian(state.jacobian, form_design), deformed, state.axial, dof)
     joint = CoaxialSolution(point=state.point, direction=direction, radii=radii, basis=state.basis,
                             covariance=covariance[:n_cylinder, :n_cylinder], residuals=state.residuals,
                             axial=state.axial, iterations=solution.iterations + iterations,
                             converged=solution.converged)
     return joint, coefficients, covariance[n_cylinder:, n_cylinder:], deformed
+
+
+def _joint_jacobian(cylinder_jacobian, form_design) -> np.ndarray:
+    """``[J, −F]`` (m, p + N_JOINT_COLUMNS), column-major: the products over its rows run on contiguous columns."""
+    n_cylinder = cylinder_jacobian.shape[1]
+    jacobian = np.empty((cylinder_jacobian.shape[0], n_cylinder + form_design.shape[1]), order="F")
+    jacobian[:, :n_cylinder] = cylinder_jacobian
+    np.negative(form_design, out=jacobian[:, n_cylinder:])
+    return jacobian
 
 
 def _significant(coefficients, covariance) -> bool:
