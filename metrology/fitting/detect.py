@@ -13,7 +13,6 @@ Normals and the cloud's own noise come from :mod:`metrology.fitting.noise` (open
 from __future__ import annotations
 
 import dataclasses
-
 import functools
 import math
 from dataclasses import dataclass
