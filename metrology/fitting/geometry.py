@@ -110,8 +110,9 @@ def perpendicular_basis(direction) -> np.ndarray:
     reference[int(np.argmin(np.abs(direction)))] = 1.0
     u = reference - (reference @ direction) * direction
     u /= np.linalg.norm(u)
-    v = np.cross(direction, u)
-    return np.stack([u, v])
+    # direction × u, written out: np.cross's generality costs more than the whole basis for one pair.
+    (a0, a1, a2), (b0, b1, b2) = direction.tolist(), u.tolist()
+    return np.array([u.tolist(), [a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0]])
 
 
 def angles_around_axis(points, cylinder: Cylinder, basis: np.ndarray | None = None) -> np.ndarray:
