@@ -10,7 +10,8 @@ import pytest
 from conftest import REPO
 
 #: Modules whose docstrings carry the public API's examples.
-MODULES = ("metrology.fitting.geometry", "metrology.fitting.fit", "metrology.measure", "planner.planning.front")
+MODULES = ("metrology.fitting.geometry", "metrology.fitting.fit", "metrology.fitting.clusters", "metrology.fitting.slices",
+           "metrology.measure", "planner.planning.front")
 
 
 @pytest.mark.parametrize("name", MODULES)

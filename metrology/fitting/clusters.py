@@ -29,8 +29,8 @@ def euclidean_clusters(points, *, min_points: int, join_mm: float | None = None)
     Examples
     --------
     >>> import numpy as np
-    >>> rng = np.random.default_rng(0)
-    >>> two = np.vstack([rng.normal(0, 1, (200, 3)), rng.normal(50, 1, (100, 3))])
+    >>> rows = np.column_stack([np.arange(300.0), np.zeros(300), np.zeros(300)])  # points 1 mm apart
+    >>> two = np.vstack([rows[:200], rows[200:] + [50.0, 0.0, 0.0]])  # and a 50 mm gap after the 200th
     >>> [c.size for c in euclidean_clusters(two, min_points=50)]
     [200, 100]
     """

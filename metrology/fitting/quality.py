@@ -16,6 +16,7 @@ import numpy as np
 
 from metrology.fitting.form import FORM_LIMIT_TO_RADIUS
 from metrology.fitting.radius_profile import RadiusStep, fit_radius_profile, fit_radius_step
+from metrology.fitting.slices import SliceJump, slice_jump
 
 #: Residual RMS over the cloud's own (local, neighbourhood) noise beyond which the points do not lie on
 #: the fitted cylinder. Real sensors' noise is spatially correlated, so a true cylinder's RMS exceeds the
@@ -76,6 +77,10 @@ STEP_UNMISTAKABLE_FACTOR = 5.0
 STEP_SURFACE_SHARE = 0.5
 _PROFILE_BAND_TO_RADIUS = 0.02  # the cone is fitted to points within 2 % of the radius (or 10 σ) of the cylinder
 _PROFILE_POINTS = 5_000  # an evenly strided share of the band beyond this many: a ratio of RMS needs no more
+#: A jump of the slices' circles (metrology.fitting.slices) that explains them this many times better than
+#: their smooth change is a second surface. Measured (docs/metrology.md, "A second surface off the axis"):
+#: such scenes 15–45, ideal and formed bands below 2.
+SLICE_JUMP_FACTOR = 5.0
 _STEP_POINTS = 20_000  # the step test's bins' medians are as sharp as their points are many
 #: A quadratic trend of the residuals along the axis (a barrel, a bent part) of this many noise σ,
 #: significant at this many standard errors, is reported as a warning.
@@ -187,6 +192,10 @@ def assess_fit(fit, points=None, *, nominal_radius_mm: float | None = None,
     step = None if points is None else two_surface_step(np.asarray(points, dtype=np.float64), fit, sigma)
     if step is not None:
         refusals.append(two_surfaces_clause(step))
+    elif points is not None and (jump := surface_jump(np.asarray(points, dtype=np.float64), fit, sigma)) is not None:
+        refusals.append(f"the cloud holds more than one part: the surface jumps at axial {jump.split_mm:.1f} mm "
+                        f"(radius {1000 * jump.radius_jump_mm:+.0f} µm, centre {_um(jump.centre_jump_mm)} off), "
+                        "two surfaces along the axis, not one cylinder: crop the scan to one part")
     # A cone or sphere leaves its mark on the trimmed fit: residuals well above the noise, or a trend.
     # A fit with neither needs no second model (a clean part costs no extra pass).
     if step is None and points is not None and (trending or rms > PROFILE_SCREEN_RMS_TO_NOISE * sigma):
@@ -235,6 +244,25 @@ def radius_step(points: np.ndarray, fit, sigma_mm: float) -> RadiusStep | None:
     # Not widened with the noise: a noisy scan's 10 σ would reach the part's own coaxial steps.
     band = _profile_band(points, fit, 0.0, _STEP_POINTS)
     return fit_radius_step(points[band], fit.cylinder) if band.size >= 50 else None
+
+
+def surface_jump(points: np.ndarray, fit, sigma_mm: float) -> SliceJump | None:
+    """The slices' circles' jump along ``fit``'s axis (:func:`metrology.fitting.slices.slice_jump`) where it
+    is a second surface: a jump of ``PROFILE_CHANGE_TO_NOISE`` σ or more in radius or centre that explains
+    the slices ``SLICE_JUMP_FACTOR``× better than their smooth change, each side at least
+    ``MIN_LENGTH_TO_RADIUS`` radii long (a shorter one is a ring: a chamfer, a bore's mouth, a face's
+    edge); else None."""
+    band = points[_profile_band(points, fit, 0.0, _STEP_POINTS)]
+    # Along the part's own dense run of inliers: strays on the cylinder's extension beyond its end, a face
+    # or a shoulder there are no surface of their own.
+    axial = fit.cylinder.axial_coordinates(band)
+    band = band[(axial >= fit.axial_range_mm[0]) & (axial <= fit.axial_range_mm[1])]
+    jump = slice_jump(band, fit.cylinder)
+    if jump is None or jump.size_mm < PROFILE_CHANGE_TO_NOISE * sigma_mm or jump.factor < SLICE_JUMP_FACTOR:
+        return None
+    if jump.shorter_side_mm < MIN_LENGTH_TO_RADIUS * float(fit.cylinder.radius):
+        return None
+    return jump
 
 
 def two_surface_step(points: np.ndarray, fit, sigma_mm: float) -> RadiusStep | None:
