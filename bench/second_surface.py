@@ -20,7 +20,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 
 from metrology.fitting.fit import fit_cylinder  # noqa: E402
 from metrology.foundation.files import InputError  # noqa: E402
-from test_second_surface import _scene, _worst_z  # noqa: E402
+from independent_scenes import (SECOND_SURFACE_PART_AXIS, SECOND_SURFACE_PART_CENTRE_MM,  # noqa: E402
+                                SECOND_SURFACE_PART_RADIUS_MM, errors_in_sigma, second_surface)
 
 #: (wider mm, off the axis mm, arc deg)
 CASES = ((0.6, 0.3, 180.0), (0.5, 0.2, 180.0), (0.7, 0.3, 240.0), (0.6, 0.3, 120.0), (0.4, 0.1, 180.0),
@@ -37,7 +38,9 @@ def main() -> None:
         refused, right, wrong = 0, [], []
         for seed in range(args.seeds):
             try:
-                z = _worst_z(fit_cylinder(_scene(wider, off, arc, seed), nominal_radius_mm=40.0))
+                fit = fit_cylinder(second_surface(wider, off, arc, seed), nominal_radius_mm=40.0)
+                z = errors_in_sigma(fit, SECOND_SURFACE_PART_CENTRE_MM, SECOND_SURFACE_PART_AXIS,
+                                    SECOND_SURFACE_PART_RADIUS_MM)
             except InputError:
                 refused += 1
                 continue

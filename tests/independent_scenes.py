@@ -98,6 +98,34 @@ def plain_cylinder_points(centre_mm, axis, radius_mm: float, length_mm: float, a
     return np.asarray(centre_mm, dtype=np.float64) + z[:, None] * axis + r[:, None] * radial
 
 
+#: The part of :func:`second_surface`: a 30 mm band of radius 40 mm on the z axis, 1.5 m out along x.
+SECOND_SURFACE_PART_CENTRE_MM = np.array([1500.0, 0.0, 15.0])
+SECOND_SURFACE_PART_AXIS = np.array([0.0, 0.0, 1.0])
+SECOND_SURFACE_PART_RADIUS_MM = 40.0
+
+
+def second_surface(wider_mm: float, off_axis_mm: float, arc_deg: float, seed: int) -> np.ndarray:
+    """(11000, 3) mm: the part (8,000 points, 20 µm noise, over ``arc_deg``) and beside it, 10 mm long, a
+    second surface ``wider_mm`` wider whose axis is ``off_axis_mm`` off the part's (3,000 points)."""
+    rng = np.random.default_rng(seed)
+    origin = SECOND_SURFACE_PART_CENTRE_MM - [0.0, 0.0, 15.0]
+    part = plain_cylinder_points(SECOND_SURFACE_PART_CENTRE_MM, SECOND_SURFACE_PART_AXIS, SECOND_SURFACE_PART_RADIUS_MM,
+                                 30.0, arc_deg, 8000, 0.02, rng)
+    beside = plain_cylinder_points(origin + [off_axis_mm, 0.0, 35.0], SECOND_SURFACE_PART_AXIS,
+                                   SECOND_SURFACE_PART_RADIUS_MM + wider_mm, 10.0, arc_deg, 3000, 0.02, rng)
+    return np.vstack([part, beside])
+
+
+def errors_in_sigma(fit, centre_mm, axis, radius_mm: float) -> float:
+    """The worst of the fit's axis position (at ``centre_mm``), radius and axis angle errors, each over its σ."""
+    c = fit.cylinder
+    offset = np.asarray(centre_mm, dtype=np.float64) - c.point
+    offset = offset - (offset @ c.direction) * c.direction
+    angle_deg = math.degrees(math.acos(min(1.0, abs(float(c.direction @ axis)))))
+    return max(float(np.linalg.norm(offset)) / fit.sigma_position_mm, abs(c.radius - radius_mm) / fit.sigma_radius_mm,
+               angle_deg / fit.sigma_angle_deg)
+
+
 def inner_with_outer(spec: gen.ScanSpec, seed: int, *, outer_share: float = 0.5) -> Scene:
     """The inner scan also holds ``outer_share`` (of the inner's count) points of the outer part."""
     pair = gen.make_pair(spec, seed)

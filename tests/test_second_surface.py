@@ -9,49 +9,31 @@ circles (metrology.fitting.slices) jump there: the fit is refused as more than o
 
 from __future__ import annotations
 
-import math
-
-import numpy as np
 import pytest
 
-from independent_scenes import plain_cylinder_points
+from independent_scenes import (SECOND_SURFACE_PART_AXIS, SECOND_SURFACE_PART_CENTRE_MM, SECOND_SURFACE_PART_RADIUS_MM,
+                                errors_in_sigma, second_surface)
 from metrology.fitting.fit import fit_cylinder
 from metrology.foundation.files import InputError
 
-AXIS = np.array([0.0, 0.0, 1.0])
-FAR = np.array([1500.0, 0.0, 0.0])
 
-
-def _scene(wider_mm, off_axis_mm, arc_deg, seed):
-    rng = np.random.default_rng(seed)
-    part = plain_cylinder_points(np.array([0.0, 0.0, 15.0]), AXIS, 40.0, 30.0, arc_deg, 8000, 0.02, rng)
-    beside = plain_cylinder_points(np.array([off_axis_mm, 0.0, 35.0]), AXIS, 40.0 + wider_mm, 10.0, arc_deg, 3000,
-                                   0.02, rng)
-    return np.vstack([part, beside]) + FAR
-
-
-def _worst_z(fit) -> float:
-    c = fit.cylinder
-    offset = FAR + np.array([0.0, 0.0, 15.0]) - c.point
-    offset -= (offset @ c.direction) * c.direction
-    angle_deg = math.degrees(math.acos(min(1.0, abs(float(c.direction @ AXIS)))))
-    return max(np.linalg.norm(offset) / fit.sigma_position_mm, abs(c.radius - 40.0) / fit.sigma_radius_mm,
-               angle_deg / fit.sigma_angle_deg)
+def _errors_in_sigma(fit) -> float:
+    return errors_in_sigma(fit, SECOND_SURFACE_PART_CENTRE_MM, SECOND_SURFACE_PART_AXIS, SECOND_SURFACE_PART_RADIUS_MM)
 
 
 @pytest.mark.parametrize("wider_mm, off_axis_mm, arc_deg", [(0.3, 0.3, 180.0), (0.5, 0.2, 180.0), (0.6, 0.3, 120.0)])
 @pytest.mark.parametrize("seed", [0, 2])
 def test_a_second_surface_off_the_axis_is_refused_or_the_fit_is_right(wider_mm, off_axis_mm, arc_deg, seed):
-    points = _scene(wider_mm, off_axis_mm, arc_deg, seed)
+    points = second_surface(wider_mm, off_axis_mm, arc_deg, seed)
     try:
         fit = fit_cylinder(points, nominal_radius_mm=40.0)
     except InputError as error:
         assert "more than one part" in str(error), str(error)
         return
-    assert _worst_z(fit) <= 3.0
+    assert _errors_in_sigma(fit) <= 3.0
 
 
 def test_the_refusal_says_where_the_surface_jumps():
     with pytest.raises(InputError, match=r"^points: .*the cloud holds more than one part: the surface jumps at axial "
                                          r"-?\d+\.\d mm \(radius [+-]\d+ µm, centre .* off\)"):
-        fit_cylinder(_scene(0.4, 0.1, 180.0, 0), nominal_radius_mm=40.0)
+        fit_cylinder(second_surface(0.4, 0.1, 180.0, 0), nominal_radius_mm=40.0)
