@@ -19,13 +19,13 @@ from dataclasses import dataclass
 import numpy as np
 
 from metrology.fitting.geometry import Cylinder, frame_coordinates
-from metrology.fitting.refine import robust_sigma
+from metrology.fitting.refine import MAD_TO_SIGMA
 
 #: Axial slices of the test, the fewest points in one, and the fewest slices on either side of a jump.
 N_SLICES = 12
 MIN_SLICE_POINTS = 30
 MIN_SIDE_SLICES = 2
-_TRIM_ROUNDS = 3
+_TRIM_ROUNDS = 3  # rounds of the slices' circles, each trimming at 3 MAD of the last one's residuals
 
 
 @dataclass(frozen=True)
@@ -73,42 +73,48 @@ class SliceJump:
 def slice_circles(points, cylinder: Cylinder, n_slices: int = N_SLICES):
     """Each axial slice's circle about ``cylinder``'s axis: (x, y, r) (k, 3) mm, covariances (k, 3, 3),
     axial middles (k,) mm and axial ends (k, 2) mm; None when there are too few points for ``n_slices``
-    slices.
+    slices or a slice's circle is singular.
 
-    points : (n, 3) float, mm — a band around the fitted surface.
+    points : (n, 3) float, mm — a band around the fitted surface. The slices hold equally many points
+    (the last ``n mod k`` along the axis are left out), so all are solved at once.
     """
     points = np.asarray(points, dtype=np.float64)
-    if points.shape[0] < n_slices * MIN_SLICE_POINTS:
+    per_slice = points.shape[0] // n_slices
+    if per_slice < MIN_SLICE_POINTS:
         return None
     basis = cylinder.basis()
     coordinates = frame_coordinates(points, cylinder.point, np.stack([cylinder.direction, *basis]))
-    axial, along_u, along_v = coordinates[:, 0], coordinates[:, 1], coordinates[:, 2]
+    order = np.argsort(coordinates[:, 0], kind="stable")[: n_slices * per_slice]
+    axial, along_u, along_v = (coordinates[order, j].reshape(n_slices, per_slice) for j in range(3))
     distance = np.maximum(np.hypot(along_u, along_v), 1e-300)
-    design_all = np.column_stack([np.ones_like(distance), along_u / distance, along_v / distance])
-    circles, covariances, middles, ends = [], [], [], []
-    for chosen in np.array_split(np.argsort(axial, kind="stable"), n_slices):
-        design, values = design_all[chosen], distance[chosen]
-        keep = np.ones(chosen.size, dtype=bool)
-        for _ in range(_TRIM_ROUNDS):
-            if np.count_nonzero(keep) < MIN_SLICE_POINTS:
-                return None
-            kept = design[keep]
-            normal = kept.T @ kept
-            try:
-                coefficients = np.linalg.solve(normal, kept.T @ values[keep])
-            except np.linalg.LinAlgError:
-                return None
-            residuals = values - design @ coefficients
-            sigma = robust_sigma(residuals[keep])
-            if not sigma > 0:
-                break
-            keep = np.abs(residuals) < 3.0 * sigma
-        variance = float(np.mean(residuals[keep] ** 2))
-        circles.append(coefficients[[1, 2, 0]])  # (x, y, r)
-        covariances.append(variance * np.linalg.inv(normal)[np.ix_([1, 2, 0], [1, 2, 0])])
-        middles.append(float(np.median(axial[chosen])))
-        ends.append((float(axial[chosen].min()), float(axial[chosen].max())))
-    return np.array(circles), np.array(covariances), np.array(middles), np.array(ends)
+    design = np.stack([along_u / distance, along_v / distance, np.ones_like(distance)], axis=-1)  # (k, m, 3): x, y, r
+    keep = np.ones(distance.shape, dtype=bool)
+    for _ in range(_TRIM_ROUNDS):
+        # Batched (3 × m)(m × 3) products: tiny matrices, no threads; einsum's generic loop is slower here.
+        weighted = np.swapaxes(design * keep[..., None], 1, 2)
+        try:
+            circles = np.linalg.solve(weighted @ design, weighted @ distance[..., None])
+        except np.linalg.LinAlgError:
+            return None
+        residuals = distance - (design @ circles)[..., 0]
+        circles = circles[..., 0]
+        sigma = MAD_TO_SIGMA * _row_medians(np.abs(residuals - _row_medians(residuals, keep)[:, None]), keep)
+        if not np.all(sigma > 0):
+            break
+        keep = np.abs(residuals) < 3.0 * sigma[:, None]
+        if np.any(keep.sum(axis=1) < MIN_SLICE_POINTS):
+            return None
+    variance = np.sum(residuals * residuals * keep, axis=1) / keep.sum(axis=1)
+    covariances = variance[:, None, None] * np.linalg.inv(np.swapaxes(design * keep[..., None], 1, 2) @ design)
+    return (circles, covariances, np.median(axial, axis=1), np.stack([axial.min(axis=1), axial.max(axis=1)], axis=1))
+
+
+def _row_medians(values, keep) -> np.ndarray:
+    """The median (k,) of each row of ``values`` (k, m) over its entries where ``keep`` (k, m) is True."""
+    ordered = np.sort(np.where(keep, values, np.inf), axis=1)
+    count = keep.sum(axis=1)
+    rows = np.arange(values.shape[0])
+    return 0.5 * (ordered[rows, (count - 1) // 2] + ordered[rows, count // 2])
 
 
 def slice_jump(points, cylinder: Cylinder, n_slices: int = N_SLICES) -> SliceJump | None:
@@ -142,8 +148,9 @@ def slice_jump(points, cylinder: Cylinder, n_slices: int = N_SLICES) -> SliceJum
     smooth = np.stack([np.hstack([identity, identity * t[i], identity * t[i] ** 2]) for i in range(k)])
 
     def misfit(design):  # generalised least squares of the circles on a (k, 3, m) design
-        normal = np.einsum("kim,kij,kjn->mn", design, weights, design)
-        right = np.einsum("kim,kij,kj->m", design, weights, circles)
+        weighted = np.einsum("kij,kjn->kin", weights, design)
+        normal = np.einsum("kim,kin->mn", design, weighted)
+        right = np.einsum("kin,ki->n", weighted, circles)
         solution = np.linalg.solve(normal, right)
         residuals = circles - np.einsum("kim,m->ki", design, solution)
         return float(np.einsum("ki,kij,kj->", residuals, weights, residuals)), solution
