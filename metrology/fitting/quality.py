@@ -81,6 +81,10 @@ _PROFILE_POINTS = 5_000  # an evenly strided share of the band beyond this many:
 #: their smooth change is a second surface. Measured (docs/metrology.md, "A second surface off the axis"):
 #: such scenes 15–45, ideal and formed bands below 2.
 SLICE_JUMP_FACTOR = 5.0
+#: ... run where the fit shows form beyond this share of the noise σ (its filtered-surface zone): a second
+#: surface the fit bridged is form to it (bench/second_surface.py's scenes that jump: 19 µm and more at
+#: 20 µm noise), an ideal band of 10k points leaves 2–6 µm.
+SLICE_SCREEN_TO_NOISE = 0.5
 _STEP_POINTS = 20_000  # the step test's bins' medians are as sharp as their points are many
 #: A quadratic trend of the residuals along the axis (a barrel, a bent part) of this many noise σ,
 #: significant at this many standard errors, is reported as a warning.
@@ -192,7 +196,8 @@ def assess_fit(fit, points=None, *, nominal_radius_mm: float | None = None,
     step = None if points is None else two_surface_step(np.asarray(points, dtype=np.float64), fit, sigma)
     if step is not None:
         refusals.append(two_surfaces_clause(step))
-    elif points is not None and (jump := surface_jump(np.asarray(points, dtype=np.float64), fit, sigma)) is not None:
+    elif (points is not None and _shows_form(fit, sigma)
+          and (jump := surface_jump(np.asarray(points, dtype=np.float64), fit, sigma)) is not None):
         refusals.append(f"the cloud holds more than one part: the surface jumps at axial {jump.split_mm:.1f} mm "
                         f"(radius {1000 * jump.radius_jump_mm:+.0f} µm, centre {_um(jump.centre_jump_mm)} off), "
                         "two surfaces along the axis, not one cylinder: crop the scan to one part")
@@ -244,6 +249,14 @@ def radius_step(points: np.ndarray, fit, sigma_mm: float) -> RadiusStep | None:
     # Not widened with the noise: a noisy scan's 10 σ would reach the part's own coaxial steps.
     band = _profile_band(points, fit, 0.0, _STEP_POINTS)
     return fit_radius_step(points[band], fit.cylinder) if band.size >= 50 else None
+
+
+def _shows_form(fit, sigma_mm: float) -> bool:
+    """Whether the fit carries form a bridged second surface would leave (a filtered-surface zone beyond
+    ``SLICE_SCREEN_TO_NOISE`` noise σ, or form fitted jointly): the slice test is run only then."""
+    cylindricity = float(getattr(fit, "cylindricity_mm", math.inf))
+    return (not math.isfinite(cylindricity) or cylindricity > SLICE_SCREEN_TO_NOISE * sigma_mm
+            or bool(getattr(fit, "form_fitted_jointly", False)))
 
 
 def surface_jump(points: np.ndarray, fit, sigma_mm: float) -> SliceJump | None:
