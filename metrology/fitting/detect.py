@@ -307,7 +307,9 @@ def detect_cylinder(
     if n_sample < 50:
         if (found := fallback() if fallback else None) is not None:
             return found
-        raise InputError(f"{source}: only {n_sample} points left for cylinder detection (need at least 50)")
+        on_planes = whole.points.shape[0] - n_sample
+        raise InputError(f"{source}: only {n_sample} points left for cylinder detection (need at least 50)"
+                         + (f": {on_planes} of the {whole.points.shape[0]} sample points lie on planes" if on_planes else ""))
     # Centre the coordinates: the expanded distance formula of the scoring loses digits far from 0.
     origin = sample.points.mean(axis=0)
     points = sample.points - origin
