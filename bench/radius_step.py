@@ -41,8 +41,9 @@ def _row(name, cloud_or_points, role=None):
         fit = other_part.fit
     points = cloud_or_points.points if hasattr(cloud_or_points, "points") else np.asarray(cloud_or_points)
     sigma = max(float(fit.noise_sigma_mm), quality.NOISE_FLOOR_TO_RADIUS * fit.cylinder.radius)
-    step = quality.radius_step(points, fit, sigma)
-    two = quality.two_surface_step(points, fit, sigma) is not None
+    band = quality.step_band(points, fit)
+    step = quality.radius_step(band, fit)
+    two = quality.two_surface_step(band, fit, sigma) is not None
     print(f"| {name} | {1000 * step.height_mm:.1f} | {step.factor:.2f} | "
           f"{step.linear_change_mm / max(step.height_mm, 1e-12):.2f} | {min(step.shares):.2f} | "
           f"{'yes' if two else 'no'} |")
@@ -66,7 +67,7 @@ def speed() -> None:
     quality.two_surface_step = original
     start = time.perf_counter()
     for _ in range(5):
-        quality.two_surface_step(points, fit, max(float(fit.noise_sigma_mm), 1e-4))
+        quality.two_surface_step(quality.step_band(points, fit), fit, max(float(fit.noise_sigma_mm), 1e-4))
     print(f"step test alone: {1000 * (time.perf_counter() - start) / 5:.1f} ms")
 
 

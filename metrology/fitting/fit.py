@@ -15,7 +15,7 @@ import numpy as np
 from metrology.fitting.cylindricity import filtered_cylindricity
 from metrology.pose.datum import BRIDGED_GAP_TO_RADIUS, dense_axial_run
 from metrology.fitting.form import FormTerms, form_terms, solve_with_form
-from metrology.fitting.unseen_form import unseen_form_covariance
+from metrology.fitting.unseen_form import form_prior_or_default, unseen_form_covariance
 from metrology.fitting.detect import ROLES, detect_cylinder, detection_sample
 from metrology.fitting.noise import estimate_noise
 from metrology.fitting.geometry import Cylinder, SigmaParts, angles_around_axis, angular_coverage_deg, canonical_direction
@@ -312,8 +312,7 @@ def fit_cylinder_unchecked(
                                           angle_tolerance_deg, k_sigma, fit_steps)
     except ValueError as error:
         raise InputError(f"{work.source}: least-squares refinement failed ({error})") from None
-    fit = _report(result, work, candidate_index, convex, noise.sigma_mm,
-                  default_profile().form_prior_mm if form_prior_mm is None else form_prior_mm)
+    fit = _report(result, work, candidate_index, convex, noise.sigma_mm, form_prior_or_default(form_prior_mm))
     if nominal_radius_mm is not None:  # without a window, any other cylinder (a housing wall) is fair game
         try:
             require_one_part(sample, result.solution.cylinder(0), result.solution.radii, source=work.source,

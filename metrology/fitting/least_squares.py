@@ -29,8 +29,7 @@ from metrology.fitting.geometry import (Cylinder, SigmaParts, angles_around_axis
                                         perpendicular_basis)
 from metrology.reading.io import cloud_arrays
 from metrology.fitting.refine import fit_coaxial
-from metrology.fitting.unseen_form import unseen_form_covariance
-from metrology.foundation.profile import default_profile
+from metrology.fitting.unseen_form import form_prior_or_default, unseen_form_covariance
 
 __all__ = ["MIN_LS_POINTS", "fit_least_squares", "least_squares_cylinder"]
 
@@ -95,7 +94,7 @@ def fit_least_squares(cloud_or_points, *, form_prior_mm: float | None = None) ->
         raise InputError(f"{source}: the points do not determine a cylinder (singular covariance)")
     convex = _convexity(centred, None if normals is None else normals[kept],
                         None if viewpoint is None else np.asarray(viewpoint, np.float64) - centre, solution)
-    prior = default_profile().form_prior_mm if form_prior_mm is None else float(form_prior_mm)
+    prior = form_prior_or_default(form_prior_mm)
     unseen = unseen_form_covariance(centred, np.zeros(kept.size, dtype=np.int64), solution, form_prior_mm=prior)
     return _report(solution, centred, centre, kept, points.shape[0], source, sha256, convex, prior, unseen)
 
@@ -353,9 +352,9 @@ def _report(solution, centred, centre, kept, n_points, source, sha256, convex, f
     # dense run to find: the axial range is the points' own.
     axial_range = np.array([solution.axial.min(), solution.axial.max()])
     rms = float(math.sqrt(np.mean(residuals**2)))
-    sigma_radius = float(math.sqrt(covariance[4, 4]))
+    sigma = SigmaParts.of(covariance)
     step = Step(radius_mm=cylinder.radius, axial_range_mm=axial_range, inliers=int(kept.size),
-                rms_residual_mm=rms, sigma_radius_mm=sigma_radius)
+                rms_residual_mm=rms, sigma_radius_mm=sigma.radius_mm)
     return CylinderFit(
         cylinder=Cylinder(cylinder.point + centre, cylinder.direction, cylinder.radius),
         n_points=int(n_points),
@@ -367,9 +366,9 @@ def _report(solution, centred, centre, kept, n_points, source, sha256, convex, f
         axial_range_mm=axial_range,
         basis=solution.basis,
         axis_covariance=covariance[:4, :4].copy(),
-        sigma_angle_deg=float(math.degrees(math.sqrt(0.5 * (covariance[2, 2] + covariance[3, 3])))),
-        sigma_position_mm=float(math.sqrt(0.5 * (covariance[0, 0] + covariance[1, 1]))),
-        sigma_radius_mm=sigma_radius,
+        sigma_angle_deg=sigma.angle_deg,
+        sigma_position_mm=sigma.position_mm,
+        sigma_radius_mm=sigma.radius_mm,
         form_prior_mm=form_prior_mm,
         unseen_form_sigma=SigmaParts.of(unseen),
         steps=(step,),

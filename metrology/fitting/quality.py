@@ -193,11 +193,11 @@ def assess_fit(fit, points=None, *, nominal_radius_mm: float | None = None,
         warnings.append(f"the residuals trend by {_um(trend)} along the axis (taper or barrel form)")
     # A second coaxial surface beside the fitted one leaves no mark on a fit that kept only one of them
     # (the other lies beyond its inlier band): the step test looks at the band around it every time.
-    step = None if points is None else two_surface_step(np.asarray(points, dtype=np.float64), fit, sigma)
+    band = None if points is None else step_band(np.asarray(points, dtype=np.float64), fit)
+    step = None if band is None else two_surface_step(band, fit, sigma)
     if step is not None:
         refusals.append(two_surfaces_clause(step))
-    elif (points is not None and _shows_form(fit, sigma)
-          and (jump := surface_jump(np.asarray(points, dtype=np.float64), fit, sigma)) is not None):
+    elif band is not None and _shows_form(fit, sigma) and (jump := surface_jump(band, fit, sigma)) is not None:
         refusals.append(f"the cloud holds more than one part: the surface jumps at axial {jump.split_mm:.1f} mm "
                         f"(radius {1000 * jump.radius_jump_mm:+.0f} µm, centre {_um(jump.centre_jump_mm)} off), "
                         "two surfaces along the axis, not one cylinder: crop the scan to one part")
@@ -240,15 +240,19 @@ def _profile_band(points: np.ndarray, fit, sigma_mm: float, max_points: int = _P
     return band
 
 
-def radius_step(points: np.ndarray, fit, sigma_mm: float) -> RadiusStep | None:
-    """The two-level step model of the radius along ``fit``'s axis, on the gate's band around it (or None
-    with too few points).
+def step_band(points: np.ndarray, fit) -> np.ndarray:
+    """The points (k, 3) mm of the band around ``fit`` that the step and slice tests judge.
 
-    points : (n, 3) float, mm (the frame of ``fit.cylinder``); sigma_mm : float, mm, the noise the gate uses.
+    points : (n, 3) float, mm (the frame of ``fit.cylinder``). Not widened with the noise: a noisy scan's
+    10 σ would reach the part's own coaxial steps.
     """
-    # Not widened with the noise: a noisy scan's 10 σ would reach the part's own coaxial steps.
-    band = _profile_band(points, fit, 0.0, _STEP_POINTS)
-    return fit_radius_step(points[band], fit.cylinder) if band.size >= 50 else None
+    return points[_profile_band(points, fit, 0.0, _STEP_POINTS)]
+
+
+def radius_step(band: np.ndarray, fit) -> RadiusStep | None:
+    """The two-level step model of the radius along ``fit``'s axis on ``band`` (:func:`step_band`), or None
+    with too few points."""
+    return fit_radius_step(band, fit.cylinder) if band.shape[0] >= 50 else None
 
 
 def _shows_form(fit, sigma_mm: float) -> bool:
@@ -259,13 +263,12 @@ def _shows_form(fit, sigma_mm: float) -> bool:
             or bool(getattr(fit, "form_fitted_jointly", False)))
 
 
-def surface_jump(points: np.ndarray, fit, sigma_mm: float) -> SliceJump | None:
+def surface_jump(band: np.ndarray, fit, sigma_mm: float) -> SliceJump | None:
     """The slices' circles' jump along ``fit``'s axis (:func:`metrology.fitting.slices.slice_jump`) where it
     is a second surface: a jump of ``PROFILE_CHANGE_TO_NOISE`` σ or more in radius or centre that explains
     the slices ``SLICE_JUMP_FACTOR``× better than their smooth change, each side at least
     ``MIN_LENGTH_TO_RADIUS`` radii long (a shorter one is a ring: a chamfer, a bore's mouth, a face's
-    edge); else None."""
-    band = points[_profile_band(points, fit, 0.0, _STEP_POINTS)]
+    edge); else None. ``band``: :func:`step_band`."""
     # Along the part's own dense run of inliers: strays on the cylinder's extension beyond its end, a face
     # or a shoulder there are no surface of their own.
     axial = fit.cylinder.axial_coordinates(band)
@@ -278,11 +281,12 @@ def surface_jump(points: np.ndarray, fit, sigma_mm: float) -> SliceJump | None:
     return jump
 
 
-def two_surface_step(points: np.ndarray, fit, sigma_mm: float) -> RadiusStep | None:
+def two_surface_step(band: np.ndarray, fit, sigma_mm: float) -> RadiusStep | None:
     """The :func:`radius_step` where it is two coaxial surfaces (a step of ``PROFILE_CHANGE_TO_NOISE`` σ or
     more, flat either side, fitting ``STEP_RMS_FACTOR_REFUSE``× better than a quadratic, each side at least
-    ``MIN_LENGTH_TO_RADIUS`` radii long and ``STEP_SURFACE_SHARE`` on its level), else None."""
-    step = radius_step(points, fit, sigma_mm)
+    ``MIN_LENGTH_TO_RADIUS`` radii long and ``STEP_SURFACE_SHARE`` on its level), else None. ``band``:
+    :func:`step_band`."""
+    step = radius_step(band, fit)
     if step is None or not math.isfinite(step.smooth_rms_mm):
         return None
     if step.height_mm < PROFILE_CHANGE_TO_NOISE * sigma_mm or step.factor < STEP_RMS_FACTOR_REFUSE:
