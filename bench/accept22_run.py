@@ -16,7 +16,7 @@ from metrology.measure import measure_pair
 from metrology.reading.io import InputError
 
 
-def one(spec, seed, prior=None, plan=True, folder="/tmp/acc22"):
+def one(spec, seed, prior=None, plan=True, folder="/tmp/sigma2_acc22"):
     Path(folder).mkdir(exist_ok=True)
     a, b, vp, t = g.make(spec, seed)
     fi, fo = f"{folder}/i{seed}.xyz", f"{folder}/o{seed}.xyz"

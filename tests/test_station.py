@@ -105,7 +105,9 @@ def test_the_budget_names_each_contribution_and_sums_to_sigma_and_covariance(sta
         parts = [value for name, value in row.items() if name != "combined"]
         assert row["combined"] == pytest.approx(math.sqrt(sum(v * v for v in parts)), rel=2e-3)
         assert row["combined"] == pytest.approx(document["sigma"][key], rel=2e-3)
-        assert row["scanner"] > 0.5 * row["combined"]  # a 200° view of a line scanner: its form dominates
+        # A 200° view of a line scanner: its form is a real share, though both parts see the same law of the
+        # sensor, which moves their axes much alike (the tilt least of all).
+        assert row["scanner"] > 0.2 * row["combined"]
     for role in ("inner", "outer"):
         row = budget[f"{role}_radius_mm"]
         assert row["combined"] == pytest.approx(document[role]["sigma"]["radius_mm"], rel=2e-3)

@@ -23,13 +23,20 @@ combined standard uncertainty is the root sum of squares of the rows.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
 
 from metrology.fitting.result import CylinderFit
 from metrology.foundation.numbers import uncertainty
-from metrology.pose.relative import RelativePose, oriented_pair, pose_jacobian, scalar_gradients
+from metrology.pose.relative import (
+    RelativePose,
+    oriented_pair,
+    pose_jacobian,
+    scalar_gradients,
+    scalar_sigmas,
+)
 
 #: The contributions in the order pose.json lists them (those a measurement has).
 CONTRIBUTIONS = (
@@ -79,6 +86,7 @@ def pose_shares(
     outer_parts: dict,
     pose: RelativePose,
     pose_parts: dict | None = None,
+    parts_named=CONTRIBUTIONS,
 ) -> dict[str, np.ndarray]:
     """Each contribution's (4, 4) share of the pose's covariance of (offset x, y, tilt x, y) (of the parts'
     axis blocks: ``[:4, :4]``).
@@ -92,14 +100,16 @@ def pose_shares(
     pose : RelativePose
         The pose (its datum's axial position and σ give the ``datum`` share).
     pose_parts : dict name → (4, 4) or None
-        Shares that enter at the pose itself (a station calibration's).
+        Shares that enter at the pose itself (a station calibration's, the scanner's correlation).
+    parts_named : tuple of str
+        The contributions to share out (:data:`CONTRIBUTIONS`).
     """
     oriented_inner, oriented_outer = oriented_pair(inner, outer)
     parts_i = _oriented_parts(inner, oriented_inner, inner_parts)
     parts_o = _oriented_parts(outer, oriented_outer, outer_parts)
     jacobian = pose_jacobian(oriented_inner, oriented_outer, pose.mating_plane.axial_mm)
     shares = {}
-    for name in CONTRIBUTIONS:
+    for name in parts_named:
         share = np.zeros((4, 4))
         if name in parts_i:
             share += jacobian[:, :4] @ parts_i[name][:4, :4] @ jacobian[:, :4].T
@@ -112,6 +122,61 @@ def pose_shares(
         if name in parts_i or name in parts_o or name == "datum" or (pose_parts and name in pose_parts):
             shares[name] = 0.5 * (share + share.T)
     return shares
+
+
+def _oriented_moves(fit: CylinderFit, oriented: CylinderFit, moves: np.ndarray) -> np.ndarray:
+    """``moves`` (rows of the fit's axis parameters) in the oriented fit's: a flipped direction flips the
+    tilts' signs."""
+    moves = np.asarray(moves, dtype=np.float64)[:, :4].copy()
+    if float(np.dot(fit.cylinder.direction, oriented.cylinder.direction)) < 0:
+        moves[:, 2:4] *= -1.0
+    return moves
+
+
+def correlated_share(inner: CylinderFit, outer: CylinderFit, moves, own, pose: RelativePose) -> np.ndarray:
+    """What one error acting on both parts changes in the pose's covariance, (4, 4): its joint share less
+    the shares of each part's own evaluation of it.
+
+    Parameters
+    ----------
+    inner, outer : CylinderFit
+        The fits the pose was computed from (either orientation).
+    moves : ((n, ≥ 4), (n, ≥ 4)) float
+        Row k of each: what the same k-th error, at its standard uncertainty, moves that part by (in its
+        own parameters; :func:`metrology.pose.scanner_terms.pair_scanner_moves`).
+    own : ((4 + K, 4 + K), (4 + K, 4 + K)) float
+        Each part's own covariance of the error (evaluated on the part alone), in the pose already.
+    pose : RelativePose
+
+    The pose's covariance then holds ``Σ_k (J_i m_ik + J_o m_ok)(J_i m_ik + J_o m_ok)ᵀ`` for the error:
+    an error that moves both axes alike moves their offset and tilt not at all.
+    """
+    oriented_inner, oriented_outer = oriented_pair(inner, outer)
+    jacobian = pose_jacobian(oriented_inner, oriented_outer, pose.mating_plane.axial_mm)
+    both = (
+        jacobian[:, :4] @ _oriented_moves(inner, oriented_inner, moves[0]).T
+        + jacobian[:, 4:8] @ _oriented_moves(outer, oriented_outer, moves[1]).T
+    )
+    joint = both @ both.T
+    separate = pose_shares(inner, outer, {"own": own[0]}, {"own": own[1]}, pose, parts_named=("own",))
+    return joint - separate["own"]
+
+
+def with_added_covariance(pose: RelativePose, extra) -> RelativePose:
+    """``pose`` whose covariance gains ``extra`` (4, 4), its σ of ``d_a``, ``θ``, ``d_b`` from the sum."""
+    covariance = np.asarray(pose.covariance, dtype=np.float64) + np.asarray(extra, dtype=np.float64)
+    covariance = 0.5 * (covariance + covariance.T)
+    theta = math.radians(pose.theta_deg)
+    sigma_d_a, sigma_theta, sigma_d_b = scalar_sigmas(
+        covariance, pose.offset_mm, pose.tilt, pose.lever_mm, theta
+    )
+    return dataclasses.replace(
+        pose,
+        sigma_d_a_mm=sigma_d_a,
+        sigma_theta_deg=math.degrees(sigma_theta),
+        sigma_d_b_mm=sigma_d_b,
+        covariance=covariance,
+    )
 
 
 def pose_budget(pose: RelativePose, shares: dict, inner_parts: dict, outer_parts: dict) -> dict:

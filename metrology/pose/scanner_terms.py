@@ -53,6 +53,8 @@ _PATTERN_POINTS = 20_000
 #: A pattern whose range over the points is below this share of its largest possible one is not there
 #: (an axial trend on a band with no length).
 _NEGLIGIBLE_RANGE = 1e-9
+#: The scanner's low-order patterns (bias laws along the beam), in :func:`_patterns`' order.
+PATTERNS = ("grazing", "side", "trend")
 
 
 @dataclass(frozen=True)
@@ -159,23 +161,100 @@ def _jacobian(surface: _Surface, n_steps: int) -> np.ndarray:
     return jacobian
 
 
-def _patterns(surface: _Surface) -> list[np.ndarray]:
-    """The scanner's low-order radial patterns at the points, each of range 1 (see the module's notes)."""
+def _raw_patterns(surface: _Surface, inliers, reference=None) -> list[np.ndarray]:
+    """The scanner's low-order radial patterns at the points, one per :data:`PATTERNS`, each less its mean
+    (a constant is a size error, P_Size's) and not yet scaled (see the module's notes).
+
+    ``reference``: (direction (3,), point (3,)) the signed patterns (the side of the beam across the axis,
+    the trend along it) are taken along and from, so that two parts' patterns are one law of the sensor
+    (None: the fit's own axis, the trend about the points' middle).
+    """
     facing = np.einsum("ij,ij->i", surface.beam, surface.radial)  # cos of the incidence, signed
     axis = np.cross(surface.basis[0], surface.basis[1])
-    side = np.cross(surface.beam, surface.radial) @ axis
-    span = np.ptp(surface.axial) if surface.axial.size else 0.0
-    trend = (surface.axial - surface.axial.mean()) / span if span > 0 else np.zeros_like(surface.axial)
-    along_beam = (1.0 - facing * facing, side, trend)
+    if reference is None:
+        side = np.cross(surface.beam, surface.radial) @ axis
+        position = surface.axial - surface.axial.mean()
+    else:
+        direction, point = (np.asarray(v, dtype=np.float64) for v in reference)
+        side = np.cross(surface.beam, surface.radial) @ direction
+        position = (inliers - point) @ direction
     patterns = []
-    for bias in along_beam:
-        # A constant bias is a size error (P_Size's, below): the form's pattern is what varies.
+    for bias in (1.0 - facing * facing, side, position):
         radial = bias * facing
-        radial = radial - radial.mean()
-        extent = float(np.ptp(radial)) if radial.size else 0.0
-        if extent > _NEGLIGIBLE_RANGE:
-            patterns.append(radial / extent)
+        patterns.append(radial - radial.mean())
     return patterns
+
+
+def _extents(patterns) -> np.ndarray:
+    """Each pattern's range over the points (0 where it is not there: an axial trend on a band with no
+    length, a grazing pattern on a band seen head-on all round)."""
+    extents = np.array([float(np.ptp(p)) if p.size else 0.0 for p in patterns])
+    return np.where(extents > _NEGLIGIBLE_RANGE, extents, 0.0)
+
+
+def _moves(fit: CylinderFit, surface: _Surface, patterns, extents, scanner: ScannerSpec) -> np.ndarray:
+    """Each pattern's move of ``fit``'s parameters, (len(PATTERNS), 4 + K), pattern k scaled to range 1 by
+    ``extents[k]`` and to its standard uncertainty ``P_Form/√(3·len(PATTERNS))`` (zeros: J singular)."""
+    n_steps = len(fit.steps)
+    moves = np.zeros((len(PATTERNS), 4 + n_steps))
+    jacobian = _jacobian(surface, n_steps)
+    try:
+        bread = np.linalg.inv(jacobian.T @ jacobian)
+    except np.linalg.LinAlgError:
+        return moves
+    if not np.all(np.isfinite(bread)):
+        return moves
+    # The scanner's form error is one of the patterns, each with equal chance, its amplitude rectangular
+    # within ±P_Form.
+    scale = scanner.probing_form_mpe_mm / math.sqrt(3.0 * len(PATTERNS))
+    for k, (pattern, extent) in enumerate(zip(patterns, extents)):
+        if extent > 0.0:
+            moves[k] = bread @ (jacobian.T @ pattern) * (scale / extent)
+    return moves
+
+
+def _part_surface(fit: CylinderFit, points, viewpoint, role: str):
+    """(surface, inliers) of ``fit`` for the patterns, or None where there are too few inliers."""
+    inliers = inlier_points(fit, points)
+    if viewpoint is not None and np.ndim(viewpoint) == 2:
+        viewpoint = inlier_points(fit, viewpoint)
+    if inliers.shape[0] <= 4 + len(fit.steps):
+        return None
+    return _surface(fit, inliers, viewpoint, role), inliers
+
+
+def scanner_moves(fit: CylinderFit, points, viewpoint, scanner: ScannerSpec, role: str) -> np.ndarray:
+    """Each scanner pattern's move of ``fit``'s parameters at its standard uncertainty, (len(PATTERNS),
+    4 + K) mm and rad, each pattern of range 1 over the part's own points (rows of zeros: a pattern not
+    there, no form MPE, too few inliers, a singular fit). Arguments as :func:`scanner_covariance`."""
+    moves = np.zeros((len(PATTERNS), 4 + len(fit.steps)))
+    part = _part_surface(fit, points, viewpoint, role) if scanner.probing_form_mpe_mm > 0 else None
+    if part is None:
+        return moves
+    patterns = _raw_patterns(part[0], part[1])
+    return _moves(fit, part[0], patterns, _extents(patterns), scanner)
+
+
+def pair_scanner_moves(fits, clouds_points, viewpoints, scanner: ScannerSpec, reference) -> tuple:
+    """Both parts' pattern moves (inner, outer), (len(PATTERNS), 4 + K) each, as one law of the sensor.
+
+    One sensor saw both parts: its bias law along the beam is the same on both, so pattern k takes the
+    same amplitude on both. Each pattern is taken along and from one ``reference`` (direction, point:
+    the assembly's axis and the mating plane) and scaled to range 1 over the larger of its two ranges
+    (the law within ±P_Form on either part).
+    """
+    roles = ("inner", "outer")
+    parts = [
+        _part_surface(fit, points, viewpoint, role) if scanner.probing_form_mpe_mm > 0 else None
+        for fit, points, viewpoint, role in zip(fits, clouds_points, viewpoints, roles)
+    ]
+    if any(part is None for part in parts):
+        return tuple(np.zeros((len(PATTERNS), 4 + len(fit.steps))) for fit in fits)
+    patterns = [_raw_patterns(surface, inliers, reference) for surface, inliers in parts]
+    extents = np.maximum(_extents(patterns[0]), _extents(patterns[1]))
+    return tuple(
+        _moves(fit, part[0], pattern, extents, scanner) for fit, part, pattern in zip(fits, parts, patterns)
+    )
 
 
 def scanner_covariance(fit: CylinderFit, points, viewpoint, scanner: ScannerSpec, role: str) -> np.ndarray:
@@ -202,24 +281,8 @@ def scanner_covariance(fit: CylinderFit, points, viewpoint, scanner: ScannerSpec
     size = np.zeros(4 + n_steps)
     size[4:] = 1.0  # one sensor scale moves every step's radius alike
     full = np.outer(size, size) * (0.5 * scanner.probing_size_mpe_mm) ** 2 / 3.0
-    inliers = inlier_points(fit, points)
-    if viewpoint is not None and np.ndim(viewpoint) == 2:
-        viewpoint = inlier_points(fit, viewpoint)
-    if scanner.probing_form_mpe_mm > 0 and inliers.shape[0] > 4 + n_steps:
-        surface = _surface(fit, inliers, viewpoint, role)
-        jacobian = _jacobian(surface, n_steps)
-        try:
-            bread = np.linalg.inv(jacobian.T @ jacobian)
-        except np.linalg.LinAlgError:
-            bread = None
-        if bread is not None and np.all(np.isfinite(bread)):
-            # The scanner's error is one pattern within the bound, of a shape not known: each of the
-            # low-order ones with equal chance, its amplitude rectangular in ±P_Form.
-            patterns = _patterns(surface)
-            for pattern in patterns:
-                move = bread @ (jacobian.T @ pattern)
-                full += np.outer(move, move) * scanner.probing_form_mpe_mm**2 / (3.0 * len(patterns))
-    return full
+    moves = scanner_moves(fit, points, viewpoint, scanner, role)
+    return full + moves.T @ moves
 
 
 def temperature_covariance(fit: CylinderFit, role: str, scanner: ScannerSpec) -> np.ndarray:

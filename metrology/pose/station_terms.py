@@ -18,9 +18,17 @@ import numpy as np
 from metrology.fitting.geometry import SigmaParts
 from metrology.fitting.result import CylinderFit
 from metrology.foundation.scanner import ScannerSpec
-from metrology.pose.budget import fit_parts, pose_budget, pose_shares, summed
+from metrology.pose.budget import (
+    correlated_share,
+    fit_parts,
+    pose_budget,
+    pose_shares,
+    summed,
+    with_added_covariance,
+)
 from metrology.pose.scanner_terms import (
     at_reference_temperature,
+    pair_scanner_moves,
     part_view,
     scanner_covariance,
     temperature_covariance,
@@ -134,7 +142,14 @@ def measured_with_station(fits, scans, scanner, station, pose_of):
     ]
     fits, parts = tuple(fit for fit, _ in terms), tuple(part for _, part in terms)
     clouds = tuple(scan.cloud for scan in scans)
-    pose, budget, document = station_budget(pose_of(*fits), fits, parts, clouds, scanner, station)
+    pose, shared = pose_of(*fits), None
+    if station is None:  # one sensor saw both parts: its patterns' moves of them are correlated
+        reference = (pose.frame[2], pose.mating_plane_point_mm)
+        points, sensors = [scan.cloud.points for scan in scans], [scan_sensors(scan) for scan in scans]
+        moves = pair_scanner_moves(fits, points, sensors, scanner, reference)
+        shared = correlated_share(*fits, moves, (parts[0]["scanner"], parts[1]["scanner"]), pose)
+        pose = with_added_covariance(pose, shared)
+    pose, budget, document = station_budget(pose, fits, parts, clouds, scanner, station, shared)
     return fits, pose, (budget, document)
 
 
@@ -159,7 +174,9 @@ def sensors_of(cloud, view_sensors=(), view_of_point=None):
     return cloud.viewpoint
 
 
-def station_budget(pose, fits, parts, clouds, scanner, station: StationCalibration | None = None):
+def station_budget(
+    pose, fits, parts, clouds, scanner, station: StationCalibration | None = None, shared=None
+):
     """The pose with the station applied, its ``uncertainty_budget`` and pose.json's ``station`` object.
 
     Parameters
@@ -171,6 +188,9 @@ def station_budget(pose, fits, parts, clouds, scanner, station: StationCalibrati
         The profile's ``[scanner]`` (stated in ``station`` when uncalibrated).
     station : StationCalibration or None
         Its bias is taken off the pose and its pose share added; a view unlike the calibrated one warned.
+    shared : (4, 4) float or None
+        The scanner's share of the pose beyond each part's own (its patterns' correlation across the parts,
+        :func:`metrology.pose.budget.correlated_share`), in ``pose``'s covariance already.
 
     Returns
     -------
@@ -180,7 +200,7 @@ def station_budget(pose, fits, parts, clouds, scanner, station: StationCalibrati
         role: part_view(fit, cloud.points, cloud.viewpoint, pose.frame, pose.mating_plane_point_mm)
         for role, fit, cloud in zip(("inner", "outer"), fits, clouds)
     }
-    pose_parts = {}
+    pose_parts = {} if shared is None else {"scanner": shared}
     if station is not None:
         pose = station.correct(pose)
         pose = dataclasses.replace(pose, warnings=pose.warnings + station.view_warnings(views))
