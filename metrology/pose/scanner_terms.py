@@ -165,22 +165,24 @@ def _raw_patterns(surface: _Surface, inliers, reference=None) -> list[np.ndarray
     """The scanner's low-order radial patterns at the points, one per :data:`PATTERNS`, each less its mean
     (a constant is a size error, P_Size's) and not yet scaled (see the module's notes).
 
-    ``reference``: (direction (3,), point (3,)) the signed patterns (the side of the beam across the axis,
-    the trend along it) are taken along and from, so that two parts' patterns are one law of the sensor
-    (None: the fit's own axis, the trend about the points' middle).
+    ``reference``: (axis (3,), point (3,), beam (3,)) of a pair seen by one sensor, so that both parts'
+    patterns are one law of it: the side of the beam is taken across that axis, and the trend along the
+    axis is a displacement along the pair's mean ``beam`` growing from ``point`` (the sensor's sweep off
+    straight, or its field of view's offset along the laser line: every point of a cross-section moved
+    alike, whichever way it faces). None: the part alone — the side across its own axis, the trend a
+    reading along each beam about the points' middle.
     """
     facing = np.einsum("ij,ij->i", surface.beam, surface.radial)  # cos of the incidence, signed
     axis = np.cross(surface.basis[0], surface.basis[1])
     if reference is None:
         side = np.cross(surface.beam, surface.radial) @ axis
-        position = surface.axial - surface.axial.mean()
+        trend = (surface.axial - surface.axial.mean()) * facing
     else:
-        direction, point = (np.asarray(v, dtype=np.float64) for v in reference)
-        side = np.cross(surface.beam, surface.radial) @ direction
-        position = (inliers - point) @ direction
+        axis, point, beam = (np.asarray(v, dtype=np.float64) for v in reference)
+        side = np.cross(surface.beam, surface.radial) @ axis
+        trend = ((inliers - point) @ axis) * (surface.radial @ beam)
     patterns = []
-    for bias in (1.0 - facing * facing, side, position):
-        radial = bias * facing
+    for radial in ((1.0 - facing * facing) * facing, side * facing, trend):
         patterns.append(radial - radial.mean())
     return patterns
 
@@ -238,10 +240,10 @@ def scanner_moves(fit: CylinderFit, points, viewpoint, scanner: ScannerSpec, rol
 def pair_scanner_moves(fits, clouds_points, viewpoints, scanner: ScannerSpec, reference) -> tuple:
     """Both parts' pattern moves (inner, outer), (len(PATTERNS), 4 + K) each, as one law of the sensor.
 
-    One sensor saw both parts: its bias law along the beam is the same on both, so pattern k takes the
-    same amplitude on both. Each pattern is taken along and from one ``reference`` (direction, point:
-    the assembly's axis and the mating plane) and scaled to range 1 over the larger of its two ranges
-    (the law within ±P_Form on either part).
+    One sensor saw both parts: its bias law is the same on both, so pattern k takes the same amplitude on
+    both. The patterns are taken along and from one ``reference`` (the assembly's axis, the mating plane's
+    point; the trend along the pair's mean beam: :func:`_raw_patterns`) and each scaled to range 1 over
+    the larger of its two ranges (the law within ±P_Form on either part).
     """
     roles = ("inner", "outer")
     parts = [
@@ -250,7 +252,10 @@ def pair_scanner_moves(fits, clouds_points, viewpoints, scanner: ScannerSpec, re
     ]
     if any(part is None for part in parts):
         return tuple(np.zeros((len(PATTERNS), 4 + len(fit.steps))) for fit in fits)
-    patterns = [_raw_patterns(surface, inliers, reference) for surface, inliers in parts]
+    axis, point = (np.asarray(v, dtype=np.float64) for v in reference)
+    beam = np.mean(np.concatenate([surface.beam for surface, _ in parts]), axis=0)
+    beam -= (beam @ axis) * axis  # a displacement along the axis leaves a cylinder where it is
+    patterns = [_raw_patterns(surface, inliers, (axis, point, beam)) for surface, inliers in parts]
     extents = np.maximum(_extents(patterns[0]), _extents(patterns[1]))
     return tuple(
         _moves(fit, part[0], pattern, extents, scanner) for fit, part, pattern in zip(fits, parts, patterns)
