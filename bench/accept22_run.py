@@ -1,6 +1,17 @@
-"""accept22 driver: fit pairs from accept22_gen through measure_pair; one JSON line per pair on stdout."""
+"""accept22 driver: fit pairs from accept22_gen through measure_pair; one JSON line per pair on stdout.
+
+Modes: ``mix`` (4 views × 4 pairs), ``ideal0`` (parts declared ideal), ``bias`` (a scanner biased within
+its specification, 200° and 360°), ``one``; ``table`` and ``table-bias``: issue 22 item 6's table, views
+120–360° × 6 pairs (2 ideal, 4 formed within the prior: ovals and 3-lobes on either part), the scanner
+unbiased or biased along the beam (3 µm head-on, 8 µm·(1/cos i − 1), capped at 40 µm). ``before``/``after``
+is which checkout is on PYTHONPATH (``PYTHONPATH=/path/to/main``)::
+
+    PYTHONPATH=$PWD .venv/bin/python bench/accept22_run.py table > /tmp/t.jsonl
+    .venv/bin/python bench/accept22_table.py /tmp/t.jsonl
+"""
 
 import json
+import os
 import sys
 import time
 from dataclasses import replace
@@ -16,7 +27,7 @@ from metrology.measure import measure_pair
 from metrology.reading.io import InputError
 
 
-def one(spec, seed, prior=None, plan=True, folder="/tmp/sigma2_acc22"):
+def one(spec, seed, prior=None, plan=True, folder=f"/tmp/acc22_{os.getpid()}"):
     Path(folder).mkdir(exist_ok=True)
     a, b, vp, t = g.make(spec, seed)
     fi, fo = f"{folder}/i{seed}.xyz", f"{folder}/o{seed}.xyz"
@@ -70,6 +81,14 @@ if __name__ == "__main__":
                         None,
                     )
                 )
+    elif mode in ("table", "table-bias"):
+        bias = (3.0, 8.0) if mode == "table-bias" else (0.0, 0.0)
+        cells = [("ideal", "outer"), ("oval", "outer"), ("lobe3", "inner"), ("ideal", "inner")]
+        cells += [("oval", "inner"), ("lobe3", "outer")]
+        for v in [120, 150, 180, 200, 240, 270, 360]:
+            for k, (form, on) in enumerate(cells):
+                spec = g.Spec(v, rng.uniform(0, 0.1), rng.uniform(0, 0.08), form, on, bias_um=bias)
+                jobs.append((spec, 3000 + 10 * v + k, None))
     elif mode == "one":
         jobs.append((g.Spec(200, 0.05, 0.04, "oval"), 1, None))
     for spec, seed, prior in jobs:
