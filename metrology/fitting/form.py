@@ -325,10 +325,10 @@ _JOINT_TEST_POINTS = 8_000  # beyond this many inliers the test runs first on an
 #: Beside the band: where a face, a chamfer or an O-ring's flank crosses the cylinder inside the
 #: trimming's band, at a run's end (the band's ends, the edges of its gaps), its points are one-sided:
 #: residuals off the smooth surface at the ends of the lever, which tilt the axis and read as form. Each
-#: step's inliers are binned along the axis (bins of at least _END_BIN_MM, about _END_BINS to a step,
-#: holding _END_MIN_PER_BIN points on average), and from each end of every run of bins inward, a bin whose
-#: mean residual about the cylinder and its smooth form is off by _END_SIGNIFICANCE standard errors and
-#: _END_MIN_SHIFT of the noise is beside the band, up to the first bin that is not. The rule reads the
+#: step's inliers are binned along the axis (whole bins from its first point to its last, at most
+#: _END_BINS, each at least _END_BIN_MM wide and holding _END_MIN_PER_BIN points on average), and from
+#: each end of every run of bins inward, a bin whose mean residual about the cylinder and its smooth form
+#: is off by _END_SIGNIFICANCE standard errors and _END_MIN_SHIFT of the noise is beside the band, up to the first bin that is not. The rule reads the
 #: residuals, never the density (a ray-cast scan's density falls with the incidence, its residuals do not),
 #: and never takes more than _END_MAX_SHARE of a run from either end.
 _END_BINS = 200
@@ -571,9 +571,10 @@ def beside_the_band(axial, residuals, step_of) -> np.ndarray:
         span = float(np.ptp(values))
         if on_step.size < 4 * _END_MIN_PER_BIN or not span > 0:
             continue
-        bin_mm = max(span / _END_BINS, _END_BIN_MM, span * _END_MIN_PER_BIN / on_step.size)
-        n_bins = int(span / bin_mm) + 1
-        index = np.minimum(((values - values.min()) / bin_mm).astype(np.int64), n_bins - 1)
+        # Whole bins from the first point to the last: no end's bin holds a sliver of the band.
+        n_bins = max(int(span / max(_END_BIN_MM, span * _END_MIN_PER_BIN / on_step.size)), 1)
+        n_bins = min(n_bins, _END_BINS)
+        index = np.minimum(((values - values.min()) * (n_bins / span)).astype(np.int64), n_bins - 1)
         counts = np.bincount(index, minlength=n_bins)
         means = np.bincount(index, weights=off, minlength=n_bins) / np.maximum(counts, 1)
         sigma = robust_sigma(off)
