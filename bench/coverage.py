@@ -28,6 +28,7 @@ Markdown table on stdout, progress on stderr, a final line with the overall cove
     .venv/bin/python bench/coverage.py --quick        # 10k points a part
     .venv/bin/python bench/coverage.py --form-prior-mm 0.02   # with the shipped profile's allowance for
                                                               # form a partial arc cannot see
+    .venv/bin/python bench/coverage.py --ideal-scanner        # the scanner declared ideal too
 """
 
 from __future__ import annotations
@@ -156,10 +157,13 @@ def _row(name: str, stats: CellStats) -> tuple[str, np.ndarray, np.ndarray]:
     return "| " + " | ".join(cells) + " |", errors, sigmas
 
 
-def run(n_pairs: int, points_per_part: int, form_prior_mm: float = 0.0) -> None:
+def run(n_pairs: int, points_per_part: int, form_prior_mm: float = 0.0, ideal_scanner: bool = False) -> None:
     names = list(CELLS)
     stats = {name: CellStats() for name in names}
     profile = replace(default_profile(), form_prior_mm=form_prior_mm)
+    if ideal_scanner:  # the generator's scanner adds noise alone: its MPEs 0 declare it so
+        scanner = replace(profile.scanner, probing_form_mpe_mm=0.0, probing_size_mpe_mm=0.0)
+        profile = replace(profile, scanner=scanner)
     start = time.perf_counter()
     with tempfile.TemporaryDirectory() as folder:
         for k in range(n_pairs):
@@ -228,10 +232,15 @@ def main(argv: list[str] | None = None) -> None:
         help="the profile's allowance for unseen form (default 0: the generator's parts are "
         "ideal, declared so; the shipped profile's is 0.02)",
     )
+    parser.add_argument(
+        "--ideal-scanner",
+        action="store_true",
+        help="declare the scanner ideal too (probing MPEs 0: the generator's adds noise alone)",
+    )
     args = parser.parse_args(argv)
     if args.pairs < 1:
         parser.error("--pairs must be at least 1")
-    run(args.pairs, 10_000 if args.quick else 20_000, args.form_prior_mm)
+    run(args.pairs, 10_000 if args.quick else 20_000, args.form_prior_mm, args.ideal_scanner)
 
 
 if __name__ == "__main__":
