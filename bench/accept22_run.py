@@ -2,8 +2,9 @@
 
 Modes: ``mix`` (4 views × 4 pairs), ``ideal0`` (parts declared ideal), ``bias`` (a scanner biased within
 its specification, 200° and 360°), ``one``; ``table`` and ``table-bias``: issue 22 item 6's table, views
-120–360° × 6 pairs (2 ideal, 4 formed within the prior: ovals and 3-lobes on either part), the scanner
-unbiased or biased along the beam (3 µm head-on, 8 µm·(1/cos i − 1), capped at 40 µm). ``before``/``after``
+120–360° × 6 pairs (2 ideal, 4 formed within the prior: ovals and 3-lobes on either part) with the scanner
+unbiased, or 120–360° × 3 pairs (ideal, an oval bore, a 3-lobed spigot) with it biased along the beam
+(3 µm head-on, 8 µm·(1/cos i − 1), capped at 40 µm). ``before``/``after``
 is which checkout is on PYTHONPATH (``PYTHONPATH=/path/to/main``)::
 
     PYTHONPATH=$PWD .venv/bin/python bench/accept22_run.py table > /tmp/t.jsonl
@@ -84,8 +85,12 @@ if __name__ == "__main__":
     elif mode in ("table", "table-bias"):
         bias = (3.0, 8.0) if mode == "table-bias" else (0.0, 0.0)
         cells = [("ideal", "outer"), ("oval", "outer"), ("lobe3", "inner"), ("ideal", "inner")]
-        cells += [("oval", "inner"), ("lobe3", "outer")]
-        for v in [120, 150, 180, 200, 240, 270, 360]:
+        views = [120, 150, 180, 200, 240, 270, 360]
+        if mode == "table":
+            cells += [("oval", "inner"), ("lobe3", "outer")]
+        else:  # the biased scanner's table: 3 pairs a view (ideal, and formed on either part)
+            cells, views = cells[:3], [120, 150, 200, 270, 360]
+        for v in views:
             for k, (form, on) in enumerate(cells):
                 spec = g.Spec(v, rng.uniform(0, 0.1), rng.uniform(0, 0.08), form, on, bias_um=bias)
                 jobs.append((spec, 3000 + 10 * v + k, None))
