@@ -39,6 +39,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from metrology.fitting.form import (
+    JOINT_HARMONICS,
+    N_JOINT_COLUMNS,
+    SurfaceCoordinates,
+    axial_scale,
+    field_design,
+    joint_prior_variances,
+)
 from metrology.fitting.result import CylinderFit
 from metrology.foundation.scanner import ScannerSpec
 
@@ -196,12 +204,24 @@ def _extents(patterns) -> np.ndarray:
 
 def _moves(fit: CylinderFit, surface: _Surface, patterns, extents, scanner: ScannerSpec) -> np.ndarray:
     """Each pattern's move of ``fit``'s parameters, (len(PATTERNS), 4 + K), pattern k scaled to range 1 by
-    ``extents[k]`` and to its standard uncertainty ``P_Form/√(3·len(PATTERNS))`` (zeros: J singular)."""
+    ``extents[k]`` and to its standard uncertainty ``P_Form/√(3·len(PATTERNS))`` (zeros: singular).
+
+    The move is the estimator's own: where the fit estimated its form's low terms with the axis under the
+    drawing's prior (``form_fitted_jointly``), a pattern is shared between the axis and those terms as the
+    joint fit shares it — on a partial arc a pattern that looks like an oval beside an offset moves that
+    estimate otherwise than it moves a cylinder alone.
+    """
     n_steps = len(fit.steps)
-    moves = np.zeros((len(PATTERNS), 4 + n_steps))
-    jacobian = _jacobian(surface, n_steps)
+    n_parameters = 4 + n_steps
+    moves = np.zeros((len(PATTERNS), n_parameters))
+    design = _jacobian(surface, n_steps)
+    precision = np.zeros(n_parameters)
+    joint = _joint_columns(fit, surface)
+    if joint is not None:
+        design = np.concatenate([design, joint[0]], axis=1)
+        precision = np.concatenate([precision, joint[1]])
     try:
-        bread = np.linalg.inv(jacobian.T @ jacobian)
+        bread = np.linalg.inv(design.T @ design + np.diag(precision))
     except np.linalg.LinAlgError:
         return moves
     if not np.all(np.isfinite(bread)):
@@ -211,8 +231,37 @@ def _moves(fit: CylinderFit, surface: _Surface, patterns, extents, scanner: Scan
     scale = scanner.probing_form_mpe_mm / math.sqrt(3.0 * len(PATTERNS))
     for k, (pattern, extent) in enumerate(zip(patterns, extents)):
         if extent > 0.0:
-            moves[k] = bread @ (jacobian.T @ pattern) * (scale / extent)
+            moves[k] = (bread @ (design.T @ pattern))[:n_parameters] * (scale / extent)
     return moves
+
+
+def _joint_columns(fit: CylinderFit, surface: _Surface):
+    """(columns (m, K·N_JOINT_COLUMNS), their prior precision) of the form terms the fit estimated with its
+    axis, on ``surface`` (:func:`metrology.fitting.form.solve_with_form`'s, each step its own), or None.
+
+    The joint fit's normal equations carry ``s²/q`` on each term over all its inliers; on the share of
+    them here, that share of it.
+    """
+    if not (fit.form_fitted_jointly and fit.form_prior_mm > 0.0):
+        return None
+    n_steps = len(fit.steps)
+    where = SurfaceCoordinates(
+        surface.radial @ surface.basis[0], surface.radial @ surface.basis[1], surface.axial
+    )
+    columns = np.zeros((surface.axial.size, N_JOINT_COLUMNS * n_steps))
+    for k in range(n_steps):
+        on_step = np.flatnonzero(surface.step_of == k)
+        if on_step.size < 2:
+            continue
+        middle, half = axial_scale(surface.axial[on_step])
+        s = np.clip((surface.axial[on_step] - middle) / half, -1.0, 1.0)
+        columns[on_step, k * N_JOINT_COLUMNS : (k + 1) * N_JOINT_COLUMNS] = field_design(
+            where.take(on_step), s, float(np.mean(s * s)), cylinder_terms=False, harmonics=JOINT_HARMONICS
+        )
+    noise = fit.deformed_rms_mm if math.isfinite(fit.deformed_rms_mm) else fit.rms_residual_mm
+    share = surface.axial.size / max(int(np.count_nonzero(fit.inlier_mask)), 1)
+    precision = share * noise**2 / np.tile(joint_prior_variances(fit.form_prior_mm), n_steps)
+    return columns, precision
 
 
 def _part_surface(fit: CylinderFit, points, viewpoint, role: str):
