@@ -197,7 +197,10 @@ profile_option = click.option(
     type=PATH,
     default=None,
     metavar="default|paper|FILE",
-    help="Device profile (SPEC §6): 'default' (shipped), 'paper' (the paper's d_bmax-only rule) or a TOML file.",
+    help=(
+        "Device profile (SPEC §6): 'default' (shipped), 'paper' (the paper's d_bmax-only rule) "
+        "or a TOML file."
+    ),
 )
 seed_option = click.option(
     "--seed", type=SEED, default=0, show_default=True, help="Random seed (same seed, same output)."
@@ -724,7 +727,8 @@ def plan(
     profile_path,
     seed,
 ) -> None:
-    """Plan an O-ring-safe correction path for a measured pose and give the verdict (exit 4 when none is safe).
+    """Plan an O-ring-safe correction path for a measured pose and give the verdict
+    (exit 4 when none is safe).
 
     SAFE means: seated, every contact step within d_bmax, and P(damage) — over the O-ring strength
     and the pose's measurement uncertainty — at most the profile's max_p_damage.
@@ -829,7 +833,9 @@ TRAIN_ENVS = TRAIN_ENV_OPTIONS  # the registry's: --env value → environment id
     type=click.Choice(list(TRAIN_ENVS)),
     default="paper",
     show_default=True,
-    help="paper: oring/Assembly-v0 (the paper model's YOZ plane); xy: oring/AssemblyXY-v0 (the vector model).",
+    help=(
+        "paper: oring/Assembly-v0 (the paper model's YOZ plane); xy: oring/AssemblyXY-v0 (the vector model)."
+    ),
 )
 @profile_option
 @seed_option
@@ -922,7 +928,9 @@ def train(
     "vector_policy_path",
     type=PATH,
     default=None,
-    help="Vector-model policy weights, .safetensors (default: shipped; none shipped: those sections skipped).",
+    help=(
+        "Vector-model policy weights, .safetensors (default: shipped; none shipped: those sections skipped)."
+    ),
 )
 @click.option(
     "--n-vector",
@@ -936,7 +944,8 @@ def train(
 def evaluate(
     policy_path, out_dir, n_random, curves, measurement_pose, vector_policy_path, n_vector, profile_path, seed
 ) -> None:
-    """Evaluate a policy: success rate, the paper's Tables 2–3, path length vs the oracle, robustness, paper vs vector."""
+    """Evaluate a policy: success rate, the paper's Tables 2–3, path length vs the oracle,
+    robustness, paper vs vector."""
     from planner.evaluation.evaluate import evaluate as run_evaluation
     from planner.policy.policy_file import load_model_policy, load_policy
 
@@ -1136,7 +1145,10 @@ class Timestamp(click.ParamType):
     "--timestamp",
     type=Timestamp(),
     default=None,
-    help="Time of the record, ISO 8601 (default: now, UTC); the same inputs and timestamp give the same record.json.",
+    help=(
+        "Time of the record, ISO 8601 (default: now, UTC); "
+        "the same inputs and timestamp give the same record.json."
+    ),
 )
 @click.option("--force", is_flag=True, help="Replace a record the folder already holds.")
 @click.option(
@@ -1145,7 +1157,10 @@ class Timestamp(click.ParamType):
     envvar="ORING_ARCHIVE",
     default=None,
     metavar="URL",
-    help="Also store the record here (SPEC §10): sqlite:///PATH, a file path, or postgresql://… (env ORING_ARCHIVE).",
+    help=(
+        "Also store the record here (SPEC §10): sqlite:///PATH, a file path, "
+        "or postgresql://… (env ORING_ARCHIVE)."
+    ),
 )
 @scan_options
 @search_options
@@ -1410,7 +1425,8 @@ def records_spc(
     "--workers", type=click.IntRange(1, 64), default=2, show_default=True, help="Local worker processes."
 )
 def records_replan(archive_url, profile_path, policy_path, scheduler, workers) -> None:
-    """Every archived pose replanned under a new profile on Dask, stored as new revisions beside the originals."""
+    """Every archived pose replanned under a new profile on Dask, stored as new revisions
+    beside the originals."""
     import shlex
 
     from planner.archive.front import changed_lines

@@ -1,4 +1,5 @@
-"""accept22: an independent one-sided laser view of a spigot/bore pair, written from the geometry (numpy only).
+"""accept22: an independent one-sided laser view of a spigot/bore pair, written from the geometry
+(numpy only).
 
 Outer part (local frame = assembly frame): annular front face at z = 0 (r 40.4..48 mm), bore r = 40 mm for
 z in [0.6, 25]. Inner part (its own frame): spigot r = 39.8 mm for z in [-25, -0.6], leading end at z = 0.

@@ -9,7 +9,8 @@ for f in sys.argv[1:]:
     recs = [json.loads(line) for line in open(f)]
     print(f"## {f}")
     print(
-        "| view | n | refused | within 3σ d_a/θ/d_b | σ_rms/err_rms d_a/θ/d_b | worst |err|/σ | RMS err d_a µm | SAFE |"
+        "| view | n | refused | within 3σ d_a/θ/d_b | σ_rms/err_rms d_a/θ/d_b | worst |err|/σ "
+        "| RMS err d_a µm | SAFE |"
     )
     print("|---|---|---|---|---|---|---|---|")
     for v in sorted({r["spec"]["view_deg"] for r in recs}):

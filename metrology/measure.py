@@ -75,7 +75,8 @@ class PairMeasurement:
         return self.inner_fit, self.outer_fit
 
     def summary(self) -> tuple[str, ...]:
-        """The human summary ``oring scan fit`` prints on stderr: each fit, the datum, the pose, notes, warnings."""
+        """The human summary ``oring scan fit`` prints on stderr: each fit, the datum, the pose, notes,
+        warnings."""
         lines = [
             f"  {name}: r = {plus_minus(fit.cylinder.radius, fit.sigma_radius_mm)} mm, "
             f"{int(fit.inlier_mask.sum())}/{fit.n_points} inliers, RMS {1000 * fit.rms_residual_mm:.1f} µm, "
@@ -91,7 +92,8 @@ class PairMeasurement:
             f"axial σ {sigma_text(1000 * plane.sigma_axial_mm)} µm"
         )
         lines.append(
-            f"  d_a = {plus_minus(p.d_a_mm, p.sigma_d_a_mm)} mm   θ = {plus_minus(p.theta_deg, p.sigma_theta_deg)}°"
+            f"  d_a = {plus_minus(p.d_a_mm, p.sigma_d_a_mm)} mm"
+            f"   θ = {plus_minus(p.theta_deg, p.sigma_theta_deg)}°"
             f"   d_b = {plus_minus(p.d_b_mm, p.sigma_d_b_mm)} mm (lever {p.lever_mm:g} mm)"
         )
         lines += station_summary(self.document)
@@ -383,7 +385,8 @@ def _fit_part(
     progress: Callable[[str], None] | None,
     form_prior_mm: float,
 ) -> CylinderFit:
-    """One part's cylinder in its role (over the union of its views), with progress lines for a large cloud."""
+    """One part's cylinder in its role (over the union of its views), with progress lines for a large
+    cloud."""
     cloud = scan.cloud
     started = time.perf_counter()
     loud = progress is not None and cloud.n_points >= PROGRESS_POINTS
@@ -411,7 +414,8 @@ def _pose_of_pair(
     lever_mm: float,
     mating_plane_offset_mm: float,
 ) -> RelativePose:
-    """The relative pose at the outer part's datum (shifted by ``mating_plane_offset_mm``), with its warnings."""
+    """The relative pose at the outer part's datum (shifted by ``mating_plane_offset_mm``), with its
+    warnings."""
 
     def plane_of(oriented_outer: CylinderFit):
         return locate_mating_plane(
@@ -437,9 +441,10 @@ def _pose_of_pair(
             else f"{mating_plane_offset_mm:g} mm into the bore, past its far end"
         )
         raise InputError(
-            f"{outer_fit.source}: --mating-plane-mm {mating_plane_offset_mm:g} puts the mating plane {where}, "
-            f"farther from the datum than the bore is long ({bore_length_mm:.2f} mm): give a shift of at most "
-            f"{bore_length_mm:.2f} mm either way"
+            f"{outer_fit.source}: --mating-plane-mm {mating_plane_offset_mm:g} "
+            f"puts the mating plane {where}, "
+            f"farther from the datum than the bore is long ({bore_length_mm:.2f} mm): "
+            f"give a shift of at most {bore_length_mm:.2f} mm either way"
         )
     return dataclasses.replace(pose, warnings=pose_warnings(inner_fit, outer_fit, pose))
 

@@ -1,4 +1,5 @@
-"""One scene holding both parts: the spigot's points told from the bore's (SPEC §3 "Several views, one scene").
+"""One scene holding both parts: the spigot's points told from the bore's
+(SPEC §3 "Several views, one scene").
 
 One scanner looking at the fixture sees both parts before docking (the paper's Figure 10): the spigot's
 outside on the sensor's side, the bore's inside across its axis, the front face around the mouth. The two

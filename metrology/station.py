@@ -63,7 +63,8 @@ class Certificate:
 
 
 def read_certificate(path) -> Certificate:
-    """Read and check a master certificate (TOML ``[master]``, ``[master.U]``); one-line errors name the key."""
+    """Read and check a master certificate (TOML ``[master]``, ``[master.U]``); one-line errors name
+    the key."""
     raw = read_input(path, "master certificate (TOML)")
     source = str(path)
     try:
@@ -106,7 +107,8 @@ def _certified(table: dict, key: str, name: str, source: str, *, low: float | No
 
 @dataclass(frozen=True)
 class StationResult:
-    """``oring calibrate``'s result: the station file's ``text``, it read back, and each master measurement."""
+    """``oring calibrate``'s result: the station file's ``text``, it read back, and each master
+    measurement."""
 
     text: str
     calibration: StationCalibration
@@ -166,7 +168,8 @@ def calibrate_station(
     if progress is not None and len(pairs) < ISO_MASTER_SCANS:
         progress(
             f"warning: {len(pairs)} master scan pairs: ISO 15530-3 asks for {ISO_MASTER_SCANS}; the "
-            f"reproducibility of {len(pairs)} is known to about ±{100 / math.sqrt(2 * (len(pairs) - 1)):.0f} %"
+            f"reproducibility of {len(pairs)} is known to about "
+            f"±{100 / math.sqrt(2 * (len(pairs) - 1)):.0f} %"
         )
     measurements = []
     for k, (inner, outer) in enumerate(pairs):
@@ -335,7 +338,8 @@ def _view_of(document: dict) -> View:
 
 
 def _mean_view(views: list[View]) -> View:
-    """The views' mean: arc, the arc centre's circular mean, the sensor's mean position (where all have one)."""
+    """The views' mean: arc, the arc centre's circular mean, the sensor's mean position (where all
+    have one)."""
     centres = np.radians([view.arc_centre_deg for view in views])
     centre = math.atan2(float(np.sin(centres).mean()), float(np.cos(centres).mean()))
     sensors = [view.sensor_mm for view in views]

@@ -101,7 +101,8 @@ class CrbResult:
 
     @property
     def sigma_position_mm(self) -> float:
-        """Axis-position standard error at the axial middle: sqrt of the mean of the two shift variances, mm."""
+        """Axis-position standard error at the axial middle: sqrt of the mean of the two shift
+        variances, mm."""
         return math.sqrt(0.5 * (self.covariance[0, 0] + self.covariance[1, 1]))
 
     @property
@@ -227,7 +228,8 @@ def cramer_rao_bound(
     noise_sigma_mm : float
         Standard deviation of the measurement noise normal to the surface, mm.
     basis : (2, 3) float, optional
-        Unit vectors ⟂ the axis for the shifts and tilts; default ``geometry.perpendicular_basis`` (the fit's).
+        Unit vectors ⟂ the axis for the shifts and tilts; default ``geometry.perpendicular_basis``
+        (the fit's).
         The three ``sigma_*`` do not depend on it.
 
     Returns
@@ -253,7 +255,8 @@ def cramer_rao_bound(
 
 
 def closed_form_arc(n_points: int, length_mm: float, arc_deg: float, noise_sigma_mm: float) -> CrbResult:
-    """Closed-form bound for ``n_points`` uniform over an arc of ``arc_deg`` and an axial length ``length_mm``.
+    """Closed-form bound for ``n_points`` uniform over an arc of ``arc_deg`` and an axial length
+    ``length_mm``.
 
     Parameters
     ----------

@@ -138,8 +138,9 @@ def _newton(deviations, columns, y, beta, iterations: int = 50):
 
 
 def filtered_cylindricity(field, where) -> float:
-    """Minimum-zone cylindricity (mm) of the filtered surface: ``field`` (:class:`metrology.fitting.form.FormField`)
-    evaluated at the inliers ``where`` (:class:`metrology.fitting.form.SurfaceCoordinates`)."""
+    """Minimum-zone cylindricity (mm) of the filtered surface: ``field``
+    (:class:`metrology.fitting.form.FormField`) evaluated at the inliers ``where``
+    (:class:`metrology.fitting.form.SurfaceCoordinates`)."""
     if field is None or where.cos.size == 0:
         return 0.0
     if where.cos.size > _ZONE_POINTS:

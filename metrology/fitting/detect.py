@@ -144,8 +144,8 @@ def detect_cylinder(
         On a miss, search once more at any radius to say what is there instead (False: a plain miss).
     search_axes : bool
         With a nominal radius, a miss of the oriented-pair search (poor normals: sparse, narrow, thin or
-        small) is followed by the axis-direction search (:func:`metrology.fitting.detect_axis.search_axis`) on the
-        whole sample.
+        small) is followed by the axis-direction search
+        (:func:`metrology.fitting.detect_axis.search_axis`) on the whole sample.
     search_clusters : bool
         With a nominal radius, a miss of both searches on what the planes left is followed by a search
         within each object apart from the others (:func:`metrology.fitting.clusters.euclidean_clusters`):
@@ -245,7 +245,8 @@ def _too_few_points(fallback, n_sample: int, n_whole: int, source: str) -> Detec
 
 
 def _radius_window(points, nominal_radius_mm, radius_tolerance_mm) -> tuple[float, float]:
-    """The radii (mm) a candidate may have: the nominal's window, else 1 % of the sample's diagonal up to it."""
+    """The radii (mm) a candidate may have: the nominal's window, else 1 % of the sample's diagonal
+    up to it."""
     if nominal_radius_mm is None:
         diagonal = float(np.linalg.norm(np.ptp(points, axis=0)))
         return 0.01 * diagonal, diagonal
@@ -339,7 +340,8 @@ def _fallback_detection(samples, search_axes: bool, objects_sample, by_object: d
     return found
 
 
-#: Objects searched one by one after a miss: at most this many, the largest first, of at least this many points.
+#: Objects searched one by one after a miss: at most this many, the largest first, of at least this
+#: many points.
 _MAX_OBJECTS = 12
 _MIN_OBJECT_POINTS = 50
 

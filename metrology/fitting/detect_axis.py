@@ -203,7 +203,8 @@ def search_axis(
 
 
 def _finish(points, start: Cylinder, nominal_radius_mm, radius_tolerance_mm, threshold_mm):
-    """(Cylinder, robust σ mm) of trimmed least squares from ``start`` (points' frame); None off the window."""
+    """(Cylinder, robust σ mm) of trimmed least squares from ``start`` (points' frame); None off the
+    window."""
     cylinder = start
     for _ in range(3):
         residuals = cylinder.radial_residuals(points)

@@ -66,8 +66,8 @@ def fit_cylinder(
     far above the cloud's noise, too few inliers, too short an arc or band, a radius out of its window, a
     cone or sphere) is refused with an :class:`InputError` naming the source and the reasons; a weak one
     carries them in ``warnings``. ``method="ls"`` is the plain least-squares association of every finite
-    point instead (:func:`metrology.fitting.least_squares.fit_least_squares`: no detection, window, trimming or gate;
-    the other options are not used).
+    point instead (:func:`metrology.fitting.least_squares.fit_least_squares`: no detection, window,
+    trimming or gate; the other options are not used).
 
     Without ``nominal_radius_mm``, a radius that is one of ``reference_radii_mm`` (the device's parts, mm:
     the front doors pass the profile's) in another length unit is warned of, with the ``--units`` to try.
@@ -170,8 +170,8 @@ def fit_cylinder_unchecked(
     inlier_threshold_mm : float or None, mm
         RANSAC inlier distance; also the starting trimming band (then k·σ takes over). None: measured on
         the cloud, ``4 σ_local`` (:func:`metrology.fitting.noise.noise_from_covariances`, or
-        :func:`metrology.fitting.noise.estimate_noise` when the cloud has normals), so a 20 µm metrology scan and
-        a millimetre-noise stereo scan both work without tuning; an explicit value wins.
+        :func:`metrology.fitting.noise.estimate_noise` when the cloud has normals), so a 20 µm metrology
+        scan and a millimetre-noise stereo scan both work untuned; an explicit value wins.
     angle_tolerance_deg : float, degrees
         RANSAC normal agreement.
     k_sigma : float
@@ -266,7 +266,7 @@ def fit_cylinder_unchecked(
 
 
 def _require_one_part(fit: CylinderFit, sample, solution, work, **window) -> None:
-    """``require_one_part`` of ``solution`` in its window; its OtherPartError carries ``fit`` (for the gate)."""
+    """``require_one_part`` of ``solution`` in its window; the OtherPartError carries ``fit`` for the gate."""
     try:
         require_one_part(
             sample, solution.cylinder(0), solution.radii, source=work.source, origin_mm=work.centre, **window
@@ -414,7 +414,7 @@ def _refine(
 
 
 def _within(work: _WorkCloud, region_mm, margin_mm: float) -> _WorkCloud:
-    """``work`` cut to the box ``region_mm`` (2, 3) grown by ``margin_mm``: the one object a part was found in."""
+    """``work`` cut to the box ``region_mm`` (2, 3) grown by ``margin_mm``: the object a part was found in."""
     low, high = region_mm[0] - margin_mm, region_mm[1] + margin_mm
     inside = np.all((work.points >= low) & (work.points <= high), axis=1)
     return dataclasses.replace(
@@ -454,7 +454,7 @@ def _normals_radial(points, normals, cylinder: Cylinder, cos_tolerance: float) -
 
 
 def _automatic_threshold(noise) -> float:
-    """RANSAC inlier distance from the cloud's own noise (a NoiseEstimate): ``_NOISE_TO_THRESHOLD · σ_local``, mm.
+    """RANSAC inlier distance from the cloud's noise (a NoiseEstimate): ``_NOISE_TO_THRESHOLD · σ_local``, mm.
 
     A noise-free cloud would give 0; the floor of 1 % of the point spacing keeps RANSAC's distance test
     meaningful there.
@@ -467,8 +467,8 @@ def _resolution_threshold(noise) -> float:  # the smallest inlier distance, mm: 
 
 
 def _sample_residual_sigma(cylinder: Cylinder, sample, threshold_mm: float, cos_tolerance: float) -> float:
-    """MAD σ (mm) of the residuals of the sample points within ``threshold_mm`` of ``cylinder`` whose normal is
-    radial: the noise of the detected surface itself, robust to the grooves and clutter inside the band."""
+    """MAD σ (mm) of the residuals of the sample points within ``threshold_mm`` of ``cylinder`` whose normal
+    is radial: the noise of the detected surface itself, robust to the grooves and clutter inside the band."""
     residuals = cylinder.radial_residuals(sample.points)
     on_surface = (np.abs(residuals) < threshold_mm) & _normals_radial(
         sample.points, sample.normals, cylinder, cos_tolerance

@@ -325,7 +325,7 @@ _JOINT_TEST_POINTS = 8_000  # beyond this many inliers the test runs first on an
 
 
 def form_prior_variances(amplitude_mm: float) -> np.ndarray:
-    """Prior variances (N_FORM_COLUMNS,) mm² of the form field's coefficients, for a form prior ``amplitude_mm``.
+    """Prior variances (N_FORM_COLUMNS,) mm² of the form field's coefficients, form prior ``amplitude_mm``.
 
     The prior is on the part's whole form: a field whose expected variance over the surface is that of
     one harmonic of amplitude ``A`` (a zone of 2A), ``A²/2``, spread over the terms — each harmonic k its
@@ -385,12 +385,12 @@ class FormSolution:
 def _joint_step(points, step_of, solution, iterations: int = 5, prior_variances=None):
     """The cylinder and the nominal step's low form terms estimated jointly (Gauss–Newton from ``solution``).
 
-    With ``prior_variances`` (N_JOINT_COLUMNS,) mm² (each step's terms alike) the estimate is the posterior mode (MAP): the normal
-    equations carry the prior precision ``s²/q`` of each term (``s²`` the residuals' variance), so where the
-    view bounds a term the points rule and where it cannot the prior does. None: a free fit (the Wald
-    test's trial only). Returns (CoaxialSolution whose covariance is the points' share, coefficients,
-    their posterior covariance, deformed residuals, the prior's share of the cylinder's covariance or
-    None), or None when the steps leave the linear regime or the "form" found is beyond any part's.
+    With ``prior_variances`` (N_JOINT_COLUMNS,) mm² (each step's terms alike) the estimate is the posterior
+    mode (MAP): the normal equations carry the prior precision ``s²/q`` of each term (``s²`` the residuals'
+    variance), so where the view bounds a term the points rule and where it cannot the prior does. None: a
+    free fit (the Wald test's trial only). Returns (CoaxialSolution whose covariance is the points' share,
+    coefficients, their posterior covariance, deformed residuals, the prior's share of the cylinder's
+    covariance or None), or None when the steps leave the linear regime or the "form" is beyond any part's.
     """
     state = linearise(points, step_of, solution.point, solution.direction, solution.radii)
     design_at = _joint_design(points, np.asarray(step_of), state)
@@ -506,7 +506,7 @@ def _joint_solution(state, solution, direction, radii, form_design, coefficients
 
 
 def _joint_jacobian(cylinder_jacobian, form_design) -> np.ndarray:
-    """``[J, −F]`` (m, p + K · N_JOINT_COLUMNS), column-major: the products over its rows run on contiguous columns."""
+    """``[J, −F]`` (m, p + K · N_JOINT_COLUMNS), column-major: row products run on contiguous columns."""
     n_cylinder = cylinder_jacobian.shape[1]
     jacobian = np.empty((cylinder_jacobian.shape[0], n_cylinder + form_design.shape[1]), order="F")
     jacobian[:, :n_cylinder] = cylinder_jacobian

@@ -10,11 +10,11 @@ geometric distance, and the lowest sum of squares wins. Coordinates are centred 
 so a part 1e5 mm from the origin fits as well as one at it. The final linearisation goes through
 :func:`metrology.fitting.coaxial.fit_coaxial`, whose covariance gives the standard errors.
 
-A set that does not determine a cylinder is refused (:class:`metrology.foundation.files.InputError`, one line naming
-the source): fewer than :data:`MIN_LS_POINTS` points, points that coincide, lie on a line or on a plane (a
-plane section is a circle, which leaves the axis tilt free, an ellipse, which two mirror-image cylinders
-fit equally, or straight lines), a radius that runs away past 1000 times the points' extent (flatter than any cylinder), or a
-rank-deficient Jacobian at the minimum.
+A set that does not determine a cylinder is refused (:class:`metrology.foundation.files.InputError`, one line
+naming the source): fewer than :data:`MIN_LS_POINTS` points, points that coincide, lie on a line or on a plane
+(a plane section is a circle, which leaves the axis tilt free, an ellipse, which two mirror-image cylinders
+fit equally, or straight lines), a radius that runs away past 1000 times the points' extent (flatter than any
+cylinder), or a rank-deficient Jacobian at the minimum.
 """
 
 from __future__ import annotations
@@ -62,7 +62,8 @@ MAX_ITERATIONS = 1000
 
 
 def fit_least_squares(cloud_or_points, *, form_prior_mm: float = 0.0) -> CylinderFit:
-    """The ISO 10360-6 least-squares cylinder of every finite point, as a :class:`metrology.fitting.result.CylinderFit`.
+    """The ISO 10360-6 least-squares cylinder of every finite point, as a
+    :class:`metrology.fitting.result.CylinderFit`.
 
     Parameters
     ----------
@@ -76,8 +77,8 @@ def fit_least_squares(cloud_or_points, *, form_prior_mm: float = 0.0) -> Cylinde
     -------
     CylinderFit
         Every finite point an inlier; ``method`` ``"ls"``; σ from the covariance of the least-squares
-        solution (:func:`metrology.fitting.coaxial.fit_coaxial`); ``convex`` from oriented normals where the cloud
-        has them (file normals or a viewpoint), else None.
+        solution (:func:`metrology.fitting.coaxial.fit_coaxial`); ``convex`` from oriented normals
+        where the cloud has them (file normals or a viewpoint), else None.
 
     Raises
     ------

@@ -25,7 +25,8 @@ def plot_fit_residuals(
         the mating plane (the outer axis at the origin), with ``d_a_mm`` / ``theta_deg`` in the title
         when given.
     path : str, os.PathLike or None
-        Output figure (``-``: stdout), written by :func:`metrology.foundation.files.write_output`; None: render only.
+        Output figure (``-``: stdout), written by :func:`metrology.foundation.files.write_output`;
+        None: render only.
     max_points_drawn : int
         Larger inlier sets are thinned (seeded) for drawing; the colour scale uses every inlier.
     seed : int

@@ -53,7 +53,8 @@ class ProfileFit:
 def fit_radius_profile(
     points, initial: Cylinder, *, threshold_mm: float, k_sigma: float = 3.0, rounds: int = 8
 ) -> ProfileFit:
-    """Fit ``r(t) = r0 + k·t + q·t²`` to the points near a cylinder: does a changing radius explain them better?
+    """Fit ``r(t) = r0 + k·t + q·t²`` to the points near a cylinder: does a changing radius explain
+    them better?
 
     Residual ``‖(p − c) × a‖ − (r0 + k·t + q·t²)`` with ``t`` the axial coordinate from the points' axial
     middle; Gauss–Newton with trimming at ``k_sigma``·σ (MAD), started from the cylinder (``k = q = 0``)
@@ -173,7 +174,8 @@ class RadiusStep:
 
     @property
     def factor(self) -> float:
-        """How many times better the step explains the profile than the quadratic (floored at the bins' noise)."""
+        """How many times better the step explains the profile than the quadratic (floored at the
+        bins' noise)."""
         return self.smooth_rms_mm / max(self.rms_mm, self.bin_sigma_mm, 1e-12)
 
 
@@ -287,7 +289,8 @@ def _robust_fits(designs, values) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _kept_least_squares(designs, values, kept) -> np.ndarray:
-    """Least-squares coefficients (s, p) of each design (s, n, p) on its ``kept`` (s, n) rows of ``values``."""
+    """Least-squares coefficients (s, p) of each design (s, n, p) on its ``kept`` (s, n) rows of
+    ``values``."""
     masked = designs * kept[:, :, None]
     q, r = np.linalg.qr(masked)
     diagonal = np.abs(np.diagonal(r, axis1=1, axis2=2))

@@ -128,7 +128,8 @@ def score_candidates(
 def role_scores(
     points, normals, centres, directions, radii, threshold_mm, cos_tolerance, wanted_convex, dtype
 ):
-    """(scores, wrong): inlier counts (k,) of the wanted convexity, and of the other one (zeros for no role)."""
+    """(scores, wrong): inlier counts (k,) of the wanted convexity, and of the other one (zeros for
+    no role)."""
     convex_counts, concave_counts = score_candidates(
         points,
         normals,

@@ -67,7 +67,8 @@ class CylinderFit:
         Angular coverage of the inliers around the axis (360 minus the largest gap).
     axial_range_mm : (2,) float, mm
         Ends of the dense, contiguous run of inliers along the axis, relative to ``cylinder.point``
-        (:func:`metrology.fitting.geometry.dense_axial_run`: stray inliers on the cylinder's extension are left out).
+        (:func:`metrology.fitting.geometry.dense_axial_run`: stray inliers on the cylinder's extension
+        are left out).
     basis : (2, 3) float
         Two unit vectors ⟂ the axis, the frame of ``axis_covariance``.
     axis_covariance : (4, 4) float
@@ -95,7 +96,8 @@ class CylinderFit:
         The association (SPEC §3): the robust pipeline, or the plain least squares of every finite point
         (:func:`metrology.fitting.least_squares.fit_least_squares`).
     cylindricity_mm : float, mm
-        Minimum-zone cylindricity of the nominal step's filtered surface (:mod:`metrology.fitting.cylindricity`).
+        Minimum-zone cylindricity of the nominal step's filtered surface
+        (:mod:`metrology.fitting.cylindricity`).
     form : metrology.fitting.form.FormTerms or None
         The dominant terms of the nominal step's form (taper, barrel, harmonic amplitudes).
     deformed_rms_mm : float, mm
@@ -104,7 +106,8 @@ class CylinderFit:
         Whether the form's terms were significant and fitted jointly with the axis (their confounding
         with the axis, on a partial arc, is then in the covariance).
     form_prior_mm : float, mm
-        The form a part may carry unseen that the covariance allows for (:mod:`metrology.fitting.unseen_form`).
+        The form a part may carry unseen that the covariance allows for
+        (:mod:`metrology.fitting.unseen_form`).
     covariance_parts : dict of str to (4 + K, 4 + K) float, or None
         The covariance split by what it comes from, summing to it: ``"points"`` (the fit's statistical
         share, of the points' noise and correlated residuals) and ``"unseen_form"`` (the form prior's share:

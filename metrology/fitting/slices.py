@@ -4,12 +4,12 @@ A second surface beside a part — another part's bore a little wider and a litt
 misaligned counterbore — can lie within a fit's inlier band on a partial arc. The form-aware fit then
 takes it for the part's form (a taper, a barrel, an oval: each within what a part may carry) and its axis
 bridges both surfaces. The radius-only step test (:func:`metrology.fitting.radius_profile.fit_radius_step`)
-misses it there, because the offset turns the second level into a slope. Sliced along the axis, each slice's circle
-(centre in the plane ⟂ the axis, radius) moves smoothly along one part — a tilt, a taper, a barrel, the
+misses it there, because the offset turns the second level into a slope. Sliced along the axis, each slice's
+circle (centre in the plane ⟂ the axis, radius) moves smoothly along one part — a tilt, a taper, a barrel, the
 same oval in every slice — and jumps where a second surface begins. Each slice's circle is linear least
-squares on the points' radial distances (``d ≈ r + x cos θ + y sin θ``, trimmed at 3 MAD); the slices'
-circles are compared, by generalised least squares over their covariances, with a smooth model (each
-of x, y, r quadratic along the axis) and the same model plus a jump at the best split. Plain numpy.
+squares on the points' radial distances (``d ≈ r + x cos θ + y sin θ``, trimmed at 3 MAD); the slices' circles
+are compared, by generalised least squares over their covariances, with a smooth model (each of x, y, r
+quadratic along the axis) and the same model plus a jump at the best split. Plain numpy.
 """
 
 from __future__ import annotations

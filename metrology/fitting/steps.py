@@ -2,8 +2,8 @@
 
 A dual spigot (and a stepped bore) holds further coaxial cylinders at other radii. They are found on the
 detection sample as clusters of radial distance from the main fit's axis, each an unbroken axial run of
-points with radial normals, and then fitted jointly with the nominal step (:func:`metrology.fitting.trimming.trimmed_fit`
-with one radius per step).
+points with radial normals, and then fitted jointly with the nominal step
+(:func:`metrology.fitting.trimming.trimmed_fit` with one radius per step).
 """
 
 from __future__ import annotations

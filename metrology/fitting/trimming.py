@@ -188,9 +188,9 @@ def trimmed_fit(
 ) -> TrimmedFit:
     """Fit with iterative trimming: inliers are the points within ``k·σ_robust`` of their step's form field.
 
-    The residuals are first rid of the part's smooth form (:func:`metrology.fitting.form.fit_form_field`, a robust
-    fit of harmonics around the axis and a quadratic along it): what is far from that field is stray and
-    trimmed, while an oval or lobed part's crests stay inliers, so the cylinder fitted to the inliers is
+    The residuals are first rid of the part's smooth form (:func:`metrology.fitting.form.fit_form_field`, a
+    robust fit of harmonics around the axis and a quadratic along it): what is far from that field is stray
+    and trimmed, while an oval or lobed part's crests stay inliers, so the cylinder fitted to the inliers is
     the least-squares association of the real surface (its symmetric axis, its mean radius).
 
     Parameters
@@ -272,7 +272,8 @@ def trimmed_fit(
         if changed <= stable_fraction * np.count_nonzero(keep) and solution.converged:
             break
     if changed or not solution.converged:
-        # The last selection differs from the fitted one: fit exactly the set that is reported, to convergence.
+        # The last selection differs from the fitted one: fit exactly the set that is reported, to
+        # convergence.
         solution, step_of = solve(keep, step_all, point, direction, radii, iterations=50)
     field = fields[0] if fields else None
     sigma = field.sigma_mm if field is not None else robust_sigma(solution.residuals[step_of == 0])

@@ -71,8 +71,8 @@ class FormSensitivity:
     residuals: np.ndarray
 
     def posterior_moment(self, variances, unseen, known) -> np.ndarray:
-        """E[c cᵀ] (u, u) of the ``unseen`` columns' coefficients, their prior ``variances`` (u,) combined with
-        what the points say of them beside the cylinder and the ``known`` columns (estimated already).
+        """E[c cᵀ] (u, u) of the ``unseen`` columns' coefficients, their prior ``variances`` (u,) combined
+        with what the points say of them beside the cylinder and the ``known`` columns (estimated already).
 
         The points' information on them, ``I = Fᵤᵀ(1 − H)Fᵤ/s²`` with H the hat matrix of ``[J, F_known]``,
         and their reduced score ``g = Fᵤᵀ(1 − H)r/s²`` give the posterior precision ``P⁻¹ + I``, its mean

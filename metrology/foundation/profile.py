@@ -3,10 +3,11 @@
 Both packages take the device's numbers from here: metrology its nominal radii and the lever of Eq. 5
 (:func:`default_profile`), the planner everything. A profile is a TOML file with the keys of
 :class:`DeviceProfile` (all required but the verdict's ``max_p_damage`` and ``contact_model``, which
-default to :data:`OPTIONAL_DEFAULTS`, and ``contact_planes_mm``, which defaults to ``[0, −lever_mm]``). The package ships two by name — ``default``
-(``metrology/profiles/default.toml``) and ``paper`` (``metrology/profiles/paper.toml``: the paper's
-``d_bmax``-only rule, ``max_p_damage = 1``) — and ``--profile FILE`` replaces them as a whole. Every
-problem with a profile is an :class:`metrology.foundation.files.InputError` whose one line reads
+default to :data:`OPTIONAL_DEFAULTS`, and ``contact_planes_mm``, which defaults to ``[0, −lever_mm]``). The
+package ships two by name — ``default`` (``metrology/profiles/default.toml``) and ``paper``
+(``metrology/profiles/paper.toml``: the paper's ``d_bmax``-only rule, ``max_p_damage = 1``) — and
+``--profile FILE`` replaces them as a whole. Every problem with a profile is an
+:class:`metrology.foundation.files.InputError` whose one line reads
 ``"<file>: key '<key>': <what is wrong>"``.
 """
 
@@ -60,8 +61,8 @@ ZONE_TOLERANCE_KEYS = ("cylindricity_mm", "coaxiality_mm", "face_perpendicularit
 TOLERANCES_KEY = "tolerances"
 
 #: The optional ``[geometry]`` table: the parts' other dimensions (mm) beyond the first-step radii, what
-#: the synthetic scans' meshes are built from (:class:`metrology.synthetic.device_mesh.DeviceGeometry`). A profile
-#: without it takes the shipped default's. Not among the device's planning numbers (:meth:`DeviceProfile.to_dict`).
+#: the synthetic scans' meshes are built from (:class:`metrology.synthetic.device_mesh.DeviceGeometry`).
+#: A profile without it takes the shipped default's. Not a planning number (:meth:`DeviceProfile.to_dict`).
 GEOMETRY_KEY = "geometry"
 GEOMETRY_KEYS = (
     "step_drop_mm",
@@ -125,7 +126,7 @@ class PartTolerances:
 
     @classmethod
     def from_mapping(cls, data: Any, source: str = "profile") -> "PartTolerances":
-        """Validated tolerances from the TOML table; errors read ``"<source>: key 'tolerances.<key>': ..."``."""
+        """Validated tolerances of the TOML table; errors read ``"<source>: key 'tolerances.<key>': ..."``."""
 
         def fail(key: str, message: str) -> None:
             raise InputError(f"{source}: key '{TOLERANCES_KEY}.{key}': {message}")
@@ -291,7 +292,7 @@ class DeviceProfile:
         return math.degrees(math.asin(max(min(ratio, 1.0), 0.0)))
 
     def geometry_mm(self) -> dict[str, float]:
-        """The parts' other dimensions, ``{key: mm}`` (:data:`GEOMETRY_KEYS`): this profile's, else the shipped default's."""
+        """The parts' other sizes ``{key: mm}`` (:data:`GEOMETRY_KEYS`): the profile's, else the default's."""
         return dict(self.geometry if self.geometry is not None else default_profile().geometry)
 
     def tilt_term_mm(self, theta_deg):
@@ -299,7 +300,7 @@ class DeviceProfile:
         return tilt_term_mm(theta_deg, self.lever_mm)
 
     def to_dict(self) -> dict[str, float | str | list[float]]:
-        """The device's numbers as ``{key: value}`` in SPEC §6 order (TOML keys, JSON-ready; lists for list keys).
+        """The device's numbers ``{key: value}`` in SPEC §6 order (TOML keys, JSON-ready, lists for lists).
 
         The ``[tolerances]`` table is not among them (a policy is trained for the device, not for the
         parts' tolerances): it is ``tolerances.to_dict()``.
@@ -568,7 +569,8 @@ def _check_values(values: Mapping[str, float], source: str) -> None:
     if values["lateral_step_mm"] > values["capture_range_mm"]:
         fail(
             "lateral_step_mm",
-            f"must not exceed capture_range_mm ({values['capture_range_mm']}), got {values['lateral_step_mm']}",
+            f"must not exceed capture_range_mm ({values['capture_range_mm']}), "
+            f"got {values['lateral_step_mm']}",
         )
     if values["d_bmax_mm"] > values["capture_range_mm"]:
         fail(

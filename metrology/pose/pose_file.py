@@ -37,7 +37,8 @@ POSE_SCHEMA = "oring.pose/1"
 
 def pose_document(pose: RelativePose, *, version: str, settings: dict | None = None) -> dict:
     """The ``oring.pose/1`` document (SPEC §3) for a pose and the two fits it came from (``pose.inner_fit``,
-    ``pose.outer_fit``: oriented along the insertion direction by :func:`metrology.pose.relative.relative_pose`).
+    ``pose.outer_fit``: oriented along the insertion direction by
+    :func:`metrology.pose.relative.relative_pose`).
 
     Numbers are rounded (1 nm, 1e-9 for unit vectors, 1e-7°) so equal inputs give equal bytes.
     """
@@ -156,7 +157,8 @@ def _oriented_normal(pose: RelativePose) -> np.ndarray:
     return normal if float(normal @ pose.frame[2]) >= 0 else -normal
 
 
-#: Angle units a pose.json may declare, as factors to degrees (lengths: :data:`metrology.reading.io.UNITS_TO_MM`).
+#: Angle units a pose.json may declare, as factors to degrees
+#: (lengths: :data:`metrology.reading.io.UNITS_TO_MM`).
 POSE_ANGLE_TO_DEG = {"deg": 1.0, "rad": 180.0 / math.pi}
 #: Mating-plane datums a pose.json may name (SPEC §3).
 POSE_DATUMS = ("front_face", "bore_edge", "user")
@@ -337,8 +339,8 @@ def pose_record(document, where: str, *, sha256: str | None = None) -> PoseRecor
     where : str
         Its name in messages (the file).
     sha256 : str, optional
-        Digest of the file's bytes; default that of :func:`metrology.foundation.files.json_text` of ``document``
-        (the bytes ``oring scan fit`` writes for it).
+        Digest of the file's bytes; default that of :func:`metrology.foundation.files.json_text` of
+        ``document`` (the bytes ``oring scan fit`` writes for it).
 
     Raises
     ------

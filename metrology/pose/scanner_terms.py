@@ -11,17 +11,17 @@ to the points; ISO 15530-4 and the GUM (4.3.7) turn such a bound into a standard
   ``B f`` with ``B = (JᵀJ)⁻¹ Jᵀ`` (J the cylinder's Jacobian at the points), so the cylinder's covariance
   gains ``Σ_k B f_k f_kᵀ Bᵀ · P_Form²/(3K)`` over the K low-order patterns below, each scaled to a range of 1
   and its amplitude rectangular within ``±P_Form``; the error is one of them, its shape not known (each
-  with equal chance: ``Σ_k … · P_Form²/(3K)`` over the K patterns). On a full band seen all round the patterns average
-  out (``B f`` ≈ 0 but for the radius); on a partial arc they become offsets and tilts.
+  with equal chance: ``Σ_k … · P_Form²/(3K)`` over the K patterns). On a full band seen all round the
+  patterns average out (``B f`` ≈ 0 but for the radius); on a partial arc they become offsets and tilts.
 
   The patterns, each a bias along the beam projected on the surface normal: ``sin²φ`` (grazing incidence,
   symmetric about the view's middle), the signed side of the beam across the axis (a skewed laser line),
   and a linear trend along the axis (a depth-dependent scale), each less its mean over the points (a
   constant is a size error, ``P_Size``'s). The beam runs from the cloud's viewpoint
   (the sensor) to each point; without one, parallel to the view's middle (an orthographic view); on a band
-  seen all round (which no one sensor sees: the viewpoint is then one of several), along each normal. A point turned away from the sensor was seen by another
-  view (a merged scan): head-on, as far as is known. A band seen all round from every side thus gains a
-  radius term only.
+  seen all round (which no one sensor sees: the viewpoint is then one of several), along each normal. A point
+  turned away from the sensor was seen by another view (a merged scan): head-on, as far as is known. A band
+  seen all round from every side thus gains a radius term only.
 * **temperature** — lengths are reported at 20 °C (ISO 1): each radius is scaled by ``1 − α·(T − 20)``, and
   ``u²(r) = (r α u_T)² + (r (T − 20) u_α)²`` with ``u_α`` :data:`EXPANSION_RELATIVE_UNCERTAINTY` of α. The
   offset and tilt are differences of two axes measured together: expansion about the fixture changes them
@@ -245,7 +245,8 @@ def at_reference_temperature(fit: CylinderFit, role: str, scanner: ScannerSpec) 
 
 
 def part_view(fit: CylinderFit, points, viewpoint, frame, origin_mm) -> View:
-    """How ``fit``'s part was seen, in the assembly frame (rows x, y, z of ``frame``, origin ``origin_mm``)."""
+    """How ``fit``'s part was seen, in the assembly frame (rows x, y, z of ``frame``, origin
+    ``origin_mm``)."""
     inliers = inlier_points(fit, points)
     frame = np.asarray(frame, dtype=np.float64)
     relative = inliers - np.asarray(fit.cylinder.point, dtype=np.float64)

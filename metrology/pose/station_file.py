@@ -219,7 +219,8 @@ def parse_station(raw: bytes, source: str) -> StationCalibration:
     scans = data.get("scans")
     if isinstance(scans, bool) or not isinstance(scans, int) or scans < MIN_STATION_SCANS:
         raise InputError(
-            f"{source}: key 'scans': expected a whole number of master scans ≥ {MIN_STATION_SCANS}, got {scans!r}"
+            f"{source}: key 'scans': expected a whole number of master scans ≥ {MIN_STATION_SCANS}, "
+            f"got {scans!r}"
         )
     bias, spread = _table(data, "bias", source), _table(data, "reproducibility", source)
     cert = _table(data, "certificate_u", source)

@@ -77,7 +77,8 @@ def _nominal_radius_only(variance_mm2: float, n_steps: int) -> np.ndarray:
 
 
 def _radius_shifted(fit: CylinderFit, shift_mm: float) -> CylinderFit:
-    """``fit`` with its nominal step's radius moved by ``shift_mm`` (the station's bias was measured there)."""
+    """``fit`` with its nominal step's radius moved by ``shift_mm`` (the station's bias was measured
+    there)."""
     cylinder = dataclasses.replace(fit.cylinder, radius=fit.cylinder.radius + shift_mm)
     first = dataclasses.replace(fit.steps[0], radius_mm=fit.steps[0].radius_mm + shift_mm)
     return dataclasses.replace(fit, cylinder=cylinder, steps=(first, *fit.steps[1:]))
@@ -91,7 +92,8 @@ def _with_covariance(fit: CylinderFit, parts: dict) -> CylinderFit:
         dataclasses.replace(step, sigma_radius_mm=math.sqrt(max(float(total[4 + k, 4 + k]), 0.0)))
         for k, step in enumerate(fit.steps)
     )
-    # The fit's own record of its parts, where it keeps one, holds every part too (they sum to its covariance).
+    # The fit's own record of its parts, where it keeps one, holds every part too (they sum to its
+    # covariance).
     own = {"covariance_parts": dict(parts)} if hasattr(fit, "covariance_parts") else {}
     return dataclasses.replace(
         fit,

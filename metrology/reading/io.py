@@ -1,12 +1,12 @@
 """Every way a point cloud enters the program: :func:`read_cloud` and the :class:`Cloud` it returns.
 
 :func:`read_cloud` reads PLY, PCD, XYZ, PTS, STL, OBJ and E57 (every scan with its pose and its sensor
-origin, through ``pye57``) through the parsers of :mod:`metrology.reading.formats`, one module a format, choosing by the
-file's extension. It converts lengths to millimetres at load (in the unit asked for, else the one
-the file declares, else mm), and refuses anything a fit could not use: a missing, empty, truncated
-or lying file, malformed numbers, too few finite points, coordinates beyond any physical scan, or
-points that all lie on a line or a plane. Every refusal is an :class:`InputError` whose message is
-one line starting with the file name.
+origin, through ``pye57``) through the parsers of :mod:`metrology.reading.formats`, one module a format,
+choosing by the file's extension. It converts lengths to millimetres at load (in the unit asked for, else the
+one the file declares, else mm), and refuses anything a fit could not use: a missing, empty, truncated or
+lying file, malformed numbers, too few finite points, coordinates beyond any physical scan, or points that all
+lie on a line or a plane. Every refusal is an :class:`InputError` whose message is one line starting with the
+file name.
 
 Scanner realities are handled, not refused (SPEC §3): non-finite rows, rows at exactly (0, 0, 0)
 (the usual "no return" marker) and exact duplicate points are dropped and counted on the

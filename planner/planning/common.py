@@ -128,7 +128,8 @@ def verdict_reason(
         return SCAN_TOO_UNCERTAIN, (
             f"σ(d_b) {sigma_text(sigma_d_b_mm)} mm is too uncertain to call any path safe: rescan (the "
             f"safest path carries P(damage) {100 * p:.2f}% > max_p_damage {100 * p_limit:g}% over the "
-            f"measurement uncertainty{alone}, {100 * verdict.p_damage_strength_only:.2f}% at the measured pose)"
+            f"measurement uncertainty{alone}, "
+            f"{100 * verdict.p_damage_strength_only:.2f}% at the measured pose)"
         )
     return NO_SAFE_PATH_FOUND, (
         f"no candidate path meets max_p_damage {100 * p_limit:g}%: the safest ({_peak_text(verdict)}) "

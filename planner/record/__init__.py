@@ -2,7 +2,8 @@
 
 Public API::
 
-    assemble(inner_path, outer_path, out_dir, *, identification=, scan=, plan_options=, profile=) -> AssemblyResult
+    assemble(inner_path, outer_path, out_dir, *, identification=, scan=, plan_options=, profile=)
+        -> AssemblyResult
 
 It sits at the end of the data flow (files → clouds → fits → pose → plan → verdict → record): it imports
 metrology and the planner, and only ``cli.py`` imports it.

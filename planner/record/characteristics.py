@@ -148,14 +148,16 @@ def diameters(part: dict, role: str, nominal_radius_mm: float, tolerance) -> lis
                 tolerance if first else None,
                 2.0 * step["radius_mm"],
                 COVERAGE_K * 2.0 * step["sigma_radius_mm"],
-                "least-squares (Gaussian) diameter of the step's inliers; U = 2 · 2σ(r), σ(r) from the fit's covariance",
+                "least-squares (Gaussian) diameter of the step's inliers; U = 2 · 2σ(r), "
+                "σ(r) from the fit's covariance",
             )
         )
     return rows
 
 
 def cylindricity(part: dict, role: str, tolerance_mm: float | None, noise_mm: float) -> dict:
-    """Each part's cylindricity: the minimum-zone value where pose.json carries it, else the LS peak-to-valley.
+    """Each part's cylindricity: the minimum-zone value where pose.json carries it, else the LS
+    peak-to-valley.
 
     Minimum zone of the filtered surface (pose.json ``cylindricity_mm``; the noise is filtered out by a
     fitted form field of K terms). The field fitted to n points of noise σ carries noise σ_f = σ√(K/n) at
@@ -177,7 +179,8 @@ def cylindricity(part: dict, role: str, tolerance_mm: float | None, noise_mm: fl
         u = COVERAGE_K * field_sigma * (math.sqrt(2.0 * math.log(max(terms, 2))) + math.sqrt(2.0))
         method = (
             f"{form.get('cylindricity_method', 'minimum zone (ISO 12180-1)')} of the filtered surface "
-            f"({form.get('filter', 'the fitted form field')}); U = 2σ_f(√(2 ln K) + √2), σ_f = σ√(K/n), K = {terms} form terms, "
+            f"({form.get('filter', 'the fitted form field')}); U = 2σ_f(√(2 ln K) + √2), σ_f = σ√(K/n), "
+            f"K = {terms} form terms, "
             f"n = {n} inliers (form beyond those terms not included); the LS peak-to-valley beside it: "
             f"{peak_to_valley:.4f} mm"
         )
@@ -273,7 +276,8 @@ def perpendicularity(face: FaceMeasurement, tolerance_mm: float | None) -> dict:
     """Perpendicularity of the front face to datum A: the face plane's extent along A, ``⌀_face · tan φ``.
 
     U is the k = 2 coverage of that value over seeded draws of the face tilt (plane fit and axis
-    direction; :func:`expanded_from_draws`). The face's flatness is not in it (the plane fit's residuals are the scanner's noise).
+    direction; :func:`expanded_from_draws`). The face's flatness is not in it (the plane fit's
+    residuals are the scanner's noise).
     """
 
     def width(tilt: np.ndarray) -> np.ndarray:
@@ -356,7 +360,8 @@ def folded_u(pose: dict, function, first_order_sigma: float) -> tuple[float, str
     draws = _draws(np.concatenate([offset, tilt]), np.asarray(pose["covariance"], float))
     u = expanded_from_draws(function(draws[:, :2], draws[:, 2:]), measured)
     return u, (
-        f"within {FOLDED_BELOW_SIGMAS:g}σ of zero a folded quantity: U is the {100 * MONTE_CARLO_COVERAGE:.2f} % "
+        f"within {FOLDED_BELOW_SIGMAS:g}σ of zero a folded quantity: "
+        f"U is the {100 * MONTE_CARLO_COVERAGE:.2f} % "
         f"quantile of its deviation over {MONTE_CARLO_DRAWS:,} seeded draws from the pose's 4×4 covariance"
     )
 

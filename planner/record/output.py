@@ -41,7 +41,8 @@ def check_record_folder(out_dir: str, inputs=()) -> None:
         target = os.path.join(out_dir, name)
         if os.path.realpath(target) in inputs:
             raise InputError(
-                f"-o {out_dir}: the record's {name} would overwrite the input {inputs[os.path.realpath(target)]}"
+                f"-o {out_dir}: the record's {name} would overwrite the input "
+                f"{inputs[os.path.realpath(target)]}"
             )
     check_output_folder(out_dir, "-o")
     try:  # made now, and tried with a file: a folder the record cannot go into is found before any work

@@ -35,7 +35,8 @@ class Measured:
 
 @dataclass(frozen=True)
 class Planned:
-    """What the plan gave: path.json's document, the verdict, its stderr lines, the moves and the figure's SVG."""
+    """What the plan gave: path.json's document, the verdict, its stderr lines, the moves and the
+    figure's SVG."""
 
     document: dict
     model: str

@@ -1,8 +1,8 @@
 """What every format parser shares: the raw cloud it returns, the length units, the coordinate bound.
 
 A parser turns a file's bytes into a :class:`RawCloud` in the file's own units, refusing what it
-cannot parse with an :class:`~metrology.foundation.files.InputError`; :func:`metrology.reading.io.read_cloud` then
-cleans, scales and validates it. The few helpers here are the ones more than one parser needs.
+cannot parse with an :class:`~metrology.foundation.files.InputError`; :func:`metrology.reading.io.read_cloud`
+then cleans, scales and validates it. The few helpers here are the ones more than one parser needs.
 """
 
 from __future__ import annotations
