@@ -36,7 +36,7 @@ from metrology.foundation.files import (
     write_output,
 )
 from metrology.foundation.numbers import MM_DECIMALS, rounded
-from metrology.foundation.options import SCAN_DEFAULTS
+from metrology.foundation.options import SCAN_DEFAULTS, ScanOptions
 from planner.model.common import NoSafePathError
 from planner.model.registry import TRAIN_ENV_OPTIONS
 from planner.planning.options import SEARCH_DEFAULTS
@@ -392,32 +392,34 @@ def scan_fit(
         method=method,
         station=station_path,
     )
-    document = m.document
-    figure = None
-    if plot_path and m.scene is not None:  # one scene: its points by part
-        from metrology.one_scene import plot_scene_parts
-
-        figure = plot_scene_parts(
-            m.scene.cloud.points, m.scene.parts, m.oriented_fits(), fmt=plot_format(plot_path)
-        )
-    elif plot_path:  # rendered before anything is written: a failing plot leaves no half-done set
-        from metrology.fitting.plot import plot_fit_residuals
-
-        inner_fit, outer_fit = m.oriented_fits()  # axial positions signed as pose.json's
-        figure = plot_fit_residuals(
-            [
-                ("inner " + os.path.basename(inner), inner_fit, m.inner_cloud.points),
-                ("outer " + os.path.basename(outer), outer_fit, m.outer_cloud.points),
-            ],
-            pose=document,
-            path=None,
-            fmt=plot_format(plot_path),
-        )
-    _emit_json(document, output)
+    # Rendered before anything is written: a failing plot leaves no half-done set.
+    figure = _fit_figure(m, inner, outer, plot_format(plot_path)) if plot_path else None
+    _emit_json(m.document, output)
     if figure is not None:
         _write(plot_path, figure)
     for line in m.summary():
         _log(line)
+
+
+def _fit_figure(m, inner: str, outer: str, fmt: str) -> bytes:
+    """``--plot``'s figure of a measured pair ``m`` (PairMeasurement) in format ``fmt``: one scene's points
+    by part, else each part's residual map and axis."""
+    if m.scene is not None:
+        from metrology.one_scene import plot_scene_parts
+
+        return plot_scene_parts(m.scene.cloud.points, m.scene.parts, m.oriented_fits(), fmt=fmt)
+    from metrology.fitting.plot import plot_fit_residuals
+
+    inner_fit, outer_fit = m.oriented_fits()  # axial positions signed as pose.json's
+    return plot_fit_residuals(
+        [
+            ("inner " + os.path.basename(inner), inner_fit, m.inner_cloud.points),
+            ("outer " + os.path.basename(outer), outer_fit, m.outer_cloud.points),
+        ],
+        pose=m.document,
+        path=None,
+        fmt=fmt,
+    )
 
 
 @scan.command("cylinder")
@@ -1180,25 +1182,17 @@ def assemble(
     timestamp,
     force,
     archive_url,
-    units,
-    lever_mm,
-    inner_radius_mm,
-    outer_radius_mm,
-    radius_tolerance_mm,
-    mating_plane_mm,
-    viewpoint_mm,
-    method,
-    inner_views,
-    outer_views,
     policy_path,
     candidates,
     beam_width,
     profile_path,
     seed,
+    **scan,
 ) -> None:
     """Scan fit, plan and the assembly record in one step (exit 0 SAFE, 4 NO-GO, 3 REFUSED; the record is
     written in each case). With one file (SCENE), both parts are found in it, as by `oring scan fit`."""
-    from planner.record import Identification, PlanOptions, ScanOptions
+    # ``scan``: the scan_options (``--units`` … ``--outer-view``), named as ScanOptions' fields.
+    from planner.record import Identification, PlanOptions
     from planner.record import assemble as run_assembly
 
     # A bad URL is refused before any work; assemble alone creates an archive where there is none.
@@ -1216,20 +1210,7 @@ def assemble(
             scanner=scanner,
             timestamp=timestamp,
         ),
-        scan=ScanOptions(
-            units=units,
-            lever_mm=lever_mm,
-            inner_radius_mm=inner_radius_mm,
-            outer_radius_mm=outer_radius_mm,
-            radius_tolerance_mm=radius_tolerance_mm,
-            mating_plane_mm=mating_plane_mm,
-            viewpoint_mm=None if viewpoint_mm is None else tuple(viewpoint_mm),
-            method=method,
-            seed=seed,
-            station=station_path,
-            inner_views=tuple(inner_views),
-            outer_views=tuple(outer_views),
-        ),
+        scan=_scan_options(scan, seed=seed, station=station_path),
         plan_options=PlanOptions(
             policy=policy_path, n_candidates=candidates, beam_width=beam_width, seed=seed
         ),
@@ -1242,18 +1223,39 @@ def assemble(
     _log("wrote " + ", ".join(result.written))
     _log(f"{result.outcome}: record in {os.path.join(out_dir, 'record.html')}")
     if archive is not None:
-        from planner.archive.front import archive_assembly
-
-        try:
-            stored = archive_assembly(archive, result.written, result.record)
-        except InputError as err:
-            _log(f"error: {err}; the record in {out_dir} is not archived")
-            sys.exit(EXIT_INPUT)
-        finally:
-            archive.close()
-        again = " (already there)" if stored.already else ""
-        _log(f"archived in {archive.shown}: assembly {stored.assembly_id}, revision {stored.revision}{again}")
+        _archive_record(archive, result, out_dir)
     sys.exit(result.exit_code)
+
+
+def _scan_options(values: dict, *, seed: int, station: str | None) -> ScanOptions:
+    """The record's ScanOptions of the scan_options' ``values`` (a list of views, a viewpoint: tuples)."""
+    viewpoint = values["viewpoint_mm"]
+    return ScanOptions(
+        **{
+            **values,
+            "viewpoint_mm": None if viewpoint is None else tuple(viewpoint),
+            "inner_views": tuple(values["inner_views"]),
+            "outer_views": tuple(values["outer_views"]),
+        },
+        seed=seed,
+        station=station,
+    )
+
+
+def _archive_record(archive, result, out_dir: str) -> None:
+    """Store the written record ``result`` (AssemblyResult) in ``archive`` and close it; a record it
+    refuses exits 3 (the record in ``out_dir`` stays)."""
+    from planner.archive.front import archive_assembly
+
+    try:
+        stored = archive_assembly(archive, result.written, result.record)
+    except InputError as err:
+        _log(f"error: {err}; the record in {out_dir} is not archived")
+        sys.exit(EXIT_INPUT)
+    finally:
+        archive.close()
+    again = " (already there)" if stored.already else ""
+    _log(f"archived in {archive.shown}: assembly {stored.assembly_id}, revision {stored.revision}{again}")
 
 
 # ------------------------------------------------------------------------------------------- records
