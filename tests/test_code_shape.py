@@ -27,10 +27,8 @@ FUNCTION_PENDING = {
     "metrology/fitting/result.py:build_fit": 68,
     "metrology/reading/formats/ply.py:_parse_ply_header": 64,
     "metrology/fitting/trimming.py:trimmed_fit": 64,
-    "planner/record/figures.py:pose_svg": 65,
     "metrology/foundation/profile.py:_check_values": 65,
     "metrology/pose/pose_file.py:pose_record": 63,
-    "planner/record/figures.py:residual_map_svg": 62,
 }
 
 _NOT_CODE = {

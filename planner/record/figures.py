@@ -90,13 +90,7 @@ def residual_map_svg(
     residuals_mm = np.asarray(fit.residuals, dtype=float)
     rms_mm = max(float(fit.rms_residual_mm), 1e-6)
     shown = _thinned(inliers.shape[0], MAX_INLIERS_DRAWN, rng)
-    trimmed = points[~fit.inlier_mask]  # a Cloud's points: finite as read
-    near = (
-        np.abs(_step_residuals(trimmed, fit)) <= TRIMMED_BAND_RMS * fit.rms_residual_mm
-        if trimmed.size
-        else np.zeros(0, bool)
-    )
-    trimmed = trimmed[near]
+    trimmed = _trimmed_near_surface(points, fit)
     trimmed_shown = trimmed[_thinned(trimmed.shape[0], MAX_TRIMMED_DRAWN, rng)]
     figure, axis = plt.subplots(figsize=(PAGE_WIDTH_IN / 2.0, 2.9))
     if trimmed_shown.size:
@@ -123,16 +117,7 @@ def residual_map_svg(
     bar = figure.colorbar(image, ax=axis, extend="both", pad=0.02)
     bar.set_label("residual (mm)")
     if datum_mm is not None:
-        axis.axhline(datum_mm, color="k", linestyle="--", linewidth=0.9)
-        axis.annotate(
-            datum_label,
-            (4.0, datum_mm),
-            xytext=(0, -2),
-            textcoords="offset points",
-            fontsize=7,
-            va="top",
-            bbox={"boxstyle": "square,pad=0.1", "facecolor": "white", "edgecolor": "none", "alpha": 0.8},
-        )
+        _draw_datum(axis, datum_mm, datum_label)
     axis.set_xlim(0, 360)
     axis.set_xticks([0, 90, 180, 270, 360])
     axis.set_xlabel("angle around the axis (deg)")
@@ -142,6 +127,32 @@ def residual_map_svg(
         axis.legend(loc="lower right", fontsize=6, markerscale=1.5, framealpha=0.85)
     figure.tight_layout()
     return svg_of(figure)
+
+
+def _trimmed_near_surface(points: np.ndarray, fit) -> np.ndarray:
+    """The points the fit trimmed (a Cloud's points: finite as read) within ``TRIMMED_BAND_RMS`` RMS of
+    the nearest step's surface, (m, 3) mm."""
+    trimmed = points[~fit.inlier_mask]
+    near = (
+        np.abs(_step_residuals(trimmed, fit)) <= TRIMMED_BAND_RMS * fit.rms_residual_mm
+        if trimmed.size
+        else np.zeros(0, bool)
+    )
+    return trimmed[near]
+
+
+def _draw_datum(axis, datum_mm: float, label: str) -> None:
+    """The mating plane at axial position ``datum_mm`` on a residual map: a dashed line, labelled."""
+    axis.axhline(datum_mm, color="k", linestyle="--", linewidth=0.9)
+    axis.annotate(
+        label,
+        (4.0, datum_mm),
+        xytext=(0, -2),
+        textcoords="offset points",
+        fontsize=7,
+        va="top",
+        bbox={"boxstyle": "square,pad=0.1", "facecolor": "white", "edgecolor": "none", "alpha": 0.8},
+    )
 
 
 def pose_svg(pose: dict, capture_range_mm: float, d_bmax_mm: float, contact_planes_mm) -> str:
@@ -154,6 +165,22 @@ def pose_svg(pose: dict, capture_range_mm: float, d_bmax_mm: float, contact_plan
     rear_mm = offset_mm + rear_z_mm * tilt
     ellipse_mm = _sigma_ellipse(np.asarray(pose["covariance"], dtype=float)[:2, :2], 2.0)
     figure, (wide, zoom) = plt.subplots(1, 2, figsize=(PAGE_WIDTH_IN, 3.6))
+    _draw_capture_view(wide, pose, capture_range_mm, d_bmax_mm, (offset_mm, rear_mm, rear_z_mm))
+    _draw_offset_zoom(zoom, pose, offset_mm, ellipse_mm)
+    for axis in (wide, zoom):
+        axis.set_aspect("equal")
+        axis.set_xlabel("x in the mating plane (mm)")
+        axis.set_ylabel("y (mm)")
+        axis.grid(color="0.9", linewidth=0.5)
+    figure.tight_layout()
+    return svg_of(figure)
+
+
+def _draw_capture_view(wide, pose: dict, capture_range_mm: float, d_bmax_mm: float, axis_points) -> None:
+    """Panel (a) of :func:`pose_svg`: the capture and d_bmax circles, the bore axis, and the inner axis
+    at the mating plane and at the rear contact plane (``axis_points``: those two (2,) mm and the plane's
+    z, mm)."""
+    offset_mm, rear_mm, rear_z_mm = axis_points
     circle = np.linspace(0.0, 2.0 * np.pi, 181)
     for radius_mm, style, label in (
         (capture_range_mm, "-", "capture range"),
@@ -190,6 +217,11 @@ def pose_svg(pose: dict, capture_range_mm: float, d_bmax_mm: float, contact_plan
     wide.set_ylim(-reach, reach)
     wide.set_title(f"(a) d_a = {pose['d_a_mm']:.4f} mm, θ = {pose['theta_deg']:.4f}°", fontsize=8)
     wide.legend(loc="upper center", bbox_to_anchor=(0.5, -0.2), fontsize=6, ncol=2, frameon=False)
+
+
+def _draw_offset_zoom(zoom, pose: dict, offset_mm: np.ndarray, ellipse_mm: np.ndarray) -> None:
+    """Panel (b) of :func:`pose_svg`: the inner axis at the mating plane with its U ellipse
+    (``ellipse_mm`` (k, 2), about the axis), zoomed in."""
     zoom.plot(
         offset_mm[0] + ellipse_mm[:, 0],
         offset_mm[1] + ellipse_mm[:, 1],
@@ -204,13 +236,6 @@ def pose_svg(pose: dict, capture_range_mm: float, d_bmax_mm: float, contact_plan
     zoom.set_ylim(offset_mm[1] - half, offset_mm[1] + half)
     zoom.set_title(f"(b) offset zoom: U(d_a) = {2 * pose['sigma']['d_a_mm']:.4f} mm (k = 2)", fontsize=8)
     zoom.legend(loc="upper center", bbox_to_anchor=(0.5, -0.2), fontsize=6, ncol=2, frameon=False)
-    for axis in (wide, zoom):
-        axis.set_aspect("equal")
-        axis.set_xlabel("x in the mating plane (mm)")
-        axis.set_ylabel("y (mm)")
-        axis.grid(color="0.9", linewidth=0.5)
-    figure.tight_layout()
-    return svg_of(figure)
 
 
 def refused_cloud_svg(title: str, points, fit=None, others=(), *, seed: int = 0) -> str:
