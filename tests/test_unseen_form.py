@@ -153,7 +153,7 @@ def test_the_profile_key_is_validated(value, accepted):
 
 def test_the_prior_is_the_drawing_s_cylindricity_spread_over_the_terms():
     from metrology.fitting.form import FORM_HARMONICS, form_prior_variances
-    from metrology.foundation.profile import PartTolerances
+    from metrology.foundation.tolerances import PartTolerances
     from metrology.measure import form_prior_of
 
     drawing = dataclasses.replace(default_profile(), tolerances=PartTolerances(cylindricity_mm=0.05))

@@ -11,6 +11,7 @@ from dataclasses import dataclass
 from typing import Any, Mapping
 
 from metrology.foundation.files import InputError
+from metrology.foundation.numbers import is_number
 
 #: The table's keys, each a length in mm, ≥ 0, left out 0.
 ACTUATOR_KEYS = ("step_error_mm", "backlash_mm", "repeatability_mm")
@@ -52,7 +53,6 @@ class ActuatorErrors:
         for key, value in data.items():
             if key not in ACTUATOR_KEYS:
                 raise InputError(f"{where}.{key}': unknown key (expected one of {', '.join(ACTUATOR_KEYS)})")
-            number = isinstance(value, (int, float)) and not isinstance(value, bool)
-            if not number or not math.isfinite(float(value)) or float(value) < 0.0:
+            if not is_number(value) or not math.isfinite(float(value)) or float(value) < 0.0:
                 raise InputError(f"{where}.{key}': expected a finite number ≥ 0 (mm), got {value!r}")
         return cls(**{key: float(value) for key, value in data.items()})

@@ -15,6 +15,11 @@ UNIT_DECIMALS = 9  # direction cosines: 1e-9 rad
 SIGMA_DIGITS = 4  # standard errors and covariances: significant digits (an uncertainty's own precision)
 
 
+def is_number(value) -> bool:
+    """An int or float, not a bool (``true`` in a TOML file is a mistake, not 1)."""
+    return isinstance(value, (int, float)) and not isinstance(value, bool)
+
+
 def rounded(value: float, decimals: int) -> float:
     """``value`` rounded to ``decimals`` as a plain float, with −0.0 written as 0.0."""
     result = round(float(value), decimals)

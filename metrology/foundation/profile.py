@@ -27,7 +27,9 @@ import tomllib
 
 from metrology.foundation.actuator import ActuatorErrors
 from metrology.foundation.files import InputError, read_input, strip_bom
+from metrology.foundation.numbers import is_number
 from metrology.foundation.scanner import SCANNER_KEY, ScannerSpec
+from metrology.foundation.tolerances import TOLERANCES_KEY, PartTolerances
 
 #: Name under which the shipped profile is reported in messages and documents.
 DEFAULT_PROFILE_NAME = "default.toml"
@@ -51,14 +53,6 @@ TEXT_KEYS = ("contact_model",)
 #: Keys that are lists of numbers; left out, ``contact_planes_mm`` is ``[0, −lever_mm]`` (SPEC §5:
 #: the mating plane and the lever ``d`` behind it), so it follows the lever rather than repeat it.
 LIST_KEYS = ("contact_planes_mm",)
-
-#: The optional ``[tolerances]`` table (SPEC §6): diameters as [lower, upper] deviations (mm) from
-#: 2 × the nominal radius; zone widths (mm) for the geometric tolerances.
-DIAMETER_TOLERANCE_KEYS = ("inner_diameter_mm", "outer_diameter_mm")
-ZONE_TOLERANCE_KEYS = ("cylindricity_mm", "coaxiality_mm", "face_perpendicularity_mm")
-#: The profile field that holds :class:`PartTolerances`; it is not one of the device's numbers, so
-#: :meth:`DeviceProfile.to_dict` leaves it out.
-TOLERANCES_KEY = "tolerances"
 
 #: The optional ``[geometry]`` table: the parts' other dimensions (mm) beyond the first-step radii, what
 #: the synthetic scans' meshes are built from (:class:`metrology.synthetic.device_mesh.DeviceGeometry`).
@@ -94,68 +88,6 @@ TABLE_KEYS = (TOLERANCES_KEY, GEOMETRY_KEY, ACTUATOR_KEY, FE_TABLE_KEY, SCANNER_
 #: Two lengths closer than this are the same length (mm). It absorbs floating-point
 #: round-off in sums of actuator steps, far below any machine's resolution.
 LENGTH_TOLERANCE_MM = 1e-9
-
-
-@dataclass(frozen=True)
-class PartTolerances:
-    """The parts' tolerances an assembly record decides against (the profile's ``[tolerances]``).
-
-    Attributes
-    ----------
-    inner_diameter_mm, outer_diameter_mm : (2,) float or None, mm
-        Lower and upper deviation of the first step's diameter from ``2 × inner/outer_radius_mm``.
-    cylindricity_mm, coaxiality_mm, face_perpendicularity_mm : float or None, mm
-        Width of each tolerance zone (coaxiality: the zone's diameter around datum A).
-    None is "no tolerance given".
-    """
-
-    inner_diameter_mm: tuple[float, float] | None = None
-    outer_diameter_mm: tuple[float, float] | None = None
-    cylindricity_mm: float | None = None
-    coaxiality_mm: float | None = None
-    face_perpendicularity_mm: float | None = None
-
-    def to_dict(self) -> dict:
-        """``{key: value}`` of the tolerances given (lists for the diameters), JSON-ready."""
-        return {
-            field.name: list(value) if isinstance(value, tuple) else value
-            for field in dataclasses.fields(self)
-            for value in (getattr(self, field.name),)
-            if value is not None
-        }
-
-    @classmethod
-    def from_mapping(cls, data: Any, source: str = "profile") -> "PartTolerances":
-        """Validated tolerances of the TOML table; errors read ``"<source>: key 'tolerances.<key>': ..."``."""
-
-        def fail(key: str, message: str) -> None:
-            raise InputError(f"{source}: key '{TOLERANCES_KEY}.{key}': {message}")
-
-        if not isinstance(data, Mapping):
-            raise InputError(
-                f"{source}: key '{TOLERANCES_KEY}': expected a table, got {type(data).__name__} {data!r}"
-            )
-        known = DIAMETER_TOLERANCE_KEYS + ZONE_TOLERANCE_KEYS
-        values: dict[str, Any] = {}
-        for key, value in data.items():
-            if key not in known:
-                fail(key, f"unknown key (expected one of {', '.join(known)})")
-            if key in DIAMETER_TOLERANCE_KEYS:
-                if not (isinstance(value, (list, tuple)) and len(value) == 2 and all(map(_is_number, value))):
-                    fail(key, f"expected [lower, upper] deviations in mm, got {value!r}")
-                lower, upper = float(value[0]), float(value[1])
-                if not (math.isfinite(lower) and math.isfinite(upper)):
-                    fail(key, f"must be finite, got {list(value)!r}")
-                if lower >= upper:
-                    fail(key, f"the lower deviation must be below the upper one, got {list(value)!r}")
-                values[key] = (lower, upper)
-            else:
-                if not _is_number(value):
-                    fail(key, f"expected a number (a zone width in mm), got {type(value).__name__} {value!r}")
-                if not (math.isfinite(value) and value > 0.0):
-                    fail(key, f"must be a positive, finite zone width, got {value}")
-                values[key] = float(value)
-        return cls(**values)
 
 
 @dataclass(frozen=True)
@@ -362,10 +294,10 @@ class DeviceProfile:
                     )
             elif key in LIST_KEYS:
                 if value is not None and not (
-                    isinstance(value, (list, tuple)) and all(map(_is_number, value))
+                    isinstance(value, (list, tuple)) and all(map(is_number, value))
                 ):
                     raise InputError(f"{source}: key '{key}': expected a list of numbers, got {value!r}")
-            elif not _is_number(value):
+            elif not is_number(value):
                 raise InputError(
                     f"{source}: key '{key}': expected a number, got {type(value).__name__} {value!r}"
                 )
@@ -417,7 +349,7 @@ def _geometry_table(data: Any, source: str) -> tuple[tuple[str, float], ...]:
         value = data.get(key)
         if key not in data:
             raise InputError(f"{source}: key '{GEOMETRY_KEY}.{key}': missing")
-        if not _is_number(value) or not math.isfinite(float(value)) or float(value) <= 0.0:
+        if not is_number(value) or not math.isfinite(float(value)) or float(value) <= 0.0:
             raise InputError(
                 f"{source}: key '{GEOMETRY_KEY}.{key}': expected a positive number (mm), got {value!r}"
             )
@@ -484,11 +416,6 @@ def tilt_term_mm(theta_deg, lever_mm):
     return lever_mm * np.sin(np.radians(theta_deg))
 
 
-def _is_number(value) -> bool:
-    """An int or float, not a bool (``true`` in a TOML file is a mistake, not 1)."""
-    return isinstance(value, (int, float)) and not isinstance(value, bool)
-
-
 def _default_planes(lever_mm: float) -> list[float]:
     """SPEC §5's contact planes when a profile names none: the mating plane and ``d`` behind it (mm)."""
     return [0.0, -float(lever_mm)]
@@ -500,7 +427,7 @@ def _check_planes(planes, source: str) -> None:
     def fail(message: str) -> None:
         raise InputError(f"{source}: key 'contact_planes_mm': {message}")
 
-    if not all(map(_is_number, planes)):
+    if not all(map(is_number, planes)):
         fail(f"expected a list of numbers, got {list(planes)!r}")
     if len(planes) < 2:
         fail(f"needs at least two contact planes, got {len(planes)}")
@@ -527,7 +454,8 @@ def _max_safe_d_b_mm(values: Mapping[str, float]) -> float:
 
 
 def _check_values(values: Mapping[str, float], source: str) -> None:
-    """Raise InputError for the first value that makes the profile unusable."""
+    """Raise InputError for the first value that makes the profile unusable: the contact model, each
+    number on its own, then the numbers against each other."""
 
     def fail(key: str, message: str) -> None:
         raise InputError(f"{source}: key '{key}': {message}")
@@ -537,7 +465,15 @@ def _check_values(values: Mapping[str, float], source: str) -> None:
             "contact_model",
             f"expected one of {', '.join(map(repr, CONTACT_MODELS))}, got {values['contact_model']!r}",
         )
-    values = {key: value for key, value in values.items() if key not in TEXT_KEYS + LIST_KEYS}
+    numbers = {key: value for key, value in values.items() if key not in TEXT_KEYS + LIST_KEYS}
+    _check_each_number(numbers, fail)
+    _check_relations(numbers, fail)
+
+
+def _check_each_number(values: Mapping[str, float], fail) -> None:
+    """``fail(key, message)`` (which raises) for the first of the profile's numbers out of its own range:
+    each finite; ``max_p_damage`` in (0, 1], ``contact_start`` in (0, 1), ``fixture_max_tilt_deg`` in
+    (0, 90), ``form_prior_mm`` ≥ 0 and every other length and stress positive."""
     for key, value in values.items():
         if not math.isfinite(value):
             fail(key, f"must be finite, got {value}")
@@ -556,6 +492,11 @@ def _check_values(values: Mapping[str, float], source: str) -> None:
             fail(key, f"must be positive, got {values[key]}")
     if not 0.0 < values["contact_start"] < 1.0:
         fail("contact_start", f"must lie strictly between 0 and 1, got {values['contact_start']}")
+
+
+def _check_relations(values: Mapping[str, float], fail) -> None:
+    """``fail(key, message)`` (which raises) for the first of the profile's numbers, each valid on its
+    own, that contradicts another or leaves no pose a safe path."""
     if values["outer_radius_mm"] <= values["inner_radius_mm"]:
         fail(
             "outer_radius_mm",

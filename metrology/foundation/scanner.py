@@ -13,6 +13,7 @@ from dataclasses import dataclass
 from typing import Any, Mapping
 
 from metrology.foundation.files import InputError
+from metrology.foundation.numbers import is_number
 
 #: The profile's table that holds :class:`ScannerSpec`.
 SCANNER_KEY = "scanner"
@@ -91,7 +92,7 @@ class ScannerSpec:
         for key, value in data.items():
             if key not in SCANNER_DEFAULTS:
                 fail(key, f"unknown key (expected one of {', '.join(SCANNER_DEFAULTS)})")
-            if not _is_number(value) or not math.isfinite(float(value)):
+            if not is_number(value) or not math.isfinite(float(value)):
                 fail(key, f"expected a finite number, got {value!r}")
             values[key] = float(value)
         for key, value in values.items():
@@ -102,8 +103,3 @@ class ScannerSpec:
             elif value < 0.0:
                 fail(key, f"must not be negative, got {value:g}")
         return cls(**values)
-
-
-def _is_number(value) -> bool:
-    """An int or float, not a bool (``true`` in a TOML file is a mistake, not 1)."""
-    return isinstance(value, (int, float)) and not isinstance(value, bool)

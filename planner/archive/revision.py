@@ -122,7 +122,7 @@ def revised_characteristics(
     original: list[dict], pose: dict, path: dict | None, profile, model
 ) -> list[dict]:
     """The record's characteristics under ``profile``: recomputed where the pose suffices, else re-decided."""
-    from metrology.foundation.profile import PartTolerances
+    from metrology.foundation.tolerances import PartTolerances
     from planner.model.contact import max_feasible_tilt_deg
 
     tolerances = profile.tolerances or PartTolerances()

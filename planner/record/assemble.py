@@ -298,7 +298,7 @@ def _input_with_views(path: str, views, cloud, part_scan, units) -> dict:
 
 def _characteristics(run: _Run) -> list[dict]:
     """Every characteristic the run's pose (and path) allow."""
-    from metrology.foundation.profile import PartTolerances
+    from metrology.foundation.tolerances import PartTolerances
     from planner.model.contact import max_feasible_tilt_deg
     from planner.record.face import measure_face
 
