@@ -27,7 +27,6 @@ FUNCTION_PENDING = {
     "metrology/fitting/result.py:build_fit": 68,
     "metrology/reading/formats/ply.py:_parse_ply_header": 64,
     "metrology/fitting/trimming.py:trimmed_fit": 64,
-    "metrology/pose/pose_file.py:pose_record": 63,
 }
 
 _NOT_CODE = {

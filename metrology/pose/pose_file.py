@@ -360,22 +360,7 @@ def pose_record(document, where: str, *, sha256: str | None = None) -> PoseRecor
     for part in ("inner", "outer"):
         fields.table(part)
     warnings = _credible_warnings(fields)
-
-    sigma = fields.table("sigma")
-    scalars = {
-        "d_a_mm": fields.number(document, "d_a_mm") * mm,
-        "theta_deg": fields.number(document, "theta_deg") * deg,
-        "lever_mm": fields.number(document, "lever_mm") * mm,
-        "d_b_mm": fields.number(document, "d_b_mm") * mm,
-        "direction_deg": fields.number(document, "direction_deg") * deg,
-        "sigma_d_a_mm": fields.number(sigma, "sigma.d_a_mm") * mm,
-        "sigma_theta_deg": fields.number(sigma, "sigma.theta_deg") * deg,
-        "sigma_d_b_mm": fields.number(sigma, "sigma.d_b_mm") * mm,
-    }
-    try:
-        pose = check_pose_values(scalars, where=where)
-    except PoseFieldError as err:  # name the file's field: sigma.d_a_mm, not sigma_d_a_mm
-        raise _FieldError(where, err.field.replace("sigma_", "sigma.", 1), err.problem) from None
+    pose = _pose_scalars(fields, mm, deg)
     offset = fields.vector(document, "offset_mm", 2) * mm
     tilt = fields.vector(document, "tilt", 2)
     covariance = _pose_covariance(fields, mm)
@@ -414,6 +399,25 @@ def pose_record(document, where: str, *, sha256: str | None = None) -> PoseRecor
         inner_form=read_form_field(document["inner"], where, "inner"),
         outer_form=read_form_field(document["outer"], where, "outer"),
     )
+
+
+def _pose_scalars(fields: "_PoseFields", mm: float, deg: float) -> dict[str, float]:
+    """The pose's numbers (d_a, θ, lever, d_b, direction, their σ) in mm and °, range-checked."""
+    document, sigma = fields.document, fields.table("sigma")
+    scalars = {
+        "d_a_mm": fields.number(document, "d_a_mm") * mm,
+        "theta_deg": fields.number(document, "theta_deg") * deg,
+        "lever_mm": fields.number(document, "lever_mm") * mm,
+        "d_b_mm": fields.number(document, "d_b_mm") * mm,
+        "direction_deg": fields.number(document, "direction_deg") * deg,
+        "sigma_d_a_mm": fields.number(sigma, "sigma.d_a_mm") * mm,
+        "sigma_theta_deg": fields.number(sigma, "sigma.theta_deg") * deg,
+        "sigma_d_b_mm": fields.number(sigma, "sigma.d_b_mm") * mm,
+    }
+    try:
+        return check_pose_values(scalars, where=fields.where)
+    except PoseFieldError as err:  # name the file's field: sigma.d_a_mm, not sigma_d_a_mm
+        raise _FieldError(fields.where, err.field.replace("sigma_", "sigma.", 1), err.problem) from None
 
 
 def _unit_factors(fields: "_PoseFields") -> tuple[float, float]:
