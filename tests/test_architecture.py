@@ -87,7 +87,6 @@ def import_graph() -> dict[str, set[str]]:
 #: Modules the formatter spread past the limit, to be split along their ideas (a ceiling each, meanwhile).
 SPLIT_PENDING = {
     "cli.py": 1600,
-    "planner/evaluation/evaluate.py": 700,
 }
 
 
@@ -202,7 +201,7 @@ def test_planning_and_checking_import_neither_gymnasium_nor_torch():
 
 
 def test_the_default_measurement_pose_is_the_committed_sample():
-    from planner.evaluation.evaluate import default_measurement_pose
+    from planner.evaluation.measurement_noise import default_measurement_pose
 
     assert (
         default_measurement_pose() == REPO / "samples" / "pose.json" and default_measurement_pose().is_file()

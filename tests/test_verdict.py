@@ -268,7 +268,7 @@ def test_tilt_message_says_the_half_step_blocks():
 
 # ------------------------------------------------------------------------------------------- evaluate
 def test_sigma_figure_shows_where_a_rescan_pays(policy, tmp_path):
-    from planner.evaluation.evaluate import sigma_figure
+    from planner.evaluation.measurement_noise import sigma_figure
 
     uncertainty = PoseUncertainty.from_pose_covariance(pose_document()["covariance"], 30.0, [-1e-3, -4e-4])
     lines = sigma_figure(policy, PROFILE, (1, 0.149, 0.1), uncertainty, tmp_path, seed=0)

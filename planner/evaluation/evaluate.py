@@ -17,13 +17,12 @@
 * the paper's contact model beside the vector one (:mod:`planner.evaluation.vector`): Table 2's columns
   and Table 3's Monte Carlo under both, and both models' feasible region.
 
-Progress goes to stderr; nothing is printed on stdout.
+The verified pose sets are :mod:`planner.evaluation.pose_sets`'s, the two measurement-noise sections
+:mod:`planner.evaluation.measurement_noise`'s. Progress goes to stderr; nothing is printed on stdout.
 """
 
 from __future__ import annotations
 
-import sys
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Sequence
 
@@ -31,20 +30,20 @@ import numpy as np
 
 from metrology.foundation.file_set import published_file_set
 from metrology.foundation.files import InputError, atomic_write_text
-from metrology.foundation.profile import LENGTH_TOLERANCE_MM, DeviceProfile
-from metrology.pose.pose_file import read_pose
+from metrology.foundation.profile import DeviceProfile
 from planner.checking.paper import check_path
-from planner.checking.verdict import PoseUncertainty, path_p_damage, true_peak_d_b_mm
+from planner.evaluation.measurement_noise import measurement_noise_sections
+from planner.evaluation.pose_sets import PoseSetResult, verify_greedy, verify_planned
+from planner.evaluation.progress import log
 from planner.evaluation.table1 import table1_poses
 from planner.evaluation.vector import VECTOR_POSES, vector_sections
-from planner.figures.plot import plot_histogram, plot_p_damage_vs_sigma, plot_path, plot_training
+from planner.figures.plot import plot_histogram, plot_path, plot_training
 from planner.model.damage import DamageModel
-from planner.model.paper import tilt_term_mm
-from planner.paths.paper import StartPose, rollout
+from planner.paths.paper import StartPose
 from planner.planning.baselines import DirectPlanner, OraclePlanner, plan_path
 from planner.planning.paper import plan
 from planner.policy.policy_file import Policy, load_model_policy
-from planner.policy.rollout import greedy_rollout, rollout_batch
+from planner.policy.rollout import rollout_batch
 from planner.policy.train_log import read_log_csv
 
 __all__ = ["PAPER_TABLE2_MM", "PoseSetResult", "verify_greedy", "verify_planned", "evaluate"]
@@ -60,160 +59,6 @@ ACTUATOR_NOISE_MM = 0.001
 MEASUREMENT_NOISE = {"d_a_mm": 0.003, "theta_deg": 0.003}
 #: Poses the (slower, exact) oracle is compared on.
 ORACLE_POSES = 300
-#: Assemblies of the measurement-noise Table 3 (each costs one P(damage) integral).
-MEASUREMENT_TABLE3_POSES = 2000
-#: σ(d_b) grid (mm) of the P(damage)-against-σ figure.
-SIGMA_D_B_GRID_MM = tuple(np.round(np.linspace(0.0, 0.04, 17), 6))
-
-
-def default_measurement_pose() -> Path:
-    """The repository's ``samples/pose.json``: the metrology's own fit of the nominal pair."""
-    return Path(__file__).resolve().parents[2] / "samples" / "pose.json"
-
-
-def measurement_uncertainty(path=None):
-    """The metrology's measurement covariance from a pose.json
-    (:class:`planner.checking.verdict.PoseUncertainty`).
-
-    Parameters
-    ----------
-    path : path-like or None
-        A pose.json; None = :func:`default_measurement_pose`.
-
-    Raises
-    ------
-    InputError
-        The file is missing or invalid (:func:`metrology.pose.pose_file.read_pose`).
-    """
-    record = read_pose(default_measurement_pose() if path is None else path)
-    return PoseUncertainty.from_pose_covariance(
-        record.covariance, record.direction_deg, record.tilt, source=f"{Path(record.source).name} covariance"
-    )
-
-
-def _log(message: str) -> None:
-    print(f"[evaluate] {message}", file=sys.stderr, flush=True)
-
-
-@dataclass(frozen=True)
-class PoseSetResult:
-    """Greedy policy on a set of poses, each path checked by ``check_path``.
-
-    Attributes
-    ----------
-    d_a_mm, theta_deg : (n,) float
-        The poses (mm, deg).
-    safe : (n,) bool
-        ``check_path(...).safe`` of each greedy path.
-    within_d_bmax : (n,) bool
-        ``check_path(...).within_d_bmax``: seated with every contact step within ``d_bmax``.
-    peak_contact_d_b_mm : (n,) float, mm
-        Peak engaged deviation (NaN where the path never engaged).
-    floor_mm : (n,) float, mm
-        The tilt floor ``lever·sin θ`` under any path's d_b.
-    n_moves : (n,) int
-        Path lengths.
-    p_damage : (n,) float
-        The damage model's probability for each path (strength only: the poses are exact here).
-    engaged_lateral_mm : (n, 2) float, mm
-        Smallest and largest planned offset over each path's engaged states (NaN if never engaged).
-    """
-
-    d_a_mm: np.ndarray
-    theta_deg: np.ndarray
-    safe: np.ndarray
-    within_d_bmax: np.ndarray
-    peak_contact_d_b_mm: np.ndarray
-    floor_mm: np.ndarray
-    n_moves: np.ndarray
-    p_damage: np.ndarray
-    engaged_lateral_mm: np.ndarray
-
-    @property
-    def success_rate(self) -> float:
-        return float(np.mean(self.safe))
-
-
-def verify_greedy(policy, profile, d_a_mm, theta_deg) -> PoseSetResult:
-    """Roll the greedy policy out from each pose (batched) and check every path.
-
-    Parameters
-    ----------
-    policy : Policy
-    profile : DeviceProfile
-    d_a_mm, theta_deg : (n,) float, mm and deg
-    """
-    d_a = np.asarray(d_a_mm, dtype=float)
-    theta = np.asarray(theta_deg, dtype=float)
-    batch = greedy_rollout(policy.net, profile, d_a, theta)
-    damage = DamageModel.from_profile(profile)
-    safe = np.zeros(d_a.size, dtype=bool)
-    within = np.zeros(d_a.size, dtype=bool)
-    peak = np.full(d_a.size, np.nan)
-    p_damage = np.zeros(d_a.size)
-    engaged = np.full((d_a.size, 2), np.nan)
-    for i in range(d_a.size):
-        path = rollout(
-            batch.action_sequence(i), StartPose(float(d_a[i]), float(theta[i])), profile, planner=policy.name
-        )
-        verdict = check_path(path, profile, damage=damage)
-        safe[i], within[i] = verdict.safe, verdict.within_d_bmax
-        peak[i] = np.nan if verdict.max_contact_d_b_mm is None else verdict.max_contact_d_b_mm
-        p_damage[i] = verdict.p_damage
-        engaged[i] = _engaged_extremes(path)
-    return PoseSetResult(
-        d_a_mm=d_a,
-        theta_deg=theta,
-        safe=safe,
-        within_d_bmax=within,
-        peak_contact_d_b_mm=peak,
-        floor_mm=np.asarray(tilt_term_mm(theta, profile), dtype=float),
-        n_moves=batch.n_moves.copy(),
-        p_damage=p_damage,
-        engaged_lateral_mm=engaged,
-    )
-
-
-def _engaged_extremes(path) -> tuple[float, float]:
-    """(min, max) planned offset (mm) over a path's engaged states; NaN, NaN if none is engaged."""
-    lateral = [s.lateral_mm for s in path.states if s.stage != "approach"]
-    return (min(lateral), max(lateral)) if lateral else (np.nan, np.nan)
-
-
-def verify_planned(policy, profile, d_a_mm, theta_deg, *, seed: int = 0) -> PoseSetResult:
-    """What :func:`planner.planning.paper.plan` delivers on each pose, every path checked by ``check_path``.
-
-    ``plan`` keeps the lowest-peak safe candidate and the greedy path is one of its candidates,
-    so wherever the (batched) greedy path is already safe and within one lateral step of the
-    floor, ``plan`` is too; ``plan`` itself runs on the other poses. The success and near-floor
-    rates are therefore exactly ``plan``'s; on greedy-kept poses the peak, length and P(damage)
-    are the greedy path's (an upper bound on ``plan``'s peak).
-    """
-    greedy = verify_greedy(policy, profile, d_a_mm, theta_deg)
-    safe, peak = greedy.safe.copy(), greedy.peak_contact_d_b_mm.copy()
-    n_moves, p_damage = greedy.n_moves.copy(), greedy.p_damage.copy()
-    engaged, within = greedy.engaged_lateral_mm.copy(), greedy.within_d_bmax.copy()
-    near = safe & (peak <= greedy.floor_mm + profile.lateral_step_mm + 1e-9)
-    for i in np.flatnonzero(~near):
-        result = plan(
-            float(greedy.d_a_mm[i]), float(greedy.theta_deg[i]), profile=profile, policy=policy, seed=seed
-        )
-        verdict = check_path(result.path, profile)  # the checker, not the planner's own claim
-        safe[i], within[i] = verdict.safe, verdict.within_d_bmax
-        peak[i] = np.nan if verdict.max_contact_d_b_mm is None else verdict.max_contact_d_b_mm
-        n_moves[i], p_damage[i] = verdict.n_steps, verdict.p_damage
-        engaged[i] = _engaged_extremes(result.path)
-    return PoseSetResult(
-        d_a_mm=greedy.d_a_mm,
-        theta_deg=greedy.theta_deg,
-        safe=safe,
-        within_d_bmax=within,
-        peak_contact_d_b_mm=peak,
-        floor_mm=greedy.floor_mm,
-        n_moves=n_moves,
-        p_damage=p_damage,
-        engaged_lateral_mm=engaged,
-    )
 
 
 def _random_poses(rng: np.random.Generator, n: int, d_a_max_mm: float, theta_max_deg: float):
@@ -239,113 +84,6 @@ def _noisy_success(policy, profile, d_a, theta, env_options: dict) -> tuple[floa
     """Success rate and median peak contact d_b (mm) judged by the environment's true state."""
     batch = rollout_batch(policy.net, profile, d_a, theta, epsilon=0.0, seed=1, env_options=env_options)
     return float(np.mean(batch.safe)), float(np.nanmedian(batch.peak_contact_d_b_mm))
-
-
-def _measurement_table3(profile, measured: PoseSetResult, uncertainty, rng: np.random.Generator) -> list[str]:
-    """Report lines: direct vs planned when the measured pose is off by the scan's own error.
-
-    Each assembly draws one measurement error (the truth differs from the measured pose by it)
-    and one O-ring strength; the path is the one planned for the measured pose. A verdict that
-    ignores σ (strength only) is set beside the one over σ: what each calls SAFE, and how many of
-    those really damage.
-    """
-    _log("Table 3 under the metrology's measurement noise")
-    damage = DamageModel.from_profile(profile)
-    count = min(MEASUREMENT_TABLE3_POSES, measured.d_a_mm.size)
-    d_a, extremes = measured.d_a_mm[:count], measured.engaged_lateral_mm[:count]
-    tilt = np.asarray(tilt_term_mm(measured.theta_deg[:count], profile), dtype=float)
-    truth_error = rng.standard_normal((count, 4)) @ uncertainty.factor().T
-    strength_draw = rng.random(count)
-    draws = uncertainty.errors()
-    rows = []
-    direct_within = d_a + tilt <= profile.d_bmax_mm + LENGTH_TOLERANCE_MM  # direct insertion keeps y = d_a
-    planned_within = measured.within_d_bmax[:count]
-    for label, lo, hi, within in (
-        ("direct", d_a, d_a, direct_within),
-        ("planned (`plan()`)", extremes[:, 0], extremes[:, 1], planned_within),
-    ):
-        true_peak = true_peak_d_b_mm(lo, hi, tilt, profile.lever_mm, truth_error)
-        damaged = strength_draw < np.asarray(damage.p_damage(true_peak), dtype=float)
-        strength_only = np.asarray(damage.p_damage(np.maximum(np.abs(lo), np.abs(hi)) + tilt), dtype=float)
-        over_sigma = np.array(
-            [
-                path_p_damage([lo[i], hi[i]], tilt[i], profile.lever_mm, damage, draws).p_damage
-                for i in range(count)
-            ]
-        )
-        called_naive = within & (strength_only <= profile.max_p_damage)
-        called = within & (over_sigma <= profile.max_p_damage)
-        rows.append(
-            f"| {label} | {damaged.mean():.4f} | {over_sigma.mean():.4f} | {called_naive.mean():.4f} | "
-            f"{_fraction(damaged, called_naive)} | {called.mean():.4f} | {_fraction(damaged, called)} |"
-        )
-    sigma_d_b = uncertainty.sigma_d_b_mm(profile.lever_mm)
-    return [
-        "## Table 3 under the metrology's measurement noise",
-        "",
-        f"{count} of those poses, each now the *measured* pose of an assembly whose true pose differs by "
-        f"one draw of the measurement error ({uncertainty.source}: σ(d_b) {1000 * sigma_d_b:.2f} µm), "
-        "and one O-ring strength draw; the path is planned on the measured pose and applied open loop. "
-        f'"Called SAFE" is the verdict at max_p_damage {profile.max_p_damage:g}: within d_bmax and '
-        "P(damage) over the strength only, or over the strength and the scan's σ (what `oring plan` does).",
-        "",
-        "| method | fraction damaged (MC, true pose) | mean P(damage) over σ | called SAFE, strength only | "
-        "damaged among those | called SAFE, over σ | damaged among those |",
-        "|---|---|---|---|---|---|---|",
-        *rows,
-        "",
-    ]
-
-
-def _fraction(damaged: np.ndarray, called: np.ndarray) -> str:
-    return f"{damaged[called].mean():.4f}" if called.any() else "—"
-
-
-def sigma_figure(policy, profile, pose1, uncertainty, out: Path, seed: int) -> list[str]:
-    """P(damage) of Table 1's pose 1, planned at each σ(d_b) of the scan's error shape; report lines."""
-    number, d_a, theta = pose1
-    _log(f"P(damage) against σ(d_b), Table 1 pose {number}")
-    scan_sigma = uncertainty.sigma_d_b_mm(profile.lever_mm)
-    planned, direct = [], []
-    for sigma in SIGMA_D_B_GRID_MM:
-        scaled = (
-            PoseUncertainty.none() if sigma == 0.0 else uncertainty.scaled_to(float(sigma), profile.lever_mm)
-        )
-        document = plan(d_a, theta, profile=profile, policy=policy, seed=seed, uncertainty=scaled).document
-        planned.append(document["summary"]["p_damage"])
-        direct.append(document["direct"]["p_damage"])
-    planned = np.array(planned)
-    name = "p_damage_vs_sigma_table1_pose1.png"
-    plot_p_damage_vs_sigma(
-        SIGMA_D_B_GRID_MM,
-        {"planned": planned, "direct": np.array(direct)},
-        out / name,
-        max_p_damage=profile.max_p_damage,
-        scan_sigma_d_b_mm=scan_sigma,
-        title=f"Table 1 pose {number}: d_a {d_a:g} mm, θ {theta:g}°",
-    )
-    above = [s for s, p in zip(SIGMA_D_B_GRID_MM, planned) if p > profile.max_p_damage]
-    where = (
-        f"above max_p_damage {profile.max_p_damage:g} from σ(d_b) = {1000 * above[0]:.1f} µm on: rescan there"
-        if above
-        else "within max_p_damage over the whole grid"
-    )
-    table = [
-        "| σ(d_b) µm | " + " | ".join(f"{1000 * s:.1f}" for s in SIGMA_D_B_GRID_MM) + " |",
-        "|---|" + "---|" * len(SIGMA_D_B_GRID_MM),
-        "| P(damage) planned | " + " | ".join(f"{p:.4f}" for p in planned) + " |",
-    ]
-    return [
-        f"## P(damage) against σ(d_b) — Table 1 pose {number}",
-        "",
-        f"The scan's error shape ({uncertainty.source}) scaled to each σ(d_b), re-planned at each; "
-        f"the scan's own σ(d_b) is {1000 * scan_sigma:.2f} µm. The planned path's P(damage) is {where}.",
-        "",
-        *table,
-        "",
-        f"![P(damage) vs σ]({name})",
-        "",
-    ]
 
 
 def evaluate(
@@ -379,9 +117,9 @@ def evaluate(
     table1_csv : path-like, optional
         Table 1 poses (default :func:`table1_poses`).
     measurement_pose : path-like, optional
-        pose.json whose covariance is the measurement noise of the second Table 3 and the σ
-        figure; default :func:`default_measurement_pose` (those sections are skipped, with a
-        note, when that default file is missing or invalid; a file given here must be valid).
+        pose.json whose covariance is the measurement noise of the second Table 3 and the σ figure; default
+        :func:`planner.evaluation.measurement_noise.default_measurement_pose` (those sections are skipped,
+        with a note, when that default file is missing or invalid; a file given here must be valid).
 
     Returns
     -------
@@ -407,7 +145,7 @@ def evaluate(
             n_vector,
         )
     report = Path(out_dir) / "report.md"
-    _log(f"wrote {report}")
+    log(f"wrote {report}")
     return report
 
 
@@ -438,7 +176,7 @@ def _write_report(
     lines += table2_lines
     measured = sets[("Table 1 ranges", "plan()")]
     lines += _table3(profile, measured, rng, out)
-    lines += _measurement_noise_sections(
+    lines += measurement_noise_sections(
         policy, profile, measured, rng, table1_csv, measurement_pose, seed, out
     )
     lines += _oracle_lengths(policy, profile, sets[("feasible set", "greedy")], seed)
@@ -468,7 +206,7 @@ def _random_pose_sets(policy, profile, n_random: int, rng: np.random.Generator):
     ):
         d_a, theta = _random_poses(rng, n_random, d_a_max, theta_max)
         for planner_name, verify in (("greedy", verify_greedy), ("plan()", verify_planned)):
-            _log(f"{label}: {n_random} poses, {planner_name}")
+            log(f"{label}: {n_random} poses, {planner_name}")
             result = verify(policy, profile, d_a, theta)
             sets[(label, planner_name)] = result
             excess = result.peak_contact_d_b_mm - result.floor_mm
@@ -498,7 +236,7 @@ def side_by_side(
         try:
             vector_policy = load_model_policy("vector", profile=profile)
         except InputError as err:
-            _log(f"paper vs vector sections skipped: {err}")
+            log(f"paper vs vector sections skipped: {err}")
             return ["## Paper vs vector contact model — skipped", "", f"No vector-model policy: {err}", ""]
     return vector_sections(
         profile, vector_policy, paper_table2, measured, n_vector=n_vector, seed=seed, out=out
@@ -509,7 +247,7 @@ def _table2(policy, profile, table1_csv, seed: int, out: Path) -> tuple[list[str
     """Table 2: the Table 1 poses planned, beside the paper's peaks; the first one's path figure.
 
     Returns the report lines and ``[(number, d_a_mm, theta_deg, PlanResult)]`` of every pose."""
-    _log("Table 2: the Table 1 poses")
+    log("Table 2: the Table 1 poses")
     lines = [
         "## Table 2 — maximum deviation of the planned paths (Table 1 poses)",
         "",
@@ -545,7 +283,7 @@ def _table2(policy, profile, table1_csv, seed: int, out: Path) -> tuple[list[str
 
 def _table3(profile, measured: PoseSetResult, rng: np.random.Generator, out: Path) -> list[str]:
     """Table 3 as a Monte Carlo: direct vs planned, one O-ring strength draw per assembly."""
-    _log("Table 3: direct vs planned Monte Carlo")
+    log("Table 3: direct vs planned Monte Carlo")
     direct_safe, direct_peak, direct_p = _direct_outcome(profile, measured.d_a_mm, measured.theta_deg)
     draws = rng.random(measured.d_a_mm.size)  # one strength draw per assembly, shared by both methods
     damaged_direct = draws < direct_p
@@ -580,33 +318,9 @@ def _table3(profile, measured: PoseSetResult, rng: np.random.Generator, out: Pat
     ]
 
 
-def _measurement_noise_sections(
-    policy,
-    profile,
-    measured: PoseSetResult,
-    rng: np.random.Generator,
-    table1_csv,
-    measurement_pose,
-    seed: int,
-    out: Path,
-) -> list[str]:
-    """Table 3 under the metrology's own σ, and P(damage) against σ; skipped (with a note) when the
-    default sample pose is missing or invalid — a pose.json given by the caller must be valid."""
-    try:
-        uncertainty = measurement_uncertainty(measurement_pose)
-    except InputError as err:
-        if measurement_pose is not None:
-            raise
-        _log(f"measurement-noise Table 3 skipped: {err}")
-        return ["## Table 3 under measurement noise — skipped", "", f"No valid sample pose: {err}", ""]
-    return _measurement_table3(profile, measured, uncertainty, rng) + sigma_figure(
-        policy, profile, table1_poses(table1_csv)[0], uncertainty, out, seed
-    )
-
-
 def _oracle_lengths(policy, profile, feasible: PoseSetResult, seed: int) -> list[str]:
     """Path length of ``plan()`` against the exact oracle on the first poses of the feasible set."""
-    _log(f"oracle on {ORACLE_POSES} poses")
+    log(f"oracle on {ORACLE_POSES} poses")
     count = min(ORACLE_POSES, feasible.d_a_mm.size)
     oracle = OraclePlanner()
     oracle_moves = np.array(
@@ -639,7 +353,7 @@ def _oracle_lengths(policy, profile, feasible: PoseSetResult, seed: int) -> list
 
 def _noise_robustness(policy, profile, measured: PoseSetResult, n_random: int) -> list[str]:
     """The greedy policy under actuator and measurement noise, judged on the environment's true state."""
-    _log("noise robustness")
+    log("noise robustness")
     n_noise = min(n_random, 2000)
     lines = [
         "## Under noise (environment's true state; greedy policy)",

@@ -20,7 +20,6 @@ so the paper sections' numbers do not move when these are added.
 from __future__ import annotations
 
 import math
-import sys
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
@@ -30,6 +29,7 @@ import numpy as np
 from metrology.foundation.profile import LENGTH_TOLERANCE_MM, DeviceProfile
 from planner.checking.verdict import true_peak_d_b_mm
 from planner.evaluation.feasible import FeasibleRegion, feasible_region
+from planner.evaluation.progress import log
 from planner.figures.compare import plot_feasible_region
 from planner.model.contact import contact_deviations_mm, contact_span_mm
 from planner.model.damage import DamageModel
@@ -55,10 +55,6 @@ DIRECTION_STREAM = 0x5EC7
 PROGRESS_EVERY = 500
 #: Offsets the feasible-region figure samples, 0 to the capture range.
 REGION_OFFSETS = 9
-
-
-def _log(message: str) -> None:
-    print(f"[evaluate] {message}", file=sys.stderr, flush=True)
 
 
 def random_directions(rng: np.random.Generator, n: int) -> tuple[np.ndarray, np.ndarray]:
@@ -210,7 +206,7 @@ def vector_sections(
         A vector-model policy (:func:`planner.policy.policy_file.load_model_policy`).
     paper_table2 : sequence of (int, float, float, PlanResult)
         Table 1's poses (number, d_a mm, θ deg) and the paper ``plan()``'s result for each.
-    measured : planner.evaluation.evaluate.PoseSetResult
+    measured : planner.evaluation.pose_sets.PoseSetResult
         ``plan()`` on poses over Table 1's ranges (the paper Table 3's poses); the first
         ``n_vector`` are reused.
     n_vector : int
@@ -225,7 +221,7 @@ def vector_sections(
     """
     rng = np.random.default_rng([seed, DIRECTION_STREAM])
     if region is None:
-        _log("feasible region of both models (exact oracle per direction)")
+        log("feasible region of both models (exact oracle per direction)")
         region = feasible_region(profile, n_offsets=REGION_OFFSETS)
     return (
         _table2_both(profile, vector_policy, paper_table2, rng, seed)
@@ -236,7 +232,7 @@ def vector_sections(
 
 def _table2_both(profile, vector_policy, paper_table2, rng, seed: int) -> list[str]:
     """Table 2's columns for Table 1's poses under both models, the oracle beside the vector plan."""
-    _log("Table 2 under both contact models")
+    log("Table 2 under both contact models")
     d_a = np.array([row[1] for row in paper_table2], dtype=float)
     sin_theta = np.sin(np.radians([row[2] for row in paper_table2]))
     offset_unit, tilt_unit = random_directions(rng, d_a.size)
@@ -273,7 +269,7 @@ def _table2_both(profile, vector_policy, paper_table2, rng, seed: int) -> list[s
 def _table3_both(profile, vector_policy, measured, n_vector: int, rng, seed: int) -> list[str]:
     """Table 3's Monte Carlo on the same poses: direct, paper plan, vector plan, under both models."""
     count = min(int(n_vector), measured.d_a_mm.size)
-    _log(f"Table 3 under both contact models: {count} poses")
+    log(f"Table 3 under both contact models: {count} poses")
     d_a, theta = measured.d_a_mm[:count], measured.theta_deg[:count]
     offset_unit, tilt_unit = random_directions(rng, count)
     tilt = np.sin(np.radians(theta))[:, None] * tilt_unit
