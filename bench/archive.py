@@ -38,9 +38,9 @@ import numpy as np
 from archive_records import read_record_folder, synthetic_files
 from archive_servers import PostgresServer, postgres_binaries
 
+from metrology.foundation.files import json_text
 from planner.archive.query import Filters, characteristic_table, list_records
 from planner.archive.replan import replan_archive, replan_context
-from planner.archive.revision import dump_json
 from planner.archive.store import open_archive
 
 REPO = Path(__file__).resolve().parents[1]
@@ -79,7 +79,7 @@ def record_files(pool, index: int, full_page: bool) -> dict[str, bytes]:
     record["identification"].update(
         serial=f"LTD-{index:06d}", station=STATIONS[index % len(STATIONS)], timestamp=f"{minute}Z"
     )
-    files["record.json"] = dump_json(record).encode("utf-8")
+    files["record.json"] = json_text(record).encode("utf-8")
     if not full_page:
         files["record.html"] = (f"<!doctype html><title>LTD-{index:06d}</title>" + " " * 4000).encode()
     return files

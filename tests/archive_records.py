@@ -16,8 +16,9 @@ import json
 import math
 from pathlib import Path
 
+from metrology.foundation.files import json_text
 from metrology.foundation.profile import load_profile
-from planner.archive.revision import dump_json, revised_characteristics
+from planner.archive.revision import revised_characteristics
 
 RECORD_FILES = ("pose.json", "path.json", "moves.csv", "record.json", "record.html")
 
@@ -57,7 +58,7 @@ def synthetic_files(
 ) -> dict[str, bytes]:
     """One record's files: ``base`` with this identification and a varied pose (module docstring)."""
     pose = varied_pose(json.loads(base["pose.json"]), offset_scale, tilt_scale)
-    pose_bytes = dump_json(pose).encode("utf-8")
+    pose_bytes = json_text(pose).encode("utf-8")
     record = json.loads(base["record.json"])
     record["identification"].update(serial=serial, station=station, timestamp=timestamp)
     record["pose"].update(
@@ -70,7 +71,7 @@ def synthetic_files(
     record["characteristics"] = revised_characteristics(
         record["characteristics"], pose, path, load_profile(profile), path.get("model", "vector")
     )
-    return {**base, "pose.json": pose_bytes, "record.json": dump_json(record).encode("utf-8")}
+    return {**base, "pose.json": pose_bytes, "record.json": json_text(record).encode("utf-8")}
 
 
 #: Ten records from two stations: (serial, station, timestamp, offset scale, tilt scale). The tilts run

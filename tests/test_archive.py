@@ -26,7 +26,7 @@ from cli_runner import run_oring
 from conftest import REPO
 from record_runs import safe_run  # noqa: F401  (a fixture)
 
-from planner.archive.revision import dump_json
+from metrology.foundation.files import json_text
 from planner.archive.schema import CHARACTERISTICS, DOCUMENTS, METADATA, REVISIONS, SCHEMA_VERSION
 from planner.archive.store import open_archive
 
@@ -357,7 +357,7 @@ def _refused_files(base: dict[str, bytes]) -> dict[str, bytes]:
     record["identification"].update(serial="LTD-999", station="cell 3", timestamp="2026-12-25T09:00:00Z")
     record.update(characteristics=[], pose=None, path=None)
     record["outcome"] = {"result": "REFUSED", "exit_code": 3, "reasons": ["error: inner.ply: no data rows"]}
-    return {"record.json": dump_json(record).encode(), "record.html": base["record.html"]}
+    return {"record.json": json_text(record).encode(), "record.html": base["record.html"]}
 
 
 def _theta(serial: str) -> float:

@@ -592,6 +592,8 @@ def refuse_output_onto_input(target: str, option: str, inputs) -> None:
 
 
 def json_text(document) -> str:
-    """The one serialisation of every JSON document the program writes: indented, keys in their
-    insertion order, NaN and infinity refused, one trailing newline."""
+    """The one serialisation of the JSON documents the commands write (pose.json, path.json, record.json,
+    a revision's files): indented, keys in their insertion order, NaN and infinity refused, one trailing
+    newline. The synthetic samples' truth.json alone sorts its keys
+    (:func:`metrology.synthetic.truth.truth_json`)."""
     return json.dumps(document, indent=2, sort_keys=False, allow_nan=False) + "\n"

@@ -16,7 +16,7 @@ from __future__ import annotations
 import json
 from dataclasses import dataclass
 
-from metrology.foundation.files import InputError
+from metrology.foundation.files import InputError, json_text
 from planner.record import characteristics as chars
 from planner.record.document import NO_GO, REFUSED, SAFE, path_summary, record_document
 
@@ -59,11 +59,6 @@ class Revised:
     files: dict
 
 
-def dump_json(document: dict) -> str:
-    """As the record writes its JSON (indented, keys in order, no NaN, one final newline)."""
-    return json.dumps(document, indent=2, sort_keys=False, allow_nan=False) + "\n"
-
-
 def revise(assembly_id: int, pose_bytes: bytes, record_bytes: bytes, context: ReplanContext) -> Revised:
     """Plan one archived pose under ``context.profile``; the revision's files."""
     import hashlib
@@ -85,7 +80,7 @@ def revise(assembly_id: int, pose_bytes: bytes, record_bytes: bytes, context: Re
     if plan is not None:
         lines = [*plan.notes, *plan.summary]
         outcome, reasons = (SAFE, lines) if plan.safe else (NO_GO, [*lines, f"no safe path: {plan.reason}"])
-        files["path.json"] = dump_json(plan.document).encode("utf-8")
+        files["path.json"] = json_text(plan.document).encode("utf-8")
         if plan.safe:
             files["moves.csv"] = plan.moves_csv().encode("utf-8")
     path_doc = None if plan is None else plan.document
@@ -114,7 +109,7 @@ def revise(assembly_id: int, pose_bytes: bytes, record_bytes: bytes, context: Re
         "carried": "cylindricity and perpendicularity: measured value and U from the original record (the "
         "replan does not read the scans), decided against this profile's tolerances",
     }
-    files["record.json"] = dump_json(record).encode("utf-8")
+    files["record.json"] = json_text(record).encode("utf-8")
     return Revised(assembly_id, outcome, files)
 
 

@@ -22,7 +22,7 @@ from metrology.foundation.files import pyplot, save_figure
 from planner.archive.spc_chart import ControlChart
 from planner.archive.spc_document import chart_document
 from planner.record.figures import scoped_ids, svg_of
-from planner.record.page import lookup
+from planner.record.page import lookup, page_environment
 
 __all__ = ["chart_figure", "write_chart_figure", "chart_svg", "chart_page", "number_decimals"]
 
@@ -241,16 +241,8 @@ def chart_svg(chart: ControlChart) -> str:
 
 def chart_page(chart: ControlChart) -> str:
     """One self-contained HTML page of the chart (inline SVG and CSS, no script, nothing fetched)."""
-    import jinja2
-
     document = chart_document(chart)
-    environment = jinja2.Environment(
-        loader=jinja2.PackageLoader("planner.archive", "templates"),
-        autoescape=True,
-        undefined=jinja2.StrictUndefined,
-        trim_blocks=True,
-        lstrip_blocks=True,
-    )
+    environment = page_environment("planner.archive")
     environment.filters["serial"] = serial_text
     decimals = number_decimals(chart)
     # The rules flagged at each value (a subgroup's at its last value, the one that closed it).

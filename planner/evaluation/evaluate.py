@@ -131,60 +131,33 @@ def evaluate(
             raise InputError(f"{name}: must be a positive integer, got {value!r}")
     # Written into a staging folder and published as one set: an interrupted or failed run leaves the
     # folder's earlier report and figures as they were, never a report beside another policy's figures.
-    with published_file_set(out_dir, "report.md") as out:
-        _write_report(
-            out,
-            policy,
-            profile,
-            n_random,
-            seed,
-            curve_logs,
-            table1_csv,
-            measurement_pose,
-            vector_policy,
-            n_vector,
+    with published_file_set(out_dir, "report.md") as out:  # every section's figures, report.md last
+        rng = np.random.default_rng(seed)  # one stream, drawn from section by section in this order
+        lines = [
+            f"# Planner evaluation — policy `{policy.name}` ({policy.algorithm}, "
+            f"dueling={policy.metadata['dueling']}, {policy.digest_label})",
+            "",
+            f"Seed {seed}. Every path below is verified by `check_path`; d_b in mm.",
+            "",
+        ]
+        sets, section = _random_pose_sets(policy, profile, n_random, rng)
+        lines += section
+        table2_lines, paper_table2 = _table2(policy, profile, table1_csv, seed, out)
+        lines += table2_lines
+        measured = sets[("Table 1 ranges", "plan()")]
+        lines += _table3(profile, measured, rng, out)
+        lines += measurement_noise_sections(
+            policy, profile, measured, rng, table1_csv, measurement_pose, seed, out
         )
+        lines += _oracle_lengths(policy, profile, sets[("feasible set", "greedy")], seed)
+        lines += _noise_robustness(policy, profile, measured, n_random)
+        if curve_logs:
+            lines += _training_curves(curve_logs, out)
+        lines += side_by_side(profile, vector_policy, paper_table2, measured, n_vector, seed, out)
+        atomic_write_text(out / "report.md", "\n".join(lines))
     report = Path(out_dir) / "report.md"
     log(f"wrote {report}")
     return report
-
-
-def _write_report(
-    out: Path,
-    policy,
-    profile,
-    n_random,
-    seed,
-    curve_logs,
-    table1_csv,
-    measurement_pose,
-    vector_policy,
-    n_vector,
-) -> None:
-    """Every section of the evaluation, its figures into ``out`` and ``report.md`` last."""
-    rng = np.random.default_rng(seed)  # one stream, drawn from section by section in this order
-    lines = [
-        f"# Planner evaluation — policy `{policy.name}` ({policy.algorithm}, "
-        f"dueling={policy.metadata['dueling']}, {policy.digest_label})",
-        "",
-        f"Seed {seed}. Every path below is verified by `check_path`; d_b in mm.",
-        "",
-    ]
-    sets, section = _random_pose_sets(policy, profile, n_random, rng)
-    lines += section
-    table2_lines, paper_table2 = _table2(policy, profile, table1_csv, seed, out)
-    lines += table2_lines
-    measured = sets[("Table 1 ranges", "plan()")]
-    lines += _table3(profile, measured, rng, out)
-    lines += measurement_noise_sections(
-        policy, profile, measured, rng, table1_csv, measurement_pose, seed, out
-    )
-    lines += _oracle_lengths(policy, profile, sets[("feasible set", "greedy")], seed)
-    lines += _noise_robustness(policy, profile, measured, n_random)
-    if curve_logs:
-        lines += _training_curves(curve_logs, out)
-    lines += side_by_side(profile, vector_policy, paper_table2, measured, n_vector, seed, out)
-    atomic_write_text(out / "report.md", "\n".join(lines))
 
 
 def _random_pose_sets(policy, profile, n_random: int, rng: np.random.Generator):

@@ -41,6 +41,20 @@ def budget_contributions(record: dict) -> list[str]:
     return names + ["combined"] if names else []
 
 
+def page_environment(package: str):
+    """The jinja2 environment of a page rendered from ``package``'s ``templates`` folder: HTML escaped,
+    an undefined name an error (a template's typo fails loudly), block tags' own lines left out."""
+    import jinja2
+
+    return jinja2.Environment(
+        loader=jinja2.PackageLoader(package, "templates"),
+        autoescape=True,
+        undefined=jinja2.StrictUndefined,
+        trim_blocks=True,
+        lstrip_blocks=True,
+    )
+
+
 def lookup(document: dict, dotted: str):
     """The value at a dotted path of a document (list indices as numbers): ``"pose.sigma.d_a_mm"``."""
     value = document
@@ -86,15 +100,7 @@ def render_page(
     refused_figures : list of (str, str)
         (caption, SVG markup) of the refused cloud and the fit that failed (a REFUSED record).
     """
-    import jinja2
-
-    environment = jinja2.Environment(
-        loader=jinja2.PackageLoader("planner.record", "templates"),
-        autoescape=True,
-        undefined=jinja2.StrictUndefined,
-        trim_blocks=True,
-        lstrip_blocks=True,
-    )
+    environment = page_environment("planner.record")
 
     def field(dotted: str, decimals: int, scale: float = 1.0, unit: str = "") -> Markup:
         value = lookup(record, dotted)
