@@ -6,7 +6,7 @@ Two calls carry SPEC §7's output rules for every command:
 
 * :func:`check_output` runs before any work starts and refuses a target that could not be
   written (missing folder, a folder, a read-only file, a folder without write permission, a plot
-  name whose extension is not png/pdf/svg) with an :class:`~metrology.reading.io.InputError` naming the
+  name whose extension is not png/pdf/svg) with an :class:`InputError` naming the
   target, so no fit or training is spent on a result that could not be kept;
   :func:`check_output_folder` does the same for an output folder.
 * :func:`write_output` writes the finished bytes: ``-`` is stdout; a FIFO, a character device or

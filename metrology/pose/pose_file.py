@@ -178,7 +178,7 @@ POSE_COVARIANCE_LAYOUT = ("offset_x_mm", "offset_y_mm", "tilt_x", "tilt_y")
 class PoseFieldError(InputError):
     """One pose value is out of its range or missing; ``field`` names it (e.g. ``"theta_deg"``).
 
-    An :class:`metrology.reading.io.InputError` (exit 3) whose ``problem`` is the message without the
+    An :class:`metrology.foundation.files.InputError` (exit 3) whose ``problem`` is the message without the
     file and field, so the command line can name its own option instead (exit 2).
     """
 
@@ -308,7 +308,7 @@ def read_pose(path) -> PoseRecord:
 
     Raises
     ------
-    metrology.reading.io.InputError
+    metrology.foundation.files.InputError
         As :func:`pose_record`, or the file unreadable.
     """
     return parse_pose(read_input(path, "pose.json"), str(path))
@@ -344,7 +344,7 @@ def pose_record(document, where: str, *, sha256: str | None = None) -> PoseRecor
 
     Raises
     ------
-    metrology.reading.io.InputError
+    metrology.foundation.files.InputError
         One line, ``"<where>: field '<field>': <problem>"`` (or ``"<where>: ..."``): not a JSON object,
         unknown schema or units, a field missing, mistyped, out of range or inconsistent, or
         ``quality.credible`` false ("pose was not measured credibly").
