@@ -37,7 +37,8 @@ POSE_SCHEMA = "oring.pose/1"
 
 def pose_document(pose: RelativePose, *, version: str, settings: dict | None = None) -> dict:
     """The ``oring.pose/1`` document (SPEC §3) for a pose and the two fits it came from (``pose.inner_fit``,
-    ``pose.outer_fit``: oriented along the insertion direction by :func:`metrology.pose.relative.relative_pose`).
+    ``pose.outer_fit``: oriented along the insertion direction by
+    :func:`metrology.pose.relative.relative_pose`).
 
     Numbers are rounded (1 nm, 1e-9 for unit vectors, 1e-7°) so equal inputs give equal bytes.
     """
@@ -156,7 +157,8 @@ def _oriented_normal(pose: RelativePose) -> np.ndarray:
     return normal if float(normal @ pose.frame[2]) >= 0 else -normal
 
 
-#: Angle units a pose.json may declare, as factors to degrees (lengths: :data:`metrology.reading.io.UNITS_TO_MM`).
+#: Angle units a pose.json may declare, as factors to degrees
+#: (lengths: :data:`metrology.reading.io.UNITS_TO_MM`).
 POSE_ANGLE_TO_DEG = {"deg": 1.0, "rad": 180.0 / math.pi}
 #: Mating-plane datums a pose.json may name (SPEC §3).
 POSE_DATUMS = ("front_face", "bore_edge", "user")
@@ -176,7 +178,7 @@ POSE_COVARIANCE_LAYOUT = ("offset_x_mm", "offset_y_mm", "tilt_x", "tilt_y")
 class PoseFieldError(InputError):
     """One pose value is out of its range or missing; ``field`` names it (e.g. ``"theta_deg"``).
 
-    An :class:`metrology.reading.io.InputError` (exit 3) whose ``problem`` is the message without the
+    An :class:`metrology.foundation.files.InputError` (exit 3) whose ``problem`` is the message without the
     file and field, so the command line can name its own option instead (exit 2).
     """
 
@@ -306,7 +308,7 @@ def read_pose(path) -> PoseRecord:
 
     Raises
     ------
-    metrology.reading.io.InputError
+    metrology.foundation.files.InputError
         As :func:`pose_record`, or the file unreadable.
     """
     return parse_pose(read_input(path, "pose.json"), str(path))
@@ -337,12 +339,12 @@ def pose_record(document, where: str, *, sha256: str | None = None) -> PoseRecor
     where : str
         Its name in messages (the file).
     sha256 : str, optional
-        Digest of the file's bytes; default that of :func:`metrology.foundation.files.json_text` of ``document``
-        (the bytes ``oring scan fit`` writes for it).
+        Digest of the file's bytes; default that of :func:`metrology.foundation.files.json_text` of
+        ``document`` (the bytes ``oring scan fit`` writes for it).
 
     Raises
     ------
-    metrology.reading.io.InputError
+    metrology.foundation.files.InputError
         One line, ``"<where>: field '<field>': <problem>"`` (or ``"<where>: ..."``): not a JSON object,
         unknown schema or units, a field missing, mistyped, out of range or inconsistent, or
         ``quality.credible`` false ("pose was not measured credibly").
@@ -358,22 +360,7 @@ def pose_record(document, where: str, *, sha256: str | None = None) -> PoseRecor
     for part in ("inner", "outer"):
         fields.table(part)
     warnings = _credible_warnings(fields)
-
-    sigma = fields.table("sigma")
-    scalars = {
-        "d_a_mm": fields.number(document, "d_a_mm") * mm,
-        "theta_deg": fields.number(document, "theta_deg") * deg,
-        "lever_mm": fields.number(document, "lever_mm") * mm,
-        "d_b_mm": fields.number(document, "d_b_mm") * mm,
-        "direction_deg": fields.number(document, "direction_deg") * deg,
-        "sigma_d_a_mm": fields.number(sigma, "sigma.d_a_mm") * mm,
-        "sigma_theta_deg": fields.number(sigma, "sigma.theta_deg") * deg,
-        "sigma_d_b_mm": fields.number(sigma, "sigma.d_b_mm") * mm,
-    }
-    try:
-        pose = check_pose_values(scalars, where=where)
-    except PoseFieldError as err:  # name the file's field: sigma.d_a_mm, not sigma_d_a_mm
-        raise _FieldError(where, err.field.replace("sigma_", "sigma.", 1), err.problem) from None
+    pose = _pose_scalars(fields, mm, deg)
     offset = fields.vector(document, "offset_mm", 2) * mm
     tilt = fields.vector(document, "tilt", 2)
     covariance = _pose_covariance(fields, mm)
@@ -412,6 +399,25 @@ def pose_record(document, where: str, *, sha256: str | None = None) -> PoseRecor
         inner_form=read_form_field(document["inner"], where, "inner"),
         outer_form=read_form_field(document["outer"], where, "outer"),
     )
+
+
+def _pose_scalars(fields: "_PoseFields", mm: float, deg: float) -> dict[str, float]:
+    """The pose's numbers (d_a, θ, lever, d_b, direction, their σ) in mm and °, range-checked."""
+    document, sigma = fields.document, fields.table("sigma")
+    scalars = {
+        "d_a_mm": fields.number(document, "d_a_mm") * mm,
+        "theta_deg": fields.number(document, "theta_deg") * deg,
+        "lever_mm": fields.number(document, "lever_mm") * mm,
+        "d_b_mm": fields.number(document, "d_b_mm") * mm,
+        "direction_deg": fields.number(document, "direction_deg") * deg,
+        "sigma_d_a_mm": fields.number(sigma, "sigma.d_a_mm") * mm,
+        "sigma_theta_deg": fields.number(sigma, "sigma.theta_deg") * deg,
+        "sigma_d_b_mm": fields.number(sigma, "sigma.d_b_mm") * mm,
+    }
+    try:
+        return check_pose_values(scalars, where=fields.where)
+    except PoseFieldError as err:  # name the file's field: sigma.d_a_mm, not sigma_d_a_mm
+        raise _FieldError(fields.where, err.field.replace("sigma_", "sigma.", 1), err.problem) from None
 
 
 def _unit_factors(fields: "_PoseFields") -> tuple[float, float]:
