@@ -5,8 +5,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from metrology.fitting.band_ends import beside_the_band
 from metrology.fitting.fit import fit_cylinder
-from metrology.fitting.form import beside_the_band
 
 NOISE_MM = 0.02
 

@@ -17,7 +17,8 @@ import numpy as np
 
 from metrology.fitting.cylindricity import filtered_cylindricity
 from metrology.fitting.detect import ROLES, detect_cylinder, detection_sample
-from metrology.fitting.form import form_terms, solve_with_form
+from metrology.fitting.form import solve_with_form
+from metrology.fitting.form_terms import form_terms
 from metrology.fitting.geometry import (
     Cylinder,
     canonical_direction,

@@ -21,7 +21,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from metrology.fitting.coaxial import CoaxialSolution, apply_step, fit_coaxial, honest_covariance, linearise
+from metrology.fitting.band_ends import beside_the_band, on_every_inlier, refit_on_core
+from metrology.fitting.coaxial import CoaxialSolution, apply_step, honest_covariance, linearise
 from metrology.fitting.geometry import frame_coordinates
 from metrology.fitting.noise import chi_square_quantile, robust_sigma
 
@@ -262,46 +263,6 @@ def _weighted_least_squares(design, values, weights, ridge: float = _RIDGE) -> n
     return np.linalg.solve(normal, right) / scale
 
 
-@dataclass(frozen=True)
-class FormTerms:
-    """The dominant terms of a part's form (SPEC §3 "Form error"), from its fitted form field.
-
-    Attributes
-    ----------
-    taper_mm_per_mm : float
-        Radius change per mm along the axis direction (the field's linear axial term).
-    barrel_mm : float, mm
-        Radius at the band's middle above its ends (negative: a waist).
-    harmonic_orders : tuple of int
-        k of each harmonic (2: ovality, 3: three-lobe, …).
-    harmonic_amplitudes_mm : tuple of float, mm
-        Amplitude ``sqrt(a_k² + b_k²)`` of each (its peak-to-valley alone is twice it).
-    method : str
-        How the terms were obtained.
-    """
-
-    taper_mm_per_mm: float
-    barrel_mm: float
-    harmonic_orders: tuple
-    harmonic_amplitudes_mm: tuple
-    method: str = "robust least-squares form field (Tukey biweight)"
-
-
-def form_terms(field: FormField | None) -> FormTerms:
-    """The :class:`FormTerms` of a field (all zero when there is none)."""
-    if field is None:
-        return FormTerms(0.0, 0.0, FORM_HARMONICS, tuple(0.0 for _ in FORM_HARMONICS))
-    form = field.coefficients[N_CYLINDER_COLUMNS:]
-    harmonics = form[:-2].reshape(-1, 2)
-    taper, barrel = form[-2], form[-1]
-    return FormTerms(
-        taper_mm_per_mm=float(taper / field.axial_half_span_mm),
-        barrel_mm=float(-barrel),  # t2·(s² − ⟨s²⟩): the middle (s = 0) minus the ends (s = ±1) is −t2
-        harmonic_orders=FORM_HARMONICS,
-        harmonic_amplitudes_mm=tuple(float(a) for a in np.hypot(harmonics[:, 0], harmonics[:, 1])),
-    )
-
-
 #: A part declared ideal whose points show form beyond this level (a Wald test of the low terms fitted
 #: alone) is estimated under :data:`CONTRADICTED_IDEAL_PRIOR_MM`: regularised, never a free fit.
 JOINT_FORM_SIGNIFICANCE = 1e-3
@@ -322,21 +283,6 @@ FORM_LIMIT_TO_RADIUS = 0.005
 #: linear regime (the arc cannot tell the form from the axis at all): the cylinder alone is kept.
 _JOINT_MOVE_TO_RADIUS = 0.01
 _JOINT_TEST_POINTS = 8_000  # beyond this many inliers the test runs first on an evenly strided half of it
-#: Beside the band: where a face, a chamfer or an O-ring's flank crosses the cylinder inside the
-#: trimming's band, at a run's end (the band's ends, the edges of its gaps), its points are one-sided:
-#: residuals off the smooth surface at the ends of the lever, which tilt the axis and read as form. Each
-#: step's inliers are binned along the axis (whole bins from its first point to its last, at most
-#: _END_BINS, each at least _END_BIN_MM wide and holding _END_MIN_PER_BIN points on average), and from
-#: each end of every run of bins inward, a bin whose mean residual about the cylinder and its smooth form
-#: is off by _END_SIGNIFICANCE standard errors and _END_MIN_SHIFT of the noise is beside the band, up to the first bin that is not. The rule reads the
-#: residuals, never the density (a ray-cast scan's density falls with the incidence, its residuals do not),
-#: and never takes more than _END_MAX_SHARE of a run from either end.
-_END_BINS = 200
-_END_BIN_MM = 0.05
-_END_MIN_PER_BIN = 40
-_END_SIGNIFICANCE = 4.0
-_END_MIN_SHIFT = 0.2
-_END_MAX_SHARE = 0.1
 
 
 def form_prior_variances(amplitude_mm: float) -> np.ndarray:
@@ -552,77 +498,15 @@ def _shows_form(points, step_of, solution) -> bool:
     return trial is not None and _significant(trial[1], trial[2])
 
 
-def beside_the_band(axial, residuals, step_of) -> np.ndarray:
-    """(m,) bool: the inliers beside each step's band, at a run's end (see ``_END_BINS``).
-
-    Parameters
-    ----------
-    axial : (m,) float, mm
-        Each inlier's axial position.
-    residuals : (m,) float, mm
-        Its residual about the cylinder and the part's smooth form.
-    step_of : (m,) int
-        Its step.
-    """
-    beside = np.zeros(axial.size, dtype=bool)
-    for k in np.unique(step_of):
-        on_step = np.flatnonzero(step_of == k)
-        values, off = axial[on_step], residuals[on_step]
-        span = float(np.ptp(values))
-        if on_step.size < 4 * _END_MIN_PER_BIN or not span > 0:
-            continue
-        # Whole bins from the first point to the last: no end's bin holds a sliver of the band.
-        n_bins = max(int(span / max(_END_BIN_MM, span * _END_MIN_PER_BIN / on_step.size)), 1)
-        n_bins = min(n_bins, _END_BINS)
-        index = np.minimum(((values - values.min()) * (n_bins / span)).astype(np.int64), n_bins - 1)
-        counts = np.bincount(index, minlength=n_bins)
-        means = np.bincount(index, weights=off, minlength=n_bins) / np.maximum(counts, 1)
-        sigma = robust_sigma(off)
-        limit = np.maximum(_END_SIGNIFICANCE * sigma / np.sqrt(np.maximum(counts, 1)), _END_MIN_SHIFT * sigma)
-        off_band = np.abs(means - np.median(means[counts > 0])) > limit
-        beside[on_step] = _run_ends(counts > 0, off_band)[index]
-    return beside
-
-
-def _run_ends(occupied, off_band) -> np.ndarray:
-    """(n,) bool: the ``off_band`` bins met walking in from either end of each run of ``occupied`` bins."""
-    marked = np.zeros(occupied.size, dtype=bool)
-    edges = np.flatnonzero(np.diff(np.concatenate([[0], occupied.astype(np.int8), [0]])))
-    for start, stop in zip(edges[::2], edges[1::2]):  # a run is bins start … stop − 1
-        most = int(_END_MAX_SHARE * (stop - start))
-        for order in (range(start, stop), range(stop - 1, start - 1, -1)):
-            for taken, b in enumerate(order):
-                if taken >= most or not off_band[b]:
-                    break
-                marked[b] = True
-    return marked
-
-
 def _on_the_core(points, step_of, solution):
     """(core mask, the cylinder refitted on the band's core alone): the inliers beside the band
-    (:func:`beside_the_band`, judged about the cylinder and its smooth form) left out."""
+    (:func:`metrology.fitting.band_ends.beside_the_band`, judged about the cylinder and its smooth form)
+    left out."""
     where = surface_coordinates(points, solution)
     residuals = np.asarray(solution.residuals)
     field = fit_form_field(residuals, where)  # the trimming's field: it follows the surface wherever seen
     smooth = residuals - field.evaluate(where) if field is not None else residuals
-    core = ~beside_the_band(where.axial, smooth, step_of)
-    if core.all() or np.count_nonzero(core) <= 4 + int(np.asarray(solution.radii).size):
-        return np.ones(core.size, bool), solution
-    try:
-        refit = fit_coaxial(
-            points[core], solution.cylinder(0), step_of=step_of[core], initial_radii=solution.radii
-        )
-    except ValueError:
-        return np.ones(core.size, bool), solution
-    return core, refit
-
-
-def _on_every_inlier(points, step_of, solution):
-    """``solution`` (estimated on the core) with its residuals and axial positions on every inlier, as the
-    fit reports them; its point stays where its covariance is expressed."""
-    state = linearise(points, step_of, solution.point, solution.direction, solution.radii)
-    axial = state.axial + float((state.point - solution.point) @ solution.direction)
-    return dataclasses.replace(solution, residuals=state.residuals, axial=axial)
+    return refit_on_core(points, step_of, solution, ~beside_the_band(where.axial, smooth, step_of))
 
 
 def solve_with_form(points, step_of, solution, *, form_prior_mm: float = 0.0) -> FormSolution:
@@ -663,7 +547,7 @@ def solve_with_form(points, step_of, solution, *, form_prior_mm: float = 0.0) ->
             if trial is not None:
                 chosen_solution, joint, prior_covariance = trial[0], True, trial[4]
     if not core.all():
-        chosen_solution = _on_every_inlier(every_points, every_step_of, chosen_solution)
+        chosen_solution = on_every_inlier(every_points, every_step_of, chosen_solution)
     # The form field of the cylinder chosen, fitted to its own residuals on the band's core (which carry no
     # cylinder terms: the field holds them at zero, so a partial arc's harmonics cannot trade with them).
     residuals_on_core = chosen_solution.residuals[core]

@@ -13,7 +13,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from metrology.fitting.coaxial import CoaxialSolution
-from metrology.fitting.form import FormField, FormTerms
+from metrology.fitting.form import FormField
+from metrology.fitting.form_terms import FormTerms
 from metrology.fitting.geometry import (
     BRIDGED_GAP_TO_RADIUS,
     Cylinder,

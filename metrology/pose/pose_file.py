@@ -16,7 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from metrology.fitting.cylindricity import FILTER, METHOD
-from metrology.fitting.form import FormTerms, form_terms
+from metrology.fitting.form_terms import FormTerms, form_terms
 from metrology.fitting.result import CylinderFit
 from metrology.foundation.files import InputError, json_text, read_input, strip_bom
 from metrology.foundation.numbers import (
