@@ -61,6 +61,8 @@ _PATTERN_POINTS = 20_000
 #: A pattern whose range over the points is below this share of its largest possible one is not there
 #: (an axial trend on a band with no length).
 _NEGLIGIBLE_RANGE = 1e-9
+#: Below this length of the points' mean radial direction they lie all round: the largest gap places the arc.
+_BULK_RESULTANT = 0.05
 #: The scanner's low-order patterns (bias laws along the beam), in :func:`_patterns`' order.
 PATTERNS = ("grazing", "side", "trend")
 
@@ -140,8 +142,18 @@ def _surface(fit: CylinderFit, inliers: np.ndarray, viewpoint, role: str) -> _Su
 
 def _orthographic_beam(radial: np.ndarray, basis: np.ndarray, role: str) -> np.ndarray:
     """The beam of a view with no sensor position: toward the arc's middle, from outside a spigot and from
-    across the axis into a bore (the side a bore's visible wall is seen from)."""
-    centre = arc_centre_rad(np.arctan2(radial @ basis[1], radial @ basis[0]))
+    across the axis into a bore (the side a bore's visible wall is seen from).
+
+    The middle is where the points' bulk lies (their mean direction): a few inliers across the arc's gap
+    (strays that happen to lie on the cylinder) move the largest gap, never the bulk — at 240° they turned
+    a bore's beam by tens of degrees and the grazing pattern's move with it.
+    """
+    mean = radial.mean(axis=0) if radial.size else np.zeros(3)
+    along = np.array([mean @ basis[0], mean @ basis[1]])
+    if np.linalg.norm(along) > _BULK_RESULTANT:
+        centre = math.atan2(along[1], along[0])
+    else:  # points all round: no side is the view's
+        centre = arc_centre_rad(np.arctan2(radial @ basis[1], radial @ basis[0]))
     middle = math.cos(centre) * basis[0] + math.sin(centre) * basis[1]
     return middle if role == "outer" else -middle
 
