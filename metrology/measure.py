@@ -119,6 +119,7 @@ def measure_pair(
     inner_views=(),
     outer_views=(),
     station: StationCalibration | str | None = None,
+    form_test: bool | None = None,
 ) -> PairMeasurement:
     """Read, fit and relate an inner-part scan and an outer-part scan.
 
@@ -157,6 +158,11 @@ def measure_pair(
         the fit is over the union, each view with its own viewpoint and noise (:mod:`metrology.views`).
     station : StationCalibration, str or None
         A station calibration (``oring calibrate``; a path is read); None: the ``[scanner]`` specification.
+    form_test : bool or None
+        Whether a part declared ideal is tested for form its points show
+        (:func:`metrology.fitting.form.solve_with_form`). None: unless a station calibration is given, as
+        its masters were measured (:mod:`metrology.station`: the station's own pattern, which the test
+        would take for form in some scans and not in others, is the bias the calibration takes off).
 
     Raises
     ------
@@ -178,6 +184,7 @@ def measure_pair(
     inner_radius_mm = profile.inner_radius_mm if inner_radius_mm is None else inner_radius_mm
     outer_radius_mm = profile.outer_radius_mm if outer_radius_mm is None else outer_radius_mm
     lever_mm = profile.lever_mm if lever_mm is None else lever_mm
+    form_test = station is None if form_test is None else bool(form_test)
     scene = None
     if outer_path is None:  # one scene holding both parts
         if inner_views or outer_views:
@@ -207,7 +214,15 @@ def measure_pair(
         ((sources[0], inner_radius_mm, "inner"), (sources[1], outer_radius_mm, "outer")),
         read,
         lambda scan, nominal_mm, role: _fit_part(
-            scan, nominal_mm, role, radius_tolerance_mm, method, seed, progress, form_prior_of(profile)
+            scan,
+            nominal_mm,
+            role,
+            radius_tolerance_mm,
+            method,
+            seed,
+            progress,
+            form_prior_of(profile),
+            form_test,
         ),
     )
     inner_cloud, outer_cloud = inner_scan.cloud, outer_scan.cloud
@@ -382,6 +397,7 @@ def _fit_part(
     seed: int,
     progress: Callable[[str], None] | None,
     form_prior_mm: float,
+    form_test: bool = True,
 ) -> CylinderFit:
     """One part's cylinder in its role (over the union of its views), with progress lines for a large cloud."""
     cloud = scan.cloud
@@ -397,6 +413,7 @@ def _fit_part(
         seed=seed,
         method=method,
         form_prior_mm=form_prior_mm,
+        form_test=form_test,
         **_view_noise(scan, method),
     )
     if loud:

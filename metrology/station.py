@@ -35,7 +35,8 @@ import tomllib
 from metrology.foundation.files import InputError, package_version, read_input, strip_bom
 from metrology.foundation.numbers import MM_DECIMALS, UNIT_DECIMALS, rounded, uncertainty
 from metrology.foundation.profile import DeviceProfile, default_profile
-from metrology.measure import PairMeasurement, measure_pair
+from metrology.measure import PairMeasurement, form_prior_of, measure_pair
+from metrology.pose.budget import UNSPLIT_FIT_PART, fit_parts, pose_shares
 from metrology.pose.scanner_terms import REFERENCE_TEMPERATURE_C, View
 from metrology.pose.station_file import (
     ISO_MASTER_SCANS,
@@ -172,7 +173,9 @@ def calibrate_station(
     for k, (inner, outer) in enumerate(pairs):
         if progress is not None:
             progress(f"master scan {k + 1}/{len(pairs)}: {inner}, {outer}")
-        measurements.append(measure_pair(inner, outer, profile=profile, **measure_options))
+        # The same estimator as the work pieces' under --station: no test of the master's form, whose
+        # points show the station's own pattern (metrology.fitting.form.solve_with_form).
+        measurements.append(measure_pair(inner, outer, profile=profile, form_test=False, **measure_options))
     sections = _sections(measurements, certificate, profile, date)
     text = station_text(sections)
     return StationResult(text, parse_station(text.encode(), output_name), tuple(measurements))
@@ -205,13 +208,16 @@ def _along(mean: np.ndarray, magnitude: float) -> np.ndarray:
 @dataclass(frozen=True)
 class _Estimates:
     """What the master scans say: the bias (pose (4,), radii by role), the spread (covariance (4, 4), radii's
-    standard deviations), over n scans."""
+    standard deviations), over n scans, and the part of the spread their own points explain (the mean of
+    their points covariance, the RMS of their radii's points σ)."""
 
     bias_pose: np.ndarray
     bias_radius_mm: dict
     spread_pose: np.ndarray
     spread_radius_mm: dict
     n: int
+    points_pose: np.ndarray
+    points_radius_mm: dict
 
 
 def _estimates(measurements: list[PairMeasurement], certificate: Certificate, profile) -> _Estimates:
@@ -239,7 +245,25 @@ def _estimates(measurements: list[PairMeasurement], certificate: Certificate, pr
         spread_pose=0.5 * (spread + spread.T),
         spread_radius_mm={role: float(values.std(ddof=1)) for role, values in radii.items()},
         n=len(measurements),
+        points_pose=np.mean([_points_share(m) for m in measurements], axis=0),
+        points_radius_mm={
+            role: math.sqrt(float(np.mean([_points_parts(m, role)[4, 4] for m in measurements])))
+            for role in ("inner", "outer")
+        },
     )
+
+
+def _points_parts(measurement: PairMeasurement, role: str) -> np.ndarray:
+    """The points' part of one master fit's covariance (4 + K, 4 + K): the fit's statistical share."""
+    parts = fit_parts(getattr(measurement, f"{role}_fit"))
+    return parts.get("points", parts.get(UNSPLIT_FIT_PART))
+
+
+def _points_share(measurement: PairMeasurement) -> np.ndarray:
+    """The points' share (4, 4) of one master measurement's pose covariance (its own scatter)."""
+    fits = (measurement.inner_fit, measurement.outer_fit)
+    parts = [{"points": _points_parts(measurement, role)} for role in ("inner", "outer")]
+    return pose_shares(*fits, *parts, measurement.pose)["points"]
 
 
 def _mm(values) -> list:
@@ -277,12 +301,18 @@ def _value_sections(e: _Estimates, certificate: Certificate) -> list:
         ),
         (
             "reproducibility",
-            "u_p: the standard deviation over the master scans; pose_covariance of (offset x, y, tilt x, y)",
+            "u_p: the standard deviation over the master scans; pose_covariance of (offset x, y, tilt x, y);\n"
+            "points_*: the share of it the masters' own points explain (a work piece states its own)",
             {
                 "offset_mm": _u(spread[:2]),
                 "tilt": _u(spread[2:]),
                 **radii(lambda role: uncertainty(e.spread_radius_mm[role])),
                 "pose_covariance": [_u(row) for row in e.spread_pose],
+                **{
+                    f"points_{key}": value
+                    for key, value in radii(lambda r: uncertainty(e.points_radius_mm[r])).items()
+                },
+                "points_pose_covariance": [_u(row) for row in e.points_pose],
             },
         ),
         (
@@ -301,18 +331,20 @@ def _value_sections(e: _Estimates, certificate: Certificate) -> list:
 STATION_HEADER = (
     "oring station calibration (ISO 15530-3, the substitution method), written by `oring calibrate`.\n"
     "Assembly frame (SPEC §2); lengths mm, angles degrees; radii at 20 °C. `--station FILE` takes the\n"
-    "bias off a work piece's pose and radii and adds u_p² (1 + 1/n) + u_cal² to its variances."
+    "bias off a work piece's pose and radii and adds (u_p² − u_points²)⁺ + u_p²/n + u_cal² to its variances."
 )
 
 
 def _sections(measurements: list[PairMeasurement], certificate: Certificate, profile, date: str) -> list:
     """The station file's sections (see :func:`metrology.pose.station_file.station_text`)."""
+    form_prior_mm = form_prior_of(profile)
     identity = {
         "schema": STATION_SCHEMA,
         "oring_version": package_version(),
         "date": date,
         "temperature_c": profile.scanner.part_temperature_c,
         "scans": len(measurements),
+        "form_prior_mm": form_prior_mm,
         "certificate": os.path.basename(certificate.source),
         "certificate_sha256": certificate.sha256,
     }

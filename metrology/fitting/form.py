@@ -537,7 +537,9 @@ def _shows_form(points, step_of, solution) -> bool:
     return trial is not None and _significant(trial[1], trial[2])
 
 
-def solve_with_form(points, step_of, solution, *, form_prior_mm: float = 0.0) -> FormSolution:
+def solve_with_form(
+    points, step_of, solution, *, form_prior_mm: float = 0.0, form_test: bool = True
+) -> FormSolution:
     """The cylinder of the trimmed inliers with the part's form accounted for: one posterior for both.
 
     On a full band the form's harmonics and profile are orthogonal to the axis and radius, so the
@@ -548,7 +550,7 @@ def solve_with_form(points, step_of, solution, *, form_prior_mm: float = 0.0) ->
     Where the view bounds a term the points rule; where it cannot the prior does, and the prior's share of
     the posterior covariance is ``prior_covariance``. A part declared ideal (0) keeps its cylinder alone,
     unless its points show form beyond doubt (:data:`JOINT_FORM_SIGNIFICANCE`): then the form is
-    estimated under :data:`CONTRADICTED_IDEAL_PRIOR_MM`.
+    estimated under :data:`CONTRADICTED_IDEAL_PRIOR_MM` (where ``form_test``).
 
     Parameters
     ----------
@@ -561,11 +563,16 @@ def solve_with_form(points, step_of, solution, *, form_prior_mm: float = 0.0) ->
     form_prior_mm : float, mm
         The amplitude of form a part may carry (half the drawing's cylindricity zone, else the profile's
         form_prior_mm).
+    form_test : bool
+        Whether a part declared ideal is tested for form its points show. False on a calibrated station
+        (:mod:`metrology.station`): the pattern its master showed is the scanner's, taken off the pose by the
+        calibration, and a test that fires on it in one scan and not the next would change the estimator
+        from scan to scan (the bias holds for the estimator it was measured with).
     """
     points = np.asarray(points, dtype=np.float64)
     chosen_solution, joint, prior_covariance, zone = solution, False, None, float(form_prior_mm)
     if np.count_nonzero(step_of == 0) >= _MIN_POINTS_PER_COLUMN * (N_CYLINDER_COLUMNS + N_JOINT_COLUMNS):
-        if not zone > 0.0 and _shows_form(points, step_of, solution):
+        if not zone > 0.0 and form_test and _shows_form(points, step_of, solution):
             zone = CONTRADICTED_IDEAL_PRIOR_MM
         if zone > 0.0:
             trial = _joint_step(points, step_of, solution, prior_variances=joint_prior_variances(zone))

@@ -111,6 +111,11 @@ def orient_along(fit: CylinderFit, sign: float) -> CylinderFit:
         dataclasses.replace(step, axial_range_mm=np.array([-step.axial_range_mm[1], -step.axial_range_mm[0]]))
         for step in fit.steps
     )
+    parts = getattr(fit, "covariance_parts", None)
+    own = {}
+    if parts:  # its covariance's parts too (each (4 + K, 4 + K): the tilts' rows and columns)
+        flipped = lambda matrix: _tilts_flipped(np.asarray(matrix, dtype=np.float64))  # noqa: E731
+        own = {"covariance_parts": {name: flipped(matrix) for name, matrix in parts.items()}}
     return dataclasses.replace(
         fit,
         cylinder=cylinder,
@@ -118,7 +123,15 @@ def orient_along(fit: CylinderFit, sign: float) -> CylinderFit:
         axis_covariance=flip @ np.asarray(fit.axis_covariance) @ flip,
         steps=steps,
         inlier_axial_mm=None if fit.inlier_axial_mm is None else -np.asarray(fit.inlier_axial_mm),
+        **own,
     )
+
+
+def _tilts_flipped(matrix: np.ndarray) -> np.ndarray:
+    """A covariance in a fit's parameters (shifts, tilts, radii) with both tilts' signs changed."""
+    signs = np.ones(matrix.shape[0])
+    signs[2:4] = -1.0
+    return matrix * np.outer(signs, signs)
 
 
 def assembly_frame(outer_direction: np.ndarray) -> np.ndarray:

@@ -8,7 +8,12 @@ work piece measured the same way then has the bias taken off and the uncertainty
 
 with ``u_p`` the reproducibility (the standard deviation over the master's scans), ``u_b = u_p/√n`` the
 bias estimate's own uncertainty, ``u_cal`` the certificate's standard uncertainty (``U/2``) and ``u_w`` the
-work piece's own terms (its points, its unseen form, its temperature: the rest of the budget). The bias
+work piece's own terms (its points, its unseen form, its temperature: the rest of the budget). The master
+scans' spread holds their points' own scatter, which a work piece's budget states for itself (its
+``points`` term, from its own cloud): the station adds of ``u_p²`` only what is beyond the masters' own
+points covariance (``u_p² − u_points²``, its negative part dropped), so the noise is not counted twice.
+The bias is that of one estimator: the file keeps the form prior the masters were measured with
+(:mod:`metrology.station`), and a work piece measured under another is warned about. The bias
 holds only for the view it was measured in — a triangulation scanner's bias depends on the incidence — so
 the file keeps each part's view (arc, its middle's azimuth and the sensor's position, assembly frame), and
 a work piece seen otherwise is warned about.
@@ -64,11 +69,18 @@ class StationCalibration:
         Covariance of (offset, tilt) over the master scans (``u_p²``).
     reproducibility_radius_mm : dict role → float, mm
         Standard deviation of each radius over the master scans.
+    points_pose : (4, 4) float
+        The masters' own points' covariance of (offset, tilt), their mean over the scans (``u_points²``;
+        zeros in a file that states none: all of ``u_p²`` is then added).
+    points_radius_mm : dict role → float, mm
+        The masters' own points' standard uncertainty of each radius (RMS over the scans).
     certificate_u : dict
         The certificate's standard uncertainties (``U/2``): ``d_a_mm``, ``theta_deg``, ``inner_radius_mm``,
         ``outer_radius_mm``.
     scans : int
         Master scan pairs measured, n.
+    form_prior_mm : float or None, mm
+        The form prior the masters were measured with (None: a file that does not state it).
     views : dict role → View
     temperature_c : float
     date : str
@@ -91,18 +103,34 @@ class StationCalibration:
     certificate_sha256: str
     source: str = "station.toml"
     sha256: str = ""
+    points_pose: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros((4, 4)))
+    points_radius_mm: dict = dataclasses.field(default_factory=lambda: dict.fromkeys(ROLES, 0.0))
+    form_prior_mm: float | None = None
 
     def pose_covariance(self) -> np.ndarray:
-        """The (4, 4) covariance the station adds to a work piece's pose: ``u_p² + u_b² + u_cal²``."""
+        """The (4, 4) covariance the station adds to a work piece's pose: ``u_p² − u_points²`` (its positive
+        part: the work piece states its own points), ``u_b² = u_p²/n`` and ``u_cal²``."""
         u_tilt = math.sin(math.radians(self.certificate_u["theta_deg"]))
         certificate = np.diag([self.certificate_u["d_a_mm"] ** 2] * 2 + [u_tilt**2] * 2)
-        spread = self.reproducibility_pose * (1.0 + 1.0 / self.scans)
-        return spread + certificate
+        beyond_points = _positive_part(self.reproducibility_pose - self.points_pose)
+        return beyond_points + self.reproducibility_pose / self.scans + certificate
 
     def radius_variance(self, role: str) -> float:
-        """The variance (mm²) the station adds to a work piece's radius of ``role``."""
-        spread = self.reproducibility_radius_mm[role] ** 2 * (1.0 + 1.0 / self.scans)
-        return spread + self.certificate_u[f"{role}_radius_mm"] ** 2
+        """The variance (mm²) the station adds to a work piece's radius of ``role`` (as the pose's)."""
+        spread = self.reproducibility_radius_mm[role] ** 2
+        beyond_points = max(spread - self.points_radius_mm[role] ** 2, 0.0)
+        return beyond_points + spread / self.scans + self.certificate_u[f"{role}_radius_mm"] ** 2
+
+    def estimator_warnings(self, form_priors_mm: dict) -> tuple[str, ...]:
+        """A warning for each part measured under another form prior than the masters (``{role: mm}``)."""
+        if self.form_prior_mm is None:
+            return ()
+        return tuple(
+            f"{role}: measured with a form prior of {prior:g} mm, the station's masters with "
+            f"{self.form_prior_mm:g} mm: the bias in {self.source} holds for the estimator it was measured with"
+            for role in ROLES
+            if not math.isclose(prior := float(form_priors_mm[role]), self.form_prior_mm, abs_tol=1e-9)
+        )
 
     def correct(self, pose: RelativePose) -> RelativePose:
         """``pose`` with the bias taken off its offset and tilt and the station's covariance added."""
@@ -151,6 +179,12 @@ class StationCalibration:
                 **{f"{role}_radius_mm": _mm(self.bias_radius_mm[role]) for role in ROLES},
             },
         }
+
+
+def _positive_part(matrix: np.ndarray) -> np.ndarray:
+    """A symmetric matrix with its negative eigenvalues dropped (the nearest covariance)."""
+    values, vectors = np.linalg.eigh(0.5 * (matrix + matrix.T))
+    return (vectors * np.maximum(values, 0.0)) @ vectors.T
 
 
 def _view_difference(view: View, calibrated: View) -> str:
@@ -224,20 +258,16 @@ def parse_station(raw: bytes, source: str) -> StationCalibration:
     bias, spread = _table(data, "bias", source), _table(data, "reproducibility", source)
     cert = _table(data, "certificate_u", source)
     views = _table(data, "view", source)
-    covariance = np.stack(
-        [
-            _vector({"c": row}, "c", f"{source}: reproducibility.pose_covariance", 4)
-            for row in _rows(spread, source)
-        ]
+    covariance = _covariance(spread, "pose_covariance", source)
+    points = (
+        _covariance(spread, "points_pose_covariance", source)
+        if "points_pose_covariance" in spread
+        else np.zeros((4, 4))
     )
-    if not np.allclose(covariance, covariance.T, rtol=1e-3, atol=1e-15) or np.linalg.eigvalsh(
-        0.5 * (covariance + covariance.T)
-    ).min() < -1e-3 * max(float(np.abs(covariance).max()), 1e-300):
-        raise InputError(f"{source}: key 'reproducibility.pose_covariance': not a covariance")
     return StationCalibration(
         bias_pose=np.concatenate([_vector(bias, "offset_mm", source, 2), _vector(bias, "tilt", source, 2)]),
         bias_radius_mm={role: _number(bias, f"{role}_radius_mm", source) for role in ROLES},
-        reproducibility_pose=0.5 * (covariance + covariance.T),
+        reproducibility_pose=covariance,
         reproducibility_radius_mm={
             role: _number(spread, f"{role}_radius_mm", source, low=0.0) for role in ROLES
         },
@@ -253,17 +283,30 @@ def parse_station(raw: bytes, source: str) -> StationCalibration:
         certificate_sha256=str(data.get("certificate_sha256", "")),
         source=source,
         sha256=hashlib.sha256(raw).hexdigest(),
+        points_pose=points,
+        points_radius_mm={
+            role: _number(spread, f"points_{role}_radius_mm", source, low=0.0)
+            if f"points_{role}_radius_mm" in spread
+            else 0.0
+            for role in ROLES
+        },
+        form_prior_mm=_number(data, "form_prior_mm", source, low=0.0) if "form_prior_mm" in data else None,
     )
 
 
-def _rows(spread: dict, source: str) -> list:
-    rows = spread.get("pose_covariance")
+def _covariance(spread: dict, key: str, source: str) -> np.ndarray:
+    """``reproducibility.<key>``: 4 rows of 4 numbers, symmetric and positive semi-definite."""
+    rows = spread.get(key)
     if not (isinstance(rows, list) and len(rows) == 4):
         raise InputError(
-            f"{source}: key 'reproducibility.pose_covariance': expected 4 rows of 4 numbers "
-            f"({', '.join(POSE_LAYOUT)})"
+            f"{source}: key 'reproducibility.{key}': expected 4 rows of 4 numbers ({', '.join(POSE_LAYOUT)})"
         )
-    return rows
+    covariance = np.stack([_vector({"c": row}, "c", f"{source}: reproducibility.{key}", 4) for row in rows])
+    if not np.allclose(covariance, covariance.T, rtol=1e-3, atol=1e-15) or np.linalg.eigvalsh(
+        0.5 * (covariance + covariance.T)
+    ).min() < -1e-3 * max(float(np.abs(covariance).max()), 1e-300):
+        raise InputError(f"{source}: key 'reproducibility.{key}': not a covariance")
+    return 0.5 * (covariance + covariance.T)
 
 
 def read_station(path) -> StationCalibration:

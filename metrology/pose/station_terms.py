@@ -20,8 +20,10 @@ from metrology.fitting.result import CylinderFit
 from metrology.foundation.scanner import ScannerSpec
 from metrology.pose.budget import fit_parts, pose_budget, pose_shares, summed
 from metrology.pose.scanner_terms import (
+    FULL_BAND_ARC_DEG,
+    View,
     at_reference_temperature,
-    part_view,
+    inlier_points,
     scanner_covariance,
     temperature_covariance,
 )
@@ -177,13 +179,15 @@ def station_budget(pose, fits, parts, clouds, scanner, station: StationCalibrati
     (RelativePose, dict, dict)
     """
     views = {
-        role: part_view(fit, cloud.points, cloud.viewpoint, pose.frame, pose.mating_plane_point_mm)
+        role: seen_view(fit, cloud.points, cloud.viewpoint, pose.frame, pose.mating_plane_point_mm)
         for role, fit, cloud in zip(("inner", "outer"), fits, clouds)
     }
     pose_parts = {}
     if station is not None:
         pose = station.correct(pose)
-        pose = dataclasses.replace(pose, warnings=pose.warnings + station.view_warnings(views))
+        priors = {role: fit.form_prior_mm for role, fit in zip(("inner", "outer"), fits)}
+        warnings = station.view_warnings(views) + station.estimator_warnings(priors)
+        pose = dataclasses.replace(pose, warnings=pose.warnings + warnings)
         pose_parts["station"] = station.pose_covariance()
     shares = pose_shares(*fits, *parts, pose, pose_parts)
     document = (
@@ -191,6 +195,65 @@ def station_budget(pose, fits, parts, clouds, scanner, station: StationCalibrati
     )
     document["views"] = {role: view.to_dict() for role, view in views.items()}
     return pose, pose_budget(pose, shares, *parts), document
+
+
+#: Points a bin of the azimuth histogram holds on average where the arc is seen (its resolution follows).
+_POINTS_PER_BIN = 25
+#: Fewest and most bins round the axis (14.4° and 1°).
+_BIN_RANGE = (25, 360)
+#: A bin is seen when it holds this share of a seen bin's usual count: strays inside the band (a few in
+#: thousands, anywhere round the axis) are not, a sparse edge of the view is.
+_SEEN_SHARE = 0.2
+
+
+def seen_azimuths(angles_rad) -> tuple[float, float]:
+    """The arc (degrees) the azimuths cover densely, and its middle (radians): a histogram's seen bins.
+
+    The arc is the seen bins' share of the turn; its middle is opposite the middle of the longest run of
+    unseen bins. The inliers' extreme angles would let one stray inside the band, anywhere round the
+    axis, widen the arc or move its middle (a view that differs from the calibrated one only by chance).
+    """
+    angles = np.mod(np.asarray(angles_rad, dtype=np.float64), 2.0 * math.pi)
+    if angles.size == 0:
+        return 0.0, 0.0
+    bins = int(np.clip(angles.size // _POINTS_PER_BIN, *_BIN_RANGE))
+    counts = np.bincount(np.minimum((angles / (2.0 * math.pi) * bins).astype(int), bins - 1), minlength=bins)
+    usual = float(np.median(counts[counts > 0]))
+    seen = counts >= _SEEN_SHARE * usual
+    if seen.all():
+        return 360.0, 0.0
+    # The longest circular run of unseen bins: start the walk just after a seen bin.
+    order = np.roll(np.arange(bins), -(int(np.flatnonzero(seen)[0]) + 1))
+    best_start, best_length, start, length = 0, 0, 0, 0
+    for position, index in enumerate(order):
+        if seen[index]:
+            length = 0
+            continue
+        start = position if length == 0 else start
+        length += 1
+        if length > best_length:
+            best_start, best_length = start, length
+    gap_middle_bins = order[best_start] + 0.5 * best_length
+    middle = (gap_middle_bins / bins * 2.0 * math.pi + math.pi) % (2.0 * math.pi)
+    return 360.0 * float(seen.sum()) / bins, float(middle)
+
+
+def seen_view(fit: CylinderFit, points, viewpoint, frame, origin_mm) -> View:
+    """How ``fit``'s part was seen, in the assembly frame (rows x, y, z of ``frame``, origin ``origin_mm``):
+    the arc its inliers cover densely (:func:`seen_azimuths`), its middle, and the sensor (None: not known).
+    A band the fit saw all round has no middle: the arc is the fit's own."""
+    inliers = inlier_points(fit, points)
+    frame = np.asarray(frame, dtype=np.float64)
+    relative = inliers - np.asarray(fit.cylinder.point, dtype=np.float64)
+    arc_deg, middle_rad = seen_azimuths(np.arctan2(relative @ frame[1], relative @ frame[0]))
+    if fit.arc_deg >= FULL_BAND_ARC_DEG:
+        arc_deg = max(arc_deg, float(fit.arc_deg))
+    sensor = None
+    if viewpoint is not None and np.ndim(viewpoint) == 1:
+        sensor = tuple(
+            float(v) for v in frame @ (np.asarray(viewpoint, float) - np.asarray(origin_mm, float))
+        )
+    return View(arc_deg, math.degrees(middle_rad) % 360.0, sensor)
 
 
 def with_budget(document: dict, budget: dict, station: dict) -> dict:
