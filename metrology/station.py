@@ -308,10 +308,8 @@ def _value_sections(e: _Estimates, certificate: Certificate) -> list:
                 "tilt": _u(spread[2:]),
                 **radii(lambda role: uncertainty(e.spread_radius_mm[role])),
                 "pose_covariance": [_u(row) for row in e.spread_pose],
-                **{
-                    f"points_{key}": value
-                    for key, value in radii(lambda r: uncertainty(e.points_radius_mm[r])).items()
-                },
+                "points_inner_radius_mm": uncertainty(e.points_radius_mm["inner"]),
+                "points_outer_radius_mm": uncertainty(e.points_radius_mm["outer"]),
                 "points_pose_covariance": [_u(row) for row in e.points_pose],
             },
         ),

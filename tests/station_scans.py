@@ -253,16 +253,26 @@ def master_spec(arc_deg: float, k: int, **overrides) -> StationSpec:
 
 
 def trials(
-    folder, arc_deg: float, masters: int, work_seeds, profile, certificate, measure, calibrate, points=20_000
+    folder,
+    arc_deg: float,
+    masters: int,
+    work_seeds,
+    profile,
+    certificate,
+    measure,
+    calibrate,
+    points=20_000,
+    **scanner,
 ):
     """Calibrate on ``masters`` master scans at ``arc_deg``, then measure each work piece uncalibrated and
     calibrated (``points`` a part). ``measure(inner, outer, profile=, station=)`` and
     ``calibrate(pairs, certificate, profile=, date=)`` are metrology's front doors (passed in: this
-    generator imports nothing of metrology)."""
+    generator imports nothing of metrology). ``scanner``: :class:`StationSpec` fields of the station's
+    scanner (its biases), the masters' and the work pieces' alike."""
     folder = Path(folder)
     pairs = [
         write_station_pair(
-            master_spec(arc_deg, k, points_per_part=points), MASTER_SEEDS + k, folder, f"master{k}"
+            master_spec(arc_deg, k, points_per_part=points, **scanner), MASTER_SEEDS + k, folder, f"master{k}"
         )[:2]
         for k in range(masters)
     ]
@@ -270,7 +280,7 @@ def trials(
     out = []
     for seed in work_seeds:
         inner, outer, truth = write_station_pair(
-            work_spec(arc_deg, seed, points_per_part=points), seed, folder, f"work{seed}"
+            work_spec(arc_deg, seed, points_per_part=points, **scanner), seed, folder, f"work{seed}"
         )
         for calibration in (None, station.calibration):
             m = measure(str(inner), str(outer), profile=profile, station=calibration)

@@ -145,12 +145,61 @@ def test_calibrated_work_pieces_are_within_5_microns_with_sigma_no_more_than_3x_
     # Within 3σ as SPEC §3 counts it (≥ 95 %: here at most one of the 25 figures), none beyond 4σ.
     z = [abs(row.errors[key]) / row.sigmas[key] for row in rows for key in QUANTITIES]
     assert sum(value > 3.0 for value in z) <= 1 and max(z) <= 4.0, z
-    assert not any(row.warnings for row in rows)  # seen as the master was
+    assert not any(row.warnings for row in rows)  # seen as the master was, measured as the master was
+    # One estimator for the masters and the work pieces: the masters repeat to their points' own level (a
+    # test of the form, firing on the station's beam pattern in one scan and not the next, scattered the
+    # spigot's radius by 4 µm and σ(d_a) to 7 µm), and the station adds nothing their points explain.
+    calibration = station_run["station"].calibration
+    for role in ("inner", "outer"):
+        assert calibration.reproducibility_radius_mm[role] <= 0.002, role
+    assert _rms([row.sigmas["d_a_mm"] for row in rows]) <= 0.004
     # The calibration removes what the specification only bounds.
     uncalibrated = [row for row in station_run["rows"] if not row.calibrated]
     assert _rms([r.errors["outer_radius_mm"] for r in rows]) < _rms(
         [r.errors["outer_radius_mm"] for r in uncalibrated]
     )
+
+
+def test_the_station_adds_of_its_spread_only_what_the_masters_points_do_not_explain(station_run):
+    calibration = station_run["station"].calibration
+    n = calibration.scans
+    # An earlier file states no points share: all of u_p² (1 + 1/n) is added, as it was.
+    text = "\n".join(
+        line for line in station_run["station"].text.splitlines() if not line.startswith("points_")
+    )
+    earlier = parse_station(text.encode(), "earlier.toml")
+    assert np.allclose(earlier.points_pose, 0.0) and earlier.points_radius_mm == {"inner": 0.0, "outer": 0.0}
+    u_cal = calibration.certificate_u["inner_radius_mm"] ** 2
+    spread = calibration.reproducibility_radius_mm["inner"] ** 2
+    assert earlier.radius_variance("inner") == pytest.approx(spread * (1 + 1 / n) + u_cal)
+    beyond = max(spread - calibration.points_radius_mm["inner"] ** 2, 0.0)
+    assert calibration.radius_variance("inner") == pytest.approx(beyond + spread / n + u_cal)
+    # The pose's: never less than the bias estimate's and the certificate's, never more than all of u_p².
+    added, full = calibration.pose_covariance(), earlier.pose_covariance()
+    floor = calibration.reproducibility_pose / n
+    round_off = 1e-5 * float(np.abs(full).max())  # the file's 4 digits, a rank-deficient spread of 4 scans
+    assert np.linalg.eigvalsh(added - floor).min() >= -round_off
+    assert np.linalg.eigvalsh(full - added).min() >= -round_off
+    assert calibration.form_prior_mm == 0.0
+
+
+def test_a_work_piece_measured_under_another_form_prior_is_warned_about(station_run, tmp_path):
+    inner, outer, _ = write_station_pair(work_spec(ARC_DEG, 2, points_per_part=POINTS), 2, tmp_path, "w")
+    profile = dataclasses.replace(ideal_parts(), form_prior_mm=0.01)
+    m = measure_pair(str(inner), str(outer), profile=profile, station=station_run["station"].calibration)
+    assert sum("form prior of 0.01 mm, the station's masters with 0 mm" in w for w in m.pose.warnings) == 2
+
+
+def test_the_view_is_the_arc_its_points_cover_densely_not_one_strays_reach():
+    from metrology.pose.station_terms import seen_azimuths
+
+    rng = np.random.default_rng(4)
+    arc = np.radians(rng.uniform(-100.0, 100.0, 15_000) + 40.0)  # 200° centred at 40°
+    strays = rng.uniform(0.0, 2.0 * math.pi, 12)  # a few strays inside the band, anywhere round the axis
+    arc_deg, middle_rad = seen_azimuths(np.concatenate([arc, strays]))
+    assert arc_deg == pytest.approx(200.0, abs=3.0)
+    assert math.degrees(middle_rad) == pytest.approx(40.0, abs=2.0)
+    assert seen_azimuths(rng.uniform(0.0, 2.0 * math.pi, 20_000))[0] == 360.0
 
 
 def test_the_station_file_reads_back_what_was_calibrated(station_run):
