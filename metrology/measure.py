@@ -31,7 +31,12 @@ from metrology.pose.datum import locate_mating_plane
 from metrology.pose.pose_file import fit_document, pose_document
 from metrology.pose.relative import RelativePose, relative_pose
 from metrology.pose.station_file import StationCalibration, as_station
-from metrology.pose.station_terms import measured_with_station, station_summary, with_budget
+from metrology.pose.station_terms import (
+    cylinder_with_scanner_terms,
+    measured_with_station,
+    station_summary,
+    with_budget,
+)
 from metrology.reading.io import MIN_POINTS, Cloud, InputError, cloud_note
 from metrology.views import PartScan, View, read_part
 
@@ -564,7 +569,9 @@ def measure_cylinder(
     notes = ()
     if method == "ls" and (radius_mm is not None or role is not None):
         notes = ("note: --method ls associates every finite point: --radius-mm and --role are not used",)
-    document = fit_document(fit)
+    # The scanner's specification and the temperature in σ, as scan fit's (no station file: SPEC §7).
+    fit, budget = cylinder_with_scanner_terms(fit, scan, role, device.scanner)
+    document = {**fit_document(fit), "uncertainty_budget": budget}
     if len(scan.views) > 1:
         document["views"] = [view.document() for view in scan.views]
         notes += scan.notes()

@@ -17,8 +17,9 @@ import numpy as np
 
 from metrology.fitting.geometry import SigmaParts
 from metrology.fitting.result import CylinderFit
+from metrology.foundation.numbers import uncertainty
 from metrology.foundation.scanner import ScannerSpec
-from metrology.pose.budget import fit_parts, pose_budget, pose_shares, summed
+from metrology.pose.budget import CONTRIBUTIONS, fit_parts, pose_budget, pose_shares, summed
 from metrology.pose.scanner_terms import (
     FULL_BAND_ARC_DEG,
     View,
@@ -62,6 +63,7 @@ def with_station_terms(
     """
     parts = fit_parts(fit)
     fit = at_reference_temperature(fit, role, scanner)
+    fit = _noise_checked(fit, scanner)
     if station is None:
         parts["scanner"] = scanner_covariance(fit, points, viewpoint, scanner, role)
     else:
@@ -69,6 +71,24 @@ def with_station_terms(
         parts["station"] = _nominal_radius_only(station.radius_variance(role), len(fit.steps))
     parts["temperature"] = temperature_covariance(fit, role, scanner)
     return _with_covariance(fit, parts), parts
+
+
+#: A cloud noisier than this many times the scanner's specified ``noise_mm`` is not what ``[scanner]`` states.
+NOISE_TO_SPECIFIED = 3.0
+
+
+def _noise_checked(fit: CylinderFit, scanner: ScannerSpec) -> CylinderFit:
+    """``fit`` with a warning where its cloud's own noise is beyond :data:`NOISE_TO_SPECIFIED` × the
+    scanner's ``noise_mm`` (0: not stated): the specification's terms are then for another scanner."""
+    noise_mm = float(getattr(fit, "noise_sigma_mm", 0.0) or 0.0)
+    if not (scanner.noise_mm > 0.0 and noise_mm > NOISE_TO_SPECIFIED * scanner.noise_mm):
+        return fit
+    warning = (
+        f"the cloud's noise ({1000 * noise_mm:.0f} µm) is over {NOISE_TO_SPECIFIED:g}× the scanner's "
+        f"specified noise_mm ({1000 * scanner.noise_mm:.0f} µm): not the scanner [scanner] states (another "
+        "scanner, a dirty window, vibration), whose MPEs σ holds"
+    )
+    return dataclasses.replace(fit, warnings=(*fit.warnings, warning))
 
 
 def _nominal_radius_only(variance_mm2: float, n_steps: int) -> np.ndarray:
@@ -104,6 +124,27 @@ def _with_covariance(fit: CylinderFit, parts: dict) -> CylinderFit:
         steps=steps,
         **own,
     )
+
+
+def cylinder_with_scanner_terms(fit: CylinderFit, scan, role: str | None, scanner: ScannerSpec):
+    """One cylinder (``oring scan cylinder``) with the scanner's specification and the temperature in its
+    σ, as :func:`with_station_terms` gives ``scan fit``'s parts (the command takes no station file, SPEC §7).
+
+    A part of no stated role is taken by its convexity, a spigot where convex, else a bore (seen across
+    its axis where no sensor is known; the larger expansion coefficient, the housing's).
+
+    Returns
+    -------
+    (CylinderFit, dict)
+        The fit at 20 °C, and the radius's budget: each contribution's standard uncertainty (mm) and the
+        combined one, as pose.json's ``uncertainty_budget`` rows.
+    """
+    role = role if role in ("inner", "outer") else ("inner" if fit.convex else "outer")
+    fit, parts = with_station_terms(fit, scan.cloud.points, scan_sensors(scan), role, scanner)
+    variances = {name: max(float(parts[name][4, 4]), 0.0) for name in CONTRIBUTIONS if name in parts}
+    budget = {name: uncertainty(math.sqrt(value)) for name, value in variances.items()}
+    budget["combined"] = uncertainty(math.sqrt(sum(variances.values())))
+    return fit, {"radius_mm": budget}
 
 
 def scan_sensors(scan):
