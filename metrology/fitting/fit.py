@@ -181,13 +181,9 @@ def fit_cylinder_unchecked(
         Look for other coaxial steps and fit them jointly with the nominal one.
     remove_planes : bool
         Remove dominant planes (fixture, table) before detection.
-    form_prior_mm : float, mm
-        Amplitude of form a part may carry where the scan cannot see it, the Type B term of a partial
-        arc's covariance (:mod:`metrology.fitting.unseen_form`); 0: an ideal part. The front doors
-        (:mod:`metrology.measure`) pass the device profile's ``form_prior_mm``.
-    form_test : bool
-        Whether a part declared ideal (``form_prior_mm`` 0) is tested for form its points show
-        (:func:`metrology.fitting.form.solve_with_form`; False on a calibrated station).
+    form_prior_mm, form_test : float (mm), bool
+        Form a part may carry unseen (:mod:`metrology.fitting.unseen_form`), as the profile states it; 0: an
+        ideal part, its points tested for form where ``form_test`` (:mod:`metrology.fitting.form`).
     noise_mm : float or None, mm
         The cloud's noise where the caller measured it (several views: each view's own, combined,
         :mod:`metrology.views`); None: measured here, on the detection sample.
@@ -252,8 +248,8 @@ def fit_cylinder_unchecked(
         raise InputError(f"{work.source}: least-squares refinement failed ({error})") from None
     # A mesh's flat facets sag below the surface: the data's resolution, which the noise estimate misses.
     facets_mm = facet_sigma(getattr(cloud_or_points, "facet_mm", None), float(result.solution.radii[0]))
-    noise_mm = max(noise.sigma_mm, facets_mm)
-    fit = _report(result, work, candidate_index, convex, noise_mm, float(form_prior_mm), form_test)
+    form = {"form_prior_mm": float(form_prior_mm), "form_test": form_test}  # solve_with_form's
+    fit = _report(result, work, candidate_index, convex, max(noise.sigma_mm, facets_mm), form)
     if nominal_radius_mm is not None:  # without a window, any other cylinder (a housing wall) is fair game
         _require_one_part(
             fit,
@@ -566,14 +562,10 @@ def _near_any_step(
     return candidate_index
 
 
-def _report(
-    result, work: _WorkCloud, candidate_index, convex, noise_mm, form_prior_mm: float, form_test: bool = True
-) -> CylinderFit:
+def _report(result, work: _WorkCloud, candidate_index, convex, noise_mm, form: dict) -> CylinderFit:
     """Assemble the CylinderFit of a trimmed (joint) fit on ``work.points[candidate_index]``."""
     inlier_points = work.points[candidate_index[result.inlier_index]]
-    formed = solve_with_form(
-        inlier_points, result.step_of, result.solution, form_prior_mm=form_prior_mm, form_test=form_test
-    )
+    formed = solve_with_form(inlier_points, result.step_of, result.solution, **form)
     mask = np.zeros(work.n_points, dtype=bool)
     # kept, candidate_index and inlier_index all ascend, so the residuals already follow the mask's order.
     mask[work.kept[candidate_index[result.inlier_index]]] = True

@@ -537,9 +537,7 @@ def _shows_form(points, step_of, solution) -> bool:
     return trial is not None and _significant(trial[1], trial[2])
 
 
-def solve_with_form(
-    points, step_of, solution, *, form_prior_mm: float = 0.0, form_test: bool = True
-) -> FormSolution:
+def solve_with_form(points, step_of, solution, *, form_prior_mm: float = 0.0, form_test=True) -> FormSolution:
     """The cylinder of the trimmed inliers with the part's form accounted for: one posterior for both.
 
     On a full band the form's harmonics and profile are orthogonal to the axis and radius, so the
@@ -560,14 +558,9 @@ def solve_with_form(
         Step of each inlier (0: the nominal step, the one whose form is modelled).
     solution : metrology.fitting.coaxial.CoaxialSolution
         The cylinder fitted to them alone.
-    form_prior_mm : float, mm
+    form_prior_mm, form_test : float (mm), bool
         The amplitude of form a part may carry (half the drawing's cylindricity zone, else the profile's
-        form_prior_mm).
-    form_test : bool
-        Whether a part declared ideal is tested for form its points show. False on a calibrated station
-        (:mod:`metrology.station`): the pattern its master showed is the scanner's, taken off the pose by the
-        calibration, and a test that fires on it in one scan and not the next would change the estimator
-        from scan to scan (the bias holds for the estimator it was measured with).
+        form_prior_mm); ``form_test`` False: not tested (a calibrated station's pattern: metrology.station).
     """
     points = np.asarray(points, dtype=np.float64)
     chosen_solution, joint, prior_covariance, zone = solution, False, None, float(form_prior_mm)
