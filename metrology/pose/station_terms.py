@@ -25,6 +25,7 @@ from metrology.pose.scanner_terms import (
     View,
     at_reference_temperature,
     inlier_points,
+    part_view,
     scanner_covariance,
     temperature_covariance,
 )
@@ -284,13 +285,13 @@ def seen_azimuths(angles_rad) -> tuple[float, float]:
 def seen_view(fit: CylinderFit, points, viewpoint, frame, origin_mm) -> View:
     """How ``fit``'s part was seen, in the assembly frame (rows x, y, z of ``frame``, origin ``origin_mm``):
     the arc its inliers cover densely (:func:`seen_azimuths`), its middle, and the sensor (None: not known).
-    A band the fit saw all round has no middle: the arc is the fit's own."""
+    A band the fit saw all round has no middle to compare (:func:`part_view`'s, the fit's own arc)."""
+    if fit.arc_deg >= FULL_BAND_ARC_DEG:
+        return part_view(fit, points, viewpoint, frame, origin_mm)
     inliers = inlier_points(fit, points)
     frame = np.asarray(frame, dtype=np.float64)
     relative = inliers - np.asarray(fit.cylinder.point, dtype=np.float64)
     arc_deg, middle_rad = seen_azimuths(np.arctan2(relative @ frame[1], relative @ frame[0]))
-    if fit.arc_deg >= FULL_BAND_ARC_DEG:
-        arc_deg = max(arc_deg, float(fit.arc_deg))
     sensor = None
     if viewpoint is not None and np.ndim(viewpoint) == 1:
         sensor = tuple(
