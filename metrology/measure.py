@@ -191,7 +191,7 @@ def measure_pair(
     inner_radius_mm = profile.inner_radius_mm if inner_radius_mm is None else inner_radius_mm
     outer_radius_mm = profile.outer_radius_mm if outer_radius_mm is None else outer_radius_mm
     lever_mm = profile.lever_mm if lever_mm is None else lever_mm
-    form_test = station is None if form_test is None else bool(form_test)
+    form = (form_prior_of(profile), station is None if form_test is None else bool(form_test))
     scene = None
     if outer_path is None:  # one scene holding both parts
         if inner_views or outer_views:
@@ -221,15 +221,7 @@ def measure_pair(
         ((sources[0], inner_radius_mm, "inner"), (sources[1], outer_radius_mm, "outer")),
         read,
         lambda scan, nominal_mm, role: _fit_part(
-            scan,
-            nominal_mm,
-            role,
-            radius_tolerance_mm,
-            method,
-            seed,
-            progress,
-            form_prior_of(profile),
-            form_test,
+            scan, nominal_mm, role, radius_tolerance_mm, method, seed, progress, form
         ),
     )
     inner_cloud, outer_cloud = inner_scan.cloud, outer_scan.cloud
@@ -403,8 +395,7 @@ def _fit_part(
     method: str,
     seed: int,
     progress: Callable[[str], None] | None,
-    form_prior_mm: float,
-    form_test: bool = True,
+    form: tuple[float, bool],
 ) -> CylinderFit:
     """One part's cylinder in its role (over the union of its views), with progress lines for a large
     cloud."""
@@ -420,8 +411,8 @@ def _fit_part(
         radius_tolerance_mm=radius_tolerance_mm,
         seed=seed,
         method=method,
-        form_prior_mm=form_prior_mm,
-        form_test=form_test,
+        form_prior_mm=form[0],
+        form_test=form[1],
         **_view_noise(scan, method),
     )
     if loud:
