@@ -194,11 +194,7 @@ def measure_pair(
     form = (form_prior_of(profile), station is None if form_test is None else bool(form_test))
     scene = None
     if outer_path is None:  # one scene holding both parts
-        if inner_views or outer_views:
-            raise InputError(
-                f"{inner_path}: --inner-view / --outer-view add views to a part's own file: give INNER and "
-                "OUTER, or one scene without views"
-            )
+        _require_no_views_on_a_scene(inner_path, inner_views, outer_views)
         scene, inner_scan, outer_scan = _scene_parts(
             inner_path,
             units,
@@ -238,7 +234,7 @@ def measure_pair(
         "outer_radius_mm": outer_radius_mm,
         "radius_tolerance_mm": radius_tolerance_mm,
         "mating_plane_offset_mm": mating_plane_offset_mm,
-        "form_prior_mm": form_prior_of(profile),
+        "form_prior_mm": form[0],
         "seed": seed,
     }
     if method != "robust":
@@ -289,6 +285,15 @@ class Scene:
             "inner_points": int(self.parts.inner_mask.sum()),
             "outer_points": int(self.parts.outer_mask.sum()),
         }
+
+
+def _require_no_views_on_a_scene(scene_path: str, inner_views, outer_views) -> None:
+    """Refuse views added to one scene: ``--inner-view`` / ``--outer-view`` add to a part's own file."""
+    if inner_views or outer_views:
+        raise InputError(
+            f"{scene_path}: --inner-view / --outer-view add views to a part's own file: give INNER and "
+            "OUTER, or one scene without views"
+        )
 
 
 def _scene_parts(

@@ -148,9 +148,8 @@ def fit_cylinder_unchecked(
     k_sigma: float = 3.0,
     fit_steps: bool = True,
     remove_planes: bool = True,
-    form_prior_mm: float = 0.0,
     noise_mm: float | None = None,
-    form_test: bool = True,
+    **form,
 ) -> CylinderFit:
     """Fit the cylinder of one scanned part (SPEC §3), without the quality gate.
 
@@ -181,12 +180,12 @@ def fit_cylinder_unchecked(
         Look for other coaxial steps and fit them jointly with the nominal one.
     remove_planes : bool
         Remove dominant planes (fixture, table) before detection.
-    form_prior_mm, form_test : float (mm), bool
-        Form a part may carry unseen (:mod:`metrology.fitting.unseen_form`), as the profile states it; 0: an
-        ideal part, its points tested for form where ``form_test`` (:mod:`metrology.fitting.form`).
     noise_mm : float or None, mm
         The cloud's noise where the caller measured it (several views: each view's own, combined,
         :mod:`metrology.views`); None: measured here, on the detection sample.
+    **form
+        ``form_prior_mm`` (mm, default 0: an ideal part) and ``form_test`` (default True), passed to
+        :func:`metrology.fitting.form.solve_with_form`: the form a part may carry unseen, the profile's.
 
     Returns
     -------
@@ -248,7 +247,6 @@ def fit_cylinder_unchecked(
         raise InputError(f"{work.source}: least-squares refinement failed ({error})") from None
     # A mesh's flat facets sag below the surface: the data's resolution, which the noise estimate misses.
     facets_mm = facet_sigma(getattr(cloud_or_points, "facet_mm", None), float(result.solution.radii[0]))
-    form = {"form_prior_mm": float(form_prior_mm), "form_test": form_test}  # solve_with_form's
     fit = _report(result, work, candidate_index, convex, max(noise.sigma_mm, facets_mm), form)
     if nominal_radius_mm is not None:  # without a window, any other cylinder (a housing wall) is fair game
         _require_one_part(
