@@ -304,8 +304,8 @@ def _value_sections(e: _Estimates, certificate: Certificate) -> list:
         ),
         (
             "reproducibility",
-            "u_p: the standard deviation over the master scans; pose_covariance of (offset x, y, tilt x, y);\n"
-            "points_*: the share of it the masters' own points explain (a work piece states its own)",
+            "u_p: the standard deviation over the master scans; pose_covariance of (offset x, y, tilt x,\n"
+            "y); points_*: the share of it the masters' own points explain (a work piece states its own)",
             {
                 "offset_mm": _u(spread[:2]),
                 "tilt": _u(spread[2:]),
@@ -358,7 +358,19 @@ def _sections(measurements: list[PairMeasurement], certificate: Certificate, pro
         for role in ("inner", "outer")
     ]
     estimates = _estimates(measurements, certificate, profile)
-    return [(None, STATION_HEADER, identity), *_value_sections(estimates, certificate), *views]
+    form = (
+        "form",
+        "the masters' cylindricity (mean, standard deviation over the scans): the station's own pattern on\n"
+        "an ideal part; a work piece declared ideal beyond it is refused",
+        {f"{role}_cylindricity_mm": _cylindricity(measurements, role) for role in ("inner", "outer")},
+    )
+    return [(None, STATION_HEADER, identity), *_value_sections(estimates, certificate), form, *views]
+
+
+def _cylindricity(measurements: list[PairMeasurement], role: str) -> list:
+    """The masters' cylindricity of ``role``: [mean, standard deviation] over the scans, mm."""
+    values = np.array([getattr(m, f"{role}_fit").cylindricity_mm for m in measurements])
+    return [rounded(values.mean(), MM_DECIMALS), uncertainty(values.std(ddof=1))]
 
 
 def _view_of(document: dict) -> View:

@@ -190,6 +190,22 @@ def test_a_work_piece_measured_under_another_form_prior_is_warned_about(station_
     assert sum("form prior of 0.01 mm, the station's masters with 0 mm" in w for w in m.pose.warnings) == 2
 
 
+def test_a_formed_work_piece_declared_ideal_is_refused_on_the_calibrated_station(station_run, tmp_path):
+    from independent_form import Form
+
+    calibration = station_run["station"].calibration
+    mean_mm, spread_mm = calibration.cylindricity_mm["outer"]
+    assert 0.0 < mean_mm < 0.01 and spread_mm > 0.0  # the station's own pattern on the master's bore
+    # A 20 µm oval measured as an ideal part, as the masters were, read d_a 10 µm off with σ 2.5 µm.
+    spec = work_spec(ARC_DEG, 1, points_per_part=POINTS, outer_form=Form(oval_mm=0.02, phase_deg=30.0))
+    inner, outer, _ = write_station_pair(spec, 1, tmp_path, "oval")
+    with pytest.raises(InputError) as error:
+        measure_pair(str(inner), str(outer), profile=ideal_parts(), station=calibration)
+    message = str(error.value)
+    assert message.startswith(str(outer)) and "outer part: cylindricity" in message and "\n" not in message
+    assert "form_prior_mm" in message
+
+
 def test_the_view_is_the_arc_its_points_cover_densely_not_one_strays_reach():
     from metrology.pose.station_terms import seen_azimuths
 
@@ -237,6 +253,7 @@ def test_a_work_piece_seen_otherwise_is_warned_about(station_run, tmp_path):
             "key 'offset_mm'",
         ),
         (lambda t: t.replace("[view.outer]", "[view.other]"), "key 'outer'"),
+        (lambda t: t.replace("outer_cylindricity_mm = [", "outer_cylindricity_mm = [-1, "), "form"),
     ],
 )
 def test_a_bad_station_file_is_one_line_naming_the_key(station_run, edit, message):

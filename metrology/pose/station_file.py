@@ -48,6 +48,11 @@ FULL_BAND_ARC_DEG = 350.0
 #: Fewest master scans a station file may hold: a standard deviation of fewer is known to no better than
 #: ±50 % (ISO 15530-3 asks for 20 measurements; `oring calibrate` says so below that).
 MIN_STATION_SCANS = 4
+#: A part declared ideal whose cylindricity exceeds the masters' mean by this many of their standard
+#: deviations shows form they did not (ideal work pieces on the station bench: at most 2.6).
+FORM_BEYOND_MASTERS_SD = 4.0
+#: The least spread that judgement takes (mm): a standard deviation of 4 or 5 scans may be a third of its own.
+FORM_SPREAD_FLOOR_MM = 0.001
 #: ISO 15530-3's number of measurements of the master.
 ISO_MASTER_SCANS = 20
 #: Pose quantities of the station file, in the covariance's order.
@@ -81,6 +86,9 @@ class StationCalibration:
         Master scan pairs measured, n.
     form_prior_mm : float or None, mm
         The form prior the masters were measured with (None: a file that does not state it).
+    cylindricity_mm : dict role → (mean, standard deviation) mm, or None
+        The masters' cylindricity over the scans: the station's own pattern on an ideal part (None: a file
+        that does not state it).
     views : dict role → View
     temperature_c : float
     date : str
@@ -106,6 +114,7 @@ class StationCalibration:
     points_pose: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros((4, 4)))
     points_radius_mm: dict = dataclasses.field(default_factory=lambda: dict.fromkeys(ROLES, 0.0))
     form_prior_mm: float | None = None
+    cylindricity_mm: dict | None = None
 
     def pose_covariance(self) -> np.ndarray:
         """The (4, 4) covariance the station adds to a work piece's pose: ``u_p² − u_points²`` (its positive
@@ -127,7 +136,8 @@ class StationCalibration:
             return ()
         return tuple(
             f"{role}: measured with a form prior of {prior:g} mm, the station's masters with "
-            f"{self.form_prior_mm:g} mm: the bias in {self.source} holds for the estimator it was measured with"
+            f"{self.form_prior_mm:g} mm: the bias in {self.source} holds for the estimator it was "
+            "measured with"
             for role in ROLES
             if not math.isclose(prior := float(form_priors_mm[role]), self.form_prior_mm, abs_tol=1e-9)
         )
@@ -162,6 +172,23 @@ class StationCalibration:
             "may not hold"
             for role in ROLES
             if (why := _view_difference(views[role], self.views[role]))
+        )
+
+    def form_beyond_masters(self, role: str, cylindricity_mm: float) -> str:
+        """Why a part declared ideal, measured as the masters were, shows form they did not (empty: it
+        does not): its cylindricity beyond the masters' mean by :data:`FORM_BEYOND_MASTERS_SD` of their
+        spread (at least :data:`FORM_SPREAD_FLOOR_MM`: 4 or 5 scans know a spread loosely)."""
+        if self.cylindricity_mm is None:
+            return ""
+        mean_mm, spread_mm = self.cylindricity_mm[role]
+        if cylindricity_mm <= mean_mm + FORM_BEYOND_MASTERS_SD * max(spread_mm, FORM_SPREAD_FLOOR_MM):
+            return ""
+        return (
+            f"cylindricity {cylindricity_mm:.4f} mm, beyond the station's masters' {mean_mm:.4f} ± "
+            f"{spread_mm:.4f} mm ({self.source}): the part carries form the profile declares it has not "
+            "(form_prior_mm 0), which a one-sided view takes for an offset, and the station's bias holds for "
+            "an ideal part; state its form ([tolerances] cylindricity_mm or form_prior_mm) and calibrate "
+            "the station with it"
         )
 
     def document(self) -> dict:
@@ -292,7 +319,22 @@ def parse_station(raw: bytes, source: str) -> StationCalibration:
             for role in ROLES
         },
         form_prior_mm=_number(data, "form_prior_mm", source, low=0.0) if "form_prior_mm" in data else None,
+        cylindricity_mm=_cylindricity(data, source),
     )
+
+
+def _cylindricity(data: dict, source: str) -> dict | None:
+    """``[form]``'s ``<role>_cylindricity_mm = [mean, standard deviation]`` (None: a file without it)."""
+    if "form" not in data:
+        return None
+    form = _table(data, "form", source)
+    out = {}
+    for role in ROLES:
+        mean_mm, spread_mm = _vector(form, f"{role}_cylindricity_mm", f"{source}: form", 2)
+        if mean_mm < 0 or spread_mm < 0:
+            raise InputError(f"{source}: key 'form.{role}_cylindricity_mm': must not be negative")
+        out[role] = (float(mean_mm), float(spread_mm))
+    return out
 
 
 def _covariance(spread: dict, key: str, source: str) -> np.ndarray:

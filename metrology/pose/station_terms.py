@@ -17,6 +17,7 @@ import numpy as np
 
 from metrology.fitting.geometry import SigmaParts
 from metrology.fitting.result import CylinderFit
+from metrology.foundation.files import InputError
 from metrology.foundation.numbers import uncertainty
 from metrology.foundation.scanner import ScannerSpec
 from metrology.pose.budget import CONTRIBUTIONS, fit_parts, pose_budget, pose_shares, summed
@@ -68,6 +69,9 @@ def with_station_terms(
     if station is None:
         parts["scanner"] = scanner_covariance(fit, points, viewpoint, scanner, role)
     else:
+        why = station.form_beyond_masters(role, fit.cylindricity_mm) if not fit.form_prior_mm > 0 else ""
+        if why:  # measured as an ideal part, as the masters were, it would be confidently wrong
+            raise InputError(f"{fit.source}: {role} part: {why}")
         fit = _radius_shifted(fit, -station.bias_radius_mm[role])
         parts["station"] = _nominal_radius_only(station.radius_variance(role), len(fit.steps))
     parts["temperature"] = temperature_covariance(fit, role, scanner)
