@@ -206,6 +206,20 @@ def test_a_formed_work_piece_declared_ideal_is_refused_on_the_calibrated_station
     assert "form_prior_mm" in message
 
 
+def test_a_cloud_noisier_than_the_scanner_states_is_warned_about(tmp_path):
+    inner, outer, _ = write_station_pair(work_spec(270.0, 3, points_per_part=8000), 3, tmp_path, "noisy")
+    quiet = ideal_parts()  # the station's 20 µm clouds against a scanner stated at 5 µm, then at 20 µm
+    stated = dataclasses.replace(quiet, scanner=dataclasses.replace(quiet.scanner, noise_mm=0.005))
+    noisy = measure_pair(str(inner), str(outer), profile=stated).pose.warnings
+    assert sum("specified noise_mm (5 µm)" in warning for warning in noisy) == 2, noisy
+    assert not any("noise_mm" in w for w in measure_pair(str(inner), str(outer), profile=quiet).pose.warnings)
+    cylinder = _oring("scan", "cylinder", outer, "--role", "outer", "--json")
+    document = json.loads(cylinder.stdout)  # scan cylinder's σ holds the specification as scan fit's does
+    budget = document["uncertainty_budget"]["radius_mm"]
+    assert budget["scanner"] > 0
+    assert budget["combined"] == pytest.approx(document["sigma"]["radius_mm"], rel=2e-3)
+
+
 def test_the_view_is_the_arc_its_points_cover_densely_not_one_strays_reach():
     from metrology.pose.station_terms import seen_azimuths
 

@@ -43,7 +43,8 @@ class ScannerSpec:
     Attributes
     ----------
     noise_mm : float, mm, ≥ 0
-        The scanner's specified point noise (1σ along the surface normal).
+        The scanner's specified point noise (1σ along the surface normal). σ is from each cloud's own
+        noise; a cloud over 3× this is warned about (:mod:`metrology.pose.station_terms`): not this scanner.
     probing_form_mpe_mm, probing_size_mpe_mm : float, mm, ≥ 0
         ISO 10360-8 maximum permissible probing form and size errors (P_Form, P_Size: ranges of the
         residuals and errors of the diameter on a test sphere). Both 0 declare an ideal scanner.
