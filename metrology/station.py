@@ -166,12 +166,8 @@ def calibrate_station(
         scanner = dataclasses.replace(scanner, part_temperature_c=float(temperature_c))
         profile = dataclasses.replace(profile, scanner=scanner)
     date = _calibration_date(date, [path for pair in pairs for path in pair])
-    if progress is not None and len(pairs) < ISO_MASTER_SCANS:
-        progress(
-            f"warning: {len(pairs)} master scan pairs: ISO 15530-3 asks for {ISO_MASTER_SCANS}; the "
-            f"reproducibility of {len(pairs)} is known to about "
-            f"±{100 / math.sqrt(2 * (len(pairs) - 1)):.0f} %"
-        )
+    for line in _calibration_warnings(len(pairs), certificate) if progress is not None else ():
+        progress(line)
     measurements = []
     for k, (inner, outer) in enumerate(pairs):
         if progress is not None:
@@ -182,6 +178,25 @@ def calibrate_station(
     sections = _sections(measurements, certificate, profile, date)
     text = station_text(sections)
     return StationResult(text, parse_station(text.encode(), output_name), tuple(measurements))
+
+
+def _calibration_warnings(n_scans: int, certificate: Certificate) -> list[str]:
+    """What the calibration cannot know well: too few scans for ``u_p``, and a master that is not coaxial
+    (its certificate's ``d_a`` or ``θ`` beyond its own U), whose residual's direction is not certified."""
+    lines = []
+    if n_scans < ISO_MASTER_SCANS:
+        lines.append(
+            f"warning: {n_scans} master scan pairs: ISO 15530-3 asks for {ISO_MASTER_SCANS}; the "
+            f"reproducibility of {n_scans} is known to about ±{100 / math.sqrt(2 * (n_scans - 1)):.0f} %"
+        )
+    values, expanded = certificate.values, certificate.expanded
+    if any(values[key] > expanded[key] for key in ("d_a_mm", "theta_deg")):
+        lines.append(
+            f"warning: {certificate.source}: the master's d_a {values['d_a_mm']:g} mm and θ "
+            f"{values['theta_deg']:g}° are magnitudes: their directions are taken along the scans' mean, so "
+            "a bias across them is not seen (a coaxial master, d_a and θ within their U, has none to take)"
+        )
+    return lines
 
 
 def _calibration_date(date: str | None, paths) -> str:

@@ -206,6 +206,17 @@ def test_a_formed_work_piece_declared_ideal_is_refused_on_the_calibrated_station
     assert "form_prior_mm" in message
 
 
+def test_a_master_certified_off_axis_is_warned_about(station_run, tmp_path):
+    # The certificate states magnitudes: a residual offset's direction is taken along the scans' mean.
+    certificate = tmp_path / "off_axis.toml"
+    certificate.write_text(CERTIFICATE.read_text().replace("d_a_mm = 0.0\n", "d_a_mm = 0.01\n", 1))
+    folder = station_run["folder"]
+    pairs = [(folder / f"master{k}_inner.ply", folder / f"master{k}_outer.ply") for k in range(4)]
+    lines = []
+    calibrate_station(pairs, str(certificate), profile=ideal_parts(), progress=lines.append)
+    assert sum("are magnitudes" in line and "off_axis.toml" in line for line in lines) == 1
+
+
 def test_a_cloud_noisier_than_the_scanner_states_is_warned_about(tmp_path):
     inner, outer, _ = write_station_pair(work_spec(270.0, 3, points_per_part=8000), 3, tmp_path, "noisy")
     quiet = ideal_parts()  # the station's 20 µm clouds against a scanner stated at 5 µm, then at 20 µm
