@@ -33,29 +33,36 @@ def _surfaces(seed: int):
     return out
 
 
-def _pose(inner_points, outer_points):
+def _measured(inner_points, outer_points):
+    """Both fits, their pose (the points' covariance), and the scanner's joint share of it (4, 4), the
+    parts' own evaluations and moves, as the measurement makes them (no viewpoint: an orthographic view)."""
     inner = fit_cylinder(inner_points, nominal_radius_mm=39.8)
     outer = fit_cylinder(outer_points, nominal_radius_mm=40.0)
-    return inner, outer, relative_pose(inner, outer, lever_mm=40.0)
-
-
-@pytest.fixture(scope="module")
-def pair():
-    inner_points, inner_normals, outer_points, outer_normals = _surfaces(5)
-    inner, outer, pose = _pose(inner_points, outer_points)
+    pose = relative_pose(inner, outer, lever_mm=40.0)
     reference = (pose.frame[2], pose.mating_plane_point_mm)
     moves = pair_scanner_moves((inner, outer), (inner_points, outer_points), (None, None), SCANNER, reference)
     own = tuple(
         scanner_covariance(fit, points, None, SCANNER, role)
         for fit, points, role in ((inner, inner_points, "inner"), (outer, outer_points, "outer"))
     )
+    separate = pose_shares(inner, outer, {"s": own[0]}, {"s": own[1]}, pose, parts_named=("s",))["s"]
+    joint = separate + correlated_share(inner, outer, moves, own, pose)
     return {
-        "points": (inner_points, inner_normals, outer_points, outer_normals),
         "fits": (inner, outer),
         "pose": pose,
         "moves": moves,
         "own": own,
+        "separate": separate,
+        "joint": joint,
     }
+
+
+@pytest.fixture(scope="module")
+def pair():
+    inner_points, inner_normals, outer_points, outer_normals = _surfaces(5)
+    return {"points": (inner_points, inner_normals, outer_points, outer_normals)} | _measured(
+        inner_points, outer_points
+    )
 
 
 def _sigmas(pose, share):
@@ -66,13 +73,10 @@ def _sigmas(pose, share):
 
 def test_a_law_that_moves_both_axes_alike_leaves_the_pose_and_the_joint_share_is_smaller(pair):
     pose, (inner, outer) = pair["pose"], pair["fits"]
-    separate = pose_shares(
-        inner, outer, {"s": pair["own"][0]}, {"s": pair["own"][1]}, pose, parts_named=("s",)
-    )
-    joint = separate["s"] + correlated_share(inner, outer, pair["moves"], pair["own"], pose)
+    joint = pair["joint"]
     assert np.all(np.linalg.eigvalsh(joint) > -1e-18)  # a covariance
     d_a_joint, theta_joint = _sigmas(pose, joint)
-    d_a_separate, theta_separate = _sigmas(pose, separate["s"])
+    d_a_separate, theta_separate = _sigmas(pose, pair["separate"])
     assert d_a_joint < 0.8 * d_a_separate and theta_joint < 0.5 * theta_separate
     # The trend along the axis is a displacement of every cross-section alike: it tilts each part, and
     # both the same way (its joint share of the pose is nothing, its separate one is not).
@@ -87,20 +91,21 @@ def test_a_law_that_moves_both_axes_alike_leaves_the_pose_and_the_joint_share_is
 
 
 def test_a_grazing_bias_within_the_form_mpe_moves_the_pose_within_3_sigma_of_the_joint_term(pair):
-    """The law itself applied to both clouds: reads farther along the beam by P_Form·sin²(incidence)."""
+    """The law itself applied to both clouds: reads farther along the beam by P_Form·sin²(incidence); a
+    point turned away from the sensor was seen head-on by another view (no grazing bias)."""
     inner_points, inner_normals, outer_points, outer_normals = pair["points"]
     moved = []
-    for points, normals in ((inner_points, inner_normals), (outer_points, outer_normals)):
-        cos_incidence = np.abs(normals @ BEAM)
-        moved.append(points + np.outer(SCANNER.probing_form_mpe_mm * (1.0 - cos_incidence**2), BEAM))
-    *_, biased = _pose(*moved)
-    pose = pair["pose"]
-    assert abs(biased.d_a_mm - pose.d_a_mm) > 3.0 * pose.sigma_d_a_mm  # the points alone would not cover it
-    inner, outer = pair["fits"]
-    separate = pose_shares(
-        inner, outer, {"s": pair["own"][0]}, {"s": pair["own"][1]}, pose, parts_named=("s",)
-    )
-    joint = separate["s"] + correlated_share(inner, outer, pair["moves"], pair["own"], pose)
-    sigma_d_a, sigma_theta = _sigmas(pose, joint + pose.covariance)
-    assert abs(biased.d_a_mm - pose.d_a_mm) <= 3.0 * sigma_d_a
-    assert abs(math.radians(biased.theta_deg - pose.theta_deg)) <= 3.0 * sigma_theta
+    for points, normals, facing_side in (
+        (inner_points, inner_normals, 1.0),
+        (outer_points, outer_normals, -1.0),
+    ):
+        cos_incidence = np.clip(facing_side * (normals @ -BEAM), 0.0, None)  # 0: turned away
+        grazing = np.where(cos_incidence > 0.0, 1.0 - cos_incidence**2, 0.0)
+        moved.append(points + np.outer(SCANNER.probing_form_mpe_mm * grazing, BEAM))
+    biased = _measured(*moved)
+    pose, shifted = pair["pose"], biased["pose"]
+    assert abs(shifted.d_a_mm - pose.d_a_mm) > 3.0 * pose.sigma_d_a_mm  # the points alone would not cover it
+    # σ as the measurement of the biased scans states it: the points' and the scanner's (its joint share).
+    sigma_d_a, sigma_theta = _sigmas(shifted, biased["joint"] + shifted.covariance)
+    assert abs(shifted.d_a_mm - pose.d_a_mm) <= 3.0 * sigma_d_a
+    assert abs(math.radians(shifted.theta_deg - pose.theta_deg)) <= 3.0 * sigma_theta
