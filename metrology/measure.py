@@ -178,31 +178,15 @@ def measure_pair(
     inner_radius_mm = profile.inner_radius_mm if inner_radius_mm is None else inner_radius_mm
     outer_radius_mm = profile.outer_radius_mm if outer_radius_mm is None else outer_radius_mm
     lever_mm = profile.lever_mm if lever_mm is None else lever_mm
-    scene = None
-    if outer_path is None:  # one scene holding both parts
-        if inner_views or outer_views:
-            raise InputError(
-                f"{inner_path}: --inner-view / --outer-view add views to a part's own file: give INNER and "
-                "OUTER, or one scene without views"
-            )
-        scene, inner_scan, outer_scan = _scene_parts(
-            inner_path,
-            units,
-            viewpoint_mm,
-            method,
-            seed,
-            profile,
-            inner_radius_mm,
-            outer_radius_mm,
-            radius_tolerance_mm,
-        )
-        sources, read = (inner_scan, outer_scan), lambda scan: scan
-    else:
-        for inner_file in (inner_path, *inner_views):
-            for outer_file in (outer_path, *outer_views):
-                _require_two_files(inner_file, outer_file)
-        sources = ([inner_path, *inner_views], [outer_path, *outer_views])
-        read = lambda paths: _read_views(paths, units, viewpoint_mm, method, seed)
+    reading = dict(units=units, viewpoint_mm=viewpoint_mm, method=method, seed=seed)
+    scene, sources, read = _pair_sources(
+        (inner_path, *inner_views),
+        None if outer_path is None else (outer_path, *outer_views),
+        reading,
+        profile,
+        (inner_radius_mm, outer_radius_mm),
+        radius_tolerance_mm,
+    )
     (inner_scan, inner_fit), (outer_scan, outer_fit) = _both_parts(
         ((sources[0], inner_radius_mm, "inner"), (sources[1], outer_radius_mm, "outer")),
         read,
@@ -227,17 +211,7 @@ def measure_pair(
         "form_prior_mm": form_prior_of(profile),
         "seed": seed,
     }
-    if method != "robust":
-        settings["method"] = method
-    if viewpoint_mm is not None:
-        settings["viewpoint_mm"] = [float(value) for value in viewpoint_mm]
-    document = pose_document(pose, version=package_version(), settings=settings)
-    document = with_budget(document, *station_fields)
-    for role, scan in (("inner", inner_scan), ("outer", outer_scan)):
-        if len(scan.views) > 1:  # each view's file and sha256 (one file: the part's own source says it)
-            document[role]["views"] = [view.document() for view in scan.views]
-    if scene is not None:
-        document["scene"] = scene.document()
+    document = _pair_document(pose, settings, reading, station_fields, (inner_scan, outer_scan), scene)
     return PairMeasurement(
         inner_cloud,
         outer_cloud,
@@ -249,6 +223,45 @@ def measure_pair(
         outer_scan,
         scene,
     )
+
+
+def _pair_sources(inner_paths, outer_paths, reading: dict, profile, radii_mm, radius_tolerance_mm):
+    """(Scene or None, each part's source, ``read(source)`` → PartScan) of a pair given as two parts'
+    files (``outer_paths`` a tuple: each part's file, then its further views) or as one scene holding
+    both (``outer_paths`` None: ``inner_paths`` is the scene, alone). ``reading``: units, viewpoint_mm,
+    method, seed of :func:`measure_pair`."""
+    if outer_paths is not None:
+        for inner_file in inner_paths:
+            for outer_file in outer_paths:
+                _require_two_files(inner_file, outer_file)
+        return None, (list(inner_paths), list(outer_paths)), lambda paths: _read_views(paths, **reading)
+    if len(inner_paths) > 1:
+        raise InputError(
+            f"{inner_paths[0]}: --inner-view / --outer-view add views to a part's own file: give INNER and "
+            "OUTER, or one scene without views"
+        )
+    scene, inner_scan, outer_scan = _scene_parts(
+        inner_paths[0], reading, profile, radii_mm, radius_tolerance_mm
+    )
+    return scene, (inner_scan, outer_scan), lambda scan: scan
+
+
+def _pair_document(pose, settings: dict, reading: dict, station_fields, scans, scene) -> dict:
+    """pose.json's document of a measured pair: the pose, the ``settings`` it was measured with (and the
+    method and viewpoint where not the defaults), the station's budget, each part's views, the scene."""
+    settings = dict(settings)
+    if reading["method"] != "robust":
+        settings["method"] = reading["method"]
+    if reading["viewpoint_mm"] is not None:
+        settings["viewpoint_mm"] = [float(value) for value in reading["viewpoint_mm"]]
+    document = pose_document(pose, version=package_version(), settings=settings)
+    document = with_budget(document, *station_fields)
+    for role, scan in zip(("inner", "outer"), scans):
+        if len(scan.views) > 1:  # each view's file and sha256 (one file: the part's own source says it)
+            document[role]["views"] = [view.document() for view in scan.views]
+    if scene is not None:
+        document["scene"] = scene.document()
+    return document
 
 
 @dataclass(frozen=True)
@@ -277,11 +290,11 @@ class Scene:
         }
 
 
-def _scene_parts(
-    path, units, viewpoint_mm, method, seed, profile, inner_radius_mm, outer_radius_mm, tolerance
-):
-    """(Scene, inner PartScan, outer PartScan) of one file holding both parts."""
-    whole = _read_views([path], units, viewpoint_mm, method, seed)
+def _scene_parts(path, reading: dict, profile, radii_mm, tolerance):
+    """(Scene, inner PartScan, outer PartScan) of one file holding both parts (``radii_mm``: each part's
+    nominal radius; ``reading``: as :func:`_pair_sources`)."""
+    whole = _read_views([path], **reading)
+    inner_radius_mm, outer_radius_mm = radii_mm
     drop_mm = profile.geometry_mm()["step_drop_mm"]
     parts = split_scene(
         whole.cloud,
@@ -331,34 +344,40 @@ def _require_two_files(inner_path: str, outer_path: str) -> None:
 
 def _both_parts(parts, read, fit) -> list[tuple[PartScan, CylinderFit]]:
     """``[(scan, fit)]`` of the two ``(source, nominal_mm, role)`` parts (``read(source)`` gives the scan),
-    the second read and fitted in a thread of its own while this one does the first.
+    fitted one after the other; the second part is read in a thread of its own while the first is fitted.
 
-    The two are independent (each fit seeds its own generator), so the results are those of one part
-    after the other; numpy leaves the interpreter lock in its loops, so a machine's second core does
-    the second part. A failure is raised as the one-part-after-the-other order would meet it first: the
-    first part's read, the second's read, the first's fit, the second's fit. Ctrl-C reaches this thread
-    at once; the helper thread is a daemon and does not hold the exit.
+    A failure is raised as reading both and then fitting both would meet it first: the first part's
+    read, the second's read, the first's fit, the second's fit. The fits are not side by side: two fits
+    at once hold both working sets (the peak memory of a 1M-point pair rose by half), while a read beside
+    a fit adds only the second cloud a little early (numpy and hashlib leave the interpreter lock in their
+    loops, so a free core does it). The helper thread is a daemon: Ctrl-C is not held up by it.
     """
-    outcomes: list[dict] = [{}, {}]
+    (first_source, first_nominal_mm, first_role), (second_source, second_nominal_mm, second_role) = parts
+    first_scan = read(first_source)
+    second: dict = {}
 
-    def run(index: int) -> None:
-        source, nominal_mm, role = parts[index]
+    def read_second() -> None:
         try:
-            outcomes[index]["scan"] = read(source)
-            outcomes[index]["fit"] = fit(outcomes[index]["scan"], nominal_mm, role)
-        # Raised again below, in the caller's thread; this thread lets Ctrl-C (not an Exception) through.
-        except Exception if index == 0 else BaseException as error:
-            outcomes[index]["error"] = error
+            second["scan"] = read(second_source)
+        except BaseException as error:  # raised again below, in the caller's thread
+            second["error"] = error
 
-    helper = threading.Thread(target=run, args=(1,), name=f"fit {parts[1][2]} part", daemon=True)
+    helper = threading.Thread(target=read_second, name=f"read {second_role} part", daemon=True)
     helper.start()
-    run(0)
+    try:
+        first_fit = fit(first_scan, first_nominal_mm, first_role)
+    except Exception:  # not Ctrl-C: that leaves at once
+        _raise_read_failure(helper, second)
+        raise
+    _raise_read_failure(helper, second)
+    return [(first_scan, first_fit), (second["scan"], fit(second["scan"], second_nominal_mm, second_role))]
+
+
+def _raise_read_failure(helper: threading.Thread, second: dict) -> None:
+    """Wait for the second part's read (``helper``), and raise its failure if it failed."""
     helper.join()
-    read_failures = [outcome["error"] for outcome in outcomes if "scan" not in outcome]
-    fit_failures = [outcome["error"] for outcome in outcomes if "error" in outcome and "scan" in outcome]
-    for error in read_failures + fit_failures:
-        raise error
-    return [(outcome["scan"], outcome["fit"]) for outcome in outcomes]
+    if "error" in second:
+        raise second.pop("error") from None
 
 
 def _read_views(paths, units: str | None, viewpoint_mm, method: str, seed: int) -> PartScan:

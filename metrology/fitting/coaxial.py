@@ -11,6 +11,7 @@ covers correlated residuals (a real part's form) as well as white noise.
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
@@ -34,7 +35,7 @@ class CoaxialSolution:
         Radius of each step.
     basis : (2, 3) float
         ``perpendicular_basis(direction)``: the frame of the shifts and tilts.
-    covariance : (4 + K, 4 + K) float
+    covariance : (4 + K, 4 + K) float, or None while deferred (:func:`with_covariance`)
         Of (shift along basis[0], basis[1] in mm; tilt toward basis[0], basis[1] in rad; radii in mm).
         From :func:`fit_coaxial` to full accuracy (``tolerance_mm`` 0): :func:`honest_covariance`, the
         upper envelope of the white-noise ``s²(JᵀJ)⁻¹`` (``s² = RSS / (m − 4 − K)``) and the block-robust
@@ -61,6 +62,9 @@ class CoaxialSolution:
     axial: np.ndarray
     iterations: int
     converged: bool = True
+    #: The final linearisation, kept only while the covariance is deferred (``covariance`` None): see
+    #: :func:`with_covariance`.
+    linearisation: Linearisation | None = dataclasses.field(default=None, repr=False)
 
     @property
     def rss(self) -> float:
@@ -161,6 +165,7 @@ def fit_coaxial(
     initial_radii=None,
     max_iterations: int = 50,
     tolerance_mm: float = 0.0,
+    covariance: bool = True,
 ) -> CoaxialSolution:
     """Least-squares fit of a shared axis and one radius per step, started from ``initial``.
 
@@ -182,6 +187,9 @@ def fit_coaxial(
         than this: a caller that needs the cylinder only to a known accuracy (RANSAC polishing, to a
         fraction of its inlier threshold) saves the iterations that would only confirm it. 0: converge
         to the statistical limit.
+    covariance : bool
+        False: the covariance is left for later (``covariance`` None, the final linearisation kept for
+        :func:`with_covariance`): trimming rounds whose estimate the next round replaces need none.
 
     Returns
     -------
@@ -225,23 +233,35 @@ def fit_coaxial(
         ):
             converged = True
             break
-    # A fit to a tolerance (RANSAC polishing) only places the cylinder: its covariance goes unused.
-    covariance = (
-        honest_covariance(current.jacobian, current.residuals, current.axial, dof)
-        if tolerance_mm == 0.0
-        else _white_covariance(current.jacobian, current.residuals, dof)
-    )
-    return CoaxialSolution(
+    solution = CoaxialSolution(
         point=current.point,
         direction=direction,
         radii=radii,
         basis=current.basis,
-        covariance=covariance,
+        covariance=None,
         residuals=current.residuals,
         axial=current.axial,
         iterations=iterations,
         converged=converged,
+        linearisation=current,
     )
+    if not covariance:
+        return solution
+    if tolerance_mm != 0.0:  # a fit to a tolerance (RANSAC polishing) only places the cylinder
+        white = _white_covariance(current.jacobian, current.residuals, dof)
+        return dataclasses.replace(solution, covariance=white, linearisation=None)
+    return with_covariance(solution)
+
+
+def with_covariance(solution: CoaxialSolution) -> CoaxialSolution:
+    """``solution`` with its covariance (:func:`honest_covariance`, from its final linearisation) where
+    :func:`fit_coaxial` left it for later; the solution itself where it has one."""
+    if solution.covariance is not None:
+        return solution
+    current = solution.linearisation
+    dof = current.jacobian.shape[0] - current.jacobian.shape[1]
+    covariance = honest_covariance(current.jacobian, current.residuals, current.axial, dof)
+    return dataclasses.replace(solution, covariance=covariance, linearisation=None)
 
 
 def _standard_errors(normal, rss: float, dof: int) -> np.ndarray:

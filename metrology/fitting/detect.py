@@ -319,7 +319,12 @@ def _after_miss(fallback, miss, source) -> Detection:
     outcome = miss() if miss else InputError(f"{source}: no cylinder found")
     if isinstance(outcome, Detection):
         return outcome
-    raise outcome
+    try:
+        raise outcome
+    finally:
+        # The error's traceback holds this frame: without this, the frame would hold the error, a cycle
+        # that keeps every caller's arrays (a whole fit's working cloud) alive until the garbage collector.
+        del outcome
 
 
 def _fallback_detection(samples, search_axes: bool, objects_sample, by_object: dict) -> Detection | None:

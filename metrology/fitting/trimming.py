@@ -12,7 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from metrology.fitting.coaxial import N_AXIS_PARAMETERS, CoaxialSolution, fit_coaxial
+from metrology.fitting.coaxial import N_AXIS_PARAMETERS, CoaxialSolution, fit_coaxial, with_covariance
 from metrology.fitting.form import FIELD_POINTS, SurfaceCoordinates, fit_form_field
 from metrology.fitting.geometry import Cylinder, frame_coordinates, perpendicular_basis
 from metrology.fitting.noise import robust_sigma
@@ -160,7 +160,8 @@ class _Trimming:
         return keep, step_of, fields
 
     def solve(self, keep, step_all, point, direction, radii, iterations: int):
-        """(CoaxialSolution, step of each inlier) of the ``keep`` points, from the current estimate."""
+        """(CoaxialSolution, its covariance deferred, and the step of each inlier) of the ``keep`` points,
+        from the current estimate."""
         if np.count_nonzero(keep) <= N_AXIS_PARAMETERS + radii.shape[0] + 1:
             raise ValueError(f"points: only {np.count_nonzero(keep)} inliers left while trimming")
         step_of = step_all[keep]
@@ -170,6 +171,7 @@ class _Trimming:
             step_of=step_of,
             initial_radii=radii,
             max_iterations=iterations,
+            covariance=False,  # the caller's last solution only: with_covariance
         ), step_of
 
 
@@ -274,6 +276,7 @@ def trimmed_fit(
     if changed or not solution.converged:
         # The last selection differs from the fitted one: fit exactly the set that is reported, to convergence.
         solution, step_of = solve(keep, step_all, point, direction, radii, iterations=50)
+    solution = with_covariance(solution)  # the rounds left it for the one solution that is kept
     field = fields[0] if fields else None
     sigma = field.sigma_mm if field is not None else robust_sigma(solution.residuals[step_of == 0])
     return TrimmedFit(

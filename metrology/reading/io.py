@@ -22,16 +22,24 @@ from __future__ import annotations
 
 import hashlib
 import os
+import stat
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from metrology.foundation.files import InputError, atomic_write_bytes, atomic_write_text, read_input
+from metrology.foundation.files import (
+    MAX_INPUT_BYTES,
+    InputError,
+    atomic_write_bytes,
+    atomic_write_text,
+    read_input,
+)
+from metrology.foundation.memory import unaffordable_read_because
 from metrology.reading.formats.e57 import read_e57
 from metrology.reading.formats.mesh import read_mesh
 from metrology.reading.formats.pcd import read_pcd
-from metrology.reading.formats.ply import read_ply, write_ply
+from metrology.reading.formats.ply import read_binary_ply_file, read_ply, write_ply
 from metrology.reading.formats.raw import MAX_COORDINATE_MM, UNITS_TO_MM, RawCloud, check_magnitude
 from metrology.reading.formats.text import read_pts, read_xyz
 from metrology.reading.normals import estimate_normals
@@ -218,8 +226,14 @@ def read_cloud(
     if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
         raise InputError(f"{source}: seed must be a non-negative integer, got {seed!r}")
 
-    data = read_input(source, "point-cloud file")
     extension = Path(source).suffix.lower()
+    streamed = _streamed_ply(source) if extension == ".ply" else None
+    if streamed is not None:
+        raw, sha256 = streamed
+        return _finish_cloud(
+            raw, source, sha256, _resolve_units(units, raw.declared_units, source), min_points
+        )
+    data = read_input(source, "point-cloud file")
     if extension == ".ply":
         raw = read_ply(data, source, mesh_points, int(seed))
     elif extension == ".pcd":
@@ -242,6 +256,23 @@ def read_cloud(
     return _finish_cloud(raw, source, hashlib.sha256(data).hexdigest(), file_units, int(min_points))
 
 
+def _streamed_ply(source: str):
+    """(RawCloud, sha256) of a plain binary PLY read in chunks (:func:`read_binary_ply_file`), or None for
+    any file :func:`read_input` should read whole: also every one it would refuse, so it names why."""
+    try:
+        status = os.stat(source)
+    except OSError:
+        return None
+    if not stat.S_ISREG(status.st_mode) or not 0 < status.st_size <= MAX_INPUT_BYTES:
+        return None
+    if unaffordable_read_because(status, "point-cloud file") is not None:
+        return None
+    try:
+        return read_binary_ply_file(source, status.st_size)
+    except OSError:
+        return None
+
+
 def _resolve_units(requested: str | None, declared: str | None, source: str) -> str:
     """The unit to read the file in: the one asked for, else the file's own, else mm."""
     if requested is None:
@@ -259,54 +290,16 @@ def _finish_cloud(
 ) -> Cloud:
     """Drop unusable, no-return and duplicate rows, scale to mm and reject degenerate clouds."""
     scale_to_mm = UNITS_TO_MM[file_units]
-    points = np.asarray(raw.points, dtype=np.float64)
-    n_rows = points.shape[0]
-    keep, normals = _usable_rows(points, raw.normals)
-    n_finite = int(np.count_nonzero(keep))
-    if n_finite == 0:
-        raise InputError(f"{source}: no finite points ({n_rows} rows, none finite)")
-    # Exactly (0, 0, 0) is what scanners write for a beam that saw nothing, never a measured point.
-    at_origin = keep & (points[:, 0] == 0.0) & (points[:, 1] == 0.0) & (points[:, 2] == 0.0)
-    n_zero = int(np.count_nonzero(at_origin))
-    if n_zero == n_finite:
-        raise InputError(
-            f"{source}: all {n_zero} finite rows are (0, 0, 0), the scanner's no-return marker: no points"
-        )
-    keep &= ~at_origin
-    viewpoints = None if raw.viewpoints is None else np.asarray(raw.viewpoints, dtype=np.float64)
-    if not keep.all():
-        points = points[keep]
-        normals = None if normals is None else normals[keep]
-        viewpoints = None if viewpoints is None else viewpoints[keep]
+    n_rows = np.shape(raw.points)[0]
+    points, normals, viewpoints, n_finite, n_zero = _measured_rows(raw, source)
     check_magnitude(points, source, file_units, "coordinate")
     first = _first_occurrences(points)
     n_duplicates = 0 if first is None else points.shape[0] - first.size
     if first is not None:
-        points = points[first]
-        normals = None if normals is None else normals[first]
-        viewpoints = None if viewpoints is None else viewpoints[first]
-    if points.shape[0] < min_points:
-        dropped = [f"{n_zero} (0, 0, 0) rows"] * bool(n_zero) + [f"{n_duplicates} duplicates"] * bool(
-            n_duplicates
-        )
-        detail = f" (after dropping {' and '.join(dropped)})" if dropped else ""
-        raise InputError(
-            f"{source}: only {points.shape[0]} finite points{detail}; at least {min_points} "
-            f"are needed for a fit"
-            + (
-                " (the least-squares association, --method ls, works from 6)"
-                if min_points > 6 and points.shape[0] >= 6
-                else ""
-            )
-        )
+        points, normals, viewpoints = (None if a is None else a[first] for a in (points, normals, viewpoints))
+    _require_enough(points.shape[0], min_points, n_zero, n_duplicates, source)
     _check_spread(points, source)
-    viewpoint = None
-    if raw.viewpoint is not None:
-        viewpoint = np.asarray(raw.viewpoint, dtype=np.float64)
-        if viewpoint.shape != (3,) or not np.all(np.isfinite(viewpoint)):
-            raise InputError(f"{source}: viewpoint must be three finite numbers")
-        check_magnitude(viewpoint[None, :], source, file_units, "viewpoint coordinate")
-        viewpoint = viewpoint * scale_to_mm
+    viewpoint = _viewpoint_mm(raw.viewpoint, source, file_units)
     points = points * scale_to_mm if scale_to_mm != 1.0 else points
     if viewpoints is not None:
         viewpoints, viewpoint, normals = _sensor_evidence(
@@ -332,6 +325,54 @@ def _finish_cloud(
     )
 
 
+def _measured_rows(raw: RawCloud, source: str):
+    """(points, unit normals or None, viewpoints or None, rows finite, rows at the origin) of the raw
+    cloud's rows that hold a measurement: finite, with a usable normal where there are normals, and not
+    at exactly (0, 0, 0), what scanners write for a beam that saw nothing."""
+    points = np.asarray(raw.points, dtype=np.float64)
+    keep, normals = _usable_rows(points, raw.normals)
+    n_finite = int(np.count_nonzero(keep))
+    if n_finite == 0:
+        raise InputError(f"{source}: no finite points ({points.shape[0]} rows, none finite)")
+    at_origin = keep & (points[:, 0] == 0.0) & (points[:, 1] == 0.0) & (points[:, 2] == 0.0)
+    n_zero = int(np.count_nonzero(at_origin))
+    if n_zero == n_finite:
+        raise InputError(
+            f"{source}: all {n_zero} finite rows are (0, 0, 0), the scanner's no-return marker: no points"
+        )
+    keep &= ~at_origin
+    viewpoints = None if raw.viewpoints is None else np.asarray(raw.viewpoints, dtype=np.float64)
+    if not keep.all():
+        points, normals, viewpoints = (None if a is None else a[keep] for a in (points, normals, viewpoints))
+    return points, normals, viewpoints, n_finite, n_zero
+
+
+def _require_enough(n_points: int, min_points: int, n_zero: int, n_duplicates: int, source: str) -> None:
+    """InputError when fewer than ``min_points`` distinct points are left, saying what was dropped."""
+    if n_points >= min_points:
+        return
+    dropped = [f"{n_zero} (0, 0, 0) rows"] * bool(n_zero) + [f"{n_duplicates} duplicates"] * bool(
+        n_duplicates
+    )
+    detail = f" (after dropping {' and '.join(dropped)})" if dropped else ""
+    least_squares = min_points > 6 and n_points >= 6
+    raise InputError(
+        f"{source}: only {n_points} finite points{detail}; at least {min_points} are needed for a fit"
+        + (" (the least-squares association, --method ls, works from 6)" if least_squares else "")
+    )
+
+
+def _viewpoint_mm(viewpoint, source: str, file_units: str) -> np.ndarray | None:
+    """The file's one sensor position in mm (None where it states none); InputError if it is no position."""
+    if viewpoint is None:
+        return None
+    viewpoint = np.asarray(viewpoint, dtype=np.float64)
+    if viewpoint.shape != (3,) or not np.all(np.isfinite(viewpoint)):
+        raise InputError(f"{source}: viewpoint must be three finite numbers")
+    check_magnitude(viewpoint[None, :], source, file_units, "viewpoint coordinate")
+    return viewpoint * UNITS_TO_MM[file_units]
+
+
 def _sensor_evidence(points, viewpoints, scale_to_mm, normals, source, file_units):
     """(viewpoints mm, the one viewpoint or None, normals) of a cloud whose points carry their own sensor.
 
@@ -355,7 +396,8 @@ def _sensor_evidence(points, viewpoints, scale_to_mm, normals, source, file_unit
 def _usable_rows(points: np.ndarray, normals: np.ndarray | None) -> tuple[np.ndarray, np.ndarray | None]:
     """Mask of rows with finite coordinates (and a usable normal), and the unit normals or None.
 
-    points : (n, 3) float; normals : (n, 3) float or None. Returns keep : (n,) bool.
+    points : (n, 3) float; normals : (n, 3) float or None (a parser's own array may be scaled in place).
+    Returns keep : (n,) bool.
     """
     # One flat test first: a clean scan (the usual case) needs no row-by-row reduction, 10× slower.
     finite = np.isfinite(points)
@@ -365,18 +407,21 @@ def _usable_rows(points: np.ndarray, normals: np.ndarray | None) -> tuple[np.nda
         return keep, None
     normals = np.asarray(normals, dtype=np.float64)
     with np.errstate(over="ignore", invalid="ignore"):
-        # ‖n‖ as np.linalg.norm(axis=1) sums it, (x² + y²) + z², by columns: 3× faster, the same bits.
-        squares = normals * normals
-        lengths = squares[:, 0] + squares[:, 1]
-        lengths += squares[:, 2]
-        del squares
+        # ‖n‖ as np.linalg.norm(axis=1) sums it, (x² + y²) + z², column by column: the same bits
+        # without an (n, 3) temporary of the squares.
+        lengths = normals[:, 0] * normals[:, 0]
+        lengths += normals[:, 1] * normals[:, 1]
+        lengths += normals[:, 2] * normals[:, 2]
         np.sqrt(lengths, out=lengths)
     usable = np.isfinite(lengths) & (lengths > 1e-12)
     # A writer that has no normals often fills them with zeros: then there are none. Otherwise
     # a point without a usable normal is dropped, because the detector needs oriented points.
     if not np.any(usable & keep):
         return keep, None
-    return keep & usable, normals / np.where(usable, lengths, 1.0)[:, None]
+    divisor = np.where(usable, lengths, 1.0)[:, None]
+    if normals.flags.writeable and normals.flags.owndata:  # the parser's own array: scaled where it is
+        return keep & usable, np.divide(normals, divisor, out=normals)
+    return keep & usable, normals / divisor
 
 
 def _first_occurrences(points: np.ndarray) -> np.ndarray | None:
@@ -386,17 +431,18 @@ def _first_occurrences(points: np.ndarray) -> np.ndarray | None:
     """
     if points.shape[0] < 2:
         return None
-    # Bit patterns as integers sort fast; adding 0.0 turns -0.0 into 0.0 so equal values match.
-    keys = np.ascontiguousarray(points + 0.0).view(np.uint64)
-    # Cheap screen first: if a hash of the rows has no repeats, no two rows are equal.
-    mixed = (
-        (keys[:, 0] * np.uint64(0x9E3779B97F4A7C15))
-        ^ (keys[:, 1] * np.uint64(0xC2B2AE3D27D4EB4F))
-        ^ (keys[:, 2] * np.uint64(0x165667B19E3779F9))
-    )
+    # Cheap screen first: if a hash of the rows has no repeats, no two rows are equal. Bit patterns as
+    # integers (adding 0.0 turns -0.0 into 0.0 so equal values match), a column at a time.
+    mixed = np.zeros(points.shape[0], dtype=np.uint64)
+    for column, factor in enumerate((0x9E3779B97F4A7C15, 0xC2B2AE3D27D4EB4F, 0x165667B19E3779F9)):
+        key = (points[:, column] + 0.0).view(np.uint64)
+        key *= np.uint64(factor)
+        mixed ^= key
+    del key
     mixed.sort()
     if not np.any(mixed[1:] == mixed[:-1]):
         return None
+    keys = np.ascontiguousarray(points + 0.0).view(np.uint64)
     order = np.lexsort((keys[:, 2], keys[:, 1], keys[:, 0]))  # stable: ties stay in file order
     ordered = keys[order]
     starts = np.ones(order.size, dtype=bool)
@@ -406,6 +452,9 @@ def _first_occurrences(points: np.ndarray) -> np.ndarray | None:
     return np.sort(order[starts])
 
 
+_SPREAD_CHUNK_ROWS = 1 << 16
+
+
 def _check_spread(points: np.ndarray, source: str) -> None:
     """Raise if the points coincide, lie on a line or lie on a plane.
 
@@ -413,8 +462,11 @@ def _check_spread(points: np.ndarray, source: str) -> None:
     principal direction independent of scale. They come from the 3x3 scatter matrix because a full
     SVD of a million points would dominate the load time.
     """
-    centred = points - points.mean(axis=0)
-    scatter = centred.T @ centred
+    mean = points.mean(axis=0)
+    scatter = np.zeros((3, 3))
+    for start in range(0, points.shape[0], _SPREAD_CHUNK_ROWS):  # no (n, 3) centred copy
+        centred = points[start : start + _SPREAD_CHUNK_ROWS] - mean
+        scatter += centred.T @ centred
     singular = np.sqrt(np.clip(np.linalg.eigvalsh(scatter), 0.0, None))[::-1]  # descending
     largest = singular[0]
     if not largest > 0.0:

@@ -10,6 +10,7 @@ its viewpoint in the comment the reader understands.
 from __future__ import annotations
 
 import dataclasses
+import hashlib
 import os
 import re
 from dataclasses import dataclass
@@ -22,7 +23,7 @@ from metrology.reading.formats.mesh import sample_mesh
 from metrology.reading.formats.raw import UNITS_TO_MM, RawCloud, as_float64, header_count
 from metrology.reading.formats.text import numbered_rows, parse_table
 
-__all__ = ["read_ply", "write_ply"]
+__all__ = ["read_ply", "read_binary_ply_file", "write_ply"]
 
 _PLY_TYPES = {
     "char": "i1",
@@ -227,6 +228,77 @@ def read_ply(data: bytes, source: str, mesh_points: int, seed: int) -> RawCloud:
     return RawCloud(
         points=points, normals=normals, viewpoint=header.viewpoint, declared_units=header.declared_units
     )
+
+
+#: Rows of a binary PLY body read per chunk by :func:`read_binary_ply_file` (a few MiB: the body is
+#: never held whole beside its columns).
+_CHUNK_BYTES = 4 << 20
+
+
+def read_binary_ply_file(source: str, size: int) -> tuple[RawCloud, str] | None:
+    """(RawCloud, hex sha256 of the file) of a plain binary PLY point cloud, read in chunks, or None.
+
+    The common scanner file (binary, one ``vertex`` element of scalar properties, nothing after it):
+    its columns are copied chunk by chunk into their float64 arrays and the bytes hashed on the way, so
+    the file's bytes are never held whole beside the arrays (:func:`read_ply` reads them whole). The
+    arrays and the digest are those :func:`read_ply` and ``hashlib.sha256`` give the whole bytes. Any
+    other file (ascii, faces, lists, a byte-order mark, a size that does not match its header) gives
+    None: the caller reads it whole, and that reader names whatever is wrong with it.
+
+    Parameters
+    ----------
+    source : str
+        A regular file's path, as given.
+    size : int
+        Its size in bytes (``os.stat``).
+    """
+    with open(source, "rb") as handle:
+        head = handle.read(min(size, 1 << 20))
+        layout = _plain_binary_layout(head, source, size)
+        if layout is None:
+            return None
+        header, vertex, dtype = layout
+        hasher = hashlib.sha256(head[: header.body_offset])
+        handle.seek(header.body_offset)
+        names = {p.name for p in vertex.properties}
+        normal_names = next((triple for triple in _NORMAL_PROPERTIES if set(triple) <= names), None)
+        points = np.empty((vertex.count, 3))
+        normals = None if normal_names is None else np.empty((vertex.count, 3))
+        rows = max(1, _CHUNK_BYTES // dtype.itemsize)
+        buffer = bytearray(rows * dtype.itemsize)
+        for start in range(0, vertex.count, rows):
+            chunk = memoryview(buffer)[: min(rows, vertex.count - start) * dtype.itemsize]
+            if handle.readinto(chunk) != len(chunk):
+                return None  # shorter than it was a moment ago: the whole read names it
+            hasher.update(chunk)
+            table = np.frombuffer(chunk, dtype=dtype)
+            stop = start + table.shape[0]
+            with np.errstate(invalid="ignore"):  # as as_float64: a float32 signalling NaN, silently
+                for column, name in enumerate(("x", "y", "z")):
+                    points[start:stop, column] = table[name]
+                for column, name in enumerate(normal_names or ()):
+                    normals[start:stop, column] = table[name]
+    raw = RawCloud(points, normals, viewpoint=header.viewpoint, declared_units=header.declared_units)
+    return raw, hasher.hexdigest()
+
+
+def _plain_binary_layout(head: bytes, source: str, size: int):
+    """(header, vertex element, its record dtype) when ``head`` opens a plain binary point cloud of
+    exactly ``size`` bytes (see :func:`read_binary_ply_file`), else None."""
+    if not head.startswith(b"ply") or b"end_header" not in head:
+        return None
+    header = _parse_ply_header(head, source)
+    if header.byte_order is None or [e.name for e in header.elements if e.count] != ["vertex"]:
+        return None
+    vertex = next(e for e in header.elements if e.name == "vertex")
+    if vertex.has_lists or not {"x", "y", "z"} <= {p.name for p in vertex.properties}:
+        return None
+    if any(e.has_lists for e in header.elements):
+        return None
+    dtype = vertex.scalar_dtype(header.byte_order)
+    if header.body_offset + vertex.count * dtype.itemsize != size:
+        return None
+    return header, vertex, dtype
 
 
 def _face_index_property(element: _PlyElement) -> str | None:
