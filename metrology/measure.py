@@ -179,13 +179,10 @@ def measure_pair(
     outer_radius_mm = profile.outer_radius_mm if outer_radius_mm is None else outer_radius_mm
     lever_mm = profile.lever_mm if lever_mm is None else lever_mm
     reading = dict(units=units, viewpoint_mm=viewpoint_mm, method=method, seed=seed)
+    radii_mm = (inner_radius_mm, outer_radius_mm)
+    outer_paths = None if outer_path is None else (outer_path, *outer_views)
     scene, sources, read = _pair_sources(
-        (inner_path, *inner_views),
-        None if outer_path is None else (outer_path, *outer_views),
-        reading,
-        profile,
-        (inner_radius_mm, outer_radius_mm),
-        radius_tolerance_mm,
+        (inner_path, *inner_views), outer_paths, reading, profile, radii_mm, radius_tolerance_mm
     )
     (inner_scan, inner_fit), (outer_scan, outer_fit) = _both_parts(
         ((sources[0], inner_radius_mm, "inner"), (sources[1], outer_radius_mm, "outer")),
@@ -194,15 +191,15 @@ def measure_pair(
             scan, nominal_mm, role, radius_tolerance_mm, method, seed, progress, form_prior_of(profile)
         ),
     )
-    inner_cloud, outer_cloud = inner_scan.cloud, outer_scan.cloud
-    require_a_credible_pair(inner_fit, outer_fit, (inner_radius_mm, outer_radius_mm), radius_tolerance_mm)
-    pose_of = lambda i, o: _pose_of_pair(i, o, outer_cloud, lever_mm, mating_plane_offset_mm)  # noqa: E731
+    scans = (inner_scan, outer_scan)
+    require_a_credible_pair(inner_fit, outer_fit, radii_mm, radius_tolerance_mm)
+    pose_of = lambda i, o: _pose_of_pair(i, o, outer_scan.cloud, lever_mm, mating_plane_offset_mm)  # noqa: E731
     (inner_fit, outer_fit), pose, station_fields = measured_with_station(
-        (inner_fit, outer_fit), (inner_scan, outer_scan), profile.scanner, station, pose_of
+        (inner_fit, outer_fit), scans, profile.scanner, station, pose_of
     )
     require_facing_parts(pose, inner_fit, outer_fit, profile.fixture_max_tilt_deg)
     settings = {
-        "units": _units_setting(inner_cloud, outer_cloud),
+        "units": _units_setting(inner_scan.cloud, outer_scan.cloud),
         "lever_mm": lever_mm,
         "inner_radius_mm": inner_radius_mm,
         "outer_radius_mm": outer_radius_mm,
@@ -211,18 +208,9 @@ def measure_pair(
         "form_prior_mm": form_prior_of(profile),
         "seed": seed,
     }
-    document = _pair_document(pose, settings, reading, station_fields, (inner_scan, outer_scan), scene)
-    return PairMeasurement(
-        inner_cloud,
-        outer_cloud,
-        pose.inner_fit,
-        pose.outer_fit,
-        pose,
-        document,
-        inner_scan,
-        outer_scan,
-        scene,
-    )
+    document = _pair_document(pose, settings, reading, station_fields, scans, scene)
+    clouds = (inner_scan.cloud, outer_scan.cloud)
+    return PairMeasurement(*clouds, pose.inner_fit, pose.outer_fit, pose, document, *scans, scene)
 
 
 def _pair_sources(inner_paths, outer_paths, reading: dict, profile, radii_mm, radius_tolerance_mm):

@@ -233,6 +233,12 @@ def fit_coaxial(
         ):
             converged = True
             break
+    return _solution_at(current, direction, radii, (iterations, converged), dof, tolerance_mm, covariance)
+
+
+def _solution_at(current, direction, radii, progress, dof: int, tolerance_mm: float, covariance: bool):
+    """The CoaxialSolution of :func:`fit_coaxial` at its last linearisation ``current``; ``progress``:
+    (iterations, converged)."""
     solution = CoaxialSolution(
         point=current.point,
         direction=direction,
@@ -241,8 +247,8 @@ def fit_coaxial(
         covariance=None,
         residuals=current.residuals,
         axial=current.axial,
-        iterations=iterations,
-        converged=converged,
+        iterations=progress[0],
+        converged=progress[1],
         linearisation=current,
     )
     if not covariance:

@@ -183,31 +183,42 @@ def detect_cylinder(
     n_sample = sample.points.shape[0]
     if n_sample < 50:
         return _too_few_points(fallback, n_sample, whole.points.shape[0], source)
+    found = _pair_search(sample, common, search, cos_tolerance, wanted_convex, min_arc_deg)
+    if found is not None:
+        return found
+    return _after_miss(
+        fallback,
+        explain_miss
+        and functools.partial(
+            _miss, sample, wanted_convex=wanted_convex, min_arc_deg=min_arc_deg, **common, **search
+        ),
+        source,
+    )
+
+
+def _pair_search(sample, common: dict, search: dict, cos_tolerance, wanted_convex, min_arc_deg):
+    """The oriented-pair RANSAC's Detection on ``sample``, or None on a miss (no candidate, fewer inliers
+    than 1 % of the sample, or an arc shorter than ``min_arc_deg``). ``common``: source, the radius
+    window, threshold and rng of :func:`detect_cylinder`; ``search``: its iteration limits."""
+    n_sample = sample.points.shape[0]
     # Centre the coordinates: the expanded distance formula of the scoring loses digits far from 0.
     origin = sample.points.mean(axis=0)
     points = sample.points - origin
     best, best_mask, best_radial = _ransac(
         points,
         sample.normals,
-        source=source,
-        window=_radius_window(points, nominal_radius_mm, radius_tolerance_mm),
-        threshold_mm=threshold_mm,
+        source=common["source"],
+        window=_radius_window(points, common["nominal_radius_mm"], common["radius_tolerance_mm"]),
+        threshold_mm=common["threshold_mm"],
         cos_tolerance=cos_tolerance,
         wanted_convex=wanted_convex,
-        rng=rng,
+        rng=common["rng"],
         **search,
     )
     best_count = 0 if best_mask is None else int(np.count_nonzero(best_mask))
     arc = angular_coverage_deg(angles_around_axis(points[best_mask], best)) if best is not None else 0.0
     if best is None or best_count < max(20, 0.01 * n_sample) or arc < min_arc_deg:
-        return _after_miss(
-            fallback,
-            explain_miss
-            and functools.partial(
-                _miss, sample, wanted_convex=wanted_convex, min_arc_deg=min_arc_deg, **common, **search
-            ),
-            source,
-        )
+        return None
     cylinder = Cylinder(best.point + origin, best.direction, best.radius)
     return Detection(cylinder=cylinder, convex=_convexity_vote(best_radial[best_mask]))
 

@@ -215,31 +215,22 @@ def fit_cylinder_unchecked(
     sample = detection_sample(
         work.points, work.normals, work.viewpoint, max_points=MAX_DETECTION_POINTS, rng=rng
     )
-    noise = sample.noise if sample.noise is not None else estimate_noise(sample.points, rng=rng)
-    if noise_mm is not None:  # measured by the caller, view by view: the union's neighbourhoods may straddle
-        noise = dataclasses.replace(noise, sigma_mm=float(noise_mm))
-    # Depth in steps (a consumer RGB-D camera's) leaves flat terraces: the rounding is the noise floor.
-    noise = dataclasses.replace(noise, sigma_mm=max(noise.sigma_mm, quantisation_sigma(work.points)))
-    cos_tolerance = math.cos(math.radians(angle_tolerance_deg))
-    detect = functools.partial(
-        detect_cylinder,
-        sample,
-        source=work.source,
+    noise = _measured_noise(sample, work, noise_mm, rng)
+    window = dict(
         nominal_radius_mm=nominal_radius_mm,
         radius_tolerance_mm=radius_tolerance_mm,
         role=role if oriented else None,
         angle_tolerance_deg=angle_tolerance_deg,
         rng=rng,
-        remove_planes=remove_planes,
     )
-    if inlier_threshold_mm is None:
-        detection, inlier_threshold_mm = _detect_at_measured_threshold(detect, sample, noise, cos_tolerance)
-    else:
-        detection = detect(threshold_mm=inlier_threshold_mm)
+    detection, inlier_threshold_mm = _detection(
+        sample, work.source, noise, window, inlier_threshold_mm, remove_planes
+    )
     convex = detection.convex if oriented else None
     if detection.region_mm is not None:
         work = _within(work, detection.region_mm, _band_mm(inlier_threshold_mm, detection.cylinder.radius))
     trim = dict(angle_tolerance_deg=angle_tolerance_deg, k_sigma=k_sigma, fit_steps=fit_steps)
+    cos_tolerance = math.cos(math.radians(angle_tolerance_deg))
     try:
         result, candidate_index = _refine(
             work, sample, detection.cylinder, convex, inlier_threshold_mm, cos_tolerance, **trim
@@ -250,19 +241,29 @@ def fit_cylinder_unchecked(
     facets_mm = facet_sigma(getattr(cloud_or_points, "facet_mm", None), float(result.solution.radii[0]))
     fit = _report(result, work, candidate_index, convex, max(noise.sigma_mm, facets_mm), float(form_prior_mm))
     if nominal_radius_mm is not None:  # without a window, any other cylinder (a housing wall) is fair game
-        _require_one_part(
-            fit,
-            sample,
-            result.solution,
-            work,
-            nominal_radius_mm=nominal_radius_mm,
-            radius_tolerance_mm=radius_tolerance_mm,
-            role=role if oriented else None,
-            threshold_mm=inlier_threshold_mm,
-            angle_tolerance_deg=angle_tolerance_deg,
-            rng=rng,
-        )
+        _require_one_part(fit, sample, result.solution, work, threshold_mm=inlier_threshold_mm, **window)
     return fit
+
+
+def _measured_noise(sample, work: _WorkCloud, noise_mm: float | None, rng):
+    """The cloud's NoiseEstimate: from the detection sample (or ``noise_mm``, the caller's), at least
+    the rounding of its coordinates."""
+    noise = sample.noise if sample.noise is not None else estimate_noise(sample.points, rng=rng)
+    if noise_mm is not None:  # measured by the caller, view by view: the union's neighbourhoods may straddle
+        noise = dataclasses.replace(noise, sigma_mm=float(noise_mm))
+    # Depth in steps (a consumer RGB-D camera's) leaves flat terraces: the rounding is the noise floor.
+    return dataclasses.replace(noise, sigma_mm=max(noise.sigma_mm, quantisation_sigma(work.points)))
+
+
+def _detection(sample, source: str, noise, window: dict, inlier_threshold_mm, remove_planes: bool):
+    """(Detection, inlier threshold mm) on the detection sample: at ``inlier_threshold_mm``, or where None
+    at the threshold measured on the cloud (:func:`_detect_at_measured_threshold`). ``window``: the
+    nominal radius, its tolerance, the role, the angle tolerance and the rng of the detection."""
+    detect = functools.partial(detect_cylinder, sample, source=source, remove_planes=remove_planes, **window)
+    if inlier_threshold_mm is not None:
+        return detect(threshold_mm=inlier_threshold_mm), inlier_threshold_mm
+    cos_tolerance = math.cos(math.radians(window["angle_tolerance_deg"]))
+    return _detect_at_measured_threshold(detect, sample, noise, cos_tolerance)
 
 
 def _require_one_part(fit: CylinderFit, sample, solution, work, **window) -> None:

@@ -207,18 +207,7 @@ def build_fit(
             return np.array(dense_axial_run(values, bridge_gap_mm=bridge_mm)[:2])
         return np.array([values.min(), values.max()])
 
-    steps = []
-    for k in range(solution.radii.size):
-        on_step = step_of == k
-        steps.append(
-            Step(
-                radius_mm=float(solution.radii[k]),
-                axial_range_mm=axial_range(axial[on_step]),
-                inliers=int(np.count_nonzero(on_step)),
-                rms_residual_mm=float(math.sqrt(np.mean(residuals[on_step] ** 2))),
-                sigma_radius_mm=float(math.sqrt(covariance[4 + k, 4 + k])),
-            )
-        )
+    steps = _steps(solution, step_of, covariance, axial_range)
     rms = float(math.sqrt(np.mean(residuals**2)))
     return CylinderFit(
         cylinder=Cylinder(cylinder.point + centre, cylinder.direction, cylinder.radius),
@@ -234,7 +223,7 @@ def build_fit(
         sigma_angle_deg=sigma.angle_deg,
         sigma_position_mm=sigma.position_mm,
         sigma_radius_mm=sigma.radius_mm,
-        steps=tuple(steps),
+        steps=steps,
         source=source,
         sha256=sha256,
         convex=convex,
@@ -249,6 +238,24 @@ def build_fit(
         },
         **form,
     )
+
+
+def _steps(solution: CoaxialSolution, step_of, covariance, axial_range) -> tuple:
+    """Each coaxial step's :class:`Step` (radius, axial range by ``axial_range(axial values)``, inliers,
+    RMS residual and σ of its radius from ``covariance``)."""
+    steps = []
+    for k in range(solution.radii.size):
+        on_step = step_of == k
+        steps.append(
+            Step(
+                radius_mm=float(solution.radii[k]),
+                axial_range_mm=axial_range(solution.axial[on_step]),
+                inliers=int(np.count_nonzero(on_step)),
+                rms_residual_mm=float(math.sqrt(np.mean(solution.residuals[on_step] ** 2))),
+                sigma_radius_mm=float(math.sqrt(covariance[4 + k, 4 + k])),
+            )
+        )
+    return tuple(steps)
 
 
 class RefusedFitError(InputError):

@@ -174,6 +174,39 @@ class _Trimming:
             covariance=False,  # the caller's last solution only: with_covariance
         ), step_of
 
+    def rounds(self, start, initial_threshold_mm, max_rounds, stable_fraction, round_iterations):
+        """(inlier mask, solution on exactly those inliers, their steps, fields, rounds) of the trimming
+        from the estimate ``start`` (point, direction, radii); see :func:`trimmed_fit`."""
+        point, direction, radii = start
+        keep, step_all, fields = self.select(
+            point, direction, radii, np.full(radii.shape, initial_threshold_mm), None, use_fields=False
+        )
+        rounds = 0
+        use_fields = True
+        for rounds in range(1, max_rounds + 1):
+            solution, step_of = self.solve(keep, step_all, point, direction, radii, round_iterations)
+            point, direction, radii = solution.point, solution.direction, solution.radii
+            # σ per step (a step seen at a grazing angle may be noisier than the nominal one), of the
+            # residuals about the form field: the noise, not the form. The first field is fitted (robustly)
+            # to every point given: the crests of a lobed part lie beyond the detection threshold that made
+            # the first selection, and a field fitted only to the points within it could not reach them.
+            fitted = np.ones(self.points.shape[0], dtype=bool) if rounds == 1 else keep
+            new_keep, new_step_all, fields = self.select(
+                point, direction, radii, None, fitted, use_fields, keep
+            )
+            if rounds == 1:
+                use_fields = any(field is not None for field in fields)  # none: an ideal part fits no more
+            changed = int(np.count_nonzero(new_keep != keep))
+            keep, step_all = new_keep, new_step_all
+            # Stable: no change, or a few boundary points (≤ 0.01 %) that cannot move the fit.
+            if changed <= stable_fraction * np.count_nonzero(keep) and solution.converged:
+                break
+        if changed or not solution.converged:
+            # The last selection differs from the fitted one: fit exactly the set that is reported, to
+            # convergence.
+            solution, step_of = self.solve(keep, step_all, point, direction, radii, 50)
+        return keep, solution, step_of, fields, rounds
+
 
 def trimmed_fit(
     points,
@@ -247,35 +280,10 @@ def trimmed_fit(
     trimming = _Trimming(
         points, k_sigma, windows, None if windows is None else initial.axial_coordinates(points)
     )
-    select = trimming.select
-
-    def solve(keep, step_all, point, direction, radii, iterations=round_iterations):
-        return trimming.solve(keep, step_all, point, direction, radii, iterations)
-
-    keep, step_all, fields = select(
-        point, direction, radii, np.full(radii.shape, initial_threshold_mm), None, use_fields=False
+    start = (point, direction, radii)
+    keep, solution, step_of, fields, rounds = trimming.rounds(
+        start, initial_threshold_mm, max_rounds, stable_fraction, round_iterations
     )
-    rounds = 0
-    use_fields = True
-    for rounds in range(1, max_rounds + 1):
-        solution, step_of = solve(keep, step_all, point, direction, radii)
-        point, direction, radii = solution.point, solution.direction, solution.radii
-        # σ per step (a step seen at a grazing angle may be noisier than the nominal one), of the
-        # residuals about the form field: the noise, not the form. The first field is fitted (robustly)
-        # to every point given: the crests of a lobed part lie beyond the detection threshold that made
-        # the first selection, and a field fitted only to the points within it could not reach them.
-        fitted = np.ones(points.shape[0], dtype=bool) if rounds == 1 else keep
-        new_keep, new_step_all, fields = select(point, direction, radii, None, fitted, use_fields, keep)
-        if rounds == 1:
-            use_fields = any(field is not None for field in fields)  # none: an ideal part fits no more
-        changed = int(np.count_nonzero(new_keep != keep))
-        keep, step_all = new_keep, new_step_all
-        # Stable: no change, or a few boundary points (≤ 0.01 %) that cannot move the fit.
-        if changed <= stable_fraction * np.count_nonzero(keep) and solution.converged:
-            break
-    if changed or not solution.converged:
-        # The last selection differs from the fitted one: fit exactly the set that is reported, to convergence.
-        solution, step_of = solve(keep, step_all, point, direction, radii, iterations=50)
     solution = with_covariance(solution)  # the rounds left it for the one solution that is kept
     field = fields[0] if fields else None
     sigma = field.sigma_mm if field is not None else robust_sigma(solution.residuals[step_of == 0])

@@ -52,6 +52,32 @@ def read_pcd(data: bytes, source: str) -> RawCloud:
     normal_z`` as normals if all three are present, and the VIEWPOINT translation, in file units.
     """
     data = strip_bom(data, source)
+    entries, body_offset, line_number = _pcd_header(data, source)
+    fields, dtypes, n_points = _pcd_layout(entries, source)
+    viewpoint = _pcd_viewpoint(entries, source)
+    mode = (entries["DATA"] or [""])[0].lower()
+    if mode == "ascii":
+        columns = _pcd_ascii(data[body_offset:], dtypes, n_points, line_number + 1, source)
+    elif mode == "binary":
+        columns = _pcd_binary(data[body_offset:], dtypes, n_points, source)
+    elif mode == "binary_compressed":
+        columns = _pcd_binary_compressed(data[body_offset:], dtypes, n_points, source)
+    else:
+        raise InputError(f"{source}: unknown PCD DATA mode {mode!r}")
+
+    def first_component(name: str) -> np.ndarray:
+        values = as_float64(columns[name])
+        return values[:, 0] if values.ndim == 2 else values
+
+    points = np.column_stack([first_component(c) for c in ("x", "y", "z")])
+    normals = None
+    if all(c in fields for c in ("normal_x", "normal_y", "normal_z")):
+        normals = np.column_stack([first_component(c) for c in ("normal_x", "normal_y", "normal_z")])
+    return RawCloud(points=points, normals=normals, viewpoint=viewpoint)
+
+
+def _pcd_header(data: bytes, source: str) -> tuple[dict[str, list[str]], int, int]:
+    """(keyword → its words, the body's offset, the DATA line's number) of a PCD header."""
     entries: dict[str, list[str]] = {}
     position = 0
     line_number = 0
@@ -74,8 +100,11 @@ def read_pcd(data: bytes, source: str) -> RawCloud:
         if words[0] not in _PCD_KEYWORDS:
             raise InputError(f"{source}: line {line_number}: unknown PCD header keyword {words[0]!r}")
         entries[words[0]] = words[1:]
-    body_offset = min(position, len(data))
+    return entries, min(position, len(data)), line_number
 
+
+def _pcd_layout(entries: dict[str, list[str]], source: str) -> tuple[list[str], list, int]:
+    """(field names, the body's (name, dtype, count) fields, number of points) the header declares."""
     fields = entries.get("FIELDS")
     if not fields:
         raise InputError(f"{source}: PCD header has no FIELDS")
@@ -106,38 +135,24 @@ def read_pcd(data: bytes, source: str) -> RawCloud:
     for required in ("x", "y", "z"):
         if required not in fields:
             raise InputError(f"{source}: PCD has no {required!r} field")
-    viewpoint = None
-    if "VIEWPOINT" in entries:
-        try:
-            pose = [float(v) for v in entries["VIEWPOINT"]]
-        except ValueError:
-            pose = []
-        if len(pose) != 7:
-            raise InputError(f"{source}: PCD VIEWPOINT must be 7 numbers (tx ty tz qw qx qy qz)")
-        # PCL writes this identity pose into every file it saves, whether or not a sensor stood at the
-        # origin (a part-frame cloud, a merged scan): it is no evidence of where the sensor was.
-        if pose != list(_PCL_DEFAULT_VIEWPOINT):
-            viewpoint = np.array(pose[:3])
+    return fields, dtypes, n_points
 
-    mode = (entries["DATA"] or [""])[0].lower()
-    if mode == "ascii":
-        columns = _pcd_ascii(data[body_offset:], dtypes, n_points, line_number + 1, source)
-    elif mode == "binary":
-        columns = _pcd_binary(data[body_offset:], dtypes, n_points, source)
-    elif mode == "binary_compressed":
-        columns = _pcd_binary_compressed(data[body_offset:], dtypes, n_points, source)
-    else:
-        raise InputError(f"{source}: unknown PCD DATA mode {mode!r}")
 
-    def first_component(name: str) -> np.ndarray:
-        values = as_float64(columns[name])
-        return values[:, 0] if values.ndim == 2 else values
-
-    points = np.column_stack([first_component(c) for c in ("x", "y", "z")])
-    normals = None
-    if all(c in fields for c in ("normal_x", "normal_y", "normal_z")):
-        normals = np.column_stack([first_component(c) for c in ("normal_x", "normal_y", "normal_z")])
-    return RawCloud(points=points, normals=normals, viewpoint=viewpoint)
+def _pcd_viewpoint(entries: dict[str, list[str]], source: str) -> np.ndarray | None:
+    """The sensor position a PCD ``VIEWPOINT`` states (None: none, or PCL's default identity pose)."""
+    if "VIEWPOINT" not in entries:
+        return None
+    try:
+        pose = [float(v) for v in entries["VIEWPOINT"]]
+    except ValueError:
+        pose = []
+    if len(pose) != 7:
+        raise InputError(f"{source}: PCD VIEWPOINT must be 7 numbers (tx ty tz qw qx qy qz)")
+    # PCL writes this identity pose into every file it saves, whether or not a sensor stood at the
+    # origin (a part-frame cloud, a merged scan): it is no evidence of where the sensor was.
+    if pose != list(_PCL_DEFAULT_VIEWPOINT):
+        return np.array(pose[:3])
+    return None
 
 
 def _pcd_ints(entries, key, n_fields, source, default=None) -> list[int]:

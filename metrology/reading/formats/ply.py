@@ -99,6 +99,9 @@ class _PlyHeader:
 
 
 def _parse_ply_header(data: bytes, source: str) -> _PlyHeader:
+    """The header at the start of a PLY file's bytes (its ``end_header`` within the first MiB): format,
+    elements and their properties, viewpoint, declared units and where the body starts; an InputError
+    naming the line that is wrong."""
     if not data.startswith(b"ply"):
         raise InputError(f"{source}: not a PLY file (it does not start with 'ply')")
     match = re.search(rb"(?:^|\n)end_header[ \t]*\r?\n", data[: 1 << 20])
@@ -122,12 +125,7 @@ def _parse_ply_header(data: bytes, source: str) -> _PlyHeader:
             format_seen = True
         elif keyword == "comment":
             if len(words) >= 2 and words[1] == "viewpoint":
-                try:
-                    viewpoint = np.array([float(w) for w in words[2:]], dtype=np.float64)
-                except ValueError:
-                    viewpoint = None
-                if viewpoint is None or viewpoint.shape != (3,):
-                    raise InputError(f"{source}: line {number}: malformed 'comment viewpoint X Y Z'")
+                viewpoint = _ply_viewpoint(words, source, number)
             declared_units = _ply_units(words[1:], declared_units, source, number)
         elif keyword == "obj_info":
             declared_units = _ply_units(words[1:], declared_units, source, number)
@@ -139,14 +137,7 @@ def _parse_ply_header(data: bytes, source: str) -> _PlyHeader:
         elif keyword == "property":
             if not elements:
                 raise InputError(f"{source}: line {number}: property before any element")
-            if len(words) == 5 and words[1] == "list":
-                if words[2] not in _PLY_TYPES or words[3] not in _PLY_TYPES:
-                    raise InputError(f"{source}: line {number}: unknown PLY type in {line.strip()!r}")
-                prop = _PlyProperty(words[4], _PLY_TYPES[words[3]], _PLY_TYPES[words[2]])
-            elif len(words) == 3 and words[1] in _PLY_TYPES:
-                prop = _PlyProperty(words[2], _PLY_TYPES[words[1]])
-            else:
-                raise InputError(f"{source}: line {number}: malformed property {line.strip()!r}")
+            prop = _ply_property(words, line, source, number)
             if any(p.name == prop.name for p in elements[-1][2]):
                 raise InputError(f"{source}: line {number}: property {prop.name!r} declared twice")
             elements[-1][2].append(prop)
@@ -162,6 +153,28 @@ def _parse_ply_header(data: bytes, source: str) -> _PlyHeader:
         n_header_lines=len(header_lines) + 1,
         declared_units=declared_units,
     )
+
+
+def _ply_viewpoint(words: list[str], source: str, number: int) -> np.ndarray:
+    """The sensor position of a ``comment viewpoint X Y Z`` line (its ``words``), mm or file units."""
+    try:
+        viewpoint = np.array([float(w) for w in words[2:]], dtype=np.float64)
+    except ValueError:
+        viewpoint = None
+    if viewpoint is None or viewpoint.shape != (3,):
+        raise InputError(f"{source}: line {number}: malformed 'comment viewpoint X Y Z'")
+    return viewpoint
+
+
+def _ply_property(words: list[str], line: str, source: str, number: int) -> _PlyProperty:
+    """The property a ``property TYPE NAME`` or ``property list COUNT_TYPE TYPE NAME`` line declares."""
+    if len(words) == 5 and words[1] == "list":
+        if words[2] not in _PLY_TYPES or words[3] not in _PLY_TYPES:
+            raise InputError(f"{source}: line {number}: unknown PLY type in {line.strip()!r}")
+        return _PlyProperty(words[4], _PLY_TYPES[words[3]], _PLY_TYPES[words[2]])
+    if len(words) == 3 and words[1] in _PLY_TYPES:
+        return _PlyProperty(words[2], _PLY_TYPES[words[1]])
+    raise InputError(f"{source}: line {number}: malformed property {line.strip()!r}")
 
 
 def _ply_units(words: list[str], declared: str | None, source: str, number: int) -> str | None:
