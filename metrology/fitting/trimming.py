@@ -223,9 +223,9 @@ def trimmed_fit(
 ) -> TrimmedFit:
     """Fit with iterative trimming: inliers are the points within ``k·σ_robust`` of their step's form field.
 
-    The residuals are first rid of the part's smooth form (:func:`metrology.fitting.form.fit_form_field`, a robust
-    fit of harmonics around the axis and a quadratic along it): what is far from that field is stray and
-    trimmed, while an oval or lobed part's crests stay inliers, so the cylinder fitted to the inliers is
+    The residuals are first rid of the part's smooth form (:func:`metrology.fitting.form.fit_form_field`, a
+    robust fit of harmonics around the axis and a quadratic along it): what is far from that field is stray
+    and trimmed, while an oval or lobed part's crests stay inliers, so the cylinder fitted to the inliers is
     the least-squares association of the real surface (its symmetric axis, its mean radius).
 
     Parameters
