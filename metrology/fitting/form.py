@@ -406,7 +406,8 @@ def _joint_step(points, step_of, solution, iterations: int = 5, prior_variances=
         jacobian = _joint_jacobian(state.jacobian, form_design)
         residuals = state.residuals - form_design @ coefficients
         precision = _prior_precision(residuals, dof, n_cylinder, n_form, prior_variances)
-        normal = np.einsum("ij,ik->jk", jacobian, jacobian) + np.diag(precision)
+        # BLAS, not einsum: ~4× faster on these (m, 17) columns (the command runs OpenBLAS on one thread).
+        normal = (jacobian.T @ jacobian) + np.diag(precision)
         gradient = jacobian.T @ residuals + precision * np.concatenate([np.zeros(n_cylinder), coefficients])
         scale = np.sqrt(np.maximum(np.diag(normal), 1e-300))
         delta = -np.linalg.solve(
@@ -486,7 +487,7 @@ def _joint_solution(state, solution, direction, radii, form_design, coefficients
     prior_share = None
     if prior_variances is not None:
         noise_variance = float(deformed @ deformed) / max(dof, 1)
-        bread = np.linalg.inv(np.einsum("ij,ik->jk", jacobian, jacobian) + np.diag(precision))
+        bread = np.linalg.inv((jacobian.T @ jacobian) + np.diag(precision))
         prior_share = noise_variance * (bread * precision) @ bread
         prior_share = 0.5 * (prior_share + prior_share.T)
     joint = CoaxialSolution(
