@@ -16,14 +16,15 @@ least any fit of those files could cost, a fresh Python that imports numpy, read
 ten passes over each part (:data:`FLOOR`). Each round runs the floor and every tree once, in turn; the
 table gives the minimum over ``--repeats`` rounds of the wall time, of the CPU time (user + system: a
 fit that uses both cores spends more of it than its wall time) and of the peak resident memory (the
-child's ``ru_maxrss``), each tree's time over the floor, its peak bytes per point of the pair, and
-whether its pose.json is byte-identical to the first tree's. Each tree is byte-compiled first
-(``compileall``), as an installed package is, so no run pays for compiling its modules. ``--peers
-cgal,cylfit`` adds the peers of
-``bench/peers.py`` fitting both parts' points (already in memory; imports and reading not counted):
+child's ``ru_maxrss``), the median over the rounds of each tree's time (and CPU time) over the same
+round's floor and of each later tree's time over the first tree's (the "before"), its peak bytes per
+point of the pair, and whether its pose.json is byte-identical to the first tree's. Each tree is
+byte-compiled first (``compileall``), as an installed package is, so no run pays for compiling its
+modules. ``--peers cgal,cylfit`` adds the peers of ``bench/peers.py`` fitting both parts' points
+(already in memory; imports and reading not counted):
 
-    .venv/bin/python bench/fit_speed.py --trees /work/wt-base,$PWD --pairs /tmp/big [--repeats 3] [--peers
-    cgal]
+    .venv/bin/python bench/fit_speed.py --trees /work/wt-base,$PWD --pairs /tmp/big [--repeats 3] \
+        [--peers cgal]
 """
 
 from __future__ import annotations
@@ -194,12 +195,20 @@ def peer_seconds(peer: str, folder: str, tree: str) -> float:
 
 
 def pair_table(trees: list[str], folders: list[str], repeats: int, peers: str) -> None:
-    """Print the ``--pairs`` table: floor, each tree's time, ratio, CPU, peak memory and pose identity."""
+    """Print the ``--pairs`` table: floor, each tree's time, its ratio to the floor, CPU, peak memory, each
+    later tree's time over the first's, and pose identity.
+
+    Times and peaks are the minimum over the rounds; the ratios are the median over the rounds of each
+    round's own ratio (the floor and the trees of one round ran back to back, so a machine whose load
+    drifts loads them alike).
+    """
     names = [os.path.basename(tree.rstrip("/")) for tree in trees]
     peer_names = [name for name in peers.split(",") if name]
     header = ["pair points", "floor (s)", "floor CPU (s)"]
     for name in names:
-        header += [f"{name} (s)", f"{name} / floor", f"{name} CPU (s)", f"{name} peak MiB", f"{name} B/point"]
+        header += [f"{name} (s)", f"{name} / floor", f"{name} CPU (s)", f"{name} CPU / floor CPU"]
+        header += [f"{name} peak MiB", f"{name} B/point"]
+    header += [f"{name} / {names[0]}" for name in names[1:]]
     header += ["poses identical"] + [f"{peer} / {names[-1]}" for peer in peer_names]
     print("| " + " | ".join(header) + " |")
     print("|" + "---:|" * len(header))
@@ -209,25 +218,38 @@ def pair_table(trees: list[str], folders: list[str], repeats: int, peers: str) -
         )
     for folder in folders:
         points = pair_points(folder)
-        best: dict[str, tuple[float, int, float]] = {}
         with tempfile.TemporaryDirectory() as scratch:
+            rounds = []
             for repeat in range(repeats):
-                for name, measured in one_round(trees, folder, scratch).items():
-                    best[name] = tuple(min(pair) for pair in zip(best.get(name, measured), measured))
+                rounds.append(one_round(trees, folder, scratch))
                 print(f"{folder}: round {repeat + 1} of {repeats}", file=sys.stderr)
             poses = []
             for index in range(len(trees)):
                 with open(os.path.join(scratch, f"pose_{index}.json"), "rb") as handle:
                     poses.append(handle.read())
-        floor, _, floor_cpu = best["floor"]
-        cells = [f"{points:,}", f"{floor:.3f}", f"{floor_cpu:.3f}"]
-        for tree in trees:
-            seconds, peak, cpu = best[tree]
-            cells += [f"{seconds:.3f}", f"{seconds / floor:.2f}", f"{cpu:.3f}", f"{peak / 2**20:.0f}"]
-            cells.append(f"{peak / points:.0f}")
+        cells = pair_cells(trees, rounds, points)
         cells.append("yes" if all(pose == poses[0] for pose in poses) else "**no**")
-        cells += [f"{peer_seconds(peer, folder, trees[-1]) / best[trees[-1]][0]:.1f}" for peer in peer_names]
+        best_seconds = min(measured[trees[-1]][0] for measured in rounds)
+        cells += [f"{peer_seconds(peer, folder, trees[-1]) / best_seconds:.1f}" for peer in peer_names]
         print("| " + " | ".join(cells) + " |", flush=True)
+
+
+def pair_cells(trees: list[str], rounds: list[dict], points: int) -> list[str]:
+    """The table's cells of one pair from its ``rounds`` (name → (s, B, CPU s)), up to the poses column."""
+
+    def best(name: str, index: int) -> float:
+        return min(measured[name][index] for measured in rounds)
+
+    def median_ratio(name: str, other: str, index: int) -> float:
+        return float(np.median([measured[name][index] / measured[other][index] for measured in rounds]))
+
+    cells = [f"{points:,}", f"{best('floor', 0):.3f}", f"{best('floor', 2):.3f}"]
+    for tree in trees:
+        cells += [f"{best(tree, 0):.3f}", f"{median_ratio(tree, 'floor', 0):.2f}", f"{best(tree, 2):.3f}"]
+        cells += [f"{median_ratio(tree, 'floor', 2):.2f}", f"{best(tree, 1) / 2**20:.0f}"]
+        cells.append(f"{best(tree, 1) / points:.0f}")
+    cells += [f"{median_ratio(tree, trees[0], 0):.2f}" for tree in trees[1:]]
+    return cells
 
 
 def main() -> None:

@@ -403,12 +403,13 @@ def _joint_step(points, step_of, solution, iterations: int = 5, prior_variances=
     direction, radii = solution.direction, solution.radii
     form_design = design_at(state, direction)
     for _ in range(iterations):
-        jacobian = _joint_jacobian(state.jacobian, form_design)
         residuals = state.residuals - form_design @ coefficients
         precision = _prior_precision(residuals, dof, n_cylinder, n_form, prior_variances)
-        # BLAS, not einsum: ~4× faster on these (m, 17) columns (the command runs OpenBLAS on one thread).
-        normal = (jacobian.T @ jacobian) + np.diag(precision)
-        gradient = jacobian.T @ residuals + precision * np.concatenate([np.zeros(n_cylinder), coefficients])
+        # The normal equations of [J, −F] by blocks, without forming it (m × 17 columns a step); BLAS, not
+        # einsum: ~4× faster on these columns (the command runs OpenBLAS on one thread).
+        normal = _joint_normal(state.jacobian, form_design) + np.diag(precision)
+        gradient = np.concatenate([state.jacobian.T @ residuals, -(form_design.T @ residuals)])
+        gradient += precision * np.concatenate([np.zeros(n_cylinder), coefficients])
         scale = np.sqrt(np.maximum(np.diag(normal), 1e-300))
         delta = -np.linalg.solve(
             normal / np.outer(scale, scale) + 1e-12 * np.eye(scale.size), gradient / scale
@@ -504,6 +505,13 @@ def _joint_solution(state, solution, direction, radii, form_design, coefficients
     posterior = points_share if prior_share is None else points_share + prior_share
     prior_cylinder = None if prior_share is None else prior_share[:n_cylinder, :n_cylinder]
     return joint, coefficients, posterior[n_cylinder:, n_cylinder:], deformed, prior_cylinder
+
+
+def _joint_normal(cylinder_jacobian, form_design) -> np.ndarray:
+    """``[J, −F]ᵀ[J, −F]`` by blocks (p + K · N_JOINT_COLUMNS square), without forming ``[J, −F]``."""
+    cross = -(cylinder_jacobian.T @ form_design)
+    cylinder_block = cylinder_jacobian.T @ cylinder_jacobian
+    return np.block([[cylinder_block, cross], [cross.T, form_design.T @ form_design]])
 
 
 def _joint_jacobian(cylinder_jacobian, form_design) -> np.ndarray:
