@@ -6,7 +6,7 @@ Two calls carry SPEC §7's output rules for every command:
 
 * :func:`check_output` runs before any work starts and refuses a target that could not be
   written (missing folder, a folder, a read-only file, a folder without write permission, a plot
-  name whose extension is not png/pdf/svg) with an :class:`~metrology.reading.io.InputError` naming the
+  name whose extension is not png/pdf/svg) with an :class:`InputError` naming the
   target, so no fit or training is spent on a result that could not be kept;
   :func:`check_output_folder` does the same for an output folder.
 * :func:`write_output` writes the finished bytes: ``-`` is stdout; a FIFO, a character device or
@@ -592,6 +592,8 @@ def refuse_output_onto_input(target: str, option: str, inputs) -> None:
 
 
 def json_text(document) -> str:
-    """The one serialisation of every JSON document the program writes: indented, keys in their
-    insertion order, NaN and infinity refused, one trailing newline."""
+    """The one serialisation of the JSON documents the commands write (pose.json, path.json, record.json,
+    a revision's files): indented, keys in their insertion order, NaN and infinity refused, one trailing
+    newline. The synthetic samples' truth.json alone sorts its keys
+    (:func:`metrology.synthetic.truth.truth_json`)."""
     return json.dumps(document, indent=2, sort_keys=False, allow_nan=False) + "\n"
