@@ -18,15 +18,7 @@ MAX_FUNCTION_LINES = 60
 #: Functions still over the limit, ``"path:qualname": lines of code`` now: each may only shrink, and leaves
 #: the list once it is within the limit (the test fails on a listed function that grew or that fits).
 FUNCTION_PENDING = {
-    "metrology/measure.py:measure_pair": 95,
-    "metrology/reading/formats/pcd.py:read_pcd": 82,
     "metrology/fitting/plot.py:plot_fit_residuals": 80,
-    "metrology/fitting/fit.py:fit_cylinder_unchecked": 75,
-    "metrology/reading/io.py:_finish_cloud": 73,
-    "metrology/fitting/detect.py:detect_cylinder": 70,
-    "metrology/fitting/result.py:build_fit": 68,
-    "metrology/reading/formats/ply.py:_parse_ply_header": 64,
-    "metrology/fitting/trimming.py:trimmed_fit": 64,
 }
 
 _NOT_CODE = {

@@ -130,6 +130,15 @@ def linearise(points, step_of, point, direction, radii) -> Linearisation:
     return Linearisation(point=point, residuals=residuals, jacobian=jacobian, axial=axial, basis=basis)
 
 
+def block_normal(jacobian, columns, residuals) -> tuple[np.ndarray, np.ndarray]:
+    """The normal equations ``(AᵀA, Aᵀr)`` of ``A = [J, −F]`` (the kernel's Jacobian ``jacobian`` beside
+    further ``columns`` F of a joint model, the form's), by blocks: ``A`` (m × 17 for a step and its form)
+    is never formed. Matrix products (BLAS; the command runs it on one thread): ~4× ``einsum``'s speed."""
+    cross = -(jacobian.T @ columns)
+    normal = np.block([[jacobian.T @ jacobian, cross], [cross.T, columns.T @ columns]])
+    return normal, np.concatenate([jacobian.T @ residuals, -(columns.T @ residuals)])
+
+
 def apply_step(point, direction, radii, basis, delta):
     """Move the estimate by the local parameters ``delta`` (4 + K,)."""
     new_point = point + delta[0] * basis[0] + delta[1] * basis[1]

@@ -21,7 +21,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from metrology.fitting.coaxial import CoaxialSolution, apply_step, honest_covariance, linearise
+from metrology.fitting.coaxial import CoaxialSolution, apply_step, block_normal, honest_covariance, linearise
 from metrology.fitting.geometry import frame_coordinates
 from metrology.fitting.noise import chi_square_quantile, robust_sigma
 
@@ -405,10 +405,8 @@ def _joint_step(points, step_of, solution, iterations: int = 5, prior_variances=
     for _ in range(iterations):
         residuals = state.residuals - form_design @ coefficients
         precision = _prior_precision(residuals, dof, n_cylinder, n_form, prior_variances)
-        # The normal equations of [J, −F] by blocks, without forming it (m × 17 columns a step); BLAS, not
-        # einsum: ~4× faster on these columns (the command runs OpenBLAS on one thread).
-        normal = _joint_normal(state.jacobian, form_design) + np.diag(precision)
-        gradient = np.concatenate([state.jacobian.T @ residuals, -(form_design.T @ residuals)])
+        normal, gradient = block_normal(state.jacobian, form_design, residuals)  # [J, −F]'s, not formed
+        normal += np.diag(precision)
         gradient += precision * np.concatenate([np.zeros(n_cylinder), coefficients])
         scale = np.sqrt(np.maximum(np.diag(normal), 1e-300))
         delta = -np.linalg.solve(
@@ -505,13 +503,6 @@ def _joint_solution(state, solution, direction, radii, form_design, coefficients
     posterior = points_share if prior_share is None else points_share + prior_share
     prior_cylinder = None if prior_share is None else prior_share[:n_cylinder, :n_cylinder]
     return joint, coefficients, posterior[n_cylinder:, n_cylinder:], deformed, prior_cylinder
-
-
-def _joint_normal(cylinder_jacobian, form_design) -> np.ndarray:
-    """``[J, −F]ᵀ[J, −F]`` by blocks (p + K · N_JOINT_COLUMNS square), without forming ``[J, −F]``."""
-    cross = -(cylinder_jacobian.T @ form_design)
-    cylinder_block = cylinder_jacobian.T @ cylinder_jacobian
-    return np.block([[cylinder_block, cross], [cross.T, form_design.T @ form_design]])
 
 
 def _joint_jacobian(cylinder_jacobian, form_design) -> np.ndarray:
