@@ -342,9 +342,14 @@ def honest_covariance(jacobian, residuals, axial, dof: int, prior_precision=None
     variance; 0 for a parameter without a prior), makes it the points' share of a regularised (MAP)
     estimate's covariance: the bread is ``(JᵀJ + Λ)⁻¹``, the white form ``s²·bread·JᵀJ·bread``. The
     prior's own share, ``s²·bread·Λ·bread``, is the caller's (the two sum to the posterior ``s²·bread``).
+
+    ``jacobian`` is (m, p), or a pair ``(J, F)`` standing for ``[J, −F]`` (the kernel's columns and a joint
+    model's, the form's: :func:`block_normal`), which is then never formed.
     """
-    n_parameters = jacobian.shape[1]
-    normal = jacobian.T @ jacobian
+    blocks = jacobian if isinstance(jacobian, tuple) else (jacobian,)
+    columns = [block[:, k] for block in blocks for k in range(block.shape[1])]
+    n_parameters = len(columns)
+    normal = jacobian.T @ jacobian if len(blocks) == 1 else block_normal(*blocks, residuals)[0]
     regularised = normal if prior_precision is None else normal + np.diag(prior_precision)
     try:
         bread = np.linalg.inv(regularised)
@@ -354,7 +359,7 @@ def honest_covariance(jacobian, residuals, axial, dof: int, prior_precision=None
         float(residuals @ residuals) / dof * (bread if prior_precision is None else bread @ normal @ bread)
     )
     # The Jacobian's first two columns are −(radial direction)·basis: they give each point's angle.
-    angle = np.arctan2(jacobian[:, 1], jacobian[:, 0]) + np.pi
+    angle = np.arctan2(columns[1], columns[0]) + np.pi
     span = max(float(np.ptp(axial)), 1e-12)
     axial_block = np.minimum(
         ((axial - axial.min()) / span * _AXIAL_BLOCKS).astype(np.int64), _AXIAL_BLOCKS - 1
@@ -362,10 +367,15 @@ def honest_covariance(jacobian, residuals, axial, dof: int, prior_precision=None
     angular_block = np.minimum((angle / (2 * np.pi) * _ANGULAR_BLOCKS).astype(np.int64), _ANGULAR_BLOCKS - 1)
     block = axial_block * _ANGULAR_BLOCKS + angular_block
     n_blocks_total = _AXIAL_BLOCKS * _ANGULAR_BLOCKS
+    n_first = blocks[0].shape[1]  # the second block's columns enter negated: [J, −F]
     scores = np.stack(
         [
-            np.bincount(block, weights=jacobian[:, k] * residuals, minlength=n_blocks_total)
-            for k in range(n_parameters)
+            np.bincount(
+                block,
+                weights=(column if k < n_first else np.negative(column)) * residuals,
+                minlength=n_blocks_total,
+            )
+            for k, column in enumerate(columns)
         ],
         axis=1,
     )

@@ -478,7 +478,7 @@ def _joint_solution(state, solution, direction, radii, form_design, coefficients
     """The joint estimate's tuple (see :func:`_joint_step`): the points' and the prior's covariance."""
     n_cylinder = state.jacobian.shape[1]
     deformed = state.residuals - form_design @ coefficients
-    jacobian = _joint_jacobian(state.jacobian, form_design)
+    jacobian = (state.jacobian, form_design)  # [J, −F], by its blocks: never formed
     precision = _prior_precision(deformed, dof, n_cylinder, coefficients.size, prior_variances)
     points_share = honest_covariance(
         jacobian, deformed, state.axial, dof, None if prior_variances is None else precision
@@ -486,7 +486,7 @@ def _joint_solution(state, solution, direction, radii, form_design, coefficients
     prior_share = None
     if prior_variances is not None:
         noise_variance = float(deformed @ deformed) / max(dof, 1)
-        bread = np.linalg.inv((jacobian.T @ jacobian) + np.diag(precision))
+        bread = np.linalg.inv(block_normal(*jacobian, deformed)[0] + np.diag(precision))
         prior_share = noise_variance * (bread * precision) @ bread
         prior_share = 0.5 * (prior_share + prior_share.T)
     joint = CoaxialSolution(
@@ -503,15 +503,6 @@ def _joint_solution(state, solution, direction, radii, form_design, coefficients
     posterior = points_share if prior_share is None else points_share + prior_share
     prior_cylinder = None if prior_share is None else prior_share[:n_cylinder, :n_cylinder]
     return joint, coefficients, posterior[n_cylinder:, n_cylinder:], deformed, prior_cylinder
-
-
-def _joint_jacobian(cylinder_jacobian, form_design) -> np.ndarray:
-    """``[J, −F]`` (m, p + K · N_JOINT_COLUMNS), column-major: row products run on contiguous columns."""
-    n_cylinder = cylinder_jacobian.shape[1]
-    jacobian = np.empty((cylinder_jacobian.shape[0], n_cylinder + form_design.shape[1]), order="F")
-    jacobian[:, :n_cylinder] = cylinder_jacobian
-    np.negative(form_design, out=jacobian[:, n_cylinder:])
-    return jacobian
 
 
 def _significant(coefficients, covariance) -> bool:

@@ -184,6 +184,9 @@ class _Trimming:
         rounds = 0
         use_fields = True
         for rounds in range(1, max_rounds + 1):
+            # The last round's estimate is in (point, direction, radii): its arrays (its linearisation,
+            # kept for a covariance it will not need) go before this round's solve allocates its own.
+            solution = step_of = None
             solution, step_of = self.solve(keep, step_all, point, direction, radii, round_iterations)
             point, direction, radii = solution.point, solution.direction, solution.radii
             # σ per step (a step seen at a grazing angle may be noisier than the nominal one), of the
@@ -204,6 +207,7 @@ class _Trimming:
         if changed or not solution.converged:
             # The last selection differs from the fitted one: fit exactly the set that is reported, to
             # convergence.
+            solution = step_of = None
             solution, step_of = self.solve(keep, step_all, point, direction, radii, 50)
         return keep, solution, step_of, fields, rounds
 
