@@ -182,10 +182,8 @@ def measure_pair(
     lever_mm = profile.lever_mm if lever_mm is None else lever_mm
     reading = dict(units=units, viewpoint_mm=viewpoint_mm, method=method, seed=seed)
     radii_mm = (inner_radius_mm, outer_radius_mm)
-    outer_paths = None if outer_path is None else (outer_path, *outer_views)
-    scene, sources, read = _pair_sources(
-        (inner_path, *inner_views), outer_paths, reading, profile, radii_mm, radius_tolerance_mm
-    )
+    paths = ((inner_path, *inner_views), (outer_path, *outer_views))
+    scene, sources, read = _pair_sources(*paths, reading, profile, radii_mm, radius_tolerance_mm)
     (inner_scan, inner_fit), (outer_scan, outer_fit) = _both_parts(
         ((sources[0], inner_radius_mm, "inner"), (sources[1], outer_radius_mm, "outer")),
         read,
@@ -217,15 +215,15 @@ def measure_pair(
 
 def _pair_sources(inner_paths, outer_paths, reading: dict, profile, radii_mm, radius_tolerance_mm):
     """(Scene or None, each part's source, ``read(source)`` → PartScan) of a pair given as two parts'
-    files (``outer_paths`` a tuple: each part's file, then its further views) or as one scene holding
-    both (``outer_paths`` None: ``inner_paths`` is the scene, alone). ``reading``: units, viewpoint_mm,
-    method, seed of :func:`measure_pair`."""
-    if outer_paths is not None:
+    files (``inner_paths``, ``outer_paths``: each part's file, then its further views) or as one scene
+    holding both (``outer_paths[0]`` None: ``inner_paths[0]`` is the scene, and no views may be given).
+    ``reading``: units, viewpoint_mm, method, seed of :func:`measure_pair`."""
+    if outer_paths[0] is not None:
         for inner_file in inner_paths:
             for outer_file in outer_paths:
                 _require_two_files(inner_file, outer_file)
         return None, (list(inner_paths), list(outer_paths)), lambda paths: _read_views(paths, **reading)
-    if len(inner_paths) > 1:
+    if len(inner_paths) > 1 or len(outer_paths) > 1:
         raise InputError(
             f"{inner_paths[0]}: --inner-view / --outer-view add views to a part's own file: give INNER and "
             "OUTER, or one scene without views"

@@ -32,3 +32,10 @@ def test_the_inner_fit_failure_comes_first(no_cylinder, tmp_path):
     with pytest.raises(InputError) as failure:
         measure_pair(no_cylinder, str(other))
     assert str(failure.value).startswith(no_cylinder)
+
+
+@pytest.mark.parametrize("views", [{"inner_views": ["view.ply"]}, {"outer_views": ["view.ply"]}])
+def test_views_beside_one_scene_are_refused_before_any_read(tmp_path, views):
+    # One scene holds both parts: a view of either part has no part's file to join; nothing is read.
+    with pytest.raises(InputError, match=r"scene\.ply: --inner-view / --outer-view add views"):
+        measure_pair(str(tmp_path / "scene.ply"), None, **views)
