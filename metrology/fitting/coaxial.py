@@ -51,6 +51,8 @@ class CoaxialSolution:
         Gauss–Newton iterations used.
     converged : bool
         False when ``max_iterations`` ran out before the last step fell below the tolerance.
+    linearisation : Linearisation or None
+        The final linearisation, kept only while the covariance is deferred (see :func:`with_covariance`).
     """
 
     point: np.ndarray
@@ -62,8 +64,6 @@ class CoaxialSolution:
     axial: np.ndarray
     iterations: int
     converged: bool = True
-    #: The final linearisation, kept only while the covariance is deferred (``covariance`` None): see
-    #: :func:`with_covariance`.
     linearisation: Linearisation | None = dataclasses.field(default=None, repr=False)
 
     @property
@@ -347,7 +347,7 @@ def honest_covariance(jacobian, residuals, axial, dof: int, prior_precision=None
     model's, the form's: :func:`block_normal`), which is then never formed.
     """
     blocks = jacobian if isinstance(jacobian, tuple) else (jacobian,)
-    columns = [block[:, k] for block in blocks for k in range(block.shape[1])]
+    columns = [part[:, k] for part in blocks for k in range(part.shape[1])]
     n_parameters = len(columns)
     normal = jacobian.T @ jacobian if len(blocks) == 1 else block_normal(*blocks, residuals)[0]
     regularised = normal if prior_precision is None else normal + np.diag(prior_precision)
