@@ -31,7 +31,12 @@ from metrology.pose.datum import locate_mating_plane
 from metrology.pose.pose_file import fit_document, pose_document
 from metrology.pose.relative import RelativePose, relative_pose
 from metrology.pose.station_file import StationCalibration, as_station
-from metrology.pose.station_terms import measured_with_station, station_summary, with_budget
+from metrology.pose.station_terms import (
+    cylinder_with_scanner_terms,
+    measured_with_station,
+    station_summary,
+    with_budget,
+)
 from metrology.reading.io import MIN_POINTS, Cloud, InputError, cloud_note
 from metrology.views import PartScan, View, read_part
 
@@ -121,6 +126,7 @@ def measure_pair(
     inner_views=(),
     outer_views=(),
     station: StationCalibration | str | None = None,
+    form_test: bool | None = None,
 ) -> PairMeasurement:
     """Read, fit and relate an inner-part scan and an outer-part scan.
 
@@ -159,6 +165,11 @@ def measure_pair(
         the fit is over the union, each view with its own viewpoint and noise (:mod:`metrology.views`).
     station : StationCalibration, str or None
         A station calibration (``oring calibrate``; a path is read); None: the ``[scanner]`` specification.
+    form_test : bool or None
+        Whether a part declared ideal is tested for form its points show
+        (:func:`metrology.fitting.form.solve_with_form`). None: unless a station calibration is given, as
+        its masters were measured (:mod:`metrology.station`: the station's own pattern, which the test
+        would take for form in some scans and not in others, is the bias the calibration takes off).
 
     Raises
     ------
@@ -180,6 +191,7 @@ def measure_pair(
     inner_radius_mm = profile.inner_radius_mm if inner_radius_mm is None else inner_radius_mm
     outer_radius_mm = profile.outer_radius_mm if outer_radius_mm is None else outer_radius_mm
     lever_mm = profile.lever_mm if lever_mm is None else lever_mm
+    form = (form_prior_of(profile), station is None if form_test is None else bool(form_test))
     reading = dict(units=units, viewpoint_mm=viewpoint_mm, method=method, seed=seed)
     radii_mm = (inner_radius_mm, outer_radius_mm)
     paths = ((inner_path, *inner_views), (outer_path, *outer_views))
@@ -188,7 +200,7 @@ def measure_pair(
         ((sources[0], inner_radius_mm, "inner"), (sources[1], outer_radius_mm, "outer")),
         read,
         lambda scan, nominal_mm, role: _fit_part(
-            scan, nominal_mm, role, radius_tolerance_mm, method, seed, progress, form_prior_of(profile)
+            scan, nominal_mm, role, radius_tolerance_mm, method, seed, progress, form
         ),
     )
     scans = (inner_scan, outer_scan)
@@ -205,7 +217,7 @@ def measure_pair(
         "outer_radius_mm": outer_radius_mm,
         "radius_tolerance_mm": radius_tolerance_mm,
         "mating_plane_offset_mm": mating_plane_offset_mm,
-        "form_prior_mm": form_prior_of(profile),
+        "form_prior_mm": form[0],
         "seed": seed,
     }
     document = _pair_document(pose, settings, reading, station_fields, scans, scene)
@@ -388,7 +400,7 @@ def _fit_part(
     method: str,
     seed: int,
     progress: Callable[[str], None] | None,
-    form_prior_mm: float,
+    form: tuple[float, bool],
 ) -> CylinderFit:
     """One part's cylinder in its role (over the union of its views), with progress lines for a large
     cloud."""
@@ -404,7 +416,8 @@ def _fit_part(
         radius_tolerance_mm=radius_tolerance_mm,
         seed=seed,
         method=method,
-        form_prior_mm=form_prior_mm,
+        form_prior_mm=form[0],
+        form_test=form[1],
         **_view_noise(scan, method),
     )
     if loud:
@@ -557,7 +570,9 @@ def measure_cylinder(
     notes = ()
     if method == "ls" and (radius_mm is not None or role is not None):
         notes = ("note: --method ls associates every finite point: --radius-mm and --role are not used",)
-    document = fit_document(fit)
+    # The scanner's specification and the temperature in σ, as scan fit's (no station file: SPEC §7).
+    fit, budget = cylinder_with_scanner_terms(fit, scan, role, device.scanner)
+    document = {**fit_document(fit), "uncertainty_budget": budget}
     if len(scan.views) > 1:
         document["views"] = [view.document() for view in scan.views]
         notes += scan.notes()

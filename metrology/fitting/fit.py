@@ -148,8 +148,8 @@ def fit_cylinder_unchecked(
     k_sigma: float = 3.0,
     fit_steps: bool = True,
     remove_planes: bool = True,
-    form_prior_mm: float = 0.0,
     noise_mm: float | None = None,
+    **form,
 ) -> CylinderFit:
     """Fit the cylinder of one scanned part (SPEC §3), without the quality gate.
 
@@ -180,13 +180,12 @@ def fit_cylinder_unchecked(
         Look for other coaxial steps and fit them jointly with the nominal one.
     remove_planes : bool
         Remove dominant planes (fixture, table) before detection.
-    form_prior_mm : float, mm
-        Amplitude of form a part may carry where the scan cannot see it, the Type B term of a partial
-        arc's covariance (:mod:`metrology.fitting.unseen_form`); 0: an ideal part. The front doors
-        (:mod:`metrology.measure`) pass the device profile's ``form_prior_mm``.
     noise_mm : float or None, mm
         The cloud's noise where the caller measured it (several views: each view's own, combined,
         :mod:`metrology.views`); None: measured here, on the detection sample.
+    **form
+        ``form_prior_mm`` (mm, default 0: an ideal part) and ``form_test`` (default True), passed to
+        :func:`metrology.fitting.form.solve_with_form`: the form a part may carry unseen, the profile's.
 
     Returns
     -------
@@ -239,7 +238,7 @@ def fit_cylinder_unchecked(
         raise InputError(f"{work.source}: least-squares refinement failed ({error})") from None
     # A mesh's flat facets sag below the surface: the data's resolution, which the noise estimate misses.
     facets_mm = facet_sigma(getattr(cloud_or_points, "facet_mm", None), float(result.solution.radii[0]))
-    fit = _report(result, work, candidate_index, convex, max(noise.sigma_mm, facets_mm), float(form_prior_mm))
+    fit = _report(result, work, candidate_index, convex, max(noise.sigma_mm, facets_mm), form)
     if nominal_radius_mm is not None:  # without a window, any other cylinder (a housing wall) is fair game
         _require_one_part(fit, sample, result.solution, work, threshold_mm=inlier_threshold_mm, **window)
     return fit
@@ -562,10 +561,10 @@ def _near_any_step(
     return candidate_index
 
 
-def _report(result, work: _WorkCloud, candidate_index, convex, noise_mm, form_prior_mm: float) -> CylinderFit:
+def _report(result, work: _WorkCloud, candidate_index, convex, noise_mm, form: dict) -> CylinderFit:
     """Assemble the CylinderFit of a trimmed (joint) fit on ``work.points[candidate_index]``."""
     inlier_points = work.points[candidate_index[result.inlier_index]]
-    formed = solve_with_form(inlier_points, result.step_of, result.solution, form_prior_mm=form_prior_mm)
+    formed = solve_with_form(inlier_points, result.step_of, result.solution, **form)
     mask = np.zeros(work.n_points, dtype=bool)
     # kept, candidate_index and inlier_index all ascend, so the residuals already follow the mask's order.
     mask[work.kept[candidate_index[result.inlier_index]]] = True

@@ -17,10 +17,15 @@ import numpy as np
 
 from metrology.fitting.geometry import SigmaParts
 from metrology.fitting.result import CylinderFit
+from metrology.foundation.files import InputError
+from metrology.foundation.numbers import uncertainty
 from metrology.foundation.scanner import ScannerSpec
-from metrology.pose.budget import fit_parts, pose_budget, pose_shares, summed
+from metrology.pose.budget import CONTRIBUTIONS, fit_parts, pose_budget, pose_shares, summed
 from metrology.pose.scanner_terms import (
+    FULL_BAND_ARC_DEG,
+    View,
     at_reference_temperature,
+    inlier_points,
     part_view,
     scanner_covariance,
     temperature_covariance,
@@ -60,13 +65,35 @@ def with_station_terms(
     """
     parts = fit_parts(fit)
     fit = at_reference_temperature(fit, role, scanner)
+    fit = _noise_checked(fit, scanner)
     if station is None:
         parts["scanner"] = scanner_covariance(fit, points, viewpoint, scanner, role)
     else:
+        why = station.form_beyond_masters(role, fit.cylindricity_mm) if not fit.form_prior_mm > 0 else ""
+        if why:  # measured as an ideal part, as the masters were, it would be confidently wrong
+            raise InputError(f"{fit.source}: {role} part: {why}")
         fit = _radius_shifted(fit, -station.bias_radius_mm[role])
         parts["station"] = _nominal_radius_only(station.radius_variance(role), len(fit.steps))
     parts["temperature"] = temperature_covariance(fit, role, scanner)
     return _with_covariance(fit, parts), parts
+
+
+#: A cloud noisier than this many times the scanner's specified ``noise_mm`` is not what ``[scanner]`` states.
+NOISE_TO_SPECIFIED = 3.0
+
+
+def _noise_checked(fit: CylinderFit, scanner: ScannerSpec) -> CylinderFit:
+    """``fit`` with a warning where its cloud's own noise is beyond :data:`NOISE_TO_SPECIFIED` × the
+    scanner's ``noise_mm`` (0: not stated): the specification's terms are then for another scanner."""
+    noise_mm = float(getattr(fit, "noise_sigma_mm", 0.0) or 0.0)
+    if not (scanner.noise_mm > 0.0 and noise_mm > NOISE_TO_SPECIFIED * scanner.noise_mm):
+        return fit
+    warning = (
+        f"the cloud's noise ({1000 * noise_mm:.0f} µm) is over {NOISE_TO_SPECIFIED:g}× the scanner's "
+        f"specified noise_mm ({1000 * scanner.noise_mm:.0f} µm): not the scanner [scanner] states (another "
+        "scanner, a dirty window, vibration), whose MPEs σ holds"
+    )
+    return dataclasses.replace(fit, warnings=(*fit.warnings, warning))
 
 
 def _nominal_radius_only(variance_mm2: float, n_steps: int) -> np.ndarray:
@@ -104,6 +131,27 @@ def _with_covariance(fit: CylinderFit, parts: dict) -> CylinderFit:
         steps=steps,
         **own,
     )
+
+
+def cylinder_with_scanner_terms(fit: CylinderFit, scan, role: str | None, scanner: ScannerSpec):
+    """One cylinder (``oring scan cylinder``) with the scanner's specification and the temperature in its
+    σ, as :func:`with_station_terms` gives ``scan fit``'s parts (the command takes no station file, SPEC §7).
+
+    A part of no stated role is taken by its convexity, a spigot where convex, else a bore (seen across
+    its axis where no sensor is known; the larger expansion coefficient, the housing's).
+
+    Returns
+    -------
+    (CylinderFit, dict)
+        The fit at 20 °C, and the radius's budget: each contribution's standard uncertainty (mm) and the
+        combined one, as pose.json's ``uncertainty_budget`` rows.
+    """
+    role = role if role in ("inner", "outer") else ("inner" if fit.convex else "outer")
+    fit, parts = with_station_terms(fit, scan.cloud.points, scan_sensors(scan), role, scanner)
+    variances = {name: max(float(parts[name][4, 4]), 0.0) for name in CONTRIBUTIONS if name in parts}
+    budget = {name: uncertainty(math.sqrt(value)) for name, value in variances.items()}
+    budget["combined"] = uncertainty(math.sqrt(sum(variances.values())))
+    return fit, {"radius_mm": budget}
 
 
 def scan_sensors(scan):
@@ -179,13 +227,15 @@ def station_budget(pose, fits, parts, clouds, scanner, station: StationCalibrati
     (RelativePose, dict, dict)
     """
     views = {
-        role: part_view(fit, cloud.points, cloud.viewpoint, pose.frame, pose.mating_plane_point_mm)
+        role: seen_view(fit, cloud.points, cloud.viewpoint, pose.frame, pose.mating_plane_point_mm)
         for role, fit, cloud in zip(("inner", "outer"), fits, clouds)
     }
     pose_parts = {}
     if station is not None:
         pose = station.correct(pose)
-        pose = dataclasses.replace(pose, warnings=pose.warnings + station.view_warnings(views))
+        priors = {role: fit.form_prior_mm for role, fit in zip(("inner", "outer"), fits)}
+        warnings = station.view_warnings(views) + station.estimator_warnings(priors)
+        pose = dataclasses.replace(pose, warnings=pose.warnings + warnings)
         pose_parts["station"] = station.pose_covariance()
     shares = pose_shares(*fits, *parts, pose, pose_parts)
     document = (
@@ -193,6 +243,65 @@ def station_budget(pose, fits, parts, clouds, scanner, station: StationCalibrati
     )
     document["views"] = {role: view.to_dict() for role, view in views.items()}
     return pose, pose_budget(pose, shares, *parts), document
+
+
+#: Points a bin of the azimuth histogram holds on average where the arc is seen (its resolution follows).
+_POINTS_PER_BIN = 25
+#: Fewest and most bins round the axis (14.4° and 1°).
+_BIN_RANGE = (25, 360)
+#: A bin is seen when it holds this share of a seen bin's usual count: strays inside the band (a few in
+#: thousands, anywhere round the axis) are not, a sparse edge of the view is.
+_SEEN_SHARE = 0.2
+
+
+def seen_azimuths(angles_rad) -> tuple[float, float]:
+    """The arc (degrees) the azimuths cover densely, and its middle (radians): a histogram's seen bins.
+
+    The arc is the seen bins' share of the turn; its middle is opposite the middle of the longest run of
+    unseen bins. The inliers' extreme angles would let one stray inside the band, anywhere round the
+    axis, widen the arc or move its middle (a view that differs from the calibrated one only by chance).
+    """
+    angles = np.mod(np.asarray(angles_rad, dtype=np.float64), 2.0 * math.pi)
+    if angles.size == 0:
+        return 0.0, 0.0
+    bins = int(np.clip(angles.size // _POINTS_PER_BIN, *_BIN_RANGE))
+    counts = np.bincount(np.minimum((angles / (2.0 * math.pi) * bins).astype(int), bins - 1), minlength=bins)
+    usual = float(np.median(counts[counts > 0]))
+    seen = counts >= _SEEN_SHARE * usual
+    if seen.all():
+        return 360.0, 0.0
+    # The longest circular run of unseen bins: start the walk just after a seen bin.
+    order = np.roll(np.arange(bins), -(int(np.flatnonzero(seen)[0]) + 1))
+    best_start, best_length, start, length = 0, 0, 0, 0
+    for position, index in enumerate(order):
+        if seen[index]:
+            length = 0
+            continue
+        start = position if length == 0 else start
+        length += 1
+        if length > best_length:
+            best_start, best_length = start, length
+    gap_middle_bins = order[best_start] + 0.5 * best_length
+    middle = (gap_middle_bins / bins * 2.0 * math.pi + math.pi) % (2.0 * math.pi)
+    return 360.0 * float(seen.sum()) / bins, float(middle)
+
+
+def seen_view(fit: CylinderFit, points, viewpoint, frame, origin_mm) -> View:
+    """How ``fit``'s part was seen, in the assembly frame (rows x, y, z of ``frame``, origin ``origin_mm``):
+    the arc its inliers cover densely (:func:`seen_azimuths`), its middle, and the sensor (None: not known).
+    A band the fit saw all round has no middle to compare (:func:`part_view`'s, the fit's own arc)."""
+    if fit.arc_deg >= FULL_BAND_ARC_DEG:
+        return part_view(fit, points, viewpoint, frame, origin_mm)
+    inliers = inlier_points(fit, points)
+    frame = np.asarray(frame, dtype=np.float64)
+    relative = inliers - np.asarray(fit.cylinder.point, dtype=np.float64)
+    arc_deg, middle_rad = seen_azimuths(np.arctan2(relative @ frame[1], relative @ frame[0]))
+    sensor = None
+    if viewpoint is not None and np.ndim(viewpoint) == 1:
+        sensor = tuple(
+            float(v) for v in frame @ (np.asarray(viewpoint, float) - np.asarray(origin_mm, float))
+        )
+    return View(arc_deg, math.degrees(middle_rad) % 360.0, sensor)
 
 
 def with_budget(document: dict, budget: dict, station: dict) -> dict:
