@@ -225,6 +225,41 @@ def test_big_endian_binary_ply_with_extra_property(tmp_path):
     np.testing.assert_allclose(cloud.points, points.astype(np.float32), rtol=0, atol=0)
 
 
+@pytest.mark.parametrize(
+    "fmt, code",
+    [("binary_little_endian", "<f8"), ("binary_big_endian", ">f4"), ("binary_little_endian", "<f4")],
+)
+def test_a_binary_ply_read_in_chunks_is_the_file_read_whole(tmp_path, monkeypatch, fmt, code):
+    # read_cloud streams a plain binary PLY a chunk at a time; cut into chunks of 7 rows here (a chunk's
+    # end inside the body, a short last chunk), it must give the arrays and the sha256 of the whole read.
+    import metrology.reading.formats.ply as ply_format
+
+    points, normals = cylinder_cloud(n=250)
+    points[3] = np.nan  # a row the cleaning drops
+    names = ["x", "y", "z", "nx", "ny", "nz"]
+    record = np.dtype([(name, code) for name in names] + [("quality", code[0] + "i2")])
+    table = np.zeros(len(points), record)
+    for column, name in enumerate(names):
+        table[name] = (points if column < 3 else normals)[:, column % 3]
+    kind = "double" if code.endswith("8") else "float"
+    data = ply_header(fmt, len(points), [f"{kind} {name}" for name in names] + ["short quality"])
+    path = tmp_path / "chunks.ply"
+    path.write_bytes(data + table.tobytes())
+    whole = ply_format.read_ply(path.read_bytes(), str(path), 1, 0)
+    monkeypatch.setattr(ply_format, "_CHUNK_BYTES", 7 * record.itemsize)
+    streamed, sha256 = ply_format.read_binary_ply_file(str(path), path.stat().st_size)
+    np.testing.assert_array_equal(streamed.points, whole.points)
+    np.testing.assert_array_equal(streamed.normals, whole.normals)
+    assert sha256 == hashlib.sha256(path.read_bytes()).hexdigest()
+    cloud = read_cloud(path)
+    assert cloud.sha256 == sha256 and cloud.dropped_nonfinite_rows == 1 and cloud.n_points == 249
+    # One byte more than the header declares: not the plain layout, read whole (and refused by name).
+    path.write_bytes(data + table.tobytes() + b"\x00")
+    assert ply_format.read_binary_ply_file(str(path), path.stat().st_size) is None
+    with pytest.raises(InputError, match="chunks.ply: header sizes disagree with the body"):
+        read_cloud(path)
+
+
 @pytest.mark.parametrize("fmt", ["ascii", "binary_little_endian"])
 def test_ply_mesh_is_sampled_by_area_deterministically(tmp_path, fmt):
     vertices, faces = box_mesh()
