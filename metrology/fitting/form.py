@@ -22,7 +22,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from metrology.fitting.band_ends import beside_the_band, on_every_inlier, refit_on_core
-from metrology.fitting.coaxial import CoaxialSolution, apply_step, honest_covariance, linearise
+from metrology.fitting.coaxial import CoaxialSolution, apply_step, block_normal, honest_covariance, linearise
 from metrology.fitting.geometry import frame_coordinates
 from metrology.fitting.noise import chi_square_quantile, robust_sigma
 
@@ -364,11 +364,11 @@ def _joint_step(points, step_of, solution, iterations: int = 5, prior_variances=
     direction, radii = solution.direction, solution.radii
     form_design = design_at(state, direction)
     for _ in range(iterations):
-        jacobian = _joint_jacobian(state.jacobian, form_design)
         residuals = state.residuals - form_design @ coefficients
         precision = _prior_precision(residuals, dof, n_cylinder, n_form, prior_variances)
-        normal = np.einsum("ij,ik->jk", jacobian, jacobian) + np.diag(precision)
-        gradient = jacobian.T @ residuals + precision * np.concatenate([np.zeros(n_cylinder), coefficients])
+        normal, gradient = block_normal(state.jacobian, form_design, residuals)  # [J, −F]'s, not formed
+        normal += np.diag(precision)
+        gradient += precision * np.concatenate([np.zeros(n_cylinder), coefficients])
         scale = np.sqrt(np.maximum(np.diag(normal), 1e-300))
         delta = -np.linalg.solve(
             normal / np.outer(scale, scale) + 1e-12 * np.eye(scale.size), gradient / scale
@@ -439,7 +439,7 @@ def _joint_solution(state, solution, direction, radii, form_design, coefficients
     """The joint estimate's tuple (see :func:`_joint_step`): the points' and the prior's covariance."""
     n_cylinder = state.jacobian.shape[1]
     deformed = state.residuals - form_design @ coefficients
-    jacobian = _joint_jacobian(state.jacobian, form_design)
+    jacobian = (state.jacobian, form_design)  # [J, −F], by its blocks: never formed
     precision = _prior_precision(deformed, dof, n_cylinder, coefficients.size, prior_variances)
     points_share = honest_covariance(
         jacobian, deformed, state.axial, dof, None if prior_variances is None else precision
@@ -447,7 +447,7 @@ def _joint_solution(state, solution, direction, radii, form_design, coefficients
     prior_share = None
     if prior_variances is not None:
         noise_variance = float(deformed @ deformed) / max(dof, 1)
-        bread = np.linalg.inv(np.einsum("ij,ik->jk", jacobian, jacobian) + np.diag(precision))
+        bread = np.linalg.inv(block_normal(*jacobian, deformed)[0] + np.diag(precision))
         prior_share = noise_variance * (bread * precision) @ bread
         prior_share = 0.5 * (prior_share + prior_share.T)
     joint = CoaxialSolution(
@@ -464,15 +464,6 @@ def _joint_solution(state, solution, direction, radii, form_design, coefficients
     posterior = points_share if prior_share is None else points_share + prior_share
     prior_cylinder = None if prior_share is None else prior_share[:n_cylinder, :n_cylinder]
     return joint, coefficients, posterior[n_cylinder:, n_cylinder:], deformed, prior_cylinder
-
-
-def _joint_jacobian(cylinder_jacobian, form_design) -> np.ndarray:
-    """``[J, −F]`` (m, p + K · N_JOINT_COLUMNS), column-major: row products run on contiguous columns."""
-    n_cylinder = cylinder_jacobian.shape[1]
-    jacobian = np.empty((cylinder_jacobian.shape[0], n_cylinder + form_design.shape[1]), order="F")
-    jacobian[:, :n_cylinder] = cylinder_jacobian
-    np.negative(form_design, out=jacobian[:, n_cylinder:])
-    return jacobian
 
 
 def _significant(coefficients, covariance) -> bool:
