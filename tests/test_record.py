@@ -11,6 +11,7 @@ import platform
 import subprocess
 from pathlib import Path
 
+import numpy as np
 import pytest
 from conftest import REPO
 from record_runs import IDENTIFICATION, NOGO_OPTIONS, nogo_run, oring, refused_run, safe_run, tilted_pair  # noqa: F401
@@ -392,3 +393,37 @@ def test_non_ascii_file_names_print_no_glyph_warnings(tmp_path):
     assert "Glyph" not in fit.stderr + record.stderr
     assert not [w for w in caught if "Glyph" in str(w.message)]
     assert "内筒_ø.ply" in (tmp_path / "record" / "record.html").read_text()  # the name kept, as text
+
+
+def test_a_tiny_uncertainty_prints_with_its_own_digits_on_the_page(safe_run):
+    # A 1M-point clean pair's σ(d_a) is ~0.01 µm: the page's pose table, budget and zoom caption must not
+    # print it as zero (± 0.0000 mm, 0.00 µm), the characteristics table's rule (two significant digits).
+    import copy
+    import re
+
+    from planner.record.figures import pose_svg
+    from planner.record.page import render_page
+
+    record = copy.deepcopy(safe_run.record)
+    pose = json.loads((safe_run.folder / "pose.json").read_text())
+    tiny = 1e-5  # σ(d_a) ~ 10 nm
+    for key in record["pose"]["sigma"]:
+        record["pose"]["sigma"][key] *= tiny
+    for quantity in record["pose"]["uncertainty_budget"].values():
+        for name in quantity:
+            quantity[name] *= tiny
+    page = render_page(record, residual_maps=[], pose_figure=None, path_figure=None)
+    u_shown = re.findall(r'data-field="pose\.sigma\.(\w+)" data-scale="2">([0-9.]+)<', page)
+    assert len(u_shown) == 3 and all(float(text) > 0 for _, text in u_shown), u_shown
+    budget = re.findall(r'data-field="pose\.uncertainty_budget\.([\w.]+)" data-scale="1000">([0-9.]+)<', page)
+    nonzero = [(name, text) for name, text in budget if lookup_budget(record, name) > 0]
+    assert nonzero and all(float(text) > 0 for _, text in nonzero), nonzero
+    pose["sigma"]["d_a_mm"] *= tiny
+    pose["covariance"] = (np.asarray(pose["covariance"]) * tiny**2).tolist()
+    caption = re.search(r"U\(d_a\) = ([0-9.]+) mm", pose_svg(pose, 0.2, 0.1, [0.0, -40.0]))
+    assert caption and float(caption.group(1)) > 0, caption
+
+
+def lookup_budget(record: dict, dotted: str) -> float:
+    quantity, name = dotted.split(".")
+    return record["pose"]["uncertainty_budget"][quantity][name]

@@ -14,6 +14,7 @@ import numpy as np
 
 from metrology.fitting.geometry import angles_around_axis, frame_coordinates
 from metrology.foundation.files import pyplot
+from metrology.foundation.numbers import sigma_text
 
 #: Most inlier and trimmed points drawn per residual map (seeded thinning; the fit used them all).
 MAX_INLIERS_DRAWN = 6000
@@ -234,7 +235,8 @@ def _draw_offset_zoom(zoom, pose: dict, offset_mm: np.ndarray, ellipse_mm: np.nd
     half = max(float(np.abs(ellipse_mm).max()) * 2.5, 1e-3)
     zoom.set_xlim(offset_mm[0] - half, offset_mm[0] + half)
     zoom.set_ylim(offset_mm[1] - half, offset_mm[1] + half)
-    zoom.set_title(f"(b) offset zoom: U(d_a) = {2 * pose['sigma']['d_a_mm']:.4f} mm (k = 2)", fontsize=8)
+    expanded_u_mm = sigma_text(2 * pose["sigma"]["d_a_mm"])  # its own two digits: no U prints as zero
+    zoom.set_title(f"(b) offset zoom: U(d_a) = {expanded_u_mm} mm (k = 2)", fontsize=8)
     zoom.legend(loc="upper center", bbox_to_anchor=(0.5, -0.2), fontsize=6, ncol=2, frameon=False)
 
 
