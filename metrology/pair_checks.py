@@ -2,7 +2,7 @@
 
 Each refusal is an :class:`InputError` naming the file and what would change it (SPEC §3's quality gate
 for a pair): residuals far apart, radii the wrong way round (called swapped only on evidence), axes
-farther apart than a fixture can present.
+farther apart than a fixture can present, a part turned end for end (its steps widening along the insertion).
 """
 
 from __future__ import annotations
@@ -57,13 +57,42 @@ def require_a_credible_pair(
 def require_facing_parts(
     pose: RelativePose, inner_fit: CylinderFit, outer_fit: CylinderFit, max_tilt_deg: float
 ) -> None:
-    """Refuse a tilt no fixture presents: two such scans are not of a spigot facing its bore."""
+    """Refuse a tilt no fixture presents, or a part turned end for end: two such scans are not of a spigot
+    facing its bore."""
     if pose.theta_deg > max_tilt_deg:
         raise InputError(
             f"{inner_fit.source}: the axes of the two parts are {pose.theta_deg:.1f}° apart, beyond the "
             f"{max_tilt_deg:g}° a fixture can present (profile fixture_max_tilt_deg): these scans are not "
             f"of a spigot facing the bore of {outer_fit.source}"
         )
+    # The axes are lines: a part loaded end for end (0° apart) is told only by its steps' order.
+    for role, fit, source in (
+        ("spigot", pose.inner_fit, inner_fit.source),
+        ("bore", pose.outer_fit, outer_fit.source),
+    ):
+        reversed_steps = steps_widening_along_insertion(fit)
+        if reversed_steps:
+            narrow, wide = reversed_steps
+            raise InputError(
+                f"{source}: the {role}'s step of r {wide.radius_mm:.1f} mm lies ahead of its step of "
+                f"r {narrow.radius_mm:.1f} mm along the insertion (spigot into bore): a spigot and a bore "
+                "both narrow along it, so this part is turned end for end"
+            )
+
+
+def steps_widening_along_insertion(fit: CylinderFit | None):
+    """(narrower, wider) steps of ``fit`` (oriented along the insertion direction) where the wider one lies
+    wholly ahead of the narrower, i.e. the part widens along the insertion; None where no pair does.
+
+    Both the spigot (its narrower step leads) and the bore (its narrower step is the deeper one) narrow
+    along the insertion direction; only disjoint axial runs count, so two steps side by side never do.
+    """
+    steps = sorted(getattr(fit, "steps", None) or (), key=lambda step: step.radius_mm)
+    for k, narrow in enumerate(steps):
+        for wide in steps[k + 1 :]:
+            if wide.radius_mm > narrow.radius_mm and narrow.axial_range_mm[1] < wide.axial_range_mm[0]:
+                return narrow, wide
+    return None
 
 
 def require_alike_residuals(inner_fit: CylinderFit, outer_fit: CylinderFit) -> None:

@@ -5,6 +5,8 @@
   says which step the nominals named.
 * Two scans whose axes are tens of degrees apart are not a spigot facing its bore: ``scan fit`` refuses
   them (exit 3), the profile's ``fixture_max_tilt_deg`` naming the limit.
+* A part loaded end for end keeps its axis parallel: its steps' order (a spigot and a bore both narrow
+  along the insertion) refuses it (exit 3).
 """
 
 from __future__ import annotations
@@ -67,3 +69,30 @@ def test_the_tilt_limit_is_the_profile_s(pair):
     with pytest.raises(InputError, match="0.05° a fixture can present"):
         measure_pair(str(inner), str(outer), profile=tight)
     assert json.dumps(default_profile().to_dict()["fixture_max_tilt_deg"]) == "5.0"
+
+
+def turned_end_for_end(points_mm: np.ndarray, to_world: np.ndarray, z_mid_mm: float) -> np.ndarray:
+    """The part's points after a half turn about its local x axis at ``z_mid_mm``: loaded end for end."""
+    local = (np.c_[points_mm, np.ones(len(points_mm))] @ np.linalg.inv(to_world).T)[:, :3]
+    local = np.c_[local[:, 0], -local[:, 1], 2.0 * z_mid_mm - local[:, 2]]
+    return (np.c_[local, np.ones(len(local))] @ to_world.T)[:, :3]
+
+
+@pytest.mark.parametrize("part", ["inner", "outer"])
+def test_a_part_turned_end_for_end_is_refused(pair, tmp_path, part):
+    # The axes stay parallel (θ as measured, 0.09°), so only the steps' order tells: the spigot's flange
+    # end, or the bore's bottom, toward the other part. Before: exit 0, d_a 0.09 and a SAFE record.
+    scans, _ = pair
+    to_world = scans.inner_to_world if part == "inner" else scans.outer_to_world
+    points = getattr(scans, f"{part}_points_mm")
+    z_mid_mm = -30.0 if part == "inner" else 27.5  # the spigot runs behind its end face, the bore ahead
+    flipped = dataclasses.replace(
+        scans, **{f"{part}_points_mm": turned_end_for_end(points, to_world, z_mid_mm)}
+    )
+    inner, outer = gen.write_pair(flipped, tmp_path)
+    result = run_oring("scan", "fit", inner, outer, "-o", tmp_path / "pose.json")
+    assert result.returncode == 3, result.stderr
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and "turned end for end" in lines[0], result.stderr
+    assert lines[0].startswith(f"error: {inner if part == 'inner' else outer}:")
+    assert not (tmp_path / "pose.json").exists()
