@@ -11,7 +11,6 @@ import platform
 import subprocess
 from pathlib import Path
 
-import numpy as np
 import pytest
 from conftest import REPO
 from record_runs import IDENTIFICATION, NOGO_OPTIONS, nogo_run, oring, refused_run, safe_run, tilted_pair  # noqa: F401
@@ -396,32 +395,44 @@ def test_non_ascii_file_names_print_no_glyph_warnings(tmp_path):
 
 
 def test_a_tiny_uncertainty_prints_with_its_own_digits_on_the_page(safe_run):
-    # A 1M-point clean pair's σ(d_a) is ~0.01 µm: the page's pose table, budget and zoom caption must not
-    # print it as zero (± 0.0000 mm, 0.00 µm), the characteristics table's rule (two significant digits).
+    # A 1M-point clean pair's σ(d_a) is ~0.01 µm: the page's pose table and budget must not print it as
+    # zero (± 0.0000 mm, 0.00 µm), the characteristics table's rule (two significant digits).
     import copy
     import re
 
-    from planner.record.figures import pose_svg
     from planner.record.page import render_page
 
     record = copy.deepcopy(safe_run.record)
-    pose = json.loads((safe_run.folder / "pose.json").read_text())
     tiny = 1e-5  # σ(d_a) ~ 10 nm
     for key in record["pose"]["sigma"]:
         record["pose"]["sigma"][key] *= tiny
     for quantity in record["pose"]["uncertainty_budget"].values():
         for name in quantity:
             quantity[name] *= tiny
+    for characteristic in record["characteristics"]:
+        for key in ("U_mm", "U_deg"):
+            if characteristic.get(key):
+                characteristic[key] *= tiny
     page = render_page(record, residual_maps=[], pose_figure=None, path_figure=None)
-    u_shown = re.findall(r'data-field="pose\.sigma\.(\w+)" data-scale="2">([0-9.]+)<', page)
+    pose_table = page[page.index("<h2>Pose</h2>") :]
+    pose_table = pose_table[: pose_table.index("</table>")]
+    u_shown = re.findall(r'± <span class="num" data-field="([\w.]+)"[^>]*>([0-9.]+)<', pose_table)
     assert len(u_shown) == 3 and all(float(text) > 0 for _, text in u_shown), u_shown
     budget = re.findall(r'data-field="pose\.uncertainty_budget\.([\w.]+)" data-scale="1000">([0-9.]+)<', page)
     nonzero = [(name, text) for name, text in budget if lookup_budget(record, name) > 0]
     assert nonzero and all(float(text) > 0 for _, text in nonzero), nonzero
-    pose["sigma"]["d_a_mm"] *= tiny
-    pose["covariance"] = (np.asarray(pose["covariance"]) * tiny**2).tolist()
-    caption = re.search(r"U\(d_a\) = ([0-9.]+) mm", pose_svg(pose, 0.2, 0.1, [0.0, -40.0]))
-    assert caption and float(caption.group(1)) > 0, caption
+
+
+def test_the_pose_table_states_the_u_d_a_and_theta_are_decided_with(safe_run):
+    # One U of d_a on the page: near zero d_a is a folded quantity whose U (Monte Carlo over the
+    # covariance, the characteristic's) is not 2σ(d_a); the pose table must not print a second one.
+    page = (safe_run.folder / "record.html").read_text()
+    pose_table = page[page.index("<h2>Pose</h2>") :]
+    pose_table = pose_table[: pose_table.index("</table>")]
+    for symbol, key in (("d_a", "U_mm"), ("θ", "U_deg")):
+        index = next(k for k, c in enumerate(safe_run.record["characteristics"]) if c["symbol"] == symbol)
+        assert f'data-field="characteristics.{index}.{key}"' in pose_table, symbol
+    assert 'data-field="pose.sigma.d_a_mm"' not in pose_table
 
 
 def lookup_budget(record: dict, dotted: str) -> float:

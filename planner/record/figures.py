@@ -14,7 +14,6 @@ import numpy as np
 
 from metrology.fitting.geometry import angles_around_axis, frame_coordinates
 from metrology.foundation.files import pyplot
-from metrology.foundation.numbers import sigma_text
 
 #: Most inlier and trimmed points drawn per residual map (seeded thinning; the fit used them all).
 MAX_INLIERS_DRAWN = 6000
@@ -167,7 +166,7 @@ def pose_svg(pose: dict, capture_range_mm: float, d_bmax_mm: float, contact_plan
     ellipse_mm = _sigma_ellipse(np.asarray(pose["covariance"], dtype=float)[:2, :2], 2.0)
     figure, (wide, zoom) = plt.subplots(1, 2, figsize=(PAGE_WIDTH_IN, 3.6))
     _draw_capture_view(wide, pose, capture_range_mm, d_bmax_mm, (offset_mm, rear_mm, rear_z_mm))
-    _draw_offset_zoom(zoom, pose, offset_mm, ellipse_mm)
+    _draw_offset_zoom(zoom, offset_mm, ellipse_mm)
     for axis in (wide, zoom):
         axis.set_aspect("equal")
         axis.set_xlabel("x in the mating plane (mm)")
@@ -220,7 +219,7 @@ def _draw_capture_view(wide, pose: dict, capture_range_mm: float, d_bmax_mm: flo
     wide.legend(loc="upper center", bbox_to_anchor=(0.5, -0.2), fontsize=6, ncol=2, frameon=False)
 
 
-def _draw_offset_zoom(zoom, pose: dict, offset_mm: np.ndarray, ellipse_mm: np.ndarray) -> None:
+def _draw_offset_zoom(zoom, offset_mm: np.ndarray, ellipse_mm: np.ndarray) -> None:
     """Panel (b) of :func:`pose_svg`: the inner axis at the mating plane with its U ellipse
     (``ellipse_mm`` (k, 2), about the axis), zoomed in."""
     zoom.plot(
@@ -235,8 +234,8 @@ def _draw_offset_zoom(zoom, pose: dict, offset_mm: np.ndarray, ellipse_mm: np.nd
     half = max(float(np.abs(ellipse_mm).max()) * 2.5, 1e-3)
     zoom.set_xlim(offset_mm[0] - half, offset_mm[0] + half)
     zoom.set_ylim(offset_mm[1] - half, offset_mm[1] + half)
-    expanded_u_mm = sigma_text(2 * pose["sigma"]["d_a_mm"])  # its own two digits: no U prints as zero
-    zoom.set_title(f"(b) offset zoom: U(d_a) = {expanded_u_mm} mm (k = 2)", fontsize=8)
+    # No U(d_a) number here: near zero d_a is folded and its U (the table's) is not 2σ along the offset.
+    zoom.set_title("(b) offset zoom: its U ellipse (2σ, k = 2)", fontsize=8)
     zoom.legend(loc="upper center", bbox_to_anchor=(0.5, -0.2), fontsize=6, ncol=2, frameon=False)
 
 
