@@ -15,7 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from metrology.foundation.numbers import DEG_DECIMALS, MM_DECIMALS, rounded
+from metrology.foundation.numbers import DEG_DECIMALS, MM_DECIMALS, rounded, sigma_text
 from metrology.foundation.profile import DeviceProfile
 
 #: Coverage factor of every stated U (≈ 95 % for a normal distribution).
@@ -235,8 +235,8 @@ def unseen_form_u(part: dict) -> tuple[float | None, str]:
     u = COVERAGE_K * 2.0 * float(unseen)
     return u, (
         f"on {arc_text} the zone is a lower bound: the form the axis absorbed, U_unseen = 2 · 2σ_unseen = "
-        f"{u:.4f} mm (σ_unseen {float(unseen):.2g} mm of axis position), combined in quadrature; a lower "
-        "bound proves a part beyond its tolerance, never within it"
+        f"{sigma_text(u)} mm (σ_unseen {float(unseen):.2g} mm of axis position), combined in quadrature; "
+        "a lower bound proves a part beyond its tolerance, never within it"
     )
 
 
