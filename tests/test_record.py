@@ -13,7 +13,16 @@ from pathlib import Path
 
 import pytest
 from conftest import REPO
-from record_runs import IDENTIFICATION, NOGO_OPTIONS, nogo_run, oring, refused_run, safe_run, tilted_pair  # noqa: F401
+from record_runs import (  # noqa: F401
+    IDENTIFICATION,
+    NOGO_OPTIONS,
+    assemble,
+    nogo_run,
+    oring,
+    refused_run,
+    safe_run,
+    tilted_pair,
+)
 
 TOP_KEYS = [
     "schema",
@@ -438,3 +447,16 @@ def test_the_pose_table_states_the_u_d_a_and_theta_are_decided_with(safe_run):
 def lookup_budget(record: dict, dotted: str) -> float:
     quantity, name = dotted.split(".")
     return record["pose"]["uncertainty_budget"][quantity][name]
+
+
+def test_each_warning_of_the_pose_is_said_once_on_stderr(tmp_path):
+    # A 150° view: the pose carries warnings, which the scan, the plan and the record each know of.
+    run = assemble(
+        REPO / "samples/partial_arc/inner.ply", REPO / "samples/partial_arc/outer.ply", tmp_path / "r"
+    )
+    assert run.returncode in (0, 4), run.stderr[-2000:]
+    warnings = run.record["warnings"]
+    assert warnings, "the 150° sample is expected to carry warnings"
+    said = [line for line in run.stderr.splitlines() if line.startswith("warning: ")]
+    for warning in warnings:
+        assert sum(warning in line for line in said) == 1, (warning, said)

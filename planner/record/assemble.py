@@ -145,7 +145,8 @@ def assemble(
             profile,
         )
         written = write_record_files(out_dir, files)
-    notes = (run.measured.notes if run.measured else ()) + tuple(f"warning: {w}" for w in record["warnings"])
+    # record["warnings"] are the pose's own, which the measurement's summary has said already.
+    notes = run.measured.notes if run.measured else ()
     return AssemblyResult(
         outcome=outcome,
         exit_code=record["outcome"]["exit_code"],

@@ -103,7 +103,9 @@ def plan(
         model=result.model,
         safe=bool(result.safe),
         reason=None if result.safe else result.reason,
-        lines=tuple(result.notes) + tuple(result.summary),
+        # The pose's own warnings come back from its reading; the measurement has said them already.
+        lines=tuple(n for n in result.notes if not n.startswith(f"warning: {pose_name}: "))
+        + tuple(result.summary),
         moves_csv=result.moves_csv(),
         figure_svg=figure,
     )
