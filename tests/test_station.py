@@ -123,6 +123,7 @@ def test_an_ideal_scanner_adds_nothing_and_a_warm_part_is_reported_at_20_degrees
     ideal = dataclasses.replace(base, scanner=ScannerSpec(probing_form_mpe_mm=0.0, probing_size_mpe_mm=0.0))
     cold = measure_pair(str(inner), str(outer), profile=ideal)
     assert cold.document["uncertainty_budget"]["d_a_mm"]["scanner"] == 0.0
+    assert "scanner declared ideal" in "\n".join(cold.summary())  # not "the specification enters σ"
     warm_scanner = dataclasses.replace(ideal.scanner, part_temperature_c=30.0)
     warm = measure_pair(str(inner), str(outer), profile=dataclasses.replace(ideal, scanner=warm_scanner))
     for role in ("inner", "outer"):
