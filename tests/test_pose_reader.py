@@ -329,6 +329,8 @@ def test_a_pose_written_in_metres_reads_back_as_the_same_pose_in_mm(tmp_path):
     metres["offset_mm"] = [round(value / 1000.0, 9) for value in document["offset_mm"]]
     for key in ("d_a_mm", "d_b_mm"):
         metres["sigma"][key] = document["sigma"][key] / 1000.0
+        row = document["uncertainty_budget"][key]
+        metres["uncertainty_budget"][key] = {name: value / 1000.0 for name, value in row.items()}
     metres["mating_plane"]["point_mm"] = [value / 1000.0 for value in document["mating_plane"]["point_mm"]]
     metres["mating_plane"]["sigma_axial_mm"] = document["mating_plane"]["sigma_axial_mm"] / 1000.0
     metres["covariance"] = [

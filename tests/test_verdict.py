@@ -10,6 +10,7 @@ import math
 import numpy as np
 import pytest
 from cli_runner import run_oring as run
+from conftest import REPO
 from pose_docs import pose_document, write_pose
 from scipy.stats import norm
 
@@ -291,3 +292,14 @@ def test_a_sigma_the_covariance_does_not_state_is_refused_not_planned(tmp_path, 
     proc = run("plan", "--from-scan", write_pose(tmp_path, document))
     assert proc.returncode == 3, proc.stderr
     assert f"field 'sigma.{field}'" in proc.stderr and "disagrees with its covariance" in proc.stderr
+
+
+@pytest.mark.parametrize("row", ["d_a_mm", "outer_radius_mm"])
+def test_a_budget_that_restates_another_sigma_is_refused(tmp_path, row):
+    # The page shows the budget; the planner decides from σ and the covariance: both must say one σ.
+    document = json.loads((REPO / "samples/pose.json").read_text())
+    assert run("plan", "--from-scan", write_pose(tmp_path, document, "agreed.json")).returncode == 0
+    document["uncertainty_budget"][row]["combined"] *= 0.5
+    proc = run("plan", "--from-scan", write_pose(tmp_path, document))
+    assert proc.returncode == 3, proc.stderr
+    assert f"field 'uncertainty_budget.{row}.combined'" in proc.stderr and "disagrees" in proc.stderr

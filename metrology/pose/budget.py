@@ -29,7 +29,7 @@ import math
 import numpy as np
 
 from metrology.fitting.result import CylinderFit
-from metrology.foundation.numbers import uncertainty
+from metrology.foundation.numbers import is_number, uncertainty
 from metrology.pose.relative import (
     RelativePose,
     oriented_pair,
@@ -221,3 +221,40 @@ def _row(variances: dict) -> dict:
 def summed(parts: dict) -> np.ndarray:
     """The sum of a dict of equally shaped matrices."""
     return sum(np.asarray(matrix, dtype=np.float64) for matrix in parts.values())
+
+
+#: Where pose.json states each budget row's combined σ a second time (the field the planner reads).
+_SIGMA_FIELDS = {
+    "d_a_mm": ("sigma", "d_a_mm"),
+    "theta_deg": ("sigma", "theta_deg"),
+    "d_b_mm": ("sigma", "d_b_mm"),
+    "inner_radius_mm": ("inner", "sigma", "radius_mm"),
+    "outer_radius_mm": ("outer", "sigma", "radius_mm"),
+}
+
+
+def budget_disagreement(document: dict, relative: float = 0.02) -> tuple[str, str] | None:
+    """The first ``uncertainty_budget`` row whose combined σ is not the σ field it restates, as
+    ``(field, problem)`` (None: all agree, or the document has no budget).
+
+    The budget is what an assessor signs; the planner decides from ``sigma`` and the covariance. A hand
+    edit of one without the other would leave the page and the decision on two different σ.
+    """
+    budget = document.get("uncertainty_budget")
+    if budget is None:
+        return None
+    if not isinstance(budget, dict):
+        return "uncertainty_budget", "expected a table"
+    for key, path in _SIGMA_FIELDS.items():
+        combined = budget.get(key, {}).get("combined") if isinstance(budget.get(key), dict) else None
+        stated = document
+        for name in path:
+            stated = stated.get(name) if isinstance(stated, dict) else None
+        if not is_number(combined) or not math.isfinite(combined):
+            return f"uncertainty_budget.{key}.combined", "expected a finite number"
+        if is_number(stated) and abs(combined - stated) > relative * abs(stated) + 1e-9:
+            return (
+                f"uncertainty_budget.{key}.combined",
+                f"{combined:g} disagrees with {'.'.join(path)} {stated:g}",
+            )
+    return None

@@ -1,9 +1,8 @@
 """pose.json (``oring.pose/1``, SPEC §3): the writer and the reader, one schema beside the other.
 
-:func:`pose_document` writes the document of a :class:`metrology.pose.relative.RelativePose` and its two fits
-(rounded, keys in a stable order: the same inputs give the same bytes); :func:`read_pose` reads one back
-for the planner, every field checked against its physical range and against the others, units honoured.
-:func:`check_pose_values` is the one range check, shared with the command line's typed pose.
+:func:`pose_document` writes a :class:`metrology.pose.relative.RelativePose` and its fits (rounded, keys in
+a stable order: same inputs, same bytes); :func:`read_pose` reads one back for the planner, each field
+checked against its range (:func:`check_pose_values`, shared with the typed pose) and the others.
 """
 
 from __future__ import annotations
@@ -23,11 +22,13 @@ from metrology.foundation.numbers import (
     DEG_DECIMALS,
     MM_DECIMALS,
     UNIT_DECIMALS,
+    is_number,
     rounded,
     rounded_list,
     uncertainty,
 )
 from metrology.foundation.profile import tilt_term_mm
+from metrology.pose.budget import budget_disagreement
 from metrology.pose.form_field import FormFieldRecord, fit_form_field_document, read_form_field
 from metrology.pose.relative import RelativePose, sigma_disagreement
 from metrology.reading.io import UNITS_TO_MM
@@ -328,8 +329,8 @@ def pose_record(document, where: str, *, sha256: str | None = None) -> PoseRecor
 
     Every field the planner uses is checked against its physical range (:func:`check_pose_values`)
     and against the others: ``d_b = d_a + lever·sin θ``, ``|offset| = d_a``, ``|tilt| = sin θ``,
-    ``direction_deg`` = the offset's direction, the covariance symmetric and positive
-    semi-definite, the mating plane's normal a unit vector — each within the files' rounding.
+    ``direction_deg`` = the offset's direction, the covariance symmetric and positive semi-definite, the
+    σ fields and the budget's combined σ what it propagates to, the mating plane's normal a unit vector.
     ``units`` is honoured: lengths in m or in and angles in rad are converted to mm and degrees.
 
     Parameters
@@ -381,8 +382,9 @@ def pose_record(document, where: str, *, sha256: str | None = None) -> PoseRecor
         {"sigma_axial_mm": fields.number(plane, "mating_plane.sigma_axial_mm") * mm}, where=where
     )["sigma_axial_mm"]
     _check_pose_consistency(pose, offset, tilt, where, tolerance_mm=POSE_LENGTH_TOLERANCE_MM * mm)
-    # The planner decides from the covariance: a σ beside it that says otherwise is refused.
-    if (bad := sigma_disagreement(pose, offset, tilt, covariance, POSE_LENGTH_TOLERANCE_MM * mm)) is not None:
+    # The planner decides from the covariance: a σ beside it (or a budget) that says otherwise is refused.
+    bad = sigma_disagreement(pose, offset, tilt, covariance, POSE_LENGTH_TOLERANCE_MM * mm)
+    if bad := bad or budget_disagreement(document):
         raise _FieldError(where, *bad)
     return PoseRecord(
         source=where,
@@ -484,11 +486,7 @@ class _PoseFields:
 
     def number(self, container: dict, name: str) -> float:
         value = self._get(container, name)
-        if (
-            isinstance(value, bool)
-            or not isinstance(value, (int, float))
-            or not math.isfinite(_finite_or_nan(value))
-        ):
+        if not is_number(value) or not math.isfinite(_finite_or_nan(value)):
             raise _FieldError(self.where, name, f"must be a finite number, got {_short(value)}")
         return float(value)
 
@@ -499,11 +497,7 @@ class _PoseFields:
         if not isinstance(value, list) or len(value) != length:
             raise _FieldError(self.where, name, f"expected a list of {length} numbers, got {_short(value)}")
         for i, item in enumerate(value):
-            if (
-                isinstance(item, bool)
-                or not isinstance(item, (int, float))
-                or not math.isfinite(_finite_or_nan(item))
-            ):
+            if not is_number(item) or not math.isfinite(_finite_or_nan(item)):
                 raise _FieldError(self.where, f"{name}[{i}]", f"must be a finite number, got {_short(item)}")
         return np.array(value, dtype=np.float64)
 
