@@ -10,7 +10,7 @@ import sys
 import numpy as np
 
 HEAD = (
-    "| view | subset | n | refused | within 3σ d_a/θ/d_b | σ_rms/err_rms d_a/θ/d_b | worst |err|/σ "
+    "| view | subset | n | refused | within 3σ d_a/θ/d_b | σ_rms/err_rms d_a/θ/d_b | worst \\|err\\|/σ "
     "| RMS err / RMS σ d_a µm | SAFE |\n|---|---|---|---|---|---|---|---|---|"
 )
 
