@@ -32,7 +32,7 @@ from metrology.fitting.trimming import trimmed_fit
 from metrology.fitting.unit_mixups import absurd_radius_warning, units_hint, with_declared_units
 from metrology.fitting.unseen_form import unseen_form_covariance
 from metrology.foundation.options import SCAN_DEFAULTS
-from metrology.reading.io import InputError, cloud_arrays, usable_rows
+from metrology.reading.io import Cloud, InputError, cloud_arrays, usable_rows
 
 MIN_POINTS = 50  # fewer points than this cannot give a trustworthy 5-parameter fit
 _BAND_THRESHOLDS = 4.0  # refinement looks at points within this many detection thresholds
@@ -317,7 +317,8 @@ def _working_cloud(cloud_or_points) -> _WorkCloud:
         raise InputError(
             f"{rows.source}: only {rows.kept.size} usable points, a cylinder fit needs {MIN_POINTS}"
         )
-    centre = rows.points.mean(axis=0)
+    # A Cloud's mean is the one its reader took (same array, same bits); a bare array's is taken here.
+    centre = cloud_or_points.centroid if isinstance(cloud_or_points, Cloud) else rows.points.mean(axis=0)
     return _WorkCloud(
         points=rows.points - centre,
         normals=rows.normals,

@@ -20,6 +20,7 @@ stays cheap for ``oring --help``.
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import os
 import stat
@@ -154,6 +155,12 @@ class Cloud:
 
     def __len__(self) -> int:
         return self.n_points
+
+    @functools.cached_property
+    def centroid(self) -> np.ndarray:
+        """The mean of the points, ``points.mean(axis=0)``: (3,) float64, mm (computed once: the reader's
+        spread check already takes it, and every fit centres its working copy on it)."""
+        return self.points.mean(axis=0)
 
 
 def _frozen_array(values: object, field: str) -> np.ndarray:
@@ -298,7 +305,7 @@ def _finish_cloud(
     if first is not None:
         points, normals, viewpoints = (None if a is None else a[first] for a in (points, normals, viewpoints))
     _require_enough(points.shape[0], min_points, n_zero, n_duplicates, source)
-    _check_spread(points, source)
+    mean = _check_spread(points, source)
     viewpoint = _viewpoint_mm(raw.viewpoint, source, file_units)
     points = points * scale_to_mm if scale_to_mm != 1.0 else points
     if viewpoints is not None:
@@ -309,7 +316,7 @@ def _finish_cloud(
     for array in (points, normals, viewpoints):
         if array is not None and array.flags.owndata:
             array.setflags(write=False)
-    return Cloud(
+    cloud = Cloud(
         points=points,
         normals=normals,
         viewpoint=viewpoint,
@@ -323,6 +330,9 @@ def _finish_cloud(
         collapsed_duplicates=n_duplicates,
         facet_mm=None if raw.facet is None else float(raw.facet) * scale_to_mm,
     )
+    if cloud.points is points:  # the very array the spread check averaged (mm: not scaled since)
+        cloud.__dict__["centroid"] = mean  # Cloud.centroid's cache, filled with the same bits
+    return cloud
 
 
 def _measured_rows(raw: RawCloud, source: str):
@@ -455,8 +465,9 @@ def _first_occurrences(points: np.ndarray) -> np.ndarray | None:
 _SPREAD_CHUNK_ROWS = 1 << 16
 
 
-def _check_spread(points: np.ndarray, source: str) -> None:
-    """Raise if the points coincide, lie on a line or lie on a plane.
+def _check_spread(points: np.ndarray, source: str) -> np.ndarray:
+    """The points' mean, ``points.mean(axis=0)`` (3,); raise if they coincide, lie on a line or lie on a
+    plane.
 
     The singular values of the centred points, relative to the largest, measure the spread in each
     principal direction independent of scale. They come from the 3x3 scatter matrix because a full
@@ -475,6 +486,7 @@ def _check_spread(points: np.ndarray, source: str) -> None:
         raise InputError(f"{source}: all points lie on a line (degenerate cloud, no cylinder)")
     if singular[2] / largest < DEGENERACY_RATIO:
         raise InputError(f"{source}: all points lie on a plane (degenerate cloud, no cylinder)")
+    return mean
 
 
 def cloud_note(cloud: Cloud) -> str | None:
