@@ -50,15 +50,34 @@ class TrimmedFit:
     fields: tuple = ()
 
 
+@dataclass(frozen=True)
+class _Surface:
+    """Where the points lie on the surface, worked out only for the points asked for: the trimming needs
+    it for the field's strided share and the thin shell near the threshold, not for every point.
+
+    coordinates : (m, 3) float, mm (axial, along u, along v); distance : (m,) float, mm (from the axis).
+    """
+
+    coordinates: np.ndarray
+    distance: np.ndarray
+
+    def take(self, index) -> SurfaceCoordinates:
+        """The :class:`metrology.fitting.form.SurfaceCoordinates` of the points ``index``: the same bits
+        as computing cos and sin for every point and taking those (a point on the axis has 0 and 0)."""
+        distance = self.distance[index]
+        inverse = np.divide(1.0, distance, out=np.zeros_like(distance), where=distance > 0)
+        axial, along_u, along_v = (self.coordinates[:, j][index] for j in range(3))
+        return SurfaceCoordinates(along_u * inverse, along_v * inverse, axial)
+
+
 def _residuals_to_steps(points, point, direction, radii):
     """Residual of each point to its nearest step (m,), that step's index (m,) and where the point lies
-    on the surface (:class:`metrology.fitting.form.SurfaceCoordinates`)."""
+    on the surface (a :class:`_Surface`, whose ``take`` gives
+    :class:`metrology.fitting.form.SurfaceCoordinates`)."""
     basis = perpendicular_basis(direction)
     coordinates = frame_coordinates(points, point, np.stack([direction, basis[0], basis[1]]))
-    axial = coordinates[:, 0]
     distance = np.sqrt(coordinates[:, 1] ** 2 + coordinates[:, 2] ** 2)
-    inverse = np.divide(1.0, distance, out=np.zeros_like(distance), where=distance > 0)
-    where = SurfaceCoordinates(coordinates[:, 1] * inverse, coordinates[:, 2] * inverse, axial)
+    where = _Surface(coordinates, distance)
     if radii.shape[0] == 1:
         return distance - radii[0], np.zeros(points.shape[0], dtype=np.int64), where
     all_residuals = distance[:, None] - radii[None, :]
@@ -72,7 +91,7 @@ def _residuals_to_steps(points, point, direction, radii):
 FIELD_LIMIT_TO_RADIUS = 0.01
 
 
-def _form_fields(residuals, step_of, where: SurfaceCoordinates, fitted, radii) -> tuple:
+def _form_fields(residuals, step_of, where: _Surface, fitted, radii) -> tuple:
     """The form field of each step (tuple, None where too few points or no credible form) fitted to the
     ``fitted`` (mask) points."""
     fields = []
@@ -98,7 +117,7 @@ def _form_fields(residuals, step_of, where: SurfaceCoordinates, fitted, radii) -
     return tuple(fields)
 
 
-def _within_field(residuals, step_of, where: SurfaceCoordinates, fields, thresholds) -> np.ndarray:
+def _within_field(residuals, step_of, where: _Surface, fields, thresholds) -> np.ndarray:
     """Mask (m,) of the points within their step's threshold of its form field.
 
     Every column of a field is at most 1 in size, so a field is nowhere larger than the sum of its
