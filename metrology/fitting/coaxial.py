@@ -110,16 +110,21 @@ def linearise(points, step_of, point, direction, radii) -> Linearisation:
     middle = 0.5 * (axial.min() + axial.max())
     axial -= middle
     point = point + middle * direction
-    distance = np.sqrt(along_u * along_u + along_v * along_v)  # hypot is 5× slower; no overflow at mm scales
+    # hypot is 5× slower; no overflow at mm scales. In place: one temporary, the same bits.
+    distance = along_u * along_u
+    distance += along_v * along_v
+    np.sqrt(distance, out=distance)
     # A point on the axis has no radial direction; its Jacobian row is zero rather than NaN.
     inverse = np.divide(1.0, distance, out=np.zeros_like(distance), where=distance > 0)
+    np.negative(inverse, out=inverse)
     n_steps = radii.shape[0]
-    residuals = distance - (radii[0] if n_steps == 1 else radii[step_of])
+    residuals = distance
+    residuals -= radii[0] if n_steps == 1 else radii[step_of]
     # Column-major: each column below is written in one contiguous pass.
     jacobian = np.empty((points.shape[0], N_AXIS_PARAMETERS + n_steps), order="F")
     # d‖q‖/d(shift along u) = −ê·u ; d‖q‖/d(tilt toward u) = −z·(ê·u); d/dr_k = −1 for step k.
-    np.multiply(along_u, -inverse, out=jacobian[:, 0])
-    np.multiply(along_v, -inverse, out=jacobian[:, 1])
+    np.multiply(along_u, inverse, out=jacobian[:, 0])
+    np.multiply(along_v, inverse, out=jacobian[:, 1])
     np.multiply(axial, jacobian[:, 0], out=jacobian[:, 2])
     np.multiply(axial, jacobian[:, 1], out=jacobian[:, 3])
     if n_steps == 1:
