@@ -76,7 +76,9 @@ def _residuals_to_steps(points, point, direction, radii):
     :class:`metrology.fitting.form.SurfaceCoordinates`)."""
     basis = perpendicular_basis(direction)
     coordinates = frame_coordinates(points, point, np.stack([direction, basis[0], basis[1]]))
-    distance = np.sqrt(coordinates[:, 1] ** 2 + coordinates[:, 2] ** 2)
+    distance = coordinates[:, 1] * coordinates[:, 1]  # in place: one temporary, the bits of u² + v²
+    distance += coordinates[:, 2] * coordinates[:, 2]
+    np.sqrt(distance, out=distance)
     where = _Surface(coordinates, distance)
     if radii.shape[0] == 1:
         return distance - radii[0], np.zeros(points.shape[0], dtype=np.int64), where
