@@ -19,10 +19,7 @@ from metrology.fitting.cylindricity import filtered_cylindricity
 from metrology.fitting.detect import ROLES, detect_cylinder, detection_sample
 from metrology.fitting.form import solve_with_form
 from metrology.fitting.form_terms import form_terms
-from metrology.fitting.geometry import (
-    Cylinder,
-    canonical_direction,
-)
+from metrology.fitting.geometry import Cylinder, canonical_direction, normals_radial
 from metrology.fitting.least_squares import fit_least_squares
 from metrology.fitting.noise import estimate_noise, facet_sigma, quantisation_sigma, robust_sigma
 from metrology.fitting.quality import assess_fit
@@ -434,7 +431,7 @@ def _points_near(work: _WorkCloud, cylinder: Cylinder, band_mm: float, cos_toler
     if work.normals is not None:
         # With a normal for every point, edge points of chamfers and shoulders (within k·σ of the radius
         # but tilted) are dropped before trimming: at a partial arc's end they would tilt the axis.
-        near = near[_normals_radial(work.points[near], work.normals[near], cylinder, cos_tolerance)]
+        near = near[normals_radial(work.points[near], work.normals[near], cylinder, cos_tolerance)]
     if near.size < MIN_POINTS:
         raise InputError(
             f"{work.source}: only {near.size} points near the detected cylinder, need {MIN_POINTS}"
@@ -445,32 +442,6 @@ def _points_near(work: _WorkCloud, cylinder: Cylinder, band_mm: float, cos_toler
 def _band_mm(threshold_mm: float, radius_mm: float) -> float:
     """Half-width (mm) of the band around a detected cylinder whose points refinement considers."""
     return max(_BAND_THRESHOLDS * threshold_mm, _FORM_BAND_TO_RADIUS * radius_mm)
-
-
-def _normals_radial(points, normals, cylinder: Cylinder, cos_tolerance: float) -> np.ndarray:
-    """Mask (n,) of the points whose normal is radial to ``cylinder`` within the tolerance.
-
-    Column by column, without (n, 3) temporaries of the radial offsets, their squares or the products:
-    the bits of ``‖radial‖`` as ``np.linalg.norm(radial, axis=1)`` sums it, ``(x² + y²) + z²``, and of
-    ``n·radial`` as ``np.einsum("ij,ij->i", normals, radial)`` does, ``(n_x r_x + n_z r_z) + n_y r_y``
-    (compared on the bench's clouds), at about a third of the time.
-    """
-    offsets = points - cylinder.point
-    along = offsets @ cylinder.direction
-    direction = cylinder.direction.tolist()
-    r_x, r_y, r_z = (offsets[:, j] - along * direction[j] for j in range(3))
-    del offsets, along
-    dot = normals[:, 0] * r_x
-    dot += normals[:, 2] * r_z
-    dot += normals[:, 1] * r_y
-    np.abs(dot, out=dot)
-    for radial in (r_x, r_y, r_z):
-        radial *= radial
-    r_x += r_y
-    r_x += r_z
-    distance = np.maximum(np.sqrt(r_x, out=r_x), 1e-300, out=r_x)
-    distance *= cos_tolerance
-    return dot > distance
 
 
 def _automatic_threshold(noise) -> float:
@@ -490,7 +461,7 @@ def _sample_residual_sigma(cylinder: Cylinder, sample, threshold_mm: float, cos_
     """MAD σ (mm) of the residuals of the sample points within ``threshold_mm`` of ``cylinder`` whose normal
     is radial: the noise of the detected surface itself, robust to the grooves and clutter inside the band."""
     residuals = cylinder.radial_residuals(sample.points)
-    on_surface = (np.abs(residuals) < threshold_mm) & _normals_radial(
+    on_surface = (np.abs(residuals) < threshold_mm) & normals_radial(
         sample.points, sample.normals, cylinder, cos_tolerance
     )
     if np.count_nonzero(on_surface) < MIN_POINTS:
@@ -576,7 +547,7 @@ def _near_any_step(
     candidate_index = np.flatnonzero(close)
     if normals is not None:
         candidate_index = candidate_index[
-            _normals_radial(points[candidate_index], normals[candidate_index], axis, cos_tolerance)
+            normals_radial(points[candidate_index], normals[candidate_index], axis, cos_tolerance)
         ]
     return candidate_index
 

@@ -109,6 +109,32 @@ class Cylinder:
         return perpendicular_basis(self.direction)
 
 
+def normals_radial(points, normals, cylinder: Cylinder, cos_tolerance: float) -> np.ndarray:
+    """Mask (n,) of the points whose normal is radial to ``cylinder`` within the tolerance.
+
+    Column by column, without (n, 3) temporaries of the radial offsets, their squares or the products:
+    the bits of ``‖radial‖`` as ``np.linalg.norm(radial, axis=1)`` sums it, ``(x² + y²) + z²``, and of
+    ``n·radial`` as ``np.einsum("ij,ij->i", normals, radial)`` does, ``(n_x r_x + n_z r_z) + n_y r_y``
+    (compared on the bench's clouds), at about a third of the time.
+    """
+    offsets = points - cylinder.point
+    along = offsets @ cylinder.direction
+    direction = cylinder.direction.tolist()
+    r_x, r_y, r_z = (offsets[:, j] - along * direction[j] for j in range(3))
+    del offsets, along
+    dot = normals[:, 0] * r_x
+    dot += normals[:, 2] * r_z
+    dot += normals[:, 1] * r_y
+    np.abs(dot, out=dot)
+    for radial in (r_x, r_y, r_z):
+        radial *= radial
+    r_x += r_y
+    r_x += r_z
+    distance = np.maximum(np.sqrt(r_x, out=r_x), 1e-300, out=r_x)
+    distance *= cos_tolerance
+    return dot > distance
+
+
 def perpendicular_basis(direction) -> np.ndarray:
     """A right-handed orthonormal pair ``(u, v)`` ⟂ ``direction``, (2, 3), with ``u × v = direction``.
 
