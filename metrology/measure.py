@@ -342,18 +342,23 @@ def _require_two_files(inner_path: str, outer_path: str) -> None:
         )
 
 
-def _both_parts(parts, read, fit) -> list[tuple[PartScan, CylinderFit]]:
-    """``[(scan, fit)]`` of the two ``(source, nominal_mm, role)`` parts (``read(source)`` gives the scan),
-    fitted one after the other; the second part is read in a thread of its own while the first is fitted.
-
-    A failure is raised as reading both and then fitting both would meet it first: the first part's
-    read, the second's read, the first's fit, the second's fit. The fits are not side by side: two fits
-    at once hold both working sets (the peak memory of a 1M-point pair rose by half), while a read beside
-    a fit adds only the second cloud a little early (numpy and hashlib leave the interpreter lock in their
-    loops, so a free core does it). The helper thread is a daemon: Ctrl-C is not held up by it.
-    """
+def _both_parts(parts, read, fit, overlap: bool | None = None) -> list[tuple[PartScan, CylinderFit]]:
+    """``[(scan, fit)]`` of the ``(source, nominal_mm, role)`` parts (``read(source)``: the scan), fitted one
+    after the other, the second read beside the first fit where ``overlap`` (None: :func:`_a_core_is_free`).
+    A failure is raised as reading both, then fitting both would meet it first. Not side by side: two fits
+    hold both working sets (a 1M-point pair's peak +50 %). The overlapped read saves time only on a free
+    core, and holds the second cloud and its read's arrays at the first fit's peak: 329 MiB for a 1M-point
+    pair, 279 read after the fit (docs/metrology.md §6.3). The helper thread is a daemon (Ctrl-C)."""
     (first_source, first_nominal_mm, first_role), (second_source, second_nominal_mm, second_role) = parts
     first_scan = read(first_source)
+    if not (_a_core_is_free() if overlap is None else overlap):
+        try:
+            first_fit = fit(first_scan, first_nominal_mm, first_role)
+        except Exception:  # not Ctrl-C: that leaves at once
+            read(second_source)  # its failure, if any, is the one to raise (read both, then fit both)
+            raise
+        second_scan = read(second_source)
+        return [(first_scan, first_fit), (second_scan, fit(second_scan, second_nominal_mm, second_role))]
     second: dict = {}
 
     def read_second() -> None:
@@ -371,6 +376,15 @@ def _both_parts(parts, read, fit) -> list[tuple[PartScan, CylinderFit]]:
         raise
     _raise_read_failure(helper, second)
     return [(first_scan, first_fit), (second["scan"], fit(second["scan"], second_nominal_mm, second_role))]
+
+
+def _a_core_is_free() -> bool:
+    """Whether a core beside this process's own is idle: the last minute's load average at least one below
+    the cores this process may run on (where either cannot be had: no)."""
+    try:
+        return len(os.sched_getaffinity(0)) - os.getloadavg()[0] >= 1.0
+    except (AttributeError, OSError):
+        return False
 
 
 def _raise_read_failure(helper: threading.Thread, second: dict) -> None:
