@@ -19,10 +19,7 @@ from metrology.fitting.cylindricity import filtered_cylindricity
 from metrology.fitting.detect import ROLES, detect_cylinder, detection_sample
 from metrology.fitting.form import solve_with_form
 from metrology.fitting.form_terms import form_terms
-from metrology.fitting.geometry import (
-    Cylinder,
-    canonical_direction,
-)
+from metrology.fitting.geometry import Cylinder, canonical_direction, normals_radial
 from metrology.fitting.least_squares import fit_least_squares
 from metrology.fitting.noise import estimate_noise, facet_sigma, quantisation_sigma, robust_sigma
 from metrology.fitting.quality import assess_fit
@@ -33,7 +30,7 @@ from metrology.fitting.trimming import trimmed_fit
 from metrology.fitting.unit_mixups import absurd_radius_warning, units_hint, with_declared_units
 from metrology.fitting.unseen_form import unseen_form_covariance
 from metrology.foundation.options import SCAN_DEFAULTS
-from metrology.reading.io import InputError, cloud_arrays, usable_rows
+from metrology.reading.io import Cloud, InputError, cloud_arrays, usable_rows
 
 MIN_POINTS = 50  # fewer points than this cannot give a trustworthy 5-parameter fit
 _BAND_THRESHOLDS = 4.0  # refinement looks at points within this many detection thresholds
@@ -318,7 +315,8 @@ def _working_cloud(cloud_or_points) -> _WorkCloud:
         raise InputError(
             f"{rows.source}: only {rows.kept.size} usable points, a cylinder fit needs {MIN_POINTS}"
         )
-    centre = rows.points.mean(axis=0)
+    # A Cloud's mean is the one its reader took (same array, same bits); a bare array's is taken here.
+    centre = cloud_or_points.centroid if isinstance(cloud_or_points, Cloud) else rows.points.mean(axis=0)
     return _WorkCloud(
         points=rows.points - centre,
         normals=rows.normals,
@@ -433,7 +431,7 @@ def _points_near(work: _WorkCloud, cylinder: Cylinder, band_mm: float, cos_toler
     if work.normals is not None:
         # With a normal for every point, edge points of chamfers and shoulders (within k·σ of the radius
         # but tilted) are dropped before trimming: at a partial arc's end they would tilt the axis.
-        near = near[_normals_radial(work.points[near], work.normals[near], cylinder, cos_tolerance)]
+        near = near[normals_radial(work.points[near], work.normals[near], cylinder, cos_tolerance)]
     if near.size < MIN_POINTS:
         raise InputError(
             f"{work.source}: only {near.size} points near the detected cylinder, need {MIN_POINTS}"
@@ -444,14 +442,6 @@ def _points_near(work: _WorkCloud, cylinder: Cylinder, band_mm: float, cos_toler
 def _band_mm(threshold_mm: float, radius_mm: float) -> float:
     """Half-width (mm) of the band around a detected cylinder whose points refinement considers."""
     return max(_BAND_THRESHOLDS * threshold_mm, _FORM_BAND_TO_RADIUS * radius_mm)
-
-
-def _normals_radial(points, normals, cylinder: Cylinder, cos_tolerance: float) -> np.ndarray:
-    """Mask (n,) of the points whose normal is radial to ``cylinder`` within the tolerance."""
-    offsets = points - cylinder.point
-    radial = offsets - (offsets @ cylinder.direction)[:, None] * cylinder.direction
-    distance = np.maximum(np.linalg.norm(radial, axis=1), 1e-300)
-    return np.abs(np.einsum("ij,ij->i", normals, radial)) > cos_tolerance * distance
 
 
 def _automatic_threshold(noise) -> float:
@@ -471,7 +461,7 @@ def _sample_residual_sigma(cylinder: Cylinder, sample, threshold_mm: float, cos_
     """MAD σ (mm) of the residuals of the sample points within ``threshold_mm`` of ``cylinder`` whose normal
     is radial: the noise of the detected surface itself, robust to the grooves and clutter inside the band."""
     residuals = cylinder.radial_residuals(sample.points)
-    on_surface = (np.abs(residuals) < threshold_mm) & _normals_radial(
+    on_surface = (np.abs(residuals) < threshold_mm) & normals_radial(
         sample.points, sample.normals, cylinder, cos_tolerance
     )
     if np.count_nonzero(on_surface) < MIN_POINTS:
@@ -557,7 +547,7 @@ def _near_any_step(
     candidate_index = np.flatnonzero(close)
     if normals is not None:
         candidate_index = candidate_index[
-            _normals_radial(points[candidate_index], normals[candidate_index], axis, cos_tolerance)
+            normals_radial(points[candidate_index], normals[candidate_index], axis, cos_tolerance)
         ]
     return candidate_index
 
