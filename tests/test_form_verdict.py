@@ -51,6 +51,7 @@ def posed(d_a_mm, theta_deg, direction_deg, tilt_deg, bore=None, spigot=None):
         theta,
     )
     document["sigma"] = {"d_a_mm": sigmas[0], "theta_deg": math.degrees(sigmas[1]), "d_b_mm": sigmas[2]}
+    del document["uncertainty_budget"]  # the sample's; the reader refuses one restating another σ
     for part, terms in (("outer", bore), ("inner", spigot)):
         field = document[part]["form"]["field"]
         field.update(cos_mm=[0.0] * 5, sin_mm=[0.0] * 5, axial_mm=0.0, axial_squared_mm=0.0)
