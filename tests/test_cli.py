@@ -375,9 +375,10 @@ def test_samples_make_partial_arc_with_fixture_plane(tmp_path):
     assert truth["outer"]["label_counts"]["bore1"] > 0.1 * 3000  # the bore wall is seen despite the plate
     code, out, err = run_here("scan", "fit", tmp_path / "inner.ply", tmp_path / "outer.ply")
     assert code == 0, err
-    # 374 bore inliers over 120°: right within the pose's own σ, which is itself tens of µm at most.
+    # 374 bore inliers over 120°: right within the pose's own σ, which is itself ~20 µm (all form terms
+    # estimated with the axis under the prior).
     pose = json.loads(out)
-    assert abs(pose["d_a_mm"] - truth["d_a_mm"]) < 3 * pose["sigma"]["d_a_mm"] < 0.05
+    assert abs(pose["d_a_mm"] - truth["d_a_mm"]) < 3 * pose["sigma"]["d_a_mm"] < 0.075
 
 
 def test_two_outputs_into_one_file_are_refused(tmp_path):

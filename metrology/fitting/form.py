@@ -271,7 +271,7 @@ CONTRADICTED_IDEAL_PRIOR_MM = 0.02
 #: The harmonics estimated jointly with the axis: the low ones, which a partial arc confounds with an axis
 #: offset. Higher ones barely move the axis (they average out over an arc) and enter σ as a Type B term
 #: with their share of the prior (:mod:`metrology.fitting.unseen_form`).
-JOINT_HARMONICS = (2, 3)
+JOINT_HARMONICS = FORM_HARMONICS
 N_JOINT_COLUMNS = 2 * len(JOINT_HARMONICS) + 2
 #: The harmonics' share of the prior's variance (each k's falling as 1/k); taper and barrel share the rest.
 HARMONIC_SHARE = 0.8
