@@ -263,14 +263,15 @@ def _weighted_least_squares(design, values, weights, ridge: float = _RIDGE) -> n
     return np.linalg.solve(normal, right) / scale
 
 
-#: A part declared ideal whose points show form beyond this level (a Wald test of the low terms fitted
+#: A part declared ideal whose points show form beyond this level (a Wald test of the joint terms fitted
 #: alone) is estimated under :data:`CONTRADICTED_IDEAL_PRIOR_MM`: regularised, never a free fit.
 JOINT_FORM_SIGNIFICANCE = 1e-3
 #: The prior (amplitude, mm) of such a part: the shipped profile's form_prior_mm.
 CONTRADICTED_IDEAL_PRIOR_MM = 0.02
-#: The harmonics estimated jointly with the axis: the low ones, which a partial arc confounds with an axis
-#: offset. Higher ones barely move the axis (they average out over an arc) and enter σ as a Type B term
-#: with their share of the prior (:mod:`metrology.fitting.unseen_form`).
+#: The harmonics estimated jointly with the axis: all of the form field's. A partial arc confounds the
+#: higher ones with an offset too: on SPEC §3's mix (docs/metrology.md §3.3) harmonics 4–6 left to a Type B
+#: term slid the axis by up to 0.4 mm at 6.8σ on 150–180° arcs and read as a large oval. With every term
+#: in the posterior the joint fit leaves no form unseen (:mod:`metrology.fitting.unseen_form` adds nothing).
 JOINT_HARMONICS = FORM_HARMONICS
 N_JOINT_COLUMNS = 2 * len(JOINT_HARMONICS) + 2
 #: The harmonics' share of the prior's variance (each k's falling as 1/k); taper and barrel share the rest.
@@ -302,7 +303,7 @@ def form_prior_variances(amplitude_mm: float) -> np.ndarray:
 
 
 def joint_prior_variances(amplitude_mm: float) -> np.ndarray:
-    """:func:`form_prior_variances` of the joint fit's low terms (:data:`JOINT_HARMONICS`, taper, barrel)."""
+    """:func:`form_prior_variances` of the joint fit's terms (:data:`JOINT_HARMONICS`, taper, barrel)."""
     full = form_prior_variances(amplitude_mm)
     low = [2 * FORM_HARMONICS.index(k) + j for k in JOINT_HARMONICS for j in (0, 1)]
     return np.concatenate([full[low], full[-2:]])
@@ -315,7 +316,7 @@ class FormSolution:
     Attributes
     ----------
     solution : metrology.fitting.coaxial.CoaxialSolution
-        The cylinder: estimated jointly with the form's low terms under their prior (``joint``) or
+        The cylinder: estimated jointly with the form's terms under their prior (``joint``) or
         alone; its ``residuals`` are to the cylinder (form included), its ``covariance`` the points'
         share of the posterior (the prior's is ``prior_covariance``).
     field : FormField or None
@@ -323,7 +324,7 @@ class FormSolution:
     deformed_rms_mm : float, mm
         RMS of the nominal step's residuals about the form field (on ``sample``).
     joint : bool
-        Whether the form's low terms were estimated with the axis.
+        Whether the form's terms (harmonics 2–6, taper, barrel) were estimated with the axis.
     sample : SurfaceCoordinates
         Where an evenly strided share of the nominal step's inliers lies on the cylinder (the field's
         points; the filtered surface is evaluated there).
@@ -344,14 +345,15 @@ class FormSolution:
 
 
 def _joint_step(points, step_of, solution, iterations: int = 5, prior_variances=None):
-    """The cylinder and the nominal step's low form terms estimated jointly (Gauss–Newton from ``solution``).
+    """The cylinder and each step's form terms (:data:`JOINT_HARMONICS`, taper, barrel) estimated jointly.
 
-    With ``prior_variances`` (N_JOINT_COLUMNS,) mm² (each step's terms alike) the estimate is the posterior
-    mode (MAP): the normal equations carry the prior precision ``s²/q`` of each term (``s²`` the residuals'
-    variance), so where the view bounds a term the points rule and where it cannot the prior does. None: a
-    free fit (the Wald test's trial only). Returns (CoaxialSolution whose covariance is the points' share,
-    coefficients, their posterior covariance, deformed residuals, the prior's share of the cylinder's
-    covariance or None), or None when the steps leave the linear regime or the "form" is beyond any part's.
+    Gauss–Newton from ``solution``. With ``prior_variances`` (N_JOINT_COLUMNS,) mm² (each step's terms
+    alike) the estimate is the posterior mode (MAP): the normal equations carry the prior precision
+    ``s²/q`` of each term (``s²`` the residuals' variance), so where the view bounds a term the points rule
+    and where it cannot the prior does. None: a free fit (the Wald test's trial only). Returns
+    (CoaxialSolution whose covariance is the points' share, coefficients, their posterior covariance,
+    deformed residuals, the prior's share of the cylinder's covariance or None), or None when the steps
+    leave the linear regime or the "form" is beyond any part's.
     """
     state = linearise(points, step_of, solution.point, solution.direction, solution.radii)
     design_at = _joint_design(points, np.asarray(step_of), state)
@@ -398,7 +400,7 @@ def _prior_precision(residuals, dof: int, n_cylinder: int, n_form: int, prior_va
 
 
 def _joint_design(points, step_of, state):
-    """``design_at(state, direction)``: each step's low form columns (m, K · N_JOINT_COLUMNS) at the axis.
+    """``design_at(state, direction)``: each step's form columns (m, K · N_JOINT_COLUMNS) at the axis.
 
     Every step carries its own form (its own columns on its own axial scale: a stepped part's steps are
     machined apart). On a narrow arc the weak direction amplifies any model error (a form evaluated at
@@ -478,8 +480,9 @@ def _significant(coefficients, covariance) -> bool:
 
 
 def _shows_form(points, step_of, solution) -> bool:
-    """Whether the low form terms, fitted freely, are significant (on a share first beyond a few thousand
-    points: one linear step from the converged cylinder is the joint solution to first order)."""
+    """Whether the form terms (:data:`JOINT_HARMONICS`, taper, barrel), fitted freely, are significant
+    (on a share first beyond a few thousand points: one linear step from the converged cylinder is the
+    joint solution to first order)."""
     if points.shape[0] > _JOINT_TEST_POINTS:
         chosen = np.arange(0, points.shape[0], max(1, points.shape[0] // (_JOINT_TEST_POINTS // 2)))
         trial = _joint_step(points[chosen], step_of[chosen], solution, iterations=1)
@@ -505,13 +508,13 @@ def solve_with_form(points, step_of, solution, *, form_prior_mm: float = 0.0, fo
 
     On a full band the form's harmonics and profile are orthogonal to the axis and radius, so the
     cylinder alone is already the least-squares association of the real surface. On a partial arc an
-    oval or lobed part's form and an axis offset cannot be told apart by the points alone: the form's low
-    terms (:data:`JOINT_HARMONICS`, taper, barrel) are estimated with the axis under the drawing's prior
-    on the part's form (:func:`form_prior_variances` of ``form_prior_mm``), the posterior mode.
-    Where the view bounds a term the points rule; where it cannot the prior does, and the prior's share of
-    the posterior covariance is ``prior_covariance``. A part declared ideal (0) keeps its cylinder alone,
-    unless its points show form beyond doubt (:data:`JOINT_FORM_SIGNIFICANCE`): then the form is
-    estimated under :data:`CONTRADICTED_IDEAL_PRIOR_MM` (where ``form_test``).
+    oval or lobed part's form and an axis offset cannot be told apart by the points alone: the form's
+    terms (:data:`JOINT_HARMONICS`: every harmonic, 2–6; taper, barrel) are estimated with the axis under
+    the drawing's prior on the part's form (:func:`form_prior_variances` of ``form_prior_mm``), the
+    posterior mode. Where the view bounds a term the points rule; where it cannot the prior does, and the
+    prior's share of the posterior covariance is ``prior_covariance``. A part declared ideal (0) keeps its
+    cylinder alone, unless its points show form beyond doubt (:data:`JOINT_FORM_SIGNIFICANCE`): then the
+    form is estimated under :data:`CONTRADICTED_IDEAL_PRIOR_MM` (where ``form_test``).
 
     Parameters
     ----------

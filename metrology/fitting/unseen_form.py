@@ -1,13 +1,15 @@
-"""The form a partial arc cannot see: the Type B share of the cylinder's covariance beyond the joint fit.
+"""The form a cylinder fitted alone cannot see: the Type B share of its covariance from the drawing's prior.
 
-On a partial arc a part's low form terms (an oval, three lobes, a taper) look like an axis offset, a tilt
-or a radius change: the least-squares cylinder of an oval part seen over 120° sits tens of µm off its
+On a partial arc a part's form (an oval, three lobes, a taper) looks like an axis offset, a tilt or a
+radius change: the least-squares cylinder of an oval part seen over 120° sits tens of µm off its
 symmetric axis, while the residuals, about that biased cylinder, stay as small as the scanner's noise.
-The low terms are estimated with the axis under the drawing's prior on the part's form
-(:func:`metrology.fitting.form.solve_with_form`, a posterior mode): their share is in the joint fit's
-posterior. What remains is the higher harmonics' (and, for a cylinder fitted alone — the least-squares
-association, or a joint step that failed — every term's): a Type B evaluation (GUM 4.3) with the same
-prior, :func:`metrology.fitting.form.form_prior_variances` of the form's amplitude (half the drawing's
+Where the form is estimated with the axis (:func:`metrology.fitting.form.solve_with_form`, the posterior
+mode under the drawing's prior on the part's form), every term of the form field (harmonics 2–6, taper,
+barrel: :data:`metrology.fitting.form.JOINT_HARMONICS` is ``FORM_HARMONICS``) is in that posterior, and the
+prior's share of it is the joint fit's own ``prior_covariance``: nothing is added here. This module serves
+the cylinder fitted alone — the least-squares association (``--method ls``), a part declared ideal whose
+points agree, a joint step that failed or too few points for one: a Type B evaluation (GUM 4.3) with the
+same prior, :func:`metrology.fitting.form.form_prior_variances` of the form's amplitude (half the drawing's
 ``cylindricity_mm`` zone, else the profile's ``form_prior_mm``), spread over the terms.
 
 A form ``F c`` in the residuals moves the least-squares cylinder by ``−B c`` with ``B = (JᵀJ)⁻¹ JᵀF`` (J
@@ -35,12 +37,6 @@ from metrology.fitting.form import (
 
 #: The form terms of the Type B term: every harmonic of the form field, then taper and barrel.
 N_UNSEEN_COLUMNS = 2 * len(FORM_HARMONICS) + 2
-#: Columns of the above that the joint fit's low terms are (harmonics ``JOINT_HARMONICS``, taper, barrel),
-#: in the joint fit's own order.
-JOINT_COLUMNS = tuple(2 * FORM_HARMONICS.index(k) + j for k in JOINT_HARMONICS for j in (0, 1)) + (
-    N_UNSEEN_COLUMNS - 2,
-    N_UNSEEN_COLUMNS - 1,
-)
 #: How many times the sampling's own share of ``B Q Bᵀ`` is taken off it (its estimate from one sampling
 #: scatters by about its size: a margin of 3 leaves a full band's term at zero, a partial arc's untouched).
 RANDOM_PART_MARGIN = 3.0
@@ -69,27 +65,6 @@ class FormSensitivity:
     jacobian: np.ndarray
     form: np.ndarray
     residuals: np.ndarray
-
-    def posterior_moment(self, variances, unseen, known) -> np.ndarray:
-        """E[c cᵀ] (u, u) of the ``unseen`` columns' coefficients, their prior ``variances`` (u,) combined
-        with what the points say of them beside the cylinder and the ``known`` columns (estimated already).
-
-        The points' information on them, ``I = Fᵤᵀ(1 − H)Fᵤ/s²`` with H the hat matrix of ``[J, F_known]``,
-        and their reduced score ``g = Fᵤᵀ(1 − H)r/s²`` give the posterior precision ``P⁻¹ + I``, its mean
-        ``(P⁻¹ + I)⁻¹ g``: where the view bounds a term the points rule, where it cannot the prior does (on a
-        partial arc the terms are nearly collinear with the axis, I is small along them).
-        """
-        basis, _ = np.linalg.qr(np.concatenate([self.jacobian, self.form[:, known]], axis=1))
-        columns = self.form[:, unseen]
-        orthogonal = columns - basis @ (basis.T @ columns)
-        residuals = self.residuals - basis @ (basis.T @ self.residuals)
-        noise_variance = float(residuals @ residuals) / max(residuals.size - basis.shape[1], 1)
-        information = orthogonal.T @ orthogonal / noise_variance
-        score = orthogonal.T @ residuals / noise_variance
-        precision = np.diag(1.0 / np.asarray(variances, float)) + information
-        covariance = np.linalg.inv(precision)
-        mean = covariance @ score
-        return 0.5 * (covariance + covariance.T) + np.outer(mean, mean)
 
     def systematic_covariance(self, terms) -> np.ndarray:
         """``B Q Bᵀ`` less what the sampling alone gives it, for form terms of covariance Q.
@@ -171,23 +146,19 @@ def unseen_form_covariance(
     form_prior_mm : float, mm
         The amplitude of form a part may carry (:func:`metrology.fitting.form.form_prior_variances`).
     fitted_jointly : bool
-        The low terms were estimated with the axis under that prior (their share is in the joint fit's
-        posterior): only the higher harmonics are added, with what the points say of them
-        (:meth:`FormSensitivity.posterior_moment`).
+        Every term of the form field was estimated with the axis under that prior (the joint fit's
+        :data:`~metrology.fitting.form.JOINT_HARMONICS` are all of ``FORM_HARMONICS``, with taper and
+        barrel): the prior's share is in the joint posterior (``FormSolution.prior_covariance``) and
+        nothing is added (zeros). Otherwise (the cylinder alone) every term's share under the prior.
     """
     n_parameters = 4 + int(np.asarray(solution.radii).size)
-    if not form_prior_mm > 0.0:
+    if not form_prior_mm > 0.0 or (fitted_jointly and JOINT_HARMONICS == FORM_HARMONICS):
         return np.zeros((n_parameters, n_parameters))
+    if fitted_jointly:  # a joint fit of fewer harmonics: its Type B share of the rest is not modelled here
+        raise ValueError("unseen_form_covariance: the joint fit left harmonics out of the posterior")
     sensitivity = form_sensitivity(points, step_of, solution)
     if sensitivity is None:  # J singular: the cylinder's own covariance is unbounded already
         return np.zeros((n_parameters, n_parameters))
     steps = sensitivity.form.shape[1] // N_UNSEEN_COLUMNS
     variances = np.tile(form_prior_variances(form_prior_mm), steps)
-    if not fitted_jointly:
-        return sensitivity.systematic_covariance(np.diag(variances))
-    low = np.zeros(N_UNSEEN_COLUMNS, bool)
-    low[list(JOINT_COLUMNS)] = True
-    known = np.tile(low, steps)
-    terms = np.zeros((variances.size, variances.size))
-    terms[np.ix_(~known, ~known)] = sensitivity.posterior_moment(variances[~known], ~known, known)
-    return sensitivity.systematic_covariance(terms)
+    return sensitivity.systematic_covariance(np.diag(variances))

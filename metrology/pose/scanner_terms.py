@@ -218,10 +218,10 @@ def _moves(fit: CylinderFit, surface: _Surface, patterns, extents, scanner: Scan
     """Each pattern's move of ``fit``'s parameters, (len(PATTERNS), 4 + K), pattern k scaled to range 1 by
     ``extents[k]`` and to its standard uncertainty ``P_Form/√(3·len(PATTERNS))`` (zeros: singular).
 
-    The move is the estimator's own: where the fit estimated its form's low terms with the axis under the
-    drawing's prior (``form_fitted_jointly``), a pattern is shared between the axis and those terms as the
-    joint fit shares it — on a partial arc a pattern that looks like an oval beside an offset moves that
-    estimate otherwise than it moves a cylinder alone.
+    The move is the estimator's own: where the fit estimated its form's terms (harmonics 2–6, taper,
+    barrel) with the axis under the drawing's prior (``form_fitted_jointly``), a pattern is shared between
+    the axis and those terms as the joint fit shares it — on a partial arc a pattern that looks like an
+    oval beside an offset moves that estimate otherwise than it moves a cylinder alone.
     """
     n_steps = len(fit.steps)
     n_parameters = 4 + n_steps
