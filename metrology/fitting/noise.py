@@ -15,7 +15,9 @@ import numpy as np
 from metrology.fitting.neighbours import nearest_neighbours
 from metrology.reading.normals import NORMAL_NEIGHBOURS
 
-_NOISE_QUANTILE = 0.1  # estimate_noise: quantile of the local plane-fit σ that measures the noise
+#: _noise_sigma: neighbourhoods whose plane-fit variance exceeds the median's by more than pure Gaussian
+#: noise's 99th percentile does (edges, clutter, mixed pixels) are left out of the mean.
+_NOISE_CUT_PROBABILITY = 0.99
 _NOISE_QUERIES_PER_POINT = 0.05  # estimate_noise: neighbourhoods measured per point (at least 500)
 
 
@@ -26,12 +28,11 @@ class NoiseEstimate:
     Attributes
     ----------
     sigma_mm : float, mm
-        Noise along the surface normal, from the per-neighbourhood plane-fit σ (``sqrt(Σ d² / (k − 3))``,
-        ``Σ d²`` = the smallest eigenvalue of the neighbourhood's scatter matrix): their 10th percentile,
-        divided by that percentile of the same estimator on pure Gaussian noise (a χ with k − 3 degrees
-        of freedom). Clutter, edges, curvature and the line-like neighbourhoods of sparse scan lines
-        only ever inflate the per-neighbourhood value, so the low quantile is the one that measures the
-        noise; the χ factor makes it unbiased on a clean surface.
+        Noise along the surface normal: the RMS of the per-neighbourhood σ (the residuals about a local
+        quadric, :func:`estimate_noise`, or a local plane, :func:`noise_from_covariances`), over the
+        neighbourhoods that hold one clean surface (:func:`_noise_sigma`). The RMS, because the fit's
+        residuals have it: on a one-sided laser view the noise is along the beam and its normal part
+        ``σ·cos(incidence)`` varies across the view (a low quantile reads the grazing points' share).
     spacing_mm : float, mm
         Median nearest-neighbour distance.
     """
@@ -73,9 +74,14 @@ def chi_square_quantile(probability: float, dof: int) -> float:
 
 
 def estimate_noise(
-    points, *, rng: np.random.Generator, neighbours: int = 16, queries: int | None = None
+    points, *, rng: np.random.Generator, neighbours: int = 20, queries: int | None = None
 ) -> NoiseEstimate:
-    """Noise level and spacing of a cloud from local PCA on ``queries`` random neighbourhoods.
+    """Noise level and spacing of a cloud from local quadric fits on ``queries`` random neighbourhoods.
+
+    Each neighbourhood is fitted with a quadric surface in its own PCA frame (height over the plane as a
+    second-order polynomial), so a curved surface's sag — tens of µm on a sparse scan of a 40 mm cylinder,
+    more than the noise of a good scanner — stays out of the residuals; their ``Σ d²`` has ``k − 6``
+    degrees of freedom. :func:`_noise_sigma` turns them into the noise.
 
     Parameters
     ----------
@@ -84,15 +90,17 @@ def estimate_noise(
     rng : numpy.random.Generator
         Chooses the query points (same seed → same estimate).
     neighbours : int
-        Neighbourhood size k (small: little curvature inside, yet enough points for a plane).
+        Neighbourhood size k, at least 8 (small: the quadric holds the surface inside, yet enough points
+        beyond the quadric's six coefficients).
     queries : int or None
-        Neighbourhoods measured (a low quantile over them ignores edges, clutter and mixed pixels).
-        None: 5 % of the points, between 500 and 2000 (the 10 % quantile of 500 is good to a few %,
-        and the threshold it sets is checked against the detected surface's own residuals anyway).
+        Neighbourhoods measured. None: 5 % of the points, between 500 and 2000 (a truncated mean of 500
+        is good to a few %, and the threshold it sets is checked against the detected surface's own
+        residuals anyway).
 
     Returns
     -------
     NoiseEstimate
+        ``spacing_mm`` the median nearest-neighbour distance of the queried points.
     """
     points = np.asarray(points, dtype=np.float64)
     if points.shape[0] < neighbours:
@@ -106,22 +114,74 @@ def estimate_noise(
     distances, index = nearest_neighbours(centred, centred[chosen], neighbours)
     patches = centred[index]
     patches -= patches.mean(axis=1, keepdims=True)
-    smallest = np.linalg.eigvalsh(np.einsum("nki,nkj->nij", patches, patches))[:, 0]
     return NoiseEstimate(
-        sigma_mm=_noise_sigma(smallest, neighbours), spacing_mm=float(np.median(distances[:, 1]))
+        sigma_mm=_noise_sigma(_quadric_scatter(patches), neighbours, _QUADRIC_TERMS),
+        spacing_mm=float(np.median(distances[:, 1])),
     )
 
 
-def _noise_sigma(smallest_scatter, neighbours: int) -> float:
-    """Noise σ (mm) from the smallest scatter eigenvalues ``Σ d²`` (mm²) of k-point neighbourhoods.
+_QUADRIC_TERMS = 6  # 1, u, v, u², uv, v²: the coefficients of a neighbourhood's height over its plane
 
-    The low quantile of the per-neighbourhood plane-fit σ over that of pure Gaussian noise (see
-    :class:`NoiseEstimate`).
+
+def _quadric_scatter(patches) -> np.ndarray:
+    """Residual ``Σ d²`` (mm²) of each centred neighbourhood (m, k, 3) about its least-squares quadric.
+
+    The quadric is the height over the neighbourhood's PCA plane, ``w = c₀ + c₁u + c₂v + c₃u² + c₄uv +
+    c₅v²``, fitted on scaled coordinates (a well-conditioned system at any patch size).
     """
-    dof = neighbours - 3
-    sigma = np.sqrt(np.maximum(smallest_scatter, 0.0) / dof)
-    gaussian_quantile = math.sqrt(chi_square_quantile(_NOISE_QUANTILE, dof) / dof)
-    return float(np.quantile(sigma, _NOISE_QUANTILE) / gaussian_quantile)
+    _, frames = np.linalg.eigh(np.einsum("nki,nkj->nij", patches, patches))
+    local = np.einsum("nki,nij->nkj", patches, frames)  # columns: w (smallest spread), then v, u
+    w, v, u = local[..., 0], local[..., 1], local[..., 2]
+    scale = np.maximum(np.sqrt(np.mean(u**2 + v**2, axis=1, keepdims=True)), 1e-300)
+    u, v = u / scale, v / scale
+    design = np.stack([np.ones_like(u), u, v, u * u, u * v, v * v], axis=-1)
+    normal = np.einsum("nki,nkj->nij", design, design) + 1e-12 * np.eye(_QUADRIC_TERMS)
+    coefficients = np.linalg.solve(normal, np.einsum("nki,nk->ni", design, w)[..., None])[..., 0]
+    residuals = w - np.einsum("nki,ni->nk", design, coefficients)
+    return np.einsum("nk,nk->n", residuals, residuals)
+
+
+def _noise_sigma(smallest_scatter, neighbours: int, terms: int = 3) -> float:
+    """Noise σ (mm) from the residual scatter ``Σ d²`` (mm²) of k-point neighbourhoods about a fitted
+    surface of ``terms`` coefficients (a plane: 3, a quadric: 6).
+
+    The RMS of the per-neighbourhood σ over the neighbourhoods that hold one surface: each variance
+    ``v = Σ d² / (k − terms)``; those above ``c · median(v)`` — ``c`` the ratio of the 99th percentile
+    of a χ² with k − terms degrees of freedom to its median — are edges, clutter or mixed pixels
+    and left out; the mean of the rest, divided by the same truncated mean of pure Gaussian noise (so it
+    is unbiased on a clean surface), is σ². A mean, not a low quantile: a one-sided laser view's noise is
+    along the beam, its normal part ``σ·cos(incidence)`` varies over the view, and the fit's residuals
+    have its RMS, which a low quantile (the grazing points') reads several times too small.
+    """
+    dof = neighbours - terms
+    variance = np.maximum(np.asarray(smallest_scatter, dtype=np.float64), 0.0) / dof
+    median_chi2 = chi_square_quantile(0.5, dof)
+    cut_chi2 = chi_square_quantile(_NOISE_CUT_PROBABILITY, dof)
+    median = float(np.median(variance))
+    if not median > 0.0:  # most neighbourhoods exactly flat (exact geometry, quantised terraces): the
+        return 0.0  # floors of the data's resolution stand in (quantisation_sigma, facet_sigma, spacing)
+    kept = variance[variance <= median * cut_chi2 / median_chi2]
+    return float(math.sqrt(np.mean(kept) / _truncated_chi2_mean(dof, cut_chi2)))
+
+
+def _truncated_chi2_mean(dof: int, cut_chi2: float) -> float:
+    """``E[X / dof | X ≤ cut]`` for X a χ² with ``dof`` degrees of freedom: ``P(dof/2 + 1, t) / P(dof/2, t)``,
+    ``t = cut / 2``, with ``P(a + 1, t) = P(a, t) − tᵃ e⁻ᵗ / Γ(a + 1)``."""
+    half, t = 0.5 * dof, 0.5 * cut_chi2
+    lower = _regularised_lower_gamma(half, t)
+    upper_term = math.exp(half * math.log(t) - t - math.lgamma(half + 1.0))
+    return (lower - upper_term) / lower
+
+
+def _regularised_lower_gamma(a: float, t: float) -> float:
+    """``P(a, t)`` by its series ``tᵃ e⁻ᵗ / Γ(a) · Σ tⁿ / (a (a+1) … (a+n))``."""
+    term = total = 1.0 / a
+    n = 0
+    while term > 1e-17 * total:
+        n += 1
+        term *= t / (a + n)
+        total += term
+    return math.exp(a * math.log(t) - t - math.lgamma(a)) * total
 
 
 def noise_from_covariances(normals, covariances, neighbours: int = NORMAL_NEIGHBOURS) -> NoiseEstimate:
