@@ -24,7 +24,7 @@ def require_a_credible_pair(
     """Refuse two fits that cannot be one spigot and its bore: residuals far apart, or radii the wrong way
     round — called swapped only on evidence (SPEC §3): the normals' convexity, or each fitted radius being
     the other part's nominal (``nominal_mm``: the (inner, outer) nominal radii)."""
-    require_alike_residuals(inner_fit, outer_fit)
+    require_alike_residuals(inner_fit, outer_fit, nominal_mm, tolerance_mm)
     inner_r, outer_r = inner_fit.cylinder.radius, outer_fit.cylinder.radius
     if inner_r < outer_r:
         return
@@ -66,26 +66,37 @@ def require_facing_parts(
         )
 
 
-def require_alike_residuals(inner_fit: CylinderFit, outer_fit: CylinderFit) -> None:
+def require_alike_residuals(
+    inner_fit: CylinderFit, outer_fit: CylinderFit, nominal_mm=None, tolerance_mm: float = 1.0
+) -> None:
     """Refuse the pair when one part's residuals are far above the other's.
 
     Both parts are scanned by the same scanner in one session, so a true cylinder fit of each leaves
     residuals of the same size. A fit whose RMS is ``PAIR_RMS_RATIO`` times the other's has fitted
     something else (a mix of steps, grooves and O-rings in a sparse scan, tilted by degrees), even where
-    its own cloud's noise estimate, inflated by the sparse neighbourhoods, cannot tell.
+    its own cloud's noise estimate, inflated by the sparse neighbourhoods, cannot tell. With the nominal
+    radii (``nominal_mm``: inner, outer) the refusal names the window the part was sought in and the
+    options that move it: a radius told wrong is the commonest cause.
     """
     # One scene gives both fits one source: each is then named by its part.
     one_file = inner_fit.source == outer_fit.source
     rms = [
-        (f"{fit.source} ({role} part)" if one_file else fit.source, fit.steps[0].rms_residual_mm)
-        for role, fit in (("inner", inner_fit), ("outer", outer_fit))
+        (f"{fit.source} ({role} part)" if one_file else fit.source, fit.steps[0].rms_residual_mm, index)
+        for index, (role, fit) in enumerate((("inner", inner_fit), ("outer", outer_fit)))
     ]
-    (worse, worse_rms), (better, better_rms) = sorted(rms, key=lambda item: -item[1])
+    (worse, worse_rms, index), (better, better_rms, _) = sorted(rms, key=lambda item: -item[1])
     if worse_rms > PAIR_RMS_RATIO * max(better_rms, 1e-12):
+        window = ""
+        if nominal_mm is not None and nominal_mm[index] is not None:
+            role = ("inner", "outer")[index]
+            window = (
+                f"; it was sought at r {nominal_mm[index]:g} ± {tolerance_mm:g} mm: is the part's radius "
+                f"there? (--{role}-radius-mm, --radius-tolerance-mm, or the profile's {role}_radius_mm)"
+            )
         raise InputError(
             f"{worse}: not a credible cylinder: residual RMS {1000 * worse_rms:.1f} µm is "
             f"{worse_rms / max(better_rms, 1e-12):.0f}× that of {better} ({1000 * better_rms:.1f} µm), "
-            "scanned by the same scanner"
+            f"scanned by the same scanner{window}"
         )
 
 

@@ -232,3 +232,36 @@ def test_the_fit_figure_draws_the_axes_as_pose_json_orients_them(monkeypatch, tm
     for role in ("inner", "outer"):  # the figure's axial coordinate has pose.json's sign
         assert np.allclose(drawn[role].axial_range_mm, pose[role]["axial_range_mm"], atol=1e-3)
         assert np.allclose(drawn[role].cylinder.direction, pose[role]["axis_direction"], atol=1e-5)
+
+
+def test_a_radius_told_wrong_is_refused_naming_the_option_that_moves_it():
+    pair = [REPO / "samples/nominal/inner.ply", REPO / "samples/nominal/outer.ply"]
+    proc = run_oring("scan", "fit", *pair, "--inner-radius-mm", "30", "-o", "-")
+    assert proc.returncode == 3 and "Traceback" not in proc.stderr
+    assert "sought at r 30 ± 1 mm" in proc.stderr and "--inner-radius-mm" in proc.stderr, proc.stderr
+
+
+def test_a_cjk_file_name_is_drawn_without_empty_glyph_boxes(monkeypatch):
+    import matplotlib
+
+    import metrology.fitting.plot as plot
+    from metrology.measure import measure_pair
+
+    measured = measure_pair(str(REPO / "samples/nominal/inner.ply"), str(REPO / "samples/nominal/outer.ply"))
+    fits = [("inner 内筒.ply", measured.inner_fit, measured.inner_cloud.points)]
+    with matplotlib.rc_context({"svg.fonttype": "none"}):  # text kept as text: the title can be read back
+        svg = plot.plot_fit_residuals(fits, measured.document, path=None, fmt="svg").decode()
+    assert "inner ??.ply" in svg and "内" not in svg
+
+
+def test_the_refused_cloud_figure_names_no_second_surface_it_did_not_find():
+    from metrology.measure import measure_pair
+    from planner.record.figures import refused_cloud_svg
+
+    measured = measure_pair(str(REPO / "samples/nominal/inner.ply"), str(REPO / "samples/nominal/outer.ply"))
+    alone = refused_cloud_svg("inner", measured.inner_cloud.points, measured.inner_fit)
+    assert "second surface" not in alone
+    other = measured.outer_fit.cylinder
+    assert "second surface" in refused_cloud_svg(
+        "inner", measured.inner_cloud.points, measured.inner_fit, [other]
+    )

@@ -139,7 +139,8 @@ def residual_map_svg(
     axis.set_ylabel("axial position (mm)")
     axis.set_title(f"{title}\ncolour: ±3 RMS = ±{3 * rms_mm:.4f} mm", fontsize=7.5)
     if trimmed_shown.size:
-        axis.legend(loc="lower right", fontsize=6, markerscale=1.5, framealpha=0.85)
+        # Below the map, not over it: the trimmed points it names sit anywhere on the map.
+        axis.legend(loc="upper center", bbox_to_anchor=(0.5, -0.3), fontsize=6, markerscale=1.5, frameon=False)
     figure.tight_layout()
     return svg_of(figure)
 
@@ -308,7 +309,7 @@ def _views_along_the_fit(side, end, points, shown, fit, others) -> None:
     end.set_aspect("equal", adjustable="datalim")
     end.set_xlabel("across the axis, u (mm)")
     end.set_ylabel("v (mm)")
-    end.set_title("(b) along the axis (dashed: second surface)", fontsize=7.5)
+    end.set_title("(b) along the axis" + (" (dashed: second surface)" if others else ""), fontsize=7.5)
 
 
 def path_svg(figure_bytes: bytes) -> str:
