@@ -212,6 +212,9 @@ def split_scene(cloud: Cloud, *, inner_radii_mm, outer_radii_mm, radius_toleranc
     )
     convex = cylindrical & (outward > 0) & near(inner_radii_mm)
     concave = cylindrical & (outward < 0) & near(outer_radii_mm)
+    sensor = _sensor_named(cloud)
+    if sensor is not None:
+        _require_a_sensor_that_sees_a_spigot(cloud.source, sensor, point, direction, min(inner_radii_mm))
     for found, what, radii in (
         (convex, "convex spigot", inner_radii_mm),
         (concave, "concave bore", outer_radii_mm),
@@ -222,12 +225,12 @@ def split_scene(cloud: Cloud, *, inner_radii_mm, outer_radii_mm, radius_toleranc
                 + ", ".join(f"{r:g}" for r in radii)
                 + f" ± {radius_tolerance_mm:g} mm ({int(np.count_nonzero(found))} points; the common axis "
                 "found may be another object's, or the part is not in view): crop the scene into two files, "
-                "or check --inner-radius-mm / --outer-radius-mm"
+                "or check --inner-radius-mm / --outer-radius-mm" + _viewpoint_doubt(sensor)
             )
     axial = frame_coordinates(points, point, direction[None, :])[:, 0]
     if np.median(axial[convex]) > np.median(axial[concave]):  # direct the axis from the spigot to the bore
         direction, axial = -direction, -axial
-    split = _gap_between(axial, axial[convex], axial[concave], cloud.source)
+    split = _gap_between(axial, axial[convex], axial[concave], cloud.source, _viewpoint_doubt(sensor))
     inner = axial < split
     return SceneParts(
         inner_mask=inner,
@@ -240,18 +243,55 @@ def split_scene(cloud: Cloud, *, inner_radii_mm, outer_radii_mm, radius_toleranc
     )
 
 
-def _gap_between(axial: np.ndarray, spigot: np.ndarray, bore: np.ndarray, source: str) -> float:
+def _sensor_named(cloud: Cloud) -> np.ndarray | None:
+    """The sensor position the normals were turned toward (the file's or ``--viewpoint``), where the file
+    gives no normals of its own; None otherwise (the normals are the evidence, not a position)."""
+    if cloud.normals is not None:
+        return None
+    if cloud.viewpoint is not None:
+        return np.asarray(cloud.viewpoint, dtype=np.float64)
+    return None if cloud.viewpoints is None else np.asarray(cloud.viewpoints, dtype=np.float64).mean(axis=0)
+
+
+def _require_a_sensor_that_sees_a_spigot(source, sensor, point, direction, radius_mm: float) -> None:
+    """Refuse a viewpoint from which no spigot's outside can be seen: nearer the common axis than the
+    spigot's radius (every outside point then faces away from it), so normals turned toward it are wrong."""
+    basis = perpendicular_basis(direction)
+    off_axis_mm = float(np.hypot(*frame_coordinates(sensor[None, :], point, basis)[0]))
+    if off_axis_mm < radius_mm:
+        raise InputError(
+            f"{source}: one scene: the viewpoint ({', '.join(f'{v:.1f}' for v in sensor)}) mm is "
+            f"{off_axis_mm:.1f} mm from the parts' common axis, inside the spigot's radius {radius_mm:g} mm: "
+            "no spigot's outside is seen from there, so the normals turned toward it cannot tell the spigot "
+            "from the bore: is it the sensor's position? (--viewpoint X Y Z, or the file's viewpoint)"
+        )
+
+
+def _viewpoint_doubt(sensor) -> str:
+    """The refusal's clause naming the viewpoint the normals were turned toward ('' without one)."""
+    if sensor is None:
+        return ""
+    return (
+        f"; or the viewpoint ({', '.join(f'{v:.1f}' for v in sensor)}) mm is not the sensor's position "
+        "(--viewpoint X Y Z, or the file's): normals turned toward a wrong one flip a surface's convexity"
+    )
+
+
+def _gap_between(
+    axial: np.ndarray, spigot: np.ndarray, bore: np.ndarray, source: str, doubt: str = ""
+) -> float:
     """The axial position of the emptiest stretch between the spigot's and the bore's cylinder points.
 
-    Refused where the two overlap along the axis (a spigot already in its bore, two parts side by side):
-    there the axial order cannot tell them apart.
+    Refused where the two overlap along the axis (a spigot already in its bore, two parts side by side,
+    or normals turned toward a wrong viewpoint: ``doubt`` names it): there the axial order cannot tell
+    them apart.
     """
     spigot_end, bore_start = np.quantile(spigot, 0.99), np.quantile(bore, 0.01)
     if spigot_end >= bore_start:
         raise InputError(
             f"{source}: one scene: the convex spigot and the concave bore overlap along their common axis "
             f"by {spigot_end - bore_start:.1f} mm: the cut between them cannot be told (a spigot already "
-            "inside its bore?); crop the scene into two files"
+            f"inside its bore?); crop the scene into two files{doubt}"
         )
     low, high = float(np.median(spigot)), float(np.median(bore))
     edges = np.arange(low, high + GAP_BIN_MM, GAP_BIN_MM)

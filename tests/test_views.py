@@ -11,6 +11,7 @@ from pathlib import Path
 
 import independent_scans as gen
 import independent_views as iv
+import laser_views as lv
 import numpy as np
 import pytest
 from cli_runner import run_oring
@@ -171,7 +172,8 @@ def test_one_scene_gives_the_pose_of_its_two_cropped_files(a_scene, tmp_path):
         truth = getattr(pair.truth, key)
         assert abs(one[key] - truth) <= 3.0 * one["sigma"][key] + 1e-4, key
     # Every point went to the part it belongs to.
-    assert one["scene"]["inner_points"] == int(scene.inner_mask.sum())
+    # The spigot's side of the cut holds all its points and the few strays that fell on that side.
+    assert int(scene.inner_mask.sum()) <= one["scene"]["inner_points"] <= 1.05 * scene.inner_mask.sum()
     assert one["scene"]["outer_points"] == int((~scene.inner_mask).sum())
     assert one["inner"]["source"] == one["outer"]["source"] == str(paths["scene"])
     assert "one scene" in proc.stderr and (tmp_path / "p.png").stat().st_size > 10_000
@@ -265,3 +267,50 @@ def test_the_refused_cloud_figure_names_no_second_surface_it_did_not_find():
     assert "second surface" in refused_cloud_svg(
         "inner", measured.inner_cloud.points, measured.inner_fit, [other]
     )
+
+
+@pytest.fixture(scope="module")
+def a_laser_scene(tmp_path_factory):
+    """Both parts from one laser position (:mod:`laser_views`: noise along the beam, strays), as one file
+    and as the two files cropped from it; the same cloud without its viewpoint."""
+    folder = tmp_path_factory.mktemp("laser_scene")
+    pair = lv.make_pair(SEED, density_per_mm2=1.5)  # ~22k points: a fast fit
+    scene = lv.scene(pair, seed=SEED)
+    paths = {
+        "scene": lv.write(folder / "scene.ply", scene),
+        "blind": lv.write(folder / "blind.ply", scene, with_viewpoint=False),
+    }
+    for role, mask in (("inner", scene.inner_mask), ("outer", ~scene.inner_mask)):
+        # Each cropped file holds its part's points and the strays on its side, as a crop box would.
+        paths[role] = lv.write(
+            folder / f"{role}.ply", lv.Scan(scene.points_mm[mask], scene.viewpoint_mm, mask)
+        )
+    return pair, scene, paths
+
+
+def test_a_laser_scene_gives_the_pose_of_its_cropped_files_and_the_truth(a_laser_scene):
+    from metrology.measure import measure_pair  # in-process: the document `scan fit` writes (SPEC §8)
+
+    pair, scene, paths = a_laser_scene
+    one = measure_pair(str(paths["scene"]), None).document
+    two = measure_pair(str(paths["inner"]), str(paths["outer"])).document
+    # The spigot's side of the cut holds all its points and the few strays that fell on that side.
+    assert int(scene.inner_mask.sum()) <= one["scene"]["inner_points"] <= 1.05 * scene.inner_mask.sum()
+    for key in ("d_a_mm", "theta_deg", "d_b_mm"):
+        assert abs(one[key] - two[key]) <= two["sigma"][key], key
+        assert abs(one[key] - getattr(pair, key)) <= 3.0 * one["sigma"][key] + 1e-4, key
+
+
+def test_a_wrong_viewpoint_on_a_scene_is_refused_naming_the_viewpoint(a_laser_scene):
+
+    pair, _, paths = a_laser_scene
+    outer = pair.to_world["outer"]
+    on_axis = outer[:3, :3] @ np.array([0.0, 0.0, 300.0]) + outer[:3, 3]  # behind the bore, on its axis
+    beside = outer[:3, :3] @ np.array([300.0, 0.0, 20.0]) + outer[:3, 3]  # beside the housing
+    for wrong in (on_axis, beside):
+        proc = run_oring(
+            "scan", "fit", paths["blind"], "--viewpoint", *[f"{v:.3f}" for v in wrong], "-o", "-"
+        )
+        assert proc.returncode == 3 and "Traceback" not in proc.stderr
+        assert f"viewpoint ({wrong[0]:.1f}, {wrong[1]:.1f}, {wrong[2]:.1f}) mm" in proc.stderr, proc.stderr
+        assert "--viewpoint" in proc.stderr
