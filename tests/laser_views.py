@@ -224,16 +224,53 @@ def views(
     rng = np.random.default_rng([seed, 1 if role == "inner" else 2])
     out = []
     for centre in centres_deg:
-        angle = math.radians(centre)
-        if role == "inner":  # facing the window, level with the spigots' middle
-            local = np.array([range_mm * math.cos(angle), range_mm * math.sin(angle), axial_mm])
-        else:  # in front of the mouth, across the axis from the wall it sees
-            local = np.array([-25.0 * math.cos(angle), -25.0 * math.sin(angle), -range_mm])
-        sensor = _to_world(pair, role, local)
+        sensor = _to_world(pair, role, _sensor_local(role, centre, range_mm, axial_mm))
         points, rms = _seen(rng, pair, role, sensor, (centre, arc_deg / 2.0), noise_mm, noise_along, sampling)
         points = _with_strays(rng, points, strays)
         mask = np.full(len(points), role == "inner")
         out.append(Scan(points[rng.permutation(len(points))], sensor, mask, rms))
+    return out
+
+
+def _sensor_local(role, centre_deg, range_mm=SENSOR_RANGE_MM, axial_mm=-26.0) -> np.ndarray:
+    """Part-frame sensor of a window centred at ``centre_deg``: facing a spigot's window, level with its
+    spigots; in front of a bore's mouth, across the axis from the wall it sees."""
+    angle = math.radians(centre_deg)
+    if role == "inner":
+        return np.array([range_mm * math.cos(angle), range_mm * math.sin(angle), axial_mm])
+    return np.array([-25.0 * math.cos(angle), -25.0 * math.sin(angle), -range_mm])
+
+
+def full_band(pair, role, *, seed, sensors=4, noise_mm=0.02, noise_along="ray", strays=0.02) -> Scan:
+    """``role`` all the way round: ``sensors`` windows of 360°/sensors, each from its own sensor, merged
+    into one cloud (as station software exports a registered band); its viewpoint is the first sensor's,
+    which a file of the band should not declare."""
+    windows = [360.0 * k / sensors for k in range(sensors)]
+    scans = views(
+        pair,
+        role,
+        seed=seed,
+        centres_deg=windows,
+        arc_deg=360.0 / sensors,
+        noise_mm=noise_mm,
+        noise_along=noise_along,
+        strays=strays,
+    )
+    points = np.concatenate([scan.points_mm for scan in scans])
+    return Scan(points, scans[0].viewpoint_mm, np.full(len(points), role == "inner"))
+
+
+def cut(pair, role, band: Scan, *, centres_deg=(0.0, 180.0), arc_deg=150.0) -> list[Scan]:
+    """A band cut by azimuth (part frame) into windows of ``arc_deg``, each with the sensor of
+    :func:`views` for that window: one 360° scan cut into views, as an acceptance test cuts one."""
+    inverse = np.linalg.inv(pair.to_world[role])
+    local = band.points_mm @ inverse[:3, :3].T + inverse[:3, 3]
+    azimuth = np.degrees(np.arctan2(local[:, 1], local[:, 0]))
+    out = []
+    for centre in centres_deg:
+        keep = np.abs((azimuth - centre + 180.0) % 360.0 - 180.0) <= arc_deg / 2.0
+        sensor = _to_world(pair, role, _sensor_local(role, centre))
+        out.append(Scan(band.points_mm[keep], sensor, band.inner_mask[keep]))
     return out
 
 
