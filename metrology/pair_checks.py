@@ -90,8 +90,8 @@ def require_alike_residuals(
         if nominal_mm is not None and nominal_mm[index] is not None:
             role = ("inner", "outer")[index]
             window = (
-                f"; it was sought at r {nominal_mm[index]:g} ± {tolerance_mm:g} mm: is the part's radius "
-                f"there? (--{role}-radius-mm, --radius-tolerance-mm, or the profile's {role}_radius_mm)"
+                f"; it was sought at r {nominal_mm[index]:g} ± {tolerance_mm:g} mm: where the part's radius "
+                f"is not there, --{role}-radius-mm (or the profile's {role}_radius_mm) names the right one"
             )
         raise InputError(
             f"{worse}: not a credible cylinder: residual RMS {1000 * worse_rms:.1f} µm is "

@@ -218,7 +218,7 @@ def _joined(first: Cloud, pieces: list[_Piece], seed: int) -> PartScan:
                 f"noise (at least {MIN_VIEW_POINTS})"
             )
         rng = np.random.default_rng([seed, index])
-        noise = estimate_noise(piece.points, rng=rng).sigma_mm
+        noise = estimate_noise(piece.points, rng=rng, viewpoint_mm=piece.viewpoint).sigma_mm
         views.append(
             View(piece.source, piece.sha256, piece.points.shape[0], piece.viewpoint, noise, piece.scan)
         )

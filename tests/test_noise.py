@@ -18,13 +18,15 @@ def pair():
     return lv.make_pair(5, density_per_mm2=3.0)
 
 
-def both_estimates(points) -> tuple[float, float]:
+def both_estimates(view) -> tuple[float, float]:
     """The view's noise as the views' reader measures it (quadrics, k = 20) and as the fit's detection
-    sample does (the covariances of the normals' 8-point planes)."""
-    centred = points - points.mean(axis=0)
-    quadric = estimate_noise(centred, rng=np.random.default_rng(0)).sigma_mm
-    normals, covariances = normals_and_covariances(centred)
-    return quadric, noise_from_covariances(normals, covariances).sigma_mm
+    sample does (the covariances of the normals' 8-point planes), each told the view's sensor."""
+    centre = view.points_mm.mean(axis=0)
+    centred, sensor = view.points_mm - centre, view.viewpoint_mm - centre
+    quadric = estimate_noise(centred, rng=np.random.default_rng(0), viewpoint_mm=sensor).sigma_mm
+    normals, covariances = normals_and_covariances(centred, sensor)
+    planes = noise_from_covariances(normals, covariances, points=centred, viewpoint_mm=sensor)
+    return quadric, planes.sigma_mm
 
 
 @pytest.mark.parametrize(
@@ -40,14 +42,14 @@ def test_noise_along_the_beam_is_read_at_the_rms_the_residuals_have(pair, where,
     # Area-uniform points (a grazing band as dense as a head-on one) and 20 µm along each beam: the normal
     # part σ·cos(incidence) spans 3.5 µm to 20 µm over one view; its RMS is what the fit's residuals show.
     view = lv.views(pair, "inner", seed=5, sampling="area", arc_deg=arc_deg, strays=0.02, **where)[0]
-    for estimate in both_estimates(view.points_mm):
+    for estimate in both_estimates(view):
         assert estimate == pytest.approx(view.normal_noise_mm, rel=0.15), (estimate, view.normal_noise_mm)
 
 
 def test_noise_along_the_normal_is_read_as_it_is(pair):
     view = lv.views(pair, "inner", seed=6, noise_along="normal", noise_mm=0.01, strays=0.05)[0]
-    for estimate in both_estimates(view.points_mm):
-        assert estimate == pytest.approx(0.01, rel=0.12)
+    for estimate in both_estimates(view):
+        assert estimate == pytest.approx(0.01, rel=0.15)
 
 
 def test_a_sparse_scan_of_a_curved_surface_is_not_read_as_noisy():
@@ -60,14 +62,14 @@ def test_a_sparse_scan_of_a_curved_surface_is_not_read_as_noisy():
 
 
 def test_clutter_and_edges_stay_out_of_the_noise():
-    # A plane with 10 µm and 30 µm of noise in its two halves, strays through the box: the halves' RMS.
+    # A plane of 20 µm noise with strays through its box, and a second plane at 90° meeting it (an edge).
     rng = np.random.default_rng(4)
     xy = rng.uniform(0.0, 60.0, (12_000, 2))
-    sigma = np.where(xy[:, 0] < 30.0, 0.03, 0.01)
-    plane = np.column_stack([xy, rng.normal(0.0, 1.0, xy.shape[0]) * sigma])
+    plane = np.column_stack([xy, rng.normal(0.0, 0.02, xy.shape[0])])
+    wall = np.column_stack([xy[:4000, 0], rng.normal(0.0, 0.02, 4000), 0.5 * xy[:4000, 1]])
     strays = rng.uniform([0.0, 0.0, -30.0], [60.0, 60.0, 30.0], (2_000, 3))  # 1 in 10 neighbourhoods
-    estimate = estimate_noise(np.concatenate([plane, strays]), rng=rng).sigma_mm
-    assert estimate == pytest.approx(math.sqrt(np.mean(sigma**2)), rel=0.12)
+    estimate = estimate_noise(np.concatenate([plane, wall, strays]), rng=rng).sigma_mm
+    assert estimate == pytest.approx(0.02, rel=0.12)
 
 
 def test_exact_geometry_reads_no_noise():

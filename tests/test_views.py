@@ -240,7 +240,8 @@ def test_a_radius_told_wrong_is_refused_naming_the_option_that_moves_it():
     pair = [REPO / "samples/nominal/inner.ply", REPO / "samples/nominal/outer.ply"]
     proc = run_oring("scan", "fit", *pair, "--inner-radius-mm", "30", "-o", "-")
     assert proc.returncode == 3 and "Traceback" not in proc.stderr
-    assert "sought at r 30 ± 1 mm" in proc.stderr and "--inner-radius-mm" in proc.stderr, proc.stderr
+    assert "30 ± 1 mm" in proc.stderr and "--inner-radius-mm" in proc.stderr, proc.stderr
+    assert "--inner-radius-mm" not in run_oring("scan", "fit", *pair, "-o", "-").stderr
 
 
 def test_a_cjk_file_name_is_drawn_without_empty_glyph_boxes(monkeypatch):

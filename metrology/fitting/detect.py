@@ -96,7 +96,11 @@ def detection_sample(
     if normals is not None:
         return OrientedSample(points=points, normals=np.asarray(normals, dtype=np.float64))
     normals, covariances = normals_and_covariances(points, viewpoint)
-    return OrientedSample(points=points, normals=normals, noise=noise_from_covariances(normals, covariances))
+    # With the sensor known, the noise may be the beam's: each neighbourhood's incidence tells it.
+    noise = noise_from_covariances(
+        normals, covariances, points=None if viewpoint is None else points, viewpoint_mm=viewpoint
+    )
+    return OrientedSample(points=points, normals=normals, noise=noise)
 
 
 def detect_cylinder(

@@ -15,10 +15,11 @@ import numpy as np
 from metrology.fitting.neighbours import nearest_neighbours
 from metrology.reading.normals import NORMAL_NEIGHBOURS
 
-#: _noise_sigma: neighbourhoods whose plane-fit variance exceeds the median's by more than pure Gaussian
-#: noise's 99th percentile does (edges, clutter, mixed pixels) are left out of the mean.
-_NOISE_CUT_PROBABILITY = 0.99
+_NOISE_QUANTILE = 0.1  # _noise_sigma: quantile of the per-neighbourhood σ that measures the noise
 _NOISE_QUERIES_PER_POINT = 0.05  # estimate_noise: neighbourhoods measured per point (at least 500)
+#: _noise_sigma: incidence cosines are floored here when a neighbourhood's σ is referred to its beam (a
+#: neighbourhood seen at 84° or more measures the beam's noise no better than one seen at 84°).
+_MIN_INCIDENCE_COS = 0.1
 
 
 @dataclass(frozen=True)
@@ -28,11 +29,15 @@ class NoiseEstimate:
     Attributes
     ----------
     sigma_mm : float, mm
-        Noise along the surface normal: the RMS of the per-neighbourhood σ (the residuals about a local
-        quadric, :func:`estimate_noise`, or a local plane, :func:`noise_from_covariances`), over the
-        neighbourhoods that hold one clean surface (:func:`_noise_sigma`). The RMS, because the fit's
-        residuals have it: on a one-sided laser view the noise is along the beam and its normal part
-        ``σ·cos(incidence)`` varies across the view (a low quantile reads the grazing points' share).
+        Noise along the surface normal, from the per-neighbourhood σ of the residuals about a local
+        surface (a quadric, :func:`estimate_noise`; a plane, :func:`noise_from_covariances`):
+        :func:`_noise_sigma`. Clutter, edges, merged scans' registration and the line-like
+        neighbourhoods of sparse scan lines only ever inflate a neighbourhood's σ, so a low quantile
+        (10 %) measures the noise, and the χ factor makes it unbiased on a clean surface. Where the
+        sensor's position is known, the noise may also be the beam's (a laser's, a depth camera's):
+        then a neighbourhood's normal noise is ``σ_beam·cos(incidence)`` and the grazing ones would
+        fill the low quantile, so the larger of the two readings is taken — the normal noise read
+        directly, or ``σ_beam`` (the same quantile of each σ over its cosine) times the cosines' RMS.
     spacing_mm : float, mm
         Median nearest-neighbour distance.
     """
@@ -74,7 +79,12 @@ def chi_square_quantile(probability: float, dof: int) -> float:
 
 
 def estimate_noise(
-    points, *, rng: np.random.Generator, neighbours: int = 20, queries: int | None = None
+    points,
+    *,
+    rng: np.random.Generator,
+    neighbours: int = 20,
+    queries: int | None = None,
+    viewpoint_mm=None,
 ) -> NoiseEstimate:
     """Noise level and spacing of a cloud from local quadric fits on ``queries`` random neighbourhoods.
 
@@ -93,9 +103,12 @@ def estimate_noise(
         Neighbourhood size k, at least 8 (small: the quadric holds the surface inside, yet enough points
         beyond the quadric's six coefficients).
     queries : int or None
-        Neighbourhoods measured. None: 5 % of the points, between 500 and 2000 (a truncated mean of 500
+        Neighbourhoods measured. None: 5 % of the points, between 500 and 2000 (the 10 % quantile of 500
         is good to a few %, and the threshold it sets is checked against the detected surface's own
         residuals anyway).
+    viewpoint_mm : (3,) float or None, mm
+        The sensor's position (the frame of ``points``), where known: each neighbourhood's incidence
+        then tells the beam's noise from the normal's (:func:`_noise_sigma`).
 
     Returns
     -------
@@ -114,8 +127,13 @@ def estimate_noise(
     distances, index = nearest_neighbours(centred, centred[chosen], neighbours)
     patches = centred[index]
     patches -= patches.mean(axis=1, keepdims=True)
+    scatter, normals = _quadric_scatter(patches)
+    cosines = None
+    if viewpoint_mm is not None:
+        beams = np.asarray(viewpoint_mm, dtype=np.float64) - points[chosen]
+        cosines = np.einsum("ij,ij->i", normals, beams) / np.maximum(np.linalg.norm(beams, axis=1), 1e-300)
     return NoiseEstimate(
-        sigma_mm=_noise_sigma(_quadric_scatter(patches), neighbours, _QUADRIC_TERMS),
+        sigma_mm=_noise_sigma(scatter, neighbours, _QUADRIC_TERMS, cosines),
         spacing_mm=float(np.median(distances[:, 1])),
     )
 
@@ -123,8 +141,9 @@ def estimate_noise(
 _QUADRIC_TERMS = 6  # 1, u, v, u², uv, v²: the coefficients of a neighbourhood's height over its plane
 
 
-def _quadric_scatter(patches) -> np.ndarray:
-    """Residual ``Σ d²`` (mm²) of each centred neighbourhood (m, k, 3) about its least-squares quadric.
+def _quadric_scatter(patches) -> tuple[np.ndarray, np.ndarray]:
+    """Residual ``Σ d²`` (mm², (m,)) of each centred neighbourhood (m, k, 3) about its least-squares quadric,
+    and the neighbourhood's plane normal ((m, 3), either sign).
 
     The quadric is the height over the neighbourhood's PCA plane, ``w = c₀ + c₁u + c₂v + c₃u² + c₄uv +
     c₅v²``, fitted on scaled coordinates (a well-conditioned system at any patch size).
@@ -138,53 +157,35 @@ def _quadric_scatter(patches) -> np.ndarray:
     normal = np.einsum("nki,nkj->nij", design, design) + 1e-12 * np.eye(_QUADRIC_TERMS)
     coefficients = np.linalg.solve(normal, np.einsum("nki,nk->ni", design, w)[..., None])[..., 0]
     residuals = w - np.einsum("nki,ni->nk", design, coefficients)
-    return np.einsum("nk,nk->n", residuals, residuals)
+    return np.einsum("nk,nk->n", residuals, residuals), frames[:, :, 0]
 
 
-def _noise_sigma(smallest_scatter, neighbours: int, terms: int = 3) -> float:
+def _noise_sigma(scatter, neighbours: int, terms: int = 3, cosines=None) -> float:
     """Noise σ (mm) from the residual scatter ``Σ d²`` (mm²) of k-point neighbourhoods about a fitted
-    surface of ``terms`` coefficients (a plane: 3, a quadric: 6).
+    surface of ``terms`` coefficients (a plane: 3, a quadric: 6), and their incidence cosines where the
+    sensor is known (see :class:`NoiseEstimate`).
 
-    The RMS of the per-neighbourhood σ over the neighbourhoods that hold one surface: each variance
-    ``v = Σ d² / (k − terms)``; those above ``c · median(v)`` — ``c`` the ratio of the 99th percentile
-    of a χ² with k − terms degrees of freedom to its median — are edges, clutter or mixed pixels
-    and left out; the mean of the rest, divided by the same truncated mean of pure Gaussian noise (so it
-    is unbiased on a clean surface), is σ². A mean, not a low quantile: a one-sided laser view's noise is
-    along the beam, its normal part ``σ·cos(incidence)`` varies over the view, and the fit's residuals
-    have its RMS, which a low quantile (the grazing points') reads several times too small.
+    Each neighbourhood's ``σᵢ = sqrt(Σ d² / (k − terms))``; the normal noise is their 10th percentile over
+    that of pure Gaussian noise (a χ with k − terms degrees of freedom). With ``cosines``, the beam's
+    noise is the same quantile of ``σᵢ / |cos|`` (cosines floored at ``_MIN_INCIDENCE_COS``); along the
+    normal it reads ``σ_beam · RMS(cos)``, the RMS the fit's residuals have. Noise along the normal makes
+    the second reading the smaller (its head-on neighbourhoods fill the quantile), noise along the beam the
+    first: the larger is the noise.
     """
     dof = neighbours - terms
-    variance = np.maximum(np.asarray(smallest_scatter, dtype=np.float64), 0.0) / dof
-    median_chi2 = chi_square_quantile(0.5, dof)
-    cut_chi2 = chi_square_quantile(_NOISE_CUT_PROBABILITY, dof)
-    median = float(np.median(variance))
-    if not median > 0.0:  # most neighbourhoods exactly flat (exact geometry, quantised terraces): the
-        return 0.0  # floors of the data's resolution stand in (quantisation_sigma, facet_sigma, spacing)
-    kept = variance[variance <= median * cut_chi2 / median_chi2]
-    return float(math.sqrt(np.mean(kept) / _truncated_chi2_mean(dof, cut_chi2)))
+    sigma = np.sqrt(np.maximum(np.asarray(scatter, dtype=np.float64), 0.0) / dof)
+    gaussian_quantile = math.sqrt(chi_square_quantile(_NOISE_QUANTILE, dof) / dof)
+    along_normal = float(np.quantile(sigma, _NOISE_QUANTILE) / gaussian_quantile)
+    if cosines is None:
+        return along_normal
+    cosines = np.abs(np.asarray(cosines, dtype=np.float64))
+    beam = float(np.quantile(sigma / np.maximum(cosines, _MIN_INCIDENCE_COS), _NOISE_QUANTILE))
+    return max(along_normal, beam / gaussian_quantile * float(np.sqrt(np.mean(cosines**2))))
 
 
-def _truncated_chi2_mean(dof: int, cut_chi2: float) -> float:
-    """``E[X / dof | X ≤ cut]`` for X a χ² with ``dof`` degrees of freedom: ``P(dof/2 + 1, t) / P(dof/2, t)``,
-    ``t = cut / 2``, with ``P(a + 1, t) = P(a, t) − tᵃ e⁻ᵗ / Γ(a + 1)``."""
-    half, t = 0.5 * dof, 0.5 * cut_chi2
-    lower = _regularised_lower_gamma(half, t)
-    upper_term = math.exp(half * math.log(t) - t - math.lgamma(half + 1.0))
-    return (lower - upper_term) / lower
-
-
-def _regularised_lower_gamma(a: float, t: float) -> float:
-    """``P(a, t)`` by its series ``tᵃ e⁻ᵗ / Γ(a) · Σ tⁿ / (a (a+1) … (a+n))``."""
-    term = total = 1.0 / a
-    n = 0
-    while term > 1e-17 * total:
-        n += 1
-        term *= t / (a + n)
-        total += term
-    return math.exp(a * math.log(t) - t - math.lgamma(a)) * total
-
-
-def noise_from_covariances(normals, covariances, neighbours: int = NORMAL_NEIGHBOURS) -> NoiseEstimate:
+def noise_from_covariances(
+    normals, covariances, neighbours: int = NORMAL_NEIGHBOURS, *, points=None, viewpoint_mm=None
+) -> NoiseEstimate:
     """The :class:`NoiseEstimate` of the neighbourhoods that gave the normals, without another search.
 
     Parameters
@@ -195,11 +196,15 @@ def noise_from_covariances(normals, covariances, neighbours: int = NORMAL_NEIGHB
         Covariance (normalised by k) of each point's ``neighbours`` nearest points, itself included.
     neighbours : int
         k of those neighbourhoods.
+    points : (s, 3) float or None, mm
+        The points the neighbourhoods are centred on, and ...
+    viewpoint_mm : (3,) float or None, mm
+        ... the sensor's position (both or neither): the incidence of each neighbourhood.
 
     Returns
     -------
     NoiseEstimate
-        ``sigma_mm`` as :func:`estimate_noise` over every neighbourhood (``nᵀCn·k`` is the smallest
+        ``sigma_mm`` as :func:`estimate_noise` over every neighbourhood (a plane's residuals) (``nᵀCn·k`` is the smallest
         scatter eigenvalue, so no eigen-solve is needed); ``spacing_mm`` the median nearest-neighbour
         distance that a uniform (Poisson) sampling of the same density would have, from the in-plane
         spread ``T = trace − nᵀCn`` of the neighbourhoods: the k nearest fill a disc of area k/ρ with
@@ -211,7 +216,13 @@ def noise_from_covariances(normals, covariances, neighbours: int = NORMAL_NEIGHB
     smallest = np.einsum("ni,nij,nj->n", normals, covariances, normals)
     in_plane = np.maximum(np.trace(covariances, axis1=1, axis2=2) - smallest, 0.0)
     spacing = math.sqrt(2.0 * math.log(2.0) * float(np.median(in_plane)) / neighbours)
-    return NoiseEstimate(sigma_mm=_noise_sigma(neighbours * smallest, neighbours), spacing_mm=spacing)
+    cosines = None
+    if points is not None and viewpoint_mm is not None:
+        beams = np.asarray(viewpoint_mm, dtype=np.float64) - np.asarray(points, dtype=np.float64)
+        cosines = np.einsum("ij,ij->i", normals, beams) / np.maximum(np.linalg.norm(beams, axis=1), 1e-300)
+    return NoiseEstimate(
+        sigma_mm=_noise_sigma(neighbours * smallest, neighbours, cosines=cosines), spacing_mm=spacing
+    )
 
 
 MAD_TO_SIGMA = 1.4826  # σ of a Gaussian = 1.4826 · median absolute deviation

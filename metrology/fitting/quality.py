@@ -261,7 +261,8 @@ def _window_clause(radius: float, nominal_radius_mm, radius_tolerance_mm, refusa
             refusals.append(
                 f"radius {radius:.3f} mm drifted out of its window {nominal_radius_mm:g} ± "
                 f"{radius_tolerance_mm:g} mm (a wider --radius-tolerance-mm, or the part's own nominal "
-                "radius, would change that)"
+                "radius — --inner-radius-mm / --outer-radius-mm, --radius-mm for one cylinder, or the "
+                "profile's — would change that)"
             )
 
 
@@ -373,8 +374,16 @@ def surface_jump(band: np.ndarray, fit, sigma_mm: float) -> SliceJump | None:
     jump = slice_jump(band, fit.cylinder)
     if jump is None or jump.size_mm < PROFILE_CHANGE_TO_NOISE * sigma_mm or jump.factor < SLICE_JUMP_FACTOR:
         return None
-    if jump.shorter_side_mm < MIN_LENGTH_TO_RADIUS * float(fit.cylinder.radius):
+    radius_mm = float(fit.cylinder.radius)
+    if jump.shorter_side_mm < MIN_LENGTH_TO_RADIUS * radius_mm:
         return None
+    # Each side's length is its points' own (2 %–98 %), not its slices' ends: a few strays along the band
+    # would stretch a shoulder's rim at the part's end into a side "radii long".
+    axial = fit.cylinder.axial_coordinates(band)
+    for low, high in jump.runs_mm:
+        side = axial[(axial >= low) & (axial <= high)]
+        if side.size < 2 or np.ptp(np.quantile(side, [0.02, 0.98])) < MIN_LENGTH_TO_RADIUS * radius_mm:
+            return None
     return jump
 
 
