@@ -36,7 +36,7 @@ from metrology.foundation.files import (
     write_output,
 )
 from metrology.foundation.numbers import MM_DECIMALS, rounded
-from metrology.foundation.options import SCAN_DEFAULTS
+from metrology.foundation.options import SCAN_DEFAULTS, ScanOptions
 from planner.model.common import NoSafePathError
 from planner.model.registry import TRAIN_ENV_OPTIONS
 from planner.planning.options import SEARCH_DEFAULTS
@@ -197,7 +197,10 @@ profile_option = click.option(
     type=PATH,
     default=None,
     metavar="default|paper|FILE",
-    help="Device profile (SPEC §6): 'default' (shipped), 'paper' (the paper's d_bmax-only rule) or a TOML file.",
+    help=(
+        "Device profile (SPEC §6): 'default' (shipped), 'paper' (the paper's d_bmax-only rule) "
+        "or a TOML file."
+    ),
 )
 seed_option = click.option(
     "--seed", type=SEED, default=0, show_default=True, help="Random seed (same seed, same output)."
@@ -389,32 +392,34 @@ def scan_fit(
         method=method,
         station=station_path,
     )
-    document = m.document
-    figure = None
-    if plot_path and m.scene is not None:  # one scene: its points by part
-        from metrology.one_scene import plot_scene_parts
-
-        figure = plot_scene_parts(
-            m.scene.cloud.points, m.scene.parts, m.oriented_fits(), fmt=plot_format(plot_path)
-        )
-    elif plot_path:  # rendered before anything is written: a failing plot leaves no half-done set
-        from metrology.fitting.plot import plot_fit_residuals
-
-        inner_fit, outer_fit = m.oriented_fits()  # axial positions signed as pose.json's
-        figure = plot_fit_residuals(
-            [
-                ("inner " + os.path.basename(inner), inner_fit, m.inner_cloud.points),
-                ("outer " + os.path.basename(outer), outer_fit, m.outer_cloud.points),
-            ],
-            pose=document,
-            path=None,
-            fmt=plot_format(plot_path),
-        )
-    _emit_json(document, output)
+    # Rendered before anything is written: a failing plot leaves no half-done set.
+    figure = _fit_figure(m, inner, outer, plot_format(plot_path)) if plot_path else None
+    _emit_json(m.document, output)
     if figure is not None:
         _write(plot_path, figure)
     for line in m.summary():
         _log(line)
+
+
+def _fit_figure(m, inner: str, outer: str, fmt: str) -> bytes:
+    """``--plot``'s figure of a measured pair ``m`` (PairMeasurement) in format ``fmt``: one scene's points
+    by part, else each part's residual map and axis."""
+    if m.scene is not None:
+        from metrology.one_scene import plot_scene_parts
+
+        return plot_scene_parts(m.scene.cloud.points, m.scene.parts, m.oriented_fits(), fmt=fmt)
+    from metrology.fitting.plot import plot_fit_residuals
+
+    inner_fit, outer_fit = m.oriented_fits()  # axial positions signed as pose.json's
+    return plot_fit_residuals(
+        [
+            ("inner " + os.path.basename(inner), inner_fit, m.inner_cloud.points),
+            ("outer " + os.path.basename(outer), outer_fit, m.outer_cloud.points),
+        ],
+        pose=m.document,
+        path=None,
+        fmt=fmt,
+    )
 
 
 @scan.command("cylinder")
@@ -724,7 +729,8 @@ def plan(
     profile_path,
     seed,
 ) -> None:
-    """Plan an O-ring-safe correction path for a measured pose and give the verdict (exit 4 when none is safe).
+    """Plan an O-ring-safe correction path for a measured pose and give the verdict
+    (exit 4 when none is safe).
 
     SAFE means: seated, every contact step within d_bmax, and P(damage) — over the O-ring strength
     and the pose's measurement uncertainty — at most the profile's max_p_damage.
@@ -829,7 +835,9 @@ TRAIN_ENVS = TRAIN_ENV_OPTIONS  # the registry's: --env value → environment id
     type=click.Choice(list(TRAIN_ENVS)),
     default="paper",
     show_default=True,
-    help="paper: oring/Assembly-v0 (the paper model's YOZ plane); xy: oring/AssemblyXY-v0 (the vector model).",
+    help=(
+        "paper: oring/Assembly-v0 (the paper model's YOZ plane); xy: oring/AssemblyXY-v0 (the vector model)."
+    ),
 )
 @profile_option
 @seed_option
@@ -922,7 +930,9 @@ def train(
     "vector_policy_path",
     type=PATH,
     default=None,
-    help="Vector-model policy weights, .safetensors (default: shipped; none shipped: those sections skipped).",
+    help=(
+        "Vector-model policy weights, .safetensors (default: shipped; none shipped: those sections skipped)."
+    ),
 )
 @click.option(
     "--n-vector",
@@ -936,7 +946,8 @@ def train(
 def evaluate(
     policy_path, out_dir, n_random, curves, measurement_pose, vector_policy_path, n_vector, profile_path, seed
 ) -> None:
-    """Evaluate a policy: success rate, the paper's Tables 2–3, path length vs the oracle, robustness, paper vs vector."""
+    """Evaluate a policy: success rate, the paper's Tables 2–3, path length vs the oracle,
+    robustness, paper vs vector."""
     from planner.evaluation.evaluate import evaluate as run_evaluation
     from planner.policy.policy_file import load_model_policy, load_policy
 
@@ -1136,7 +1147,10 @@ class Timestamp(click.ParamType):
     "--timestamp",
     type=Timestamp(),
     default=None,
-    help="Time of the record, ISO 8601 (default: now, UTC); the same inputs and timestamp give the same record.json.",
+    help=(
+        "Time of the record, ISO 8601 (default: now, UTC); "
+        "the same inputs and timestamp give the same record.json."
+    ),
 )
 @click.option("--force", is_flag=True, help="Replace a record the folder already holds.")
 @click.option(
@@ -1145,7 +1159,10 @@ class Timestamp(click.ParamType):
     envvar="ORING_ARCHIVE",
     default=None,
     metavar="URL",
-    help="Also store the record here (SPEC §10): sqlite:///PATH, a file path, or postgresql://… (env ORING_ARCHIVE).",
+    help=(
+        "Also store the record here (SPEC §10): sqlite:///PATH, a file path, "
+        "or postgresql://… (env ORING_ARCHIVE)."
+    ),
 )
 @scan_options
 @search_options
@@ -1165,25 +1182,17 @@ def assemble(
     timestamp,
     force,
     archive_url,
-    units,
-    lever_mm,
-    inner_radius_mm,
-    outer_radius_mm,
-    radius_tolerance_mm,
-    mating_plane_mm,
-    viewpoint_mm,
-    method,
-    inner_views,
-    outer_views,
     policy_path,
     candidates,
     beam_width,
     profile_path,
     seed,
+    **scan,
 ) -> None:
     """Scan fit, plan and the assembly record in one step (exit 0 SAFE, 4 NO-GO, 3 REFUSED; the record is
     written in each case). With one file (SCENE), both parts are found in it, as by `oring scan fit`."""
-    from planner.record import Identification, PlanOptions, ScanOptions
+    # ``scan``: the scan_options (``--units`` … ``--outer-view``), named as ScanOptions' fields.
+    from planner.record import Identification, PlanOptions
     from planner.record import assemble as run_assembly
 
     # A bad URL is refused before any work; assemble alone creates an archive where there is none.
@@ -1201,20 +1210,7 @@ def assemble(
             scanner=scanner,
             timestamp=timestamp,
         ),
-        scan=ScanOptions(
-            units=units,
-            lever_mm=lever_mm,
-            inner_radius_mm=inner_radius_mm,
-            outer_radius_mm=outer_radius_mm,
-            radius_tolerance_mm=radius_tolerance_mm,
-            mating_plane_mm=mating_plane_mm,
-            viewpoint_mm=None if viewpoint_mm is None else tuple(viewpoint_mm),
-            method=method,
-            seed=seed,
-            station=station_path,
-            inner_views=tuple(inner_views),
-            outer_views=tuple(outer_views),
-        ),
+        scan=_scan_options(scan, seed=seed, station=station_path),
         plan_options=PlanOptions(
             policy=policy_path, n_candidates=candidates, beam_width=beam_width, seed=seed
         ),
@@ -1227,18 +1223,39 @@ def assemble(
     _log("wrote " + ", ".join(result.written))
     _log(f"{result.outcome}: record in {os.path.join(out_dir, 'record.html')}")
     if archive is not None:
-        from planner.archive.front import archive_assembly
-
-        try:
-            stored = archive_assembly(archive, result.written, result.record)
-        except InputError as err:
-            _log(f"error: {err}; the record in {out_dir} is not archived")
-            sys.exit(EXIT_INPUT)
-        finally:
-            archive.close()
-        again = " (already there)" if stored.already else ""
-        _log(f"archived in {archive.shown}: assembly {stored.assembly_id}, revision {stored.revision}{again}")
+        _archive_record(archive, result, out_dir)
     sys.exit(result.exit_code)
+
+
+def _scan_options(values: dict, *, seed: int, station: str | None) -> ScanOptions:
+    """The record's ScanOptions of the scan_options' ``values`` (a list of views, a viewpoint: tuples)."""
+    viewpoint = values["viewpoint_mm"]
+    return ScanOptions(
+        **{
+            **values,
+            "viewpoint_mm": None if viewpoint is None else tuple(viewpoint),
+            "inner_views": tuple(values["inner_views"]),
+            "outer_views": tuple(values["outer_views"]),
+        },
+        seed=seed,
+        station=station,
+    )
+
+
+def _archive_record(archive, result, out_dir: str) -> None:
+    """Store the written record ``result`` (AssemblyResult) in ``archive`` and close it; a record it
+    refuses exits 3 (the record in ``out_dir`` stays)."""
+    from planner.archive.front import archive_assembly
+
+    try:
+        stored = archive_assembly(archive, result.written, result.record)
+    except InputError as err:
+        _log(f"error: {err}; the record in {out_dir} is not archived")
+        sys.exit(EXIT_INPUT)
+    finally:
+        archive.close()
+    again = " (already there)" if stored.already else ""
+    _log(f"archived in {archive.shown}: assembly {stored.assembly_id}, revision {stored.revision}{again}")
 
 
 # ------------------------------------------------------------------------------------------- records
@@ -1410,7 +1427,8 @@ def records_spc(
     "--workers", type=click.IntRange(1, 64), default=2, show_default=True, help="Local worker processes."
 )
 def records_replan(archive_url, profile_path, policy_path, scheduler, workers) -> None:
-    """Every archived pose replanned under a new profile on Dask, stored as new revisions beside the originals."""
+    """Every archived pose replanned under a new profile on Dask, stored as new revisions
+    beside the originals."""
     import shlex
 
     from planner.archive.front import changed_lines
