@@ -20,7 +20,6 @@ MAX_FUNCTION_LINES = 60
 FUNCTION_PENDING = {
     "metrology/measure.py:measure_pair": 95,
     "metrology/reading/formats/pcd.py:read_pcd": 82,
-    "metrology/fitting/plot.py:plot_fit_residuals": 80,
     "metrology/fitting/fit.py:fit_cylinder_unchecked": 75,
     "metrology/reading/io.py:_finish_cloud": 73,
     "metrology/fitting/detect.py:detect_cylinder": 70,

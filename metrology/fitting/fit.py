@@ -215,9 +215,7 @@ def fit_cylinder_unchecked(
     sample = detection_sample(
         work.points, work.normals, work.viewpoint, max_points=MAX_DETECTION_POINTS, rng=rng
     )
-    noise = sample.noise
-    if noise is None:
-        noise = estimate_noise(sample.points, rng=rng, viewpoint_mm=work.viewpoint)
+    noise = sample.noise or estimate_noise(sample.points, rng=rng, viewpoint_mm=work.viewpoint)
     if noise_mm is not None:  # measured by the caller, view by view: the union's neighbourhoods may straddle
         noise = dataclasses.replace(noise, sigma_mm=float(noise_mm))
     # Depth in steps (a consumer RGB-D camera's) leaves flat terraces: the rounding is the noise floor.
