@@ -18,7 +18,7 @@ MAX_FUNCTION_LINES = 60
 #: Functions still over the limit, ``"path:qualname": lines of code`` now: each may only shrink, and leaves
 #: the list once it is within the limit (the test fails on a listed function that grew or that fits).
 FUNCTION_PENDING = {
-    "metrology/measure.py:measure_pair": 95,
+    "metrology/measure.py:measure_pair": 93,
     "metrology/reading/formats/pcd.py:read_pcd": 82,
     "metrology/fitting/fit.py:fit_cylinder_unchecked": 75,
     "metrology/reading/io.py:_finish_cloud": 73,
