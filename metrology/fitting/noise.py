@@ -204,12 +204,13 @@ def noise_from_covariances(
     Returns
     -------
     NoiseEstimate
-        ``sigma_mm`` as :func:`estimate_noise` over every neighbourhood (a plane's residuals) (``nᵀCn·k`` is the smallest
-        scatter eigenvalue, so no eigen-solve is needed); ``spacing_mm`` the median nearest-neighbour
-        distance that a uniform (Poisson) sampling of the same density would have, from the in-plane
-        spread ``T = trace − nᵀCn`` of the neighbourhoods: the k nearest fill a disc of area k/ρ with
-        ``T = k / (2πρ)``, and the median nearest-neighbour distance is ``sqrt(ln 2 / (πρ))``. On a
-        regular grid it reads about half the grid pitch; it only sets a floor far below the noise.
+        ``sigma_mm`` as :func:`estimate_noise` over every neighbourhood, of a plane's residuals
+        (``nᵀCn·k`` is the smallest scatter eigenvalue, so no eigen-solve is needed); ``spacing_mm``
+        the median nearest-neighbour distance that a uniform (Poisson) sampling of the same density
+        would have, from the in-plane spread ``T = trace − nᵀCn`` of the neighbourhoods: the k nearest
+        fill a disc of area k/ρ with ``T = k / (2πρ)``, and the median nearest-neighbour distance is
+        ``sqrt(ln 2 / (πρ))``. On a regular grid it reads about half the grid pitch; it only sets a
+        floor far below the noise.
     """
     normals = np.asarray(normals, dtype=np.float64)
     covariances = np.asarray(covariances, dtype=np.float64)

@@ -125,7 +125,9 @@ def residual_map_svg(
     axis.set_title(f"{title}\ncolour: ±3 RMS = ±{3 * rms_mm:.4f} mm", fontsize=7.5)
     if trimmed_shown.size:
         # Below the map, not over it: the trimmed points it names sit anywhere on the map.
-        axis.legend(loc="upper center", bbox_to_anchor=(0.5, -0.3), fontsize=6, markerscale=1.5, frameon=False)
+        axis.legend(
+            loc="upper center", bbox_to_anchor=(0.5, -0.3), fontsize=6, markerscale=1.5, frameon=False
+        )
     figure.tight_layout()
     return svg_of(figure)
 
