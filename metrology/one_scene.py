@@ -245,13 +245,16 @@ def split_scene(cloud: Cloud, *, inner_radii_mm, outer_radii_mm, radius_toleranc
 
 
 def _sensor_named(cloud: Cloud) -> np.ndarray | None:
-    """The sensor position the normals were turned toward (the file's or ``--viewpoint``), where the file
-    gives no normals of its own; None otherwise (the normals are the evidence, not a position)."""
+    """The one sensor position the normals were turned toward (the file's or ``--viewpoint``), where the
+    file gives no normals of its own; None otherwise: the normals are the evidence, or each of several
+    scans turned its points toward its own sensor (their mean may well lie on the axis)."""
     if cloud.normals is not None:
         return None
     if cloud.viewpoint is not None:
         return np.asarray(cloud.viewpoint, dtype=np.float64)
-    return None if cloud.viewpoints is None else np.asarray(cloud.viewpoints, dtype=np.float64).mean(axis=0)
+    if cloud.viewpoints is None or not np.all(cloud.viewpoints == cloud.viewpoints[0]):
+        return None
+    return np.asarray(cloud.viewpoints[0], dtype=np.float64)
 
 
 def _require_a_sensor_that_sees_a_spigot(source, sensor, point, direction, radius_mm: float) -> None:
