@@ -308,12 +308,17 @@ def _scene_parts(
         outer_radii_mm=(outer_radius_mm, outer_radius_mm - drop_mm),
         radius_tolerance_mm=tolerance,
     )
-    normals = oriented_normals(whole.cloud)  # the evidence the division used, kept with each part's points
+    # Each part as a file cropped from the scene would read: the file's own normals, or none where one
+    # viewpoint orients them (the fit estimates its part's own, as it does a cropped file's); the
+    # division's normals only where each point has its own scan's sensor.
+    normals = whole.cloud.normals
+    if normals is None and whole.cloud.viewpoint is None:
+        normals = oriented_normals(whole.cloud)
     scans = []
     for mask in (parts.inner_mask, parts.outer_mask):
         cloud = Cloud(
             points=whole.cloud.points[mask],
-            normals=normals[mask],
+            normals=None if normals is None else normals[mask],
             viewpoint=whole.cloud.viewpoint,
             source=whole.cloud.source,
             sha256=whole.cloud.sha256,
