@@ -11,6 +11,7 @@ covers correlated residuals (a real part's form) as well as white noise.
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
@@ -34,7 +35,7 @@ class CoaxialSolution:
         Radius of each step.
     basis : (2, 3) float
         ``perpendicular_basis(direction)``: the frame of the shifts and tilts.
-    covariance : (4 + K, 4 + K) float
+    covariance : (4 + K, 4 + K) float, or None while deferred (:func:`with_covariance`)
         Of (shift along basis[0], basis[1] in mm; tilt toward basis[0], basis[1] in rad; radii in mm).
         From :func:`fit_coaxial` to full accuracy (``tolerance_mm`` 0): :func:`honest_covariance`, the
         upper envelope of the white-noise ``s²(JᵀJ)⁻¹`` (``s² = RSS / (m − 4 − K)``) and the block-robust
@@ -50,6 +51,8 @@ class CoaxialSolution:
         Gauss–Newton iterations used.
     converged : bool
         False when ``max_iterations`` ran out before the last step fell below the tolerance.
+    linearisation : Linearisation or None
+        The final linearisation, kept only while the covariance is deferred (see :func:`with_covariance`).
     """
 
     point: np.ndarray
@@ -61,6 +64,7 @@ class CoaxialSolution:
     axial: np.ndarray
     iterations: int
     converged: bool = True
+    linearisation: Linearisation | None = dataclasses.field(default=None, repr=False)
 
     @property
     def rss(self) -> float:
@@ -126,6 +130,15 @@ def linearise(points, step_of, point, direction, radii) -> Linearisation:
     return Linearisation(point=point, residuals=residuals, jacobian=jacobian, axial=axial, basis=basis)
 
 
+def block_normal(jacobian, columns, residuals) -> tuple[np.ndarray, np.ndarray]:
+    """The normal equations ``(AᵀA, Aᵀr)`` of ``A = [J, −F]`` (the kernel's Jacobian ``jacobian`` beside
+    further ``columns`` F of a joint model, the form's), by blocks: ``A`` (m × 17 for a step and its form)
+    is never formed. Matrix products (BLAS; the command runs it on one thread): ~4× ``einsum``'s speed."""
+    cross = -(jacobian.T @ columns)
+    normal = np.block([[jacobian.T @ jacobian, cross], [cross.T, columns.T @ columns]])
+    return normal, np.concatenate([jacobian.T @ residuals, -(columns.T @ residuals)])
+
+
 def apply_step(point, direction, radii, basis, delta):
     """Move the estimate by the local parameters ``delta`` (4 + K,)."""
     new_point = point + delta[0] * basis[0] + delta[1] * basis[1]
@@ -161,6 +174,7 @@ def fit_coaxial(
     initial_radii=None,
     max_iterations: int = 50,
     tolerance_mm: float = 0.0,
+    covariance: bool = True,
 ) -> CoaxialSolution:
     """Least-squares fit of a shared axis and one radius per step, started from ``initial``.
 
@@ -182,6 +196,9 @@ def fit_coaxial(
         than this: a caller that needs the cylinder only to a known accuracy (RANSAC polishing, to a
         fraction of its inlier threshold) saves the iterations that would only confirm it. 0: converge
         to the statistical limit.
+    covariance : bool
+        False: the covariance is left for later (``covariance`` None, the final linearisation kept for
+        :func:`with_covariance`): trimming rounds whose estimate the next round replaces need none.
 
     Returns
     -------
@@ -225,23 +242,41 @@ def fit_coaxial(
         ):
             converged = True
             break
-    # A fit to a tolerance (RANSAC polishing) only places the cylinder: its covariance goes unused.
-    covariance = (
-        honest_covariance(current.jacobian, current.residuals, current.axial, dof)
-        if tolerance_mm == 0.0
-        else _white_covariance(current.jacobian, current.residuals, dof)
-    )
-    return CoaxialSolution(
+    return _solution_at(current, direction, radii, (iterations, converged), dof, tolerance_mm, covariance)
+
+
+def _solution_at(current, direction, radii, progress, dof: int, tolerance_mm: float, covariance: bool):
+    """The CoaxialSolution of :func:`fit_coaxial` at its last linearisation ``current``; ``progress``:
+    (iterations, converged)."""
+    solution = CoaxialSolution(
         point=current.point,
         direction=direction,
         radii=radii,
         basis=current.basis,
-        covariance=covariance,
+        covariance=None,
         residuals=current.residuals,
         axial=current.axial,
-        iterations=iterations,
-        converged=converged,
+        iterations=progress[0],
+        converged=progress[1],
+        linearisation=current,
     )
+    if not covariance:
+        return solution
+    if tolerance_mm != 0.0:  # a fit to a tolerance (RANSAC polishing) only places the cylinder
+        white = _white_covariance(current.jacobian, current.residuals, dof)
+        return dataclasses.replace(solution, covariance=white, linearisation=None)
+    return with_covariance(solution)
+
+
+def with_covariance(solution: CoaxialSolution) -> CoaxialSolution:
+    """``solution`` with its covariance (:func:`honest_covariance`, from its final linearisation) where
+    :func:`fit_coaxial` left it for later; the solution itself where it has one."""
+    if solution.covariance is not None:
+        return solution
+    current = solution.linearisation
+    dof = current.jacobian.shape[0] - current.jacobian.shape[1]
+    covariance = honest_covariance(current.jacobian, current.residuals, current.axial, dof)
+    return dataclasses.replace(solution, covariance=covariance, linearisation=None)
 
 
 def _standard_errors(normal, rss: float, dof: int) -> np.ndarray:
@@ -307,9 +342,14 @@ def honest_covariance(jacobian, residuals, axial, dof: int, prior_precision=None
     variance; 0 for a parameter without a prior), makes it the points' share of a regularised (MAP)
     estimate's covariance: the bread is ``(JᵀJ + Λ)⁻¹``, the white form ``s²·bread·JᵀJ·bread``. The
     prior's own share, ``s²·bread·Λ·bread``, is the caller's (the two sum to the posterior ``s²·bread``).
+
+    ``jacobian`` is (m, p), or a pair ``(J, F)`` standing for ``[J, −F]`` (the kernel's columns and a joint
+    model's, the form's: :func:`block_normal`), which is then never formed.
     """
-    n_parameters = jacobian.shape[1]
-    normal = jacobian.T @ jacobian
+    blocks = jacobian if isinstance(jacobian, tuple) else (jacobian,)
+    columns = [part[:, k] for part in blocks for k in range(part.shape[1])]
+    n_parameters = len(columns)
+    normal = jacobian.T @ jacobian if len(blocks) == 1 else block_normal(*blocks, residuals)[0]
     regularised = normal if prior_precision is None else normal + np.diag(prior_precision)
     try:
         bread = np.linalg.inv(regularised)
@@ -319,7 +359,7 @@ def honest_covariance(jacobian, residuals, axial, dof: int, prior_precision=None
         float(residuals @ residuals) / dof * (bread if prior_precision is None else bread @ normal @ bread)
     )
     # The Jacobian's first two columns are −(radial direction)·basis: they give each point's angle.
-    angle = np.arctan2(jacobian[:, 1], jacobian[:, 0]) + np.pi
+    angle = np.arctan2(columns[1], columns[0]) + np.pi
     span = max(float(np.ptp(axial)), 1e-12)
     axial_block = np.minimum(
         ((axial - axial.min()) / span * _AXIAL_BLOCKS).astype(np.int64), _AXIAL_BLOCKS - 1
@@ -327,10 +367,15 @@ def honest_covariance(jacobian, residuals, axial, dof: int, prior_precision=None
     angular_block = np.minimum((angle / (2 * np.pi) * _ANGULAR_BLOCKS).astype(np.int64), _ANGULAR_BLOCKS - 1)
     block = axial_block * _ANGULAR_BLOCKS + angular_block
     n_blocks_total = _AXIAL_BLOCKS * _ANGULAR_BLOCKS
+    n_first = blocks[0].shape[1]  # the second block's columns enter negated: [J, −F]
     scores = np.stack(
         [
-            np.bincount(block, weights=jacobian[:, k] * residuals, minlength=n_blocks_total)
-            for k in range(n_parameters)
+            np.bincount(
+                block,
+                weights=(column if k < n_first else np.negative(column)) * residuals,
+                minlength=n_blocks_total,
+            )
+            for k, column in enumerate(columns)
         ],
         axis=1,
     )
