@@ -21,6 +21,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from metrology.fitting.band_ends import beside_the_band, on_every_inlier, refit_on_core
 from metrology.fitting.coaxial import CoaxialSolution, apply_step, block_normal, honest_covariance, linearise
 from metrology.fitting.geometry import frame_coordinates
 from metrology.fitting.noise import chi_square_quantile, robust_sigma
@@ -262,46 +263,6 @@ def _weighted_least_squares(design, values, weights, ridge: float = _RIDGE) -> n
     return np.linalg.solve(normal, right) / scale
 
 
-@dataclass(frozen=True)
-class FormTerms:
-    """The dominant terms of a part's form (SPEC §3 "Form error"), from its fitted form field.
-
-    Attributes
-    ----------
-    taper_mm_per_mm : float
-        Radius change per mm along the axis direction (the field's linear axial term).
-    barrel_mm : float, mm
-        Radius at the band's middle above its ends (negative: a waist).
-    harmonic_orders : tuple of int
-        k of each harmonic (2: ovality, 3: three-lobe, …).
-    harmonic_amplitudes_mm : tuple of float, mm
-        Amplitude ``sqrt(a_k² + b_k²)`` of each (its peak-to-valley alone is twice it).
-    method : str
-        How the terms were obtained.
-    """
-
-    taper_mm_per_mm: float
-    barrel_mm: float
-    harmonic_orders: tuple
-    harmonic_amplitudes_mm: tuple
-    method: str = "robust least-squares form field (Tukey biweight)"
-
-
-def form_terms(field: FormField | None) -> FormTerms:
-    """The :class:`FormTerms` of a field (all zero when there is none)."""
-    if field is None:
-        return FormTerms(0.0, 0.0, FORM_HARMONICS, tuple(0.0 for _ in FORM_HARMONICS))
-    form = field.coefficients[N_CYLINDER_COLUMNS:]
-    harmonics = form[:-2].reshape(-1, 2)
-    taper, barrel = form[-2], form[-1]
-    return FormTerms(
-        taper_mm_per_mm=float(taper / field.axial_half_span_mm),
-        barrel_mm=float(-barrel),  # t2·(s² − ⟨s²⟩): the middle (s = 0) minus the ends (s = ±1) is −t2
-        harmonic_orders=FORM_HARMONICS,
-        harmonic_amplitudes_mm=tuple(float(a) for a in np.hypot(harmonics[:, 0], harmonics[:, 1])),
-    )
-
-
 #: A part declared ideal whose points show form beyond this level (a Wald test of the low terms fitted
 #: alone) is estimated under :data:`CONTRADICTED_IDEAL_PRIOR_MM`: regularised, never a free fit.
 JOINT_FORM_SIGNIFICANCE = 1e-3
@@ -528,6 +489,17 @@ def _shows_form(points, step_of, solution) -> bool:
     return trial is not None and _significant(trial[1], trial[2])
 
 
+def _on_the_core(points, step_of, solution):
+    """(core mask, the cylinder refitted on the band's core alone): the inliers beside the band
+    (:func:`metrology.fitting.band_ends.beside_the_band`, judged about the cylinder and its smooth form)
+    left out."""
+    where = surface_coordinates(points, solution)
+    residuals = np.asarray(solution.residuals)
+    field = fit_form_field(residuals, where)  # the trimming's field: it follows the surface wherever seen
+    smooth = residuals - field.evaluate(where) if field is not None else residuals
+    return refit_on_core(points, step_of, solution, ~beside_the_band(where.axial, smooth, step_of))
+
+
 def solve_with_form(points, step_of, solution, *, form_prior_mm: float = 0.0, form_test=True) -> FormSolution:
     """The cylinder of the trimmed inliers with the part's form accounted for: one posterior for both.
 
@@ -553,7 +525,10 @@ def solve_with_form(points, step_of, solution, *, form_prior_mm: float = 0.0, fo
         The amplitude of form a part may carry (half the drawing's cylindricity zone, else the profile's
         form_prior_mm); ``form_test`` False: not tested (a calibrated station's pattern: metrology.station).
     """
-    points = np.asarray(points, dtype=np.float64)
+    points, step_of = np.asarray(points, dtype=np.float64), np.asarray(step_of)
+    every_points, every_step_of = points, step_of
+    core, solution = _on_the_core(points, step_of, solution)
+    points, step_of = points[core], step_of[core]
     chosen_solution, joint, prior_covariance, zone = solution, False, None, float(form_prior_mm)
     if np.count_nonzero(step_of == 0) >= _MIN_POINTS_PER_COLUMN * (N_CYLINDER_COLUMNS + N_JOINT_COLUMNS):
         if not zone > 0.0 and form_test and _shows_form(points, step_of, solution):
@@ -562,12 +537,15 @@ def solve_with_form(points, step_of, solution, *, form_prior_mm: float = 0.0, fo
             trial = _joint_step(points, step_of, solution, prior_variances=joint_prior_variances(zone))
             if trial is not None:
                 chosen_solution, joint, prior_covariance = trial[0], True, trial[4]
-    # The form field of the cylinder chosen, fitted to its own residuals (which carry no cylinder terms:
-    # the field holds them at zero, so a partial arc's harmonics cannot trade with them).
+    if not core.all():
+        chosen_solution = on_every_inlier(every_points, every_step_of, chosen_solution)
+    # The form field of the cylinder chosen, fitted to its own residuals on the band's core (which carry no
+    # cylinder terms: the field holds them at zero, so a partial arc's harmonics cannot trade with them).
+    residuals_on_core = chosen_solution.residuals[core]
     nominal = np.flatnonzero(step_of == 0)
     nominal = nominal[:: max(1, nominal.size // FIELD_POINTS)]
     where = surface_coordinates(points[nominal], chosen_solution)
-    residuals = chosen_solution.residuals[nominal]
+    residuals = residuals_on_core[nominal]
     field = fit_form_field(residuals, where, cylinder_terms=False)
     if field is not None:  # where its angles and axial positions are measured from, for the pose document
         frame = np.stack([*chosen_solution.basis, chosen_solution.direction])

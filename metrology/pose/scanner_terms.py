@@ -39,6 +39,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from metrology.fitting.form import (
+    JOINT_HARMONICS,
+    N_JOINT_COLUMNS,
+    SurfaceCoordinates,
+    axial_scale,
+    field_design,
+    joint_prior_variances,
+)
 from metrology.fitting.result import CylinderFit
 from metrology.foundation.scanner import ScannerSpec
 
@@ -53,6 +61,10 @@ _PATTERN_POINTS = 20_000
 #: A pattern whose range over the points is below this share of its largest possible one is not there
 #: (an axial trend on a band with no length).
 _NEGLIGIBLE_RANGE = 1e-9
+#: Below this length of the points' mean radial direction they lie all round: the largest gap places the arc.
+_BULK_RESULTANT = 0.05
+#: The scanner's low-order patterns (bias laws along the beam), in :func:`_patterns`' order.
+PATTERNS = ("grazing", "side", "trend")
 
 
 @dataclass(frozen=True)
@@ -130,8 +142,18 @@ def _surface(fit: CylinderFit, inliers: np.ndarray, viewpoint, role: str) -> _Su
 
 def _orthographic_beam(radial: np.ndarray, basis: np.ndarray, role: str) -> np.ndarray:
     """The beam of a view with no sensor position: toward the arc's middle, from outside a spigot and from
-    across the axis into a bore (the side a bore's visible wall is seen from)."""
-    centre = arc_centre_rad(np.arctan2(radial @ basis[1], radial @ basis[0]))
+    across the axis into a bore (the side a bore's visible wall is seen from).
+
+    The middle is where the points' bulk lies (their mean direction): a few inliers across the arc's gap
+    (strays that happen to lie on the cylinder) move the largest gap, never the bulk — at 240° they turned
+    a bore's beam by tens of degrees and the grazing pattern's move with it.
+    """
+    mean = radial.mean(axis=0) if radial.size else np.zeros(3)
+    along = np.array([mean @ basis[0], mean @ basis[1]])
+    if np.linalg.norm(along) > _BULK_RESULTANT:
+        centre = math.atan2(along[1], along[0])
+    else:  # points all round: no side is the view's
+        centre = arc_centre_rad(np.arctan2(radial @ basis[1], radial @ basis[0]))
     middle = math.cos(centre) * basis[0] + math.sin(centre) * basis[1]
     return middle if role == "outer" else -middle
 
@@ -159,23 +181,146 @@ def _jacobian(surface: _Surface, n_steps: int) -> np.ndarray:
     return jacobian
 
 
-def _patterns(surface: _Surface) -> list[np.ndarray]:
-    """The scanner's low-order radial patterns at the points, each of range 1 (see the module's notes)."""
+def _raw_patterns(surface: _Surface, inliers, reference=None) -> list[np.ndarray]:
+    """The scanner's low-order radial patterns at the points, one per :data:`PATTERNS`, each less its mean
+    (a constant is a size error, P_Size's) and not yet scaled (see the module's notes).
+
+    ``reference``: (axis (3,), point (3,), beam (3,)) of a pair seen by one sensor, so that both parts'
+    patterns are one law of it: the side of the beam is taken across that axis, and the trend along the
+    axis is a displacement along the pair's mean ``beam`` growing from ``point`` (the sensor's sweep off
+    straight, or its field of view's offset along the laser line: every point of a cross-section moved
+    alike, whichever way it faces). None: the part alone — the side across its own axis, the trend a
+    reading along each beam about the points' middle.
+    """
     facing = np.einsum("ij,ij->i", surface.beam, surface.radial)  # cos of the incidence, signed
     axis = np.cross(surface.basis[0], surface.basis[1])
-    side = np.cross(surface.beam, surface.radial) @ axis
-    span = np.ptp(surface.axial) if surface.axial.size else 0.0
-    trend = (surface.axial - surface.axial.mean()) / span if span > 0 else np.zeros_like(surface.axial)
-    along_beam = (1.0 - facing * facing, side, trend)
+    if reference is None:
+        side = np.cross(surface.beam, surface.radial) @ axis
+        trend = (surface.axial - surface.axial.mean()) * facing
+    else:
+        axis, point, beam = (np.asarray(v, dtype=np.float64) for v in reference)
+        side = np.cross(surface.beam, surface.radial) @ axis
+        trend = ((inliers - point) @ axis) * (surface.radial @ beam)
     patterns = []
-    for bias in along_beam:
-        # A constant bias is a size error (P_Size's, below): the form's pattern is what varies.
-        radial = bias * facing
-        radial = radial - radial.mean()
-        extent = float(np.ptp(radial)) if radial.size else 0.0
-        if extent > _NEGLIGIBLE_RANGE:
-            patterns.append(radial / extent)
+    for radial in ((1.0 - facing * facing) * facing, side * facing, trend):
+        patterns.append(radial - radial.mean())
     return patterns
+
+
+def _extents(patterns) -> np.ndarray:
+    """Each pattern's range over the points (0 where it is not there: an axial trend on a band with no
+    length, a grazing pattern on a band seen head-on all round)."""
+    extents = np.array([float(np.ptp(p)) if p.size else 0.0 for p in patterns])
+    return np.where(extents > _NEGLIGIBLE_RANGE, extents, 0.0)
+
+
+def _moves(fit: CylinderFit, surface: _Surface, patterns, extents, scanner: ScannerSpec) -> np.ndarray:
+    """Each pattern's move of ``fit``'s parameters, (len(PATTERNS), 4 + K), pattern k scaled to range 1 by
+    ``extents[k]`` and to its standard uncertainty ``P_Form/√(3·len(PATTERNS))`` (zeros: singular).
+
+    The move is the estimator's own: where the fit estimated its form's low terms with the axis under the
+    drawing's prior (``form_fitted_jointly``), a pattern is shared between the axis and those terms as the
+    joint fit shares it — on a partial arc a pattern that looks like an oval beside an offset moves that
+    estimate otherwise than it moves a cylinder alone.
+    """
+    n_steps = len(fit.steps)
+    n_parameters = 4 + n_steps
+    moves = np.zeros((len(PATTERNS), n_parameters))
+    design = _jacobian(surface, n_steps)
+    precision = np.zeros(n_parameters)
+    joint = _joint_columns(fit, surface)
+    if joint is not None:
+        design = np.concatenate([design, joint[0]], axis=1)
+        precision = np.concatenate([precision, joint[1]])
+    try:
+        bread = np.linalg.inv(design.T @ design + np.diag(precision))
+    except np.linalg.LinAlgError:
+        return moves
+    if not np.all(np.isfinite(bread)):
+        return moves
+    # The scanner's form error is one of the patterns, each with equal chance, its amplitude rectangular
+    # within ±P_Form.
+    scale = scanner.probing_form_mpe_mm / math.sqrt(3.0 * len(PATTERNS))
+    for k, (pattern, extent) in enumerate(zip(patterns, extents)):
+        if extent > 0.0:
+            moves[k] = (bread @ (design.T @ pattern))[:n_parameters] * (scale / extent)
+    return moves
+
+
+def _joint_columns(fit: CylinderFit, surface: _Surface):
+    """(columns (m, K·N_JOINT_COLUMNS), their prior precision) of the form terms the fit estimated with its
+    axis, on ``surface`` (:func:`metrology.fitting.form.solve_with_form`'s, each step its own), or None.
+
+    The joint fit's normal equations carry ``s²/q`` on each term over all its inliers; on the share of
+    them here, that share of it.
+    """
+    if not (fit.form_fitted_jointly and fit.form_prior_mm > 0.0):
+        return None
+    n_steps = len(fit.steps)
+    where = SurfaceCoordinates(
+        surface.radial @ surface.basis[0], surface.radial @ surface.basis[1], surface.axial
+    )
+    columns = np.zeros((surface.axial.size, N_JOINT_COLUMNS * n_steps))
+    for k in range(n_steps):
+        on_step = np.flatnonzero(surface.step_of == k)
+        if on_step.size < 2:
+            continue
+        middle, half = axial_scale(surface.axial[on_step])
+        s = np.clip((surface.axial[on_step] - middle) / half, -1.0, 1.0)
+        columns[on_step, k * N_JOINT_COLUMNS : (k + 1) * N_JOINT_COLUMNS] = field_design(
+            where.take(on_step), s, float(np.mean(s * s)), cylinder_terms=False, harmonics=JOINT_HARMONICS
+        )
+    noise = fit.deformed_rms_mm if math.isfinite(fit.deformed_rms_mm) else fit.rms_residual_mm
+    share = surface.axial.size / max(int(np.count_nonzero(fit.inlier_mask)), 1)
+    precision = share * noise**2 / np.tile(joint_prior_variances(fit.form_prior_mm), n_steps)
+    return columns, precision
+
+
+def _part_surface(fit: CylinderFit, points, viewpoint, role: str):
+    """(surface, inliers) of ``fit`` for the patterns, or None where there are too few inliers."""
+    inliers = inlier_points(fit, points)
+    if viewpoint is not None and np.ndim(viewpoint) == 2:
+        viewpoint = inlier_points(fit, viewpoint)
+    if inliers.shape[0] <= 4 + len(fit.steps):
+        return None
+    return _surface(fit, inliers, viewpoint, role), inliers
+
+
+def scanner_moves(fit: CylinderFit, points, viewpoint, scanner: ScannerSpec, role: str) -> np.ndarray:
+    """Each scanner pattern's move of ``fit``'s parameters at its standard uncertainty, (len(PATTERNS),
+    4 + K) mm and rad, each pattern of range 1 over the part's own points (rows of zeros: a pattern not
+    there, no form MPE, too few inliers, a singular fit). Arguments as :func:`scanner_covariance`."""
+    moves = np.zeros((len(PATTERNS), 4 + len(fit.steps)))
+    part = _part_surface(fit, points, viewpoint, role) if scanner.probing_form_mpe_mm > 0 else None
+    if part is None:
+        return moves
+    patterns = _raw_patterns(part[0], part[1])
+    return _moves(fit, part[0], patterns, _extents(patterns), scanner)
+
+
+def pair_scanner_moves(fits, clouds_points, viewpoints, scanner: ScannerSpec, reference) -> tuple:
+    """Both parts' pattern moves (inner, outer), (len(PATTERNS), 4 + K) each, as one law of the sensor.
+
+    One sensor saw both parts: its bias law is the same on both, so pattern k takes the same amplitude on
+    both. The patterns are taken along and from one ``reference`` (the assembly's axis, the mating plane's
+    point; the trend along the pair's mean beam: :func:`_raw_patterns`) and each scaled to range 1 over
+    the larger of its two ranges (the law within ±P_Form on either part).
+    """
+    roles = ("inner", "outer")
+    parts = [
+        _part_surface(fit, points, viewpoint, role) if scanner.probing_form_mpe_mm > 0 else None
+        for fit, points, viewpoint, role in zip(fits, clouds_points, viewpoints, roles)
+    ]
+    if any(part is None for part in parts):
+        return tuple(np.zeros((len(PATTERNS), 4 + len(fit.steps))) for fit in fits)
+    axis, point = (np.asarray(v, dtype=np.float64) for v in reference)
+    beam = np.mean(np.concatenate([surface.beam for surface, _ in parts]), axis=0)
+    beam -= (beam @ axis) * axis  # a displacement along the axis leaves a cylinder where it is
+    patterns = [_raw_patterns(surface, inliers, (axis, point, beam)) for surface, inliers in parts]
+    extents = np.maximum(_extents(patterns[0]), _extents(patterns[1]))
+    return tuple(
+        _moves(fit, part[0], pattern, extents, scanner) for fit, part, pattern in zip(fits, parts, patterns)
+    )
 
 
 def scanner_covariance(fit: CylinderFit, points, viewpoint, scanner: ScannerSpec, role: str) -> np.ndarray:
@@ -202,24 +347,8 @@ def scanner_covariance(fit: CylinderFit, points, viewpoint, scanner: ScannerSpec
     size = np.zeros(4 + n_steps)
     size[4:] = 1.0  # one sensor scale moves every step's radius alike
     full = np.outer(size, size) * (0.5 * scanner.probing_size_mpe_mm) ** 2 / 3.0
-    inliers = inlier_points(fit, points)
-    if viewpoint is not None and np.ndim(viewpoint) == 2:
-        viewpoint = inlier_points(fit, viewpoint)
-    if scanner.probing_form_mpe_mm > 0 and inliers.shape[0] > 4 + n_steps:
-        surface = _surface(fit, inliers, viewpoint, role)
-        jacobian = _jacobian(surface, n_steps)
-        try:
-            bread = np.linalg.inv(jacobian.T @ jacobian)
-        except np.linalg.LinAlgError:
-            bread = None
-        if bread is not None and np.all(np.isfinite(bread)):
-            # The scanner's error is one pattern within the bound, of a shape not known: each of the
-            # low-order ones with equal chance, its amplitude rectangular in ±P_Form.
-            patterns = _patterns(surface)
-            for pattern in patterns:
-                move = bread @ (jacobian.T @ pattern)
-                full += np.outer(move, move) * scanner.probing_form_mpe_mm**2 / (3.0 * len(patterns))
-    return full
+    moves = scanner_moves(fit, points, viewpoint, scanner, role)
+    return full + moves.T @ moves
 
 
 def temperature_covariance(fit: CylinderFit, role: str, scanner: ScannerSpec) -> np.ndarray:
