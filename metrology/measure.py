@@ -291,8 +291,8 @@ class Scene:
 
 
 def _scene_parts(path, reading: dict, profile, radii_mm, tolerance):
-    """(Scene, inner PartScan, outer PartScan) of one file holding both parts (``radii_mm``: each part's
-    nominal radius; ``reading``: as :func:`_pair_sources`)."""
+    """(Scene, inner, outer PartScan) of one file holding both parts, each read as its cropped file would be
+    (no normals where one viewpoint orients them); ``radii_mm``: nominal radii; ``reading``: _pair_sources'"""
     whole = _read_views([path], **reading)
     inner_radius_mm, outer_radius_mm = radii_mm
     drop_mm = profile.geometry_mm()["step_drop_mm"]
@@ -302,12 +302,7 @@ def _scene_parts(path, reading: dict, profile, radii_mm, tolerance):
         outer_radii_mm=(outer_radius_mm, outer_radius_mm - drop_mm),
         radius_tolerance_mm=tolerance,
     )
-    # Each part as a file cropped from the scene would read: the file's own normals, or none where one
-    # viewpoint orients them (the fit estimates its part's own, as it does a cropped file's); the
-    # division's normals only where each point has its own scan's sensor.
-    normals = whole.cloud.normals
-    if normals is None and whole.cloud.viewpoint is None:
-        normals = oriented_normals(whole.cloud)
+    normals = oriented_normals(whole.cloud) if whole.cloud.viewpoint is None else whole.cloud.normals
     scans = []
     for mask in (parts.inner_mask, parts.outer_mask):
         cloud = Cloud(
