@@ -213,9 +213,7 @@ def station_summary(document: dict) -> list[str]:
         return [f"  station: calibrated ({station['file']}, {station['scans']} master scans)"]
     scanner = station.get("scanner") or {}
     if scanner.get("probing_form_mpe_mm") == 0.0 and scanner.get("probing_size_mpe_mm") == 0.0:
-        return [
-            "  station: uncalibrated, scanner declared ideal ([scanner] MPEs 0: no scanner term in σ)"
-        ]
+        return ["  station: uncalibrated, scanner declared ideal ([scanner] MPEs 0: no scanner term in σ)"]
     return ["  station: uncalibrated (the [scanner] specification enters σ)"]
 
 
