@@ -291,8 +291,8 @@ class Scene:
 
 
 def _scene_parts(path, reading: dict, profile, radii_mm, tolerance):
-    """(Scene, inner PartScan, outer PartScan) of one file holding both parts (``radii_mm``: each part's
-    nominal radius; ``reading``: as :func:`_pair_sources`)."""
+    """(Scene, inner, outer PartScan) of one file holding both parts, each read as its cropped file would be
+    (no normals where one viewpoint orients them); ``radii_mm``: nominal radii; ``reading``: _pair_sources'"""
     whole = _read_views([path], **reading)
     inner_radius_mm, outer_radius_mm = radii_mm
     drop_mm = profile.geometry_mm()["step_drop_mm"]
@@ -302,12 +302,12 @@ def _scene_parts(path, reading: dict, profile, radii_mm, tolerance):
         outer_radii_mm=(outer_radius_mm, outer_radius_mm - drop_mm),
         radius_tolerance_mm=tolerance,
     )
-    normals = oriented_normals(whole.cloud)  # the evidence the division used, kept with each part's points
+    normals = oriented_normals(whole.cloud) if whole.cloud.viewpoint is None else whole.cloud.normals
     scans = []
     for mask in (parts.inner_mask, parts.outer_mask):
         cloud = Cloud(
             points=whole.cloud.points[mask],
-            normals=normals[mask],
+            normals=None if normals is None else normals[mask],
             viewpoint=whole.cloud.viewpoint,
             source=whole.cloud.source,
             sha256=whole.cloud.sha256,

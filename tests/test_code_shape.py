@@ -17,9 +17,7 @@ MAX_FUNCTION_LINES = 60
 
 #: Functions still over the limit, ``"path:qualname": lines of code`` now: each may only shrink, and leaves
 #: the list once it is within the limit (the test fails on a listed function that grew or that fits).
-FUNCTION_PENDING = {
-    "metrology/fitting/plot.py:plot_fit_residuals": 80,
-}
+FUNCTION_PENDING: dict[str, int] = {}
 
 _NOT_CODE = {
     tokenize.COMMENT,

@@ -245,7 +245,7 @@ def fit_cylinder_unchecked(
 def _measured_noise(sample, work: _WorkCloud, noise_mm: float | None, rng):
     """The cloud's NoiseEstimate: from the detection sample (or ``noise_mm``, the caller's), at least
     the rounding of its coordinates."""
-    noise = sample.noise if sample.noise is not None else estimate_noise(sample.points, rng=rng)
+    noise = sample.noise or estimate_noise(sample.points, rng=rng, viewpoint_mm=work.viewpoint)
     if noise_mm is not None:  # measured by the caller, view by view: the union's neighbourhoods may straddle
         noise = dataclasses.replace(noise, sigma_mm=float(noise_mm))
     # Depth in steps (a consumer RGB-D camera's) leaves flat terraces: the rounding is the noise floor.

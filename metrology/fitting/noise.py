@@ -15,8 +15,11 @@ import numpy as np
 from metrology.fitting.neighbours import nearest_neighbours
 from metrology.reading.normals import NORMAL_NEIGHBOURS
 
-_NOISE_QUANTILE = 0.1  # estimate_noise: quantile of the local plane-fit σ that measures the noise
+_NOISE_QUANTILE = 0.1  # _noise_sigma: quantile of the per-neighbourhood σ that measures the noise
 _NOISE_QUERIES_PER_POINT = 0.05  # estimate_noise: neighbourhoods measured per point (at least 500)
+#: _noise_sigma: incidence cosines are floored here when a neighbourhood's σ is referred to its beam (a
+#: neighbourhood seen at 84° or more measures the beam's noise no better than one seen at 84°).
+_MIN_INCIDENCE_COS = 0.1
 
 
 @dataclass(frozen=True)
@@ -26,12 +29,15 @@ class NoiseEstimate:
     Attributes
     ----------
     sigma_mm : float, mm
-        Noise along the surface normal, from the per-neighbourhood plane-fit σ (``sqrt(Σ d² / (k − 3))``,
-        ``Σ d²`` = the smallest eigenvalue of the neighbourhood's scatter matrix): their 10th percentile,
-        divided by that percentile of the same estimator on pure Gaussian noise (a χ with k − 3 degrees
-        of freedom). Clutter, edges, curvature and the line-like neighbourhoods of sparse scan lines
-        only ever inflate the per-neighbourhood value, so the low quantile is the one that measures the
-        noise; the χ factor makes it unbiased on a clean surface.
+        Noise along the surface normal, from the per-neighbourhood σ of the residuals about a local
+        surface (a quadric, :func:`estimate_noise`; a plane, :func:`noise_from_covariances`):
+        :func:`_noise_sigma`. Clutter, edges, merged scans' registration and the line-like
+        neighbourhoods of sparse scan lines only ever inflate a neighbourhood's σ, so a low quantile
+        (10 %) measures the noise, and the χ factor makes it unbiased on a clean surface. Where the
+        sensor's position is known, the noise may also be the beam's (a laser's, a depth camera's):
+        then a neighbourhood's normal noise is ``σ_beam·cos(incidence)`` and the grazing ones would
+        fill the low quantile, so the larger of the two readings is taken — the normal noise read
+        directly, or ``σ_beam`` (the same quantile of each σ over its cosine) times the cosines' RMS.
     spacing_mm : float, mm
         Median nearest-neighbour distance.
     """
@@ -73,9 +79,19 @@ def chi_square_quantile(probability: float, dof: int) -> float:
 
 
 def estimate_noise(
-    points, *, rng: np.random.Generator, neighbours: int = 16, queries: int | None = None
+    points,
+    *,
+    rng: np.random.Generator,
+    neighbours: int = 20,
+    queries: int | None = None,
+    viewpoint_mm=None,
 ) -> NoiseEstimate:
-    """Noise level and spacing of a cloud from local PCA on ``queries`` random neighbourhoods.
+    """Noise level and spacing of a cloud from local quadric fits on ``queries`` random neighbourhoods.
+
+    Each neighbourhood is fitted with a quadric surface in its own PCA frame (height over the plane as a
+    second-order polynomial), so a curved surface's sag — tens of µm on a sparse scan of a 40 mm cylinder,
+    more than the noise of a good scanner — stays out of the residuals; their ``Σ d²`` has ``k − 6``
+    degrees of freedom. :func:`_noise_sigma` turns them into the noise.
 
     Parameters
     ----------
@@ -84,15 +100,20 @@ def estimate_noise(
     rng : numpy.random.Generator
         Chooses the query points (same seed → same estimate).
     neighbours : int
-        Neighbourhood size k (small: little curvature inside, yet enough points for a plane).
+        Neighbourhood size k, at least 8 (small: the quadric holds the surface inside, yet enough points
+        beyond the quadric's six coefficients).
     queries : int or None
-        Neighbourhoods measured (a low quantile over them ignores edges, clutter and mixed pixels).
-        None: 5 % of the points, between 500 and 2000 (the 10 % quantile of 500 is good to a few %,
-        and the threshold it sets is checked against the detected surface's own residuals anyway).
+        Neighbourhoods measured. None: 5 % of the points, between 500 and 2000 (the 10 % quantile of 500
+        is good to a few %, and the threshold it sets is checked against the detected surface's own
+        residuals anyway).
+    viewpoint_mm : (3,) float or None, mm
+        The sensor's position (the frame of ``points``), where known: each neighbourhood's incidence
+        then tells the beam's noise from the normal's (:func:`_noise_sigma`).
 
     Returns
     -------
     NoiseEstimate
+        ``spacing_mm`` the median nearest-neighbour distance of the queried points.
     """
     points = np.asarray(points, dtype=np.float64)
     if points.shape[0] < neighbours:
@@ -106,25 +127,65 @@ def estimate_noise(
     distances, index = nearest_neighbours(centred, centred[chosen], neighbours)
     patches = centred[index]
     patches -= patches.mean(axis=1, keepdims=True)
-    smallest = np.linalg.eigvalsh(np.einsum("nki,nkj->nij", patches, patches))[:, 0]
+    scatter, normals = _quadric_scatter(patches)
+    cosines = None
+    if viewpoint_mm is not None:
+        beams = np.asarray(viewpoint_mm, dtype=np.float64) - points[chosen]
+        cosines = np.einsum("ij,ij->i", normals, beams) / np.maximum(np.linalg.norm(beams, axis=1), 1e-300)
     return NoiseEstimate(
-        sigma_mm=_noise_sigma(smallest, neighbours), spacing_mm=float(np.median(distances[:, 1]))
+        sigma_mm=_noise_sigma(scatter, neighbours, _QUADRIC_TERMS, cosines),
+        spacing_mm=float(np.median(distances[:, 1])),
     )
 
 
-def _noise_sigma(smallest_scatter, neighbours: int) -> float:
-    """Noise σ (mm) from the smallest scatter eigenvalues ``Σ d²`` (mm²) of k-point neighbourhoods.
+_QUADRIC_TERMS = 6  # 1, u, v, u², uv, v²: the coefficients of a neighbourhood's height over its plane
 
-    The low quantile of the per-neighbourhood plane-fit σ over that of pure Gaussian noise (see
-    :class:`NoiseEstimate`).
+
+def _quadric_scatter(patches) -> tuple[np.ndarray, np.ndarray]:
+    """Residual ``Σ d²`` (mm², (m,)) of each centred neighbourhood (m, k, 3) about its least-squares quadric,
+    and the neighbourhood's plane normal ((m, 3), either sign).
+
+    The quadric is the height over the neighbourhood's PCA plane, ``w = c₀ + c₁u + c₂v + c₃u² + c₄uv +
+    c₅v²``, fitted on scaled coordinates (a well-conditioned system at any patch size).
     """
-    dof = neighbours - 3
-    sigma = np.sqrt(np.maximum(smallest_scatter, 0.0) / dof)
+    _, frames = np.linalg.eigh(np.einsum("nki,nkj->nij", patches, patches))
+    local = np.einsum("nki,nij->nkj", patches, frames)  # columns: w (smallest spread), then v, u
+    w, v, u = local[..., 0], local[..., 1], local[..., 2]
+    scale = np.maximum(np.sqrt(np.mean(u**2 + v**2, axis=1, keepdims=True)), 1e-300)
+    u, v = u / scale, v / scale
+    design = np.stack([np.ones_like(u), u, v, u * u, u * v, v * v], axis=-1)
+    normal = np.einsum("nki,nkj->nij", design, design) + 1e-12 * np.eye(_QUADRIC_TERMS)
+    coefficients = np.linalg.solve(normal, np.einsum("nki,nk->ni", design, w)[..., None])[..., 0]
+    residuals = w - np.einsum("nki,ni->nk", design, coefficients)
+    return np.einsum("nk,nk->n", residuals, residuals), frames[:, :, 0]
+
+
+def _noise_sigma(scatter, neighbours: int, terms: int = 3, cosines=None) -> float:
+    """Noise σ (mm) from the residual scatter ``Σ d²`` (mm²) of k-point neighbourhoods about a fitted
+    surface of ``terms`` coefficients (a plane: 3, a quadric: 6), and their incidence cosines where the
+    sensor is known (see :class:`NoiseEstimate`).
+
+    Each neighbourhood's ``σᵢ = sqrt(Σ d² / (k − terms))``; the normal noise is their 10th percentile over
+    that of pure Gaussian noise (a χ with k − terms degrees of freedom). With ``cosines``, the beam's
+    noise is the same quantile of ``σᵢ / |cos|`` (cosines floored at ``_MIN_INCIDENCE_COS``); along the
+    normal it reads ``σ_beam · RMS(cos)``, the RMS the fit's residuals have. Noise along the normal makes
+    the second reading the smaller (its head-on neighbourhoods fill the quantile), noise along the beam the
+    first: the larger is the noise.
+    """
+    dof = neighbours - terms
+    sigma = np.sqrt(np.maximum(np.asarray(scatter, dtype=np.float64), 0.0) / dof)
     gaussian_quantile = math.sqrt(chi_square_quantile(_NOISE_QUANTILE, dof) / dof)
-    return float(np.quantile(sigma, _NOISE_QUANTILE) / gaussian_quantile)
+    along_normal = float(np.quantile(sigma, _NOISE_QUANTILE) / gaussian_quantile)
+    if cosines is None:
+        return along_normal
+    cosines = np.abs(np.asarray(cosines, dtype=np.float64))
+    beam = float(np.quantile(sigma / np.maximum(cosines, _MIN_INCIDENCE_COS), _NOISE_QUANTILE))
+    return max(along_normal, beam / gaussian_quantile * float(np.sqrt(np.mean(cosines**2))))
 
 
-def noise_from_covariances(normals, covariances, neighbours: int = NORMAL_NEIGHBOURS) -> NoiseEstimate:
+def noise_from_covariances(
+    normals, covariances, neighbours: int = NORMAL_NEIGHBOURS, *, points=None, viewpoint_mm=None
+) -> NoiseEstimate:
     """The :class:`NoiseEstimate` of the neighbourhoods that gave the normals, without another search.
 
     Parameters
@@ -135,23 +196,34 @@ def noise_from_covariances(normals, covariances, neighbours: int = NORMAL_NEIGHB
         Covariance (normalised by k) of each point's ``neighbours`` nearest points, itself included.
     neighbours : int
         k of those neighbourhoods.
+    points : (s, 3) float or None, mm
+        The points the neighbourhoods are centred on, and ...
+    viewpoint_mm : (3,) float or None, mm
+        ... the sensor's position (both or neither): the incidence of each neighbourhood.
 
     Returns
     -------
     NoiseEstimate
-        ``sigma_mm`` as :func:`estimate_noise` over every neighbourhood (``nᵀCn·k`` is the smallest
-        scatter eigenvalue, so no eigen-solve is needed); ``spacing_mm`` the median nearest-neighbour
-        distance that a uniform (Poisson) sampling of the same density would have, from the in-plane
-        spread ``T = trace − nᵀCn`` of the neighbourhoods: the k nearest fill a disc of area k/ρ with
-        ``T = k / (2πρ)``, and the median nearest-neighbour distance is ``sqrt(ln 2 / (πρ))``. On a
-        regular grid it reads about half the grid pitch; it only sets a floor far below the noise.
+        ``sigma_mm`` as :func:`estimate_noise` over every neighbourhood, of a plane's residuals
+        (``nᵀCn·k`` is the smallest scatter eigenvalue, so no eigen-solve is needed); ``spacing_mm``
+        the median nearest-neighbour distance that a uniform (Poisson) sampling of the same density
+        would have, from the in-plane spread ``T = trace − nᵀCn`` of the neighbourhoods: the k nearest
+        fill a disc of area k/ρ with ``T = k / (2πρ)``, and the median nearest-neighbour distance is
+        ``sqrt(ln 2 / (πρ))``. On a regular grid it reads about half the grid pitch; it only sets a
+        floor far below the noise.
     """
     normals = np.asarray(normals, dtype=np.float64)
     covariances = np.asarray(covariances, dtype=np.float64)
     smallest = np.einsum("ni,nij,nj->n", normals, covariances, normals)
     in_plane = np.maximum(np.trace(covariances, axis1=1, axis2=2) - smallest, 0.0)
     spacing = math.sqrt(2.0 * math.log(2.0) * float(np.median(in_plane)) / neighbours)
-    return NoiseEstimate(sigma_mm=_noise_sigma(neighbours * smallest, neighbours), spacing_mm=spacing)
+    cosines = None
+    if points is not None and viewpoint_mm is not None:
+        beams = np.asarray(viewpoint_mm, dtype=np.float64) - np.asarray(points, dtype=np.float64)
+        cosines = np.einsum("ij,ij->i", normals, beams) / np.maximum(np.linalg.norm(beams, axis=1), 1e-300)
+    return NoiseEstimate(
+        sigma_mm=_noise_sigma(neighbours * smallest, neighbours, cosines=cosines), spacing_mm=spacing
+    )
 
 
 MAD_TO_SIGMA = 1.4826  # σ of a Gaussian = 1.4826 · median absolute deviation
