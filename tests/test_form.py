@@ -113,3 +113,16 @@ def test_a_pair_whose_bore_is_oval_gives_d_a_within_target_or_within_3_sigma(tmp
     if arc_deg == 360.0:
         assert error < 0.005
     assert error <= 3 * pose.sigma_d_a_mm
+
+
+@pytest.mark.parametrize("form, seed", [(Form(lobe3_mm=0.06), 41), (Form(oval_mm=0.06), 42)])
+def test_a_part_declared_ideal_whose_points_show_more_form_than_the_fallback_prior_stays_within_3_sigma(
+    form, seed
+):
+    # The points contradict the declaration with a form beyond the fallback prior's 20 µm: a prior that
+    # narrow would pull the axis toward the form instead of the form's own estimate.
+    fit, band = _fit(form, seed=seed, points=8_000, arc_deg=200.0, form_prior_mm=IDEAL_PARTS_MM)
+    assert fit.form_fitted_jointly
+    axis_error, radius_error = _errors(fit, band)
+    assert np.all(np.abs(axis_error) < 3 * np.sqrt(np.diag(fit.axis_covariance)[:2]))
+    assert abs(radius_error) < 3 * fit.sigma_radius_mm

@@ -264,7 +264,8 @@ def _weighted_least_squares(design, values, weights, ridge: float = _RIDGE) -> n
 
 
 #: A part declared ideal whose points show form beyond this level (a Wald test of the joint terms fitted
-#: alone) is estimated under :data:`CONTRADICTED_IDEAL_PRIOR_MM`: regularised, never a free fit.
+#: alone) is estimated under the larger of :data:`CONTRADICTED_IDEAL_PRIOR_MM` and the form its points show:
+#: regularised, never a free fit.
 JOINT_FORM_SIGNIFICANCE = 1e-3
 #: The prior (amplitude, mm) of such a part: the shipped profile's form_prior_mm.
 CONTRADICTED_IDEAL_PRIOR_MM = 0.02
@@ -479,17 +480,21 @@ def _significant(coefficients, covariance) -> bool:
     )
 
 
-def _shows_form(points, step_of, solution) -> bool:
-    """Whether the form terms (:data:`JOINT_HARMONICS`, taper, barrel), fitted freely, are significant
-    (on a share first beyond a few thousand points: one linear step from the converged cylinder is the
-    joint solution to first order)."""
+def _form_shown_mm(points, step_of, solution) -> float:
+    """The amplitude (mm) of the form terms (:data:`JOINT_HARMONICS`, taper, barrel) fitted freely where
+    they are significant (on a share first beyond a few thousand points: one linear step from the
+    converged cylinder is the joint solution to first order), else 0: ``√(2·mean((F c)²))``, the
+    amplitude whose field has that variance over the points (:func:`form_prior_variances`' convention)."""
     if points.shape[0] > _JOINT_TEST_POINTS:
         chosen = np.arange(0, points.shape[0], max(1, points.shape[0] // (_JOINT_TEST_POINTS // 2)))
         trial = _joint_step(points[chosen], step_of[chosen], solution, iterations=1)
         if trial is None or not _significant(trial[1], trial[2]):
-            return False
+            return 0.0
     trial = _joint_step(points, step_of, solution)
-    return trial is not None and _significant(trial[1], trial[2])
+    if trial is None or not _significant(trial[1], trial[2]):
+        return 0.0
+    form = np.asarray(trial[0].residuals) - trial[3]
+    return float(np.sqrt(2.0 * np.mean(form * form)))
 
 
 def _on_the_core(points, step_of, solution):
@@ -514,7 +519,8 @@ def solve_with_form(points, step_of, solution, *, form_prior_mm: float = 0.0, fo
     posterior mode. Where the view bounds a term the points rule; where it cannot the prior does, and the
     prior's share of the posterior covariance is ``prior_covariance``. A part declared ideal (0) keeps its
     cylinder alone, unless its points show form beyond doubt (:data:`JOINT_FORM_SIGNIFICANCE`): then the
-    form is estimated under :data:`CONTRADICTED_IDEAL_PRIOR_MM` (where ``form_test``).
+    form is estimated under the larger of :data:`CONTRADICTED_IDEAL_PRIOR_MM` and the amplitude of the form
+    they show (where ``form_test``).
 
     Parameters
     ----------
@@ -534,8 +540,9 @@ def solve_with_form(points, step_of, solution, *, form_prior_mm: float = 0.0, fo
     points, step_of = points[core], step_of[core]
     chosen_solution, joint, prior_covariance, zone = solution, False, None, float(form_prior_mm)
     if np.count_nonzero(step_of == 0) >= _MIN_POINTS_PER_COLUMN * (N_CYLINDER_COLUMNS + N_JOINT_COLUMNS):
-        if not zone > 0.0 and form_test and _shows_form(points, step_of, solution):
-            zone = CONTRADICTED_IDEAL_PRIOR_MM
+        if not zone > 0.0 and form_test and (shown := _form_shown_mm(points, step_of, solution)) > 0.0:
+            # The declaration is contradicted: a prior narrower than the form seen would pull the axis.
+            zone = max(CONTRADICTED_IDEAL_PRIOR_MM, shown)
         if zone > 0.0:
             trial = _joint_step(points, step_of, solution, prior_variances=joint_prior_variances(zone))
             if trial is not None:
