@@ -220,6 +220,14 @@ def test_a_master_certified_off_axis_is_warned_about(station_run, tmp_path):
     assert sum("are magnitudes" in line and "off_axis.toml" in line for line in lines) == 1
 
 
+def test_a_part_whose_surface_is_as_quiet_as_stated_is_not_called_noisy():
+    # The shipped scene: each part's cloud holds O-rings and faces, whose neighbourhoods read far more
+    # "noise" than the band's residuals carry (RMS 16 µm): the scanner's 20 µm is not contradicted.
+    m = measure_pair(str(REPO / "samples/scene/scene.ply"), None)
+    assert m.inner_fit.rms_residual_mm < 0.03  # the band itself is quiet
+    assert not any("noise_mm" in warning for warning in m.pose.warnings), m.pose.warnings
+
+
 def test_a_cloud_noisier_than_the_scanner_states_is_warned_about(tmp_path):
     inner, outer, _ = write_station_pair(work_spec(270.0, 3, points_per_part=8000), 3, tmp_path, "noisy")
     quiet = ideal_parts()  # the station's 20 µm clouds against a scanner stated at 5 µm, then at 20 µm

@@ -93,8 +93,14 @@ NOISE_TO_SPECIFIED = 3.0
 
 def _noise_checked(fit: CylinderFit, scanner: ScannerSpec) -> CylinderFit:
     """``fit`` with a warning where its cloud's own noise is beyond :data:`NOISE_TO_SPECIFIED` × the
-    scanner's ``noise_mm`` (0: not stated): the specification's terms are then for another scanner."""
+    scanner's ``noise_mm`` (0: not stated): the specification's terms are then for another scanner.
+
+    The noise is at most the inliers' residual RMS about the fit: a cloud's own estimate over every point
+    (faces, O-rings, edges beside the band) can read more than the surface carries.
+    """
     noise_mm = float(getattr(fit, "noise_sigma_mm", 0.0) or 0.0)
+    if math.isfinite(fit.rms_residual_mm):
+        noise_mm = min(noise_mm, float(fit.rms_residual_mm))
     if not (scanner.noise_mm > 0.0 and noise_mm > NOISE_TO_SPECIFIED * scanner.noise_mm):
         return fit
     warning = (
