@@ -237,6 +237,10 @@ def _draw_offset_zoom(zoom, offset_mm: np.ndarray, ellipse_mm: np.ndarray) -> No
     half = max(float(np.abs(ellipse_mm).max()) * 2.5, 1e-3)
     zoom.set_xlim(offset_mm[0] - half, offset_mm[0] + half)
     zoom.set_ylim(offset_mm[1] - half, offset_mm[1] + half)
+    # Five-digit tick labels at a ~3 in wide panel would run into one another along x.
+    from matplotlib.ticker import MaxNLocator
+
+    zoom.xaxis.set_major_locator(MaxNLocator(4))
     # No U(d_a) number here: near zero d_a is folded and its U (the table's) is not 2σ along the offset.
     zoom.set_title("(b) offset zoom: its U ellipse (2σ, k = 2)", fontsize=8)
     zoom.legend(loc="upper center", bbox_to_anchor=(0.5, -0.2), fontsize=6, ncol=2, frameon=False)
