@@ -9,6 +9,7 @@ from pathlib import Path
 
 import pytest
 from conftest import REPO
+from source_defaults import numeric_defaults
 
 #: Our code: the two packages and the command line.
 SOURCES = sorted([*REPO.glob("metrology/**/*.py"), *REPO.glob("planner/**/*.py"), REPO / "cli.py"])
@@ -222,25 +223,11 @@ STATED_ONCE = {
 OPTION_HOMES = {"metrology/foundation/options.py", "planner/planning/options.py"}
 
 
-def _number(node) -> bool:
-    return isinstance(node, ast.Constant) and type(node.value) in (int, float)
-
-
 def _literal_defaults(tree: ast.AST):
     """(name, line) of each parameter, dataclass field or click option of ``STATED_ONCE`` given a number."""
+    yield from ((name, line) for name, line in numeric_defaults(tree) if name in STATED_ONCE)
     for node in ast.walk(tree):
-        if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
-            arguments = node.args
-            positional = arguments.posonlyargs + arguments.args
-            pairs = list(zip(positional[len(positional) - len(arguments.defaults) :], arguments.defaults))
-            pairs += [(a, d) for a, d in zip(arguments.kwonlyargs, arguments.kw_defaults) if d is not None]
-            for argument, default in pairs:
-                if argument.arg in STATED_ONCE and _number(default):
-                    yield argument.arg, default.lineno
-        elif isinstance(node, ast.AnnAssign) and isinstance(node.target, ast.Name):
-            if node.target.id in STATED_ONCE and _number(node.value):
-                yield node.target.id, node.lineno
-        elif isinstance(node, ast.Call) and node.args and isinstance(node.args[0], ast.Constant):
+        if isinstance(node, ast.Call) and node.args and isinstance(node.args[0], ast.Constant):
             flag = str(node.args[0].value).lstrip("-").replace("-", "_")
             named = {"candidates": "n_candidates"}.get(flag, flag)
             for keyword in node.keywords:

@@ -13,6 +13,7 @@ import pytest
 import tomllib
 from cli_runner import run_oring
 from conftest import REPO
+from source_defaults import numeric_defaults
 
 from metrology.foundation.profile import SHIPPED_PROFILES, DeviceProfile, load_profile
 from metrology.synthetic.simulate import make_scans
@@ -113,22 +114,6 @@ def test_the_package_ships_the_profiles_and_table1():
         )
 
 
-def _numeric_defaults(tree: ast.AST):
-    """(name, line) of every parameter default and class field default that is a number literal."""
-    for node in ast.walk(tree):
-        if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
-            arguments = node.args
-            positional = arguments.posonlyargs + arguments.args
-            pairs = list(zip(positional[len(positional) - len(arguments.defaults) :], arguments.defaults))
-            pairs += [(a, d) for a, d in zip(arguments.kwonlyargs, arguments.kw_defaults) if d is not None]
-            for argument, default in pairs:
-                if isinstance(default, ast.Constant) and isinstance(default.value, (int, float)):
-                    yield argument.arg, default.lineno
-        elif isinstance(node, ast.AnnAssign) and isinstance(node.target, ast.Name):
-            if isinstance(node.value, ast.Constant) and isinstance(node.value.value, (int, float)):
-                yield node.target.id, node.lineno
-
-
 def test_no_module_retypes_the_profiles_radii_or_lever_as_a_default():
     retyped = []
     for relative, path in _repo_files((".py",)):
@@ -137,7 +122,7 @@ def test_no_module_retypes_the_profiles_radii_or_lever_as_a_default():
         with open(path, encoding="utf-8") as handle:
             tree = ast.parse(handle.read(), filename=relative)
         retyped += [
-            f"{relative}:{line} {name}" for name, line in _numeric_defaults(tree) if name in METROLOGY_KEYS
+            f"{relative}:{line} {name}" for name, line in numeric_defaults(tree) if name in METROLOGY_KEYS
         ]
     assert retyped == [], (
         "device numbers re-typed (take them from metrology.foundation.profile): " + ", ".join(retyped)

@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 from cli_runner import run_oring
 from conftest import REPO
+from table_plane import dominant_plane_normal
 
 from metrology.fitting.fit import fit_cylinder
 from metrology.reading.io import InputError, read_cloud, write_ply
@@ -30,19 +31,8 @@ def _shared(path: Path):
 
 
 def _table_normal(points: np.ndarray) -> np.ndarray:
-    """The dominant plane's normal (our own RANSAC: the table fills most of a tabletop frame)."""
-    rng = np.random.default_rng(0)
-    best, best_count = None, -1
-    for _ in range(300):
-        a, b, c = points[rng.choice(len(points), 3, replace=False)]
-        normal = np.cross(b - a, c - a)
-        if np.linalg.norm(normal) < 1e-9:
-            continue
-        normal /= np.linalg.norm(normal)
-        count = int(np.count_nonzero(np.abs((points - a) @ normal) < 3.0))
-        if count > best_count:
-            best, best_count = normal, count
-    return best
+    """The dominant plane's normal (the table fills most of a tabletop frame)."""
+    return dominant_plane_normal(points, band_mm=3.0)
 
 
 def _tilt_deg(direction, normal) -> float:

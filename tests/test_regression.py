@@ -10,6 +10,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from conftest import SHARED_DATA, ideal_parts_profile
+from table_plane import dominant_plane_normal
 
 from metrology.measure import measure_pair
 from metrology.synthetic.simulate import make_scans, write_pair
@@ -70,16 +71,6 @@ def test_finds_the_mug_in_a_real_stereo_scan():
     # The table is the dominant plane: the smallest principal direction of the points near the median depth
     # row band is noisy, so fit it robustly with a few RANSAC trials of our own.
     points = cloud.points
-    rng = np.random.default_rng(0)
-    best_normal, best_count = None, -1
-    for _ in range(300):
-        a, b, c = points[rng.choice(len(points), 3, replace=False)]
-        normal = np.cross(b - a, c - a)
-        if np.linalg.norm(normal) < 1e-9:
-            continue
-        normal /= np.linalg.norm(normal)
-        count = int(np.count_nonzero(np.abs((points - a) @ normal) < 5.0))
-        if count > best_count:
-            best_normal, best_count = normal, count
+    best_normal = dominant_plane_normal(points, band_mm=5.0)
     cos_angle = abs(float(fit.cylinder.direction @ best_normal))
     assert cos_angle > np.cos(np.radians(10.0)), np.degrees(np.arccos(cos_angle))
