@@ -135,12 +135,19 @@ def linearise(points, step_of, point, direction, radii) -> Linearisation:
     return Linearisation(point=point, residuals=residuals, jacobian=jacobian, axial=axial, basis=basis)
 
 
-def block_normal(jacobian, columns, residuals) -> tuple[np.ndarray, np.ndarray]:
+def block_normal(
+    jacobian, columns, residuals=None, *, columns_normal=None
+) -> tuple[np.ndarray, np.ndarray | None]:
     """The normal equations ``(AᵀA, Aᵀr)`` of ``A = [J, −F]`` (the kernel's Jacobian ``jacobian`` beside
     further ``columns`` F of a joint model, the form's), by blocks: ``A`` (m × 17 for a step and its form)
-    is never formed. Matrix products (BLAS; the command runs it on one thread): ~4× ``einsum``'s speed."""
+    is never formed. Matrix products (BLAS; the command runs it on one thread): ~4× ``einsum``'s speed.
+    ``residuals`` None: ``AᵀA`` alone (``Aᵀr`` None). ``columns_normal``: ``FᵀF`` where the caller has it
+    (F unchanged since), else None."""
     cross = -(jacobian.T @ columns)
-    normal = np.block([[jacobian.T @ jacobian, cross], [cross.T, columns.T @ columns]])
+    gram = columns.T @ columns if columns_normal is None else columns_normal
+    normal = np.block([[jacobian.T @ jacobian, cross], [cross.T, gram]])
+    if residuals is None:
+        return normal, None
     return normal, np.concatenate([jacobian.T @ residuals, -(columns.T @ residuals)])
 
 
@@ -333,7 +340,9 @@ def _white_covariance(jacobian, residuals, dof: int) -> np.ndarray:
         return np.full((jacobian.shape[1], jacobian.shape[1]), np.inf)
 
 
-def honest_covariance(jacobian, residuals, axial, dof: int, prior_precision=None) -> np.ndarray:
+def honest_covariance(
+    jacobian, residuals, axial, dof: int, prior_precision=None, *, normal=None
+) -> np.ndarray:
     """Covariance (p, p) that covers correlated residuals as well as white noise.
 
     The white-noise covariance ``s²(JᵀJ)⁻¹`` assumes independent residuals; a real part's form error
@@ -349,12 +358,14 @@ def honest_covariance(jacobian, residuals, axial, dof: int, prior_precision=None
     prior's own share, ``s²·bread·Λ·bread``, is the caller's (the two sum to the posterior ``s²·bread``).
 
     ``jacobian`` is (m, p), or a pair ``(J, F)`` standing for ``[J, −F]`` (the kernel's columns and a joint
-    model's, the form's: :func:`block_normal`), which is then never formed.
+    model's, the form's: :func:`block_normal`), which is then never formed. ``normal``: its ``JᵀJ`` where the
+    caller has it already (:func:`block_normal`'s), else None.
     """
     blocks = jacobian if isinstance(jacobian, tuple) else (jacobian,)
     columns = [part[:, k] for part in blocks for k in range(part.shape[1])]
     n_parameters = len(columns)
-    normal = jacobian.T @ jacobian if len(blocks) == 1 else block_normal(*blocks, residuals)[0]
+    if normal is None:
+        normal = jacobian.T @ jacobian if len(blocks) == 1 else block_normal(*blocks)[0]
     regularised = normal if prior_precision is None else normal + np.diag(prior_precision)
     try:
         bread = np.linalg.inv(regularised)
@@ -371,20 +382,17 @@ def honest_covariance(jacobian, residuals, axial, dof: int, prior_precision=None
     )
     angular_block = np.minimum((angle / (2 * np.pi) * _ANGULAR_BLOCKS).astype(np.int64), _ANGULAR_BLOCKS - 1)
     block = axial_block * _ANGULAR_BLOCKS + angular_block
-    n_blocks_total = _AXIAL_BLOCKS * _ANGULAR_BLOCKS
+    n_blocks = _AXIAL_BLOCKS * _ANGULAR_BLOCKS
     n_first = blocks[0].shape[1]  # the second block's columns enter negated: [J, −F]
+    negated = np.negative(residuals)  # (−f)·r is f·(−r), bit for bit: one negation, not one per column
     scores = np.stack(
         [
-            np.bincount(
-                block,
-                weights=(column if k < n_first else np.negative(column)) * residuals,
-                minlength=n_blocks_total,
-            )
+            np.bincount(block, weights=column * (negated if k >= n_first else residuals), minlength=n_blocks)
             for k, column in enumerate(columns)
         ],
         axis=1,
     )
-    occupied = int(np.count_nonzero(np.bincount(block, minlength=n_blocks_total)))
+    occupied = int(np.count_nonzero(np.bincount(block, minlength=n_blocks)))
     if occupied < 2 * n_parameters:
         return white  # too few blocks for the robust form to be estimated
     sandwich = occupied / (occupied - 1) * bread @ (scores.T @ scores) @ bread

@@ -131,15 +131,17 @@ def field_design(
     *,
     cylinder_terms: bool = True,
     harmonics=FORM_HARMONICS,
+    out=None,
 ) -> np.ndarray:
     """Columns (m, p) of the form field at ``where`` with scaled axial positions ``s`` (m,).
 
     Column-major: each column is written in one contiguous pass, and the normal equations' products
-    over the points (``einsum`` over the rows) run twice as fast on contiguous columns.
+    over the points (``einsum`` over the rows) run twice as fast on contiguous columns. ``out`` (m, p):
+    the array written (a slice of a larger column-major one: no copy) and returned; None: a new one.
     """
     cos, sin = where.cos, where.sin
     n_columns = (N_CYLINDER_COLUMNS if cylinder_terms else 0) + 2 * len(harmonics) + 2
-    design = np.empty((cos.size, n_columns), order="F")
+    design = np.empty((cos.size, n_columns), order="F") if out is None else out
     column = 0
     if cylinder_terms:
         design[:, 0] = 1.0
@@ -157,7 +159,8 @@ def field_design(
         design[:, column], design[:, column + 1] = power_cos, power_sin
         column += 2
     design[:, column] = s
-    np.subtract(s * s, mean_s_squared, out=design[:, column + 1])
+    np.multiply(s, s, out=design[:, column + 1])
+    np.subtract(design[:, column + 1], mean_s_squared, out=design[:, column + 1])
     return design
 
 
@@ -365,11 +368,13 @@ def _joint_step(points, step_of, solution, iterations: int = 5, prior_variances=
     dof = points.shape[0] - n_cylinder - n_form
     coefficients = np.zeros(n_form)
     direction, radii = solution.direction, solution.radii
-    form_design = design_at(state, direction)
+    form_design, gram = design_at(state, direction)
     for _ in range(iterations):
-        residuals = state.residuals - form_design @ coefficients
+        # F·0 is 0 (the first round's): the pass over F is saved, the residuals are the same.
+        residuals = state.residuals - form_design @ coefficients if coefficients.any() else state.residuals
         precision = _prior_precision(residuals, dof, n_cylinder, n_form, prior_variances)
-        normal, gradient = block_normal(state.jacobian, form_design, residuals)  # [J, −F]'s, not formed
+        # [J, −F]'s, not formed
+        normal, gradient = block_normal(state.jacobian, form_design, residuals, columns_normal=gram)
         normal += np.diag(precision)
         gradient += precision * np.concatenate([np.zeros(n_cylinder), coefficients])
         scale = np.sqrt(np.maximum(np.diag(normal), 1e-300))
@@ -385,11 +390,15 @@ def _joint_step(points, step_of, solution, iterations: int = 5, prior_variances=
         state = linearise(points, step_of, point, direction, radii)
         if move < 1e-9 * float(radii[0]):
             break  # the last step moved no point by a measurable amount (the columns stand)
-        form_design = design_at(state, direction)
+        form_design, gram = design_at(state, direction)
     form = form_design @ coefficients
     if np.ptp(form) > 2.0 * FORM_LIMIT_TO_RADIUS * float(radii[0]):  # two steps' fields, each within it
         return None
-    return _joint_solution(state, solution, direction, radii, form_design, coefficients, dof, prior_variances)
+    deformed = state.residuals - form
+    del form
+    return _joint_solution(
+        state, solution, (direction, radii), (form_design, gram), coefficients, deformed, dof, prior_variances
+    )
 
 
 def _prior_precision(residuals, dof: int, n_cylinder: int, n_form: int, prior_variances) -> np.ndarray:
@@ -401,56 +410,92 @@ def _prior_precision(residuals, dof: int, n_cylinder: int, n_form: int, prior_va
 
 
 def _joint_design(points, step_of, state):
-    """``design_at(state, direction)``: each step's form columns (m, K · N_JOINT_COLUMNS) at the axis.
+    """``design_at(state, direction)``: each step's form columns F (m, K · N_JOINT_COLUMNS) at the axis,
+    and FᵀF (:func:`_design_gram`).
 
     Every step carries its own form (its own columns on its own axial scale: a stepped part's steps are
     machined apart). On a narrow arc the weak direction amplifies any model error (a form evaluated at
     the start's angles, off by the axis move) a thousandfold, so the columns follow the axis; the angles'
-    zero is held fixed.
+    zero is held fixed. Every call rewrites one array (its rows of the other steps' columns zero) and
+    returns it: a call's columns replace the last call's.
     """
     reference = state.basis[0]
     n_steps = int(step_of.max()) + 1 if step_of.size else 1
     masks = [slice(None)] if n_steps == 1 else [step_of == k for k in range(n_steps)]
     scales = [axial_scale(state.axial[mask]) if state.axial[mask].size else (0.0, 1.0) for mask in masks]
+    # A step's columns are the field's at every point times 1 on the step's rows and 0 elsewhere: each
+    # entry as the step's own field_design would make it, without gathering and scattering its rows.
+    indicators = None if n_steps == 1 else [mask.astype(np.float64) for mask in masks]
     means = [None] * n_steps
+    design = np.empty((points.shape[0], N_JOINT_COLUMNS * n_steps), order="F")
 
     def design_at(state, direction):
-        u = reference - (reference @ direction) * direction
-        u /= np.linalg.norm(u)
-        v = np.cross(direction, u)
-        offsets = points - state.point
-        along_u, along_v = offsets @ u, offsets @ v
-        distance = np.maximum(np.hypot(along_u, along_v), 1e-300)
-        design = np.zeros((points.shape[0], N_JOINT_COLUMNS * n_steps), order="F")
-        for k, (mask, (middle, half)) in enumerate(zip(masks, scales)):
-            s = np.clip((state.axial[mask] - middle) / half, -1.0, 1.0)
+        where = _surface_at(points, state, reference, direction)
+        scaled = [np.clip((state.axial - middle) / half, -1.0, 1.0) for middle, half in scales]
+        for k, s in enumerate(scaled):
             if means[k] is None:
-                means[k] = float(np.mean(s * s)) if s.size else 0.0
-            where = SurfaceCoordinates(
-                along_u[mask] / distance[mask], along_v[mask] / distance[mask], state.axial[mask]
-            )
-            columns = slice(k * N_JOINT_COLUMNS, (k + 1) * N_JOINT_COLUMNS)
-            design[mask, columns] = field_design(
-                where, s, means[k], cylinder_terms=False, harmonics=JOINT_HARMONICS
-            )
-        return design
+                own = s[masks[k]]
+                means[k] = float(np.mean(own * own)) if own.size else 0.0
+        first = design[:, :N_JOINT_COLUMNS]
+        field_design(where, scaled[0], means[0], cylinder_terms=False, harmonics=JOINT_HARMONICS, out=first)
+        for k in range(1, n_steps):  # the same harmonics (the angles are every step's), its own profile
+            columns = design[:, k * N_JOINT_COLUMNS : (k + 1) * N_JOINT_COLUMNS]
+            np.multiply(first[:, :-2], indicators[k][:, None], out=columns[:, :-2])
+            columns[:, -2] = scaled[k]
+            np.multiply(scaled[k], scaled[k], out=columns[:, -1])
+            np.subtract(columns[:, -1], means[k], out=columns[:, -1])
+            columns[:, -2:] *= indicators[k][:, None]
+        if indicators is not None:
+            first *= indicators[0][:, None]
+        return design, _design_gram(design)
 
     return design_at
 
 
-def _joint_solution(state, solution, direction, radii, form_design, coefficients, dof, prior_variances):
-    """The joint estimate's tuple (see :func:`_joint_step`): the points' and the prior's covariance."""
+def _design_gram(design) -> np.ndarray:
+    """FᵀF of a joint design F (m, K · N_JOINT_COLUMNS): each step's block from its own columns; no row
+    carries two steps' columns, so the blocks between steps are zero and not summed. A block's entries
+    are summed as the whole product sums them (over every row, in order): the same bits."""
+    gram = np.zeros((design.shape[1], design.shape[1]))
+    for start in range(0, design.shape[1], N_JOINT_COLUMNS):
+        own = design[:, start : start + N_JOINT_COLUMNS]
+        gram[start : start + N_JOINT_COLUMNS, start : start + N_JOINT_COLUMNS] = own.T @ own
+    return gram
+
+
+def _surface_at(points, state, reference, direction) -> SurfaceCoordinates:
+    """Where ``points`` lie on the surface of the axis through ``state.point`` along ``direction``, the
+    angles' zero toward ``reference`` (⟂ the axis): the joint design's coordinates."""
+    u = reference - (reference @ direction) * direction
+    u /= np.linalg.norm(u)
+    v = np.cross(direction, u)
+    offsets = points - state.point
+    along_u, along_v = offsets @ u, offsets @ v
+    del offsets
+    distance = np.maximum(np.hypot(along_u, along_v), 1e-300)
+    return SurfaceCoordinates(
+        np.divide(along_u, distance, out=along_u), np.divide(along_v, distance, out=along_v), state.axial
+    )
+
+
+def _joint_solution(state, solution, axis, design, coefficients, deformed, dof, prior_variances):
+    """The joint estimate's tuple (see :func:`_joint_step`): the points' and the prior's covariance.
+
+    ``axis``: (direction, radii) of the estimate; ``design``: (the form's columns F, FᵀF);
+    ``deformed``: the residuals less the form.
+    """
+    direction, radii = axis
     n_cylinder = state.jacobian.shape[1]
-    deformed = state.residuals - form_design @ coefficients
-    jacobian = (state.jacobian, form_design)  # [J, −F], by its blocks: never formed
+    jacobian = (state.jacobian, design[0])  # [J, −F], by its blocks: never formed
+    normal = block_normal(*jacobian, columns_normal=design[1])[0]  # once, for both covariances
     precision = _prior_precision(deformed, dof, n_cylinder, coefficients.size, prior_variances)
     points_share = honest_covariance(
-        jacobian, deformed, state.axial, dof, None if prior_variances is None else precision
+        jacobian, deformed, state.axial, dof, None if prior_variances is None else precision, normal=normal
     )
     prior_share = None
     if prior_variances is not None:
         noise_variance = float(deformed @ deformed) / max(dof, 1)
-        bread = np.linalg.inv(block_normal(*jacobian, deformed)[0] + np.diag(precision))
+        bread = np.linalg.inv(normal + np.diag(precision))
         prior_share = noise_variance * (bread * precision) @ bread
         prior_share = 0.5 * (prior_share + prior_share.T)
     joint = CoaxialSolution(
