@@ -135,19 +135,12 @@ def linearise(points, step_of, point, direction, radii) -> Linearisation:
     return Linearisation(point=point, residuals=residuals, jacobian=jacobian, axial=axial, basis=basis)
 
 
-def block_normal(
-    jacobian, columns, residuals=None, *, columns_normal=None
-) -> tuple[np.ndarray, np.ndarray | None]:
+def block_normal(jacobian, columns, residuals) -> tuple[np.ndarray, np.ndarray]:
     """The normal equations ``(AᵀA, Aᵀr)`` of ``A = [J, −F]`` (the kernel's Jacobian ``jacobian`` beside
     further ``columns`` F of a joint model, the form's), by blocks: ``A`` (m × 17 for a step and its form)
-    is never formed. Matrix products (BLAS; the command runs it on one thread): ~4× ``einsum``'s speed.
-    ``residuals`` None: ``AᵀA`` alone (``Aᵀr`` None). ``columns_normal``: ``FᵀF`` where the caller has it
-    (F unchanged since), else None."""
+    is never formed. Matrix products (BLAS; the command runs it on one thread): ~4× ``einsum``'s speed."""
     cross = -(jacobian.T @ columns)
-    gram = columns.T @ columns if columns_normal is None else columns_normal
-    normal = np.block([[jacobian.T @ jacobian, cross], [cross.T, gram]])
-    if residuals is None:
-        return normal, None
+    normal = np.block([[jacobian.T @ jacobian, cross], [cross.T, columns.T @ columns]])
     return normal, np.concatenate([jacobian.T @ residuals, -(columns.T @ residuals)])
 
 
@@ -330,6 +323,7 @@ def _damped_step(
 
 _AXIAL_BLOCKS = 8  # blocks along the axis for the cluster-robust covariance
 _ANGULAR_BLOCKS = 12  # and around it (30° sectors)
+N_SURFACE_BLOCKS = _AXIAL_BLOCKS * _ANGULAR_BLOCKS  # the blocks of :func:`surface_blocks`
 
 
 def _white_covariance(jacobian, residuals, dof: int) -> np.ndarray:
@@ -340,8 +334,21 @@ def _white_covariance(jacobian, residuals, dof: int) -> np.ndarray:
         return np.full((jacobian.shape[1], jacobian.shape[1]), np.inf)
 
 
+def surface_blocks(jacobian, axial) -> np.ndarray:
+    """The surface block of each point (m,) int, 0 … ``N_SURFACE_BLOCKS`` − 1: its axial bin
+    (of ``axial`` (m,) mm) times its angular sector, the angle read from the Jacobian's first two columns
+    (−(radial direction)·basis): the blocks of :func:`honest_covariance`'s sandwich."""
+    angle = np.arctan2(jacobian[:, 1], jacobian[:, 0]) + np.pi
+    span = max(float(np.ptp(axial)), 1e-12)
+    axial_block = np.minimum(
+        ((axial - axial.min()) / span * _AXIAL_BLOCKS).astype(np.int64), _AXIAL_BLOCKS - 1
+    )
+    angular_block = np.minimum((angle / (2 * np.pi) * _ANGULAR_BLOCKS).astype(np.int64), _ANGULAR_BLOCKS - 1)
+    return axial_block * _ANGULAR_BLOCKS + angular_block
+
+
 def honest_covariance(
-    jacobian, residuals, axial, dof: int, prior_precision=None, *, normal=None
+    jacobian, residuals, axial, dof: int, prior_precision=None, *, normal=None, further_scores=None
 ) -> np.ndarray:
     """Covariance (p, p) that covers correlated residuals as well as white noise.
 
@@ -358,14 +365,15 @@ def honest_covariance(
     prior's own share, ``s²·bread·Λ·bread``, is the caller's (the two sum to the posterior ``s²·bread``).
 
     ``jacobian`` is (m, p), or a pair ``(J, F)`` standing for ``[J, −F]`` (the kernel's columns and a joint
-    model's, the form's: :func:`block_normal`), which is then never formed. ``normal``: its ``JᵀJ`` where the
-    caller has it already (:func:`block_normal`'s), else None.
+    model's, the form's: :func:`block_normal`), which is then never formed. A caller that holds F in
+    pieces passes J alone with ``normal``, the (p, p) ``AᵀA`` of ``A = [J, −F]``, and ``further_scores``
+    (n_blocks, q), the sums over each block of :func:`surface_blocks` of −F's columns times the residuals.
     """
     blocks = jacobian if isinstance(jacobian, tuple) else (jacobian,)
     columns = [part[:, k] for part in blocks for k in range(part.shape[1])]
-    n_parameters = len(columns)
     if normal is None:
-        normal = jacobian.T @ jacobian if len(blocks) == 1 else block_normal(*blocks)[0]
+        normal = jacobian.T @ jacobian if len(blocks) == 1 else block_normal(*blocks, residuals)[0]
+    n_parameters = normal.shape[0]
     regularised = normal if prior_precision is None else normal + np.diag(prior_precision)
     try:
         bread = np.linalg.inv(regularised)
@@ -374,15 +382,8 @@ def honest_covariance(
     white = (
         float(residuals @ residuals) / dof * (bread if prior_precision is None else bread @ normal @ bread)
     )
-    # The Jacobian's first two columns are −(radial direction)·basis: they give each point's angle.
-    angle = np.arctan2(columns[1], columns[0]) + np.pi
-    span = max(float(np.ptp(axial)), 1e-12)
-    axial_block = np.minimum(
-        ((axial - axial.min()) / span * _AXIAL_BLOCKS).astype(np.int64), _AXIAL_BLOCKS - 1
-    )
-    angular_block = np.minimum((angle / (2 * np.pi) * _ANGULAR_BLOCKS).astype(np.int64), _ANGULAR_BLOCKS - 1)
-    block = axial_block * _ANGULAR_BLOCKS + angular_block
-    n_blocks = _AXIAL_BLOCKS * _ANGULAR_BLOCKS
+    block = surface_blocks(blocks[0], axial)
+    n_blocks = N_SURFACE_BLOCKS
     n_first = blocks[0].shape[1]  # the second block's columns enter negated: [J, −F]
     negated = np.negative(residuals)  # (−f)·r is f·(−r), bit for bit: one negation, not one per column
     scores = np.stack(
@@ -392,6 +393,8 @@ def honest_covariance(
         ],
         axis=1,
     )
+    if further_scores is not None:
+        scores = np.concatenate([scores, further_scores], axis=1)
     occupied = int(np.count_nonzero(np.bincount(block, minlength=n_blocks)))
     if occupied < 2 * n_parameters:
         return white  # too few blocks for the robust form to be estimated

@@ -22,7 +22,14 @@ from dataclasses import dataclass
 import numpy as np
 
 from metrology.fitting.band_ends import beside_the_band, on_every_inlier, refit_on_core
-from metrology.fitting.coaxial import CoaxialSolution, apply_step, block_normal, honest_covariance, linearise
+from metrology.fitting.coaxial import (
+    N_SURFACE_BLOCKS,
+    CoaxialSolution,
+    apply_step,
+    honest_covariance,
+    linearise,
+    surface_blocks,
+)
 from metrology.fitting.geometry import frame_coordinates
 from metrology.fitting.noise import chi_square_quantile, robust_sigma
 
@@ -360,7 +367,7 @@ def _joint_step(points, step_of, solution, iterations: int = 5, prior_variances=
     leave the linear regime or the "form" is beyond any part's.
     """
     state = linearise(points, step_of, solution.point, solution.direction, solution.radii)
-    design_at = _joint_design(points, np.asarray(step_of), state)
+    columns = _JointColumns(points, np.asarray(step_of), state)
     n_cylinder = state.jacobian.shape[1]
     n_form = N_JOINT_COLUMNS * int(np.asarray(solution.radii).size)
     if prior_variances is not None:
@@ -368,14 +375,13 @@ def _joint_step(points, step_of, solution, iterations: int = 5, prior_variances=
     dof = points.shape[0] - n_cylinder - n_form
     coefficients = np.zeros(n_form)
     direction, radii = solution.direction, solution.radii
-    form_design, gram = design_at(state, direction)
+    columns.move_to(state, direction)
     for _ in range(iterations):
-        # F·0 is 0 (the first round's): the pass over F is saved, the residuals are the same.
-        residuals = state.residuals - form_design @ coefficients if coefficients.any() else state.residuals
+        products = columns.products(state.jacobian, state.residuals, coefficients, gradient=True)
+        residuals = state.residuals - products.form
         precision = _prior_precision(residuals, dof, n_cylinder, n_form, prior_variances)
-        # [J, −F]'s, not formed
-        normal, gradient = block_normal(state.jacobian, form_design, residuals, columns_normal=gram)
-        normal += np.diag(precision)
+        normal = products.normal(state.jacobian) + np.diag(precision)
+        gradient = np.concatenate([state.jacobian.T @ residuals, products.gradient])
         gradient += precision * np.concatenate([np.zeros(n_cylinder), coefficients])
         scale = np.sqrt(np.maximum(np.diag(normal), 1e-300))
         delta = -np.linalg.solve(
@@ -390,15 +396,11 @@ def _joint_step(points, step_of, solution, iterations: int = 5, prior_variances=
         state = linearise(points, step_of, point, direction, radii)
         if move < 1e-9 * float(radii[0]):
             break  # the last step moved no point by a measurable amount (the columns stand)
-        form_design, gram = design_at(state, direction)
-    form = form_design @ coefficients
-    if np.ptp(form) > 2.0 * FORM_LIMIT_TO_RADIUS * float(radii[0]):  # two steps' fields, each within it
+        columns.move_to(state, direction)
+    products = columns.products(state.jacobian, state.residuals, coefficients, blocks=True)
+    if np.ptp(products.form) > 2.0 * FORM_LIMIT_TO_RADIUS * float(radii[0]):  # two steps' fields, each within
         return None
-    deformed = state.residuals - form
-    del form
-    return _joint_solution(
-        state, solution, (direction, radii), (form_design, gram), coefficients, deformed, dof, prior_variances
-    )
+    return _joint_solution(state, solution, (direction, radii), products, coefficients, dof, prior_variances)
 
 
 def _prior_precision(residuals, dof: int, n_cylinder: int, n_form: int, prior_variances) -> np.ndarray:
@@ -409,58 +411,119 @@ def _prior_precision(residuals, dof: int, n_cylinder: int, n_form: int, prior_va
     return np.concatenate([np.zeros(n_cylinder), noise_variance / np.asarray(prior_variances, float)])
 
 
-def _joint_design(points, step_of, state):
-    """``design_at(state, direction)``: each step's form columns F (m, K · N_JOINT_COLUMNS) at the axis,
-    and FᵀF (:func:`_design_gram`).
+@dataclass
+class _JointProducts:
+    """The products over the points of one pass over a joint design F (:meth:`_JointColumns.products`).
+
+    cross : (p, q) JᵀF; gram : (q, q) FᵀF; form : (m,) F·c, mm; gradient : (q,) or None, −Fᵀ(r − F·c);
+    scores : (n_blocks, q) or None, each surface block's (:func:`surface_blocks`) sums of −F's columns
+    times ``r − F·c``.
+    """
+
+    cross: np.ndarray
+    gram: np.ndarray
+    form: np.ndarray
+    gradient: np.ndarray | None = None
+    scores: np.ndarray | None = None
+
+    def normal(self, jacobian) -> np.ndarray:
+        """``AᵀA`` of ``A = [J, −F]`` (J: ``jacobian`` (m, p))."""
+        return np.block([[jacobian.T @ jacobian, -self.cross], [-self.cross.T, self.gram]])
+
+
+class _JointColumns:
+    """The joint design F (m, K · N_JOINT_COLUMNS) at one axis, held by its steps' blocks.
 
     Every step carries its own form (its own columns on its own axial scale: a stepped part's steps are
-    machined apart). On a narrow arc the weak direction amplifies any model error (a form evaluated at
-    the start's angles, off by the axis move) a thousandfold, so the columns follow the axis; the angles'
-    zero is held fixed. Every call rewrites one array (its rows of the other steps' columns zero) and
-    returns it: a call's columns replace the last call's.
+    machined apart): step k's block F_k (m, N_JOINT_COLUMNS) is its columns on its rows, zero on the
+    others'. F is never held whole (at two steps half of it is zeros): one block at a time is written into
+    one array, and each product over the points is taken block by block over every row, as F's own would
+    be (each entry's products summed in the same order: the same bits). On a narrow arc the weak direction
+    amplifies any model error (a form evaluated at the start's angles, off by the axis move) a
+    thousandfold, so the columns follow the axis (:meth:`move_to`); the angles' zero is held fixed.
     """
-    reference = state.basis[0]
-    n_steps = int(step_of.max()) + 1 if step_of.size else 1
-    masks = [slice(None)] if n_steps == 1 else [step_of == k for k in range(n_steps)]
-    scales = [axial_scale(state.axial[mask]) if state.axial[mask].size else (0.0, 1.0) for mask in masks]
-    # A step's columns are the field's at every point times 1 on the step's rows and 0 elsewhere: each
-    # entry as the step's own field_design would make it, without gathering and scattering its rows.
-    indicators = None if n_steps == 1 else [mask.astype(np.float64) for mask in masks]
-    means = [None] * n_steps
-    design = np.empty((points.shape[0], N_JOINT_COLUMNS * n_steps), order="F")
 
-    def design_at(state, direction):
-        where = _surface_at(points, state, reference, direction)
-        scaled = [np.clip((state.axial - middle) / half, -1.0, 1.0) for middle, half in scales]
-        for k, s in enumerate(scaled):
-            if means[k] is None:
-                own = s[masks[k]]
-                means[k] = float(np.mean(own * own)) if own.size else 0.0
-        first = design[:, :N_JOINT_COLUMNS]
-        field_design(where, scaled[0], means[0], cylinder_terms=False, harmonics=JOINT_HARMONICS, out=first)
-        for k in range(1, n_steps):  # the same harmonics (the angles are every step's), its own profile
-            columns = design[:, k * N_JOINT_COLUMNS : (k + 1) * N_JOINT_COLUMNS]
-            np.multiply(first[:, :-2], indicators[k][:, None], out=columns[:, :-2])
-            columns[:, -2] = scaled[k]
-            np.multiply(scaled[k], scaled[k], out=columns[:, -1])
-            np.subtract(columns[:, -1], means[k], out=columns[:, -1])
-            columns[:, -2:] *= indicators[k][:, None]
-        if indicators is not None:
-            first *= indicators[0][:, None]
-        return design, _design_gram(design)
+    def __init__(self, points, step_of, state):
+        self._points = points
+        self._reference = state.basis[0]
+        n_steps = int(step_of.max()) + 1 if step_of.size else 1
+        self._masks = [None] if n_steps == 1 else [step_of == k for k in range(n_steps)]
+        # 1 on the step's rows, 0 elsewhere, as floats: a product with them is twice a boolean's speed.
+        self._indicators = [None if mask is None else mask.astype(np.float64) for mask in self._masks]
+        own = [state.axial if mask is None else state.axial[mask] for mask in self._masks]
+        self._scales = [axial_scale(axial) if axial.size else (0.0, 1.0) for axial in own]
+        self._means = [None] * n_steps  # ⟨s²⟩ of each step's rows at the first axis
+        self._block = np.empty((points.shape[0], N_JOINT_COLUMNS), order="F")
+        self._held = None  # (axis, step) whose columns self._block holds
+        self._axis = 0
+        self._where = None
+        self._grams = {}  # this axis's F_kᵀF_k
 
-    return design_at
+    def move_to(self, state, direction) -> None:
+        """The columns from now on: at the axis through ``state.point`` along ``direction``."""
+        self._where = _surface_at(self._points, state, self._reference, direction)
+        self._axis += 1
+        self._grams = {}
 
+    def products(self, jacobian, residuals, coefficients, *, gradient=False, blocks=False) -> _JointProducts:
+        """One pass over the steps' blocks (the one held first): JᵀF, FᵀF, F·c; with ``gradient``
+        ``−Fᵀ(r − F·c)``; with ``blocks`` the surface blocks' scores (``jacobian`` J (m, p) gives them).
 
-def _design_gram(design) -> np.ndarray:
-    """FᵀF of a joint design F (m, K · N_JOINT_COLUMNS): each step's block from its own columns; no row
-    carries two steps' columns, so the blocks between steps are zero and not summed. A block's entries
-    are summed as the whole product sums them (over every row, in order): the same bits."""
-    gram = np.zeros((design.shape[1], design.shape[1]))
-    for start in range(0, design.shape[1], N_JOINT_COLUMNS):
-        own = design[:, start : start + N_JOINT_COLUMNS]
-        gram[start : start + N_JOINT_COLUMNS, start : start + N_JOINT_COLUMNS] = own.T @ own
-    return gram
+        A row of F_k off step k is zero: F_kᵀ takes ``r − F_k·c_k`` where ``r − F·c`` is wanted (the same
+        on step k's rows) and F·c is the sum of the F_k·c_k (one of them not zero on each row).
+        """
+        n_form = N_JOINT_COLUMNS * len(self._masks)
+        cross, gram = np.empty((jacobian.shape[1], n_form)), np.zeros((n_form, n_form))
+        form = np.zeros(residuals.shape[0])
+        form_gradient = np.empty(n_form) if gradient else None
+        where = surface_blocks(jacobian, self._where.axial) if blocks else None
+        scores = np.empty((N_SURFACE_BLOCKS, n_form)) if blocks else None
+        negated = None
+        for k in self._steps_held_first():
+            block, columns = self._of_step(k), slice(k * N_JOINT_COLUMNS, (k + 1) * N_JOINT_COLUMNS)
+            cross[:, columns] = jacobian.T @ block
+            gram[columns, columns] = self._gram(k, block)
+            own = residuals
+            if coefficients[columns].any():  # F_k·0 is 0: the pass over F_k is saved
+                shown = block @ coefficients[columns]
+                form += shown
+                own = residuals - shown
+            if gradient:
+                form_gradient[columns] = -(block.T @ own)
+            if blocks:
+                negated = np.negative(own)
+                for j in range(N_JOINT_COLUMNS):
+                    weights = block[:, j] * negated
+                    scores[:, columns.start + j] = np.bincount(
+                        where, weights=weights, minlength=N_SURFACE_BLOCKS
+                    )
+        return _JointProducts(cross, gram, form, form_gradient, scores)
+
+    def _steps_held_first(self) -> list[int]:
+        held = [self._held[1]] if self._held is not None and self._held[0] == self._axis else []
+        return held + [k for k in range(len(self._masks)) if k not in held]
+
+    def _gram(self, k: int, block) -> np.ndarray:
+        if k not in self._grams:
+            self._grams[k] = block.T @ block
+        return self._grams[k]
+
+    def _of_step(self, k: int) -> np.ndarray:
+        """F_k at the present axis, written into the one array unless it holds it already."""
+        if self._held == (self._axis, k):
+            return self._block
+        middle, half = self._scales[k]
+        s = np.clip((self._where.axial - middle) / half, -1.0, 1.0)
+        if self._means[k] is None:
+            own = s if self._masks[k] is None else s[self._masks[k]]
+            self._means[k] = float(np.mean(own * own)) if own.size else 0.0
+        field_design(
+            self._where, s, self._means[k], cylinder_terms=False, harmonics=JOINT_HARMONICS, out=self._block
+        )
+        if self._indicators[k] is not None:  # × 1 on the step's rows (the same values), × 0 elsewhere
+            np.multiply(self._block, self._indicators[k][:, None], out=self._block)
+        self._held = (self._axis, k)
+        return self._block
 
 
 def _surface_at(points, state, reference, direction) -> SurfaceCoordinates:
@@ -478,19 +541,25 @@ def _surface_at(points, state, reference, direction) -> SurfaceCoordinates:
     )
 
 
-def _joint_solution(state, solution, axis, design, coefficients, deformed, dof, prior_variances):
+def _joint_solution(state, solution, axis, products, coefficients, dof, prior_variances):
     """The joint estimate's tuple (see :func:`_joint_step`): the points' and the prior's covariance.
 
-    ``axis``: (direction, radii) of the estimate; ``design``: (the form's columns F, FᵀF);
-    ``deformed``: the residuals less the form.
+    ``axis``: (direction, radii) of the estimate; ``products``: the design's at its linearisation
+    ``state`` (:meth:`_JointColumns.products`, with the blocks' scores).
     """
     direction, radii = axis
     n_cylinder = state.jacobian.shape[1]
-    jacobian = (state.jacobian, design[0])  # [J, −F], by its blocks: never formed
-    normal = block_normal(*jacobian, columns_normal=design[1])[0]  # once, for both covariances
+    deformed = state.residuals - products.form
+    normal = products.normal(state.jacobian)
     precision = _prior_precision(deformed, dof, n_cylinder, coefficients.size, prior_variances)
     points_share = honest_covariance(
-        jacobian, deformed, state.axial, dof, None if prior_variances is None else precision, normal=normal
+        state.jacobian,
+        deformed,
+        state.axial,
+        dof,
+        None if prior_variances is None else precision,
+        normal=normal,
+        further_scores=products.scores,
     )
     prior_share = None
     if prior_variances is not None:
