@@ -72,7 +72,7 @@ PACKAGE_ORDERS = {
         "neighbours",
         ("geometry", "noise", "scoring", "clusters", "unit_mixups", "cylindricity"),
         ("coaxial", "planes", "slices", "crb", "plot", "steps"),
-        "band_ends",
+        ("band_ends", "form_columns"),
         ("form", "ransac", "detect_axis", "radius_profile"),
         "form_terms",
         ("trimming", "result", "unseen_form", "detect"),
