@@ -95,15 +95,29 @@ class FormField:
         )
 
     def evaluate(self, where: SurfaceCoordinates, *, cylinder_terms: bool = True) -> np.ndarray:
-        """The field (m,) mm at ``where``; ``cylinder_terms=False``: the form alone."""
+        """The field (m,) mm at ``where``; ``cylinder_terms=False``: the form alone.
+
+        By runs of ``_EVALUATED_ROWS`` points (the last one taking a short rest with it): the columns of a
+        run, not of every point, are held at once. Each point's value is its row's product with the
+        coefficients, summed as in one product over every point (the runs start at multiples of BLAS's
+        row blocks, and none is a few rows long): the same bits.
+        """
         coefficients = self.coefficients if cylinder_terms else self.coefficients[N_CYLINDER_COLUMNS:]
-        values = self.design(where, cylinder_terms=cylinder_terms) @ coefficients
+        values = np.empty(where.cos.shape[0])
+        starts = list(range(0, values.size, _EVALUATED_ROWS))
+        if len(starts) > 1 and values.size - starts[-1] < _EVALUATED_REST:
+            starts.pop()
+        for start, stop in zip(starts, [*starts[1:], values.size]):
+            run = slice(start, stop)
+            values[run] = self.design(where.take(run), cylinder_terms=cylinder_terms) @ coefficients
         if self.covered_sectors is not None and not self.covered_sectors.all():
             values[~self.covered_sectors[angular_sector(where)]] = 0.0
         return values
 
 
 _SECTORS = 72  # 5° sectors: where a field is known
+_EVALUATED_ROWS = 65_536  # a run of FormField.evaluate (a multiple of BLAS's row blocks: the same bits)
+_EVALUATED_REST = 4_096  # a shorter last run joins the one before (a product of 2 or 3 rows sums otherwise)
 
 
 def angular_sector(where: SurfaceCoordinates) -> np.ndarray:

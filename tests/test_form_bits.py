@@ -1,9 +1,10 @@
-"""The joint form step's shortcuts give the very numbers of the plain dense computations they replace.
+"""The form fit's shortcuts give the very numbers of the plain computations they replace.
 
 The joint fit's design F (m, K · 12) is held by its steps' blocks (each step's columns on its rows, zero on
 the others'), one block at a time; its products over the points are taken block by block. The plain way
 forms F whole (zeros included) and takes each product once: the two must agree bit for bit, or a pose
-would move in its last digit. On one BLAS thread, as the command runs (``cli.py``): a threaded BLAS may
+would move in its last digit. A form field is evaluated by runs of points, the plain way at every point
+in one product: the same. On one BLAS thread, as the command runs (``cli.py``): a threaded BLAS may
 split a product by its width, and then a block's sums differ from the whole's in their last bits. The
 checks run in a process of their own started so (this one's BLAS runs as many threads as it likes).
 """
@@ -138,7 +139,25 @@ def check_the_honest_covariance_of_a_form_held_in_pieces_is_the_pairs():
     assert pieces.tobytes() == pair.tobytes()
 
 
-def test_on_one_blas_thread_the_joint_products_and_covariance_by_blocks_are_the_dense_ones():
+def check_the_field_evaluated_by_runs_is_the_one_products():
+    rng = np.random.default_rng(5)
+    for n_points in (3, 65_538, 65_539, 131_075, 131_072 + 4_095, 200_001):
+        angle = rng.uniform(0.0, 2.0 * np.pi, n_points)
+        where = form.SurfaceCoordinates(np.cos(angle), np.sin(angle), rng.normal(scale=10.0, size=n_points))
+        field = form.FormField(
+            coefficients=rng.normal(scale=1e-3, size=form.N_CYLINDER_COLUMNS + form.N_FORM_COLUMNS),
+            axial_middle_mm=0.5,
+            axial_half_span_mm=9.0,
+            mean_s_squared=0.35,
+            sigma_mm=0.002,
+        )
+        for cylinder_terms in (True, False):
+            coefficients = field.coefficients[0 if cylinder_terms else form.N_CYLINDER_COLUMNS :]
+            plain = field.design(where, cylinder_terms=cylinder_terms) @ coefficients
+            assert field.evaluate(where, cylinder_terms=cylinder_terms).tobytes() == plain.tobytes()
+
+
+def test_on_one_blas_thread_the_shortcuts_give_the_plain_bits():
     repo = Path(__file__).resolve().parents[1]
     run = subprocess.run(
         [sys.executable, __file__],
@@ -148,7 +167,7 @@ def test_on_one_blas_thread_the_joint_products_and_covariance_by_blocks_are_the_
         timeout=120,
     )
     assert run.returncode == 0, run.stderr[-2000:]
-    assert run.stdout.split() == ["997", "20011", "covariance"]
+    assert run.stdout.split() == ["997", "20011", "covariance", "evaluate"]
 
 
 @pytest.mark.parametrize("harmonics", [form.FORM_HARMONICS, (1, 3, 6)])
@@ -174,3 +193,5 @@ if __name__ == "__main__":  # the checks on one BLAS thread (see the module docs
         print(size)
     check_the_honest_covariance_of_a_form_held_in_pieces_is_the_pairs()
     print("covariance")
+    check_the_field_evaluated_by_runs_is_the_one_products()
+    print("evaluate")
