@@ -114,12 +114,15 @@ def linearise(points, step_of, point, direction, radii) -> Linearisation:
     distance = along_u * along_u
     distance += along_v * along_v
     np.sqrt(distance, out=distance)
-    # A point on the axis has no radial direction; its Jacobian row is zero rather than NaN.
-    inverse = np.divide(1.0, distance, out=np.zeros_like(distance), where=distance > 0)
-    np.negative(inverse, out=inverse)
+    # −1/d in one pass: the bits of −(1/d). A point on the axis has no radial direction; its Jacobian row
+    # is (−)zero rather than NaN.
+    with np.errstate(divide="ignore", invalid="ignore"):
+        inverse = np.divide(-1.0, distance)
+    if not distance.min() > 0:  # rare: a point on the axis (or a NaN)
+        inverse[~(distance > 0)] = -0.0
     n_steps = radii.shape[0]
     residuals = distance
-    residuals -= radii[0] if n_steps == 1 else radii[step_of]
+    residuals -= radii[0] if n_steps == 1 else radii.take(step_of)
     # Column-major: each column below is written in one contiguous pass.
     jacobian = np.empty((points.shape[0], N_AXIS_PARAMETERS + n_steps), order="F")
     # d‖q‖/d(shift along u) = −ê·u ; d‖q‖/d(tilt toward u) = −z·(ê·u); d/dr_k = −1 for step k.
@@ -130,8 +133,8 @@ def linearise(points, step_of, point, direction, radii) -> Linearisation:
     if n_steps == 1:
         jacobian[:, N_AXIS_PARAMETERS] = -1.0
     else:
-        jacobian[:, N_AXIS_PARAMETERS:] = 0.0
-        jacobian[np.arange(points.shape[0]), N_AXIS_PARAMETERS + step_of] = -1.0
+        for k in range(n_steps):  # 0 − [on step k]: −1 or +0, column by column (a scatter is ~10× slower)
+            np.subtract(0.0, step_of == k, out=jacobian[:, N_AXIS_PARAMETERS + k])
     return Linearisation(point=point, residuals=residuals, jacobian=jacobian, axial=axial, basis=basis)
 
 

@@ -371,8 +371,13 @@ def _refine(
     # This fit seeds the search for steps (on the detection sample) and the final fit, so an evenly
     # strided share of the band gives its axis well enough; every point is fitted once, at the end.
     stride = max(1, near.size // _SEED_FIT_POINTS)
+    # Its covariance is worked out only where it is the answer (every point in it, no steps).
     seed_fit = trimmed_fit(
-        work.points[near[::stride]], start, initial_threshold_mm=threshold_mm, k_sigma=k_sigma
+        work.points[near[::stride]],
+        start,
+        initial_threshold_mm=threshold_mm,
+        k_sigma=k_sigma,
+        covariance=False,
     )
     for _ in range(_RECENTRE_ROUNDS):
         # RANSAC's cylinder through a lobed part can sit a good part of the band off the surface's
@@ -389,6 +394,7 @@ def _refine(
             start,
             initial_threshold_mm=k_sigma * seed_fit.sigma_robust,
             k_sigma=k_sigma,
+            covariance=False,
         )
     joint = (
         _fit_with_steps(
@@ -400,7 +406,7 @@ def _refine(
     if joint is not None:
         return joint
     if stride == 1:
-        return seed_fit, near  # it already saw every point
+        return seed_fit.with_covariance(), near  # it already saw every point
     # The seed fit is exactly the warm start trimmed_fit would compute (a strided share of the band,
     # converged): start from it instead of computing it a second time.
     return trimmed_fit(
@@ -519,6 +525,7 @@ def _fit_with_steps(points, normals, sample, main, convex, threshold_mm, angle_t
                 initial_radii=radii,
                 axial_windows=windows,
                 k_sigma=k_sigma,
+                covariance=False,  # a joint fit whose steps do not hold up is not kept
             )
         except ValueError:
             return None
@@ -531,7 +538,7 @@ def _fit_with_steps(points, normals, sample, main, convex, threshold_mm, angle_t
         counts = np.bincount(joint.step_of, minlength=radii.size)
         real = [counts[k] >= 50 and rms[k] <= 2.0 * rms[0] for k in range(1, radii.size)]
         if all(real):
-            return joint, candidate_index
+            return joint.with_covariance(), candidate_index
         steps = tuple(step for step, keep in zip(steps, real) if keep)
     return None
 

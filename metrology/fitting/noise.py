@@ -239,7 +239,39 @@ def robust_sigma(residuals) -> float:
     residuals = np.asarray(residuals, dtype=np.float64)
     if residuals.size > 2 * _ROBUST_SIGMA_POINTS:
         residuals = residuals[:: residuals.size // _ROBUST_SIGMA_POINTS]
-    return float(MAD_TO_SIGMA * np.median(np.abs(residuals - np.median(residuals))))
+    deviations = np.abs(residuals - _bracketed_median(residuals))
+    return float(MAD_TO_SIGMA * _bracketed_median(deviations))
+
+
+_BRACKET_MIN_POINTS = 20_000  # _bracketed_median: np.median itself below this many values
+_BRACKET_SAMPLE = 4096  # ... and the strided sample that brackets the middle above it
+
+
+def _bracketed_median(values: np.ndarray):
+    """``np.median(values)`` (1-D float), bit for bit, without partitioning every value.
+
+    A strided sample's quantiles a few of its rank errors either side of the middle bracket the median;
+    three comparisons count and gather the values between them, and only those are partitioned. The
+    middle one or two values are the same order statistics either way, averaged by the same
+    ``np.mean``; a bracket that misses (or a NaN, which the counts then leave out) takes ``np.median``.
+    """
+    size = values.size
+    if size < _BRACKET_MIN_POINTS:
+        return np.median(values)
+    sample = np.sort(values[:: size // _BRACKET_SAMPLE])
+    half_width = 2 * int(math.sqrt(sample.size)) + 1  # ±4 standard errors of the sample median's rank
+    low = sample[max(sample.size // 2 - half_width, 0)]
+    high = sample[min(sample.size // 2 + half_width, sample.size - 1)]
+    below = int(np.count_nonzero(values < low))
+    above = int(np.count_nonzero(values > high))
+    first, last = (size - 1) // 2 - below, size // 2 - below  # the middle ranks among those inside
+    if first < 0 or last >= size - below - above:
+        return np.median(values)
+    inside = values[(values >= low) & (values <= high)]
+    if inside.size != size - below - above:
+        return np.median(values)  # a NaN is none of below, above or inside
+    middle = np.partition(inside, [first, last])
+    return np.mean(middle[first : last + 1])
 
 
 #: A coordinate is quantised when at most this share of its values are distinct ...

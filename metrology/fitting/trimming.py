@@ -8,6 +8,7 @@ lobed part's crests stay inliers. Each round solves with :func:`metrology.fittin
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
@@ -29,7 +30,7 @@ class TrimmedFit:
     Attributes
     ----------
     solution : CoaxialSolution
-        The fit on the inliers.
+        The fit on the inliers (its covariance None while deferred: :meth:`with_covariance`).
     inlier_index : (m,) int
         Indices (into the ``points`` given to :func:`trimmed_fit`) of the inliers, ascending.
     step_of : (m,) int
@@ -48,6 +49,13 @@ class TrimmedFit:
     sigma_robust: float
     rounds: int
     fields: tuple = ()
+
+    def with_covariance(self) -> TrimmedFit:
+        """This fit with its solution's covariance, where :func:`trimmed_fit` (``covariance=False``) left
+        it for later (:func:`metrology.fitting.coaxial.with_covariance`); the fit itself where it has one."""
+        if self.solution.covariance is not None:
+            return self
+        return dataclasses.replace(self, solution=with_covariance(self.solution))
 
 
 @dataclass(frozen=True)
@@ -80,11 +88,20 @@ def _residuals_to_steps(points, point, direction, radii):
     distance += coordinates[:, 2] * coordinates[:, 2]
     np.sqrt(distance, out=distance)
     where = _Surface(coordinates, distance)
-    if radii.shape[0] == 1:
-        return distance - radii[0], np.zeros(points.shape[0], dtype=np.int64), where
-    all_residuals = distance[:, None] - radii[None, :]
-    step_of = np.argmin(np.abs(all_residuals), axis=1)
-    return all_residuals[np.arange(points.shape[0]), step_of], step_of, where
+    residuals = distance - radii[0]
+    step_of = np.zeros(points.shape[0], dtype=np.int64)
+    if radii.shape[0] > 1:
+        # Step by step, a later step only where strictly nearer: argmin's choice (the first of equals),
+        # without the (m, K) arrays of every residual and its size.
+        magnitude = np.abs(residuals)
+        for k in range(1, radii.shape[0]):
+            to_step = distance - radii[k]
+            nearer = np.abs(to_step)
+            closer = nearer < magnitude
+            step_of[closer] = k
+            np.copyto(residuals, to_step, where=closer)
+            np.copyto(magnitude, nearer, where=closer)
+    return residuals, step_of, where
 
 
 #: A fitted "form" whose own peak-to-valley over its points exceeds this share of the radius (twice what
@@ -183,11 +200,12 @@ class _Trimming:
     def solve(self, keep, step_all, point, direction, radii, iterations: int):
         """(CoaxialSolution, its covariance deferred, and the step of each inlier) of the ``keep`` points,
         from the current estimate."""
-        if np.count_nonzero(keep) <= N_AXIS_PARAMETERS + radii.shape[0] + 1:
-            raise ValueError(f"points: only {np.count_nonzero(keep)} inliers left while trimming")
-        step_of = step_all[keep]
+        index = np.flatnonzero(keep)  # take by index: ~4× a mask's gather of (m, 3) rows, the same copy
+        if index.size <= N_AXIS_PARAMETERS + radii.shape[0] + 1:
+            raise ValueError(f"points: only {index.size} inliers left while trimming")
+        step_of = step_all.take(index)
         return fit_coaxial(
-            self.points[keep],
+            self.points.take(index, axis=0),
             Cylinder(point, direction, radii[0]),
             step_of=step_of,
             initial_radii=radii,
@@ -245,6 +263,7 @@ def trimmed_fit(
     stable_fraction: float = 1e-4,
     warm_start_points: int | None = 60000,
     round_iterations: int = 3,
+    covariance: bool = True,
 ) -> TrimmedFit:
     """Fit with iterative trimming: inliers are the points within ``k·σ_robust`` of their step's form field.
 
@@ -282,6 +301,9 @@ def trimmed_fit(
         iterations accumulate over the rounds; trimming stops only once the set is stable *and* the
         last solve converged, so a small cap costs no accuracy, only the full passes wasted on polishing
         an estimate the next selection changes anyway.
+    covariance : bool
+        False: the solution's covariance is left for later (None, its final linearisation kept), for
+        :meth:`TrimmedFit.with_covariance` by a caller that may use the fit only as a start.
     """
     points = np.asarray(points, dtype=np.float64)
     if warm_start_points is not None and points.shape[0] > 2 * warm_start_points:
@@ -295,6 +317,7 @@ def trimmed_fit(
             k_sigma=k_sigma,
             max_rounds=max_rounds,
             stable_fraction=stable_fraction,
+            covariance=False,  # only a start: its covariance is never read
         )
         initial, initial_radii = warm.solution.cylinder(), warm.solution.radii
         initial_threshold_mm = k_sigma * warm.sigma_robust
@@ -309,10 +332,9 @@ def trimmed_fit(
     keep, solution, step_of, fields, rounds = trimming.rounds(
         start, initial_threshold_mm, max_rounds, stable_fraction, round_iterations
     )
-    solution = with_covariance(solution)  # the rounds left it for the one solution that is kept
     field = fields[0] if fields else None
     sigma = field.sigma_mm if field is not None else robust_sigma(solution.residuals[step_of == 0])
-    return TrimmedFit(
+    fit = TrimmedFit(
         solution=solution,
         inlier_index=np.flatnonzero(keep),
         step_of=step_of,
@@ -320,3 +342,5 @@ def trimmed_fit(
         rounds=rounds,
         fields=fields,
     )
+    # The rounds left the covariance for the one solution that is kept.
+    return fit.with_covariance() if covariance else fit
