@@ -19,7 +19,7 @@ from metrology.fitting.cylindricity import filtered_cylindricity
 from metrology.fitting.detect import ROLES, detect_cylinder, detection_sample
 from metrology.fitting.form import solve_with_form
 from metrology.fitting.form_terms import form_terms
-from metrology.fitting.geometry import Cylinder, canonical_direction, normals_radial
+from metrology.fitting.geometry import Cylinder, canonical_direction, normals_radial, point_blocks
 from metrology.fitting.least_squares import fit_least_squares
 from metrology.fitting.noise import estimate_noise, facet_sigma, quantisation_sigma, robust_sigma
 from metrology.fitting.quality import assess_fit
@@ -433,11 +433,17 @@ def _within(work: _WorkCloud, region_mm, margin_mm: float) -> _WorkCloud:
 def _points_near(work: _WorkCloud, cylinder: Cylinder, band_mm: float, cos_tolerance: float) -> np.ndarray:
     """Indices into ``work.points`` of the points within ``band_mm`` of ``cylinder`` (radial normals only,
     where the cloud has normals); InputError when fewer than ``MIN_POINTS``."""
-    near = np.flatnonzero(np.abs(cylinder.radial_residuals(work.points)) < band_mm)
-    if work.normals is not None:
-        # With a normal for every point, edge points of chamfers and shoulders (within k·σ of the radius
-        # but tilted) are dropped before trimming: at a partial arc's end they would tilt the axis.
-        near = near[normals_radial(work.points[near], work.normals[near], cylinder, cos_tolerance)]
+    parts = [np.zeros(0, dtype=np.intp)]  # none: no points
+    for block in point_blocks(work.points.shape[0]):  # the same bits as one pass, its temporaries cached
+        points = work.points[block]
+        near = np.flatnonzero(np.abs(cylinder.radial_residuals(points)) < band_mm)
+        if work.normals is not None:
+            # With a normal for every point, edge points of chamfers and shoulders (within k·σ of the
+            # radius but tilted) are dropped before trimming: at a partial arc's end they would tilt the axis.
+            normals = work.normals[block].take(near, axis=0)
+            near = near[normals_radial(points.take(near, axis=0), normals, cylinder, cos_tolerance)]
+        parts.append(near + block.start)
+    near = np.concatenate(parts)
     if near.size < MIN_POINTS:
         raise InputError(
             f"{work.source}: only {near.size} points near the detected cylinder, need {MIN_POINTS}"
@@ -500,8 +506,6 @@ def _fit_with_steps(points, normals, sample, main, convex, threshold_mm, angle_t
     )
     if not steps:
         return None  # the common case: no pass over every point needed
-    axial = axis.axial_coordinates(points)
-    distance = axis.radial_distances(points)
     band = _band_mm(threshold_mm, axis.radius)
     margin = 0.05 * main_length
     # A step must be real: enough inliers and a residual spread like the nominal step's. One that is not
@@ -514,12 +518,10 @@ def _fit_with_steps(points, normals, sample, main, convex, threshold_mm, angle_t
             [[-np.inf, np.inf]]
             + [[s.axial_window_mm[0] - margin, s.axial_window_mm[1] + margin] for s in steps]
         )
-        candidate_index = _near_any_step(
-            points, normals, axis, distance, axial, radii, windows, band, cos_tolerance
-        )
+        candidate_index = _near_any_step(points, normals, axis, radii, windows, band, cos_tolerance)
         try:
             joint = trimmed_fit(
-                points[candidate_index],
+                points.take(candidate_index, axis=0),
                 axis,
                 initial_threshold_mm=threshold_mm,
                 initial_radii=radii,
@@ -543,20 +545,23 @@ def _fit_with_steps(points, normals, sample, main, convex, threshold_mm, angle_t
     return None
 
 
-def _near_any_step(
-    points, normals, axis: Cylinder, distance, axial, radii, windows, band: float, cos_tolerance
-):
+def _near_any_step(points, normals, axis: Cylinder, radii, windows, band: float, cos_tolerance):
     """Indices of the points within ``band`` of the nominal step anywhere, or of another step inside its
-    axial window (``distance``, ``axial``: each point's from ``axis``), with a radial normal where known."""
-    close = np.abs(distance - radii[0]) < band
-    for k in range(1, radii.size):
-        close |= (np.abs(distance - radii[k]) < band) & (axial >= windows[k, 0]) & (axial <= windows[k, 1])
-    candidate_index = np.flatnonzero(close)
-    if normals is not None:
-        candidate_index = candidate_index[
-            normals_radial(points[candidate_index], normals[candidate_index], axis, cos_tolerance)
-        ]
-    return candidate_index
+    axial window (along ``axis`` from its point), with a radial normal where known."""
+    parts = [np.zeros(0, dtype=np.intp)]  # none: no points
+    for block in point_blocks(points.shape[0]):  # the same bits as one pass, its temporaries cached
+        distance = axis.radial_distances(points[block])
+        axial = axis.axial_coordinates(points[block])
+        close = np.abs(distance - radii[0]) < band
+        for k in range(1, radii.size):
+            window = (axial >= windows[k, 0]) & (axial <= windows[k, 1])
+            close |= (np.abs(distance - radii[k]) < band) & window
+        index = np.flatnonzero(close)
+        if normals is not None:
+            chosen = (points[block].take(index, axis=0), normals[block].take(index, axis=0))
+            index = index[normals_radial(*chosen, axis, cos_tolerance)]
+        parts.append(index + block.start)
+    return np.concatenate(parts)
 
 
 def _report(result, work: _WorkCloud, candidate_index, convex, noise_mm, form: dict) -> CylinderFit:

@@ -109,14 +109,34 @@ class Cylinder:
         return perpendicular_basis(self.direction)
 
 
+#: Element-wise passes over more points than this go block by block: each block's temporaries stay in
+#: the cache, and every point's arithmetic (its bits) is the same as in one pass.
+BLOCK_POINTS = 65536
+
+
+def point_blocks(n_points: int):
+    """Slices of at most ``BLOCK_POINTS`` consecutive points covering ``range(n_points)``, in order."""
+    return (slice(start, start + BLOCK_POINTS) for start in range(0, n_points, BLOCK_POINTS))
+
+
 def normals_radial(points, normals, cylinder: Cylinder, cos_tolerance: float) -> np.ndarray:
     """Mask (n,) of the points whose normal is radial to ``cylinder`` within the tolerance.
 
     Column by column, without (n, 3) temporaries of the radial offsets, their squares or the products:
     the bits of ``‖radial‖`` as ``np.linalg.norm(radial, axis=1)`` sums it, ``(x² + y²) + z²``, and of
     ``n·radial`` as ``np.einsum("ij,ij->i", normals, radial)`` does, ``(n_x r_x + n_z r_z) + n_y r_y``
-    (compared on the bench's clouds), at about a third of the time.
+    (compared on the bench's clouds), at about a third of the time; block by block
+    (:data:`BLOCK_POINTS`), at about half that again on a million points.
     """
+    points, normals = np.asarray(points, dtype=np.float64), np.asarray(normals, dtype=np.float64)
+    radial = np.empty(points.shape[0], dtype=bool)
+    for block in point_blocks(points.shape[0]):
+        radial[block] = _normals_radial_block(points[block], normals[block], cylinder, cos_tolerance)
+    return radial
+
+
+def _normals_radial_block(points, normals, cylinder: Cylinder, cos_tolerance: float) -> np.ndarray:
+    """:func:`normals_radial` of one block of points."""
     offsets = points - cylinder.point
     along = offsets @ cylinder.direction
     direction = cylinder.direction.tolist()
