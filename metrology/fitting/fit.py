@@ -433,17 +433,9 @@ def _within(work: _WorkCloud, region_mm, margin_mm: float) -> _WorkCloud:
 def _points_near(work: _WorkCloud, cylinder: Cylinder, band_mm: float, cos_tolerance: float) -> np.ndarray:
     """Indices into ``work.points`` of the points within ``band_mm`` of ``cylinder`` (radial normals only,
     where the cloud has normals); InputError when fewer than ``MIN_POINTS``."""
-    parts = [np.zeros(0, dtype=np.intp)]  # none: no points
-    for block in point_blocks(work.points.shape[0]):  # the same bits as one pass, its temporaries cached
-        points = work.points[block]
-        near = np.flatnonzero(np.abs(cylinder.radial_residuals(points)) < band_mm)
-        if work.normals is not None:
-            # With a normal for every point, edge points of chamfers and shoulders (within k·σ of the
-            # radius but tilted) are dropped before trimming: at a partial arc's end they would tilt the axis.
-            normals = work.normals[block].take(near, axis=0)
-            near = near[normals_radial(points.take(near, axis=0), normals, cylinder, cos_tolerance)]
-        parts.append(near + block.start)
-    near = np.concatenate(parts)
+    near = _near_any_step(
+        work.points, work.normals, cylinder, [cylinder.radius], None, band_mm, cos_tolerance
+    )
     if near.size < MIN_POINTS:
         raise InputError(
             f"{work.source}: only {near.size} points near the detected cylinder, need {MIN_POINTS}"
@@ -546,18 +538,21 @@ def _fit_with_steps(points, normals, sample, main, convex, threshold_mm, angle_t
 
 
 def _near_any_step(points, normals, axis: Cylinder, radii, windows, band: float, cos_tolerance):
-    """Indices of the points within ``band`` of the nominal step anywhere, or of another step inside its
-    axial window (along ``axis`` from its point), with a radial normal where known."""
+    """Indices of the points within ``band`` of the nominal step (radius ``radii[0]``) anywhere, or of
+    another step inside its axial window (``windows[k]``, along ``axis`` from its point), with a radial
+    normal where known."""
     parts = [np.zeros(0, dtype=np.intp)]  # none: no points
     for block in point_blocks(points.shape[0]):  # the same bits as one pass, its temporaries cached
         distance = axis.radial_distances(points[block])
-        axial = axis.axial_coordinates(points[block])
         close = np.abs(distance - radii[0]) < band
-        for k in range(1, radii.size):
+        axial = axis.axial_coordinates(points[block]) if len(radii) > 1 else None
+        for k in range(1, len(radii)):
             window = (axial >= windows[k, 0]) & (axial <= windows[k, 1])
             close |= (np.abs(distance - radii[k]) < band) & window
         index = np.flatnonzero(close)
         if normals is not None:
+            # With a normal for every point, edge points of chamfers and shoulders (within k·σ of the
+            # radius but tilted) are dropped before trimming: at a partial arc's end they would tilt the axis.
             chosen = (points[block].take(index, axis=0), normals[block].take(index, axis=0))
             index = index[normals_radial(*chosen, axis, cos_tolerance)]
         parts.append(index + block.start)
