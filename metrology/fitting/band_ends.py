@@ -42,9 +42,9 @@ def beside_the_band(axial, residuals, step_of) -> np.ndarray:
         Its step.
     """
     beside = np.zeros(axial.size, dtype=bool)
-    for k in np.unique(step_of):
+    for k in np.flatnonzero(np.bincount(step_of)):  # the steps present (np.unique's, without its sort)
         on_step = np.flatnonzero(step_of == k)
-        values, off = axial[on_step], residuals[on_step]
+        values, off = axial.take(on_step), residuals.take(on_step)
         span = float(np.ptp(values))
         if on_step.size < 4 * _END_MIN_PER_BIN or not span > 0:
             continue

@@ -242,8 +242,8 @@ def fit_coaxial(
             converged = True
             break
         current, direction, radii = step[2], step[3], step[4]
-        improvement = rss - current.rss
-        rss = current.rss
+        improvement = rss - step[5]
+        rss = step[5]
         damping *= 0.1
         if _negligible(delta, scale, tolerance_mm, standard_errors) or improvement <= 1e-12 * max(
             rss, 1e-300
@@ -299,9 +299,10 @@ def _standard_errors(normal, rss: float, dof: int) -> np.ndarray:
 def _damped_step(
     points, step_of, current, direction, radii, normal, gradient, rss, damping, scale, tolerance_mm
 ):
-    """(delta, damping, trial Linearisation, its direction, its radii) of the first Levenberg–Marquardt
-    step from ``current`` that does not raise the sum of squares (the damping raised tenfold per refusal,
-    at most 12 tries); the trial is None where none does, or where the first step is below the tolerance."""
+    """(delta, damping, trial Linearisation, its direction, its radii, its sum of squares) of the first
+    Levenberg–Marquardt step from ``current`` that does not raise the sum of squares (the damping raised
+    tenfold per refusal, at most 12 tries); the trial (and its sum) is None where none does, or where the
+    first step is below the tolerance."""
     for attempt in range(12):
         damped = normal + damping * np.diag(np.diag(normal))
         try:
@@ -313,15 +314,16 @@ def _damped_step(
             # tolerance: the current estimate is the answer, and its linearisation is at hand, so the
             # pass over the points that would only confirm it is saved. (Only with a tolerance: a
             # full-accuracy fit takes that last step, so its result does not depend on this shortcut.)
-            return delta, damping, None, direction, radii
+            return delta, damping, None, direction, radii, None
         trial_point, trial_direction, trial_radii = apply_step(
             current.point, direction, radii, current.basis, delta
         )
         trial = linearise(points, step_of, trial_point, trial_direction, trial_radii)
-        if trial.rss <= rss * (1 + 1e-12):
-            return delta, damping, trial, trial_direction, trial_radii
+        trial_rss = trial.rss  # a pass over the points: worked out once, handed on
+        if trial_rss <= rss * (1 + 1e-12):
+            return delta, damping, trial, trial_direction, trial_radii, trial_rss
         damping = max(damping * 10.0, 1e-6)
-    return delta, damping, None, direction, radii
+    return delta, damping, None, direction, radii, None
 
 
 _AXIAL_BLOCKS = 8  # blocks along the axis for the cluster-robust covariance

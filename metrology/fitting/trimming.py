@@ -144,7 +144,7 @@ def _within_field(residuals, step_of, where: _Surface, fields, thresholds) -> np
     the field evaluated (on an ideal part, a thin shell of them).
     """
     magnitude = np.abs(residuals)
-    keep = magnitude < thresholds[step_of]
+    keep = magnitude < (thresholds[0] if thresholds.size == 1 else thresholds.take(step_of))
     for k, field in enumerate(fields):
         if field is None:
             continue
@@ -155,6 +155,20 @@ def _within_field(residuals, step_of, where: _Surface, fields, thresholds) -> np
         )
         keep[unsure] = np.abs(residuals[unsure] - field.evaluate(where.take(unsure))) < thresholds[k]
     return keep
+
+
+def _noise_sigmas(residuals, step_of, fields, inliers) -> np.ndarray:
+    """σ (K,) mm of each step: its form field's, else the MAD σ of its ``inliers``' residuals (0: none)."""
+    sigmas = np.zeros(len(fields))
+    for k, field in enumerate(fields):
+        if field is not None:
+            sigmas[k] = field.sigma_mm
+            continue
+        on_step = inliers if len(fields) == 1 else inliers & (step_of == k)  # one step: every point's
+        chosen = np.flatnonzero(on_step)
+        if chosen.size:
+            sigmas[k] = robust_sigma(residuals.take(chosen))
+    return sigmas
 
 
 @dataclass(frozen=True)
@@ -178,23 +192,14 @@ class _Trimming:
             _form_fields(residuals, step_of, where, fitted, radii) if use_fields else (None,) * radii.shape[0]
         )
         if thresholds is None:
-            thresholds = np.array(
-                [
-                    self.k_sigma * fields[k].sigma_mm
-                    if fields[k] is not None
-                    else self.k_sigma * robust_sigma(residuals[inliers & (step_of == k)])
-                    if np.any(inliers & (step_of == k))
-                    else 0.0
-                    for k in range(radii.shape[0])
-                ]
-            )
+            thresholds = self.k_sigma * _noise_sigmas(residuals, step_of, fields, inliers)
         # Exact geometry (an analytic cloud) has residuals of round-off only, and σ 0: a band of 0 would
         # trim every point. The floor is far below any scanner's noise.
         thresholds = np.maximum(thresholds, ROUND_OFF_TO_RADIUS * np.abs(radii))
         keep = _within_field(residuals, step_of, where, fields, thresholds)
         if self.windows is not None:
             windows, axial = self.windows, self.window_axial
-            keep &= (axial >= windows[step_of, 0]) & (axial <= windows[step_of, 1])
+            keep &= (axial >= windows[:, 0].take(step_of)) & (axial <= windows[:, 1].take(step_of))
         return keep, step_of, fields
 
     def solve(self, keep, step_all, point, direction, radii, iterations: int):
