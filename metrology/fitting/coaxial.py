@@ -12,6 +12,7 @@ covers correlated residuals (a real part's form) as well as white noise.
 from __future__ import annotations
 
 import dataclasses
+import functools
 from dataclasses import dataclass
 
 import numpy as np
@@ -96,11 +97,13 @@ class Linearisation:
         return float(np.einsum("i,i->", self.residuals, self.residuals))
 
 
-def linearise(points, step_of, point, direction, radii) -> Linearisation:
+def linearise(points, step_of, point, direction, radii, radius_columns=None) -> Linearisation:
     """Linearise at an estimate, first sliding its point to the axial middle (mid-range) of ``points``.
 
     One pass over the points does both: sliding the point along the axis changes neither the residuals
-    nor the radial directions, only the axial coordinates, by a constant.
+    nor the radial directions, only the axial coordinates, by a constant. ``radius_columns`` (m, K): the
+    Jacobian's radius columns (:func:`_radius_columns`), which depend on the steps alone, where a caller
+    linearising the same points again has them; None: written here.
     """
     basis = perpendicular_basis(direction)
     # One thin product gives the axial coordinate and both radial components: with u, v ⟂ a,
@@ -130,12 +133,20 @@ def linearise(points, step_of, point, direction, radii) -> Linearisation:
     np.multiply(along_v, inverse, out=jacobian[:, 1])
     np.multiply(axial, jacobian[:, 0], out=jacobian[:, 2])
     np.multiply(axial, jacobian[:, 1], out=jacobian[:, 3])
-    if n_steps == 1:
+    if radius_columns is not None:
+        jacobian[:, N_AXIS_PARAMETERS:] = radius_columns
+    elif n_steps == 1:
         jacobian[:, N_AXIS_PARAMETERS] = -1.0
     else:
-        for k in range(n_steps):  # 0 − [on step k]: −1 or +0, column by column (a scatter is ~10× slower)
-            np.subtract(0.0, step_of == k, out=jacobian[:, N_AXIS_PARAMETERS + k])
+        _radius_columns(step_of, out=jacobian[:, N_AXIS_PARAMETERS:])
     return Linearisation(point=point, residuals=residuals, jacobian=jacobian, axial=axial, basis=basis)
+
+
+def _radius_columns(step_of, out) -> np.ndarray:
+    """``out`` (m, K) filled with the Jacobian's radius columns: d/dr_k = −1 on step k, +0 elsewhere."""
+    for k in range(out.shape[1]):  # 0 − [on step k], column by column (a scatter is ~10× slower)
+        np.subtract(0.0, step_of == k, out=out[:, k])
+    return out
 
 
 def block_normal(jacobian, columns, residuals) -> tuple[np.ndarray, np.ndarray]:
@@ -225,7 +236,12 @@ def fit_coaxial(
     damping = 0.0
     iterations = 0
     converged = False
-    current = linearise(points, step_of, initial.point, direction, radii)
+    # Several steps: their radius columns are the same at every estimate, written once.
+    columns = None
+    if radii.shape[0] > 1:
+        columns = _radius_columns(step_of, np.empty((points.shape[0], radii.shape[0]), order="F"))
+    at = functools.partial(linearise, points, step_of, radius_columns=columns)
+    current = at(initial.point, direction, radii)
     rss = current.rss
     dof = points.shape[0] - n_parameters
     for iterations in range(1, max_iterations + 1):
@@ -233,7 +249,7 @@ def fit_coaxial(
         gradient = current.jacobian.T @ current.residuals
         standard_errors = _standard_errors(normal, rss, dof)
         step = _damped_step(
-            points, step_of, current, direction, radii, normal, gradient, rss, damping, scale, tolerance_mm
+            at, current, direction, radii, normal, gradient, rss, damping, scale, tolerance_mm
         )
         delta, damping = step[0], step[1]
         if step[2] is None:
@@ -296,13 +312,11 @@ def _standard_errors(normal, rss: float, dof: int) -> np.ndarray:
         return np.zeros(normal.shape[0])
 
 
-def _damped_step(
-    points, step_of, current, direction, radii, normal, gradient, rss, damping, scale, tolerance_mm
-):
+def _damped_step(at, current, direction, radii, normal, gradient, rss, damping, scale, tolerance_mm):
     """(delta, damping, trial Linearisation, its direction, its radii, its sum of squares) of the first
     Levenberg–Marquardt step from ``current`` that does not raise the sum of squares (the damping raised
     tenfold per refusal, at most 12 tries); the trial (and its sum) is None where none does, or where the
-    first step is below the tolerance."""
+    first step is below the tolerance. ``at(point, direction, radii)``: the fit's points linearised there."""
     for attempt in range(12):
         damped = normal + damping * np.diag(np.diag(normal))
         try:
@@ -318,7 +332,7 @@ def _damped_step(
         trial_point, trial_direction, trial_radii = apply_step(
             current.point, direction, radii, current.basis, delta
         )
-        trial = linearise(points, step_of, trial_point, trial_direction, trial_radii)
+        trial = at(trial_point, trial_direction, trial_radii)
         trial_rss = trial.rss  # a pass over the points: worked out once, handed on
         if trial_rss <= rss * (1 + 1e-12):
             return delta, damping, trial, trial_direction, trial_radii, trial_rss
