@@ -371,30 +371,24 @@ def _refine(
     # This fit seeds the search for steps (on the detection sample) and the final fit, so an evenly
     # strided share of the band gives its axis well enough; every point is fitted once, at the end.
     stride = max(1, near.size // _SEED_FIT_POINTS)
+    sampled = work.points.take(near[::stride], axis=0)
     # Its covariance is worked out only where it is the answer (every point in it, no steps).
     seed_fit = trimmed_fit(
-        work.points[near[::stride]],
-        start,
-        initial_threshold_mm=threshold_mm,
-        k_sigma=k_sigma,
-        covariance=False,
+        sampled, start, initial_threshold_mm=threshold_mm, k_sigma=k_sigma, covariance=False
     )
     for _ in range(_RECENTRE_ROUNDS):
         # RANSAC's cylinder through a lobed part can sit a good part of the band off the surface's
         # least-squares one; the band is then centred again on the refined cylinder, so it holds every crest.
         refined = seed_fit.solution.cylinder()
-        sampled = work.points[near[::stride]]
         if np.max(np.abs(refined.radial_residuals(sampled) - start.radial_residuals(sampled))) < 0.25 * band:
             break
         start = refined
         near = _points_near(work, start, band, cos_tolerance)
         stride = max(1, near.size // _SEED_FIT_POINTS)
+        sampled = work.points.take(near[::stride], axis=0)
+        threshold = k_sigma * seed_fit.sigma_robust
         seed_fit = trimmed_fit(
-            work.points[near[::stride]],
-            start,
-            initial_threshold_mm=k_sigma * seed_fit.sigma_robust,
-            k_sigma=k_sigma,
-            covariance=False,
+            sampled, start, initial_threshold_mm=threshold, k_sigma=k_sigma, covariance=False
         )
     joint = (
         _fit_with_steps(
@@ -410,7 +404,7 @@ def _refine(
     # The seed fit is exactly the warm start trimmed_fit would compute (a strided share of the band,
     # converged): start from it instead of computing it a second time.
     return trimmed_fit(
-        work.points[near],
+        work.points.take(near, axis=0),
         seed_fit.solution.cylinder(),
         initial_threshold_mm=k_sigma * seed_fit.sigma_robust,
         k_sigma=k_sigma,
