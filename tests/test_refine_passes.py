@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from metrology.fitting.coaxial import linearise
-from metrology.fitting.geometry import BLOCK_POINTS, Cylinder, normals_radial
+from metrology.fitting.geometry import BLOCK_POINTS, Cylinder, angles_around_axis, normals_radial
 from metrology.fitting.noise import MAD_TO_SIGMA, robust_sigma
 from metrology.fitting.trimming import trimmed_fit
 
@@ -91,3 +91,17 @@ def test_a_deferred_covariance_is_the_one_worked_out_at_once():
     assert np.all(np.isfinite(at_once.solution.covariance)) and at_once.with_covariance() is at_once
     # Each point sits on the step it was drawn on: the nearer radius, step by step.
     assert np.array_equal(at_once.step_of, (points[at_once.inlier_index, 2] < 0).astype(np.int64))
+
+
+def test_angles_around_the_axis_are_np_mods_bit_for_bit():
+    rng = np.random.default_rng(4)
+    points = rng.normal(0.0, 10.0, (5000, 3))
+    points[:10, 1] = 0.0  # on the +u half-line: 0°
+    points[10:20, 1], points[10:20, 0] = -0.0, -3.0  # on the −u half-line with a −0 component: 180°
+    points[20:30, :2] = -0.0  # on the axis itself
+    cylinder = Cylinder([0.0, 0.0, 0.0], [0.0, 0.0, 1.0], 5.0)
+    radial = points[:, :2] @ cylinder.basis()[:, :2].T
+    plain = np.mod(np.degrees(np.arctan2(radial[:, 1], radial[:, 0])), 360.0)
+    angles = angles_around_axis(points, cylinder)
+    assert np.array_equal(angles, plain) and np.array_equal(np.signbit(angles), np.signbit(plain))
+    assert np.all((angles >= 0.0) & (angles < 360.0))

@@ -176,7 +176,9 @@ def angles_around_axis(points, cylinder: Cylinder, basis: np.ndarray | None = No
     basis = cylinder.basis() if basis is None else basis
     radial = frame_coordinates(as_points(points), cylinder.point, basis)
     angles = np.degrees(np.arctan2(radial[:, 1], radial[:, 0]))
-    return np.mod(angles, 360.0)
+    # np.mod(angles, 360) of angles in [−180, 180], at a fifth of its cost: a negative one + 360, another
+    # + 0 (which makes −0 the +0 that np.mod gives).
+    return np.where(angles < 0.0, angles + 360.0, angles + 0.0)
 
 
 def angular_coverage_deg(angles_deg: np.ndarray) -> float:
@@ -272,9 +274,10 @@ def dense_axial_run(axial, *, bridge_gap_mm: float = 0.0) -> tuple[float, float,
     longest = int(np.argmax(ends - starts))
     run_low = low + starts[longest] * bin_mm
     run_high = low + ends[longest] * bin_mm
-    in_run = axial[(axial >= run_low) & (axial <= run_high)]
-    first_bin = in_run[in_run < run_low + bin_mm]
-    last_bin = in_run[in_run > run_high - bin_mm]
+    # The values are sorted: each share is a slice (the same values, in the same order, as a mask picks).
+    in_run = axial[np.searchsorted(axial, run_low, "left") : np.searchsorted(axial, run_high, "right")]
+    first_bin = in_run[: np.searchsorted(in_run, run_low + bin_mm, "left")]
+    last_bin = in_run[np.searchsorted(in_run, run_high - bin_mm, "right") :]
     front = float(np.quantile(first_bin, 0.02)) if first_bin.size else run_low
     back = float(np.quantile(last_bin, 0.98)) if last_bin.size else run_high
     return front, back, int(in_run.size), bin_mm
