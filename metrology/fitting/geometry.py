@@ -109,14 +109,34 @@ class Cylinder:
         return perpendicular_basis(self.direction)
 
 
+#: Element-wise passes over more points than this go block by block: each block's temporaries stay in
+#: the cache, and every point's arithmetic (its bits) is the same as in one pass.
+BLOCK_POINTS = 65536
+
+
+def point_blocks(n_points: int):
+    """Slices of at most ``BLOCK_POINTS`` consecutive points covering ``range(n_points)``, in order."""
+    return (slice(start, start + BLOCK_POINTS) for start in range(0, n_points, BLOCK_POINTS))
+
+
 def normals_radial(points, normals, cylinder: Cylinder, cos_tolerance: float) -> np.ndarray:
     """Mask (n,) of the points whose normal is radial to ``cylinder`` within the tolerance.
 
     Column by column, without (n, 3) temporaries of the radial offsets, their squares or the products:
     the bits of ``‖radial‖`` as ``np.linalg.norm(radial, axis=1)`` sums it, ``(x² + y²) + z²``, and of
     ``n·radial`` as ``np.einsum("ij,ij->i", normals, radial)`` does, ``(n_x r_x + n_z r_z) + n_y r_y``
-    (compared on the bench's clouds), at about a third of the time.
+    (compared on the bench's clouds), at about a third of the time; block by block
+    (:data:`BLOCK_POINTS`), at about half that again on a million points.
     """
+    points, normals = np.asarray(points, dtype=np.float64), np.asarray(normals, dtype=np.float64)
+    radial = np.empty(points.shape[0], dtype=bool)
+    for block in point_blocks(points.shape[0]):
+        radial[block] = _normals_radial_block(points[block], normals[block], cylinder, cos_tolerance)
+    return radial
+
+
+def _normals_radial_block(points, normals, cylinder: Cylinder, cos_tolerance: float) -> np.ndarray:
+    """:func:`normals_radial` of one block of points."""
     offsets = points - cylinder.point
     along = offsets @ cylinder.direction
     direction = cylinder.direction.tolist()
@@ -156,7 +176,9 @@ def angles_around_axis(points, cylinder: Cylinder, basis: np.ndarray | None = No
     basis = cylinder.basis() if basis is None else basis
     radial = frame_coordinates(as_points(points), cylinder.point, basis)
     angles = np.degrees(np.arctan2(radial[:, 1], radial[:, 0]))
-    return np.mod(angles, 360.0)
+    # np.mod(angles, 360) of angles in [−180, 180], at a fifth of its cost: a negative one + 360, another
+    # + 0 (which makes −0 the +0 that np.mod gives).
+    return np.where(angles < 0.0, angles + 360.0, angles + 0.0)
 
 
 def angular_coverage_deg(angles_deg: np.ndarray) -> float:
@@ -252,9 +274,10 @@ def dense_axial_run(axial, *, bridge_gap_mm: float = 0.0) -> tuple[float, float,
     longest = int(np.argmax(ends - starts))
     run_low = low + starts[longest] * bin_mm
     run_high = low + ends[longest] * bin_mm
-    in_run = axial[(axial >= run_low) & (axial <= run_high)]
-    first_bin = in_run[in_run < run_low + bin_mm]
-    last_bin = in_run[in_run > run_high - bin_mm]
+    # The values are sorted: each share is a slice (the same values, in the same order, as a mask picks).
+    in_run = axial[np.searchsorted(axial, run_low, "left") : np.searchsorted(axial, run_high, "right")]
+    first_bin = in_run[: np.searchsorted(in_run, run_low + bin_mm, "left")]
+    last_bin = in_run[np.searchsorted(in_run, run_high - bin_mm, "right") :]
     front = float(np.quantile(first_bin, 0.02)) if first_bin.size else run_low
     back = float(np.quantile(last_bin, 0.98)) if last_bin.size else run_high
     return front, back, int(in_run.size), bin_mm
