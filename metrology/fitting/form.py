@@ -348,6 +348,7 @@ def _joint_step(points, step_of, solution, iterations: int = 5, prior_variances=
         move = float(np.max(np.abs(state.jacobian @ delta[:n_cylinder])))
         if move > _JOINT_MOVE_TO_RADIUS * float(radii[0]):
             return None
+        del state, products, residuals  # the last linearisation's arrays go before the next one's come
         state = linearise(points, step_of, point, direction, radii)
         if move < 1e-9 * float(radii[0]):
             break  # the last step moved no point by a measurable amount (the columns stand)
