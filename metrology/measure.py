@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import dataclasses
 import os
-import threading
 import time
 from dataclasses import dataclass
 from typing import Callable
@@ -38,7 +37,7 @@ from metrology.pose.station_terms import (
     with_budget,
 )
 from metrology.reading.io import MIN_POINTS, Cloud, InputError, cloud_note
-from metrology.views import PartScan, View, read_part
+from metrology.views import PartScan, View, one_view, read_part
 
 #: Clouds at least this large get progress lines: their fit takes about a second or more.
 PROGRESS_POINTS = 500_000
@@ -53,7 +52,8 @@ class PairMeasurement:
     Attributes
     ----------
     inner_cloud, outer_cloud : Cloud
-        The scans as read (mm).
+        The scans as read (mm), without their normals (``normals`` None: the fit, their one reader, let
+        them go; ``inner_scan.oriented`` says whether the file had them).
     inner_fit, outer_fit : CylinderFit
         Each part's cylinder.
     pose : RelativePose
@@ -315,7 +315,7 @@ def _scene_parts(path, reading: dict, profile, radii_mm, tolerance):
             declared_units=whole.cloud.declared_units,
         )
         view = View(cloud.source, cloud.sha256, cloud.n_points, cloud.viewpoint, float("nan"))
-        scans.append(PartScan(cloud, (view,), np.zeros(cloud.n_points, dtype=np.int64)))
+        scans.append(PartScan(cloud, (view,), one_view(cloud.n_points)))
     scans[0] = dataclasses.replace(scans[0], file_notes=(*whole.notes(), parts.note(whole.cloud.source)))
     return Scene(whole.cloud, parts), scans[0], scans[1]
 
@@ -342,56 +342,27 @@ def _require_two_files(inner_path: str, outer_path: str) -> None:
         )
 
 
-def _both_parts(parts, read, fit, overlap: bool | None = None) -> list[tuple[PartScan, CylinderFit]]:
-    """``[(scan, fit)]`` of the ``(source, nominal_mm, role)`` parts (``read(source)``: the scan), fitted one
-    after the other, the second read beside the first fit where ``overlap`` (None: :func:`_a_core_is_free`).
-    A failure is raised as reading both, then fitting both would meet it first. Not side by side: two fits
-    hold both working sets (a 1M-point pair's peak +50 %). The overlapped read saves time only on a free
-    core, and holds the second cloud and its read's arrays at the first fit's peak: 329 MiB for a 1M-point
-    pair, 279 read after the fit (docs/metrology.md §6.3). The helper thread is a daemon (Ctrl-C)."""
+def _both_parts(parts, read, fit) -> list[tuple[PartScan, CylinderFit]]:
+    """``[(scan, fit)]`` of the ``(source, nominal_mm, role)`` parts (``read(source)``: the scan), one
+    after the other: the first read and fitted, then the second, each scan kept without its normals once
+    fitted (:meth:`metrology.views.PartScan.fitted`: the fit is their one reader). A failure is raised as
+    reading both, then fitting both would meet it first.
+
+    Not side by side (two fits hold both working sets), and the second part is not read beside the first
+    fit either: on a free core that gave the read's time back (about 0.1 s of a 1M-point pair's), but held
+    the second cloud and its read's arrays at the first fit's peak (a 1M-point pair's peak 389 MiB against
+    330 read after the fit): the memory the command may take (SPEC §8) before a tenth of a second."""
     (first_source, first_nominal_mm, first_role), (second_source, second_nominal_mm, second_role) = parts
     first_scan = read(first_source)
-    if not (_a_core_is_free() if overlap is None else overlap):
-        try:
-            first_fit = fit(first_scan, first_nominal_mm, first_role)
-        except Exception:  # not Ctrl-C: that leaves at once
-            read(second_source)  # its failure, if any, is the one to raise (read both, then fit both)
-            raise
-        second_scan = read(second_source)
-        return [(first_scan, first_fit), (second_scan, fit(second_scan, second_nominal_mm, second_role))]
-    second: dict = {}
-
-    def read_second() -> None:
-        try:
-            second["scan"] = read(second_source)
-        except BaseException as error:  # raised again below, in the caller's thread
-            second["error"] = error
-
-    helper = threading.Thread(target=read_second, name=f"read {second_role} part", daemon=True)
-    helper.start()
     try:
         first_fit = fit(first_scan, first_nominal_mm, first_role)
     except Exception:  # not Ctrl-C: that leaves at once
-        _raise_read_failure(helper, second)
+        read(second_source)  # its failure, if any, is the one to raise (read both, then fit both)
         raise
-    _raise_read_failure(helper, second)
-    return [(first_scan, first_fit), (second["scan"], fit(second["scan"], second_nominal_mm, second_role))]
-
-
-def _a_core_is_free() -> bool:
-    """Whether a core beside this process's own is idle: the last minute's load average at least one below
-    the cores this process may run on (where either cannot be had: no)."""
-    try:
-        return len(os.sched_getaffinity(0)) - os.getloadavg()[0] >= 1.0
-    except (AttributeError, OSError):
-        return False
-
-
-def _raise_read_failure(helper: threading.Thread, second: dict) -> None:
-    """Wait for the second part's read (``helper``), and raise its failure if it failed."""
-    helper.join()
-    if "error" in second:
-        raise second.pop("error") from None
+    first_scan = first_scan.fitted()  # its normals let go before the second part is read
+    second_scan = read(second_source)
+    second_fit = fit(second_scan, second_nominal_mm, second_role)
+    return [(first_scan, first_fit), (second_scan.fitted(), second_fit)]
 
 
 def _read_views(paths, units: str | None, viewpoint_mm, method: str, seed: int) -> PartScan:

@@ -82,13 +82,25 @@ class PartScan:
         view has orientation evidence, else none (convexity unknown).
     views : tuple of View
     view_of_point : (n,) int
-        Index in ``views`` of each of ``cloud``'s points.
+        Index in ``views`` of each of ``cloud``'s points (one view: a read-only view of one zero).
+    file_notes : tuple of str
+        What the reader dropped from each file (:func:`metrology.reading.io.cloud_note`).
+    oriented : bool or None
+        Whether ``cloud`` was read with normals; None: as ``cloud.normals`` says (:meth:`fitted` lets them
+        go and states it here).
     """
 
     cloud: Cloud
     views: tuple[View, ...]
     view_of_point: np.ndarray
     file_notes: tuple[str, ...] = ()
+    oriented: bool | None = None
+
+    def fitted(self) -> PartScan:
+        """This scan without its cloud's normals, once its fit (their one reader) is done: what a measurement
+        keeps of a part (:meth:`metrology.reading.io.Cloud.without_normals`); its notes are the same."""
+        oriented = self.cloud.normals is not None if self.oriented is None else self.oriented
+        return dataclasses.replace(self, cloud=self.cloud.without_normals(), oriented=oriented)
 
     @property
     def noise_sigma_mm(self) -> float | None:
@@ -104,7 +116,7 @@ class PartScan:
         if len(self.views) < 2:
             return self.file_notes
         lines = list(self.file_notes)
-        if self.cloud.normals is None:
+        if not (self.cloud.normals is not None if self.oriented is None else self.oriented):
             lines.append(
                 f"note: {self.cloud.source}: a view without normals or a viewpoint: convexity is unknown "
                 "(give each file's viewpoint, or --viewpoint)"
@@ -166,8 +178,14 @@ def read_part(
     if len(pieces) == 1:
         cloud = clouds[0]
         view = View(cloud.source, cloud.sha256, cloud.n_points, cloud.viewpoint, float("nan"))
-        return PartScan(cloud, (view,), np.zeros(cloud.n_points, dtype=np.int64), notes)
+        return PartScan(cloud, (view,), one_view(cloud.n_points), notes)
     return dataclasses.replace(_joined(clouds[0], pieces, seed), file_notes=notes)
+
+
+def one_view(n_points: int) -> np.ndarray:
+    """``view_of_point`` of a part seen in one view: (n,) int64 zeros, read-only, with no (n,) array behind
+    them (a stride of 0)."""
+    return np.broadcast_to(np.zeros(1, dtype=np.int64), (n_points,))
 
 
 def _has_sensor(cloud: Cloud) -> bool:

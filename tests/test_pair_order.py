@@ -1,5 +1,5 @@
-"""measure_pair fits the two parts one after the other (the second read beside the first fit where a core
-is free, else after it), and fails as reading both, then fitting both would: the same either way."""
+"""measure_pair fits the two parts one after the other (the second read after the first fit), and fails as
+reading both, then fitting both would."""
 
 import numpy as np
 import pytest
@@ -14,13 +14,6 @@ def no_cylinder(tmp_path_factory):
     path = tmp_path_factory.mktemp("pair") / "box.ply"
     write_ply(path, np.random.default_rng(3).uniform(-50.0, 50.0, size=(2_000, 3)))
     return str(path)
-
-
-@pytest.fixture(autouse=True, params=[True, False], ids=["read beside the fit", "read after the fit"])
-def overlap(request, monkeypatch):
-    """Each test with the second part read beside the first fit, and read after it (whatever the load)."""
-    monkeypatch.setattr("metrology.measure._a_core_is_free", lambda: request.param)
-    return request.param
 
 
 def test_both_unreadable_names_the_inner_scan(tmp_path):

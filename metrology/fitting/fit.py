@@ -236,7 +236,12 @@ def fit_cylinder_unchecked(
         raise InputError(f"{work.source}: least-squares refinement failed ({error})") from None
     # A mesh's flat facets sag below the surface: the data's resolution, which the noise estimate misses.
     facets_mm = facet_sigma(getattr(cloud_or_points, "facet_mm", None), float(result.solution.radii[0]))
-    fit = _report(result, work, candidate_index, convex, max(noise.sigma_mm, facets_mm), form)
+    inlier_rows = candidate_index[result.inlier_index]
+    inlier_points = work.points[inlier_rows]
+    # Only the inliers are read from here on: the working copy is let go before the form's joint step,
+    # the fit's peak (a 1M-point part's copy is 23 MiB).
+    work = dataclasses.replace(work, points=None, normals=None)
+    fit = _report(result, work, inlier_points, inlier_rows, convex, max(noise.sigma_mm, facets_mm), form)
     if nominal_radius_mm is not None:  # without a window, any other cylinder (a housing wall) is fair game
         _require_one_part(fit, sample, result.solution, work, threshold_mm=inlier_threshold_mm, **window)
     return fit
@@ -279,18 +284,24 @@ class _WorkCloud:
     """The points a fit works on: finite, centred on ``centre`` (a part 1e6 mm from the origin would lose
     digits in every product of the fit: neighbourhood covariances, expanded distances).
 
-    points : (w, 3) float, mm, relative to ``centre``; normals : (w, 3) or None; viewpoint : (3,) or None,
-    relative to ``centre``; kept : (w,) int, their indices in the given cloud of ``n_points``.
+    points : (w, 3) float, mm, relative to ``centre`` (None once the fit has taken its inliers); normals :
+    (w, 3) or None; viewpoint : (3,) or None, relative to ``centre``; kept : (w,) int, their indices in the
+    given cloud of ``n_points``, or None where they are all its rows, in order (a Cloud's: no (n,) copy of
+    ``arange``).
     """
 
-    points: np.ndarray
+    points: np.ndarray | None
     normals: np.ndarray | None
     viewpoint: np.ndarray | None
-    kept: np.ndarray
+    kept: np.ndarray | None
     n_points: int
     centre: np.ndarray
     source: str
     sha256: str
+
+    def rows(self, index: np.ndarray) -> np.ndarray:
+        """The given cloud's row numbers of ``points[index]`` (``index``: int, ascending)."""
+        return index if self.kept is None else self.kept[index]
 
 
 def _check_options(role, nominal_radius_mm, **positive) -> None:
@@ -310,22 +321,28 @@ def _check_options(role, nominal_radius_mm, **positive) -> None:
 
 def _working_cloud(cloud_or_points) -> _WorkCloud:
     """The finite points (and normals) of the input, centred; InputError when fewer than ``MIN_POINTS``."""
-    rows = usable_rows(cloud_or_points)
-    if rows.kept.size < MIN_POINTS:
-        raise InputError(
-            f"{rows.source}: only {rows.kept.size} usable points, a cylinder fit needs {MIN_POINTS}"
-        )
+    if isinstance(cloud_or_points, Cloud):  # trusted: every row finite (usable_rows would take them all)
+        points, normals, viewpoint, source, sha256 = cloud_arrays(cloud_or_points)
+        kept, n_points = None, points.shape[0]
+    else:
+        rows = usable_rows(cloud_or_points)
+        points, normals, viewpoint, source = rows.points, rows.normals, rows.viewpoint, rows.source
+        sha256 = rows.sha256
+        n_points = rows.n_points
+        kept = None if rows.kept.size == n_points else rows.kept  # all rows, in order: no copy kept
+    if points.shape[0] < MIN_POINTS:
+        raise InputError(f"{source}: only {points.shape[0]} usable points, a cylinder fit needs {MIN_POINTS}")
     # A Cloud's mean is the one its reader took (same array, same bits); a bare array's is taken here.
-    centre = cloud_or_points.centroid if isinstance(cloud_or_points, Cloud) else rows.points.mean(axis=0)
+    centre = cloud_or_points.centroid if isinstance(cloud_or_points, Cloud) else points.mean(axis=0)
     return _WorkCloud(
-        points=rows.points - centre,
-        normals=rows.normals,
-        viewpoint=None if rows.viewpoint is None else np.asarray(rows.viewpoint, dtype=np.float64) - centre,
-        kept=rows.kept,
-        n_points=rows.n_points,
+        points=points - centre,
+        normals=normals,
+        viewpoint=None if viewpoint is None else np.asarray(viewpoint, dtype=np.float64) - centre,
+        kept=kept,
+        n_points=n_points,
         centre=centre,
-        source=rows.source,
-        sha256=rows.sha256,
+        source=source,
+        sha256=sha256,
     )
 
 
@@ -419,7 +436,7 @@ def _within(work: _WorkCloud, region_mm, margin_mm: float) -> _WorkCloud:
     return dataclasses.replace(
         work,
         points=work.points[inside],
-        kept=work.kept[inside],
+        kept=np.flatnonzero(inside) if work.kept is None else work.kept[inside],
         normals=None if work.normals is None else work.normals[inside],
     )
 
@@ -552,13 +569,15 @@ def _near_any_step(
     return candidate_index
 
 
-def _report(result, work: _WorkCloud, candidate_index, convex, noise_mm, form: dict) -> CylinderFit:
-    """Assemble the CylinderFit of a trimmed (joint) fit on ``work.points[candidate_index]``."""
-    inlier_points = work.points[candidate_index[result.inlier_index]]
+def _report(
+    result, work: _WorkCloud, inlier_points, inlier_rows, convex, noise_mm, form: dict
+) -> CylinderFit:
+    """Assemble the CylinderFit of a trimmed (joint) fit whose inliers are ``inlier_points``, the
+    ``work.points[inlier_rows]`` (``work``: the working cloud's facts; its points are not read)."""
     formed = solve_with_form(inlier_points, result.step_of, result.solution, **form)
     mask = np.zeros(work.n_points, dtype=bool)
     # kept, candidate_index and inlier_index all ascend, so the residuals already follow the mask's order.
-    mask[work.kept[candidate_index[result.inlier_index]]] = True
+    mask[work.rows(inlier_rows)] = True
     unseen = unseen_form_covariance(
         inlier_points,
         result.step_of,

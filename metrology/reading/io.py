@@ -20,6 +20,7 @@ stays cheap for ``oring --help``.
 
 from __future__ import annotations
 
+import copy
 import functools
 import hashlib
 import os
@@ -155,6 +156,13 @@ class Cloud:
 
     def __len__(self) -> int:
         return self.n_points
+
+    def without_normals(self) -> Cloud:
+        """This cloud with ``normals`` None, its other arrays the same (not copied, not checked again): what
+        is kept of a scan once its fit, the one reader of its normals, is done (23 MiB a 1M-point part)."""
+        lean = copy.copy(self)  # the dataclass's fields and the centroid's cache, shared
+        object.__setattr__(lean, "normals", None)
+        return lean
 
     @functools.cached_property
     def centroid(self) -> np.ndarray:
