@@ -64,6 +64,9 @@ MIN_POINTS = 50
 #: A cloud whose smallest/largest singular value (of the centred points) is below this is flat.
 DEGENERACY_RATIO = 1e-6
 
+#: Rows a block of the reader's elementwise passes holds: their temporaries stay a few MiB at any size.
+_ROW_CHUNK = 1 << 16
+
 _POINT_EXTENSIONS = (".ply", ".pcd", ".xyz", ".txt", ".csv", ".asc", ".pts")
 _MESH_EXTENSIONS = (".stl", ".obj")
 _SCAN_EXTENSIONS = (".e57",)
@@ -414,32 +417,46 @@ def _sensor_evidence(points, viewpoints, scale_to_mm, normals, source, file_unit
 def _usable_rows(points: np.ndarray, normals: np.ndarray | None) -> tuple[np.ndarray, np.ndarray | None]:
     """Mask of rows with finite coordinates (and a usable normal), and the unit normals or None.
 
-    points : (n, 3) float; normals : (n, 3) float or None (a parser's own array may be scaled in place).
-    Returns keep : (n,) bool.
+    points : (n, 3) float; normals : (n, 3) float or None (a parser's own array is scaled in place).
+    Returns keep : (n,) bool. Worked in blocks of :data:`_ROW_CHUNK` rows: no (n, 3) or (n,) float
+    temporaries beside the arrays (each value the same operation on the same operands).
     """
-    # One flat test first: a clean scan (the usual case) needs no row-by-row reduction, 10× slower.
-    finite = np.isfinite(points)
-    keep = np.ones(points.shape[0], dtype=bool) if finite.all() else finite.all(axis=1)
-    del finite
+    keep = np.ones(points.shape[0], dtype=bool)
+    for start in range(0, points.shape[0], _ROW_CHUNK):
+        finite = np.isfinite(points[start : start + _ROW_CHUNK])
+        # One flat test first: a clean block (the usual case) needs no row-by-row reduction, 10× slower.
+        if not finite.all():
+            keep[start : start + _ROW_CHUNK] = finite.all(axis=1)
     if normals is None:
         return keep, None
     normals = np.asarray(normals, dtype=np.float64)
+    # A writer that has no normals often fills them with zeros: then there are none. Otherwise a point
+    # without a usable normal is dropped, because the detector needs oriented points.
+    in_place = normals.flags.writeable and normals.flags.owndata  # the parser's own array
+    unit = normals if in_place else np.empty_like(normals)
+    usable = np.empty(normals.shape[0], dtype=bool)
+    for start in range(0, normals.shape[0], _ROW_CHUNK):
+        rows = slice(start, start + _ROW_CHUNK)
+        usable[rows], divisor = _normal_lengths(normals[rows])
+        np.divide(normals[rows], divisor[:, None], out=unit[rows])
+    if not np.any(usable & keep):
+        return keep, None
+    return keep & usable, unit
+
+
+def _normal_lengths(normals: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(usable, divisor) of a block of normals (k, 3): whether each has a finite, non-zero length, and that
+    length (1 where it has none, so the division leaves it as it is)."""
     with np.errstate(over="ignore", invalid="ignore"):
         # ‖n‖ as np.linalg.norm(axis=1) sums it, (x² + y²) + z², column by column: the same bits
-        # without an (n, 3) temporary of the squares.
+        # without a (k, 3) temporary of the squares.
         lengths = normals[:, 0] * normals[:, 0]
         lengths += normals[:, 1] * normals[:, 1]
         lengths += normals[:, 2] * normals[:, 2]
         np.sqrt(lengths, out=lengths)
     usable = np.isfinite(lengths) & (lengths > 1e-12)
-    # A writer that has no normals often fills them with zeros: then there are none. Otherwise
-    # a point without a usable normal is dropped, because the detector needs oriented points.
-    if not np.any(usable & keep):
-        return keep, None
-    divisor = np.where(usable, lengths, 1.0)[:, None]
-    if normals.flags.writeable and normals.flags.owndata:  # the parser's own array: scaled where it is
-        return keep & usable, np.divide(normals, divisor, out=normals)
-    return keep & usable, normals / divisor
+    lengths[~usable] = 1.0
+    return usable, lengths
 
 
 def _first_occurrences(points: np.ndarray) -> np.ndarray | None:
@@ -452,11 +469,12 @@ def _first_occurrences(points: np.ndarray) -> np.ndarray | None:
     # Cheap screen first: if a hash of the rows has no repeats, no two rows are equal. Bit patterns as
     # integers (adding 0.0 turns -0.0 into 0.0 so equal values match), a column at a time.
     mixed = np.zeros(points.shape[0], dtype=np.uint64)
-    for column, factor in enumerate((0x9E3779B97F4A7C15, 0xC2B2AE3D27D4EB4F, 0x165667B19E3779F9)):
-        key = (points[:, column] + 0.0).view(np.uint64)
-        key *= np.uint64(factor)
-        mixed ^= key
-    del key
+    for start in range(0, points.shape[0], _ROW_CHUNK):  # no (n,) temporary of each column's keys
+        block = points[start : start + _ROW_CHUNK]
+        for column, factor in enumerate((0x9E3779B97F4A7C15, 0xC2B2AE3D27D4EB4F, 0x165667B19E3779F9)):
+            key = (block[:, column] + 0.0).view(np.uint64)
+            key *= np.uint64(factor)
+            mixed[start : start + _ROW_CHUNK] ^= key
     mixed.sort()
     if not np.any(mixed[1:] == mixed[:-1]):
         return None
@@ -470,9 +488,6 @@ def _first_occurrences(points: np.ndarray) -> np.ndarray | None:
     return np.sort(order[starts])
 
 
-_SPREAD_CHUNK_ROWS = 1 << 16
-
-
 def _check_spread(points: np.ndarray, source: str) -> np.ndarray:
     """The points' mean, ``points.mean(axis=0)`` (3,); raise if they coincide, lie on a line or lie on a
     plane.
@@ -483,8 +498,8 @@ def _check_spread(points: np.ndarray, source: str) -> np.ndarray:
     """
     mean = points.mean(axis=0)
     scatter = np.zeros((3, 3))
-    for start in range(0, points.shape[0], _SPREAD_CHUNK_ROWS):  # no (n, 3) centred copy
-        centred = points[start : start + _SPREAD_CHUNK_ROWS] - mean
+    for start in range(0, points.shape[0], _ROW_CHUNK):  # no (n, 3) centred copy
+        centred = points[start : start + _ROW_CHUNK] - mean
         scatter += centred.T @ centred
     singular = np.sqrt(np.clip(np.linalg.eigvalsh(scatter), 0.0, None))[::-1]  # descending
     largest = singular[0]
