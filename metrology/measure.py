@@ -349,9 +349,8 @@ def _both_parts(parts, read, fit) -> list[tuple[PartScan, CylinderFit]]:
     reading both, then fitting both would meet it first.
 
     Not side by side (two fits hold both working sets), and the second part is not read beside the first
-    fit either: on a free core that gave the read's time back (about 0.1 s of a 1M-point pair's), but held
-    the second cloud and its read's arrays at the first fit's peak (a 1M-point pair's peak 389 MiB against
-    330 read after the fit): the memory the command may take (SPEC §8) before a tenth of a second."""
+    fit either: that gives the read's time back only where a core is free, and holds the second cloud and
+    its read's arrays beside the first fit's peak, which is what SPEC §8 bounds."""
     (first_source, first_nominal_mm, first_role), (second_source, second_nominal_mm, second_role) = parts
     first_scan = read(first_source)
     try:
