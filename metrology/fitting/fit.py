@@ -238,9 +238,7 @@ def fit_cylinder_unchecked(
     facets_mm = facet_sigma(getattr(cloud_or_points, "facet_mm", None), float(result.solution.radii[0]))
     inlier_rows = candidate_index[result.inlier_index]
     inlier_points = work.points[inlier_rows]
-    # Only the inliers are read from here on: the working copy is let go before the form's joint step,
-    # the fit's peak (a 1M-point part's copy is 23 MiB).
-    work = dataclasses.replace(work, points=None, normals=None)
+    work = dataclasses.replace(work, points=None, normals=None)  # let go before the joint step, the peak
     fit = _report(result, work, inlier_points, inlier_rows, convex, max(noise.sigma_mm, facets_mm), form)
     if nominal_radius_mm is not None:  # without a window, any other cylinder (a housing wall) is fair game
         _require_one_part(fit, sample, result.solution, work, threshold_mm=inlier_threshold_mm, **window)
@@ -284,10 +282,9 @@ class _WorkCloud:
     """The points a fit works on: finite, centred on ``centre`` (a part 1e6 mm from the origin would lose
     digits in every product of the fit: neighbourhood covariances, expanded distances).
 
-    points : (w, 3) float, mm, relative to ``centre`` (None once the fit has taken its inliers); normals :
-    (w, 3) or None; viewpoint : (3,) or None, relative to ``centre``; kept : (w,) int, their indices in the
-    given cloud of ``n_points``, or None where they are all its rows, in order (a Cloud's: no (n,) copy of
-    ``arange``).
+    points : (w, 3) float, mm, relative to ``centre`` (None once the fit has its inliers); normals : (w, 3)
+    or None; viewpoint : (3,) or None, relative to ``centre``; kept : (w,) int, their indices in the given
+    cloud of ``n_points`` (None: all its rows, in order).
     """
 
     points: np.ndarray | None
@@ -298,10 +295,6 @@ class _WorkCloud:
     centre: np.ndarray
     source: str
     sha256: str
-
-    def rows(self, index: np.ndarray) -> np.ndarray:
-        """The given cloud's row numbers of ``points[index]`` (``index``: int, ascending)."""
-        return index if self.kept is None else self.kept[index]
 
 
 def _check_options(role, nominal_radius_mm, **positive) -> None:
@@ -321,28 +314,22 @@ def _check_options(role, nominal_radius_mm, **positive) -> None:
 
 def _working_cloud(cloud_or_points) -> _WorkCloud:
     """The finite points (and normals) of the input, centred; InputError when fewer than ``MIN_POINTS``."""
-    if isinstance(cloud_or_points, Cloud):  # trusted: every row finite (usable_rows would take them all)
-        points, normals, viewpoint, source, sha256 = cloud_arrays(cloud_or_points)
-        kept, n_points = None, points.shape[0]
-    else:
-        rows = usable_rows(cloud_or_points)
-        points, normals, viewpoint, source = rows.points, rows.normals, rows.viewpoint, rows.source
-        sha256 = rows.sha256
-        n_points = rows.n_points
-        kept = None if rows.kept.size == n_points else rows.kept  # all rows, in order: no copy kept
-    if points.shape[0] < MIN_POINTS:
-        raise InputError(f"{source}: only {points.shape[0]} usable points, a cylinder fit needs {MIN_POINTS}")
+    rows = usable_rows(cloud_or_points)
+    if rows.kept.size < MIN_POINTS:
+        raise InputError(
+            f"{rows.source}: only {rows.kept.size} usable points, a cylinder fit needs {MIN_POINTS}"
+        )
     # A Cloud's mean is the one its reader took (same array, same bits); a bare array's is taken here.
-    centre = cloud_or_points.centroid if isinstance(cloud_or_points, Cloud) else points.mean(axis=0)
+    centre = cloud_or_points.centroid if isinstance(cloud_or_points, Cloud) else rows.points.mean(axis=0)
     return _WorkCloud(
-        points=points - centre,
-        normals=normals,
-        viewpoint=None if viewpoint is None else np.asarray(viewpoint, dtype=np.float64) - centre,
-        kept=kept,
-        n_points=n_points,
+        points=rows.points - centre,
+        normals=rows.normals,
+        viewpoint=None if rows.viewpoint is None else np.asarray(rows.viewpoint, dtype=np.float64) - centre,
+        kept=None if rows.kept.size == rows.n_points else rows.kept,  # every row, in order: no index kept
+        n_points=rows.n_points,
         centre=centre,
-        source=source,
-        sha256=sha256,
+        source=rows.source,
+        sha256=rows.sha256,
     )
 
 
@@ -569,15 +556,13 @@ def _near_any_step(
     return candidate_index
 
 
-def _report(
-    result, work: _WorkCloud, inlier_points, inlier_rows, convex, noise_mm, form: dict
-) -> CylinderFit:
-    """Assemble the CylinderFit of a trimmed (joint) fit whose inliers are ``inlier_points``, the
-    ``work.points[inlier_rows]`` (``work``: the working cloud's facts; its points are not read)."""
+def _report(result, work: _WorkCloud, inlier_points, rows, convex, noise_mm, form: dict) -> CylinderFit:
+    """Assemble the CylinderFit of a trimmed (joint) fit whose inliers are ``inlier_points``, the working
+    cloud's ``points[rows]`` (``work``: its facts; its points are not read)."""
     formed = solve_with_form(inlier_points, result.step_of, result.solution, **form)
     mask = np.zeros(work.n_points, dtype=bool)
     # kept, candidate_index and inlier_index all ascend, so the residuals already follow the mask's order.
-    mask[work.rows(inlier_rows)] = True
+    mask[rows if work.kept is None else work.kept[rows]] = True
     unseen = unseen_form_covariance(
         inlier_points,
         result.step_of,
