@@ -6,6 +6,7 @@ import tracemalloc
 
 import numpy as np
 import pytest
+from conftest import REPO
 
 import metrology.fitting.fit as fit_module
 from metrology.fitting.crb import sample_cylinder_surface
@@ -63,9 +64,10 @@ def test_the_working_copy_is_let_go_before_the_joint_step(spigot, monkeypatch):
 
 
 def test_a_measured_pair_keeps_its_scans_without_normals():
-    inner_file = read_cloud("samples/nominal/inner.ply")
+    pair = REPO / "samples" / "nominal"
+    inner_file = read_cloud(pair / "inner.ply")
     assert inner_file.normals is not None  # the file has them: the fit reads them, nothing after it
-    m = measure_pair("samples/nominal/inner.ply", "samples/nominal/outer.ply")
+    m = measure_pair(str(pair / "inner.ply"), str(pair / "outer.ply"))
     for cloud, scan in ((m.inner_cloud, m.inner_scan), (m.outer_cloud, m.outer_scan)):
         assert cloud.normals is None and scan.cloud is cloud
         assert scan.oriented is True
