@@ -199,8 +199,8 @@ def measure_pair(
     (inner_scan, inner_fit), (outer_scan, outer_fit) = _both_parts(
         ((sources[0], inner_radius_mm, "inner"), (sources[1], outer_radius_mm, "outer")),
         read,
-        lambda scan, nominal_mm, role: _fit_part(
-            scan, nominal_mm, role, radius_tolerance_mm, method, seed, progress, form
+        lambda scan, cloud, nominal_mm, role: _fit_part(
+            scan, cloud, nominal_mm, role, radius_tolerance_mm, method, seed, progress, form
         ),
     )
     scans = (inner_scan, outer_scan)
@@ -343,25 +343,28 @@ def _require_two_files(inner_path: str, outer_path: str) -> None:
 
 
 def _both_parts(parts, read, fit) -> list[tuple[PartScan, CylinderFit]]:
-    """``[(scan, fit)]`` of the ``(source, nominal_mm, role)`` parts (``read(source)``: the scan), one
-    after the other: the first read and fitted, then the second, each scan kept without its normals once
-    fitted (:meth:`metrology.views.PartScan.fitted`: the fit is their one reader). A failure is raised as
-    reading both, then fitting both would meet it first.
+    """``[(scan, fit)]`` of the ``(source, nominal_mm, role)`` parts (``read(source)``: the scan;
+    ``fit(scan, cloud, nominal_mm, role)``), one after the other: the first read and fitted, then the
+    second. Each scan is kept without its normals, and its fit is handed the cloud with them, to let go
+    once read (:meth:`metrology.views.PartScan.handed`: the fit is their one reader, and its peak comes
+    after). A failure is raised as reading both, then fitting both would meet it first.
 
     Not side by side (two fits hold both working sets), and the second part is not read beside the first
     fit either: that gives the read's time back only where a core is free, and holds the second cloud and
     its read's arrays beside the first fit's peak, which is what SPEC §8 bounds."""
     (first_source, first_nominal_mm, first_role), (second_source, second_nominal_mm, second_role) = parts
-    first_scan = read(first_source)
+    first_scan, first_cloud = read(first_source).handed()
     try:
-        first_fit = fit(first_scan, first_nominal_mm, first_role)
+        first_fit = fit(first_scan, first_cloud, first_nominal_mm, first_role)
     except Exception:  # not Ctrl-C: that leaves at once
         read(second_source)  # its failure, if any, is the one to raise (read both, then fit both)
         raise
-    first_scan = first_scan.fitted()  # its normals let go before the second part is read
-    second_scan = read(second_source)
-    second_fit = fit(second_scan, second_nominal_mm, second_role)
-    return [(first_scan, first_fit), (second_scan.fitted(), second_fit)]
+    del first_cloud  # its normals are gone; the scan holds its points
+    second_scan, second_cloud = read(second_source).handed()
+    return [
+        (first_scan, first_fit),
+        (second_scan, fit(second_scan, second_cloud, second_nominal_mm, second_role)),
+    ]
 
 
 def _read_views(paths, units: str | None, viewpoint_mm, method: str, seed: int) -> PartScan:
@@ -378,6 +381,7 @@ def _read_views(paths, units: str | None, viewpoint_mm, method: str, seed: int) 
 
 def _fit_part(
     scan: PartScan,
+    cloud: Cloud,
     nominal_mm: float,
     role: str,
     radius_tolerance_mm: float,
@@ -386,9 +390,8 @@ def _fit_part(
     progress: Callable[[str], None] | None,
     form: tuple[float, bool],
 ) -> CylinderFit:
-    """One part's cylinder in its role (over the union of its views), with progress lines for a large
-    cloud."""
-    cloud = scan.cloud
+    """One part's cylinder in its role (``cloud``: the union of the ``scan``'s views, with its normals),
+    with progress lines for a large cloud."""
     started = time.perf_counter()
     loud = progress is not None and cloud.n_points >= PROGRESS_POINTS
     if loud:

@@ -26,7 +26,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from metrology.fitting.noise import estimate_noise
-from metrology.reading.io import MIN_POINTS, Cloud, InputError, cloud_note, read_cloud
+from metrology.reading.io import MIN_POINTS, Cloud, HandedCloud, InputError, cloud_note, read_cloud
 from metrology.reading.normals import estimate_normals
 
 #: Fewest points a view needs for its own noise estimate (a 16-point neighbourhood, many of them).
@@ -96,9 +96,16 @@ class PartScan:
     file_notes: tuple[str, ...] = ()
     oriented: bool | None = None
 
+    def handed(self) -> tuple[PartScan, HandedCloud]:
+        """(this scan as kept once fitted, the cloud to give its fit): the scan without its cloud's normals
+        (:meth:`fitted`), and the cloud as read, in a :class:`metrology.reading.io.HandedCloud` whose fit
+        lets the normals go once it has read them: held by nothing else, they are not held through the
+        fit's peak."""
+        return self.fitted(), HandedCloud.of(self.cloud)
+
     def fitted(self) -> PartScan:
-        """This scan without its cloud's normals, once its fit (their one reader) is done: what a measurement
-        keeps of a part (:meth:`metrology.reading.io.Cloud.without_normals`); its notes are the same."""
+        """This scan without its cloud's normals, which only its fit reads: what a measurement keeps of a
+        part (:meth:`metrology.reading.io.Cloud.without_normals`); its notes are the same."""
         oriented = self.cloud.normals is not None if self.oriented is None else self.oriented
         return dataclasses.replace(self, cloud=self.cloud.without_normals(), oriented=oriented)
 

@@ -1,18 +1,19 @@
-"""What a measurement holds: the fit lets its working copy of the cloud go before the form's joint step (its
-peak), and a measured pair keeps each scan without the normals only its fit reads (SPEC §8's memory)."""
+"""What a measurement holds: the fit lets its working copy of the cloud and the cloud's normals go before the
+form's joint step (its peak), and a measured pair keeps each scan without the normals only its fit reads
+(SPEC §8's memory)."""
 
 import inspect
 import tracemalloc
 
 import numpy as np
 import pytest
-from conftest import REPO
 
 import metrology.fitting.fit as fit_module
 from metrology.fitting.crb import sample_cylinder_surface
 from metrology.fitting.geometry import Cylinder
 from metrology.measure import measure_pair
-from metrology.reading.io import Cloud, read_cloud
+from metrology.reading.formats.ply import read_binary_ply_file
+from metrology.reading.io import Cloud, HandedCloud, read_cloud
 from metrology.views import PartScan, View, one_view
 
 
@@ -41,11 +42,25 @@ def _bytes_made_in(snapshot: tracemalloc.Snapshot, function) -> int:
 def test_the_working_copy_is_let_go_before_the_joint_step(spigot, monkeypatch):
     # The form's joint step is the fit's peak: by then only the inliers are read, and the working copy
     # (the centred points, as large as the cloud's points) would sit beside the step's design.
+    fits = []
+    held = _live_at_joint_steps(
+        monkeypatch,
+        fit_module._working_cloud,
+        lambda: fits.append(fit_module.fit_cylinder(spigot, nominal_radius_mm=40.0, role="inner")),
+    )
+    assert abs(fits[0].cylinder.radius - 40.0) < 0.01
+    assert len(held) == 1
+    # What is left of it: the centre and the viewpoint's few bytes, no (n, 3) copy and no (n,) row index.
+    assert held[0] < 0.01 * spigot.points.nbytes, held
+
+
+def _live_at_joint_steps(monkeypatch, function, run) -> list[int]:
+    """Bytes allocated inside ``function`` still alive at each form's joint step of ``run()``."""
     held = []
     solve_with_form = fit_module.solve_with_form
 
     def spy(*args, **kwargs):
-        held.append(_bytes_made_in(tracemalloc.take_snapshot(), fit_module._working_cloud))
+        held.append(_bytes_made_in(tracemalloc.take_snapshot(), function))
         return solve_with_form(*args, **kwargs)
 
     monkeypatch.setattr(fit_module, "solve_with_form", spy)
@@ -53,26 +68,52 @@ def test_the_working_copy_is_let_go_before_the_joint_step(spigot, monkeypatch):
     if not tracing:
         tracemalloc.start(8)
     try:
-        fit = fit_module.fit_cylinder(spigot, nominal_radius_mm=40.0, role="inner")
+        run()
     finally:
         if not tracing:
             tracemalloc.stop()
-    assert abs(fit.cylinder.radius - 40.0) < 0.01
-    assert len(held) == 1
-    # What is left of it: the centre and the viewpoint's few bytes, no (n, 3) copy and no (n,) row index.
-    assert held[0] < 0.01 * spigot.points.nbytes, held
+    return held
 
 
-def test_a_measured_pair_keeps_its_scans_without_normals():
-    pair = REPO / "samples" / "nominal"
-    inner_file = read_cloud(pair / "inner.ply")
-    assert inner_file.normals is not None  # the file has them: the fit reads them, nothing after it
-    m = measure_pair(str(pair / "inner.ply"), str(pair / "outer.ply"))
-    for cloud, scan in ((m.inner_cloud, m.inner_scan), (m.outer_cloud, m.outer_scan)):
-        assert cloud.normals is None and scan.cloud is cloud
-        assert scan.oriented is True
+@pytest.fixture(scope="module")
+def pair_40k(tmp_path_factory) -> tuple[str, str]:
+    """A synthetic pair's files, 40k points a part with normals: more than a detection sample."""
+    from metrology.synthetic.simulate import make_scans, write_pair
+
+    pair = make_scans(d_a_mm=0.09, theta_deg=0.05, noise_mm=0.02, points_per_part=40_000, seed=3)
+    paths = write_pair(pair, tmp_path_factory.mktemp("pair40k"))
+    return str(paths.inner), str(paths.outer)
+
+
+def test_a_pair_holds_only_points_at_its_joint_steps(pair_40k, monkeypatch):
+    # The first part's joint step is the command's peak: of what the reader made, only that part's points
+    # are alive there (the pose reads them later); its normals are gone and the second part is not read.
+    measured = []
+    held = _live_at_joint_steps(
+        monkeypatch, read_binary_ply_file, lambda: measured.append(measure_pair(*pair_40k))
+    )
+    m = measured[0]
+    assert m.inner_cloud.n_points > 35_000 and m.outer_cloud.n_points > 35_000
+    assert len(held) == 2
+    assert m.inner_cloud.points.nbytes <= held[0] <= 1.01 * m.inner_cloud.points.nbytes, held
+    both = m.inner_cloud.points.nbytes + m.outer_cloud.points.nbytes
+    assert both <= held[1] <= 1.01 * both, held
+    # What the measurement keeps: each scan as read, without the normals only its fit reads.
+    inner_file = read_cloud(pair_40k[0])
+    assert inner_file.normals is not None
     np.testing.assert_array_equal(m.inner_cloud.points, inner_file.points)
-    assert m.inner_cloud.sha256 == inner_file.sha256
+    for cloud, scan in ((m.inner_cloud, m.inner_scan), (m.outer_cloud, m.outer_scan)):
+        assert cloud.normals is None and scan.cloud is cloud and scan.oriented is True
+
+
+def test_a_handed_cloud_lets_its_normals_go_once_fitted(spigot):
+    handed = HandedCloud.of(spigot)
+    assert handed.normals is spigot.normals and handed.points is spigot.points
+    fit = fit_module.fit_cylinder(handed, nominal_radius_mm=40.0, role="inner")
+    assert handed.normals is None and spigot.normals is not None  # the cloud it was made of is as it was
+    same = fit_module.fit_cylinder(spigot, nominal_radius_mm=40.0, role="inner")
+    assert fit.cylinder.radius == same.cylinder.radius and fit.sigma_radius_mm == same.sigma_radius_mm
+    np.testing.assert_array_equal(fit.inlier_mask, same.inlier_mask)
 
 
 @pytest.mark.parametrize("with_normals", [True, False])

@@ -30,7 +30,7 @@ from metrology.fitting.trimming import trimmed_fit
 from metrology.fitting.unit_mixups import absurd_radius_warning, units_hint, with_declared_units
 from metrology.fitting.unseen_form import unseen_form_covariance
 from metrology.foundation.options import SCAN_DEFAULTS
-from metrology.reading.io import Cloud, InputError, cloud_arrays, usable_rows
+from metrology.reading.io import Cloud, HandedCloud, InputError, cloud_arrays, usable_rows
 
 MIN_POINTS = 50  # fewer points than this cannot give a trustworthy 5-parameter fit
 _BAND_THRESHOLDS = 4.0  # refinement looks at points within this many detection thresholds
@@ -239,6 +239,8 @@ def fit_cylinder_unchecked(
     inlier_rows = candidate_index[result.inlier_index]
     inlier_points = work.points[inlier_rows]
     work = dataclasses.replace(work, points=None, normals=None)  # let go before the joint step, the peak
+    if isinstance(cloud_or_points, HandedCloud):  # and the normals, where the caller keeps only the points
+        cloud_or_points.let_normals_go()
     fit = _report(result, work, inlier_points, inlier_rows, convex, max(noise.sigma_mm, facets_mm), form)
     if nominal_radius_mm is not None:  # without a window, any other cylinder (a housing wall) is fair game
         _require_one_part(fit, sample, result.solution, work, threshold_mm=inlier_threshold_mm, **window)

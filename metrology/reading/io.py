@@ -20,7 +20,6 @@ stays cheap for ``oring --help``.
 
 from __future__ import annotations
 
-import copy
 import functools
 import hashlib
 import os
@@ -49,6 +48,7 @@ from metrology.reading.normals import estimate_normals
 __all__ = [
     "InputError",
     "Cloud",
+    "HandedCloud",
     "UNITS_TO_MM",
     "MIN_POINTS",
     "MAX_COORDINATE_MM",
@@ -163,8 +163,8 @@ class Cloud:
     def without_normals(self) -> Cloud:
         """This cloud with ``normals`` None, its other arrays the same (not copied, not checked again): what
         is kept of a scan once its fit, the one reader of its normals, is done (23 MiB a 1M-point part)."""
-        lean = copy.copy(self)  # the dataclass's fields and the centroid's cache, shared
-        object.__setattr__(lean, "normals", None)
+        lean = Cloud.__new__(Cloud)
+        lean.__dict__.update(self.__dict__, normals=None)  # the other fields and the centroid's cache
         return lean
 
     @functools.cached_property
@@ -172,6 +172,24 @@ class Cloud:
         """The mean of the points, ``points.mean(axis=0)``: (3,) float64, mm (computed once: the reader's
         spread check already takes it, and every fit centres its working copy on it)."""
         return self.points.mean(axis=0)
+
+
+@dataclass(frozen=True, eq=False)
+class HandedCloud(Cloud):
+    """A :class:`Cloud` handed to one fit, which lets its normals go once read (:meth:`let_normals_go`):
+    held by nothing else (:meth:`metrology.views.PartScan.handed`), they are not held through its peak.
+    The one field that changes, once, is ``normals``."""
+
+    @classmethod
+    def of(cls, cloud: Cloud) -> HandedCloud:
+        """``cloud`` to hand over: the same arrays (and centroid's cache), not copied, not checked again."""
+        handed = cls.__new__(cls)
+        handed.__dict__.update(cloud.__dict__)
+        return handed
+
+    def let_normals_go(self) -> None:
+        """Drop this object's hold on the normals (the fit has read them)."""
+        object.__setattr__(self, "normals", None)
 
 
 def _frozen_array(values: object, field: str) -> np.ndarray:
@@ -436,27 +454,20 @@ def _usable_rows(points: np.ndarray, normals: np.ndarray | None) -> tuple[np.nda
     unit = normals if in_place else np.empty_like(normals)
     usable = np.empty(normals.shape[0], dtype=bool)
     for start in range(0, normals.shape[0], _ROW_CHUNK):
-        rows = slice(start, start + _ROW_CHUNK)
-        usable[rows], divisor = _normal_lengths(normals[rows])
-        np.divide(normals[rows], divisor[:, None], out=unit[rows])
+        block = normals[start : start + _ROW_CHUNK]
+        with np.errstate(over="ignore", invalid="ignore"):
+            # ‖n‖ as np.linalg.norm(axis=1) sums it, (x² + y²) + z², column by column: the same bits
+            # without a (k, 3) temporary of the squares.
+            lengths = block[:, 0] * block[:, 0]
+            lengths += block[:, 1] * block[:, 1]
+            lengths += block[:, 2] * block[:, 2]
+            np.sqrt(lengths, out=lengths)
+        usable[start : start + _ROW_CHUNK] = fine = np.isfinite(lengths) & (lengths > 1e-12)
+        lengths[~fine] = 1.0  # left as they are
+        np.divide(block, lengths[:, None], out=unit[start : start + _ROW_CHUNK])
     if not np.any(usable & keep):
         return keep, None
     return keep & usable, unit
-
-
-def _normal_lengths(normals: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(usable, divisor) of a block of normals (k, 3): whether each has a finite, non-zero length, and that
-    length (1 where it has none, so the division leaves it as it is)."""
-    with np.errstate(over="ignore", invalid="ignore"):
-        # ‖n‖ as np.linalg.norm(axis=1) sums it, (x² + y²) + z², column by column: the same bits
-        # without a (k, 3) temporary of the squares.
-        lengths = normals[:, 0] * normals[:, 0]
-        lengths += normals[:, 1] * normals[:, 1]
-        lengths += normals[:, 2] * normals[:, 2]
-        np.sqrt(lengths, out=lengths)
-    usable = np.isfinite(lengths) & (lengths > 1e-12)
-    lengths[~usable] = 1.0
-    return usable, lengths
 
 
 def _first_occurrences(points: np.ndarray) -> np.ndarray | None:
