@@ -238,9 +238,7 @@ def fit_cylinder_unchecked(
     facets_mm = facet_sigma(getattr(cloud_or_points, "facet_mm", None), float(result.solution.radii[0]))
     inlier_rows = candidate_index[result.inlier_index]
     inlier_points = work.points[inlier_rows]
-    work = dataclasses.replace(work, points=None, normals=None)  # let go before the joint step, the peak
-    if isinstance(cloud_or_points, HandedCloud):  # and the normals, where the caller keeps only the points
-        cloud_or_points.let_normals_go()
+    work = _inliers_taken(work, cloud_or_points)
     fit = _report(result, work, inlier_points, inlier_rows, convex, max(noise.sigma_mm, facets_mm), form)
     if nominal_radius_mm is not None:  # without a window, any other cylinder (a housing wall) is fair game
         _require_one_part(fit, sample, result.solution, work, threshold_mm=inlier_threshold_mm, **window)
@@ -284,9 +282,8 @@ class _WorkCloud:
     """The points a fit works on: finite, centred on ``centre`` (a part 1e6 mm from the origin would lose
     digits in every product of the fit: neighbourhood covariances, expanded distances).
 
-    points : (w, 3) float, mm, relative to ``centre`` (None once the fit has its inliers); normals : (w, 3)
-    or None; viewpoint : (3,) or None, relative to ``centre``; kept : (w,) int, their indices in the given
-    cloud of ``n_points`` (None: all its rows, in order).
+    points : (w, 3) float, mm, relative to ``centre`` (None: the inliers taken); normals : (w, 3) or None;
+    viewpoint : (3,) or None, relative to ``centre``; kept : (w,) int, indices among ``n_points`` (None: all).
     """
 
     points: np.ndarray | None
@@ -297,6 +294,14 @@ class _WorkCloud:
     centre: np.ndarray
     source: str
     sha256: str
+
+
+def _inliers_taken(work: _WorkCloud, cloud_or_points) -> _WorkCloud:
+    """``work`` without its points and normals, and a HandedCloud's normals let go (its caller keeps the
+    points only): once the inliers are taken, before the form's joint step, the fit's peak."""
+    if isinstance(cloud_or_points, HandedCloud):
+        cloud_or_points.let_normals_go()
+    return dataclasses.replace(work, points=None, normals=None)
 
 
 def _check_options(role, nominal_radius_mm, **positive) -> None:
@@ -559,8 +564,7 @@ def _near_any_step(
 
 
 def _report(result, work: _WorkCloud, inlier_points, rows, convex, noise_mm, form: dict) -> CylinderFit:
-    """Assemble the CylinderFit of a trimmed (joint) fit whose inliers are ``inlier_points``, the working
-    cloud's ``points[rows]`` (``work``: its facts; its points are not read)."""
+    """The CylinderFit of a trimmed (joint) fit whose inliers are ``inlier_points``: ``points[rows]``."""
     formed = solve_with_form(inlier_points, result.step_of, result.solution, **form)
     mask = np.zeros(work.n_points, dtype=bool)
     # kept, candidate_index and inlier_index all ascend, so the residuals already follow the mask's order.
