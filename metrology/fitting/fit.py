@@ -19,7 +19,7 @@ from metrology.fitting.cylindricity import filtered_cylindricity
 from metrology.fitting.detect import ROLES, detect_cylinder, detection_sample
 from metrology.fitting.form import solve_with_form
 from metrology.fitting.form_terms import form_terms
-from metrology.fitting.geometry import Cylinder, canonical_direction, normals_radial
+from metrology.fitting.geometry import Cylinder, canonical_direction, normals_radial, point_blocks
 from metrology.fitting.least_squares import fit_least_squares
 from metrology.fitting.noise import estimate_noise, facet_sigma, quantisation_sigma, robust_sigma
 from metrology.fitting.quality import assess_fit
@@ -382,24 +382,24 @@ def _refine(
     # This fit seeds the search for steps (on the detection sample) and the final fit, so an evenly
     # strided share of the band gives its axis well enough; every point is fitted once, at the end.
     stride = max(1, near.size // _SEED_FIT_POINTS)
+    sampled = work.points.take(near[::stride], axis=0)
+    # Its covariance is worked out only where it is the answer (every point in it, no steps).
     seed_fit = trimmed_fit(
-        work.points[near[::stride]], start, initial_threshold_mm=threshold_mm, k_sigma=k_sigma
+        sampled, start, initial_threshold_mm=threshold_mm, k_sigma=k_sigma, covariance=False
     )
     for _ in range(_RECENTRE_ROUNDS):
         # RANSAC's cylinder through a lobed part can sit a good part of the band off the surface's
         # least-squares one; the band is then centred again on the refined cylinder, so it holds every crest.
         refined = seed_fit.solution.cylinder()
-        sampled = work.points[near[::stride]]
         if np.max(np.abs(refined.radial_residuals(sampled) - start.radial_residuals(sampled))) < 0.25 * band:
             break
         start = refined
         near = _points_near(work, start, band, cos_tolerance)
         stride = max(1, near.size // _SEED_FIT_POINTS)
+        sampled = work.points.take(near[::stride], axis=0)
+        threshold = k_sigma * seed_fit.sigma_robust
         seed_fit = trimmed_fit(
-            work.points[near[::stride]],
-            start,
-            initial_threshold_mm=k_sigma * seed_fit.sigma_robust,
-            k_sigma=k_sigma,
+            sampled, start, initial_threshold_mm=threshold, k_sigma=k_sigma, covariance=False
         )
     joint = (
         _fit_with_steps(
@@ -411,11 +411,11 @@ def _refine(
     if joint is not None:
         return joint
     if stride == 1:
-        return seed_fit, near  # it already saw every point
+        return seed_fit.with_covariance(), near  # it already saw every point
     # The seed fit is exactly the warm start trimmed_fit would compute (a strided share of the band,
     # converged): start from it instead of computing it a second time.
     return trimmed_fit(
-        work.points[near],
+        work.points.take(near, axis=0),
         seed_fit.solution.cylinder(),
         initial_threshold_mm=k_sigma * seed_fit.sigma_robust,
         k_sigma=k_sigma,
@@ -438,11 +438,9 @@ def _within(work: _WorkCloud, region_mm, margin_mm: float) -> _WorkCloud:
 def _points_near(work: _WorkCloud, cylinder: Cylinder, band_mm: float, cos_tolerance: float) -> np.ndarray:
     """Indices into ``work.points`` of the points within ``band_mm`` of ``cylinder`` (radial normals only,
     where the cloud has normals); InputError when fewer than ``MIN_POINTS``."""
-    near = np.flatnonzero(np.abs(cylinder.radial_residuals(work.points)) < band_mm)
-    if work.normals is not None:
-        # With a normal for every point, edge points of chamfers and shoulders (within k·σ of the radius
-        # but tilted) are dropped before trimming: at a partial arc's end they would tilt the axis.
-        near = near[normals_radial(work.points[near], work.normals[near], cylinder, cos_tolerance)]
+    near = _near_any_step(
+        work.points, work.normals, cylinder, [cylinder.radius], None, band_mm, cos_tolerance
+    )
     if near.size < MIN_POINTS:
         raise InputError(
             f"{work.source}: only {near.size} points near the detected cylinder, need {MIN_POINTS}"
@@ -505,8 +503,6 @@ def _fit_with_steps(points, normals, sample, main, convex, threshold_mm, angle_t
     )
     if not steps:
         return None  # the common case: no pass over every point needed
-    axial = axis.axial_coordinates(points)
-    distance = axis.radial_distances(points)
     band = _band_mm(threshold_mm, axis.radius)
     margin = 0.05 * main_length
     # A step must be real: enough inliers and a residual spread like the nominal step's. One that is not
@@ -519,17 +515,16 @@ def _fit_with_steps(points, normals, sample, main, convex, threshold_mm, angle_t
             [[-np.inf, np.inf]]
             + [[s.axial_window_mm[0] - margin, s.axial_window_mm[1] + margin] for s in steps]
         )
-        candidate_index = _near_any_step(
-            points, normals, axis, distance, axial, radii, windows, band, cos_tolerance
-        )
+        candidate_index = _near_any_step(points, normals, axis, radii, windows, band, cos_tolerance)
         try:
             joint = trimmed_fit(
-                points[candidate_index],
+                points.take(candidate_index, axis=0),
                 axis,
                 initial_threshold_mm=threshold_mm,
                 initial_radii=radii,
                 axial_windows=windows,
                 k_sigma=k_sigma,
+                covariance=False,  # a joint fit whose steps do not hold up is not kept
             )
         except ValueError:
             return None
@@ -542,25 +537,31 @@ def _fit_with_steps(points, normals, sample, main, convex, threshold_mm, angle_t
         counts = np.bincount(joint.step_of, minlength=radii.size)
         real = [counts[k] >= 50 and rms[k] <= 2.0 * rms[0] for k in range(1, radii.size)]
         if all(real):
-            return joint, candidate_index
+            return joint.with_covariance(), candidate_index
         steps = tuple(step for step, keep in zip(steps, real) if keep)
     return None
 
 
-def _near_any_step(
-    points, normals, axis: Cylinder, distance, axial, radii, windows, band: float, cos_tolerance
-):
-    """Indices of the points within ``band`` of the nominal step anywhere, or of another step inside its
-    axial window (``distance``, ``axial``: each point's from ``axis``), with a radial normal where known."""
-    close = np.abs(distance - radii[0]) < band
-    for k in range(1, radii.size):
-        close |= (np.abs(distance - radii[k]) < band) & (axial >= windows[k, 0]) & (axial <= windows[k, 1])
-    candidate_index = np.flatnonzero(close)
-    if normals is not None:
-        candidate_index = candidate_index[
-            normals_radial(points[candidate_index], normals[candidate_index], axis, cos_tolerance)
-        ]
-    return candidate_index
+def _near_any_step(points, normals, axis: Cylinder, radii, windows, band: float, cos_tolerance):
+    """Indices of the points within ``band`` of the nominal step (radius ``radii[0]``) anywhere, or of
+    another step inside its axial window (``windows[k]``, along ``axis`` from its point), with a radial
+    normal where known."""
+    parts = [np.zeros(0, dtype=np.intp)]  # none: no points
+    for block in point_blocks(points.shape[0]):  # the same bits as one pass, its temporaries cached
+        distance = axis.radial_distances(points[block])
+        close = np.abs(distance - radii[0]) < band
+        axial = axis.axial_coordinates(points[block]) if len(radii) > 1 else None
+        for k in range(1, len(radii)):
+            window = (axial >= windows[k, 0]) & (axial <= windows[k, 1])
+            close |= (np.abs(distance - radii[k]) < band) & window
+        index = np.flatnonzero(close)
+        if normals is not None:
+            # With a normal for every point, edge points of chamfers and shoulders (within k·σ of the
+            # radius but tilted) are dropped before trimming: at a partial arc's end they would tilt the axis.
+            chosen = (points[block].take(index, axis=0), normals[block].take(index, axis=0))
+            index = index[normals_radial(*chosen, axis, cos_tolerance)]
+        parts.append(index + block.start)
+    return np.concatenate(parts)
 
 
 def _report(result, work: _WorkCloud, inlier_points, rows, convex, noise_mm, form: dict) -> CylinderFit:
