@@ -297,8 +297,7 @@ class _WorkCloud:
 
 
 def _inliers_taken(work: _WorkCloud, cloud_or_points) -> _WorkCloud:
-    """``work`` without its points and normals, and a HandedCloud's normals let go (its caller keeps the
-    points only): once the inliers are taken, before the form's joint step, the fit's peak."""
+    """``work`` once its inliers are taken: no points or normals (a HandedCloud's let go) at the peak next."""
     if isinstance(cloud_or_points, HandedCloud):
         cloud_or_points.let_normals_go()
     return dataclasses.replace(work, points=None, normals=None)
