@@ -53,7 +53,7 @@ class PairMeasurement:
     ----------
     inner_cloud, outer_cloud : Cloud
         The scans as read (mm), without their normals (``normals`` None: the fit, their one reader, let
-        them go; ``inner_scan.oriented`` says whether the file had them).
+        them go; ``inner_scan.oriented`` says whether the scan had them, read or estimated).
     inner_fit, outer_fit : CylinderFit
         Each part's cylinder.
     pose : RelativePose

@@ -86,8 +86,8 @@ class PartScan:
     file_notes : tuple of str
         What the reader dropped from each file (:func:`metrology.reading.io.cloud_note`).
     oriented : bool or None
-        Whether ``cloud`` was read with normals; None: as ``cloud.normals`` says (:meth:`fitted` lets them
-        go and states it here).
+        Whether ``cloud`` had normals (read or estimated); None: as ``cloud.normals`` says (:meth:`fitted`
+        lets them go and states it here).
     """
 
     cloud: Cloud
