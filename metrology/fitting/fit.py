@@ -30,7 +30,7 @@ from metrology.fitting.trimming import trimmed_fit
 from metrology.fitting.unit_mixups import absurd_radius_warning, units_hint, with_declared_units
 from metrology.fitting.unseen_form import unseen_form_covariance
 from metrology.foundation.options import SCAN_DEFAULTS
-from metrology.reading.io import Cloud, InputError, cloud_arrays, usable_rows
+from metrology.reading.io import Cloud, HandedCloud, InputError, cloud_arrays, usable_rows
 
 MIN_POINTS = 50  # fewer points than this cannot give a trustworthy 5-parameter fit
 _BAND_THRESHOLDS = 4.0  # refinement looks at points within this many detection thresholds
@@ -236,7 +236,10 @@ def fit_cylinder_unchecked(
         raise InputError(f"{work.source}: least-squares refinement failed ({error})") from None
     # A mesh's flat facets sag below the surface: the data's resolution, which the noise estimate misses.
     facets_mm = facet_sigma(getattr(cloud_or_points, "facet_mm", None), float(result.solution.radii[0]))
-    fit = _report(result, work, candidate_index, convex, max(noise.sigma_mm, facets_mm), form)
+    inlier_rows = candidate_index[result.inlier_index]
+    inlier_points = work.points[inlier_rows]
+    work = _inliers_taken(work, cloud_or_points)
+    fit = _report(result, work, inlier_points, inlier_rows, convex, max(noise.sigma_mm, facets_mm), form)
     if nominal_radius_mm is not None:  # without a window, any other cylinder (a housing wall) is fair game
         _require_one_part(fit, sample, result.solution, work, threshold_mm=inlier_threshold_mm, **window)
     return fit
@@ -279,18 +282,25 @@ class _WorkCloud:
     """The points a fit works on: finite, centred on ``centre`` (a part 1e6 mm from the origin would lose
     digits in every product of the fit: neighbourhood covariances, expanded distances).
 
-    points : (w, 3) float, mm, relative to ``centre``; normals : (w, 3) or None; viewpoint : (3,) or None,
-    relative to ``centre``; kept : (w,) int, their indices in the given cloud of ``n_points``.
+    points : (w, 3) float, mm, relative to ``centre`` (None: the inliers taken); normals : (w, 3) or None;
+    viewpoint : (3,) or None, relative to ``centre``; kept : (w,) int, indices among ``n_points`` (None: all).
     """
 
-    points: np.ndarray
+    points: np.ndarray | None
     normals: np.ndarray | None
     viewpoint: np.ndarray | None
-    kept: np.ndarray
+    kept: np.ndarray | None
     n_points: int
     centre: np.ndarray
     source: str
     sha256: str
+
+
+def _inliers_taken(work: _WorkCloud, cloud_or_points) -> _WorkCloud:
+    """``work`` once its inliers are taken: no points or normals (a HandedCloud's let go) at the peak next."""
+    if isinstance(cloud_or_points, HandedCloud):
+        cloud_or_points.let_normals_go()
+    return dataclasses.replace(work, points=None, normals=None)
 
 
 def _check_options(role, nominal_radius_mm, **positive) -> None:
@@ -321,7 +331,7 @@ def _working_cloud(cloud_or_points) -> _WorkCloud:
         points=rows.points - centre,
         normals=rows.normals,
         viewpoint=None if rows.viewpoint is None else np.asarray(rows.viewpoint, dtype=np.float64) - centre,
-        kept=rows.kept,
+        kept=None if rows.kept.size == rows.n_points else rows.kept,  # every row, in order: no index kept
         n_points=rows.n_points,
         centre=centre,
         source=rows.source,
@@ -419,7 +429,7 @@ def _within(work: _WorkCloud, region_mm, margin_mm: float) -> _WorkCloud:
     return dataclasses.replace(
         work,
         points=work.points[inside],
-        kept=work.kept[inside],
+        kept=np.flatnonzero(inside) if work.kept is None else work.kept[inside],
         normals=None if work.normals is None else work.normals[inside],
     )
 
@@ -553,13 +563,12 @@ def _near_any_step(points, normals, axis: Cylinder, radii, windows, band: float,
     return np.concatenate(parts)
 
 
-def _report(result, work: _WorkCloud, candidate_index, convex, noise_mm, form: dict) -> CylinderFit:
-    """Assemble the CylinderFit of a trimmed (joint) fit on ``work.points[candidate_index]``."""
-    inlier_points = work.points[candidate_index[result.inlier_index]]
+def _report(result, work: _WorkCloud, inlier_points, rows, convex, noise_mm, form: dict) -> CylinderFit:
+    """The CylinderFit of a trimmed (joint) fit whose inliers are ``inlier_points``: ``points[rows]``."""
     formed = solve_with_form(inlier_points, result.step_of, result.solution, **form)
     mask = np.zeros(work.n_points, dtype=bool)
     # kept, candidate_index and inlier_index all ascend, so the residuals already follow the mask's order.
-    mask[work.kept[candidate_index[result.inlier_index]]] = True
+    mask[rows if work.kept is None else work.kept[rows]] = True
     unseen = unseen_form_covariance(
         inlier_points,
         result.step_of,
