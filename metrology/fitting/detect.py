@@ -78,7 +78,7 @@ class Detection:
 
 
 def detection_sample(
-    points, normals, viewpoint, *, max_points: int, rng: np.random.Generator
+    points, normals, viewpoint, *, max_points: int, rng: np.random.Generator, centre=None
 ) -> OrientedSample:
     """The oriented sample detection runs on: at most ``max_points`` points with normals.
 
@@ -86,13 +86,16 @@ def detection_sample(
     but it also promotes sparse clutter (every stray point keeps a voxel of its own while the dense
     surface is merged), which lowers the inlier ratio RANSAC lives on; random thinning keeps it.
     Normals come from the cloud when it has them, else from :func:`estimate_normals` on the sample,
-    whose neighbourhoods also measure the noise (``noise``).
+    whose neighbourhoods also measure the noise (``noise``). ``centre`` (3,) mm: the sample's points
+    are given relative to it (the chosen rows centred, not the whole cloud; ``viewpoint`` already is).
     """
     points = np.asarray(points, dtype=np.float64)
     if points.shape[0] > max_points:
         chosen = np.sort(rng.choice(points.shape[0], max_points, replace=False))
         points = points[chosen]
         normals = None if normals is None else np.asarray(normals)[chosen]
+    if centre is not None:
+        points = points - centre
     if normals is not None:
         return OrientedSample(points=points, normals=np.asarray(normals, dtype=np.float64))
     normals, covariances = normals_and_covariances(points, viewpoint)

@@ -210,7 +210,12 @@ def fit_cylinder_unchecked(
     oriented = work.normals is not None or work.viewpoint is not None
     rng = np.random.default_rng(seed)
     sample = detection_sample(
-        work.points, work.normals, work.viewpoint, max_points=MAX_DETECTION_POINTS, rng=rng
+        work.points,
+        work.normals,
+        work.viewpoint,
+        max_points=MAX_DETECTION_POINTS,
+        rng=rng,
+        centre=work.centre,
     )
     noise = _measured_noise(sample, work, noise_mm, rng)
     window = dict(
@@ -237,7 +242,7 @@ def fit_cylinder_unchecked(
     # A mesh's flat facets sag below the surface: the data's resolution, which the noise estimate misses.
     facets_mm = facet_sigma(getattr(cloud_or_points, "facet_mm", None), float(result.solution.radii[0]))
     inlier_rows = candidate_index[result.inlier_index]
-    inlier_points = work.points[inlier_rows]
+    inlier_points = work.centred(inlier_rows)
     work = _inliers_taken(work, cloud_or_points)
     fit = _report(result, work, inlier_points, inlier_rows, convex, max(noise.sigma_mm, facets_mm), form)
     if nominal_radius_mm is not None:  # without a window, any other cylinder (a housing wall) is fair game
@@ -252,7 +257,8 @@ def _measured_noise(sample, work: _WorkCloud, noise_mm: float | None, rng):
     if noise_mm is not None:  # measured by the caller, view by view: the union's neighbourhoods may straddle
         noise = dataclasses.replace(noise, sigma_mm=float(noise_mm))
     # Depth in steps (a consumer RGB-D camera's) leaves flat terraces: the rounding is the noise floor.
-    return dataclasses.replace(noise, sigma_mm=max(noise.sigma_mm, quantisation_sigma(work.points)))
+    floor = max(quantisation_sigma(work.centred_column(j)[:, None]) for j in range(3))
+    return dataclasses.replace(noise, sigma_mm=max(noise.sigma_mm, floor))
 
 
 def _detection(sample, source: str, noise, window: dict, inlier_threshold_mm, remove_planes: bool):
@@ -279,11 +285,12 @@ def _require_one_part(fit: CylinderFit, sample, solution, work, **window) -> Non
 
 @dataclass(frozen=True)
 class _WorkCloud:
-    """The points a fit works on: finite, centred on ``centre`` (a part 1e6 mm from the origin would lose
-    digits in every product of the fit: neighbourhood covariances, expanded distances).
+    """The points a fit works on: finite, each use centred on ``centre`` (a part 1e6 mm from the origin
+    would lose digits in every product of the fit: neighbourhood covariances, expanded distances).
 
-    points : (w, 3) float, mm, relative to ``centre`` (None: the inliers taken); normals : (w, 3) or None;
-    viewpoint : (3,) or None, relative to ``centre``; kept : (w,) int, indices among ``n_points`` (None: all).
+    points : (w, 3) float, mm, as given (None: the inliers taken), centred only as each use takes its rows
+    (:meth:`centred`: no centred copy of every point beside them); normals : (w, 3) or None; viewpoint :
+    (3,) or None, relative to ``centre``; kept : (w,) int, indices among ``n_points`` (None: all).
     """
 
     points: np.ndarray | None
@@ -294,6 +301,17 @@ class _WorkCloud:
     centre: np.ndarray
     source: str
     sha256: str
+
+    def centred(self, index) -> np.ndarray:
+        """The rows ``index`` (int array) of ``points`` relative to ``centre``: the bits of a centred
+        copy's rows, made for those rows only."""
+        rows = self.points.take(index, axis=0)
+        rows -= self.centre
+        return rows
+
+    def centred_column(self, axis: int) -> np.ndarray:
+        """Coordinate ``axis`` of every point relative to ``centre[axis]``, (w,) mm."""
+        return self.points[:, axis] - self.centre[axis]
 
 
 def _inliers_taken(work: _WorkCloud, cloud_or_points) -> _WorkCloud:
@@ -328,7 +346,7 @@ def _working_cloud(cloud_or_points) -> _WorkCloud:
     # A Cloud's mean is the one its reader took (same array, same bits); a bare array's is taken here.
     centre = cloud_or_points.centroid if isinstance(cloud_or_points, Cloud) else rows.points.mean(axis=0)
     return _WorkCloud(
-        points=rows.points - centre,
+        points=rows.points,
         normals=rows.normals,
         viewpoint=None if rows.viewpoint is None else np.asarray(rows.viewpoint, dtype=np.float64) - centre,
         kept=None if rows.kept.size == rows.n_points else rows.kept,  # every row, in order: no index kept
@@ -381,7 +399,7 @@ def _refine(
     # This fit seeds the search for steps (on the detection sample) and the final fit, so an evenly
     # strided share of the band gives its axis well enough; every point is fitted once, at the end.
     stride = max(1, near.size // _SEED_FIT_POINTS)
-    sampled = work.points.take(near[::stride], axis=0)
+    sampled = work.centred(near[::stride])
     # Its covariance is worked out only where it is the answer (every point in it, no steps).
     seed_fit = trimmed_fit(
         sampled, start, initial_threshold_mm=threshold_mm, k_sigma=k_sigma, covariance=False
@@ -395,15 +413,13 @@ def _refine(
         start = refined
         near = _points_near(work, start, band, cos_tolerance)
         stride = max(1, near.size // _SEED_FIT_POINTS)
-        sampled = work.points.take(near[::stride], axis=0)
+        sampled = work.centred(near[::stride])
         threshold = k_sigma * seed_fit.sigma_robust
         seed_fit = trimmed_fit(
             sampled, start, initial_threshold_mm=threshold, k_sigma=k_sigma, covariance=False
         )
     joint = (
-        _fit_with_steps(
-            work.points, work.normals, sample, seed_fit, convex, threshold_mm, angle_tolerance_deg, k_sigma
-        )
+        _fit_with_steps(work, sample, seed_fit, convex, threshold_mm, angle_tolerance_deg, k_sigma)
         if fit_steps
         else None
     )
@@ -414,7 +430,7 @@ def _refine(
     # The seed fit is exactly the warm start trimmed_fit would compute (a strided share of the band,
     # converged): start from it instead of computing it a second time.
     return trimmed_fit(
-        work.points.take(near, axis=0),
+        work.centred(near),
         seed_fit.solution.cylinder(),
         initial_threshold_mm=k_sigma * seed_fit.sigma_robust,
         k_sigma=k_sigma,
@@ -425,7 +441,10 @@ def _refine(
 def _within(work: _WorkCloud, region_mm, margin_mm: float) -> _WorkCloud:
     """``work`` cut to the box ``region_mm`` (2, 3) grown by ``margin_mm``: the object a part was found in."""
     low, high = region_mm[0] - margin_mm, region_mm[1] + margin_mm
-    inside = np.all((work.points >= low) & (work.points <= high), axis=1)
+    inside = np.ones(work.points.shape[0], dtype=bool)
+    for axis in range(3):  # coordinate by coordinate, centred: no (w, 3) temporaries
+        coordinate = work.centred_column(axis)
+        inside &= (coordinate >= low[axis]) & (coordinate <= high[axis])
     return dataclasses.replace(
         work,
         points=work.points[inside],
@@ -437,9 +456,7 @@ def _within(work: _WorkCloud, region_mm, margin_mm: float) -> _WorkCloud:
 def _points_near(work: _WorkCloud, cylinder: Cylinder, band_mm: float, cos_tolerance: float) -> np.ndarray:
     """Indices into ``work.points`` of the points within ``band_mm`` of ``cylinder`` (radial normals only,
     where the cloud has normals); InputError when fewer than ``MIN_POINTS``."""
-    near = _near_any_step(
-        work.points, work.normals, cylinder, [cylinder.radius], None, band_mm, cos_tolerance
-    )
+    near = _near_any_step(work, cylinder, [cylinder.radius], None, band_mm, cos_tolerance)
     if near.size < MIN_POINTS:
         raise InputError(
             f"{work.source}: only {near.size} points near the detected cylinder, need {MIN_POINTS}"
@@ -477,9 +494,9 @@ def _sample_residual_sigma(cylinder: Cylinder, sample, threshold_mm: float, cos_
     return robust_sigma(residuals[on_surface])
 
 
-def _fit_with_steps(points, normals, sample, main, convex, threshold_mm, angle_tolerance_deg, k_sigma):
-    """Joint fit (TrimmedFit, candidate indices into ``points``) of the nominal step and the coaxial steps
-    found beside it, or None when there are none (or they do not hold up): the caller fits one step."""
+def _fit_with_steps(work, sample, main, convex, threshold_mm, angle_tolerance_deg, k_sigma):
+    """Joint fit (TrimmedFit, candidate indices into ``work.points``) of the nominal step and the coaxial
+    steps found beside it, or None when there are none (or they do not hold up): the caller fits one step."""
     axis = main.solution.cylinder()
     main_axial = main.solution.axial
     main_length = float(main_axial.max() - main_axial.min())
@@ -514,10 +531,10 @@ def _fit_with_steps(points, normals, sample, main, convex, threshold_mm, angle_t
             [[-np.inf, np.inf]]
             + [[s.axial_window_mm[0] - margin, s.axial_window_mm[1] + margin] for s in steps]
         )
-        candidate_index = _near_any_step(points, normals, axis, radii, windows, band, cos_tolerance)
+        candidate_index = _near_any_step(work, axis, radii, windows, band, cos_tolerance)
         try:
             joint = trimmed_fit(
-                points.take(candidate_index, axis=0),
+                work.centred(candidate_index),
                 axis,
                 initial_threshold_mm=threshold_mm,
                 initial_radii=radii,
@@ -541,15 +558,17 @@ def _fit_with_steps(points, normals, sample, main, convex, threshold_mm, angle_t
     return None
 
 
-def _near_any_step(points, normals, axis: Cylinder, radii, windows, band: float, cos_tolerance):
-    """Indices of the points within ``band`` of the nominal step (radius ``radii[0]``) anywhere, or of
-    another step inside its axial window (``windows[k]``, along ``axis`` from its point), with a radial
-    normal where known."""
+def _near_any_step(work: _WorkCloud, axis: Cylinder, radii, windows, band: float, cos_tolerance):
+    """Indices into ``work.points`` of the points within ``band`` of the nominal step (radius ``radii[0]``)
+    anywhere, or of another step inside its axial window (``windows[k]``, along ``axis`` from its point),
+    with a radial normal where known."""
     parts = [np.zeros(0, dtype=np.intp)]  # none: no points
-    for block in point_blocks(points.shape[0]):  # the same bits as one pass, its temporaries cached
-        distance = axis.radial_distances(points[block])
+    normals = work.normals
+    for block in point_blocks(work.points.shape[0]):  # the same bits as one pass, its temporaries cached
+        points = work.points[block] - work.centre  # this block centred: a centred copy's rows, bit for bit
+        distance = axis.radial_distances(points)
         close = np.abs(distance - radii[0]) < band
-        axial = axis.axial_coordinates(points[block]) if len(radii) > 1 else None
+        axial = axis.axial_coordinates(points) if len(radii) > 1 else None
         for k in range(1, len(radii)):
             window = (axial >= windows[k, 0]) & (axial <= windows[k, 1])
             close |= (np.abs(distance - radii[k]) < band) & window
@@ -557,7 +576,7 @@ def _near_any_step(points, normals, axis: Cylinder, radii, windows, band: float,
         if normals is not None:
             # With a normal for every point, edge points of chamfers and shoulders (within k·σ of the
             # radius but tilted) are dropped before trimming: at a partial arc's end they would tilt the axis.
-            chosen = (points[block].take(index, axis=0), normals[block].take(index, axis=0))
+            chosen = (points.take(index, axis=0), normals[block].take(index, axis=0))
             index = index[normals_radial(*chosen, axis, cos_tolerance)]
         parts.append(index + block.start)
     return np.concatenate(parts)
