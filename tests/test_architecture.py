@@ -76,7 +76,7 @@ PACKAGE_ORDERS = {
         ("form", "ransac", "detect_axis", "radius_profile"),
         "form_terms",
         ("trimming", "result", "unseen_form", "detect"),
-        ("quality", "least_squares", "scene"),
+        ("quality", "least_squares", "scene", "refinement"),
         "fit",
     ),
 }

@@ -11,7 +11,6 @@ from __future__ import annotations
 import dataclasses
 import functools
 import math
-from dataclasses import dataclass
 
 import numpy as np
 
@@ -19,30 +18,23 @@ from metrology.fitting.cylindricity import filtered_cylindricity
 from metrology.fitting.detect import ROLES, detect_cylinder, detection_sample
 from metrology.fitting.form import solve_with_form
 from metrology.fitting.form_terms import form_terms
-from metrology.fitting.geometry import Cylinder, canonical_direction, normals_radial, point_blocks
+from metrology.fitting.geometry import Cylinder, normals_radial
 from metrology.fitting.least_squares import fit_least_squares
 from metrology.fitting.noise import estimate_noise, facet_sigma, quantisation_sigma, robust_sigma
 from metrology.fitting.quality import assess_fit
+from metrology.fitting.refinement import WorkCloud, band_mm, refine
 from metrology.fitting.result import CylinderFit, RefusedFitError, build_fit
 from metrology.fitting.scene import OtherPartError, other_cylinders, require_one_part
-from metrology.fitting.steps import find_coaxial_steps
-from metrology.fitting.trimming import trimmed_fit
 from metrology.fitting.unit_mixups import absurd_radius_warning, units_hint, with_declared_units
 from metrology.fitting.unseen_form import unseen_form_covariance
 from metrology.foundation.options import SCAN_DEFAULTS
 from metrology.reading.io import Cloud, HandedCloud, InputError, cloud_arrays, usable_rows
 
 MIN_POINTS = 50  # fewer points than this cannot give a trustworthy 5-parameter fit
-_BAND_THRESHOLDS = 4.0  # refinement looks at points within this many detection thresholds
-#: ... and at least this share of the radius: the band must hold a part's form (the gate accepts up to
-#: 0.5 % of the radius, metrology.fitting.quality.FORM_TO_RADIUS_REFUSE) and RANSAC's start error beside it.
-_FORM_BAND_TO_RADIUS = 0.006
 _NOISE_TO_THRESHOLD = (
     4.0  # automatic inlier threshold = this many local noise σ (keeps 99.99 % of a Gaussian)
 )
 _THRESHOLD_ROUNDS = 3  # most re-detections while the automatic threshold settles
-_RECENTRE_ROUNDS = 2  # most times the refinement band is centred again on the refined cylinder
-_SEED_FIT_POINTS = 60000  # the fit that only seeds the search for coaxial steps runs on about this many
 #: Detection works on a seeded random selection of at most this many points (normals, noise, RANSAC, the
 #: search for steps); refinement always uses every point. Fewer lose a stepped part's short coaxial steps.
 MAX_DETECTION_POINTS = 30000
@@ -230,12 +222,12 @@ def fit_cylinder_unchecked(
     )
     convex = detection.convex if oriented else None
     if detection.region_mm is not None:
-        work = _within(work, detection.region_mm, _band_mm(inlier_threshold_mm, detection.cylinder.radius))
-    trim = dict(angle_tolerance_deg=angle_tolerance_deg, k_sigma=k_sigma, fit_steps=fit_steps)
+        work = _within(work, detection.region_mm, band_mm(inlier_threshold_mm, detection.cylinder.radius))
+    trim = dict(convex=convex, angle_tolerance_deg=angle_tolerance_deg, k_sigma=k_sigma, fit_steps=fit_steps)
     cos_tolerance = math.cos(math.radians(angle_tolerance_deg))
     try:
-        result, candidate_index = _refine(
-            work, sample, detection.cylinder, convex, inlier_threshold_mm, cos_tolerance, **trim
+        result, candidate_index = refine(
+            work, sample, detection.cylinder, inlier_threshold_mm, cos_tolerance, **trim
         )
     except ValueError as error:
         raise InputError(f"{work.source}: least-squares refinement failed ({error})") from None
@@ -243,14 +235,14 @@ def fit_cylinder_unchecked(
     facets_mm = facet_sigma(getattr(cloud_or_points, "facet_mm", None), float(result.solution.radii[0]))
     inlier_rows = candidate_index[result.inlier_index]
     inlier_points = work.centred(inlier_rows)
-    work = _inliers_taken(work, cloud_or_points)
+    work = _inliers_taken(work)
     fit = _report(result, work, inlier_points, inlier_rows, convex, max(noise.sigma_mm, facets_mm), form)
     if nominal_radius_mm is not None:  # without a window, any other cylinder (a housing wall) is fair game
         _require_one_part(fit, sample, result.solution, work, threshold_mm=inlier_threshold_mm, **window)
     return fit
 
 
-def _measured_noise(sample, work: _WorkCloud, noise_mm: float | None, rng):
+def _measured_noise(sample, work: WorkCloud, noise_mm: float | None, rng):
     """The cloud's NoiseEstimate: from the detection sample (or ``noise_mm``, the caller's), at least
     the rounding of its coordinates."""
     noise = sample.noise or estimate_noise(sample.points, rng=rng, viewpoint_mm=work.viewpoint)
@@ -283,42 +275,10 @@ def _require_one_part(fit: CylinderFit, sample, solution, work, **window) -> Non
         raise
 
 
-@dataclass(frozen=True)
-class _WorkCloud:
-    """The points a fit works on: finite, each use centred on ``centre`` (a part 1e6 mm from the origin
-    would lose digits in every product of the fit: neighbourhood covariances, expanded distances).
-
-    points : (w, 3) float, mm, as given (None: the inliers taken), centred only as each use takes its rows
-    (:meth:`centred`: no centred copy of every point beside them); normals : (w, 3) or None; viewpoint :
-    (3,) or None, relative to ``centre``; kept : (w,) int, indices among ``n_points`` (None: all).
-    """
-
-    points: np.ndarray | None
-    normals: np.ndarray | None
-    viewpoint: np.ndarray | None
-    kept: np.ndarray | None
-    n_points: int
-    centre: np.ndarray
-    source: str
-    sha256: str
-
-    def centred(self, index) -> np.ndarray:
-        """The rows ``index`` (int array) of ``points`` relative to ``centre``: the bits of a centred
-        copy's rows, made for those rows only."""
-        rows = self.points.take(index, axis=0)
-        rows -= self.centre
-        return rows
-
-    def centred_column(self, axis: int) -> np.ndarray:
-        """Coordinate ``axis`` of every point relative to ``centre[axis]``, (w,) mm."""
-        return self.points[:, axis] - self.centre[axis]
-
-
-def _inliers_taken(work: _WorkCloud, cloud_or_points) -> _WorkCloud:
+def _inliers_taken(work: WorkCloud) -> WorkCloud:
     """``work`` once its inliers are taken: no points or normals (a HandedCloud's let go) at the peak next."""
-    if isinstance(cloud_or_points, HandedCloud):
-        cloud_or_points.let_normals_go()
-    return dataclasses.replace(work, points=None, normals=None)
+    work.let_normals_go()
+    return dataclasses.replace(work, points=None)
 
 
 def _check_options(role, nominal_radius_mm, **positive) -> None:
@@ -336,7 +296,7 @@ def _check_options(role, nominal_radius_mm, **positive) -> None:
         raise InputError(f"nominal_radius_mm: expected a positive radius, got {nominal_radius_mm!r}")
 
 
-def _working_cloud(cloud_or_points) -> _WorkCloud:
+def _working_cloud(cloud_or_points) -> WorkCloud:
     """The finite points (and normals) of the input, centred; InputError when fewer than ``MIN_POINTS``."""
     rows = usable_rows(cloud_or_points)
     if rows.kept.size < MIN_POINTS:
@@ -345,7 +305,7 @@ def _working_cloud(cloud_or_points) -> _WorkCloud:
         )
     # A Cloud's mean is the one its reader took (same array, same bits); a bare array's is taken here.
     centre = cloud_or_points.centroid if isinstance(cloud_or_points, Cloud) else rows.points.mean(axis=0)
-    return _WorkCloud(
+    return WorkCloud(
         points=rows.points,
         normals=rows.normals,
         viewpoint=None if rows.viewpoint is None else np.asarray(rows.viewpoint, dtype=np.float64) - centre,
@@ -354,6 +314,7 @@ def _working_cloud(cloud_or_points) -> _WorkCloud:
         centre=centre,
         source=rows.source,
         sha256=rows.sha256,
+        handed=cloud_or_points if isinstance(cloud_or_points, HandedCloud) else None,
     )
 
 
@@ -379,66 +340,7 @@ def _detect_at_measured_threshold(detect, sample, noise, cos_tolerance):
     return detection, threshold_mm
 
 
-def _refine(
-    work: _WorkCloud,
-    sample,
-    detected: Cylinder,
-    convex,
-    threshold_mm,
-    cos_tolerance,
-    *,
-    angle_tolerance_deg,
-    k_sigma,
-    fit_steps,
-):
-    """(TrimmedFit, candidate indices into ``work.points``): trimmed least squares near the ``detected``
-    cylinder, jointly with the coaxial steps found beside it when ``fit_steps``."""
-    start = Cylinder(detected.point, canonical_direction(detected.direction), detected.radius)
-    band = _band_mm(threshold_mm, start.radius)
-    near = _points_near(work, start, band, cos_tolerance)
-    # This fit seeds the search for steps (on the detection sample) and the final fit, so an evenly
-    # strided share of the band gives its axis well enough; every point is fitted once, at the end.
-    stride = max(1, near.size // _SEED_FIT_POINTS)
-    sampled = work.centred(near[::stride])
-    # Its covariance is worked out only where it is the answer (every point in it, no steps).
-    seed_fit = trimmed_fit(
-        sampled, start, initial_threshold_mm=threshold_mm, k_sigma=k_sigma, covariance=False
-    )
-    for _ in range(_RECENTRE_ROUNDS):
-        # RANSAC's cylinder through a lobed part can sit a good part of the band off the surface's
-        # least-squares one; the band is then centred again on the refined cylinder, so it holds every crest.
-        refined = seed_fit.solution.cylinder()
-        if np.max(np.abs(refined.radial_residuals(sampled) - start.radial_residuals(sampled))) < 0.25 * band:
-            break
-        start = refined
-        near = _points_near(work, start, band, cos_tolerance)
-        stride = max(1, near.size // _SEED_FIT_POINTS)
-        sampled = work.centred(near[::stride])
-        threshold = k_sigma * seed_fit.sigma_robust
-        seed_fit = trimmed_fit(
-            sampled, start, initial_threshold_mm=threshold, k_sigma=k_sigma, covariance=False
-        )
-    joint = (
-        _fit_with_steps(work, sample, seed_fit, convex, threshold_mm, angle_tolerance_deg, k_sigma)
-        if fit_steps
-        else None
-    )
-    if joint is not None:
-        return joint
-    if stride == 1:
-        return seed_fit.with_covariance(), near  # it already saw every point
-    # The seed fit is exactly the warm start trimmed_fit would compute (a strided share of the band,
-    # converged): start from it instead of computing it a second time.
-    return trimmed_fit(
-        work.centred(near),
-        seed_fit.solution.cylinder(),
-        initial_threshold_mm=k_sigma * seed_fit.sigma_robust,
-        k_sigma=k_sigma,
-        warm_start_points=None,
-    ), near
-
-
-def _within(work: _WorkCloud, region_mm, margin_mm: float) -> _WorkCloud:
+def _within(work: WorkCloud, region_mm, margin_mm: float) -> WorkCloud:
     """``work`` cut to the box ``region_mm`` (2, 3) grown by ``margin_mm``: the object a part was found in."""
     low, high = region_mm[0] - margin_mm, region_mm[1] + margin_mm
     inside = np.ones(work.points.shape[0], dtype=bool)
@@ -451,22 +353,6 @@ def _within(work: _WorkCloud, region_mm, margin_mm: float) -> _WorkCloud:
         kept=np.flatnonzero(inside) if work.kept is None else work.kept[inside],
         normals=None if work.normals is None else work.normals[inside],
     )
-
-
-def _points_near(work: _WorkCloud, cylinder: Cylinder, band_mm: float, cos_tolerance: float) -> np.ndarray:
-    """Indices into ``work.points`` of the points within ``band_mm`` of ``cylinder`` (radial normals only,
-    where the cloud has normals); InputError when fewer than ``MIN_POINTS``."""
-    near = _near_any_step(work, cylinder, [cylinder.radius], None, band_mm, cos_tolerance)
-    if near.size < MIN_POINTS:
-        raise InputError(
-            f"{work.source}: only {near.size} points near the detected cylinder, need {MIN_POINTS}"
-        )
-    return near
-
-
-def _band_mm(threshold_mm: float, radius_mm: float) -> float:
-    """Half-width (mm) of the band around a detected cylinder whose points refinement considers."""
-    return max(_BAND_THRESHOLDS * threshold_mm, _FORM_BAND_TO_RADIUS * radius_mm)
 
 
 def _automatic_threshold(noise) -> float:
@@ -494,95 +380,7 @@ def _sample_residual_sigma(cylinder: Cylinder, sample, threshold_mm: float, cos_
     return robust_sigma(residuals[on_surface])
 
 
-def _fit_with_steps(work, sample, main, convex, threshold_mm, angle_tolerance_deg, k_sigma):
-    """Joint fit (TrimmedFit, candidate indices into ``work.points``) of the nominal step and the coaxial
-    steps found beside it, or None when there are none (or they do not hold up): the caller fits one step."""
-    axis = main.solution.cylinder()
-    main_axial = main.solution.axial
-    main_length = float(main_axial.max() - main_axial.min())
-    cos_tolerance = math.cos(math.radians(angle_tolerance_deg))
-    sample_inliers = np.count_nonzero(np.abs(axis.radial_residuals(sample.points)) < threshold_mm)
-    steps = find_coaxial_steps(
-        sample.points,
-        sample.normals,
-        axis,
-        convex=convex,
-        threshold_mm=threshold_mm,
-        cos_angle_tolerance=cos_tolerance,
-        min_support=max(30, int(0.03 * sample_inliers)),
-        min_length_mm=max(20.0 * threshold_mm, 0.05 * main_length),
-    )
-    # Radii within the refinement band of the nominal one are its own form (an oval's crests and troughs
-    # read as two radii), modelled by its form field, not coaxial steps.
-    steps = tuple(
-        step for step in steps if abs(step.radius_mm - axis.radius) > _band_mm(threshold_mm, axis.radius)
-    )
-    if not steps:
-        return None  # the common case: no pass over every point needed
-    band = _band_mm(threshold_mm, axis.radius)
-    margin = 0.05 * main_length
-    # A step must be real: enough inliers and a residual spread like the nominal step's. One that is not
-    # (an O-ring crown long enough to pass as a step) is dropped and the others are fitted again.
-    for _ in range(2):
-        if not steps:
-            return None
-        radii = np.array([axis.radius] + [step.radius_mm for step in steps])
-        windows = np.array(
-            [[-np.inf, np.inf]]
-            + [[s.axial_window_mm[0] - margin, s.axial_window_mm[1] + margin] for s in steps]
-        )
-        candidate_index = _near_any_step(work, axis, radii, windows, band, cos_tolerance)
-        try:
-            joint = trimmed_fit(
-                work.centred(candidate_index),
-                axis,
-                initial_threshold_mm=threshold_mm,
-                initial_radii=radii,
-                axial_windows=windows,
-                k_sigma=k_sigma,
-                covariance=False,  # a joint fit whose steps do not hold up is not kept
-            )
-        except ValueError:
-            return None
-        rms = [
-            math.sqrt(np.mean(joint.solution.residuals[joint.step_of == k] ** 2))
-            if np.any(joint.step_of == k)
-            else math.inf
-            for k in range(radii.size)
-        ]
-        counts = np.bincount(joint.step_of, minlength=radii.size)
-        real = [counts[k] >= 50 and rms[k] <= 2.0 * rms[0] for k in range(1, radii.size)]
-        if all(real):
-            return joint.with_covariance(), candidate_index
-        steps = tuple(step for step, keep in zip(steps, real) if keep)
-    return None
-
-
-def _near_any_step(work: _WorkCloud, axis: Cylinder, radii, windows, band: float, cos_tolerance):
-    """Indices into ``work.points`` of the points within ``band`` of the nominal step (radius ``radii[0]``)
-    anywhere, or of another step inside its axial window (``windows[k]``, along ``axis`` from its point),
-    with a radial normal where known."""
-    parts = [np.zeros(0, dtype=np.intp)]  # none: no points
-    normals = work.normals
-    for block in point_blocks(work.points.shape[0]):  # the same bits as one pass, its temporaries cached
-        points = work.points[block] - work.centre  # this block centred: a centred copy's rows, bit for bit
-        distance = axis.radial_distances(points)
-        close = np.abs(distance - radii[0]) < band
-        axial = axis.axial_coordinates(points) if len(radii) > 1 else None
-        for k in range(1, len(radii)):
-            window = (axial >= windows[k, 0]) & (axial <= windows[k, 1])
-            close |= (np.abs(distance - radii[k]) < band) & window
-        index = np.flatnonzero(close)
-        if normals is not None:
-            # With a normal for every point, edge points of chamfers and shoulders (within k·σ of the
-            # radius but tilted) are dropped before trimming: at a partial arc's end they would tilt the axis.
-            chosen = (points.take(index, axis=0), normals[block].take(index, axis=0))
-            index = index[normals_radial(*chosen, axis, cos_tolerance)]
-        parts.append(index + block.start)
-    return np.concatenate(parts)
-
-
-def _report(result, work: _WorkCloud, inlier_points, rows, convex, noise_mm, form: dict) -> CylinderFit:
+def _report(result, work: WorkCloud, inlier_points, rows, convex, noise_mm, form: dict) -> CylinderFit:
     """The CylinderFit of a trimmed (joint) fit whose inliers are ``inlier_points``: ``points[rows]``."""
     formed = solve_with_form(inlier_points, result.step_of, result.solution, **form)
     mask = np.zeros(work.n_points, dtype=bool)
