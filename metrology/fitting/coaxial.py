@@ -105,6 +105,54 @@ def linearise(points, step_of, point, direction, radii, radius_columns=None) -> 
     Jacobian's radius columns (:func:`_radius_columns`), which depend on the steps alone, where a caller
     linearising the same points again has them; None: written here.
     """
+    at = _residuals_at(points, step_of, point, direction, radii)
+    n_steps = radii.shape[0]
+    # Column-major: each column below is written in one contiguous pass.
+    jacobian = np.empty((points.shape[0], N_AXIS_PARAMETERS + n_steps), order="F")
+    # d/dr_k = −1 for step k.
+    if radius_columns is not None:
+        jacobian[:, N_AXIS_PARAMETERS:] = radius_columns
+    elif n_steps == 1:
+        jacobian[:, N_AXIS_PARAMETERS] = -1.0
+    else:
+        _radius_columns(step_of, out=jacobian[:, N_AXIS_PARAMETERS:])
+    return at.linearised(jacobian)
+
+
+@dataclass(frozen=True)
+class _Residuals:
+    """The model at one estimate before its Jacobian: a trial step's, which the damping may refuse.
+
+    ``point`` slid to the axial middle, ``basis`` (2, 3); ``coordinates`` (m, 3) mm (axial relative to
+    ``point``, along u, along v); ``inverse`` (m,) −1/distance (−0 on the axis); ``residuals`` (m,) mm.
+    """
+
+    point: np.ndarray
+    basis: np.ndarray
+    coordinates: np.ndarray
+    inverse: np.ndarray
+    residuals: np.ndarray
+
+    @property
+    def rss(self) -> float:
+        """Residual sum of squares, mm² (the bits of :attr:`Linearisation.rss`)."""
+        return float(np.einsum("i,i->", self.residuals, self.residuals))
+
+    def linearised(self, jacobian) -> Linearisation:
+        """The Linearisation, its Jacobian's axis columns written into ``jacobian`` (m, 4 + K), whose
+        radius columns are already there (they depend on the steps alone: a fit's earlier Jacobian,
+        let go, is the buffer). The axial coordinates are kept alone: the radial ones go with the rest."""
+        axial, along_u, along_v = (self.coordinates[:, j] for j in range(3))
+        # d‖q‖/d(shift along u) = −ê·u ; d‖q‖/d(tilt toward u) = −z·(ê·u).
+        np.multiply(along_u, self.inverse, out=jacobian[:, 0])
+        np.multiply(along_v, self.inverse, out=jacobian[:, 1])
+        np.multiply(axial, jacobian[:, 0], out=jacobian[:, 2])
+        np.multiply(axial, jacobian[:, 1], out=jacobian[:, 3])
+        return Linearisation(self.point, self.residuals, jacobian, axial.copy(), self.basis)
+
+
+def _residuals_at(points, step_of, point, direction, radii) -> _Residuals:
+    """The residuals at an estimate, its point slid to the axial middle (:func:`linearise`'s first part)."""
     basis = perpendicular_basis(direction)
     # One thin product gives the axial coordinate and both radial components: with u, v ⟂ a,
     # (p − c)·u is already the radial component along u, and the distance is their norm.
@@ -123,23 +171,9 @@ def linearise(points, step_of, point, direction, radii, radius_columns=None) -> 
         inverse = np.divide(-1.0, distance)
     if not distance.min() > 0:  # rare: a point on the axis (or a NaN)
         inverse[~(distance > 0)] = -0.0
-    n_steps = radii.shape[0]
     residuals = distance
-    residuals -= radii[0] if n_steps == 1 else radii.take(step_of)
-    # Column-major: each column below is written in one contiguous pass.
-    jacobian = np.empty((points.shape[0], N_AXIS_PARAMETERS + n_steps), order="F")
-    # d‖q‖/d(shift along u) = −ê·u ; d‖q‖/d(tilt toward u) = −z·(ê·u); d/dr_k = −1 for step k.
-    np.multiply(along_u, inverse, out=jacobian[:, 0])
-    np.multiply(along_v, inverse, out=jacobian[:, 1])
-    np.multiply(axial, jacobian[:, 0], out=jacobian[:, 2])
-    np.multiply(axial, jacobian[:, 1], out=jacobian[:, 3])
-    if radius_columns is not None:
-        jacobian[:, N_AXIS_PARAMETERS:] = radius_columns
-    elif n_steps == 1:
-        jacobian[:, N_AXIS_PARAMETERS] = -1.0
-    else:
-        _radius_columns(step_of, out=jacobian[:, N_AXIS_PARAMETERS:])
-    return Linearisation(point=point, residuals=residuals, jacobian=jacobian, axial=axial, basis=basis)
+    residuals -= radii[0] if radii.shape[0] == 1 else radii.take(step_of)
+    return _Residuals(point, basis, coordinates, inverse, residuals)
 
 
 def _radius_columns(step_of, out) -> np.ndarray:
@@ -240,8 +274,9 @@ def fit_coaxial(
     columns = None
     if radii.shape[0] > 1:
         columns = _radius_columns(step_of, np.empty((points.shape[0], radii.shape[0]), order="F"))
-    at = functools.partial(linearise, points, step_of, radius_columns=columns)
-    current = at(initial.point, direction, radii)
+    current = linearise(points, step_of, initial.point, direction, radii, radius_columns=columns)
+    del columns  # in the Jacobian now, which every later linearisation's is written into
+    at = functools.partial(_residuals_at, points, step_of)
     rss = current.rss
     dof = points.shape[0] - n_parameters
     for iterations in range(1, max_iterations + 1):
@@ -316,7 +351,9 @@ def _damped_step(at, current, direction, radii, normal, gradient, rss, damping, 
     """(delta, damping, trial Linearisation, its direction, its radii, its sum of squares) of the first
     Levenberg–Marquardt step from ``current`` that does not raise the sum of squares (the damping raised
     tenfold per refusal, at most 12 tries); the trial (and its sum) is None where none does, or where the
-    first step is below the tolerance. ``at(point, direction, radii)``: the fit's points linearised there."""
+    first step is below the tolerance. ``at(point, direction, radii)``: the residuals of the fit's points
+    there (:func:`_residuals_at`); an accepted trial is linearised into ``current``'s Jacobian (``current``
+    is let go then), a refused one never is."""
     for attempt in range(12):
         damped = normal + damping * np.diag(np.diag(normal))
         try:
@@ -332,10 +369,11 @@ def _damped_step(at, current, direction, radii, normal, gradient, rss, damping, 
         trial_point, trial_direction, trial_radii = apply_step(
             current.point, direction, radii, current.basis, delta
         )
+        trial = None  # a refused trial's arrays go before the next one's come
         trial = at(trial_point, trial_direction, trial_radii)
         trial_rss = trial.rss  # a pass over the points: worked out once, handed on
         if trial_rss <= rss * (1 + 1e-12):
-            return delta, damping, trial, trial_direction, trial_radii, trial_rss
+            return delta, damping, trial.linearised(current.jacobian), trial_direction, trial_radii, trial_rss
         damping = max(damping * 10.0, 1e-6)
     return delta, damping, None, direction, radii, None
 

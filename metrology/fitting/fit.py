@@ -235,6 +235,9 @@ def fit_cylinder_unchecked(
     facets_mm = facet_sigma(getattr(cloud_or_points, "facet_mm", None), float(result.solution.radii[0]))
     inlier_rows = candidate_index[result.inlier_index]
     inlier_points = work.centred(inlier_rows)
+    # Read only through the inlier rows from here: let go before the form's joint step (the fit's peak).
+    del candidate_index
+    result = dataclasses.replace(result, inlier_index=None)
     work = _inliers_taken(work)
     fit = _report(result, work, inlier_points, inlier_rows, convex, max(noise.sigma_mm, facets_mm), form)
     if nominal_radius_mm is not None:  # without a window, any other cylinder (a housing wall) is fair game

@@ -479,7 +479,8 @@ def solve_with_form(points, step_of, solution, *, form_prior_mm: float = 0.0, fo
     points, step_of = np.asarray(points, dtype=np.float64), np.asarray(step_of)
     every_points, every_step_of = points, step_of
     core, solution = _on_the_core(points, step_of, solution)
-    points, step_of = points[core], step_of[core]
+    if not core.all():  # every inlier on the core: the same rows, not copied
+        points, step_of = points[core], step_of[core]
     chosen_solution, joint, prior_covariance, zone = solution, False, None, float(form_prior_mm)
     if np.count_nonzero(step_of == 0) >= _MIN_POINTS_PER_COLUMN * (N_CYLINDER_COLUMNS + N_JOINT_COLUMNS):
         if not zone > 0.0 and form_test and (shown := _form_shown_mm(points, step_of, solution)) > 0.0:

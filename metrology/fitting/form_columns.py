@@ -193,6 +193,8 @@ class JointColumns:
                     scores[:, columns.start + j] = np.bincount(
                         blocks, weights=weights, minlength=N_SURFACE_BLOCKS
                     )
+            # This step's (m,) temporaries go before the next step's block is written beside them.
+            block = own = shown = negated = weights = None
         return JointProducts(cross, gram, form, form_gradient, scores)
 
     def _steps_held_first(self) -> list[int]:

@@ -326,6 +326,7 @@ def trimmed_fit(
         )
         initial, initial_radii = warm.solution.cylinder(), warm.solution.radii
         initial_threshold_mm = k_sigma * warm.sigma_robust
+        del warm  # its arrays (its linearisation, kept for a covariance never read) go before the rounds
     radii = np.array([initial.radius] if initial_radii is None else initial_radii, dtype=np.float64)
     point, direction = initial.point, initial.direction
     windows = None if axial_windows is None else np.asarray(axial_windows, dtype=np.float64)

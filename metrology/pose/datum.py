@@ -246,6 +246,7 @@ def _front_face(axial, radial, transverse, radius_mm: float, edge_mm: float, noi
     width = slab + spread
     bins = np.floor((t - t.min()) / width).astype(np.int64)
     counts = np.bincount(bins)
+    del bins  # (c,) arrays go as soon as read: the outer cloud's coordinates are held beside them
     smoothed = counts + np.concatenate([counts[1:], [0]])
     peak = int(np.argmax(smoothed))
     keep = (t >= t.min() + peak * width) & (t < t.min() + (peak + 2) * width)
@@ -254,6 +255,7 @@ def _front_face(axial, radial, transverse, radius_mm: float, edge_mm: float, noi
     for _ in range(_TRIM_ROUNDS):
         if np.count_nonzero(keep) < _FACE_MIN_POINTS:
             return None
+        residuals = None  # the last round's, let go before lstsq's copies
         coefficients, *_ = np.linalg.lstsq(design[keep], t[keep], rcond=None)
         residuals = t - design @ coefficients
         sigma = max(robust_sigma(residuals[keep]), 1e-9)
@@ -264,10 +266,14 @@ def _front_face(axial, radial, transverse, radius_mm: float, edge_mm: float, noi
     gradient = coefficients[1:]
     if math.degrees(math.atan(float(np.linalg.norm(gradient)))) > FACE_MAX_TILT_DEG:
         return None
+    del t
     angles = np.mod(np.degrees(np.arctan2(uv[keep, 1], uv[keep, 0])), 360.0)
+    del uv
     if angular_coverage_deg(angles) < _FACE_MIN_ARC_DEG:
         return None
+    del angles
     fit_design = design[keep]
+    del design
     rms = math.sqrt(float(np.mean(residuals[keep] ** 2)))
     covariance = rms**2 * np.linalg.inv(fit_design.T @ fit_design)
     diameter_mm = 2.0 * float(np.percentile(radial[candidate][keep], 99.5))
