@@ -33,6 +33,7 @@ from metrology.fitting.geometry import (
     dense_axial_run,
     frame_coordinates,
     perpendicular_basis,
+    point_blocks,
 )
 from metrology.fitting.noise import robust_sigma
 
@@ -121,13 +122,15 @@ def locate_mating_plane(
     points = np.asarray(points, dtype=np.float64)
     axis = np.asarray(outer.direction, dtype=np.float64)
     basis = perpendicular_basis(axis)
-    coordinates = frame_coordinates(points, outer.point, np.stack([axis, basis[0], basis[1]]))
-    axial = coordinates[:, 0]
-    radial = np.hypot(coordinates[:, 1], coordinates[:, 2])
     band_mm = max(4.0 * noise_mm, 1e-6)
-    on_bore = np.asarray(bore_inlier_mask, bool) & (np.abs(radial - outer.radius) < band_mm)
+    rows = np.stack([axis, basis[0], basis[1]])
+    coordinates, radial, inliers = _bore_and_beyond(
+        points, outer.point, rows, outer.radius - band_mm, np.asarray(bore_inlier_mask, bool)
+    )
+    axial = coordinates[:, 0]
+    on_bore = inliers & (np.abs(radial - outer.radius) < band_mm)
     if np.count_nonzero(on_bore) < _FACE_MIN_POINTS:
-        on_bore = np.asarray(bore_inlier_mask, bool)
+        on_bore = inliers
     radius_mm, passed = float(outer.radius), []
     for _ in range(_MAX_STEPS_AHEAD + 1):
         edge_mm, _, edge_points, bin_mm = dense_axial_run(
@@ -166,6 +169,30 @@ def locate_mating_plane(
         face_diameter_mm=float(diameter_mm),
         shoulders_passed=tuple(passed),
     )
+
+
+def _bore_and_beyond(points, origin, rows, least_radial_mm: float, bore_inliers):
+    """(coordinates (w, 3) mm along ``rows`` from ``origin``, column-major; radial distance (w,) mm; bore
+    inlier (w,) bool) of the points the search reads, in their order: those farther than
+    ``least_radial_mm`` from the axis (the bore's band, and the faces and wider bores outside it) and
+    the bore's inliers. Block by block, each block's coordinates twice (to choose, then to keep): the bits
+    of one pass, and the whole cloud's are never held."""
+    blocks = list(point_blocks(points.shape[0]))
+    chosen, radial = [np.zeros(0, dtype=np.intp)], [np.zeros(0)]  # none: no points
+    for block in blocks:
+        block_coordinates = frame_coordinates(points[block], origin, rows)
+        distance = np.hypot(block_coordinates[:, 1], block_coordinates[:, 2])
+        chosen.append(np.flatnonzero((distance > least_radial_mm) | bore_inliers[block]))
+        radial.append(distance.take(chosen[-1]))
+    del chosen[0]
+    coordinates = np.empty((sum(index.size for index in chosen), 3), order="F")
+    start = 0
+    for block, index in zip(blocks, chosen):
+        block_coordinates = frame_coordinates(points[block], origin, rows)
+        coordinates[start : start + index.size] = block_coordinates.take(index, axis=0)
+        start += index.size
+    inliers = np.concatenate([np.zeros(0, bool)] + [bore_inliers[b].take(i) for b, i in zip(blocks, chosen)])
+    return coordinates, np.concatenate(radial), inliers
 
 
 def _wider_bore_ahead(
@@ -251,6 +278,7 @@ def _front_face(axial, radial, transverse, radius_mm: float, edge_mm: float, noi
     peak = int(np.argmax(smoothed))
     keep = (t >= t.min() + peak * width) & (t < t.min() + (peak + 2) * width)
     design = np.column_stack([np.ones(t.size), uv])
+    del uv  # its columns are the design's
     sigma = slab
     for _ in range(_TRIM_ROUNDS):
         if np.count_nonzero(keep) < _FACE_MIN_POINTS:
@@ -267,8 +295,7 @@ def _front_face(axial, radial, transverse, radius_mm: float, edge_mm: float, noi
     if math.degrees(math.atan(float(np.linalg.norm(gradient)))) > FACE_MAX_TILT_DEG:
         return None
     del t
-    angles = np.mod(np.degrees(np.arctan2(uv[keep, 1], uv[keep, 0])), 360.0)
-    del uv
+    angles = np.mod(np.degrees(np.arctan2(design[keep, 2], design[keep, 1])), 360.0)
     if angular_coverage_deg(angles) < _FACE_MIN_ARC_DEG:
         return None
     del angles
