@@ -98,8 +98,10 @@ class _Grid:
             keys, self.offsets = np.zeros(points.shape[0], np.int64), np.zeros(1, np.int64)
         else:
             keys = _cell_keys(points, low, cell_mm)
+            # The 3 × 3 columns of cells around a query's: the three cells of one column (l − 1, l, l + 1)
+            # have consecutive keys, so their points are one run of the sorted keys, in the 27 cells' order.
             steps = np.array([-1, 0, 1])
-            self.offsets = ((steps[:, None, None] << 42) + (steps[None, :, None] << 21) + steps).ravel()
+            self.offsets = ((steps[:, None] << 42) + (steps[None, :] << 21)).ravel()
         self.order = np.argsort(keys, kind="stable")
         self.sorted_keys = keys[self.order]
 
@@ -110,12 +112,14 @@ class _Grid:
         """
         if np.isinf(self.cell_mm):
             query_keys = np.zeros(queries.shape[0], np.int64)
+            starts = np.zeros((queries.shape[0], 1), np.int64)
+            ends = np.full((queries.shape[0], 1), self.sorted_keys.size, np.int64)
         else:
             query_keys = _cell_keys(queries, self.low, self.cell_mm)
-        wanted = query_keys[:, None] + self.offsets[None, :]  # (q, 27) neighbour cells
-        starts = np.searchsorted(self.sorted_keys, wanted, side="left")
-        counts = np.searchsorted(self.sorted_keys, wanted, side="right") - starts
-        table, per_query = self._candidates(starts, counts, k)
+            wanted = query_keys[:, None] + self.offsets[None, :]  # (q, 9) columns of neighbour cells
+            starts = np.searchsorted(self.sorted_keys, wanted - 1, side="left")
+            ends = np.searchsorted(self.sorted_keys, wanted + 1, side="right")
+        table, per_query = self._candidates(starts, ends - starts, k)
         squared = _squared_distances(columns, queries, table)
         nearest = np.argpartition(squared, k - 1, axis=1)[:, :k]
         nearest = np.take_along_axis(
@@ -127,17 +131,17 @@ class _Grid:
         return (distances, indices), certain
 
     def _candidates(self, starts: np.ndarray, counts: np.ndarray, k: int):
-        """(table (q, w) of candidate rows, −1 padded; count (q,)) from each query's cell runs."""
+        """(table (q, w) of candidate rows, −1 padded; count (q,)) from each query's runs of sorted points."""
         per_query = counts.sum(axis=1)
         widest = max(int(per_query.max()), k)
         flat_counts = counts.ravel()
-        owner = np.repeat(np.arange(flat_counts.size), flat_counts)  # the (query, cell) of each candidate
-        position = np.arange(owner.size)
-        within = position - (np.cumsum(flat_counts) - flat_counts)[owner]
-        query_of = owner // self.offsets.size
-        column = position - (np.cumsum(per_query) - per_query)[query_of]
+        # Each candidate's place in the sorted points (its run's start, then on along the run) and in the
+        # table (its query's row, its place among the query's candidates), as ragged aranges.
+        position = np.arange(int(flat_counts.sum()))
+        source = position + np.repeat(starts.ravel() - (np.cumsum(flat_counts) - flat_counts), flat_counts)
+        row_start = np.arange(per_query.size) * widest - (np.cumsum(per_query) - per_query)
         table = np.full((starts.shape[0], widest), -1, dtype=np.int64)
-        table[query_of, column] = self.order[starts.ravel()[owner] + within]
+        table.ravel()[position + np.repeat(row_start, per_query)] = self.order[source]
         return table, per_query
 
 

@@ -265,9 +265,15 @@ def quantisation_sigma(points) -> float:
     points = np.asarray(points, dtype=np.float64)
     floor = 0.0
     for column in points.T:
-        distinct = np.unique(column)
-        if distinct.size < 3 or distinct.size > _QUANTISED_DISTINCT_SHARE * column.size:
+        # np.unique's values, counted before they are gathered: a scan's noisy column is all distinct.
+        ordered = np.sort(column)
+        new = np.empty(ordered.size, dtype=bool)
+        new[:1] = True
+        np.not_equal(ordered[1:], ordered[:-1], out=new[1:])
+        n_distinct = int(np.count_nonzero(new))
+        if n_distinct < 3 or n_distinct > _QUANTISED_DISTINCT_SHARE * column.size:
             continue
+        distinct = ordered[new]
         steps = np.diff(distinct)
         step = float(np.median(steps))
         if not step > 0.0:

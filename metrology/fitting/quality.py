@@ -239,9 +239,10 @@ def _support_clauses(fit: CylinderFit, told: bool, refusals: list, warnings: lis
 
 def _axial_gap_clause(fit: CylinderFit, points, refusals: list) -> None:
     """Two runs of inliers far apart along the axis: two objects that share a line, not one part."""
-    inliers = np.asarray(points, dtype=np.float64)[np.asarray(fit.inlier_mask, dtype=bool)]
-    if len(inliers) < 2:
+    rows = np.flatnonzero(np.asarray(fit.inlier_mask, dtype=bool))
+    if rows.size < 2:
         return
+    inliers = np.asarray(points, dtype=np.float64).take(rows, axis=0)  # by index: faster than by mask
     axial = np.sort((inliers - fit.cylinder.point) @ fit.cylinder.direction)
     gaps = np.diff(axial)
     widest = int(np.argmax(gaps))
@@ -341,7 +342,7 @@ def step_band(points: np.ndarray, fit) -> np.ndarray:
     points : (n, 3) float, mm (the frame of ``fit.cylinder``). Not widened with the noise: a noisy scan's
     10 σ would reach the part's own coaxial steps.
     """
-    return points[_profile_band(points, fit, 0.0, _STEP_POINTS)]
+    return points.take(_profile_band(points, fit, 0.0, _STEP_POINTS), axis=0)
 
 
 def radius_step(band: np.ndarray, fit) -> RadiusStep | None:

@@ -231,15 +231,17 @@ def _front_face(axial, radial, transverse, radius_mm: float, edge_mm: float, noi
     """
     margin = max(4.0 * noise_mm, 0.002 * radius_mm)
     reach = max(5.0, 0.1 * radius_mm, 2.0 * bin_mm)
-    candidate = (
+    candidate = np.flatnonzero(
         (radial > radius_mm + margin)
         & (radial < 1.5 * radius_mm)
         & (axial > edge_mm - reach)
         & (axial < edge_mm + bin_mm + margin)
     )
-    if np.count_nonzero(candidate) < _FACE_MIN_POINTS:
+    if candidate.size < _FACE_MIN_POINTS:
         return None
-    t, uv = axial[candidate], transverse[candidate]
+    # Rows are gathered by index (``take``), a few times faster than by mask for the same values.
+    t = axial.take(candidate)
+    uv = np.column_stack([transverse[:, 0].take(candidate), transverse[:, 1].take(candidate)])
     slab = max(3.0 * noise_mm, 1e-6)
     # The face tilts by less than 1°, so across its radial reach it spans at most this much axially.
     spread = math.tan(math.radians(FACE_MAX_TILT_DEG)) * 1.5 * radius_mm
@@ -250,32 +252,41 @@ def _front_face(axial, radial, transverse, radius_mm: float, edge_mm: float, noi
     peak = int(np.argmax(smoothed))
     keep = (t >= t.min() + peak * width) & (t < t.min() + (peak + 2) * width)
     design = np.column_stack([np.ones(t.size), uv])
-    sigma = slab
-    for _ in range(_TRIM_ROUNDS):
-        if np.count_nonzero(keep) < _FACE_MIN_POINTS:
-            return None
-        coefficients, *_ = np.linalg.lstsq(design[keep], t[keep], rcond=None)
-        residuals = t - design @ coefficients
-        sigma = max(robust_sigma(residuals[keep]), 1e-9)
-        keep = np.abs(residuals) < 3.0 * sigma
-    n_face = int(np.count_nonzero(keep))
-    if n_face < _FACE_MIN_POINTS:
+    plane = _trimmed_plane(design, t, np.flatnonzero(keep))
+    if plane is None:
         return None
+    coefficients, residuals, kept = plane
     gradient = coefficients[1:]
     if math.degrees(math.atan(float(np.linalg.norm(gradient)))) > FACE_MAX_TILT_DEG:
         return None
-    angles = np.mod(np.degrees(np.arctan2(uv[keep, 1], uv[keep, 0])), 360.0)
+    angles = np.mod(np.degrees(np.arctan2(uv[:, 1].take(kept), uv[:, 0].take(kept))), 360.0)
     if angular_coverage_deg(angles) < _FACE_MIN_ARC_DEG:
         return None
-    fit_design = design[keep]
-    rms = math.sqrt(float(np.mean(residuals[keep] ** 2)))
+    fit_design = design.take(kept, axis=0)
+    rms = math.sqrt(float(np.mean(residuals.take(kept) ** 2)))
     covariance = rms**2 * np.linalg.inv(fit_design.T @ fit_design)
-    diameter_mm = 2.0 * float(np.percentile(radial[candidate][keep], 99.5))
+    diameter_mm = 2.0 * float(np.percentile(radial.take(candidate.take(kept)), 99.5))
     return (
         float(coefficients[0]),
         math.sqrt(float(covariance[0, 0])),
         gradient,
-        n_face,
+        kept.size,
         covariance[1:, 1:].copy(),
         diameter_mm,
     )
+
+
+def _trimmed_plane(design, t, kept):
+    """(coefficients (3,), residuals of every row, rows kept) of the plane ``t ≈ design @ c`` fitted by
+    least squares trimmed at 3 σ_robust for ``_TRIM_ROUNDS`` rounds from the rows ``kept``; None when
+    fewer than ``_FACE_MIN_POINTS`` rows are kept."""
+    for _ in range(_TRIM_ROUNDS):
+        if kept.size < _FACE_MIN_POINTS:
+            return None
+        coefficients, *_ = np.linalg.lstsq(design.take(kept, axis=0), t.take(kept), rcond=None)
+        residuals = t - design @ coefficients
+        sigma = max(robust_sigma(residuals.take(kept)), 1e-9)
+        kept = np.flatnonzero(np.abs(residuals) < 3.0 * sigma)
+    if kept.size < _FACE_MIN_POINTS:
+        return None
+    return coefficients, residuals, kept

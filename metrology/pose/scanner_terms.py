@@ -107,9 +107,9 @@ class _Surface:
 def inlier_points(fit: CylinderFit, points) -> np.ndarray:
     """The fit's inliers, (m, 3) mm, from the cloud's ``points`` it was fitted to (strided to a share);
     the same rows of any per-point array (a cloud's per-point viewpoints)."""
-    inliers = np.asarray(points, dtype=np.float64)[np.asarray(fit.inlier_mask, dtype=bool)]
-    stride = max(1, inliers.shape[0] // _PATTERN_POINTS)
-    return inliers[::stride]
+    rows = np.flatnonzero(np.asarray(fit.inlier_mask, dtype=bool))
+    # The strided rows gathered alone: a million-point cloud's inliers are not copied to keep a share.
+    return np.asarray(points, dtype=np.float64)[rows[:: max(1, rows.size // _PATTERN_POINTS)]]
 
 
 def _surface(fit: CylinderFit, inliers: np.ndarray, viewpoint, role: str) -> _Surface:
