@@ -9,7 +9,7 @@ import laser_views as lv
 import numpy as np
 import pytest
 
-from metrology.fitting.noise import estimate_noise, noise_from_covariances
+from metrology.fitting.noise import estimate_noise, noise_from_covariances, quantisation_sigma
 from metrology.reading.normals import normals_and_covariances
 
 
@@ -78,3 +78,23 @@ def test_exact_geometry_reads_no_noise():
     points = np.column_stack([40.0 * np.cos(phi), 40.0 * np.sin(phi), z])
     estimate = estimate_noise(points, rng=rng)
     assert estimate.sigma_mm < 1e-4 * estimate.spacing_mm
+
+
+def test_quantised_depth_reads_its_step_whichever_part_of_the_column_repeats():
+    """The rounding floor q/√12 of the one quantised coordinate; none for noisy ones, including a column
+    whose first values are all distinct while the rest repeat (its distinct share decides, not its start)."""
+    rng = np.random.default_rng(3)
+    n = 4000
+    noisy = rng.normal(0.0, 5.0, n)
+    depth = np.round(rng.uniform(100.0, 140.0, n) / 0.5) * 0.5 - 0.25  # 0.5 mm steps, each repeated
+    assert quantisation_sigma(np.column_stack([noisy, noisy[::-1], depth])) == pytest.approx(
+        0.5 / math.sqrt(12)
+    )
+    assert quantisation_sigma(np.column_stack([noisy, noisy, noisy])) == 0.0
+    # Distinct for the first 60 % of the rows, then one value: more than half distinct, no lattice.
+    head_distinct = np.concatenate([noisy[: int(0.6 * n)], np.full(n - int(0.6 * n), 7.0)])
+    assert quantisation_sigma(np.column_stack([noisy, noisy, head_distinct])) == 0.0
+    # Repeated first, distinct at the end: the same lattice still holds for 99 % of the rows.
+    late = depth.copy()
+    late[-5:] += rng.uniform(0.01, 0.2, 5)
+    assert quantisation_sigma(np.column_stack([noisy, noisy, late])) == pytest.approx(0.5 / math.sqrt(12))

@@ -265,15 +265,18 @@ def quantisation_sigma(points) -> float:
     points = np.asarray(points, dtype=np.float64)
     floor = 0.0
     for column in points.T:
-        # np.unique's values, counted before they are gathered: a scan's noisy column is all distinct.
-        ordered = np.sort(column)
-        new = np.empty(ordered.size, dtype=bool)
-        new[:1] = True
-        np.not_equal(ordered[1:], ordered[:-1], out=new[1:])
-        n_distinct = int(np.count_nonzero(new))
-        if n_distinct < 3 or n_distinct > _QUANTISED_DISTINCT_SHARE * column.size:
+        most = _QUANTISED_DISTINCT_SHARE * column.size
+        # More distinct values than that in a part of the column are more in all of it: a scan's noisy
+        # column shows it in a little over half its values, at half the cost of sorting them all.
+        head = column[: int(most) + 1 + column.size // 20]
+        if head.size < column.size and np.count_nonzero(_first_of_equals(np.sort(head))) > most:
             continue
-        distinct = ordered[new]
+        ordered = np.sort(column)
+        new = _first_of_equals(ordered)
+        n_distinct = int(np.count_nonzero(new))
+        if n_distinct < 3 or n_distinct > most:
+            continue
+        distinct = ordered[new]  # np.unique(column)
         steps = np.diff(distinct)
         step = float(np.median(steps))
         if not step > 0.0:
@@ -283,6 +286,14 @@ def quantisation_sigma(points) -> float:
         if np.mean(on_lattice) >= _QUANTISED_ON_LATTICE:
             floor = max(floor, step / math.sqrt(12.0))
     return floor
+
+
+def _first_of_equals(ordered: np.ndarray) -> np.ndarray:
+    """Mask (n,) of the sorted values that differ from the one before: the first of each run of equals."""
+    new = np.empty(ordered.size, dtype=bool)
+    new[:1] = True
+    np.not_equal(ordered[1:], ordered[:-1], out=new[1:])
+    return new
 
 
 def facet_sigma(facet_mm: float | None, radius_mm: float) -> float:
