@@ -443,15 +443,19 @@ def _axial_trend(fit) -> tuple[float, float]:
     half = max(0.5 * (high - low), 1e-12)
     t = (axial - 0.5 * (low + high)) / half
     design = np.column_stack([np.ones_like(t), t, t * t - 1.0 / 3.0])
-    coefficients, *_ = np.linalg.lstsq(design, residuals, rcond=None)
+    normal = design.T @ design
+    try:
+        # 1, t and t² − 1/3 with t in [−1, 1]: the normal equations are well conditioned.
+        coefficients, inverse = np.linalg.solve(normal, design.T @ residuals), np.linalg.inv(normal)
+    except np.linalg.LinAlgError:  # inliers at one or two axial positions: the least-squares trend alone
+        coefficients, inverse = np.linalg.lstsq(design, residuals, rcond=None)[0], None
     fitted = design[:, 1:] @ coefficients[1:]
     trend = float(fitted.max() - fitted.min())
+    if inverse is None:
+        return trend, 0.0
     spread = residuals - design @ coefficients
     variance = float(spread @ spread) / max(residuals.size - 3, 1)
-    try:
-        covariance = variance * np.linalg.inv(design.T @ design)
-    except np.linalg.LinAlgError:
-        return trend, 0.0
+    covariance = variance * inverse
     standard = np.sqrt(np.maximum(np.diag(covariance)[1:], 1e-300))
     significance = float(np.max(np.abs(coefficients[1:]) / standard))
     return trend, significance

@@ -211,7 +211,10 @@ def build_fit(
             return np.array(dense_axial_run(values, bridge_gap_mm=bridge_mm)[:2])
         return np.array([values.min(), values.max()])
 
-    steps = _steps(solution, step_of, covariance, axial_range)
+    whole_range = axial_range(axial)
+    # One step holds every inlier: its range is the whole's (the same values, one pass fewer).
+    step_range = (lambda values: whole_range.copy()) if solution.radii.size == 1 else axial_range
+    steps = _steps(solution, step_of, covariance, step_range)
     rms = float(math.sqrt(np.mean(residuals**2)))
     return CylinderFit(
         cylinder=Cylinder(cylinder.point + centre, cylinder.direction, cylinder.radius),
@@ -221,7 +224,7 @@ def build_fit(
         rms_residual_mm=rms,
         form_error_mm=float(residuals.max() - residuals.min()),
         arc_deg=angular_coverage_deg(angles_around_axis(inlier_points, cylinder)),
-        axial_range_mm=axial_range(axial),
+        axial_range_mm=whole_range,
         basis=solution.basis,
         axis_covariance=covariance[:4, :4].copy(),
         sigma_angle_deg=sigma.angle_deg,

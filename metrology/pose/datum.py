@@ -280,10 +280,16 @@ def _trimmed_plane(design, t, kept):
     """(coefficients (3,), residuals of every row, rows kept) of the plane ``t ≈ design @ c`` fitted by
     least squares trimmed at 3 σ_robust for ``_TRIM_ROUNDS`` rounds from the rows ``kept``; None when
     fewer than ``_FACE_MIN_POINTS`` rows are kept."""
-    for _ in range(_TRIM_ROUNDS):
+    for trim_round in range(_TRIM_ROUNDS):
         if kept.size < _FACE_MIN_POINTS:
             return None
-        coefficients, *_ = np.linalg.lstsq(design.take(kept, axis=0), t.take(kept), rcond=None)
+        rows, values = design.take(kept, axis=0), t.take(kept)
+        if trim_round < _TRIM_ROUNDS - 1:
+            # The rounds before the last only choose the rows: the normal equations (well conditioned in
+            # the axis frame, a fifth of an SVD's cost) choose them as the SVD would, to the last digits.
+            coefficients = np.linalg.solve(rows.T @ rows, rows.T @ values)
+        else:
+            coefficients, *_ = np.linalg.lstsq(rows, values, rcond=None)
         residuals = t - design @ coefficients
         sigma = max(robust_sigma(residuals.take(kept)), 1e-9)
         kept = np.flatnonzero(np.abs(residuals) < 3.0 * sigma)
