@@ -91,8 +91,8 @@ def detection_sample(
     points = np.asarray(points, dtype=np.float64)
     if points.shape[0] > max_points:
         chosen = np.sort(rng.choice(points.shape[0], max_points, replace=False))
-        points = points[chosen]
-        normals = None if normals is None else np.asarray(normals)[chosen]
+        points = points.take(chosen, axis=0)  # by index: a few times faster than fancy indexing
+        normals = None if normals is None else np.asarray(normals).take(chosen, axis=0)
     if normals is not None:
         return OrientedSample(points=points, normals=np.asarray(normals, dtype=np.float64))
     normals, covariances = normals_and_covariances(points, viewpoint)

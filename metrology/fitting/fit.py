@@ -554,11 +554,12 @@ def _near_any_step(
 
 def _report(result, work: _WorkCloud, candidate_index, convex, noise_mm, form: dict) -> CylinderFit:
     """Assemble the CylinderFit of a trimmed (joint) fit on ``work.points[candidate_index]``."""
-    inlier_points = work.points[candidate_index[result.inlier_index]]
+    rows = candidate_index[result.inlier_index]
+    inlier_points = work.points.take(rows, axis=0)  # by index: a few times faster than fancy indexing
     formed = solve_with_form(inlier_points, result.step_of, result.solution, **form)
     mask = np.zeros(work.n_points, dtype=bool)
     # kept, candidate_index and inlier_index all ascend, so the residuals already follow the mask's order.
-    mask[work.kept[candidate_index[result.inlier_index]]] = True
+    mask[work.kept[rows]] = True
     unseen = unseen_form_covariance(
         inlier_points,
         result.step_of,
