@@ -17,8 +17,9 @@ from __future__ import annotations
 import numpy as np
 
 #: Points per occupied cell the first grid aims at, as a share of k: on a surface the k-th neighbour is
-#: then about 0.6 of a cell away, so most queries are answered by the first grid.
-_OCCUPANCY_TO_K = 1.0
+#: then about 0.8 of a cell away, so most queries are answered by the first grid (on the detection
+#: samples of a scan pair, 97–99 %), among half the candidates a grid of k points a cell would give them.
+_OCCUPANCY_TO_K = 0.5
 
 #: Queries answered together (their candidate table is queries × candidates × 3 floats).
 _QUERIES_AT_ONCE = 512
