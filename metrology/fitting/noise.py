@@ -148,13 +148,14 @@ def _quadric_scatter(patches) -> tuple[np.ndarray, np.ndarray]:
     The quadric is the height over the neighbourhood's PCA plane, ``w = c₀ + c₁u + c₂v + c₃u² + c₄uv +
     c₅v²``, fitted on scaled coordinates (a well-conditioned system at any patch size).
     """
-    _, frames = np.linalg.eigh(np.einsum("nki,nkj->nij", patches, patches))
-    local = np.einsum("nki,nij->nkj", patches, frames)  # columns: w (smallest spread), then v, u
+    # Batched matrix products, not einsum (whose loops over these short axes run several times slower).
+    _, frames = np.linalg.eigh(patches.transpose(0, 2, 1) @ patches)
+    local = patches @ frames  # columns: w (smallest spread), then v, u
     w, v, u = local[..., 0], local[..., 1], local[..., 2]
     scale = np.maximum(np.sqrt(np.mean(u**2 + v**2, axis=1, keepdims=True)), 1e-300)
     u, v = u / scale, v / scale
     design = np.stack([np.ones_like(u), u, v, u * u, u * v, v * v], axis=-1)
-    normal = np.einsum("nki,nkj->nij", design, design) + 1e-12 * np.eye(_QUADRIC_TERMS)
+    normal = design.transpose(0, 2, 1) @ design + 1e-12 * np.eye(_QUADRIC_TERMS)
     coefficients = np.linalg.solve(normal, np.einsum("nki,nk->ni", design, w)[..., None])[..., 0]
     residuals = w - np.einsum("nki,ni->nk", design, coefficients)
     return np.einsum("nk,nk->n", residuals, residuals), frames[:, :, 0]
