@@ -239,11 +239,14 @@ def _support_clauses(fit: CylinderFit, told: bool, refusals: list, warnings: lis
 
 def _axial_gap_clause(fit: CylinderFit, points, refusals: list) -> None:
     """Two runs of inliers far apart along the axis: two objects that share a line, not one part."""
-    rows = np.flatnonzero(np.asarray(fit.inlier_mask, dtype=bool))
-    if rows.size < 2:
+    axial = fit.inlier_axial_mm  # the fit's own (from ``cylinder.point``), else taken from the points
+    if axial is None or len(axial) != fit.n_inliers:
+        rows = np.flatnonzero(np.asarray(fit.inlier_mask, dtype=bool))
+        inliers = np.asarray(points, dtype=np.float64).take(rows, axis=0)
+        axial = (inliers - fit.cylinder.point) @ fit.cylinder.direction
+    if len(axial) < 2:
         return
-    inliers = np.asarray(points, dtype=np.float64).take(rows, axis=0)  # by index: faster than by mask
-    axial = np.sort((inliers - fit.cylinder.point) @ fit.cylinder.direction)
+    axial = np.sort(np.asarray(axial, dtype=np.float64))
     gaps = np.diff(axial)
     widest = int(np.argmax(gaps))
     radius = float(fit.cylinder.radius)
