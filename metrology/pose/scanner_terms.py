@@ -109,7 +109,7 @@ def inlier_points(fit: CylinderFit, points) -> np.ndarray:
     the same rows of any per-point array (a cloud's per-point viewpoints)."""
     rows = np.flatnonzero(np.asarray(fit.inlier_mask, dtype=bool))
     # The strided rows gathered alone: a million-point cloud's inliers are not copied to keep a share.
-    return np.asarray(points, dtype=np.float64)[rows[:: max(1, rows.size // _PATTERN_POINTS)]]
+    return np.asarray(points, dtype=np.float64).take(rows[:: max(1, rows.size // _PATTERN_POINTS)], axis=0)
 
 
 def _surface(fit: CylinderFit, inliers: np.ndarray, viewpoint, role: str) -> _Surface:
