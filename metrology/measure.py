@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import dataclasses
 import os
-import threading
 import time
 from dataclasses import dataclass
 from typing import Callable
@@ -38,7 +37,7 @@ from metrology.pose.station_terms import (
     with_budget,
 )
 from metrology.reading.io import MIN_POINTS, Cloud, InputError, cloud_note
-from metrology.views import PartScan, View, read_part
+from metrology.views import PartScan, View, one_view, read_part
 
 #: Clouds at least this large get progress lines: their fit takes about a second or more.
 PROGRESS_POINTS = 500_000
@@ -53,7 +52,8 @@ class PairMeasurement:
     Attributes
     ----------
     inner_cloud, outer_cloud : Cloud
-        The scans as read (mm).
+        The scans as read (mm), without their normals (``normals`` None: the fit, their one reader, let
+        them go; ``inner_scan.oriented`` says whether the scan had them, read or estimated).
     inner_fit, outer_fit : CylinderFit
         Each part's cylinder.
     pose : RelativePose
@@ -199,8 +199,8 @@ def measure_pair(
     (inner_scan, inner_fit), (outer_scan, outer_fit) = _both_parts(
         ((sources[0], inner_radius_mm, "inner"), (sources[1], outer_radius_mm, "outer")),
         read,
-        lambda scan, nominal_mm, role: _fit_part(
-            scan, nominal_mm, role, radius_tolerance_mm, method, seed, progress, form
+        lambda scan, cloud, nominal_mm, role: _fit_part(
+            scan, cloud, nominal_mm, role, radius_tolerance_mm, method, seed, progress, form
         ),
     )
     scans = (inner_scan, outer_scan)
@@ -315,7 +315,7 @@ def _scene_parts(path, reading: dict, profile, radii_mm, tolerance):
             declared_units=whole.cloud.declared_units,
         )
         view = View(cloud.source, cloud.sha256, cloud.n_points, cloud.viewpoint, float("nan"))
-        scans.append(PartScan(cloud, (view,), np.zeros(cloud.n_points, dtype=np.int64)))
+        scans.append(PartScan(cloud, (view,), one_view(cloud.n_points)))
     scans[0] = dataclasses.replace(scans[0], file_notes=(*whole.notes(), parts.note(whole.cloud.source)))
     return Scene(whole.cloud, parts), scans[0], scans[1]
 
@@ -342,56 +342,29 @@ def _require_two_files(inner_path: str, outer_path: str) -> None:
         )
 
 
-def _both_parts(parts, read, fit, overlap: bool | None = None) -> list[tuple[PartScan, CylinderFit]]:
-    """``[(scan, fit)]`` of the ``(source, nominal_mm, role)`` parts (``read(source)``: the scan), fitted one
-    after the other, the second read beside the first fit where ``overlap`` (None: :func:`_a_core_is_free`).
-    A failure is raised as reading both, then fitting both would meet it first. Not side by side: two fits
-    hold both working sets (a 1M-point pair's peak +50 %). The overlapped read saves time only on a free
-    core, and holds the second cloud and its read's arrays at the first fit's peak: 329 MiB for a 1M-point
-    pair, 279 read after the fit (docs/metrology.md §6.3). The helper thread is a daemon (Ctrl-C)."""
+def _both_parts(parts, read, fit) -> list[tuple[PartScan, CylinderFit]]:
+    """``[(scan, fit)]`` of the ``(source, nominal_mm, role)`` parts (``read(source)``: the scan;
+    ``fit(scan, cloud, nominal_mm, role)``), one after the other: the first read and fitted, then the
+    second. Each scan is kept without its normals, and its fit is handed the cloud with them, to let go
+    once read (:meth:`metrology.views.PartScan.handed`: the fit is their one reader, and its peak comes
+    after). A failure is raised as reading both, then fitting both would meet it first.
+
+    Not side by side (two fits hold both working sets), and the second part is not read beside the first
+    fit either: that gives the read's time back only where a core is free, and holds the second cloud and
+    its read's arrays beside the first fit's peak, which is what SPEC §8 bounds."""
     (first_source, first_nominal_mm, first_role), (second_source, second_nominal_mm, second_role) = parts
-    first_scan = read(first_source)
-    if not (_a_core_is_free() if overlap is None else overlap):
-        try:
-            first_fit = fit(first_scan, first_nominal_mm, first_role)
-        except Exception:  # not Ctrl-C: that leaves at once
-            read(second_source)  # its failure, if any, is the one to raise (read both, then fit both)
-            raise
-        second_scan = read(second_source)
-        return [(first_scan, first_fit), (second_scan, fit(second_scan, second_nominal_mm, second_role))]
-    second: dict = {}
-
-    def read_second() -> None:
-        try:
-            second["scan"] = read(second_source)
-        except BaseException as error:  # raised again below, in the caller's thread
-            second["error"] = error
-
-    helper = threading.Thread(target=read_second, name=f"read {second_role} part", daemon=True)
-    helper.start()
+    first_scan, first_cloud = read(first_source).handed()
     try:
-        first_fit = fit(first_scan, first_nominal_mm, first_role)
+        first_fit = fit(first_scan, first_cloud, first_nominal_mm, first_role)
     except Exception:  # not Ctrl-C: that leaves at once
-        _raise_read_failure(helper, second)
+        read(second_source)  # its failure, if any, is the one to raise (read both, then fit both)
         raise
-    _raise_read_failure(helper, second)
-    return [(first_scan, first_fit), (second["scan"], fit(second["scan"], second_nominal_mm, second_role))]
-
-
-def _a_core_is_free() -> bool:
-    """Whether a core beside this process's own is idle: the last minute's load average at least one below
-    the cores this process may run on (where either cannot be had: no)."""
-    try:
-        return len(os.sched_getaffinity(0)) - os.getloadavg()[0] >= 1.0
-    except (AttributeError, OSError):
-        return False
-
-
-def _raise_read_failure(helper: threading.Thread, second: dict) -> None:
-    """Wait for the second part's read (``helper``), and raise its failure if it failed."""
-    helper.join()
-    if "error" in second:
-        raise second.pop("error") from None
+    del first_cloud  # its normals are gone; the scan holds its points
+    second_scan, second_cloud = read(second_source).handed()
+    return [
+        (first_scan, first_fit),
+        (second_scan, fit(second_scan, second_cloud, second_nominal_mm, second_role)),
+    ]
 
 
 def _read_views(paths, units: str | None, viewpoint_mm, method: str, seed: int) -> PartScan:
@@ -408,6 +381,7 @@ def _read_views(paths, units: str | None, viewpoint_mm, method: str, seed: int) 
 
 def _fit_part(
     scan: PartScan,
+    cloud: Cloud,
     nominal_mm: float,
     role: str,
     radius_tolerance_mm: float,
@@ -416,9 +390,8 @@ def _fit_part(
     progress: Callable[[str], None] | None,
     form: tuple[float, bool],
 ) -> CylinderFit:
-    """One part's cylinder in its role (over the union of its views), with progress lines for a large
-    cloud."""
-    cloud = scan.cloud
+    """One part's cylinder in its role (``cloud``: the union of the ``scan``'s views, with its normals),
+    with progress lines for a large cloud."""
     started = time.perf_counter()
     loud = progress is not None and cloud.n_points >= PROGRESS_POINTS
     if loud:

@@ -26,7 +26,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from metrology.fitting.noise import estimate_noise
-from metrology.reading.io import MIN_POINTS, Cloud, InputError, cloud_note, read_cloud
+from metrology.reading.io import MIN_POINTS, Cloud, HandedCloud, InputError, cloud_note, read_cloud
 from metrology.reading.normals import estimate_normals
 
 #: Fewest points a view needs for its own noise estimate (a 16-point neighbourhood, many of them).
@@ -82,13 +82,32 @@ class PartScan:
         view has orientation evidence, else none (convexity unknown).
     views : tuple of View
     view_of_point : (n,) int
-        Index in ``views`` of each of ``cloud``'s points.
+        Index in ``views`` of each of ``cloud``'s points (one view: a read-only view of one zero).
+    file_notes : tuple of str
+        What the reader dropped from each file (:func:`metrology.reading.io.cloud_note`).
+    oriented : bool or None
+        Whether ``cloud`` had normals (read or estimated); None: as ``cloud.normals`` says (:meth:`fitted`
+        lets them go and states it here).
     """
 
     cloud: Cloud
     views: tuple[View, ...]
     view_of_point: np.ndarray
     file_notes: tuple[str, ...] = ()
+    oriented: bool | None = None
+
+    def handed(self) -> tuple[PartScan, HandedCloud]:
+        """(this scan as kept once fitted, the cloud to give its fit): the scan without its cloud's normals
+        (:meth:`fitted`), and the cloud as read, in a :class:`metrology.reading.io.HandedCloud` whose fit
+        lets the normals go once it has read them: held by nothing else, they are not held through the
+        fit's peak."""
+        return self.fitted(), HandedCloud.of(self.cloud)
+
+    def fitted(self) -> PartScan:
+        """This scan without its cloud's normals, which only its fit reads: what a measurement keeps of a
+        part (:meth:`metrology.reading.io.Cloud.without_normals`); its notes are the same."""
+        oriented = self.cloud.normals is not None if self.oriented is None else self.oriented
+        return dataclasses.replace(self, cloud=self.cloud.without_normals(), oriented=oriented)
 
     @property
     def noise_sigma_mm(self) -> float | None:
@@ -104,7 +123,7 @@ class PartScan:
         if len(self.views) < 2:
             return self.file_notes
         lines = list(self.file_notes)
-        if self.cloud.normals is None:
+        if not (self.cloud.normals is not None if self.oriented is None else self.oriented):
             lines.append(
                 f"note: {self.cloud.source}: a view without normals or a viewpoint: convexity is unknown "
                 "(give each file's viewpoint, or --viewpoint)"
@@ -166,8 +185,14 @@ def read_part(
     if len(pieces) == 1:
         cloud = clouds[0]
         view = View(cloud.source, cloud.sha256, cloud.n_points, cloud.viewpoint, float("nan"))
-        return PartScan(cloud, (view,), np.zeros(cloud.n_points, dtype=np.int64), notes)
+        return PartScan(cloud, (view,), one_view(cloud.n_points), notes)
     return dataclasses.replace(_joined(clouds[0], pieces, seed), file_notes=notes)
+
+
+def one_view(n_points: int) -> np.ndarray:
+    """``view_of_point`` of a part seen in one view: (n,) int64 zeros, read-only, with no (n,) array behind
+    them (a stride of 0)."""
+    return np.broadcast_to(np.zeros(1, dtype=np.int64), (n_points,))
 
 
 def _has_sensor(cloud: Cloud) -> bool:

@@ -342,6 +342,7 @@ def _damped_step(at, current, direction, radii, normal, gradient, rss, damping, 
 
 _AXIAL_BLOCKS = 8  # blocks along the axis for the cluster-robust covariance
 _ANGULAR_BLOCKS = 12  # and around it (30° sectors)
+N_SURFACE_BLOCKS = _AXIAL_BLOCKS * _ANGULAR_BLOCKS  # the blocks of :func:`surface_blocks`
 
 
 def _white_covariance(jacobian, residuals, dof: int) -> np.ndarray:
@@ -352,7 +353,22 @@ def _white_covariance(jacobian, residuals, dof: int) -> np.ndarray:
         return np.full((jacobian.shape[1], jacobian.shape[1]), np.inf)
 
 
-def honest_covariance(jacobian, residuals, axial, dof: int, prior_precision=None) -> np.ndarray:
+def surface_blocks(jacobian, axial) -> np.ndarray:
+    """The surface block of each point (m,) int, 0 … ``N_SURFACE_BLOCKS`` − 1: its axial bin
+    (of ``axial`` (m,) mm) times its angular sector, the angle read from the Jacobian's first two columns
+    (−(radial direction)·basis): the blocks of :func:`honest_covariance`'s sandwich."""
+    angle = np.arctan2(jacobian[:, 1], jacobian[:, 0]) + np.pi
+    span = max(float(np.ptp(axial)), 1e-12)
+    axial_block = np.minimum(
+        ((axial - axial.min()) / span * _AXIAL_BLOCKS).astype(np.int64), _AXIAL_BLOCKS - 1
+    )
+    angular_block = np.minimum((angle / (2 * np.pi) * _ANGULAR_BLOCKS).astype(np.int64), _ANGULAR_BLOCKS - 1)
+    return axial_block * _ANGULAR_BLOCKS + angular_block
+
+
+def honest_covariance(
+    jacobian, residuals, axial, dof: int, prior_precision=None, *, normal=None, further_scores=None
+) -> np.ndarray:
     """Covariance (p, p) that covers correlated residuals as well as white noise.
 
     The white-noise covariance ``s²(JᵀJ)⁻¹`` assumes independent residuals; a real part's form error
@@ -368,12 +384,15 @@ def honest_covariance(jacobian, residuals, axial, dof: int, prior_precision=None
     prior's own share, ``s²·bread·Λ·bread``, is the caller's (the two sum to the posterior ``s²·bread``).
 
     ``jacobian`` is (m, p), or a pair ``(J, F)`` standing for ``[J, −F]`` (the kernel's columns and a joint
-    model's, the form's: :func:`block_normal`), which is then never formed.
+    model's, the form's: :func:`block_normal`), which is then never formed. A caller that holds F in
+    pieces passes J alone with ``normal``, the (p, p) ``AᵀA`` of ``A = [J, −F]``, and ``further_scores``
+    (n_blocks, q), the sums over each block of :func:`surface_blocks` of −F's columns times the residuals.
     """
     blocks = jacobian if isinstance(jacobian, tuple) else (jacobian,)
     columns = [part[:, k] for part in blocks for k in range(part.shape[1])]
-    n_parameters = len(columns)
-    normal = jacobian.T @ jacobian if len(blocks) == 1 else block_normal(*blocks, residuals)[0]
+    if normal is None:
+        normal = jacobian.T @ jacobian if len(blocks) == 1 else block_normal(*blocks, residuals)[0]
+    n_parameters = normal.shape[0]
     regularised = normal if prior_precision is None else normal + np.diag(prior_precision)
     try:
         bread = np.linalg.inv(regularised)
@@ -382,28 +401,20 @@ def honest_covariance(jacobian, residuals, axial, dof: int, prior_precision=None
     white = (
         float(residuals @ residuals) / dof * (bread if prior_precision is None else bread @ normal @ bread)
     )
-    # The Jacobian's first two columns are −(radial direction)·basis: they give each point's angle.
-    angle = np.arctan2(columns[1], columns[0]) + np.pi
-    span = max(float(np.ptp(axial)), 1e-12)
-    axial_block = np.minimum(
-        ((axial - axial.min()) / span * _AXIAL_BLOCKS).astype(np.int64), _AXIAL_BLOCKS - 1
-    )
-    angular_block = np.minimum((angle / (2 * np.pi) * _ANGULAR_BLOCKS).astype(np.int64), _ANGULAR_BLOCKS - 1)
-    block = axial_block * _ANGULAR_BLOCKS + angular_block
-    n_blocks_total = _AXIAL_BLOCKS * _ANGULAR_BLOCKS
+    block = surface_blocks(blocks[0], axial)
+    n_blocks = N_SURFACE_BLOCKS
     n_first = blocks[0].shape[1]  # the second block's columns enter negated: [J, −F]
+    negated = np.negative(residuals)  # (−f)·r is f·(−r), bit for bit: one negation, not one per column
     scores = np.stack(
         [
-            np.bincount(
-                block,
-                weights=(column if k < n_first else np.negative(column)) * residuals,
-                minlength=n_blocks_total,
-            )
+            np.bincount(block, weights=column * (negated if k >= n_first else residuals), minlength=n_blocks)
             for k, column in enumerate(columns)
         ],
         axis=1,
     )
-    occupied = int(np.count_nonzero(np.bincount(block, minlength=n_blocks_total)))
+    if further_scores is not None:
+        scores = np.concatenate([scores, further_scores], axis=1)
+    occupied = int(np.count_nonzero(np.bincount(block, minlength=n_blocks)))
     if occupied < 2 * n_parameters:
         return white  # too few blocks for the robust form to be estimated
     sandwich = occupied / (occupied - 1) * bread @ (scores.T @ scores) @ bread

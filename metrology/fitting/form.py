@@ -22,35 +22,30 @@ from dataclasses import dataclass
 import numpy as np
 
 from metrology.fitting.band_ends import beside_the_band, on_every_inlier, refit_on_core
-from metrology.fitting.coaxial import CoaxialSolution, apply_step, block_normal, honest_covariance, linearise
+from metrology.fitting.coaxial import (
+    CoaxialSolution,
+    apply_step,
+    honest_covariance,
+    linearise,
+    surface_blocks,
+)
+from metrology.fitting.form_columns import (
+    FORM_HARMONICS,
+    N_CYLINDER_COLUMNS,
+    JointColumns,
+    SurfaceCoordinates,
+    axial_scale,
+    field_design,
+)
 from metrology.fitting.geometry import frame_coordinates
 from metrology.fitting.noise import chi_square_quantile, robust_sigma
 
-#: Harmonic orders of the form field (k = 1 is the axis offset, k = 0 the radius: the cylinder's own).
-FORM_HARMONICS = (2, 3, 4, 5, 6)
-N_CYLINDER_COLUMNS = 5  # c0 … c4 above
 N_FORM_COLUMNS = 2 * len(FORM_HARMONICS) + 2
 _TUKEY_C = 4.685  # biweight constant: 95 % efficiency on Gaussian residuals
 FIELD_POINTS = 3_000  # the field is fitted on an evenly strided share of about this many points
 _RIDGE = 1e-3  # on the unit-scaled normal equations (see _weighted_least_squares)
 _TRIM_RIDGE = 1e-5  # the same for the trimming's field
 _MIN_POINTS_PER_COLUMN = 10  # fewer points per coefficient: no field for that step (it stays zero)
-
-
-@dataclass(frozen=True)
-class SurfaceCoordinates:
-    """Where each point lies on the cylinder's surface.
-
-    cos, sin : (m,) float — of the angle around the axis (in ``perpendicular_basis(direction)``);
-    axial : (m,) float, mm — along the axis from the axis point.
-    """
-
-    cos: np.ndarray
-    sin: np.ndarray
-    axial: np.ndarray
-
-    def take(self, index) -> "SurfaceCoordinates":
-        return SurfaceCoordinates(self.cos[index], self.sin[index], self.axial[index])
 
 
 @dataclass(frozen=True)
@@ -100,65 +95,35 @@ class FormField:
         )
 
     def evaluate(self, where: SurfaceCoordinates, *, cylinder_terms: bool = True) -> np.ndarray:
-        """The field (m,) mm at ``where``; ``cylinder_terms=False``: the form alone."""
+        """The field (m,) mm at ``where``; ``cylinder_terms=False``: the form alone.
+
+        By runs of ``_EVALUATED_ROWS`` points (the last one taking a short rest with it): the columns of a
+        run, not of every point, are held at once. Each point's value is its row's product with the
+        coefficients, summed as in one product over every point (the runs start at multiples of BLAS's
+        row blocks, and none is a few rows long): the same bits.
+        """
         coefficients = self.coefficients if cylinder_terms else self.coefficients[N_CYLINDER_COLUMNS:]
-        values = self.design(where, cylinder_terms=cylinder_terms) @ coefficients
+        values = np.empty(where.cos.shape[0])
+        starts = list(range(0, values.size, _EVALUATED_ROWS))
+        if len(starts) > 1 and values.size - starts[-1] < _EVALUATED_REST:
+            starts.pop()
+        for start, stop in zip(starts, [*starts[1:], values.size]):
+            run = slice(start, stop)
+            values[run] = self.design(where.take(run), cylinder_terms=cylinder_terms) @ coefficients
         if self.covered_sectors is not None and not self.covered_sectors.all():
             values[~self.covered_sectors[angular_sector(where)]] = 0.0
         return values
 
 
 _SECTORS = 72  # 5° sectors: where a field is known
+_EVALUATED_ROWS = 65_536  # a run of FormField.evaluate (a multiple of BLAS's row blocks: the same bits)
+_EVALUATED_REST = 4_096  # a shorter last run joins the one before (a product of 2 or 3 rows sums otherwise)
 
 
 def angular_sector(where: SurfaceCoordinates) -> np.ndarray:
     """The 5° sector (m,) int of each point's angle."""
     angle = np.arctan2(where.sin, where.cos) + np.pi
     return np.minimum((angle * (_SECTORS / (2 * np.pi))).astype(np.int64), _SECTORS - 1)
-
-
-def axial_scale(axial) -> tuple[float, float]:
-    """(middle, half span) mm of the band along the axis: from its 0.1 % and 99.9 % quantiles, so a few
-    strays on the cylinder's extension (inliers there, as far as the radius goes) do not stretch it."""
-    low, high = np.quantile(axial, [0.001, 0.999])
-    return 0.5 * float(low + high), max(0.5 * float(high - low), 1e-9)
-
-
-def field_design(
-    where: SurfaceCoordinates,
-    s,
-    mean_s_squared: float,
-    *,
-    cylinder_terms: bool = True,
-    harmonics=FORM_HARMONICS,
-) -> np.ndarray:
-    """Columns (m, p) of the form field at ``where`` with scaled axial positions ``s`` (m,).
-
-    Column-major: each column is written in one contiguous pass, and the normal equations' products
-    over the points (``einsum`` over the rows) run twice as fast on contiguous columns.
-    """
-    cos, sin = where.cos, where.sin
-    n_columns = (N_CYLINDER_COLUMNS if cylinder_terms else 0) + 2 * len(harmonics) + 2
-    design = np.empty((cos.size, n_columns), order="F")
-    column = 0
-    if cylinder_terms:
-        design[:, 0] = 1.0
-        design[:, 1], design[:, 2] = cos, sin
-        np.multiply(s, cos, out=design[:, 3])
-        np.multiply(s, sin, out=design[:, 4])
-        column = N_CYLINDER_COLUMNS
-    # cos kθ + i sin kθ = (cos θ + i sin θ)^k, by repeated multiplication (no trigonometric calls).
-    power_cos, power_sin = cos, sin
-    order = 1
-    for k in harmonics:
-        while order < k:
-            power_cos, power_sin = power_cos * cos - power_sin * sin, power_cos * sin + power_sin * cos
-            order += 1
-        design[:, column], design[:, column + 1] = power_cos, power_sin
-        column += 2
-    design[:, column] = s
-    np.subtract(s * s, mean_s_squared, out=design[:, column + 1])
-    return design
 
 
 def fit_form_field(
@@ -357,7 +322,7 @@ def _joint_step(points, step_of, solution, iterations: int = 5, prior_variances=
     leave the linear regime or the "form" is beyond any part's.
     """
     state = linearise(points, step_of, solution.point, solution.direction, solution.radii)
-    design_at = _joint_design(points, np.asarray(step_of), state)
+    columns = JointColumns(points, np.asarray(step_of), state, JOINT_HARMONICS)
     n_cylinder = state.jacobian.shape[1]
     n_form = N_JOINT_COLUMNS * int(np.asarray(solution.radii).size)
     if prior_variances is not None:
@@ -365,12 +330,13 @@ def _joint_step(points, step_of, solution, iterations: int = 5, prior_variances=
     dof = points.shape[0] - n_cylinder - n_form
     coefficients = np.zeros(n_form)
     direction, radii = solution.direction, solution.radii
-    form_design = design_at(state, direction)
+    columns.move_to(state, direction)
     for _ in range(iterations):
-        residuals = state.residuals - form_design @ coefficients
+        products = columns.products(state.jacobian, state.residuals, coefficients, gradient=True)
+        residuals = state.residuals - products.form
         precision = _prior_precision(residuals, dof, n_cylinder, n_form, prior_variances)
-        normal, gradient = block_normal(state.jacobian, form_design, residuals)  # [J, −F]'s, not formed
-        normal += np.diag(precision)
+        normal = products.normal(state.jacobian) + np.diag(precision)
+        gradient = np.concatenate([state.jacobian.T @ residuals, products.gradient])
         gradient += precision * np.concatenate([np.zeros(n_cylinder), coefficients])
         scale = np.sqrt(np.maximum(np.diag(normal), 1e-300))
         delta = -np.linalg.solve(
@@ -382,14 +348,17 @@ def _joint_step(points, step_of, solution, iterations: int = 5, prior_variances=
         move = float(np.max(np.abs(state.jacobian @ delta[:n_cylinder])))
         if move > _JOINT_MOVE_TO_RADIUS * float(radii[0]):
             return None
+        del state, products, residuals  # the last linearisation's arrays go before the next one's come
         state = linearise(points, step_of, point, direction, radii)
         if move < 1e-9 * float(radii[0]):
             break  # the last step moved no point by a measurable amount (the columns stand)
-        form_design = design_at(state, direction)
-    form = form_design @ coefficients
-    if np.ptp(form) > 2.0 * FORM_LIMIT_TO_RADIUS * float(radii[0]):  # two steps' fields, each within it
+        columns.move_to(state, direction)
+    blocks = surface_blocks(state.jacobian, state.axial)  # honest_covariance's, for the form's scores
+    products = columns.products(state.jacobian, state.residuals, coefficients, blocks=blocks)
+    # Two steps' fields, each within the limit.
+    if np.ptp(products.form) > 2.0 * FORM_LIMIT_TO_RADIUS * float(radii[0]):
         return None
-    return _joint_solution(state, solution, direction, radii, form_design, coefficients, dof, prior_variances)
+    return _joint_solution(state, solution, (direction, radii), products, coefficients, dof, prior_variances)
 
 
 def _prior_precision(residuals, dof: int, n_cylinder: int, n_form: int, prior_variances) -> np.ndarray:
@@ -400,57 +369,30 @@ def _prior_precision(residuals, dof: int, n_cylinder: int, n_form: int, prior_va
     return np.concatenate([np.zeros(n_cylinder), noise_variance / np.asarray(prior_variances, float)])
 
 
-def _joint_design(points, step_of, state):
-    """``design_at(state, direction)``: each step's form columns (m, K · N_JOINT_COLUMNS) at the axis.
+def _joint_solution(state, solution, axis, products, coefficients, dof, prior_variances):
+    """The joint estimate's tuple (see :func:`_joint_step`): the points' and the prior's covariance.
 
-    Every step carries its own form (its own columns on its own axial scale: a stepped part's steps are
-    machined apart). On a narrow arc the weak direction amplifies any model error (a form evaluated at
-    the start's angles, off by the axis move) a thousandfold, so the columns follow the axis; the angles'
-    zero is held fixed.
+    ``axis``: (direction, radii) of the estimate; ``products``: the design's at its linearisation
+    ``state`` (:meth:`~metrology.fitting.form_columns.JointColumns.products`, with the blocks' scores).
     """
-    reference = state.basis[0]
-    n_steps = int(step_of.max()) + 1 if step_of.size else 1
-    masks = [slice(None)] if n_steps == 1 else [step_of == k for k in range(n_steps)]
-    scales = [axial_scale(state.axial[mask]) if state.axial[mask].size else (0.0, 1.0) for mask in masks]
-    means = [None] * n_steps
-
-    def design_at(state, direction):
-        u = reference - (reference @ direction) * direction
-        u /= np.linalg.norm(u)
-        v = np.cross(direction, u)
-        offsets = points - state.point
-        along_u, along_v = offsets @ u, offsets @ v
-        distance = np.maximum(np.hypot(along_u, along_v), 1e-300)
-        design = np.zeros((points.shape[0], N_JOINT_COLUMNS * n_steps), order="F")
-        for k, (mask, (middle, half)) in enumerate(zip(masks, scales)):
-            s = np.clip((state.axial[mask] - middle) / half, -1.0, 1.0)
-            if means[k] is None:
-                means[k] = float(np.mean(s * s)) if s.size else 0.0
-            where = SurfaceCoordinates(
-                along_u[mask] / distance[mask], along_v[mask] / distance[mask], state.axial[mask]
-            )
-            columns = slice(k * N_JOINT_COLUMNS, (k + 1) * N_JOINT_COLUMNS)
-            design[mask, columns] = field_design(
-                where, s, means[k], cylinder_terms=False, harmonics=JOINT_HARMONICS
-            )
-        return design
-
-    return design_at
-
-
-def _joint_solution(state, solution, direction, radii, form_design, coefficients, dof, prior_variances):
-    """The joint estimate's tuple (see :func:`_joint_step`): the points' and the prior's covariance."""
+    direction, radii = axis
     n_cylinder = state.jacobian.shape[1]
-    deformed = state.residuals - form_design @ coefficients
-    jacobian = (state.jacobian, form_design)  # [J, −F], by its blocks: never formed
+    deformed = state.residuals - products.form
+    normal = products.normal(state.jacobian)
     precision = _prior_precision(deformed, dof, n_cylinder, coefficients.size, prior_variances)
     points_share = honest_covariance(
-        jacobian, deformed, state.axial, dof, None if prior_variances is None else precision
+        state.jacobian,
+        deformed,
+        state.axial,
+        dof,
+        None if prior_variances is None else precision,
+        normal=normal,
+        further_scores=products.scores,
     )
     prior_share = None
     if prior_variances is not None:
         noise_variance = float(deformed @ deformed) / max(dof, 1)
-        bread = np.linalg.inv(block_normal(*jacobian, deformed)[0] + np.diag(precision))
+        bread = np.linalg.inv(normal + np.diag(precision))
         prior_share = noise_variance * (bread * precision) @ bread
         prior_share = 0.5 * (prior_share + prior_share.T)
     joint = CoaxialSolution(

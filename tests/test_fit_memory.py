@@ -1,0 +1,136 @@
+"""What a measurement holds: the fit lets its working copy of the cloud and the cloud's normals go before the
+form's joint step (its peak), and a measured pair keeps each scan without the normals only its fit reads
+(SPEC §8's memory)."""
+
+import inspect
+import tracemalloc
+
+import numpy as np
+import pytest
+
+import metrology.fitting.fit as fit_module
+from metrology.fitting.crb import sample_cylinder_surface
+from metrology.fitting.geometry import Cylinder
+from metrology.measure import measure_pair
+from metrology.reading.formats.ply import read_binary_ply_file
+from metrology.reading.io import Cloud, HandedCloud, read_cloud
+from metrology.views import PartScan, View, one_view
+
+
+@pytest.fixture(scope="module")
+def spigot() -> Cloud:
+    """A 40 mm spigot, 40k points with outward normals, far from the origin: more than the detection's
+    sample (a smaller cloud is its own sample, the working copy with it)."""
+    truth = Cylinder(point=[120.0, -35.0, 60.0], direction=[0.1, 0.2, 1.0], radius=40.0)
+    points, normals = sample_cylinder_surface(
+        truth, 40_000, length_mm=40.0, noise_sigma_mm=0.02, rng=np.random.default_rng(5)
+    )
+    return Cloud(points=points, normals=normals, viewpoint=None, source="spigot", sha256="-")
+
+
+def _bytes_made_in(snapshot: tracemalloc.Snapshot, function) -> int:
+    """Bytes of the snapshot's live blocks allocated inside ``function`` (any frame of their traceback)."""
+    lines, first = inspect.getsourcelines(function)
+    where = (inspect.getsourcefile(function), range(first, first + len(lines)))
+    return sum(
+        trace.size
+        for trace in snapshot.traces
+        if any(frame.filename == where[0] and frame.lineno in where[1] for frame in trace.traceback)
+    )
+
+
+def test_the_working_copy_is_let_go_before_the_joint_step(spigot, monkeypatch):
+    # The form's joint step is the fit's peak: by then only the inliers are read, and the working copy
+    # (the centred points, as large as the cloud's points) would sit beside the step's design.
+    fits = []
+    held = _live_at_joint_steps(
+        monkeypatch,
+        fit_module._working_cloud,
+        lambda: fits.append(fit_module.fit_cylinder(spigot, nominal_radius_mm=40.0, role="inner")),
+    )
+    assert abs(fits[0].cylinder.radius - 40.0) < 0.01
+    assert len(held) == 1
+    # What is left of it: the centre and the viewpoint's few bytes, no (n, 3) copy and no (n,) row index.
+    assert held[0] < 0.01 * spigot.points.nbytes, held
+
+
+def _live_at_joint_steps(monkeypatch, function, run) -> list[int]:
+    """Bytes allocated inside ``function`` still alive at each form's joint step of ``run()``."""
+    held = []
+    solve_with_form = fit_module.solve_with_form
+
+    def spy(*args, **kwargs):
+        held.append(_bytes_made_in(tracemalloc.take_snapshot(), function))
+        return solve_with_form(*args, **kwargs)
+
+    monkeypatch.setattr(fit_module, "solve_with_form", spy)
+    tracing = tracemalloc.is_tracing()
+    if not tracing:
+        tracemalloc.start(8)
+    try:
+        run()
+    finally:
+        if not tracing:
+            tracemalloc.stop()
+    return held
+
+
+@pytest.fixture(scope="module")
+def pair_40k(tmp_path_factory) -> tuple[str, str]:
+    """A synthetic pair's files, 40k points a part with normals: more than a detection sample."""
+    from metrology.synthetic.simulate import make_scans, write_pair
+
+    pair = make_scans(d_a_mm=0.09, theta_deg=0.05, noise_mm=0.02, points_per_part=40_000, seed=3)
+    paths = write_pair(pair, tmp_path_factory.mktemp("pair40k"))
+    return str(paths.inner), str(paths.outer)
+
+
+def test_a_pair_holds_only_points_at_its_joint_steps(pair_40k, monkeypatch):
+    # The first part's joint step is the command's peak: of what the reader made, only that part's points
+    # are alive there (the pose reads them later); its normals are gone and the second part is not read.
+    measured = []
+    held = _live_at_joint_steps(
+        monkeypatch, read_binary_ply_file, lambda: measured.append(measure_pair(*pair_40k))
+    )
+    m = measured[0]
+    assert m.inner_cloud.n_points > 35_000 and m.outer_cloud.n_points > 35_000
+    assert len(held) == 2
+    assert m.inner_cloud.points.nbytes <= held[0] <= 1.01 * m.inner_cloud.points.nbytes, held
+    both = m.inner_cloud.points.nbytes + m.outer_cloud.points.nbytes
+    assert both <= held[1] <= 1.01 * both, held
+    # What the measurement keeps: each scan as read, without the normals only its fit reads.
+    inner_file = read_cloud(pair_40k[0])
+    assert inner_file.normals is not None
+    np.testing.assert_array_equal(m.inner_cloud.points, inner_file.points)
+    for cloud, scan in ((m.inner_cloud, m.inner_scan), (m.outer_cloud, m.outer_scan)):
+        assert cloud.normals is None and scan.cloud is cloud and scan.oriented is True
+
+
+def test_a_handed_cloud_lets_its_normals_go_once_fitted(spigot):
+    handed = HandedCloud.of(spigot)
+    assert handed.normals is spigot.normals and handed.points is spigot.points
+    fit = fit_module.fit_cylinder(handed, nominal_radius_mm=40.0, role="inner")
+    assert handed.normals is None and spigot.normals is not None  # the cloud it was made of is as it was
+    same = fit_module.fit_cylinder(spigot, nominal_radius_mm=40.0, role="inner")
+    assert fit.cylinder.radius == same.cylinder.radius and fit.sigma_radius_mm == same.sigma_radius_mm
+    np.testing.assert_array_equal(fit.inlier_mask, same.inlier_mask)
+
+
+@pytest.mark.parametrize("with_normals", [True, False])
+def test_a_fitted_scan_says_what_it_said(spigot, with_normals):
+    # Two views of a part: the notes say whether convexity is known, from the normals it was read with.
+    cloud = spigot if with_normals else spigot.without_normals()
+    views = tuple(View(f"view{k}.ply", "-", 20_000, None, 0.02) for k in range(2))
+    scan = PartScan(cloud, views, np.repeat([0, 1], 20_000))
+    fitted = scan.fitted()
+    assert fitted.cloud.normals is None and fitted.oriented is with_normals
+    assert fitted.notes() == scan.notes()
+    assert any("convexity is unknown" in line for line in scan.notes()) is not with_normals
+    assert fitted.fitted().notes() == scan.notes()
+
+
+def test_one_view_is_zeros_without_an_array_behind_them():
+    view_of_point = one_view(1_000_000)
+    assert view_of_point.shape == (1_000_000,) and view_of_point.dtype == np.int64
+    assert not view_of_point.flags.writeable and view_of_point.strides == (0,)
+    assert not np.any(view_of_point[[0, 999_999]])
