@@ -124,8 +124,8 @@ def locate_mating_plane(
     coordinates = frame_coordinates(points, outer.point, np.stack([axis, basis[0], basis[1]]))
     axial = coordinates[:, 0]
     across_u, across_v = coordinates[:, 1], coordinates[:, 2]
-    # √(u² + v²): np.hypot's value but for a last bit now and then (it only meets thresholds), a third
-    # of its cost at a million points.
+    # √(u² + v²): np.hypot's value but for a last bit now and then (the radii are only compared and
+    # ranked), at a third of its cost on a million points.
     radial = np.sqrt(across_u * across_u + across_v * across_v)
     band_mm = max(4.0 * noise_mm, 1e-6)
     on_bore = np.asarray(bore_inlier_mask, bool) & (np.abs(radial - outer.radius) < band_mm)
