@@ -244,7 +244,10 @@ def _front_face(axial, radial, transverse, radius_mm: float, edge_mm: float, noi
         return None
     # Rows are gathered by index (``take``), a few times faster than by mask for the same values.
     t = axial.take(candidate)
-    uv = np.column_stack([transverse[:, 0].take(candidate), transverse[:, 1].take(candidate)])
+    # The plane's design (1, u, v), written column by column: the (u, v) columns are read from it.
+    design = np.empty((candidate.size, 3))
+    design[:, 0] = 1.0
+    design[:, 1], design[:, 2] = transverse[:, 0].take(candidate), transverse[:, 1].take(candidate)
     slab = max(3.0 * noise_mm, 1e-6)
     # The face tilts by less than 1°, so across its radial reach it spans at most this much axially.
     spread = math.tan(math.radians(FACE_MAX_TILT_DEG)) * 1.5 * radius_mm
@@ -254,7 +257,6 @@ def _front_face(axial, radial, transverse, radius_mm: float, edge_mm: float, noi
     smoothed = counts + np.concatenate([counts[1:], [0]])
     peak = int(np.argmax(smoothed))
     keep = (t >= t.min() + peak * width) & (t < t.min() + (peak + 2) * width)
-    design = np.column_stack([np.ones(t.size), uv])
     plane = _trimmed_plane(design, t, np.flatnonzero(keep))
     if plane is None:
         return None
@@ -262,10 +264,10 @@ def _front_face(axial, radial, transverse, radius_mm: float, edge_mm: float, noi
     gradient = coefficients[1:]
     if math.degrees(math.atan(float(np.linalg.norm(gradient)))) > FACE_MAX_TILT_DEG:
         return None
-    angles = np.mod(np.degrees(np.arctan2(uv[:, 1].take(kept), uv[:, 0].take(kept))), 360.0)
+    fit_design = design.take(kept, axis=0)
+    angles = np.mod(np.degrees(np.arctan2(fit_design[:, 2], fit_design[:, 1])), 360.0)
     if angular_coverage_deg(angles) < _FACE_MIN_ARC_DEG:
         return None
-    fit_design = design.take(kept, axis=0)
     rms = math.sqrt(float(np.mean(residuals.take(kept) ** 2)))
     covariance = rms**2 * np.linalg.inv(fit_design.T @ fit_design)
     diameter_mm = 2.0 * float(np.percentile(radial.take(candidate.take(kept)), 99.5))
