@@ -126,7 +126,9 @@ def locate_mating_plane(
     across_u, across_v = coordinates[:, 1], coordinates[:, 2]
     # √(u² + v²): np.hypot's value but for a last bit now and then (the radii are only compared and
     # ranked), at a third of its cost on a million points.
-    radial = np.sqrt(across_u * across_u + across_v * across_v)
+    radial = across_u * across_u
+    radial += across_v * across_v
+    np.sqrt(radial, out=radial)
     band_mm = max(4.0 * noise_mm, 1e-6)
     on_bore = np.asarray(bore_inlier_mask, bool) & (np.abs(radial - outer.radius) < band_mm)
     if np.count_nonzero(on_bore) < _FACE_MIN_POINTS:
