@@ -299,9 +299,10 @@ def quantisation_sigma(points) -> float:
     floor = 0.0
     for column in points.T:
         most = _QUANTISED_DISTINCT_SHARE * column.size
-        # More distinct values than that in a part of the column are more in all of it: a scan's noisy
-        # column shows it in a little over half its values, at half the cost of sorting them all.
-        head = column[: int(most) + 1 + column.size // 20]
+        # More than that many distinct values in part of the column are more in all of it, and so are as
+        # many distinct single-precision roundings of them (rounding merges values, never parts them): a
+        # scan's noisy column shows it in a little over half its values, for under a third of a full sort.
+        head = column[: int(most) + 1 + column.size // 20].astype(np.float32)
         if head.size < column.size and np.count_nonzero(_first_of_equals(np.sort(head))) > most:
             continue
         ordered = np.sort(column)
