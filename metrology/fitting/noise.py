@@ -148,13 +148,14 @@ def _quadric_scatter(patches) -> tuple[np.ndarray, np.ndarray]:
     The quadric is the height over the neighbourhood's PCA plane, ``w = c₀ + c₁u + c₂v + c₃u² + c₄uv +
     c₅v²``, fitted on scaled coordinates (a well-conditioned system at any patch size).
     """
-    _, frames = np.linalg.eigh(np.einsum("nki,nkj->nij", patches, patches))
-    local = np.einsum("nki,nij->nkj", patches, frames)  # columns: w (smallest spread), then v, u
+    # Batched matrix products, not einsum (whose loops over these short axes run several times slower).
+    _, frames = np.linalg.eigh(patches.transpose(0, 2, 1) @ patches)
+    local = patches @ frames  # columns: w (smallest spread), then v, u
     w, v, u = local[..., 0], local[..., 1], local[..., 2]
     scale = np.maximum(np.sqrt(np.mean(u**2 + v**2, axis=1, keepdims=True)), 1e-300)
     u, v = u / scale, v / scale
     design = np.stack([np.ones_like(u), u, v, u * u, u * v, v * v], axis=-1)
-    normal = np.einsum("nki,nkj->nij", design, design) + 1e-12 * np.eye(_QUADRIC_TERMS)
+    normal = design.transpose(0, 2, 1) @ design + 1e-12 * np.eye(_QUADRIC_TERMS)
     coefficients = np.linalg.solve(normal, np.einsum("nki,nk->ni", design, w)[..., None])[..., 0]
     residuals = w - np.einsum("nki,ni->nk", design, coefficients)
     return np.einsum("nk,nk->n", residuals, residuals), frames[:, :, 0]
@@ -297,9 +298,19 @@ def quantisation_sigma(points) -> float:
     points = np.asarray(points, dtype=np.float64)
     floor = 0.0
     for column in points.T:
-        distinct = np.unique(column)
-        if distinct.size < 3 or distinct.size > _QUANTISED_DISTINCT_SHARE * column.size:
+        most = _QUANTISED_DISTINCT_SHARE * column.size
+        # More than that many distinct values in part of the column are more in all of it, and so are as
+        # many distinct single-precision roundings of them (rounding merges values, never parts them): a
+        # scan's noisy column shows it in a little over half its values, for under a third of a full sort.
+        head = column[: int(most) + 1 + column.size // 20].astype(np.float32)
+        if head.size < column.size and np.count_nonzero(_first_of_equals(np.sort(head))) > most:
             continue
+        ordered = np.sort(column)
+        new = _first_of_equals(ordered)
+        n_distinct = int(np.count_nonzero(new))
+        if n_distinct < 3 or n_distinct > most:
+            continue
+        distinct = ordered[new]  # np.unique(column)
         steps = np.diff(distinct)
         step = float(np.median(steps))
         if not step > 0.0:
@@ -309,6 +320,14 @@ def quantisation_sigma(points) -> float:
         if np.mean(on_lattice) >= _QUANTISED_ON_LATTICE:
             floor = max(floor, step / math.sqrt(12.0))
     return floor
+
+
+def _first_of_equals(ordered: np.ndarray) -> np.ndarray:
+    """Mask (n,) of the sorted values that differ from the one before: the first of each run of equals."""
+    new = np.empty(ordered.size, dtype=bool)
+    new[:1] = True
+    np.not_equal(ordered[1:], ordered[:-1], out=new[1:])
+    return new
 
 
 def facet_sigma(facet_mm: float | None, radius_mm: float) -> float:

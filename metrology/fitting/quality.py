@@ -239,10 +239,14 @@ def _support_clauses(fit: CylinderFit, told: bool, refusals: list, warnings: lis
 
 def _axial_gap_clause(fit: CylinderFit, points, refusals: list) -> None:
     """Two runs of inliers far apart along the axis: two objects that share a line, not one part."""
-    inliers = np.asarray(points, dtype=np.float64)[np.asarray(fit.inlier_mask, dtype=bool)]
-    if len(inliers) < 2:
+    axial = fit.inlier_axial_mm  # the fit's own (from ``cylinder.point``), else taken from the points
+    if axial is None or len(axial) != fit.n_inliers:
+        rows = np.flatnonzero(np.asarray(fit.inlier_mask, dtype=bool))
+        inliers = np.asarray(points, dtype=np.float64).take(rows, axis=0)
+        axial = (inliers - fit.cylinder.point) @ fit.cylinder.direction
+    if len(axial) < 2:
         return
-    axial = np.sort((inliers - fit.cylinder.point) @ fit.cylinder.direction)
+    axial = np.sort(np.asarray(axial, dtype=np.float64))
     gaps = np.diff(axial)
     widest = int(np.argmax(gaps))
     radius = float(fit.cylinder.radius)
@@ -341,7 +345,7 @@ def step_band(points: np.ndarray, fit) -> np.ndarray:
     points : (n, 3) float, mm (the frame of ``fit.cylinder``). Not widened with the noise: a noisy scan's
     10 σ would reach the part's own coaxial steps.
     """
-    return points[_profile_band(points, fit, 0.0, _STEP_POINTS)]
+    return points.take(_profile_band(points, fit, 0.0, _STEP_POINTS), axis=0)
 
 
 def radius_step(band: np.ndarray, fit) -> RadiusStep | None:
@@ -442,15 +446,19 @@ def _axial_trend(fit) -> tuple[float, float]:
     half = max(0.5 * (high - low), 1e-12)
     t = (axial - 0.5 * (low + high)) / half
     design = np.column_stack([np.ones_like(t), t, t * t - 1.0 / 3.0])
-    coefficients, *_ = np.linalg.lstsq(design, residuals, rcond=None)
+    normal = design.T @ design
+    try:
+        # 1, t and t² − 1/3 with t in [−1, 1]: the normal equations are well conditioned.
+        coefficients, inverse = np.linalg.solve(normal, design.T @ residuals), np.linalg.inv(normal)
+    except np.linalg.LinAlgError:  # inliers at one or two axial positions: the least-squares trend alone
+        coefficients, inverse = np.linalg.lstsq(design, residuals, rcond=None)[0], None
     fitted = design[:, 1:] @ coefficients[1:]
     trend = float(fitted.max() - fitted.min())
+    if inverse is None:
+        return trend, 0.0
     spread = residuals - design @ coefficients
     variance = float(spread @ spread) / max(residuals.size - 3, 1)
-    try:
-        covariance = variance * np.linalg.inv(design.T @ design)
-    except np.linalg.LinAlgError:
-        return trend, 0.0
+    covariance = variance * inverse
     standard = np.sqrt(np.maximum(np.diag(covariance)[1:], 1e-300))
     significance = float(np.max(np.abs(coefficients[1:]) / standard))
     return trend, significance

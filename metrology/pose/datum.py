@@ -181,7 +181,12 @@ def _bore_and_beyond(points, origin, rows, least_radial_mm: float, bore_inliers)
     chosen, radial = [np.zeros(0, dtype=np.intp)], [np.zeros(0)]  # none: no points
     for block in blocks:
         block_coordinates = frame_coordinates(points[block], origin, rows)
-        distance = np.hypot(block_coordinates[:, 1], block_coordinates[:, 2])
+        across_u, across_v = block_coordinates[:, 1], block_coordinates[:, 2]
+        # √(u² + v²): np.hypot's value but for a last bit now and then (the radii are only compared and
+        # ranked), at a third of its cost on a million points.
+        distance = across_u * across_u
+        distance += across_v * across_v
+        np.sqrt(distance, out=distance)
         chosen.append(np.flatnonzero((distance > least_radial_mm) | bore_inliers[block]))
         radial.append(distance.take(chosen[-1]))
     del chosen[0]
@@ -258,15 +263,20 @@ def _front_face(axial, radial, transverse, radius_mm: float, edge_mm: float, noi
     """
     margin = max(4.0 * noise_mm, 0.002 * radius_mm)
     reach = max(5.0, 0.1 * radius_mm, 2.0 * bin_mm)
-    candidate = (
+    candidate = np.flatnonzero(
         (radial > radius_mm + margin)
         & (radial < 1.5 * radius_mm)
         & (axial > edge_mm - reach)
         & (axial < edge_mm + bin_mm + margin)
     )
-    if np.count_nonzero(candidate) < _FACE_MIN_POINTS:
+    if candidate.size < _FACE_MIN_POINTS:
         return None
-    t, uv = axial[candidate], transverse[candidate]
+    # Rows are gathered by index (``take``), a few times faster than by mask for the same values.
+    t = axial.take(candidate)
+    # The plane's design (1, u, v), written column by column: the (u, v) columns are read from it.
+    design = np.empty((candidate.size, 3))
+    design[:, 0] = 1.0
+    design[:, 1], design[:, 2] = transverse[:, 0].take(candidate), transverse[:, 1].take(candidate)
     slab = max(3.0 * noise_mm, 1e-6)
     # The face tilts by less than 1°, so across its radial reach it spans at most this much axially.
     spread = math.tan(math.radians(FACE_MAX_TILT_DEG)) * 1.5 * radius_mm
@@ -277,38 +287,47 @@ def _front_face(axial, radial, transverse, radius_mm: float, edge_mm: float, noi
     smoothed = counts + np.concatenate([counts[1:], [0]])
     peak = int(np.argmax(smoothed))
     keep = (t >= t.min() + peak * width) & (t < t.min() + (peak + 2) * width)
-    design = np.column_stack([np.ones(t.size), uv])
-    del uv  # its columns are the design's
-    sigma = slab
-    for _ in range(_TRIM_ROUNDS):
-        if np.count_nonzero(keep) < _FACE_MIN_POINTS:
-            return None
-        residuals = None  # the last round's, let go before lstsq's copies
-        coefficients, *_ = np.linalg.lstsq(design[keep], t[keep], rcond=None)
-        residuals = t - design @ coefficients
-        sigma = max(robust_sigma(residuals[keep]), 1e-9)
-        keep = np.abs(residuals) < 3.0 * sigma
-    n_face = int(np.count_nonzero(keep))
-    if n_face < _FACE_MIN_POINTS:
+    plane = _trimmed_plane(design, t, np.flatnonzero(keep))
+    if plane is None:
         return None
+    coefficients, residuals, kept = plane
     gradient = coefficients[1:]
     if math.degrees(math.atan(float(np.linalg.norm(gradient)))) > FACE_MAX_TILT_DEG:
         return None
-    del t
-    angles = np.mod(np.degrees(np.arctan2(design[keep, 2], design[keep, 1])), 360.0)
+    fit_design = design.take(kept, axis=0)
+    angles = np.mod(np.degrees(np.arctan2(fit_design[:, 2], fit_design[:, 1])), 360.0)
     if angular_coverage_deg(angles) < _FACE_MIN_ARC_DEG:
         return None
-    del angles
-    fit_design = design[keep]
-    del design
-    rms = math.sqrt(float(np.mean(residuals[keep] ** 2)))
+    rms = math.sqrt(float(np.mean(residuals.take(kept) ** 2)))
     covariance = rms**2 * np.linalg.inv(fit_design.T @ fit_design)
-    diameter_mm = 2.0 * float(np.percentile(radial[candidate][keep], 99.5))
+    diameter_mm = 2.0 * float(np.percentile(radial.take(candidate.take(kept)), 99.5))
     return (
         float(coefficients[0]),
         math.sqrt(float(covariance[0, 0])),
         gradient,
-        n_face,
+        kept.size,
         covariance[1:, 1:].copy(),
         diameter_mm,
     )
+
+
+def _trimmed_plane(design, t, kept):
+    """(coefficients (3,), residuals of every row, rows kept) of the plane ``t ≈ design @ c`` fitted by
+    least squares trimmed at 3 σ_robust for ``_TRIM_ROUNDS`` rounds from the rows ``kept``; None when
+    fewer than ``_FACE_MIN_POINTS`` rows are kept."""
+    for trim_round in range(_TRIM_ROUNDS):
+        if kept.size < _FACE_MIN_POINTS:
+            return None
+        rows, values = design.take(kept, axis=0), t.take(kept)
+        if trim_round < _TRIM_ROUNDS - 1:
+            # The rounds before the last only choose the rows: the normal equations (well conditioned in
+            # the axis frame, a fifth of an SVD's cost) choose them as the SVD would, to the last digits.
+            coefficients = np.linalg.solve(rows.T @ rows, rows.T @ values)
+        else:
+            coefficients, *_ = np.linalg.lstsq(rows, values, rcond=None)
+        residuals = t - design @ coefficients
+        sigma = max(robust_sigma(residuals.take(kept)), 1e-9)
+        kept = np.flatnonzero(np.abs(residuals) < 3.0 * sigma)
+    if kept.size < _FACE_MIN_POINTS:
+        return None
+    return coefficients, residuals, kept
