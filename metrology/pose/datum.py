@@ -318,6 +318,7 @@ def _trimmed_plane(design, t, kept):
     for trim_round in range(_TRIM_ROUNDS):
         if kept.size < _FACE_MIN_POINTS:
             return None
+        rows = values = residuals = None  # the last round's go before this round's are gathered
         rows, values = design.take(kept, axis=0), t.take(kept)
         if trim_round < _TRIM_ROUNDS - 1:
             # The rounds before the last only choose the rows: the normal equations (well conditioned in
