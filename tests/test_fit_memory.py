@@ -1,9 +1,11 @@
-"""What a measurement holds: the fit lets its working copy of the cloud and the cloud's normals go before the
-form's joint step (its peak), and a measured pair keeps each scan without the normals only its fit reads
-(SPEC §8's memory)."""
+"""What a measurement holds (SPEC §8's memory): the fit centres only the rows each use takes (no centred copy
+of the cloud) and lets the normals go once its last candidate set is chosen, before the trimming of it; the
+Gauss–Newton kernel holds one Jacobian at a time; the datum keeps only the points outside the bore; and a
+measured pair keeps each scan without the normals only its fit reads."""
 
 import inspect
 import tracemalloc
+import weakref
 
 import numpy as np
 import pytest
@@ -134,3 +136,113 @@ def test_one_view_is_zeros_without_an_array_behind_them():
     assert view_of_point.shape == (1_000_000,) and view_of_point.dtype == np.int64
     assert not view_of_point.flags.writeable and view_of_point.strides == (0,)
     assert not np.any(view_of_point[[0, 999_999]])
+
+
+def _spied_calls(monkeypatch, module, name: str, record, run) -> None:
+    """``run()`` with ``module.name`` wrapped: ``record()`` is called before each call, under tracemalloc."""
+    original = getattr(module, name)
+
+    def spy(*args, **kwargs):
+        record()
+        return original(*args, **kwargs)
+
+    monkeypatch.setattr(module, name, spy)
+    tracing = tracemalloc.is_tracing()
+    if not tracing:
+        tracemalloc.start(8)
+    try:
+        run()
+    finally:
+        if not tracing:
+            tracemalloc.stop()
+
+
+def test_no_centred_copy_of_the_cloud_is_held_through_the_trimming(pair_40k, monkeypatch):
+    # Every Gauss–Newton solve of the fit (the trimming's rounds are its peak before the joint step), those
+    # of a stepped part's joint trimming included: nothing the working cloud's constructor made is alive
+    # there, no (n, 3) copy of the points centred.
+    import metrology.fitting.trimming as trimming_module
+
+    cloud = read_cloud(pair_40k[0])
+    held = []
+    _spied_calls(
+        monkeypatch,
+        trimming_module,
+        "fit_coaxial",
+        lambda: held.append(_bytes_made_in(tracemalloc.take_snapshot(), fit_module._working_cloud)),
+        lambda: fit_module.fit_cylinder(cloud, nominal_radius_mm=39.8, role="inner"),
+    )
+    assert len(held) > 4
+    assert max(held) < 0.01 * cloud.points.nbytes, held
+
+
+def test_the_normals_are_let_go_before_the_last_trimming(pair_40k, monkeypatch):
+    # A handed cloud's normals are read for the candidate sets only: gone (no array left) by the time the
+    # joint trimming of a stepped part's final candidate set solves.
+    cloud = read_cloud(pair_40k[0])
+    normals_ref = weakref.ref(cloud.normals)
+    handed = HandedCloud.of(cloud)
+    del cloud  # the handed cloud is the normals' one holder
+    import metrology.fitting.trimming as trimming_module
+
+    alive, fits = [], []
+    _spied_calls(
+        monkeypatch,
+        trimming_module,
+        "fit_coaxial",
+        lambda: alive.append(normals_ref() is not None),
+        lambda: fits.append(fit_module.fit_cylinder(handed, nominal_radius_mm=39.8, role="inner")),
+    )
+    assert abs(fits[0].cylinder.radius - 39.8) < 0.01 and len(fits[0].steps) == 2
+    assert alive[0] and not alive[-1], alive  # read for the band, gone for the last trimming
+
+
+@pytest.mark.parametrize("n_steps", [1, 2])
+def test_the_kernel_holds_one_jacobian_at_a_time(n_steps):
+    # Gauss–Newton with its Levenberg–Marquardt trials: a trial's residuals are worked out alone and only
+    # an accepted one is linearised, into the last Jacobian (let go then); a solution keeps its Jacobian,
+    # residuals and axial coordinates, not the radial coordinates beside them.
+    from metrology.fitting.coaxial import N_AXIS_PARAMETERS, fit_coaxial
+
+    truth = Cylinder(point=[0.5, -0.3, 2.0], direction=[0.1, 0.2, 1.0], radius=40.0)
+    points, _ = sample_cylinder_surface(
+        truth, 100_000, length_mm=40.0, noise_sigma_mm=0.02, rng=np.random.default_rng(5)
+    )
+    step_of = (np.arange(points.shape[0]) % n_steps).astype(np.int64)
+    start = Cylinder([0.6, -0.2, 2.0], [0.11, 0.19, 1.0], 40.05)
+    tracemalloc.start()
+    try:
+        before = tracemalloc.get_traced_memory()[0]
+        solution = fit_coaxial(
+            points, start, step_of=step_of, initial_radii=[40.05] * n_steps, covariance=False
+        )
+        held, peak = (value - before for value in tracemalloc.get_traced_memory())
+    finally:
+        tracemalloc.stop()
+    assert solution.iterations >= 2 and abs(solution.radii[0] - 40.0) < 1e-3
+    per_point = 8 * points.shape[0]  # one float a point
+    assert held < (N_AXIS_PARAMETERS + n_steps + 2 + 0.1) * per_point, held / per_point
+    # Two whole linearisations at once (as before) took 20 floats a point at one step, 23 at two.
+    assert peak < 15 * per_point, peak / per_point
+
+
+def test_the_datum_keeps_the_points_outside_the_bore_with_the_bits_of_one_pass():
+    # The mating plane's search reads the bore's band, the faces and wider bores outside it and the bore's
+    # inliers: only those rows' coordinates are kept, block by block, as the whole cloud's would be.
+    from metrology.fitting.geometry import BLOCK_POINTS, frame_coordinates, perpendicular_basis
+    from metrology.pose import datum
+
+    rng = np.random.default_rng(4)
+    n = 2 * BLOCK_POINTS + 321
+    points = rng.uniform(-60.0, 60.0, (n, 3)) + [300.0, -20.0, 5.0]
+    axis = np.array([0.1, -0.2, 1.0]) / np.linalg.norm([0.1, -0.2, 1.0])
+    rows = np.stack([axis, *perpendicular_basis(axis)])
+    origin = np.array([301.0, -19.0, 4.0])
+    inliers = rng.random(n) < 0.1
+    coordinates, radial, kept_inliers = datum._bore_and_beyond(points, origin, rows, 40.0, inliers)
+    whole = frame_coordinates(points, origin, rows)
+    whole_radial = np.sqrt(whole[:, 1] * whole[:, 1] + whole[:, 2] * whole[:, 2])
+    chosen = (whole_radial > 40.0) | inliers
+    assert 0.2 * n < np.count_nonzero(chosen) < 0.9 * n
+    assert np.array_equal(coordinates, whole[chosen]) and coordinates.flags.f_contiguous
+    assert np.array_equal(radial, whole_radial[chosen]) and np.array_equal(kept_inliers, inliers[chosen])
