@@ -318,7 +318,7 @@ def _trimmed_plane(design, t, kept):
     for trim_round in range(_TRIM_ROUNDS):
         if kept.size < _FACE_MIN_POINTS:
             return None
-        rows = values = residuals = None  # the last round's go before this round's are gathered
+        residuals = None  # the last round's goes before this round's rows are gathered
         rows, values = design.take(kept, axis=0), t.take(kept)
         if trim_round < _TRIM_ROUNDS - 1:
             # The rounds before the last only choose the rows: the normal equations (well conditioned in
@@ -326,6 +326,7 @@ def _trimmed_plane(design, t, kept):
             coefficients = np.linalg.solve(rows.T @ rows, rows.T @ values)
         else:
             coefficients, *_ = np.linalg.lstsq(rows, values, rcond=None)
+        rows = values = None
         residuals = t - design @ coefficients
         sigma = max(robust_sigma(residuals.take(kept)), 1e-9)
         kept = np.flatnonzero(np.abs(residuals) < 3.0 * sigma)
