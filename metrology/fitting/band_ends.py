@@ -8,7 +8,7 @@ import dataclasses
 
 import numpy as np
 
-from metrology.fitting.coaxial import fit_coaxial, linearise
+from metrology.fitting.coaxial import fit_coaxial, residuals_at
 from metrology.fitting.noise import robust_sigma
 
 #: Beside the band: where a face, a chamfer or an O-ring's flank crosses the cylinder inside the
@@ -92,6 +92,8 @@ def refit_on_core(points, step_of, solution, core):
 def on_every_inlier(points, step_of, solution):
     """``solution`` (estimated on the core) with its residuals and axial positions on every inlier, as the
     fit reports them; its point stays where its covariance is expressed."""
-    state = linearise(points, step_of, solution.point, solution.direction, solution.radii)
-    axial = state.axial + float((state.point - solution.point) @ solution.direction)
-    return dataclasses.replace(solution, residuals=state.residuals, axial=axial)
+    point, residuals, axial = residuals_at(
+        points, step_of, solution.point, solution.direction, solution.radii
+    )
+    axial += float((point - solution.point) @ solution.direction)
+    return dataclasses.replace(solution, residuals=residuals, axial=axial)

@@ -119,6 +119,13 @@ def linearise(points, step_of, point, direction, radii, radius_columns=None) -> 
     return at.linearised(jacobian)
 
 
+def residuals_at(points, step_of, point, direction, radii) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(point (3,) slid to the axial middle, residuals (m,) mm, axial coordinates (m,) mm from it) at an
+    estimate: :func:`linearise`'s, bit for bit, without its Jacobian."""
+    at = _residuals_at(points, step_of, point, direction, radii)
+    return at.point, at.residuals, at.coordinates[:, 0].copy()
+
+
 @dataclass(frozen=True)
 class _Residuals:
     """The model at one estimate before its Jacobian: a trial step's, which the damping may refuse.

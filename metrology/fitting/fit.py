@@ -202,14 +202,7 @@ def fit_cylinder_unchecked(
     # normals face an arbitrary side, so no convexity vote is taken (SPEC §3).
     oriented = work.normals is not None or work.viewpoint is not None
     rng = np.random.default_rng(seed)
-    sample = detection_sample(
-        work.points,
-        work.normals,
-        work.viewpoint,
-        max_points=MAX_DETECTION_POINTS,
-        rng=rng,
-        centre=work.centre,
-    )
+    sample = _detection_sample(work, rng)
     noise = _measured_noise(sample, work, noise_mm, rng)
     window = dict(
         nominal_radius_mm=nominal_radius_mm,
@@ -245,6 +238,15 @@ def fit_cylinder_unchecked(
     if nominal_radius_mm is not None:  # without a window, any other cylinder (a housing wall) is fair game
         _require_one_part(fit, sample, result.solution, work, threshold_mm=inlier_threshold_mm, **window)
     return fit
+
+
+def _detection_sample(work: WorkCloud, rng):
+    """The detection's OrientedSample of ``work`` (:func:`metrology.fitting.detect.detection_sample`): its
+    chosen rows alone centred."""
+    points, normals, viewpoint = work.points, work.normals, work.viewpoint
+    return detection_sample(
+        points, normals, viewpoint, max_points=MAX_DETECTION_POINTS, rng=rng, centre=work.centre
+    )
 
 
 def _measured_noise(sample, work: WorkCloud, noise_mm: float | None, rng):
