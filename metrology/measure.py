@@ -17,7 +17,6 @@ import numpy as np
 from metrology.fitting.fit import CylinderFit, fit_cylinder
 from metrology.fitting.least_squares import MIN_LS_POINTS
 from metrology.foundation.files import package_version
-from metrology.foundation.memory import give_back_free_memory
 from metrology.foundation.numbers import plus_minus, sigma_text
 from metrology.foundation.options import SCAN_DEFAULTS
 from metrology.foundation.profile import DeviceProfile, default_profile
@@ -361,12 +360,11 @@ def _both_parts(parts, read, fit) -> list[tuple[PartScan, CylinderFit]]:
         read(second_source)  # its failure, if any, is the one to raise (read both, then fit both)
         raise
     del first_cloud  # its normals are gone; the scan holds its points
-    give_back_free_memory()  # what the first fit freed is not held beside the second
     second_scan, second_cloud = read(second_source).handed()
-    second_fit = fit(second_scan, second_cloud, second_nominal_mm, second_role)
-    del second_cloud
-    give_back_free_memory()  # nor beside the pose
-    return [(first_scan, first_fit), (second_scan, second_fit)]
+    return [
+        (first_scan, first_fit),
+        (second_scan, fit(second_scan, second_cloud, second_nominal_mm, second_role)),
+    ]
 
 
 def _read_views(paths, units: str | None, viewpoint_mm, method: str, seed: int) -> PartScan:
@@ -425,7 +423,6 @@ def _pose_of_pair(
     warnings."""
 
     def plane_of(oriented_outer: CylinderFit):
-        give_back_free_memory()  # the datum reads the whole outer cloud: what the fits freed is not held too
         return locate_mating_plane(
             outer_cloud.points,
             oriented_outer.cylinder,

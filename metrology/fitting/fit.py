@@ -27,7 +27,6 @@ from metrology.fitting.result import CylinderFit, RefusedFitError, build_fit
 from metrology.fitting.scene import OtherPartError, other_cylinders, require_one_part
 from metrology.fitting.unit_mixups import absurd_radius_warning, units_hint, with_declared_units
 from metrology.fitting.unseen_form import unseen_form_covariance
-from metrology.foundation.memory import give_back_free_memory
 from metrology.foundation.options import SCAN_DEFAULTS
 from metrology.reading.io import Cloud, HandedCloud, InputError, cloud_arrays, usable_rows
 
@@ -233,7 +232,6 @@ def fit_cylinder_unchecked(
     del candidate_index
     result = dataclasses.replace(result, inlier_index=None)
     work = _inliers_taken(work)
-    give_back_free_memory()  # what the detection and the trimming freed is not held beside the joint step
     fit = _report(result, work, inlier_points, inlier_rows, convex, max(noise.sigma_mm, facets_mm), form)
     if nominal_radius_mm is not None:  # without a window, any other cylinder (a housing wall) is fair game
         _require_one_part(fit, sample, result.solution, work, threshold_mm=inlier_threshold_mm, **window)

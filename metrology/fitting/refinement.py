@@ -250,13 +250,17 @@ def _near_steps(work: WorkCloud, axis: Cylinder, radii, windows, band: float, co
     for block in point_blocks(work.points.shape[0]):  # the same bits as one pass, its temporaries cached
         points = work.points[block] - work.centre  # this block centred: a centred copy's rows, bit for bit
         distance = axis.radial_distances(points)
-        near = np.empty((points.shape[0], len(radii)), dtype=bool)
-        near[:, 0] = np.abs(distance - radii[0]) < band
-        axial = axis.axial_coordinates(points) if len(radii) > 1 else None
-        for k in range(1, len(radii)):
-            window = (axial >= windows[k, 0]) & (axial <= windows[k, 1])
-            near[:, k] = (np.abs(distance - radii[k]) < band) & window
-        index = np.flatnonzero(np.any(near, axis=1)) if len(radii) > 1 else np.flatnonzero(near[:, 0])
+        close = np.abs(distance - radii[0]) < band
+        near = close[:, None]  # one step: near it is close
+        if len(radii) > 1:
+            axial = axis.axial_coordinates(points)
+            near = np.empty((points.shape[0], len(radii)), dtype=bool)
+            near[:, 0] = close
+            for k in range(1, len(radii)):
+                window = (axial >= windows[k, 0]) & (axial <= windows[k, 1])
+                near[:, k] = (np.abs(distance - radii[k]) < band) & window
+                close |= near[:, k]
+        index = np.flatnonzero(close)
         if normals is not None:
             # With a normal for every point, edge points of chamfers and shoulders (within k·σ of the
             # radius but tilted) are dropped before trimming: at a partial arc's end they would tilt the axis.

@@ -8,8 +8,6 @@ a file that is mostly holes (sparse) is refused at once, since no scanner writes
 
 from __future__ import annotations
 
-import ctypes
-import functools
 import os
 import resource
 from pathlib import Path
@@ -71,25 +69,3 @@ def unaffordable_read_because(status: os.stat_result, what: str) -> str | None:
             "scan first"
         )
     return None
-
-
-@functools.cache
-def _malloc_trim():
-    """glibc's ``malloc_trim``, or None where the C library has none (musl, macOS, Windows)."""
-    try:
-        return getattr(ctypes.CDLL(None), "malloc_trim", None)
-    except (OSError, TypeError):
-        return None
-
-
-def give_back_free_memory() -> None:
-    """Hand the free pages of the C heap back to the system (glibc's ``malloc_trim(0)``; nothing where the
-    C library has no such call).
-
-    numpy's arrays of a few MiB come from the heap once glibc has raised its mmap threshold past them,
-    and the heap keeps what they freed: a part's fit, done, would sit in the resident memory beside the
-    next part's. The results are the same; only what the process holds changes.
-    """
-    trim = _malloc_trim()
-    if trim is not None:
-        trim(0)
