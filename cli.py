@@ -38,7 +38,7 @@ from metrology.foundation.files import (
 from metrology.foundation.numbers import MM_DECIMALS, rounded
 from metrology.foundation.options import SCAN_DEFAULTS, ScanOptions
 from planner.model.common import NoSafePathError
-from planner.model.registry import TRAIN_ENV_OPTIONS
+from planner.model.names import TRAIN_ENV_OPTIONS
 from planner.planning.options import SEARCH_DEFAULTS
 
 EXIT_OK, EXIT_UNEXPECTED, EXIT_USAGE, EXIT_INPUT, EXIT_NO_SAFE_PATH = 0, 1, 2, 3, 4
@@ -783,7 +783,7 @@ def plan(
 
 # -------------------------------------------------------------------------------------- train, eval
 #: ``oring train --env`` names and the environments they train in (planner.envs.spec's ids).
-TRAIN_ENVS = TRAIN_ENV_OPTIONS  # the registry's: --env value → environment id
+TRAIN_ENVS = TRAIN_ENV_OPTIONS  # --env value → environment id (plain names: no model loaded to list them)
 
 
 @cli.command()

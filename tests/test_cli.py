@@ -53,6 +53,21 @@ def test_help_imports_neither_torch_nor_open3d():
     assert "scan" in proc.stdout and "plan" in proc.stdout
 
 
+def test_scan_fit_loads_no_planner_model_and_no_package_metadata_reader(nominal_pair, tmp_path):
+    # Imports paid only where used: `--env`'s choices are plain names, the version a plain dist-info's.
+    code = (
+        "import sys, cli\n"
+        "try:\n    cli.main(sys.argv[1:])\nexcept SystemExit as done:\n    assert done.code == 0, done.code\n"
+        "models = {'planner.model.registry', 'planner.model.paper', 'planner.model.vector'}\n"
+        "assert not models & set(sys.modules), models & set(sys.modules)\n"
+        "assert 'importlib.metadata' not in sys.modules\n"
+    )
+    pair = [str(nominal_pair["inner"]), str(nominal_pair["outer"])]
+    command = [sys.executable, "-c", code, "scan", "fit", *pair, "-o", str(tmp_path / "p.json")]
+    proc = subprocess.run(command, capture_output=True, text=True, cwd=REPO, timeout=60)
+    assert proc.returncode == 0, proc.stderr
+
+
 def test_scan_fit_writes_pose_matching_truth_and_is_byte_identical(nominal_pair, tmp_path):
     # One run in this process, one in a fresh one: the same bytes whatever the process's hash seed.
     out1, out2 = tmp_path / "a.json", tmp_path / "b.json"

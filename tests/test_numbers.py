@@ -3,8 +3,10 @@ metrology.foundation.files)."""
 
 import importlib.metadata
 import json
+import sys
 
 import numpy as np
+import pytest
 
 from metrology.foundation.files import package_version
 from metrology.foundation.numbers import rounded, rounded_list, rounded_optional, significant
@@ -31,8 +33,38 @@ def test_version_is_the_installed_packages_or_a_marked_unknown(monkeypatch):
         installed = "0.0.0+unknown"
     assert package_version() == installed
 
-    def not_installed(name):
-        raise importlib.metadata.PackageNotFoundError(name)
-
-    monkeypatch.setattr(importlib.metadata, "version", not_installed)
+    monkeypatch.setattr(sys, "path", [])  # a source tree never installed: nothing on the path
     assert package_version() == "0.0.0+unknown"
+
+
+def _installed(folder, info: str, file: str, version: str) -> None:
+    (folder / info).mkdir()
+    (folder / info / file).write_text(f"Metadata-Version: 2.1\nName: oring\nVersion: {version}\n\nText\n")
+
+
+@pytest.mark.parametrize(
+    ("info", "file"),
+    [
+        ("oring-9.8.7.dist-info", "METADATA"),
+        ("Oring-9.8.7.dist-info", "METADATA"),
+        ("oring.egg-info", "PKG-INFO"),
+    ],
+)
+def test_version_is_found_where_importlib_metadata_finds_it(tmp_path, monkeypatch, info, file):
+    # A wheel's (or an editable install's) dist-info ahead of the real one on the path, or a legacy
+    # egg-info (left to importlib.metadata): the first on the path wins, as importlib.metadata has it.
+    _installed(tmp_path, info, file, "9.8.7")
+    monkeypatch.setattr(sys, "path", [str(tmp_path / "absent"), str(tmp_path), *sys.path])
+    assert package_version() == importlib.metadata.version("oring") == "9.8.7"
+
+
+def test_version_beside_a_zip_on_the_path_is_importlib_metadatas(tmp_path, monkeypatch):
+    # A zip on the path (read by importlib.metadata alone) ahead of an installed dist-info.
+    import zipfile
+
+    with zipfile.ZipFile(tmp_path / "bundle.zip", "w") as bundle:
+        metadata = "Metadata-Version: 2.1\nName: oring\nVersion: 1.2.3\n"
+        bundle.writestr("oring-1.2.3.dist-info/METADATA", metadata)
+    _installed(tmp_path, "oring-9.8.7.dist-info", "METADATA", "9.8.7")
+    monkeypatch.setattr(sys, "path", [str(tmp_path / "bundle.zip"), str(tmp_path), *sys.path])
+    assert package_version() == importlib.metadata.version("oring") == "1.2.3"

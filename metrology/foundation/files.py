@@ -31,6 +31,7 @@ import sys
 import tempfile
 from pathlib import Path
 
+from metrology.foundation.installed import package_version
 from metrology.foundation.memory import unaffordable_read_because
 
 __all__ = [
@@ -559,19 +560,6 @@ def save_figure(figure, target=None, fmt: str | None = None) -> bytes:
     if target is not None:
         write_output(target, data)
     return data
-
-
-def package_version() -> str:
-    """The installed ``oring`` package's version, which every written document records.
-
-    ``"0.0.0+unknown"`` when the code runs from a checkout that was never installed.
-    """
-    from importlib.metadata import PackageNotFoundError, version
-
-    try:
-        return version("oring")
-    except PackageNotFoundError:
-        return "0.0.0+unknown"
 
 
 def refuse_output_onto_input(target: str, option: str, inputs) -> None:

@@ -35,8 +35,7 @@ from planner.model.common import (
     resolve_profile,
     stage_code,
 )
-
-ENV_ID = "oring/Assembly-v0"
+from planner.model.names import ENV_ID as ENV_ID  # the id, named where the CLI reads it cheaply
 
 #: The moves, as (lateral steps, axial steps); an action is an index into this tuple.
 ACTIONS: tuple[tuple[int, int], ...] = ((-1, 0), (+1, 0), (0, +1), (-1, +1), (+1, +1))

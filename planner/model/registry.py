@@ -4,7 +4,9 @@ Everything that names a contact model's parts reads them here: the Gymnasium reg
 (:mod:`planner.envs.paper`), what training and the weights file know of an environment
 (:mod:`planner.envs.spec`), the shipped weights (:data:`planner.policy.policy_file.SHIPPED_POLICIES`), the
 planner's table of each model's planner, checker and figure (:data:`planner.planning.models.CONTACT_MODELS`)
-and ``oring train --env``. Plain data, no Gymnasium and no torch: the classes are named as
+and ``oring train``. The environment ids and the ``--env`` values alone are in :mod:`planner.model.names`,
+which imports nothing (the command line lists them without loading a model). Plain data, no Gymnasium and
+no torch: the classes are named as
 ``"module:Class"`` and imported where they are made.
 """
 
@@ -13,9 +15,10 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from metrology.foundation.files import InputError
-from planner.model.paper import ACTIONS, ENV_ID, OBSERVATION_LAYOUT
+from planner.model.names import ENV_ID, ENV_ID_XY, TRAIN_ENV_OPTIONS
+from planner.model.paper import ACTIONS, OBSERVATION_LAYOUT
 from planner.model.symmetry import ObservationFrame
-from planner.model.vector import ENV_ID_XY, XY_ACTIONS, XY_FRAME, XY_OBSERVATION_LAYOUT
+from planner.model.vector import XY_ACTIONS, XY_FRAME, XY_OBSERVATION_LAYOUT
 
 __all__ = ["ContactModelEntry", "REGISTRY", "registry_entry", "entry_of_env", "TRAIN_ENV_OPTIONS"]
 
@@ -57,6 +60,9 @@ class ContactModelEntry:
     train_option: str
 
 
+#: Environment id → its ``oring train --env`` value (:data:`planner.model.names.TRAIN_ENV_OPTIONS`).
+_TRAIN_OPTION_OF = {env_id: option for option, env_id in TRAIN_ENV_OPTIONS.items()}
+
 REGISTRY: dict[str, ContactModelEntry] = {
     "paper": ContactModelEntry(
         "paper",
@@ -67,7 +73,7 @@ REGISTRY: dict[str, ContactModelEntry] = {
         ACTIONS,
         None,
         "ddqn_default.safetensors",
-        "paper",
+        _TRAIN_OPTION_OF[ENV_ID],
     ),
     "vector": ContactModelEntry(
         "vector",
@@ -78,12 +84,9 @@ REGISTRY: dict[str, ContactModelEntry] = {
         XY_ACTIONS,
         XY_FRAME,
         "ddqn_vector.safetensors",
-        "xy",
+        _TRAIN_OPTION_OF[ENV_ID_XY],
     ),
 }
-
-#: ``oring train --env`` value → the environment it trains in.
-TRAIN_ENV_OPTIONS: dict[str, str] = {entry.train_option: entry.env_id for entry in REGISTRY.values()}
 
 
 def registry_entry(name: str) -> ContactModelEntry:

@@ -44,9 +44,8 @@ from planner.model.contact import (
     contact_span_mm,
     max_feasible_tilt_deg,
 )
+from planner.model.names import ENV_ID_XY as ENV_ID_XY  # the id, named where the CLI reads it cheaply
 from planner.model.symmetry import ObservationFrame
-
-ENV_ID_XY = "oring/AssemblyXY-v0"
 
 #: The 17 moves, as (x steps, y steps, axial steps): every lateral move in {−1, 0, 1}², with or
 #: without one axial step, but not the null move. An action is an index into this tuple.
