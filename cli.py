@@ -391,6 +391,7 @@ def scan_fit(
         progress=_log,
         method=method,
         station=station_path,
+        keep_points=plot_path is not None,  # the residual figure draws the inner part's points
     )
     # Rendered before anything is written: a failing plot leaves no half-done set.
     figure = _fit_figure(m, inner, outer, plot_format(plot_path)) if plot_path else None

@@ -53,7 +53,13 @@ class PairMeasurement:
     ----------
     inner_cloud, outer_cloud : Cloud
         The scans as read (mm), without their normals (``normals`` None: the fit, their one reader, let
-        them go; ``inner_scan.oriented`` says whether the scan had them, read or estimated).
+        them go; ``inner_scan.oriented`` says whether the scan had them, read or estimated). Measured with
+        ``keep_points`` False, ``inner_cloud`` is a :class:`metrology.reading.io.HandedCloud` whose robust
+        fit let its points go (``points`` None) once its quality gate had judged it, and which keeps only
+        its inliers' ``inlier_share`` (about 20 000 evenly strided inliers, the scanner terms' share)
+        beside its other fields (``n_points``, source, sha256, units, counts, viewpoint, per-point
+        viewpoints); with ``--method ls`` it keeps them all. ``outer_cloud`` keeps its points (its datum
+        reads the face).
     inner_fit, outer_fit : CylinderFit
         Each part's cylinder.
     pose : RelativePose
@@ -127,6 +133,7 @@ def measure_pair(
     outer_views=(),
     station: StationCalibration | str | None = None,
     form_test: bool | None = None,
+    keep_points: bool = True,
 ) -> PairMeasurement:
     """Read, fit and relate an inner-part scan and an outer-part scan.
 
@@ -170,6 +177,10 @@ def measure_pair(
         (:func:`metrology.fitting.form.solve_with_form`). None: unless a station calibration is given, as
         its masters were measured (:mod:`metrology.station`: the station's own pattern, which the test
         would take for form in some scans and not in others, is the bias the calibration takes off).
+    keep_points : bool
+        Whether the measurement keeps the inner part's points (a figure of its residuals, a record,
+        draws them). False: its fit lets them go once done (before the outer part is read), and
+        ``inner_cloud`` keeps its inliers' share alone (:class:`PairMeasurement`); the pose is the same.
 
     Raises
     ------
@@ -199,6 +210,7 @@ def measure_pair(
     (inner_scan, inner_fit), (outer_scan, outer_fit) = _both_parts(
         ((sources[0], inner_radius_mm, "inner"), (sources[1], outer_radius_mm, "outer")),
         read,
+        keep_points,
         lambda scan, cloud, nominal_mm, role: _fit_part(
             scan, cloud, nominal_mm, role, radius_tolerance_mm, method, seed, progress, form
         ),
@@ -342,24 +354,26 @@ def _require_two_files(inner_path: str, outer_path: str) -> None:
         )
 
 
-def _both_parts(parts, read, fit) -> list[tuple[PartScan, CylinderFit]]:
+def _both_parts(parts, read, keep_points: bool, fit) -> list[tuple[PartScan, CylinderFit]]:
     """``[(scan, fit)]`` of the ``(source, nominal_mm, role)`` parts (``read(source)``: the scan;
     ``fit(scan, cloud, nominal_mm, role)``), one after the other: the first read and fitted, then the
     second. Each scan is kept without its normals, and its fit is handed the cloud with them, to let go
     once read (:meth:`metrology.views.PartScan.handed`: the fit is their one reader, and its peak comes
-    after). A failure is raised as reading both, then fitting both would meet it first.
+    after). A failure is raised as reading both, then fitting both would meet it first. ``keep_points``
+    False: the first part's fit lets its points go too (:meth:`metrology.views.PartScan.handed`); the
+    second keeps them (the datum reads its face).
 
     Not side by side (two fits hold both working sets), and the second part is not read beside the first
     fit either: that gives the read's time back only where a core is free, and holds the second cloud and
     its read's arrays beside the first fit's peak, which is what SPEC §8 bounds."""
     (first_source, first_nominal_mm, first_role), (second_source, second_nominal_mm, second_role) = parts
-    first_scan, first_cloud = read(first_source).handed()
+    first_scan, first_cloud = read(first_source).handed(keep_points=keep_points)
     try:
         first_fit = fit(first_scan, first_cloud, first_nominal_mm, first_role)
     except Exception:  # not Ctrl-C: that leaves at once
         read(second_source)  # its failure, if any, is the one to raise (read both, then fit both)
         raise
-    del first_cloud  # its normals are gone; the scan holds its points
+    del first_cloud  # its normals are gone; the scan holds its points (or their share)
     second_scan, second_cloud = read(second_source).handed()
     return [
         (first_scan, first_fit),

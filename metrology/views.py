@@ -96,12 +96,17 @@ class PartScan:
     file_notes: tuple[str, ...] = ()
     oriented: bool | None = None
 
-    def handed(self) -> tuple[PartScan, HandedCloud]:
+    def handed(self, *, keep_points: bool = True) -> tuple[PartScan, HandedCloud]:
         """(this scan as kept once fitted, the cloud to give its fit): the scan without its cloud's normals
         (:meth:`fitted`), and the cloud as read, in a :class:`metrology.reading.io.HandedCloud` whose fit
         lets the normals go once it has read them: held by nothing else, they are not held through the
-        fit's peak."""
-        return self.fitted(), HandedCloud.of(self.cloud)
+        fit's peak. ``keep_points`` False: the scan kept holds that handed cloud itself, whose robust fit
+        lets its points go too once done, keeping its inliers' share
+        (:meth:`metrology.reading.io.HandedCloud.let_points_go`)."""
+        if keep_points:
+            return self.fitted(), HandedCloud.of(self.cloud)
+        handed = HandedCloud.of(self.cloud, keeps_points=False)
+        return dataclasses.replace(self.fitted(), cloud=handed), handed
 
     def fitted(self) -> PartScan:
         """This scan without its cloud's normals, which only its fit reads: what a measurement keeps of a

@@ -105,6 +105,8 @@ def fit_cylinder(
         nominal_radius_mm=nominal_radius_mm,
         radius_tolerance_mm=None if nominal_radius_mm is None else radius_tolerance_mm,
     )
+    if isinstance(cloud_or_points, HandedCloud):  # the gate was the last to read every point
+        cloud_or_points.let_points_go(np.flatnonzero(fit.inlier_mask))
     # The radius the cloud gives, set against the part's size: given, else the device's (the caller's).
     references = (nominal_radius_mm,) if nominal_radius_mm is not None else tuple(reference_radii_mm)
     if not quality.credible:

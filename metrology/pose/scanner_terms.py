@@ -49,6 +49,7 @@ from metrology.fitting.form import (
 )
 from metrology.fitting.result import CylinderFit
 from metrology.foundation.scanner import ScannerSpec
+from metrology.reading.io import SHARE_POINTS, PointShare, share_rows
 
 #: Standard uncertainty of an expansion coefficient, as a share of it (a handbook value for an alloy).
 EXPANSION_RELATIVE_UNCERTAINTY = 0.1
@@ -57,7 +58,7 @@ FULL_BAND_ARC_DEG = 350.0
 #: Lengths are reported at this temperature (ISO 1), °C.
 REFERENCE_TEMPERATURE_C = 20.0
 #: The patterns' sensitivities are ratios of sums over the surface: an evenly strided share suffices.
-_PATTERN_POINTS = 20_000
+_PATTERN_POINTS = SHARE_POINTS
 #: A pattern whose range over the points is below this share of its largest possible one is not there
 #: (an axial trend on a band with no length).
 _NEGLIGIBLE_RANGE = 1e-9
@@ -106,10 +107,15 @@ class _Surface:
 
 def inlier_points(fit: CylinderFit, points) -> np.ndarray:
     """The fit's inliers, (m, 3) mm, from the cloud's ``points`` it was fitted to (strided to a share);
-    the same rows of any per-point array (a cloud's per-point viewpoints)."""
-    rows = np.flatnonzero(np.asarray(fit.inlier_mask, dtype=bool))
+    the same rows of any per-point array (a cloud's per-point viewpoints). ``points`` may be the
+    :class:`metrology.reading.io.PointShare` a cloud kept of them (those rows: ValueError if not)."""
+    rows = share_rows(np.flatnonzero(np.asarray(fit.inlier_mask, dtype=bool)), _PATTERN_POINTS)
+    if isinstance(points, PointShare):  # a cloud whose points went once its fit had taken this share
+        if not np.array_equal(points.rows, rows):
+            raise ValueError("the cloud's points were let go, and the share kept is not this fit's inliers")
+        return points.points
     # The strided rows gathered alone: a million-point cloud's inliers are not copied to keep a share.
-    return np.asarray(points, dtype=np.float64).take(rows[:: max(1, rows.size // _PATTERN_POINTS)], axis=0)
+    return np.asarray(points, dtype=np.float64).take(rows, axis=0)
 
 
 def _surface(fit: CylinderFit, inliers: np.ndarray, viewpoint, role: str) -> _Surface:

@@ -194,7 +194,7 @@ def measured_with_station(fits, scans, scanner, station, pose_of):
     ((CylinderFit, CylinderFit), RelativePose, (dict, dict))
     """
     terms = [
-        with_station_terms(fit, scan.cloud.points, scan_sensors(scan), role, scanner, station)
+        with_station_terms(fit, points_of(scan.cloud), scan_sensors(scan), role, scanner, station)
         for fit, scan, role in zip(fits, scans, ("inner", "outer"))
     ]
     fits, parts = tuple(fit for fit, _ in terms), tuple(part for _, part in terms)
@@ -202,7 +202,7 @@ def measured_with_station(fits, scans, scanner, station, pose_of):
     pose, shared = pose_of(*fits), None
     if station is None:  # one sensor saw both parts: its patterns' moves of them are correlated
         reference = (pose.frame[2], pose.mating_plane_point_mm)
-        points, sensors = [scan.cloud.points for scan in scans], [scan_sensors(scan) for scan in scans]
+        points, sensors = [points_of(scan.cloud) for scan in scans], [scan_sensors(scan) for scan in scans]
         moves = pair_scanner_moves(fits, points, sensors, scanner, reference)
         shared = correlated_share(*fits, moves, (parts[0]["scanner"], parts[1]["scanner"]), pose)
         pose = with_added_covariance(pose, shared)
@@ -221,6 +221,12 @@ def station_summary(document: dict) -> list[str]:
     if scanner.get("probing_form_mpe_mm") == 0.0 and scanner.get("probing_size_mpe_mm") == 0.0:
         return ["  station: uncalibrated, scanner declared ideal ([scanner] MPEs 0: no scanner term in σ)"]
     return ["  station: uncalibrated (the [scanner] specification enters σ)"]
+
+
+def points_of(cloud):
+    """A cloud's points, or where its fit let them go (:class:`metrology.reading.io.HandedCloud`), the
+    share of its inliers it kept: all that the scanner terms and the view read of them."""
+    return cloud.points if cloud.points is not None else cloud.inlier_share
 
 
 def sensors_of(cloud, view_sensors=(), view_of_point=None):
@@ -257,7 +263,7 @@ def station_budget(
     (RelativePose, dict, dict)
     """
     views = {
-        role: seen_view(fit, cloud.points, cloud.viewpoint, pose.frame, pose.mating_plane_point_mm)
+        role: seen_view(fit, points_of(cloud), cloud.viewpoint, pose.frame, pose.mating_plane_point_mm)
         for role, fit, cloud in zip(("inner", "outer"), fits, clouds)
     }
     pose_parts = {} if shared is None else {"scanner": shared}
