@@ -11,6 +11,7 @@ from __future__ import annotations
 import dataclasses
 import functools
 import math
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -21,7 +22,7 @@ from metrology.fitting.form_terms import form_terms
 from metrology.fitting.geometry import Cylinder, normals_radial
 from metrology.fitting.least_squares import fit_least_squares
 from metrology.fitting.noise import estimate_noise, facet_sigma, quantisation_sigma, robust_sigma
-from metrology.fitting.quality import assess_fit
+from metrology.fitting.quality import assess_fit, read_band_mm
 from metrology.fitting.refinement import WorkCloud, band_mm, refine
 from metrology.fitting.result import CylinderFit, RefusedFitError, build_fit
 from metrology.fitting.scene import OtherPartError, other_cylinders, require_one_part
@@ -101,12 +102,12 @@ def fit_cylinder(
         raise InputError(declared) from None
     quality = assess_fit(
         fit,
-        cloud_arrays(cloud_or_points)[0],
+        _gate_points(cloud_or_points, fit),
         nominal_radius_mm=nominal_radius_mm,
         radius_tolerance_mm=None if nominal_radius_mm is None else radius_tolerance_mm,
     )
-    if isinstance(cloud_or_points, HandedCloud):  # the gate was the last to read every point
-        cloud_or_points.let_points_go(np.flatnonzero(fit.inlier_mask))
+    if isinstance(cloud_or_points, HandedCloud):
+        cloud_or_points.let_near_points_go()
     # The radius the cloud gives, set against the part's size: given, else the device's (the caller's).
     references = (nominal_radius_mm,) if nominal_radius_mm is not None else tuple(reference_radii_mm)
     if not quality.credible:
@@ -233,8 +234,11 @@ def fit_cylinder_unchecked(
     # Read only through the inlier rows from here: let go before the form's joint step (the fit's peak).
     del candidate_index
     result = dataclasses.replace(result, inlier_index=None)
+    noise_mm = max(noise.sigma_mm, facets_mm)
+    if work.handed is not None and not work.handed.keeps_points:
+        _hand_points_back(work, inlier_rows, result.solution.cylinder(0), noise_mm)
     work = _inliers_taken(work)
-    fit = _report(result, work, inlier_points, inlier_rows, convex, max(noise.sigma_mm, facets_mm), form)
+    fit = _report(result, work, inlier_points, inlier_rows, convex, noise_mm, form)
     if nominal_radius_mm is not None:  # without a window, any other cylinder (a housing wall) is fair game
         _require_one_part(fit, sample, result.solution, work, threshold_mm=inlier_threshold_mm, **window)
     return fit
@@ -280,6 +284,76 @@ def _require_one_part(fit: CylinderFit, sample, solution, work, **window) -> Non
     except OtherPartError as other_part:
         other_part.fit = fit
         raise
+
+
+#: The points a fit that lets its cloud's points go keeps for its gate lie within this many times the
+#: gate's band (:func:`metrology.fitting.quality.read_band_mm`) of the refined cylinder: the joint form
+#: step, which comes between, moves the surface by far less than the band.
+_NEAR_BAND_MARGIN = 2.0
+_NEAR_CHUNK = 1 << 16  # rows per block of the pass that picks them: its temporaries stay small
+
+
+@dataclass(frozen=True)
+class NearPoints:
+    """What a fit keeps of a cloud whose points it lets go, for its quality gate: the points (in their
+    order) within ``half_width_mm`` of the ``refined`` cylinder (world frame), and the farthest any point
+    of the cloud lies from its axis point (``reach_mm``), which bounds how far the final cylinder's
+    surface can have moved at any point."""
+
+    points: np.ndarray
+    refined: Cylinder
+    half_width_mm: float
+    reach_mm: float
+
+    def hold(self, fit: CylinderFit) -> bool:
+        """Whether these points are every point of the cloud the gate reads about ``fit``: its widest band
+        plus the most the surface moved (axis, direction over the reach, radius) within ``half_width_mm``,
+        and each inlier's axial position stated by the fit."""
+        band_mm = read_band_mm(float(fit.cylinder.radius), float(fit.noise_sigma_mm))
+        axial = fit.inlier_axial_mm
+        if band_mm is None or axial is None or len(axial) != fit.n_inliers:
+            return False
+        before, after = self.refined, fit.cylinder
+        offset = np.asarray(before.point, float) - np.asarray(after.point, float)
+        direction = np.asarray(after.direction, float)
+        apart_mm = float(np.linalg.norm(offset - (offset @ direction) * direction))  # a0 to the final axis
+        turn = min(np.linalg.norm(before.direction - direction), np.linalg.norm(before.direction + direction))
+        moved_mm = apart_mm + (self.reach_mm + apart_mm) * float(turn) + abs(after.radius - before.radius)
+        return band_mm + moved_mm + 1e-9 * self.half_width_mm < self.half_width_mm
+
+
+def _hand_points_back(work: WorkCloud, inlier_rows, refined_centred: Cylinder, noise_mm: float) -> None:
+    """Let the handed cloud's points go (:meth:`metrology.reading.io.HandedCloud.let_points_go`), keeping
+    its inliers' share and the :class:`NearPoints` its gate reads; where the gate's band is not known yet
+    (its σ is the residual RMS), keep them all."""
+    band_mm = read_band_mm(float(refined_centred.radius), noise_mm)
+    if band_mm is None:
+        return
+    points = work.handed.points
+    refined = dataclasses.replace(refined_centred, point=np.asarray(refined_centred.point) + work.centre)
+    half_width_mm = _NEAR_BAND_MARGIN * band_mm
+    near, reach_mm = [], 0.0
+    for start in range(0, points.shape[0], _NEAR_CHUNK):
+        block = points[start : start + _NEAR_CHUNK]
+        near.append(start + np.flatnonzero(np.abs(refined.radial_residuals(block)) < half_width_mm))
+        reach_mm = max(reach_mm, float(np.sqrt(np.max(np.sum((block - refined.point) ** 2, axis=1)))))
+    rows = np.concatenate(near)
+    kept = NearPoints(points.take(rows, axis=0), refined, half_width_mm, reach_mm)
+    work.handed.let_points_go(inlier_rows if work.kept is None else work.kept[inlier_rows], kept)
+
+
+def _gate_points(cloud_or_points, fit: CylinderFit):
+    """The points the quality gate judges ``fit`` by: the cloud's, or where its fit let them go, the
+    :class:`NearPoints` it kept (InputError where they do not hold all the gate reads)."""
+    near = getattr(cloud_or_points, "near_points", None)
+    if near is None:
+        return cloud_arrays(cloud_or_points)[0]
+    if not near.hold(fit):
+        raise InputError(
+            f"{fit.source}: the fit moved its cylinder beyond the points kept near it for the quality gate: "
+            "measure it with its points kept (--plot)"
+        )
+    return near.points
 
 
 def _inliers_taken(work: WorkCloud) -> WorkCloud:

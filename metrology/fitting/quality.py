@@ -140,7 +140,9 @@ def assess_fit(
     ----------
     fit : CylinderFit
     points : (n, 3) float or None, mm
-        The cloud the fit saw (the frame of ``fit.cylinder``), for the cone test; None skips it.
+        The cloud the fit saw (the frame of ``fit.cylinder``), for the cone test; None skips it. Its points
+        within :func:`read_band_mm` of ``fit.cylinder`` alone (in their order) are judged the same, where
+        the fit states each inlier's ``inlier_axial_mm``.
     nominal_radius_mm, radius_tolerance_mm : float or None, mm
         The radius window the fit was asked for; a fit that drifted out of it is refused.
 
@@ -324,6 +326,17 @@ def two_surfaces_clause(step: RadiusStep) -> str:
         f"(a step of {_um(step.height_mm)} that fits {step.factor:.1f}× better than a "
         "taper or barrel): crop the scan to one part"
     )
+
+
+def read_band_mm(radius_mm: float, noise_mm: float) -> float | None:
+    """Half-width (mm) of the widest band about a fit's cylinder (of ``radius_mm``) whose points
+    :func:`assess_fit` reads, for a fit whose ``noise_sigma_mm`` is ``noise_mm``: its profile test's band.
+    None where that noise is not a positive number (the gate's σ is then the residual RMS, which only the
+    fit tells)."""
+    if not (math.isfinite(noise_mm) and noise_mm > 0):
+        return None
+    sigma_mm = max(float(noise_mm), NOISE_FLOOR_TO_RADIUS * radius_mm)
+    return max(_PROFILE_BAND_TO_RADIUS * radius_mm, 10.0 * sigma_mm)
 
 
 def _profile_band(points: np.ndarray, fit, sigma_mm: float, max_points: int = _PROFILE_POINTS) -> np.ndarray:

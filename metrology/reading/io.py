@@ -207,28 +207,33 @@ class PointShare:
 class HandedCloud(Cloud):
     """A :class:`Cloud` handed to one fit, which lets its normals go once read (:meth:`let_normals_go`):
     held by nothing else (:meth:`metrology.views.PartScan.handed`), they are not held through its peak.
-    Where it does not keep its points (``keeps_points`` False), the robust fit lets them go too once the
-    quality gate, their last reader, has judged it (:meth:`let_points_go`), keeping the share of its
-    inliers that the scanner terms read (``inlier_share``). The fields that change, once, are ``normals``,
-    ``points`` and ``inlier_share``.
+    Where it does not keep its points (``keeps_points`` False), the robust fit lets them go too once it
+    has chosen its inliers (:meth:`let_points_go`), keeping the share of them that the scanner terms
+    read (``inlier_share``) and, until its quality gate has judged it, the points near the cylinder that
+    the gate reads (``near_points``). The fields that change are ``normals``, ``points``,
+    ``inlier_share`` and ``near_points``.
 
     Attributes
     ----------
     keeps_points : bool
-        Whether ``points`` stay (True) or go once the fit is done.
+        Whether ``points`` stay (True) or go once the fit has chosen its inliers.
     inlier_share : PointShare or None
         Once the points have gone: the inliers' :func:`share_rows` and their points; else None.
+    near_points : object or None
+        Once the points have gone, until the gate has judged the fit: what the fit kept for it
+        (:class:`metrology.fitting.fit.NearPoints`); else None.
     """
 
     keeps_points: bool = True
     inlier_share: PointShare | None = None
+    near_points: object | None = None
 
     @classmethod
     def of(cls, cloud: Cloud, *, keeps_points: bool = True) -> HandedCloud:
         """``cloud`` to hand over: the same arrays (and centroid's cache), not copied, not checked again;
         ``keeps_points`` False: its fit lets the points go (:meth:`let_points_go`)."""
         handed = cls.__new__(cls)
-        handed.__dict__.update(cloud.__dict__, keeps_points=keeps_points, inlier_share=None)
+        handed.__dict__.update(cloud.__dict__, keeps_points=keeps_points, inlier_share=None, near_points=None)
         return handed
 
     @property
@@ -240,15 +245,18 @@ class HandedCloud(Cloud):
         """Drop this object's hold on the normals (the fit has read them)."""
         object.__setattr__(self, "normals", None)
 
-    def let_points_go(self, inlier_rows: np.ndarray) -> None:
-        """Where the points are not kept: keep their share at the fit's ``inlier_rows`` (ascending indices
-        among the ``n_points``), and drop this object's hold on all of them; else nothing."""
-        if self.keeps_points or self.points is None:
-            return
+    def let_points_go(self, inlier_rows: np.ndarray, near_points: object) -> None:
+        """Keep the share of the points at the fit's ``inlier_rows`` (ascending indices among the
+        ``n_points``) and ``near_points`` (for the gate), and drop this object's hold on all the points."""
         rows = share_rows(np.asarray(inlier_rows))
         share = PointShare(rows, self.points.take(rows, axis=0), self.n_points)
         object.__setattr__(self, "inlier_share", share)
+        object.__setattr__(self, "near_points", near_points)
         object.__setattr__(self, "points", None)
+
+    def let_near_points_go(self) -> None:
+        """Drop ``near_points`` (the gate, their one reader, is done)."""
+        object.__setattr__(self, "near_points", None)
 
 
 def _frozen_array(values: object, field: str) -> np.ndarray:
