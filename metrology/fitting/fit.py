@@ -19,7 +19,7 @@ from metrology.fitting.cylindricity import filtered_cylindricity
 from metrology.fitting.detect import ROLES, detect_cylinder, detection_sample
 from metrology.fitting.form import solve_with_form
 from metrology.fitting.form_terms import form_terms
-from metrology.fitting.geometry import Cylinder, normals_radial
+from metrology.fitting.geometry import Cylinder, frame_coordinates, normals_radial, perpendicular_basis
 from metrology.fitting.least_squares import fit_least_squares
 from metrology.fitting.noise import estimate_noise, facet_sigma, quantisation_sigma, robust_sigma
 from metrology.fitting.quality import assess_fit, read_band_mm
@@ -332,11 +332,23 @@ def _hand_points_back(work: WorkCloud, inlier_rows, refined_centred: Cylinder, n
     points = work.handed.points
     refined = dataclasses.replace(refined_centred, point=np.asarray(refined_centred.point) + work.centre)
     half_width_mm = _NEAR_BAND_MARGIN * band_mm
-    near, reach_mm = [], 0.0
+    radius_mm = float(refined.radius)
+    # Within half_width_mm of the surface: the squared distance from the axis between these two.
+    low2 = (radius_mm - half_width_mm) ** 2 if radius_mm > half_width_mm else -1.0
+    high2 = (radius_mm + half_width_mm) ** 2
+    frame = np.vstack([refined.direction, perpendicular_basis(refined.direction)])
+    near, reach2 = [], 0.0
     for start in range(0, points.shape[0], _NEAR_CHUNK):
-        block = points[start : start + _NEAR_CHUNK]
-        near.append(start + np.flatnonzero(np.abs(refined.radial_residuals(block)) < half_width_mm))
-        reach_mm = max(reach_mm, float(np.sqrt(np.max(np.sum((block - refined.point) ** 2, axis=1)))))
+        along, across_u, across_v = frame_coordinates(
+            points[start : start + _NEAR_CHUNK], refined.point, frame
+        ).T
+        radial2 = across_u * across_u
+        radial2 += across_v * across_v
+        near.append(start + np.flatnonzero((radial2 > low2) & (radial2 < high2)))
+        along *= along
+        along += radial2
+        reach2 = max(reach2, float(along.max()))
+    reach_mm = math.sqrt(reach2)
     rows = np.concatenate(near)
     kept = NearPoints(points.take(rows, axis=0), refined, half_width_mm, reach_mm)
     work.handed.let_points_go(inlier_rows if work.kept is None else work.kept[inlier_rows], kept)
