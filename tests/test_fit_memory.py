@@ -3,7 +3,9 @@ of the cloud) and lets the normals go once its last candidate set is chosen, bef
 Gauss–Newton kernel holds one Jacobian at a time; the datum keeps only the points outside the bore; and a
 measured pair keeps each scan without the normals only its fit reads."""
 
+import dataclasses
 import inspect
+import json
 import tracemalloc
 import weakref
 
@@ -246,3 +248,86 @@ def test_the_datum_keeps_the_points_outside_the_bore_with_the_bits_of_one_pass()
     assert 0.2 * n < np.count_nonzero(chosen) < 0.9 * n
     assert np.array_equal(coordinates, whole[chosen]) and coordinates.flags.f_contiguous
     assert np.array_equal(radial, whole_radial[chosen]) and np.array_equal(kept_inliers, inliers[chosen])
+
+
+def test_without_its_points_a_pair_holds_neither_inner_cloud_at_the_joint_steps(pair_40k, monkeypatch):
+    # scan fit without --plot: the inner part's points go once its fit has chosen its inliers, before its
+    # joint step (its peak), so neither joint step has them beside it; the outer part's stay for the datum.
+    measured = []
+    held = _live_at_joint_steps(
+        monkeypatch,
+        read_binary_ply_file,
+        lambda: measured.append(measure_pair(*pair_40k, keep_points=False)),
+    )
+    lean = measured[0]
+    inner_bytes = lean.inner_cloud.n_points * 3 * 8
+    assert len(held) == 2
+    assert held[0] < 0.01 * inner_bytes, held
+    assert lean.outer_cloud.points.nbytes <= held[1] <= 1.01 * lean.outer_cloud.points.nbytes, held
+    # What it keeps of the inner part: the share of its inliers the scanner terms read, nothing for the gate.
+    inner = lean.inner_cloud
+    assert isinstance(inner, HandedCloud) and inner.points is None and inner.near_points is None
+    assert inner.normals is None and lean.inner_scan.cloud is inner and lean.inner_scan.oriented is True
+    rows = np.flatnonzero(lean.inner_fit.inlier_mask)
+    assert 0 < inner.inlier_share.rows.size <= 20_000 and np.all(np.isin(inner.inlier_share.rows, rows))
+    np.testing.assert_array_equal(
+        inner.inlier_share.points, read_cloud(pair_40k[0]).points[inner.inlier_share.rows]
+    )
+    # ... and the same pose.json, to the byte, as a measurement that keeps every point.
+    monkeypatch.undo()
+    whole = measure_pair(*pair_40k)
+    assert whole.inner_cloud.points is not None
+    assert json.dumps(lean.document) == json.dumps(whole.document)
+    assert lean.summary() == whole.summary()
+
+
+def test_a_share_of_other_rows_is_refused_not_read(spigot):
+    # The scanner terms read the share a cloud kept only where its rows are the fit's inliers' share.
+    from metrology.pose.scanner_terms import inlier_points
+    from metrology.reading.io import PointShare, share_rows
+
+    fit = fit_module.fit_cylinder(spigot, nominal_radius_mm=40.0, role="inner")
+    rows = share_rows(np.flatnonzero(fit.inlier_mask))
+    kept = PointShare(rows, spigot.points[rows], spigot.n_points)
+    np.testing.assert_array_equal(inlier_points(fit, kept), inlier_points(fit, spigot.points))
+    with pytest.raises(ValueError, match="not this fit's inliers"):
+        inlier_points(fit, PointShare(rows[1:], spigot.points[rows[1:]], spigot.n_points))
+
+
+def test_the_points_kept_near_the_cylinder_hold_the_gate_only_while_it_stays_there(spigot):
+    # The gate reads the points within its band of the final cylinder: the points kept near the refined
+    # one hold them where the surface moved less than the margin, and are refused where it moved more.
+    from metrology.fitting.quality import read_band_mm
+
+    fit = fit_module.fit_cylinder(spigot, nominal_radius_mm=40.0, role="inner")
+    band_mm = read_band_mm(fit.cylinder.radius, fit.noise_sigma_mm)
+    assert band_mm == pytest.approx(0.02 * 40.0, rel=0.01)
+    near = fit_module.NearPoints(spigot.points, fit.cylinder, 2.0 * band_mm, 100.0)
+    assert near.hold(fit)
+    wider = dataclasses.replace(fit.cylinder, radius=fit.cylinder.radius + 1.5 * band_mm)
+    assert not fit_module.NearPoints(spigot.points, wider, 2.0 * band_mm, 100.0).hold(fit)
+    tilted = dataclasses.replace(fit.cylinder, direction=fit.cylinder.direction + [0.02, 0.0, 0.0])
+    assert not fit_module.NearPoints(spigot.points, tilted, 2.0 * band_mm, 100.0).hold(fit)
+    assert read_band_mm(40.0, float("nan")) is None and read_band_mm(40.0, 0.0) is None
+
+
+def test_scan_fit_keeps_the_points_only_for_its_figure(pair_40k, tmp_path, monkeypatch):
+    # --plot draws each part's residuals from its points: measured keeping them; without it, not.
+    from cli_runner import run_oring
+
+    import metrology.measure as measure_module
+
+    asked = []
+    measure = measure_module.measure_pair
+
+    def spy(*args, **kwargs):
+        asked.append(kwargs["keep_points"])
+        return measure(*args, **kwargs)
+
+    monkeypatch.setattr(measure_module, "measure_pair", spy)
+    plain, plotted = tmp_path / "plain.json", tmp_path / "plotted.json"
+    run_oring("scan", "fit", *pair_40k, "-o", plain, check_exit=0)
+    run_oring("scan", "fit", *pair_40k, "-o", plotted, "--plot", tmp_path / "fit.png", check_exit=0)
+    assert asked == [False, True]
+    assert plain.read_bytes() == plotted.read_bytes()
+    assert (tmp_path / "fit.png").stat().st_size > 1000
