@@ -1453,6 +1453,7 @@ def main(argv: list[str] | None = None) -> None:
     A command that ends without its result (any exit but 0) leaves none of the outputs it was asked for:
     what an earlier run left there is removed. A reader that closed stdout or stderr early (``| head``)
     ends the command quietly, as a shell's pipeline expects."""
+    _keep_freed_arrays_for_reuse()
     _PENDING_OUTPUTS.clear()
     try:
         _run(argv)
@@ -1472,6 +1473,40 @@ def main(argv: list[str] | None = None) -> None:
                 pass
         _PENDING_OUTPUTS.clear()
         sys.exit(EXIT_CLOSED_STREAM)
+
+
+#: glibc's ``mallopt`` parameters (malloc.h) and the values set: below 32 MiB (glibc's largest mmap
+#: threshold) a block comes from the heap, and up to 1 GiB free at the heap's top stays there.
+_M_TRIM_THRESHOLD, _M_MMAP_THRESHOLD = -1, -3
+_MMAP_THRESHOLD_BYTES, _TRIM_THRESHOLD_BYTES = 32 << 20, 1 << 30
+
+
+def _keep_freed_arrays_for_reuse() -> bool:
+    """Have glibc's malloc reuse a freed array's memory for the next one; True where it was set.
+
+    A fit allocates and frees arrays of a few to tens of MB over and over (a million points' residuals,
+    Jacobians, masks). By default glibc hands many of them back to the kernel (a mapped block unmapped,
+    the heap's top trimmed), and the next array is faulted in again page by page: kernel time that a
+    fit of a large scan spends on nothing. The same bytes are computed either way. Nothing is done where
+    the C library is not glibc or where the caller set malloc's own tunables (theirs win).
+    """
+    tunables = ("GLIBC_TUNABLES", "MALLOC_MMAP_THRESHOLD_", "MALLOC_TRIM_THRESHOLD_")
+    if any(name in os.environ for name in tunables):
+        return False
+    try:
+        if not os.confstr("CS_GNU_LIBC_VERSION"):
+            return False
+        import ctypes
+
+        mallopt = ctypes.CDLL(None).mallopt
+    except (AttributeError, ValueError, OSError, ImportError):  # no confstr, no such name, no libc symbols
+        return False
+    # The threshold first: a trim threshold set alone would fix the mmap threshold at its 128 kB default
+    # (setting either ends glibc's own adjustment of both), and every array would be mapped anew.
+    return bool(
+        mallopt(_M_MMAP_THRESHOLD, _MMAP_THRESHOLD_BYTES)
+        and mallopt(_M_TRIM_THRESHOLD, _TRIM_THRESHOLD_BYTES)
+    )
 
 
 def _run(argv: list[str] | None) -> None:

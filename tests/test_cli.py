@@ -68,6 +68,26 @@ def test_scan_fit_loads_no_planner_model_and_no_package_metadata_reader(nominal_
     assert proc.returncode == 0, proc.stderr
 
 
+def test_scan_fit_runs_and_gives_the_same_bytes_where_mallopt_is_unavailable(nominal_pair, tmp_path):
+    # The allocator's setting (cli.main) is glibc's alone: without it (another C library: no confstr, or
+    # no mallopt among the process's symbols) the command runs all the same, to the same bytes.
+    preludes = (
+        "",
+        "import os\ndel os.confstr\n",
+        "import ctypes\nctypes.CDLL = lambda name: (_ for _ in ()).throw(OSError('no libc'))\n",
+    )
+    outputs = []
+    for prelude in preludes:
+        out = tmp_path / f"pose{len(outputs)}.json"
+        code = prelude + "import sys, cli\ncli.main(sys.argv[1:])\n"
+        pair = [str(nominal_pair["inner"]), str(nominal_pair["outer"])]
+        command = [sys.executable, "-c", code, "scan", "fit", *pair, "-o", str(out)]
+        proc = subprocess.run(command, capture_output=True, text=True, cwd=REPO, timeout=60)
+        assert proc.returncode == 0, proc.stderr
+        outputs.append(out.read_bytes())
+    assert outputs[0] == outputs[1] == outputs[2]
+
+
 def test_scan_fit_writes_pose_matching_truth_and_is_byte_identical(nominal_pair, tmp_path):
     # One run in this process, one in a fresh one: the same bytes whatever the process's hash seed.
     out1, out2 = tmp_path / "a.json", tmp_path / "b.json"
