@@ -51,8 +51,9 @@ def _installed(folder, info: str, file: str, version: str) -> None:
     ],
 )
 def test_version_is_found_where_importlib_metadata_finds_it(tmp_path, monkeypatch, info, file):
-    # A wheel's (or an editable install's) dist-info ahead of the real one on the path, or a legacy
-    # egg-info (left to importlib.metadata): the first on the path wins, as importlib.metadata has it.
+    # A wheel's (or an editable install's) dist-info ahead of the real one on the path, or the egg-info
+    # folder a setuptools build leaves in a source tree: the first on the path wins, as
+    # importlib.metadata has it.
     _installed(tmp_path, info, file, "9.8.7")
     monkeypatch.setattr(sys, "path", [str(tmp_path / "absent"), str(tmp_path), *sys.path])
     assert package_version() == importlib.metadata.version("oring") == "9.8.7"
@@ -68,3 +69,12 @@ def test_version_beside_a_zip_on_the_path_is_importlib_metadatas(tmp_path, monke
     _installed(tmp_path, "oring-9.8.7.dist-info", "METADATA", "9.8.7")
     monkeypatch.setattr(sys, "path", [str(tmp_path / "bundle.zip"), str(tmp_path), *sys.path])
     assert package_version() == importlib.metadata.version("oring") == "1.2.3"
+
+
+def test_an_egg_info_file_is_left_to_importlib_metadata(tmp_path, monkeypatch):
+    # An old-style egg-info *file* (not a folder) ahead of an installed dist-info: importlib.metadata's.
+    (tmp_path / "oring.egg-info").write_text("Metadata-Version: 1.0\nName: oring\nVersion: 4.5.6\n")
+    (tmp_path / "site").mkdir()
+    _installed(tmp_path / "site", "oring-9.8.7.dist-info", "METADATA", "9.8.7")
+    monkeypatch.setattr(sys, "path", [str(tmp_path), str(tmp_path / "site"), *sys.path])
+    assert package_version() == importlib.metadata.version("oring")

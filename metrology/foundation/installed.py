@@ -1,8 +1,9 @@
 """The installed ``oring`` package's version, which every written document records.
 
 :func:`package_version` gives :func:`importlib.metadata.version`'s answer without importing it where the
-search is a plain one (a folder's ``oring-*.dist-info``, as a wheel and an editable install leave, or no
-install at all): that import costs every command far more than the search itself.
+search is a plain one (a folder's ``oring-*.dist-info``, as a wheel and an editable install leave, an
+``oring.egg-info`` folder, as a setuptools build leaves in the source tree, or no install at all): that
+import costs every command far more than the search itself.
 """
 
 from __future__ import annotations
@@ -35,10 +36,10 @@ def package_version() -> str:
 
 def _plain_dist_info_version(name: str) -> str | None:
     """``importlib.metadata.version(name)`` where its search is a plain one: the ``Version`` of the first
-    ``name-*.dist-info`` folder's METADATA along ``sys.path`` (each path entry a folder or absent, the
-    path finder the only finder of distributions); "" where no entry holds any (not installed). None:
-    not plain (an egg, an .egg-info, a zip on the path, another finder, a METADATA without one plain
-    ``Version`` line), left to importlib.metadata."""
+    ``name-*.dist-info`` or ``name*.egg-info`` folder's METADATA (or PKG-INFO) along ``sys.path`` (each
+    path entry a folder or absent, the path finder the only finder of distributions); "" where no entry
+    holds any (not installed). None: not plain (an egg, an .egg-info file, a zip on the path, another
+    finder, a METADATA without one plain ``Version`` line), left to importlib.metadata."""
     if any(hasattr(f, "find_distributions") for f in sys.meta_path if f is not PathFinder):
         return None
     for entry in sys.path:
@@ -62,18 +63,28 @@ def _plain_dist_info_version(name: str) -> str | None:
             if re.sub(r"[-_.]+", "_", low.rpartition(".")[0].partition("-")[0]) != name:
                 continue
             # The first candidate is importlib.metadata's answer; in a folder the listing's order decides.
-            return _metadata_version(os.path.join(root, child)) if low.endswith(".dist-info") else None
+            # A setuptools build leaves an .egg-info folder in the source tree, which it reads alike.
+            info = os.path.join(root, child)
+            return _metadata_version(info) if os.path.isdir(info) else None
     return ""
 
 
-def _metadata_version(dist_info: str) -> str | None:
-    """The ``Version`` header of ``dist_info``'s METADATA as the email parser reads it, or None where the
-    file is missing or the header is absent or folded over lines."""
-    try:
-        with open(os.path.join(dist_info, "METADATA"), encoding="utf-8") as metadata:
-            lines = metadata.read().split("\n")
-    except (OSError, UnicodeDecodeError):
-        return None
+def _metadata_version(info: str) -> str | None:
+    """The ``Version`` header of the ``info`` folder's METADATA (else, where that is missing or empty, its
+    PKG-INFO: importlib.metadata's order) as the email parser reads it, or None where neither file can
+    be read or the header is absent or folded over lines."""
+    text = ""
+    for name in ("METADATA", "PKG-INFO"):
+        try:
+            with open(os.path.join(info, name), encoding="utf-8") as metadata:
+                text = metadata.read()
+        except FileNotFoundError:
+            continue
+        except (OSError, UnicodeDecodeError):
+            return None
+        if text:
+            break
+    lines = text.split("\n")
     for at, line in enumerate(lines):
         if not line.strip():
             return None  # the headers end
