@@ -54,7 +54,7 @@ class PairMeasurement:
     inner_cloud, outer_cloud : Cloud
         The scans as read (mm), without their normals (``normals`` None: the fit, their one reader, let
         them go; ``inner_scan.oriented`` says whether the scan had them, read or estimated). Measured with
-        ``keep_points`` False, ``inner_cloud`` is a :class:`metrology.reading.io.HandedCloud` whose robust
+        ``keep_points`` False, ``inner_cloud`` is a :class:`metrology.reading.handed.HandedCloud` whose robust
         fit let its points go (``points`` None) once its quality gate had judged it, and which keeps only
         its inliers' ``inlier_share`` (about 20 000 evenly strided inliers, the scanner terms' share)
         beside its other fields (``n_points``, source, sha256, units, counts, viewpoint, per-point

@@ -26,7 +26,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from metrology.fitting.noise import estimate_noise
-from metrology.reading.io import MIN_POINTS, Cloud, HandedCloud, InputError, cloud_note, read_cloud
+from metrology.reading.handed import HandedCloud
+from metrology.reading.io import MIN_POINTS, Cloud, InputError, cloud_note, read_cloud
 from metrology.reading.normals import estimate_normals
 
 #: Fewest points a view needs for its own noise estimate (a 16-point neighbourhood, many of them).
@@ -98,11 +99,11 @@ class PartScan:
 
     def handed(self, *, keep_points: bool = True) -> tuple[PartScan, HandedCloud]:
         """(this scan as kept once fitted, the cloud to give its fit): the scan without its cloud's normals
-        (:meth:`fitted`), and the cloud as read, in a :class:`metrology.reading.io.HandedCloud` whose fit
+        (:meth:`fitted`), and the cloud as read, in a :class:`metrology.reading.handed.HandedCloud` whose fit
         lets the normals go once it has read them: held by nothing else, they are not held through the
         fit's peak. ``keep_points`` False: the scan kept holds that handed cloud itself, whose robust fit
         lets its points go too once done, keeping its inliers' share
-        (:meth:`metrology.reading.io.HandedCloud.let_points_go`)."""
+        (:meth:`metrology.reading.handed.HandedCloud.let_points_go`)."""
         if keep_points:
             return self.fitted(), HandedCloud.of(self.cloud)
         handed = HandedCloud.of(self.cloud, keeps_points=False)

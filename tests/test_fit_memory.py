@@ -17,7 +17,8 @@ from metrology.fitting.crb import sample_cylinder_surface
 from metrology.fitting.geometry import Cylinder
 from metrology.measure import measure_pair
 from metrology.reading.formats.ply import read_binary_ply_file
-from metrology.reading.io import Cloud, HandedCloud, read_cloud
+from metrology.reading.handed import HandedCloud
+from metrology.reading.io import Cloud, read_cloud
 from metrology.views import PartScan, View, one_view
 
 
@@ -284,7 +285,7 @@ def test_without_its_points_a_pair_holds_neither_inner_cloud_at_the_joint_steps(
 def test_a_share_of_other_rows_is_refused_not_read(spigot):
     # The scanner terms read the share a cloud kept only where its rows are the fit's inliers' share.
     from metrology.pose.scanner_terms import inlier_points
-    from metrology.reading.io import PointShare, share_rows
+    from metrology.reading.handed import PointShare, share_rows
 
     fit = fit_module.fit_cylinder(spigot, nominal_radius_mm=40.0, role="inner")
     rows = share_rows(np.flatnonzero(fit.inlier_mask))

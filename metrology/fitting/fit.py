@@ -29,7 +29,8 @@ from metrology.fitting.scene import OtherPartError, other_cylinders, require_one
 from metrology.fitting.unit_mixups import absurd_radius_warning, units_hint, with_declared_units
 from metrology.fitting.unseen_form import unseen_form_covariance
 from metrology.foundation.options import SCAN_DEFAULTS
-from metrology.reading.io import Cloud, HandedCloud, InputError, cloud_arrays, usable_rows
+from metrology.reading.handed import HandedCloud
+from metrology.reading.io import Cloud, InputError, cloud_arrays, usable_rows
 
 MIN_POINTS = 50  # fewer points than this cannot give a trustworthy 5-parameter fit
 _NOISE_TO_THRESHOLD = (
@@ -235,9 +236,7 @@ def fit_cylinder_unchecked(
     del candidate_index
     result = dataclasses.replace(result, inlier_index=None)
     noise_mm = max(noise.sigma_mm, facets_mm)
-    if work.handed is not None and not work.handed.keeps_points:
-        _hand_points_back(work, inlier_rows, result.solution.cylinder(0), noise_mm)
-    work = _inliers_taken(work)
+    work = _inliers_taken(work, inlier_rows, result.solution.cylinder(0), noise_mm)
     fit = _report(result, work, inlier_points, inlier_rows, convex, noise_mm, form)
     if nominal_radius_mm is not None:  # without a window, any other cylinder (a housing wall) is fair game
         _require_one_part(fit, sample, result.solution, work, threshold_mm=inlier_threshold_mm, **window)
@@ -323,9 +322,12 @@ class NearPoints:
 
 
 def _hand_points_back(work: WorkCloud, inlier_rows, refined_centred: Cylinder, noise_mm: float) -> None:
-    """Let the handed cloud's points go (:meth:`metrology.reading.io.HandedCloud.let_points_go`), keeping
-    its inliers' share and the :class:`NearPoints` its gate reads; where the gate's band is not known yet
-    (its σ is the residual RMS), keep them all."""
+    """Where ``work`` was handed a cloud that does not keep its points, let them go
+    (:meth:`metrology.reading.handed.HandedCloud.let_points_go`), keeping its inliers' share and the
+    :class:`NearPoints` its gate reads; where the gate's band is not known yet (its σ is the residual RMS),
+    keep them all."""
+    if work.handed is None or work.handed.keeps_points:
+        return
     band_mm = read_band_mm(float(refined_centred.radius), noise_mm)
     if band_mm is None:
         return
@@ -368,8 +370,11 @@ def _gate_points(cloud_or_points, fit: CylinderFit):
     return near.points
 
 
-def _inliers_taken(work: WorkCloud) -> WorkCloud:
-    """``work`` once its inliers are taken: no points or normals (a HandedCloud's let go) at the peak next."""
+def _inliers_taken(work: WorkCloud, inlier_rows, refined: Cylinder, noise_mm: float) -> WorkCloud:
+    """``work`` once its inliers (``inlier_rows`` of its points, of the ``refined`` cylinder, centred) are
+    taken: no points or normals (a HandedCloud's let go, its points where it keeps none:
+    :func:`_hand_points_back`) at the peak next."""
+    _hand_points_back(work, inlier_rows, refined, noise_mm)
     work.let_normals_go()
     return dataclasses.replace(work, points=None)
 

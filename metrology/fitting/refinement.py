@@ -17,7 +17,8 @@ import numpy as np
 from metrology.fitting.geometry import Cylinder, canonical_direction, normals_radial, point_blocks
 from metrology.fitting.steps import find_coaxial_steps
 from metrology.fitting.trimming import TrimmedFit, trimmed_fit
-from metrology.reading.io import MIN_POINTS, HandedCloud, InputError
+from metrology.reading.handed import HandedCloud
+from metrology.reading.io import MIN_POINTS, InputError
 
 _BAND_THRESHOLDS = 4.0  # refinement looks at points within this many detection thresholds
 #: ... and at least this share of the radius: the band must hold a part's form (the gate accepts up to

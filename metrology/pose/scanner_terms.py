@@ -49,7 +49,7 @@ from metrology.fitting.form import (
 )
 from metrology.fitting.result import CylinderFit
 from metrology.foundation.scanner import ScannerSpec
-from metrology.reading.io import SHARE_POINTS, PointShare, share_rows
+from metrology.reading.handed import SHARE_POINTS, PointShare, share_rows
 
 #: Standard uncertainty of an expansion coefficient, as a share of it (a handbook value for an alloy).
 EXPANSION_RELATIVE_UNCERTAINTY = 0.1
@@ -108,7 +108,7 @@ class _Surface:
 def inlier_points(fit: CylinderFit, points) -> np.ndarray:
     """The fit's inliers, (m, 3) mm, from the cloud's ``points`` it was fitted to (strided to a share);
     the same rows of any per-point array (a cloud's per-point viewpoints). ``points`` may be the
-    :class:`metrology.reading.io.PointShare` a cloud kept of them (those rows: ValueError if not)."""
+    :class:`metrology.reading.handed.PointShare` a cloud kept of them (those rows: ValueError if not)."""
     rows = share_rows(np.flatnonzero(np.asarray(fit.inlier_mask, dtype=bool)), _PATTERN_POINTS)
     if isinstance(points, PointShare):  # a cloud whose points went once its fit had taken this share
         if not np.array_equal(points.rows, rows):

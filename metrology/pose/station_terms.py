@@ -224,7 +224,7 @@ def station_summary(document: dict) -> list[str]:
 
 
 def points_of(cloud):
-    """A cloud's points, or where its fit let them go (:class:`metrology.reading.io.HandedCloud`), the
+    """A cloud's points, or where its fit let them go (:class:`metrology.reading.handed.HandedCloud`), the
     share of its inliers it kept: all that the scanner terms and the view read of them."""
     return cloud.points if cloud.points is not None else cloud.inlier_share
 
