@@ -54,12 +54,13 @@ class PairMeasurement:
     inner_cloud, outer_cloud : Cloud
         The scans as read (mm), without their normals (``normals`` None: the fit, their one reader, let
         them go; ``inner_scan.oriented`` says whether the scan had them, read or estimated). Measured with
-        ``keep_points`` False, ``inner_cloud`` is a :class:`metrology.reading.handed.HandedCloud` whose robust
-        fit let its points go (``points`` None) once its quality gate had judged it, and which keeps only
+        ``keep_points`` False, ``inner_cloud`` is a :class:`metrology.reading.handed.HandedCloud` whose
+        robust fit let its points go (``points`` None) once it had chosen its inliers, and which keeps only
         its inliers' ``inlier_share`` (about 20 000 evenly strided inliers, the scanner terms' share)
         beside its other fields (``n_points``, source, sha256, units, counts, viewpoint, per-point
-        viewpoints); with ``--method ls`` it keeps them all. ``outer_cloud`` keeps its points (its datum
-        reads the face).
+        viewpoints); with ``--method ls``, or a scan whose noise is not measured (the gate's band is not
+        known before the fit), it keeps them all. ``outer_cloud`` keeps its points (its datum reads the
+        face).
     inner_fit, outer_fit : CylinderFit
         Each part's cylinder.
     pose : RelativePose
@@ -179,8 +180,9 @@ def measure_pair(
         would take for form in some scans and not in others, is the bias the calibration takes off).
     keep_points : bool
         Whether the measurement keeps the inner part's points (a figure of its residuals, a record,
-        draws them). False: its fit lets them go once done (before the outer part is read), and
-        ``inner_cloud`` keeps its inliers' share alone (:class:`PairMeasurement`); the pose is the same.
+        draws them). False: its fit lets them go once it has chosen its inliers (before its joint form
+        step, its peak), and ``inner_cloud`` keeps its inliers' share alone (:class:`PairMeasurement`);
+        the pose is the same.
 
     Raises
     ------

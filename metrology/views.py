@@ -102,7 +102,7 @@ class PartScan:
         (:meth:`fitted`), and the cloud as read, in a :class:`metrology.reading.handed.HandedCloud` whose fit
         lets the normals go once it has read them: held by nothing else, they are not held through the
         fit's peak. ``keep_points`` False: the scan kept holds that handed cloud itself, whose robust fit
-        lets its points go too once done, keeping its inliers' share
+        lets its points go too once it has chosen its inliers, keeping their share
         (:meth:`metrology.reading.handed.HandedCloud.let_points_go`)."""
         if keep_points:
             return self.fitted(), HandedCloud.of(self.cloud)
