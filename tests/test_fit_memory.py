@@ -62,21 +62,13 @@ def test_the_working_copy_is_let_go_before_the_joint_step(spigot, monkeypatch):
 def _live_at_joint_steps(monkeypatch, function, run) -> list[int]:
     """Bytes allocated inside ``function`` still alive at each form's joint step of ``run()``."""
     held = []
-    solve_with_form = fit_module.solve_with_form
-
-    def spy(*args, **kwargs):
-        held.append(_bytes_made_in(tracemalloc.take_snapshot(), function))
-        return solve_with_form(*args, **kwargs)
-
-    monkeypatch.setattr(fit_module, "solve_with_form", spy)
-    tracing = tracemalloc.is_tracing()
-    if not tracing:
-        tracemalloc.start(8)
-    try:
-        run()
-    finally:
-        if not tracing:
-            tracemalloc.stop()
+    _spied_calls(
+        monkeypatch,
+        fit_module,
+        "solve_with_form",
+        lambda: held.append(_bytes_made_in(tracemalloc.take_snapshot(), function)),
+        run,
+    )
     return held
 
 
