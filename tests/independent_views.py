@@ -21,6 +21,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import independent_scans as gen
+import laser_views
 import numpy as np
 
 #: The bore's surfaces seen from inside (their normals point at the axis); the rest of the outer part, the
@@ -143,13 +144,6 @@ def scene(pair: gen.ScanPair, sensor_azimuth_deg: float = 30.0) -> View:
 
 
 def write_view(path: Path, view: View, *, with_viewpoint: bool = True) -> Path:
-    """A binary PLY of the view's x, y, z, its sensor as ``comment viewpoint`` (unless told not to)."""
-    comment = "comment viewpoint " + " ".join(f"{v:.17g}" for v in view.viewpoint_mm) + "\n"
-    header = (
-        "ply\nformat binary_little_endian 1.0\n"
-        + (comment if with_viewpoint else "")
-        + f"element vertex {len(view.points_mm)}\n"
-        "property double x\nproperty double y\nproperty double z\nend_header\n"
-    )
-    path.write_bytes(header.encode("ascii") + np.ascontiguousarray(view.points_mm, "<f8").tobytes())
-    return path
+    """A binary PLY of the view's x, y, z, its sensor as ``comment viewpoint`` (unless told not to): the
+    station generator's writer (:func:`laser_views.write`), which reads only those two fields."""
+    return laser_views.write(path, view, with_viewpoint=with_viewpoint)

@@ -293,7 +293,8 @@ def scene(
 
 
 def write(path: Path, scan: Scan, *, with_viewpoint: bool = True) -> Path:
-    """A binary PLY of x, y, z (float64) with the sensor as ``comment viewpoint`` (unless told not to)."""
+    """A binary PLY of x, y, z (float64) with the sensor as ``comment viewpoint`` (unless told not to);
+    ``scan`` any value with ``points_mm`` and ``viewpoint_mm``."""
     comment = "comment viewpoint " + " ".join(f"{v:.17g}" for v in scan.viewpoint_mm) + "\n"
     header = (
         "ply\nformat binary_little_endian 1.0\n"
