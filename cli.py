@@ -18,6 +18,7 @@ import os
 # with its threads and 8.2 s without, same bytes (docs/metrology.md §6.3). A caller's own setting wins.
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
+import ctypes
 import math
 import sys
 
@@ -1488,8 +1489,10 @@ def _keep_freed_arrays_for_reuse() -> bool:
     A fit allocates and frees arrays of a few to tens of MB over and over (a million points' residuals,
     Jacobians, masks). By default glibc hands many of them back to the kernel (a mapped block unmapped,
     the heap's top trimmed), and the next array is faulted in again page by page: kernel time that a
-    fit of a large scan spends on nothing. The same bytes are computed either way. Nothing is done where
-    the C library is not glibc or where the caller set malloc's own tunables (theirs win).
+    fit of a large scan spends on nothing. The same bytes are computed either way. The setting is the
+    process's, for the rest of its life (a Python caller of :func:`main` keeps it too); setting it again
+    changes nothing. Nothing is done where the C library is not glibc or where the caller set malloc's
+    own tunables (theirs win).
     """
     tunables = ("GLIBC_TUNABLES", "MALLOC_MMAP_THRESHOLD_", "MALLOC_TRIM_THRESHOLD_")
     if any(name in os.environ for name in tunables):
@@ -1497,8 +1500,6 @@ def _keep_freed_arrays_for_reuse() -> bool:
     try:
         if not os.confstr("CS_GNU_LIBC_VERSION"):
             return False
-        import ctypes
-
         mallopt = ctypes.CDLL(None).mallopt
     except (AttributeError, ValueError, OSError, ImportError):  # no confstr, no such name, no libc symbols
         return False

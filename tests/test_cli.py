@@ -88,6 +88,19 @@ def test_scan_fit_runs_and_gives_the_same_bytes_where_mallopt_is_unavailable(nom
     assert outputs[0] == outputs[1] == outputs[2]
 
 
+def test_the_allocator_is_set_on_glibc_only_and_never_over_the_callers_tunables(monkeypatch):
+    import cli
+
+    if not hasattr(os, "confstr") or not os.confstr("CS_GNU_LIBC_VERSION"):
+        pytest.skip("not glibc: nothing to set")
+    assert cli._keep_freed_arrays_for_reuse() is True
+    monkeypatch.setenv("MALLOC_TRIM_THRESHOLD_", "1000000")
+    assert cli._keep_freed_arrays_for_reuse() is False  # the caller's tunable wins
+    monkeypatch.delenv("MALLOC_TRIM_THRESHOLD_")
+    monkeypatch.delattr(os, "confstr")
+    assert cli._keep_freed_arrays_for_reuse() is False  # no way to tell the C library: nothing set
+
+
 def test_scan_fit_writes_pose_matching_truth_and_is_byte_identical(nominal_pair, tmp_path):
     # One run in this process, one in a fresh one: the same bytes whatever the process's hash seed.
     out1, out2 = tmp_path / "a.json", tmp_path / "b.json"

@@ -182,8 +182,9 @@ def _bore_and_beyond(points, origin, rows, least_radial_mm: float, bore_inliers)
     for block in blocks:
         block_coordinates = frame_coordinates(points[block], origin, rows)
         across_u, across_v = block_coordinates[:, 1], block_coordinates[:, 2]
-        # √(u² + v²): np.hypot's value but for a last bit now and then (the radii are only compared and
-        # ranked), at a third of its cost on a million points.
+        # √(u² + v²): np.hypot's value but for a last bit now and then, at a third of its cost on a
+        # million points. The radii are compared with the band, and feed the face's diameter (a
+        # percentile) and a wider bore's median: a last bit there is far below what either is printed to.
         distance = across_u * across_u
         distance += across_v * across_v
         np.sqrt(distance, out=distance)
@@ -322,7 +323,8 @@ def _trimmed_plane(design, t, kept):
         rows, values = design.take(kept, axis=0), t.take(kept)
         if trim_round < _TRIM_ROUNDS - 1:
             # The rounds before the last only choose the rows: the normal equations (well conditioned in
-            # the axis frame, a fifth of an SVD's cost) choose them as the SVD would, to the last digits.
+            # the axis frame, a fifth of an SVD's cost) give the SVD's plane to its last digits, so a row
+            # is chosen otherwise only where its residual lies within those digits of the cut.
             coefficients = np.linalg.solve(rows.T @ rows, rows.T @ values)
         else:
             coefficients, *_ = np.linalg.lstsq(rows, values, rcond=None)
