@@ -78,3 +78,22 @@ def test_an_egg_info_file_is_left_to_importlib_metadata(tmp_path, monkeypatch):
     _installed(tmp_path / "site", "oring-9.8.7.dist-info", "METADATA", "9.8.7")
     monkeypatch.setattr(sys, "path", [str(tmp_path), str(tmp_path / "site"), *sys.path])
     assert package_version() == importlib.metadata.version("oring")
+
+
+def test_a_version_after_a_line_that_is_no_header_is_importlib_metadatas(tmp_path, monkeypatch):
+    # The email parser ends the headers at a line that is neither a header nor a continuation.
+    (tmp_path / "oring-5.0.dist-info").mkdir()
+    (tmp_path / "oring-5.0.dist-info" / "METADATA").write_text("Name: oring\nbogus\nVersion: 5.0\n")
+    monkeypatch.setattr(sys, "path", [str(tmp_path), *sys.path])
+    assert package_version() == (importlib.metadata.version("oring") or "0.0.0+unknown")
+
+
+def test_a_layout_left_to_importlib_metadata_without_the_package_is_unknown(monkeypatch):
+    import metrology.foundation.installed as installed
+
+    def not_installed(name):
+        raise importlib.metadata.PackageNotFoundError(name)
+
+    monkeypatch.setattr(installed, "_plain_dist_info_version", lambda name: None)
+    monkeypatch.setattr(importlib.metadata, "version", not_installed)
+    assert package_version() == "0.0.0+unknown"

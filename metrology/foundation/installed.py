@@ -29,7 +29,7 @@ def package_version() -> str:
     from importlib.metadata import PackageNotFoundError, version
 
     try:
-        return version("oring")
+        return version("oring") or "0.0.0+unknown"  # None where its METADATA states no version
     except PackageNotFoundError:
         return "0.0.0+unknown"
 
@@ -88,6 +88,8 @@ def _metadata_version(info: str) -> str | None:
     for at, line in enumerate(lines):
         if not line.strip():
             return None  # the headers end
+        if ":" not in line and line[:1] not in (" ", "\t"):
+            return None  # not a header: the email parser's headers end there (importlib.metadata's)
         if line.partition(":")[0].lower() == "version":
             folded = at + 1 < len(lines) and lines[at + 1][:1] in (" ", "\t")
             return None if folded else line.partition(":")[2].lstrip(" \t").rstrip("\r")

@@ -162,7 +162,7 @@ def cylinder_with_scanner_terms(fit: CylinderFit, scan, role: str | None, scanne
         combined one, as pose.json's ``uncertainty_budget`` rows.
     """
     role = role if role in ("inner", "outer") else ("inner" if fit.convex else "outer")
-    fit, parts = with_station_terms(fit, scan.cloud.points, scan_sensors(scan), role, scanner)
+    fit, parts = with_station_terms(fit, points_of(scan.cloud), scan_sensors(scan), role, scanner)
     variances = {name: max(float(parts[name][4, 4]), 0.0) for name in CONTRIBUTIONS if name in parts}
     budget = {name: uncertainty(math.sqrt(value)) for name, value in variances.items()}
     budget["combined"] = uncertainty(math.sqrt(sum(variances.values())))
