@@ -56,7 +56,7 @@ class PairMeasurement:
         them go; ``inner_scan.oriented`` says whether the scan had them, read or estimated). Measured with
         ``keep_points`` False, ``inner_cloud`` is a :class:`metrology.reading.handed.HandedCloud` whose
         robust fit let its points go (``points`` None) once it had chosen its inliers, and which keeps only
-        its inliers' ``inlier_share`` (about 20 000 evenly strided inliers, the scanner terms' share)
+        its inliers' ``inlier_share`` (20 000 to 40 000 evenly strided inliers, the scanner terms' share)
         beside its other fields (``n_points``, source, sha256, units, counts, viewpoint, per-point
         viewpoints); with ``--method ls``, or a scan whose noise is not measured (the gate's band is not
         known before the fit), it keeps them all. ``outer_cloud`` keeps its points (its datum reads the

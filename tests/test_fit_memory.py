@@ -17,7 +17,7 @@ from metrology.fitting.crb import sample_cylinder_surface
 from metrology.fitting.geometry import Cylinder
 from metrology.measure import measure_pair
 from metrology.reading.formats.ply import read_binary_ply_file
-from metrology.reading.handed import HandedCloud
+from metrology.reading.handed import SHARE_POINTS, HandedCloud
 from metrology.reading.io import Cloud, read_cloud
 from metrology.views import PartScan, View, one_view
 
@@ -262,7 +262,7 @@ def test_without_its_points_a_pair_holds_neither_inner_cloud_at_the_joint_steps(
     assert isinstance(inner, HandedCloud) and inner.points is None and inner.near_points is None
     assert inner.normals is None and lean.inner_scan.cloud is inner and lean.inner_scan.oriented is True
     rows = np.flatnonzero(lean.inner_fit.inlier_mask)
-    assert 0 < inner.inlier_share.rows.size <= 20_000 and np.all(np.isin(inner.inlier_share.rows, rows))
+    assert 0 < inner.inlier_share.rows.size <= SHARE_POINTS and np.all(np.isin(inner.inlier_share.rows, rows))
     np.testing.assert_array_equal(
         inner.inlier_share.points, read_cloud(pair_40k[0]).points[inner.inlier_share.rows]
     )

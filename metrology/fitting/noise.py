@@ -310,7 +310,7 @@ def quantisation_sigma(points) -> float:
         n_distinct = int(np.count_nonzero(new))
         if n_distinct < 3 or n_distinct > most:
             continue
-        distinct = ordered[new]  # np.unique(column)
+        distinct = ordered[new]  # np.unique(column) of a finite column (a Cloud holds no NaN)
         steps = np.diff(distinct)
         step = float(np.median(steps))
         if not step > 0.0:

@@ -19,7 +19,8 @@ SHARE_POINTS = 20_000
 
 
 def share_rows(rows: np.ndarray, most: int = SHARE_POINTS) -> np.ndarray:
-    """An even stride of the ascending indices ``rows``, about ``most`` of them (all where fewer)."""
+    """An even stride of the ascending indices ``rows``: from ``most`` to under twice as many of them (all
+    where fewer)."""
     return rows[:: max(1, rows.size // most)]
 
 
