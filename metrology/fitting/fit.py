@@ -101,14 +101,16 @@ def fit_cylinder(
         if declared == str(error):
             raise
         raise InputError(declared) from None
-    quality = assess_fit(
-        fit,
-        _gate_points(cloud_or_points, fit),
-        nominal_radius_mm=nominal_radius_mm,
-        radius_tolerance_mm=None if nominal_radius_mm is None else radius_tolerance_mm,
-    )
-    if isinstance(cloud_or_points, HandedCloud):
-        cloud_or_points.let_near_points_go()
+    try:
+        quality = assess_fit(
+            fit,
+            _gate_points(cloud_or_points, fit),
+            nominal_radius_mm=nominal_radius_mm,
+            radius_tolerance_mm=None if nominal_radius_mm is None else radius_tolerance_mm,
+        )
+    finally:  # the gate's points go whatever it decides
+        if isinstance(cloud_or_points, HandedCloud):
+            cloud_or_points.let_near_points_go()
     # The radius the cloud gives, set against the part's size: given, else the device's (the caller's).
     references = (nominal_radius_mm,) if nominal_radius_mm is not None else tuple(reference_radii_mm)
     if not quality.credible:
@@ -479,10 +481,11 @@ def _sample_residual_sigma(cylinder: Cylinder, sample, threshold_mm: float, cos_
 
 
 def _report(result, work: WorkCloud, inlier_points, rows, convex, noise_mm, form: dict) -> CylinderFit:
-    """The CylinderFit of a trimmed (joint) fit whose inliers are ``inlier_points``: ``points[rows]``."""
+    """The CylinderFit of a trimmed (joint) fit whose inliers are ``inlier_points``: the work's points at
+    ``rows``, centred."""
     formed = solve_with_form(inlier_points, result.step_of, result.solution, **form)
     mask = np.zeros(work.n_points, dtype=bool)
-    # kept, candidate_index and inlier_index all ascend, so the residuals already follow the mask's order.
+    # rows and kept both ascend, so the residuals already follow the mask's order.
     mask[rows if work.kept is None else work.kept[rows]] = True
     unseen = unseen_form_covariance(
         inlier_points,

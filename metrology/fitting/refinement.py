@@ -33,11 +33,11 @@ class WorkCloud:
     """The points a fit works on: finite, each use centred on ``centre`` (a part 1e6 mm from the origin
     would lose digits in every product of the fit: neighbourhood covariances, expanded distances).
 
-    points : (w, 3) float, mm, as given (None: the inliers taken), centred only as each use takes its rows
-    (:meth:`centred`: no centred copy of every point beside them); normals : (w, 3) or None (also once let
-    go); viewpoint : (3,) or None, relative to ``centre``; kept : (w,) int, indices among ``n_points``
-    (None: all); handed : the HandedCloud the points and normals are of, or None (a Cloud or an array
-    the caller keeps).
+    points : (w, 3) float, mm, as given or a row subset of them (``fit._within``; None: the inliers
+    taken), centred only as each use takes its rows (:meth:`centred`: no centred copy of every point
+    beside them); normals : (w, 3) or None (also once let go); viewpoint : (3,) or None, relative to
+    ``centre``; kept : (w,) int, indices among ``n_points`` (None: all); handed : the HandedCloud the
+    points and normals were read into, or None (a Cloud or an array the caller keeps).
     """
 
     points: np.ndarray | None

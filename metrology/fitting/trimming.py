@@ -31,8 +31,9 @@ class TrimmedFit:
     ----------
     solution : CoaxialSolution
         The fit on the inliers (its covariance None while deferred: :meth:`with_covariance`).
-    inlier_index : (m,) int
-        Indices (into the ``points`` given to :func:`trimmed_fit`) of the inliers, ascending.
+    inlier_index : (m,) int or None
+        Indices (into the ``points`` given to :func:`trimmed_fit`) of the inliers, ascending (None once a
+        caller has taken its inliers by them and let it go).
     step_of : (m,) int
         Step of each inlier.
     sigma_robust : float, mm
