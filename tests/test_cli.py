@@ -93,6 +93,9 @@ def test_the_allocator_is_set_on_glibc_only_and_never_over_the_callers_tunables(
 
     if not hasattr(os, "confstr") or not os.confstr("CS_GNU_LIBC_VERSION"):
         pytest.skip("not glibc: nothing to set")
+    for name in ("GLIBC_TUNABLES", "MALLOC_MMAP_THRESHOLD_", "MALLOC_TRIM_THRESHOLD_"):
+        # Dask's LocalCluster (the archive's tests, in this process) leaves MALLOC_TRIM_THRESHOLD_ set.
+        monkeypatch.delenv(name, raising=False)
     assert cli._keep_freed_arrays_for_reuse() is True
     monkeypatch.setenv("MALLOC_TRIM_THRESHOLD_", "1000000")
     assert cli._keep_freed_arrays_for_reuse() is False  # the caller's tunable wins
